@@ -1,0 +1,584 @@
+//! The layout file: the user's description of the marker set, used by every later step.
+//!
+//! TOML with a fixed schema (see `docs/layout.md`): optional `mocap_units` and `mesh_units`, a
+//! `[stabilize]` table of rigid head markers, `[[region]]` leaf regions (each marker in exactly
+//! one), `[[node]]` tables that build the hierarchy above the leaves for weight propagation, and a
+//! `[bind]` table of marker label = mesh vertex index (0-based, the OBJ's `v` order). Errors name
+//! the line of the offending entry.
+
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+use crate::error::{Error, Location, Result};
+use crate::mocap::{Take, Units};
+
+/// How many principal components a region or node keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Components {
+    /// A fixed count.
+    Count(usize),
+    /// The smallest count that explains at least this fraction of the variance (0 < v <= 1).
+    Variance(f64),
+}
+
+/// A leaf region: markers that move together and get their own PCA.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Region {
+    /// Region name, used in blendshape names (`<region>_<k>`).
+    pub name: String,
+    /// Marker labels, in the order the model stores them.
+    pub markers: Vec<String>,
+    /// Components to keep.
+    pub components: Components,
+}
+
+/// An internal node of the hierarchy: the union of its children's markers, with its own PCA.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Node {
+    /// Node name.
+    pub name: String,
+    /// Names of child regions or nodes.
+    pub children: Vec<String>,
+    /// Components to keep.
+    pub components: Components,
+}
+
+/// A validated layout.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Layout {
+    /// Units the mocap is declared to be in, overriding the take's own (no rescaling).
+    pub mocap_units: Option<Units>,
+    /// Units of the static mesh.
+    pub mesh_units: Option<Units>,
+    /// Rigid markers for head-motion removal; empty in the file means all region markers.
+    pub stabilize: Vec<String>,
+    /// Leaf regions.
+    pub regions: Vec<Region>,
+    /// Hierarchy nodes above the leaves, children before parents.
+    pub nodes: Vec<Node>,
+    /// Marker label to mesh vertex index (feature points), sorted by label.
+    pub bind: BTreeMap<String, usize>,
+    /// Where each entry was in the file, for error messages against a take or a mesh.
+    #[serde(skip)]
+    pub lines: Lines,
+}
+
+/// Line numbers of layout entries (1-based), kept for errors found later.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Lines {
+    /// The file.
+    pub path: PathBuf,
+    /// Line of each marker label mention, by label (its first mention).
+    pub markers: HashMap<String, usize>,
+    /// Line of each `[bind]` entry, by label.
+    pub bind: HashMap<String, usize>,
+}
+
+impl Lines {
+    fn error(&self, line: Option<usize>, message: String) -> Error {
+        Error::Layout { path: self.path.clone(), at: line.map_or(Location::File, Location::Line), message }
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLayout {
+    mocap_units: Option<Spanned<String>>,
+    mesh_units: Option<Spanned<String>>,
+    stabilize: Option<RawStabilize>,
+    #[serde(default)]
+    region: Vec<Spanned<RawGroup>>,
+    #[serde(default)]
+    node: Vec<Spanned<RawNode>>,
+    #[serde(default)]
+    bind: BTreeMap<String, Spanned<i64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawStabilize {
+    markers: Vec<Spanned<String>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawGroup {
+    name: Spanned<String>,
+    markers: Vec<Spanned<String>>,
+    components: Option<Spanned<i64>>,
+    variance: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawNode {
+    name: Spanned<String>,
+    children: Vec<Spanned<String>>,
+    components: Option<Spanned<i64>>,
+    variance: Option<Spanned<f64>>,
+}
+
+fn line_of(src: &str, offset: usize) -> usize {
+    src.as_bytes()[..offset.min(src.len())].iter().filter(|&&b| b == b'\n').count() + 1
+}
+
+fn components(
+    lines: &Lines,
+    src: &str,
+    what: &str,
+    at: usize,
+    count: Option<Spanned<i64>>,
+    variance: Option<Spanned<f64>>,
+) -> Result<Components> {
+    match (count, variance) {
+        (Some(c), None) => {
+            let line = line_of(src, c.span().start);
+            let n = *c.get_ref();
+            if n < 1 {
+                return Err(lines.error(Some(line), format!("{what}: components = {n}, expected 1 or more")));
+            }
+            Ok(Components::Count(n as usize))
+        }
+        (None, Some(v)) => {
+            let x = *v.get_ref();
+            if !(x > 0.0 && x <= 1.0) {
+                let line = line_of(src, v.span().start);
+                return Err(lines.error(Some(line), format!("{what}: variance = {x}, expected a fraction in (0, 1]")));
+            }
+            Ok(Components::Variance(x))
+        }
+        (Some(c), Some(_)) => {
+            Err(lines
+                .error(Some(line_of(src, c.span().start)), format!("{what}: give components or variance, not both")))
+        }
+        (None, None) => Err(lines.error(Some(at), format!("{what}: needs components = N or variance = F"))),
+    }
+}
+
+impl Layout {
+    /// Reads and validates a layout file.
+    pub fn read(path: &Path) -> Result<Layout> {
+        let src = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Layout::parse(&src, path)
+    }
+
+    /// Parses and validates layout text; `path` names it in errors.
+    pub fn parse(src: &str, path: &Path) -> Result<Layout> {
+        let mut lines = Lines { path: path.to_path_buf(), ..Lines::default() };
+        let raw: RawLayout = toml::from_str(src).map_err(|e| {
+            let line = e.span().map(|s| line_of(src, s.start));
+            lines.error(line, e.message().trim().to_string())
+        })?;
+        let units = |u: Option<Spanned<String>>, lines: &Lines| -> Result<Option<Units>> {
+            u.map(|u| u.get_ref().parse::<Units>().map_err(|e| lines.error(Some(line_of(src, u.span().start)), e)))
+                .transpose()
+        };
+        let mocap_units = units(raw.mocap_units, &lines)?;
+        let mesh_units = units(raw.mesh_units, &lines)?;
+
+        let mut names: HashMap<String, usize> = HashMap::new();
+        let mut claim = |name: &Spanned<String>, lines: &Lines| -> Result<()> {
+            let line = line_of(src, name.span().start);
+            if name.get_ref().is_empty() {
+                return Err(lines.error(Some(line), "empty name".into()));
+            }
+            if let Some(prev) = names.insert(name.get_ref().clone(), line) {
+                return Err(
+                    lines.error(Some(line), format!("name '{}' is already used on line {prev}", name.get_ref()))
+                );
+            }
+            Ok(())
+        };
+
+        let mut regions = Vec::new();
+        let mut owner: HashMap<String, (String, usize)> = HashMap::new();
+        for r in raw.region {
+            let at = line_of(src, r.span().start);
+            let r = r.into_inner();
+            claim(&r.name, &lines)?;
+            let name = r.name.get_ref().clone();
+            if r.markers.is_empty() {
+                return Err(lines.error(Some(at), format!("region '{name}' has no markers")));
+            }
+            let mut markers = Vec::new();
+            for m in &r.markers {
+                let line = line_of(src, m.span().start);
+                let label = m.get_ref().clone();
+                if let Some((other, prev)) = owner.get(&label) {
+                    return Err(lines.error(
+                        Some(line),
+                        format!("marker '{label}' is in region '{other}' (line {prev}) and in region '{name}'"),
+                    ));
+                }
+                owner.insert(label.clone(), (name.clone(), line));
+                lines.markers.entry(label.clone()).or_insert(line);
+                markers.push(label);
+            }
+            let components = components(&lines, src, &format!("region '{name}'"), at, r.components, r.variance)?;
+            if let Components::Count(n) = components {
+                if n > 3 * markers.len() {
+                    return Err(lines.error(
+                        Some(at),
+                        format!(
+                            "region '{name}' asks for {n} components but has only {} coordinates (3 x {} markers)",
+                            3 * markers.len(),
+                            markers.len()
+                        ),
+                    ));
+                }
+            }
+            regions.push(Region { name, markers, components });
+        }
+
+        // Nodes: every child exists, has one parent, and the graph has no cycle; store them so
+        // that children come before parents.
+        let region_markers: HashMap<&str, usize> = regions.iter().map(|r| (r.name.as_str(), r.markers.len())).collect();
+        let mut raw_nodes = Vec::new();
+        for n in raw.node {
+            let at = line_of(src, n.span().start);
+            let n = n.into_inner();
+            claim(&n.name, &lines)?;
+            raw_nodes.push((at, n));
+        }
+        let node_index: HashMap<String, usize> =
+            raw_nodes.iter().enumerate().map(|(i, (_, n))| (n.name.get_ref().clone(), i)).collect();
+        let mut parent: HashMap<String, String> = HashMap::new();
+        for (at, n) in &raw_nodes {
+            let name = n.name.get_ref();
+            if n.children.is_empty() {
+                return Err(lines.error(Some(*at), format!("node '{name}' has no children")));
+            }
+            for c in &n.children {
+                let line = line_of(src, c.span().start);
+                let child = c.get_ref();
+                if !region_markers.contains_key(child.as_str()) && !node_index.contains_key(child) {
+                    return Err(lines.error(Some(line), format!("node '{name}' has unknown child '{child}'")));
+                }
+                if child == name {
+                    return Err(lines.error(Some(line), format!("node '{name}' is its own child")));
+                }
+                if let Some(p) = parent.insert(child.clone(), name.clone()) {
+                    return Err(lines.error(
+                        Some(line),
+                        format!("'{child}' is a child of both '{p}' and '{name}'; the hierarchy is a tree"),
+                    ));
+                }
+            }
+        }
+        let mut order: Vec<usize> = Vec::new();
+        let mut state = vec![0u8; raw_nodes.len()];
+        fn visit(
+            i: usize,
+            raw: &[(usize, RawNode)],
+            index: &HashMap<String, usize>,
+            state: &mut [u8],
+            order: &mut Vec<usize>,
+            lines: &Lines,
+        ) -> Result<()> {
+            match state[i] {
+                2 => return Ok(()),
+                1 => {
+                    return Err(
+                        lines.error(Some(raw[i].0), format!("node '{}' is part of a cycle", raw[i].1.name.get_ref()))
+                    )
+                }
+                _ => {}
+            }
+            state[i] = 1;
+            for c in &raw[i].1.children {
+                if let Some(&j) = index.get(c.get_ref()) {
+                    visit(j, raw, index, state, order, lines)?;
+                }
+            }
+            state[i] = 2;
+            order.push(i);
+            Ok(())
+        }
+        for i in 0..raw_nodes.len() {
+            visit(i, &raw_nodes, &node_index, &mut state, &mut order, &lines)?;
+        }
+        let mut coords: HashMap<String, usize> = region_markers.iter().map(|(k, v)| (k.to_string(), 3 * v)).collect();
+        let mut nodes = Vec::new();
+        for i in order {
+            let (at, n) = &raw_nodes[i];
+            let name = n.name.get_ref().clone();
+            let total: usize = n.children.iter().map(|c| coords[c.get_ref()]).sum();
+            coords.insert(name.clone(), total);
+            let components =
+                components(&lines, src, &format!("node '{name}'"), *at, n.components.clone(), n.variance.clone())?;
+            if let Components::Count(k) = components {
+                if k > total {
+                    return Err(lines.error(
+                        Some(*at),
+                        format!("node '{name}' asks for {k} components but its regions have {total} coordinates"),
+                    ));
+                }
+            }
+            nodes.push(Node { name, children: n.children.iter().map(|c| c.get_ref().clone()).collect(), components });
+        }
+
+        let stabilize = match raw.stabilize {
+            Some(s) => {
+                let mut seen = HashSet::new();
+                let mut out = Vec::new();
+                for m in s.markers {
+                    let line = line_of(src, m.span().start);
+                    if !seen.insert(m.get_ref().clone()) {
+                        return Err(lines.error(Some(line), format!("stabilize lists '{}' twice", m.get_ref())));
+                    }
+                    lines.markers.entry(m.get_ref().clone()).or_insert(line);
+                    out.push(m.into_inner());
+                }
+                if out.len() < 3 {
+                    return Err(lines.error(None, format!("stabilize needs at least 3 markers, has {}", out.len())));
+                }
+                out
+            }
+            None => Vec::new(),
+        };
+
+        let mut bind = BTreeMap::new();
+        for (label, v) in raw.bind {
+            let line = line_of(src, v.span().start);
+            let i = *v.get_ref();
+            if i < 0 || i > u32::MAX as i64 {
+                return Err(lines.error(Some(line), format!("bind: {label} = {i} is not a vertex index")));
+            }
+            lines.bind.insert(label.clone(), line);
+            bind.insert(label, i as usize);
+        }
+        Ok(Layout { mocap_units, mesh_units, stabilize, regions, nodes, bind, lines })
+    }
+
+    /// The stabilization markers: the `[stabilize]` list, or every region marker without one.
+    pub fn stabilization_markers(&self) -> Vec<&str> {
+        if self.stabilize.is_empty() {
+            self.regions.iter().flat_map(|r| r.markers.iter().map(String::as_str)).collect()
+        } else {
+            self.stabilize.iter().map(String::as_str).collect()
+        }
+    }
+
+    /// All region markers, region by region.
+    pub fn modelled_markers(&self) -> Vec<&str> {
+        self.regions.iter().flat_map(|r| r.markers.iter().map(String::as_str)).collect()
+    }
+
+    /// Indices into `take` of the markers of each region, checking that every layout label (region,
+    /// stabilize and bind) names exactly one marker of the take.
+    pub fn resolve(&self, take: &Take) -> Result<Resolved> {
+        let mut index = HashMap::new();
+        let mut dups = HashSet::new();
+        for (i, l) in take.labels.iter().enumerate() {
+            if index.insert(l.as_str(), i).is_some() {
+                dups.insert(l.as_str());
+            }
+        }
+        let find = |label: &str, line: Option<usize>| -> Result<usize> {
+            if dups.contains(label) {
+                return Err(self.lines.error(line, format!("marker '{label}' appears more than once in the take")));
+            }
+            index.get(label).copied().ok_or_else(|| {
+                self.lines.error(line, format!("marker '{label}' is not in the take ({} markers)", take.markers()))
+            })
+        };
+        let mut regions = Vec::new();
+        for r in &self.regions {
+            regions.push(
+                r.markers.iter().map(|m| find(m, self.lines.markers.get(m).copied())).collect::<Result<Vec<_>>>()?,
+            );
+        }
+        let stabilize = self
+            .stabilization_markers()
+            .iter()
+            .map(|m| find(m, self.lines.markers.get(*m).copied()))
+            .collect::<Result<Vec<_>>>()?;
+        for label in self.bind.keys() {
+            find(label, self.lines.bind.get(label).copied())?;
+        }
+        Ok(Resolved { regions, stabilize })
+    }
+
+    /// The layout as TOML text in the documented schema.
+    pub fn to_toml(&self) -> String {
+        use std::fmt::Write;
+        let list = |v: &[String]| v.iter().map(|s| format!("\"{s}\"")).collect::<Vec<_>>().join(", ");
+        let comp = |c: &Components| match c {
+            Components::Count(n) => format!("components = {n}"),
+            Components::Variance(v) => format!("variance = {v}"),
+        };
+        let mut s = String::new();
+        if let Some(u) = self.mocap_units {
+            let _ = writeln!(s, "mocap_units = \"{u}\"");
+        }
+        if let Some(u) = self.mesh_units {
+            let _ = writeln!(s, "mesh_units = \"{u}\"");
+        }
+        if !self.stabilize.is_empty() {
+            let _ = writeln!(s, "\n[stabilize]\nmarkers = [{}]", list(&self.stabilize));
+        }
+        for r in &self.regions {
+            let _ = writeln!(
+                s,
+                "\n[[region]]\nname = \"{}\"\nmarkers = [{}]\n{}",
+                r.name,
+                list(&r.markers),
+                comp(&r.components)
+            );
+        }
+        for n in &self.nodes {
+            let _ = writeln!(
+                s,
+                "\n[[node]]\nname = \"{}\"\nchildren = [{}]\n{}",
+                n.name,
+                list(&n.children),
+                comp(&n.components)
+            );
+        }
+        if !self.bind.is_empty() {
+            s.push_str("\n[bind]\n");
+            for (k, v) in &self.bind {
+                let _ = writeln!(s, "{k} = {v}");
+            }
+        }
+        s
+    }
+}
+
+/// A layout resolved against a take: marker indices into the take.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Resolved {
+    /// Per region, the take's indices of its markers.
+    pub regions: Vec<Vec<usize>>,
+    /// The take's indices of the stabilization markers.
+    pub stabilize: Vec<usize>,
+}
+
+/// The ten regions of Li and Deng's face model.
+pub const PAPER_REGIONS: [&str; 10] = [
+    "forehead",
+    "left_eyebrow",
+    "right_eyebrow",
+    "left_eye",
+    "right_eye",
+    "left_cheek",
+    "right_cheek",
+    "upper_lip",
+    "lower_lip",
+    "jaw",
+];
+
+/// The default hierarchy above the paper's ten regions: `upper_face` (forehead, brows, eyes) and
+/// `lower_face` (cheeks, lips, jaw), 10 components each, under `face` with 20.
+pub fn default_hierarchy() -> Vec<Node> {
+    let names = |v: &[&str]| v.iter().map(|s| s.to_string()).collect();
+    vec![
+        Node { name: "upper_face".into(), children: names(&PAPER_REGIONS[..5]), components: Components::Count(10) },
+        Node { name: "lower_face".into(), children: names(&PAPER_REGIONS[5..]), components: Components::Count(10) },
+        Node { name: "face".into(), children: names(&["upper_face", "lower_face"]), components: Components::Count(20) },
+    ]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+mocap_units = "mm"
+mesh_units = "cm"
+[stabilize]
+markers = ["H1", "H2", "H3"]
+[[region]]
+name = "upper_lip"
+markers = ["U1", "U2"]
+components = 3
+[[region]]
+name = "lower_lip"
+markers = ["L1", "L2"]
+variance = 0.9
+[[node]]
+name = "mouth"
+children = ["upper_lip", "lower_lip"]
+components = 4
+[bind]
+U1 = 10
+L1 = 20
+"#;
+
+    fn parse(s: &str) -> Result<Layout> {
+        Layout::parse(s, Path::new("layout.toml"))
+    }
+
+    fn err(s: &str) -> String {
+        parse(s).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn parses_the_documented_schema() {
+        let l = parse(GOOD).unwrap();
+        assert_eq!(l.mesh_units, Some(Units::Centimeters));
+        assert_eq!(l.regions[1].components, Components::Variance(0.9));
+        assert_eq!(l.nodes[0].children, vec!["upper_lip", "lower_lip"]);
+        assert_eq!(l.bind["L1"], 20);
+        assert_eq!(parse(&l.to_toml()).unwrap().regions, l.regions, "to_toml round-trips");
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        let e = err(&GOOD.replace(r#"["L1", "L2"]"#, r#"["L1", "U2"]"#));
+        assert!(e.contains("line 12") && e.contains("'U2' is in region 'upper_lip'"), "{e}");
+        let e = err(&GOOD.replace(r#"children = ["upper_lip", "lower_lip"]"#, r#"children = ["upper_lip", "nose"]"#));
+        assert!(e.contains("line 16") && e.contains("unknown child 'nose'"), "{e}");
+        let e = err(&GOOD.replace("components = 3", "components = 7"));
+        assert!(e.contains("line 6") && e.contains("6 coordinates"), "{e}");
+        let e = err(&GOOD.replace("components = 4", "components = 13"));
+        assert!(e.contains("12 coordinates"), "{e}");
+        let e = err(&GOOD.replace("variance = 0.9", "variance = 1.5"));
+        assert!(e.contains("line 13"), "{e}");
+        let e = err(&format!("bogus = 1\n{GOOD}"));
+        assert!(e.contains("bogus"), "{e}");
+        let e = err("[[region]\nname=");
+        assert!(e.contains("layout.toml: line 1"), "{e}");
+    }
+
+    #[test]
+    fn cycles_and_shared_children_are_refused() {
+        let cyc = r#"
+[[region]]
+name = "a"
+markers = ["M"]
+components = 1
+[[node]]
+name = "n1"
+children = ["a", "n2"]
+components = 1
+[[node]]
+name = "n2"
+children = ["n1"]
+components = 1
+"#;
+        assert!(err(cyc).contains("cycle"), "{}", err(cyc));
+        let shared = cyc.replace(r#"children = ["n1"]"#, r#"children = ["a"]"#);
+        assert!(err(&shared).contains("child of both"), "{}", err(&shared));
+    }
+
+    #[test]
+    fn resolve_checks_labels_against_the_take() {
+        let l = parse(GOOD).unwrap();
+        let labels = ["H1", "H2", "H3", "U1", "U2", "L1", "L2", "X"].map(String::from).to_vec();
+        let take = Take::empty(labels.clone(), 100.0, Units::Millimeters, 2);
+        let r = l.resolve(&take).unwrap();
+        assert_eq!(r.regions, vec![vec![3, 4], vec![5, 6]]);
+        assert_eq!(r.stabilize, vec![0, 1, 2]);
+        let mut missing = take.clone();
+        missing.labels[4] = "U9".into();
+        let e = l.resolve(&missing).unwrap_err().to_string();
+        assert!(e.contains("'U2' is not in the take") && e.contains("line 8"), "{e}");
+        let mut dup = take;
+        dup.labels[7] = "U1".into();
+        assert!(l.resolve(&dup).unwrap_err().to_string().contains("more than once"));
+    }
+}

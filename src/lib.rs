@@ -1,0 +1,13 @@
+//! orthoblend: orthogonal per-region blendshapes from facial marker motion capture.
+//!
+//! Data flows one way through the build: a mocap file becomes a [`mocap::Take`], head motion is
+//! removed ([`mocap::stabilize`]), and the [`layout::Layout`] says which markers form which
+//! facial region. See `docs/` for the method and the file formats.
+#![deny(missing_docs)]
+
+pub mod error;
+pub mod layout;
+pub mod mocap;
+// pub mod sample;
+
+pub use error::{Error, Location, Result};

@@ -1,0 +1,806 @@
+//! C3D reader and writer (the C3D.ORG format of 3D point and analog data).
+//!
+//! Reads all three processor types (Intel; DEC, whose floats need converting; MIPS/SGI,
+//! big-endian), integer data scaled by `POINT:SCALE` and float data (negative scale), and frame
+//! counts past 65,535 (`TRIAL:ACTUAL_START_FIELD`/`ACTUAL_END_FIELD`, `POINT:FRAMES` stored as
+//! float, `POINT:LONG_FRAMES`). A sample is a gap when its residual word is negative, a coordinate
+//! is not finite, or all three coordinates are exactly zero. Analog data is skipped. The file is
+//! read in chunks straight into the take, so the peak memory is the take itself; the header's
+//! claimed data size is checked against the file size before anything is allocated.
+//!
+//! The writer produces Intel float files, residual -1 for gaps, with `POINT:LABELS` (and
+//! `LABELS2`, ... beyond 255 markers), `UNITS`, `RATE` and frame counts past 65,535.
+
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::Path;
+
+use super::take::{Take, Units};
+use crate::error::{Error, Location, Result};
+
+const BLOCK: u64 = 512;
+const KEY: u8 = 0x50;
+/// Frames decoded per chunk: large enough to keep both cores busy, small enough to stay in cache.
+const CHUNK_BYTES: usize = 8 << 20;
+
+/// The processor type a C3D file was written on, which fixes its byte order and float format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum Processor {
+    /// Little-endian, IEEE floats.
+    Intel,
+    /// Little-endian integers, VAX/DEC floats.
+    Dec,
+    /// Big-endian, IEEE floats (MIPS/SGI).
+    Mips,
+}
+
+impl Processor {
+    fn from_code(code: u8) -> Option<Processor> {
+        match code {
+            84 => Some(Processor::Intel),
+            85 => Some(Processor::Dec),
+            86 => Some(Processor::Mips),
+            _ => None,
+        }
+    }
+
+    #[inline]
+    fn u16(self, b: &[u8]) -> u16 {
+        match self {
+            Processor::Mips => u16::from_be_bytes([b[0], b[1]]),
+            _ => u16::from_le_bytes([b[0], b[1]]),
+        }
+    }
+
+    #[inline]
+    fn i16(self, b: &[u8]) -> i16 {
+        self.u16(b) as i16
+    }
+
+    #[inline]
+    fn f32(self, b: &[u8]) -> f32 {
+        match self {
+            Processor::Intel => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+            Processor::Mips => f32::from_be_bytes([b[0], b[1], b[2], b[3]]),
+            Processor::Dec => dec_f32([b[0], b[1], b[2], b[3]]),
+        }
+    }
+}
+
+/// Converts a VAX F-float (as stored in DEC C3D files) to IEEE: swap the 16-bit halves, then the
+/// exponent bias is 2 larger and the implied fraction one bit shifted, i.e. a factor of 4.
+#[inline]
+fn dec_f32(b: [u8; 4]) -> f32 {
+    if b[0] == 0 && b[1] == 0 && b[2] == 0 && b[3] == 0 {
+        return 0.0;
+    }
+    f32::from_le_bytes([b[2], b[3], b[0], b[1]]) * 0.25
+}
+
+/// What a C3D file's header and parameters say about its point data, for `inspect`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct C3dInfo {
+    /// Processor type.
+    pub processor: Processor,
+    /// `POINT:SCALE` (negative: float data).
+    pub scale: f32,
+    /// Analog samples stored per point frame (skipped by the reader).
+    pub analog_words_per_frame: usize,
+    /// Byte offset of the data section.
+    pub data_offset: u64,
+    /// Parameter groups in the file.
+    pub groups: Vec<String>,
+}
+
+/// One parameter of the parameter section: its raw data stays in the file's byte order.
+#[derive(Debug, Clone)]
+struct Param {
+    group: i8,
+    name: String,
+    /// -1 char, 1 byte, 2 int16, 4 float.
+    kind: i8,
+    dims: Vec<usize>,
+    data: Vec<u8>,
+}
+
+impl Param {
+    fn count(&self) -> usize {
+        self.dims.iter().product()
+    }
+
+    fn ints(&self, p: Processor) -> Vec<i64> {
+        match self.kind {
+            1 => self.data.iter().map(|&b| b as i64).collect(),
+            2 => self.data.chunks_exact(2).map(|c| p.u16(c) as i64).collect(),
+            4 => self.data.chunks_exact(4).map(|c| p.f32(c) as i64).collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    fn floats(&self, p: Processor) -> Vec<f32> {
+        match self.kind {
+            1 => self.data.iter().map(|&b| b as f32).collect(),
+            2 => self.data.chunks_exact(2).map(|c| p.i16(c) as f32).collect(),
+            4 => self.data.chunks_exact(4).map(|c| p.f32(c)).collect(),
+            _ => Vec::new(),
+        }
+    }
+
+    fn strings(&self) -> Vec<String> {
+        if self.kind != -1 {
+            return Vec::new();
+        }
+        let len = self.dims.first().copied().unwrap_or(self.data.len()).max(1);
+        self.data
+            .chunks(len)
+            .map(|c| {
+                let s: String = c.iter().map(|&b| if b.is_ascii() { b as char } else { '?' }).collect();
+                s.trim_end_matches(['\0', ' ']).trim_start().to_string()
+            })
+            .collect()
+    }
+}
+
+/// The parsed parameter section.
+struct Params {
+    groups: HashMap<i8, String>,
+    params: Vec<Param>,
+}
+
+impl Params {
+    fn get(&self, group: &str, name: &str) -> Option<&Param> {
+        self.params.iter().find(|p| {
+            p.name.eq_ignore_ascii_case(name)
+                && self.groups.get(&p.group).is_some_and(|g| g.eq_ignore_ascii_case(group))
+        })
+    }
+}
+
+fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &mut Vec<String>) -> Result<Params> {
+    let bad = |at: usize, msg: String| Error::format(path, Location::Byte(base + at as u64), msg);
+    let mut groups = HashMap::new();
+    let mut params = Vec::new();
+    let mut pos = 4usize;
+    loop {
+        if pos + 2 > region.len() {
+            warnings.push(format!("parameter section ends at byte {} without a closing entry", base + pos as u64));
+            break;
+        }
+        let nlen = (region[pos] as i8).unsigned_abs() as usize;
+        let gid = region[pos + 1] as i8;
+        if nlen == 0 || gid == 0 {
+            break;
+        }
+        let name_end = pos + 2 + nlen;
+        let off_at = name_end;
+        if off_at + 2 > region.len() {
+            return Err(bad(pos, format!("parameter entry of {nlen}-character name runs past the parameter section")));
+        }
+        let name: String = region[pos + 2..name_end].iter().map(|&b| b as char).collect();
+        let next = p.i16(&region[off_at..]);
+        let body = off_at + 2;
+        if gid < 0 {
+            groups.insert(-gid, name.trim().to_ascii_uppercase());
+        } else {
+            if body + 2 > region.len() {
+                return Err(bad(pos, format!("parameter '{name}' is cut off by the end of the parameter section")));
+            }
+            let kind = region[body] as i8;
+            let ndims = region[body + 1] as usize;
+            let dims_at = body + 2;
+            if !matches!(kind, -1 | 1 | 2 | 4) {
+                return Err(bad(body, format!("parameter '{name}' has data type {kind} (expected -1, 1, 2 or 4)")));
+            }
+            if dims_at + ndims > region.len() {
+                return Err(bad(body, format!("parameter '{name}' dimensions run past the parameter section")));
+            }
+            let dims: Vec<usize> = region[dims_at..dims_at + ndims].iter().map(|&d| d as usize).collect();
+            let len = kind.unsigned_abs() as usize * dims.iter().product::<usize>();
+            let data_at = dims_at + ndims;
+            if data_at + len > region.len() {
+                return Err(bad(
+                    data_at,
+                    format!("parameter '{name}' holds {len} bytes but the parameter section ends first"),
+                ));
+            }
+            params.push(Param {
+                group: gid,
+                name: name.trim().to_ascii_uppercase(),
+                kind,
+                dims,
+                data: region[data_at..data_at + len].to_vec(),
+            });
+        }
+        if next == 0 {
+            break;
+        }
+        let to = off_at as i64 + next as i64;
+        if to <= pos as i64 {
+            warnings.push(format!(
+                "parameter '{name}' at byte {} points backwards to the next entry; parameters after it are ignored",
+                base + pos as u64
+            ));
+            break;
+        }
+        pos = to as usize;
+    }
+    Ok(Params { groups, params })
+}
+
+/// Header and parameters of a file, all that is needed to read its point data.
+struct Layout {
+    info: C3dInfo,
+    points: usize,
+    frames: usize,
+    first_frame: u32,
+    rate: f64,
+    units: Units,
+    labels: Vec<String>,
+    frame_bytes: usize,
+}
+
+fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<String>) -> Result<Layout> {
+    let io = |e| Error::io(path, e);
+    let fmt = |at: u64, msg: String| Error::format(path, Location::Byte(at), msg);
+    if file_len < BLOCK {
+        return Err(fmt(0, format!("file is {file_len} bytes; a C3D file starts with a {BLOCK}-byte header")));
+    }
+    let mut header = [0u8; BLOCK as usize];
+    file.read_exact(&mut header).map_err(io)?;
+    if header[1] != KEY {
+        return Err(fmt(1, format!("expected the C3D key 0x50 at byte 1, found 0x{:02x}: not a C3D file", header[1])));
+    }
+    let param_block = header[0] as u64;
+    if param_block == 0 {
+        return Err(fmt(0, "parameter section pointer is 0 (blocks count from 1)".into()));
+    }
+    let param_start = (param_block - 1) * BLOCK;
+    if param_start + 4 > file_len {
+        return Err(fmt(
+            0,
+            format!("parameter section at byte {param_start} is past the end of the {file_len}-byte file"),
+        ));
+    }
+    let mut phead = [0u8; 4];
+    file.seek(SeekFrom::Start(param_start)).map_err(io)?;
+    file.read_exact(&mut phead).map_err(io)?;
+    let processor = Processor::from_code(phead[3]).ok_or_else(|| {
+        fmt(param_start + 3, format!("processor type {} (expected 84 Intel, 85 DEC or 86 MIPS)", phead[3]))
+    })?;
+    let p = processor;
+    let h_points = p.u16(&header[2..]) as usize;
+    let h_analog = p.u16(&header[4..]) as usize;
+    let h_analog_per_frame = p.u16(&header[18..]) as usize;
+    let h_first = p.u16(&header[6..]) as u32;
+    let h_last = p.u16(&header[8..]) as u32;
+    let h_scale = p.f32(&header[12..]);
+    let h_data_start = p.u16(&header[16..]) as u64;
+    let h_rate = p.f32(&header[20..]);
+
+    let blocks = (phead[2] as u64).max(1);
+    let mut region_end = param_start + blocks * BLOCK;
+    if h_data_start > param_block {
+        region_end = region_end.max((h_data_start - 1) * BLOCK);
+    }
+    let region_end = region_end.min(file_len);
+    let mut region = vec![0u8; (region_end - param_start) as usize];
+    file.seek(SeekFrom::Start(param_start)).map_err(io)?;
+    file.read_exact(&mut region).map_err(io)?;
+    let params = parse_params(path, &region, param_start, p, warnings)?;
+
+    let int = |g: &str, n: &str| params.get(g, n).and_then(|q| q.ints(p).first().copied());
+    let float = |g: &str, n: &str| params.get(g, n).and_then(|q| q.floats(p).first().copied());
+
+    let points = match int("POINT", "USED") {
+        Some(n) => {
+            if n as usize != h_points {
+                warnings.push(format!("header says {h_points} points, POINT:USED {n}; using POINT:USED"));
+            }
+            n as usize
+        }
+        None => {
+            warnings.push("no POINT:USED parameter; using the header's point count".into());
+            h_points
+        }
+    };
+    let scale = match float("POINT", "SCALE") {
+        Some(s) if s.is_finite() && s != 0.0 => {
+            if s != h_scale {
+                warnings.push(format!("header scale {h_scale} differs from POINT:SCALE {s}; using POINT:SCALE"));
+            }
+            s
+        }
+        _ if h_scale.is_finite() && h_scale != 0.0 => h_scale,
+        _ => return Err(fmt(12, format!("point scale is {h_scale} and POINT:SCALE is missing or zero"))),
+    };
+    let rate = match float("POINT", "RATE") {
+        Some(r) if r.is_finite() && r > 0.0 => r as f64,
+        _ if h_rate.is_finite() && h_rate > 0.0 => {
+            warnings.push("no usable POINT:RATE parameter; using the header's frame rate".into());
+            h_rate as f64
+        }
+        _ => return Err(fmt(20, format!("frame rate {h_rate} is not positive and POINT:RATE is missing"))),
+    };
+    let data_start = if h_data_start > 0 {
+        if let Some(d) = int("POINT", "DATA_START") {
+            if d as u64 != h_data_start {
+                warnings.push(format!("header data start block {h_data_start} differs from POINT:DATA_START {d}"));
+            }
+        }
+        h_data_start
+    } else {
+        match int("POINT", "DATA_START") {
+            Some(d) if d > 0 => d as u64,
+            _ => return Err(fmt(16, "data section pointer is 0 and POINT:DATA_START is missing".into())),
+        }
+    };
+    let data_offset = (data_start - 1) * BLOCK;
+    if data_offset < param_start + 4 {
+        return Err(fmt(16, format!("data section (block {data_start}) starts before the parameter section")));
+    }
+
+    let word = if scale < 0.0 { 4 } else { 2 };
+    let available = file_len.saturating_sub(data_offset);
+
+    // Frame counts, most trusted first: the long-count parameters (the only ones that can say more
+    // than 65,535), the header's 16-bit range, then shorter parameter counts.
+    let pair = |n: &str| {
+        params.get("TRIAL", n).filter(|q| q.kind == 2 && q.count() >= 2).map(|q| {
+            let w = q.ints(p);
+            (w[0] as u64 + w[1] as u64 * 65536) as u32
+        })
+    };
+    let count = |name: &str| {
+        params.get("POINT", name).and_then(|q| match q.kind {
+            4 => q.floats(p).first().filter(|f| f.is_finite() && **f >= 0.0).map(|&f| f as u64),
+            2 => q.ints(p).first().map(|&i| i as u64),
+            _ => None,
+        })
+    };
+    let h_first = h_first.max(1);
+    let header_frames = if h_last >= h_first { (h_last - h_first + 1) as u64 } else { 0 };
+    let mut frame_counts: Vec<(u64, u32, &str)> = Vec::new();
+    if let (Some(s), Some(e)) = (pair("ACTUAL_START_FIELD"), pair("ACTUAL_END_FIELD")) {
+        if e >= s && s > 0 && (e - s + 1) as u64 > header_frames {
+            frame_counts.push(((e - s + 1) as u64, s, "TRIAL:ACTUAL_START_FIELD/END_FIELD"));
+        }
+    }
+    for (name, what) in [("LONG_FRAMES", "POINT:LONG_FRAMES"), ("FRAMES", "POINT:FRAMES")] {
+        if let Some(n) = count(name).filter(|&n| n > header_frames) {
+            frame_counts.push((n, h_first, what));
+        }
+    }
+    frame_counts.push((header_frames, h_first, "the header"));
+    for (name, what) in [("FRAMES", "POINT:FRAMES"), ("LONG_FRAMES", "POINT:LONG_FRAMES")] {
+        if let Some(n) = count(name).filter(|&n| n < header_frames) {
+            frame_counts.push((n, h_first, what));
+        }
+    }
+
+    // Analog words stored after each frame's points. Files get the header's total wrong (and
+    // sometimes its samples per frame too), so the parameters come first: ANALOG:USED channels
+    // times whole analog samples per point frame (ANALOG:RATE / POINT:RATE, rounded down), as
+    // ezc3d reads them; then the header's total; then ANALOG:USED times the header's samples.
+    let mut analog_counts: Vec<(usize, &str)> = Vec::new();
+    let used = int("ANALOG", "USED").filter(|&u| u > 0).map(|u| u as usize);
+    if let (Some(used), Some(ar)) = (used, float("ANALOG", "RATE").filter(|r| r.is_finite() && *r > 0.0)) {
+        let per = (ar as f64 / rate + 1e-6).floor() as usize;
+        analog_counts.push((used * per, "ANALOG:USED x ANALOG:RATE / POINT:RATE"));
+    }
+    analog_counts.push((h_analog, "the header"));
+    if let Some(used) = used.filter(|_| h_analog_per_frame > 0) {
+        analog_counts.push((used * h_analog_per_frame, "ANALOG:USED x the header's samples per frame"));
+    }
+    let bytes_of = |analog: usize| (points * 4 + analog) * word;
+    let needed = |frames: u64, analog: usize| frames.checked_mul(bytes_of(analog) as u64);
+    let chosen = analog_counts.iter().find_map(|&(a, afrom)| {
+        frame_counts.iter().find_map(|&(n, s, from)| match needed(n, a) {
+            Some(b) if b <= available => Some((a, afrom, n, s, from)),
+            _ => None,
+        })
+    });
+    let (analog_words, frames, first) = match chosen {
+        Some((a, afrom, n, s, from)) => {
+            if a != h_analog {
+                warnings.push(format!("header says {h_analog} analog words per frame, {afrom} gives {a}; using {a}"));
+            }
+            if from != "the header" && !(n > header_frames && header_frames == u16::MAX as u64 + 1 - h_first as u64) {
+                warnings.push(format!("{header_frames} frames in the header, {n} in {from}; reading {n}"));
+            }
+            (a, n, s)
+        }
+        None => {
+            let a = analog_counts[0].0;
+            let fb = bytes_of(a) as u64;
+            if fb > 0 && available / fb > 0 {
+                let n = available / fb;
+                warnings.push(format!(
+                    "the header claims {header_frames} frames but the file holds only {n} whole frames \
+                     (truncated?); reading {n}"
+                ));
+                (a, n, h_first)
+            } else {
+                return Err(fmt(
+                    data_offset,
+                    format!(
+                        "header claims {header_frames} frames of {fb} bytes from byte {data_offset}, \
+                         but the {file_len}-byte file holds no whole frame"
+                    ),
+                ));
+            }
+        }
+    };
+    let frame_bytes = bytes_of(analog_words);
+    let frames = usize::try_from(frames).map_err(|_| fmt(8, "frame count too large".into()))?;
+
+    let units = match params.get("POINT", "UNITS").map(|q| q.strings()) {
+        Some(u) if !u.is_empty() => match u[0].parse::<Units>() {
+            Ok(u) => u,
+            Err(e) => {
+                warnings.push(format!("POINT:UNITS: {e}; assuming mm"));
+                Units::Millimeters
+            }
+        },
+        _ => {
+            if points > 0 {
+                warnings.push("no POINT:UNITS parameter; assuming mm".into());
+            }
+            Units::Millimeters
+        }
+    };
+
+    let mut labels = Vec::with_capacity(points);
+    for k in 1.. {
+        let name = if k == 1 { "LABELS".to_string() } else { format!("LABELS{k}") };
+        match params.get("POINT", &name) {
+            Some(q) => labels.extend(q.strings()),
+            None => break,
+        }
+        if labels.len() >= points {
+            break;
+        }
+    }
+    if labels.len() < points {
+        if points > 0 {
+            warnings.push(format!("{} labels for {points} points; the rest are named by number", labels.len()));
+        }
+        for i in labels.len()..points {
+            labels.push(format!("POINT{}", i + 1));
+        }
+    }
+    labels.truncate(points);
+
+    let mut group_names: Vec<String> = params.groups.values().cloned().collect();
+    group_names.sort();
+    Ok(Layout {
+        info: C3dInfo { processor, scale, analog_words_per_frame: analog_words, data_offset, groups: group_names },
+        points,
+        frames,
+        first_frame: first,
+        rate,
+        units,
+        labels,
+        frame_bytes,
+    })
+}
+
+/// Decodes whole frames of point data from `buf` into `positions` (`frames x points x 3`) and
+/// `valid` (`frames x points`).
+fn decode_frames(l: &Layout, buf: &[u8], positions: &mut [f32], valid: &mut [bool]) {
+    let n = l.points;
+    let p = l.info.processor;
+    let float = l.info.scale < 0.0;
+    let scale = l.info.scale.abs();
+    debug_assert_eq!(buf.len() % l.frame_bytes, 0);
+    let frames = buf.len() / l.frame_bytes;
+    debug_assert_eq!(positions.len(), frames * n * 3);
+    debug_assert_eq!(valid.len(), frames * n);
+    let per_task = (64 << 10) / l.frame_bytes.max(1) + 1;
+    buf.par_chunks(l.frame_bytes * per_task)
+        .zip(positions.par_chunks_mut(n * 3 * per_task))
+        .zip(valid.par_chunks_mut(n * per_task))
+        .for_each(|((buf, pos), val)| {
+            for ((frame, pos), val) in
+                buf.chunks_exact(l.frame_bytes).zip(pos.chunks_exact_mut(n * 3)).zip(val.chunks_exact_mut(n))
+            {
+                if float {
+                    for ((s, o), v) in frame.chunks_exact(16).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
+                        let (x, y, z, r) = (p.f32(&s[0..]), p.f32(&s[4..]), p.f32(&s[8..]), p.f32(&s[12..]));
+                        store(o, v, x, y, z, r >= 0.0);
+                    }
+                } else {
+                    for ((s, o), v) in frame.chunks_exact(8).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
+                        let (x, y, z) = (p.i16(&s[0..]), p.i16(&s[2..]), p.i16(&s[4..]));
+                        let r = p.i16(&s[6..]);
+                        store(o, v, x as f32 * scale, y as f32 * scale, z as f32 * scale, r >= 0);
+                    }
+                }
+            }
+        });
+}
+
+#[inline(always)]
+fn store(o: &mut [f32], v: &mut bool, x: f32, y: f32, z: f32, seen: bool) {
+    let ok = seen && x.is_finite() && y.is_finite() && z.is_finite() && !(x == 0.0 && y == 0.0 && z == 0.0);
+    *v = ok;
+    if ok {
+        o.copy_from_slice(&[x, y, z]);
+    } else {
+        o.fill(0.0);
+    }
+}
+
+/// A C3D file read into a take, with what the reader noticed on the way.
+#[derive(Debug, Clone)]
+pub struct C3dRead {
+    /// The point data.
+    pub take: Take,
+    /// Header and parameter facts.
+    pub info: C3dInfo,
+    /// Inconsistencies that were worked around.
+    pub warnings: Vec<String>,
+}
+
+/// Reads the point data of a C3D file.
+pub fn read(path: &Path) -> Result<C3dRead> {
+    read_with_progress(path, &mut |_, _| {})
+}
+
+/// Reads the point data of a C3D file, calling `progress(frames_done, frames)` after each chunk.
+pub fn read_with_progress(path: &Path, progress: &mut dyn FnMut(usize, usize)) -> Result<C3dRead> {
+    let io = |e| Error::io(path, e);
+    let mut file = File::open(path).map_err(io)?;
+    let meta = file.metadata().map_err(io)?;
+    if meta.is_dir() {
+        return Err(Error::format(path, Location::File, "is a directory, not a C3D file"));
+    }
+    let file_len = meta.len();
+    let mut warnings = Vec::new();
+    let l = read_layout(path, &mut file, file_len, &mut warnings)?;
+    let n = l.points * l.frames;
+    let mut positions = Vec::new();
+    let mut valid = Vec::new();
+    positions.try_reserve_exact(n * 3).map_err(|_| Error::Invalid(format!("not enough memory for {n} samples")))?;
+    valid.try_reserve_exact(n).map_err(|_| Error::Invalid(format!("not enough memory for {n} samples")))?;
+    positions.resize(n * 3, 0.0);
+    valid.resize(n, false);
+    if n > 0 {
+        file.seek(SeekFrom::Start(l.info.data_offset)).map_err(io)?;
+        let per_chunk = (CHUNK_BYTES / l.frame_bytes).max(1);
+        let mut buf = vec![0u8; per_chunk.min(l.frames) * l.frame_bytes];
+        let mut done = 0;
+        while done < l.frames {
+            let k = per_chunk.min(l.frames - done);
+            let bytes = &mut buf[..k * l.frame_bytes];
+            file.read_exact(bytes).map_err(io)?;
+            decode_frames(
+                &l,
+                bytes,
+                &mut positions[done * l.points * 3..(done + k) * l.points * 3],
+                &mut valid[done * l.points..(done + k) * l.points],
+            );
+            done += k;
+            progress(done, l.frames);
+        }
+    }
+    let take = Take {
+        labels: l.labels,
+        rate: l.rate,
+        units: l.units,
+        first_frame: l.first_frame,
+        frames: l.frames,
+        positions,
+        valid,
+    };
+    let dups = take.duplicate_labels();
+    if !dups.is_empty() {
+        warnings.push(format!("labels appear more than once: {}", dups.join(", ")));
+    }
+    Ok(C3dRead { take, info: l.info, warnings })
+}
+
+/// Builds a parameter section: groups and parameters in the C3D entry format (Intel).
+struct ParamWriter {
+    bytes: Vec<u8>,
+    last_offset_at: Option<usize>,
+}
+
+enum Value<'a> {
+    I16(&'a [i16]),
+    F32(&'a [f32]),
+    Strings(&'a [String], usize),
+}
+
+impl ParamWriter {
+    fn new() -> Self {
+        ParamWriter { bytes: vec![0x01, KEY, 0, 84], last_offset_at: None }
+    }
+
+    fn entry_head(&mut self, name: &str, id: i8) -> usize {
+        self.bytes.push(name.len() as u8);
+        self.bytes.push(id as u8);
+        self.bytes.extend_from_slice(name.as_bytes());
+        let at = self.bytes.len();
+        self.bytes.extend_from_slice(&[0, 0]);
+        self.last_offset_at = Some(at);
+        at
+    }
+
+    fn close_entry(&mut self, at: usize) {
+        let next = (self.bytes.len() - at) as i16;
+        self.bytes[at..at + 2].copy_from_slice(&next.to_le_bytes());
+    }
+
+    fn group(&mut self, id: i8, name: &str, desc: &str) {
+        let at = self.entry_head(name, -id);
+        self.bytes.push(desc.len() as u8);
+        self.bytes.extend_from_slice(desc.as_bytes());
+        self.close_entry(at);
+    }
+
+    fn param(&mut self, id: i8, name: &str, desc: &str, value: Value) {
+        let at = self.entry_head(name, id);
+        match value {
+            Value::I16(v) => {
+                self.bytes.push(2);
+                self.push_dims(v.len(), &[]);
+                v.iter().for_each(|x| self.bytes.extend_from_slice(&x.to_le_bytes()));
+            }
+            Value::F32(v) => {
+                self.bytes.push(4);
+                self.push_dims(v.len(), &[]);
+                v.iter().for_each(|x| self.bytes.extend_from_slice(&x.to_le_bytes()));
+            }
+            Value::Strings(v, len) => {
+                self.bytes.push(-1i8 as u8);
+                if v.len() == 1 {
+                    self.bytes.extend_from_slice(&[1, len as u8]);
+                } else {
+                    self.bytes.extend_from_slice(&[2, len as u8, v.len() as u8]);
+                }
+                for s in v {
+                    let mut b: Vec<u8> = s.bytes().take(len).collect();
+                    b.resize(len, b' ');
+                    self.bytes.extend_from_slice(&b);
+                }
+            }
+        }
+        self.bytes.push(desc.len() as u8);
+        self.bytes.extend_from_slice(desc.as_bytes());
+        self.close_entry(at);
+    }
+
+    fn push_dims(&mut self, n: usize, _: &[usize]) {
+        if n == 1 {
+            self.bytes.push(0);
+        } else {
+            self.bytes.extend_from_slice(&[1, n as u8]);
+        }
+    }
+
+    /// Ends the section: the last entry's offset is zero, and the length pads to whole blocks.
+    fn finish(mut self) -> Vec<u8> {
+        if let Some(at) = self.last_offset_at {
+            self.bytes[at..at + 2].copy_from_slice(&[0, 0]);
+        }
+        let blocks = self.bytes.len().div_ceil(BLOCK as usize);
+        self.bytes.resize(blocks * BLOCK as usize, 0);
+        self.bytes[2] = blocks as u8;
+        self.bytes
+    }
+}
+
+/// Most labels per `POINT:LABELS` parameter: parameter dimensions are single bytes.
+const LABELS_PER_PARAM: usize = 255;
+
+/// Writes a take as an Intel float C3D file (gaps: residual -1), readable by other C3D readers.
+pub fn write(path: &Path, take: &Take) -> Result<()> {
+    take.check()?;
+    let io = |e| Error::io(path, e);
+    let points = take.markers();
+    if points > u16::MAX as usize {
+        return Err(Error::Invalid(format!("C3D holds at most 65535 points, the take has {points}")));
+    }
+    let label_len = take.labels.iter().map(|l| l.len()).max().unwrap_or(0).clamp(1, 255);
+    if let Some(l) = take.labels.iter().find(|l| !l.is_ascii()) {
+        return Err(Error::Invalid(format!("C3D labels are ASCII; '{l}' is not")));
+    }
+    let first = take.first_frame.max(1);
+    let last = first as u64 + take.frames as u64 - 1;
+    let last32 = u32::try_from(last).map_err(|_| Error::Invalid("too many frames for C3D".into()))?;
+    let rate = take.rate as f32;
+
+    // Data-start depends on the parameter section's size, which holds the data start: write with a
+    // placeholder, measure, then write again with the real value.
+    let build = |data_start: u16| {
+        let mut w = ParamWriter::new();
+        w.group(1, "POINT", "3-D point parameters");
+        w.param(1, "USED", "Number of points", Value::I16(&[points as u16 as i16]));
+        w.param(1, "SCALE", "Negative: float data", Value::F32(&[-1.0]));
+        w.param(1, "RATE", "Frames per second", Value::F32(&[rate]));
+        w.param(1, "DATA_START", "First data block", Value::I16(&[data_start as i16]));
+        if take.frames <= u16::MAX as usize {
+            w.param(1, "FRAMES", "Number of frames", Value::I16(&[take.frames as u16 as i16]));
+        } else {
+            w.param(1, "FRAMES", "Number of frames", Value::F32(&[take.frames as f32]));
+            w.param(1, "LONG_FRAMES", "Number of frames", Value::F32(&[take.frames as f32]));
+        }
+        w.param(
+            1,
+            "UNITS",
+            "Length units",
+            Value::Strings(&[take.units.as_str().to_string()], 2.max(take.units.as_str().len())),
+        );
+        for (k, chunk) in take.labels.chunks(LABELS_PER_PARAM).enumerate() {
+            let name = if k == 0 { "LABELS".to_string() } else { format!("LABELS{}", k + 1) };
+            w.param(1, &name, "Point labels", Value::Strings(chunk, label_len));
+        }
+        if take.labels.is_empty() {
+            w.param(1, "LABELS", "Point labels", Value::Strings(&[String::new()], 1));
+        }
+        w.group(2, "ANALOG", "Analog data parameters");
+        w.param(2, "USED", "Number of analog channels", Value::I16(&[0]));
+        w.param(2, "RATE", "Analog samples per second", Value::F32(&[rate]));
+        w.group(3, "TRIAL", "Trial parameters");
+        let split = |v: u32| [(v & 0xffff) as u16 as i16, (v >> 16) as u16 as i16];
+        w.param(3, "ACTUAL_START_FIELD", "First frame", Value::I16(&split(first)));
+        w.param(3, "ACTUAL_END_FIELD", "Last frame", Value::I16(&split(last32)));
+        w.finish()
+    };
+    let probe = build(0);
+    let data_start = 2 + probe.len() as u64 / BLOCK + 1;
+    let data_start16 = u16::try_from(data_start).map_err(|_| Error::Invalid("too many labels for C3D".into()))?;
+    let params = build(data_start16);
+    if params.len() / BLOCK as usize > 255 {
+        return Err(Error::Invalid("C3D parameter section over 255 blocks".into()));
+    }
+
+    let mut header = [0u8; BLOCK as usize];
+    header[0] = 2;
+    header[1] = KEY;
+    header[2..4].copy_from_slice(&(points as u16).to_le_bytes());
+    header[4..6].copy_from_slice(&0u16.to_le_bytes());
+    header[6..8].copy_from_slice(&(first.min(u16::MAX as u32) as u16).to_le_bytes());
+    header[8..10].copy_from_slice(&(last.min(u16::MAX as u64) as u16).to_le_bytes());
+    header[12..16].copy_from_slice(&(-1.0f32).to_le_bytes());
+    header[16..18].copy_from_slice(&data_start16.to_le_bytes());
+    header[20..24].copy_from_slice(&rate.to_le_bytes());
+    // Word 150: this file supports 4-character event labels (none are written).
+    header[298..300].copy_from_slice(&12345u16.to_le_bytes());
+
+    let file = File::create(path).map_err(io)?;
+    let mut out = BufWriter::with_capacity(1 << 20, file);
+    out.write_all(&header).map_err(io)?;
+    out.write_all(&params).map_err(io)?;
+    let mut frame = Vec::with_capacity(points * 16);
+    for f in 0..take.frames {
+        frame.clear();
+        for m in 0..points {
+            let (xyz, r) = if take.is_valid(f, m) { (take.position(f, m), 0.0f32) } else { ([0.0; 3], -1.0) };
+            for v in [xyz[0], xyz[1], xyz[2], r] {
+                frame.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        out.write_all(&frame).map_err(io)?;
+    }
+    let data_len = take.frames as u64 * points as u64 * 16;
+    let pad = (BLOCK - data_len % BLOCK) % BLOCK;
+    out.write_all(&vec![0u8; pad as usize]).map_err(io)?;
+    out.flush().map_err(io)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dec_floats_convert() {
+        // 1.0 in VAX F-float is 0x4080 0x0000 (word order swapped against IEEE's 0x3f800000 * 4).
+        assert_eq!(dec_f32([0x80, 0x40, 0, 0]), 1.0);
+        assert_eq!(dec_f32([0x80, 0xc0, 0, 0]), -1.0);
+        assert_eq!(dec_f32([0; 4]), 0.0);
+    }
+}

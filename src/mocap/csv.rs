@@ -1,0 +1,246 @@
+//! CSV reader and writer.
+//!
+//! The plain layout, which the writer produces: a header `frame,time,LABEL_x,LABEL_y,LABEL_z,...`
+//! and one row per frame, coordinates in millimetres (CSV has no unit field, so the writer
+//! converts and the reader assumes mm unless told otherwise), empty cells for gaps; the frame rate
+//! comes from the time column. The reader also takes Vicon Nexus 'Trajectories' exports: a
+//! `Trajectories` line, the rate, `subject:marker` labels, a `Frame,Sub Frame,X,Y,Z` row and a
+//! units row, then the frames; and the same rows without that header, given the rate.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::take::{Take, Units};
+use super::text::{self, Sep};
+use crate::error::{Error, Location, Result};
+
+/// Reads a CSV take. `rate` is needed only for header-less Vicon exports, which carry none.
+pub fn read(path: &Path, rate: Option<f64>) -> Result<(Take, Vec<String>)> {
+    let src = text::read_text(path)?;
+    let lines: Vec<&str> = src.lines().collect();
+    let first = lines
+        .iter()
+        .position(|l| !l.trim().is_empty())
+        .ok_or_else(|| Error::format(path, Location::File, "file has no rows"))?;
+    let head = lines[first].trim_start_matches('\u{feff}');
+    let sep = if head.contains(',') { Sep::Comma } else { Sep::detect(head) };
+    let cells = sep.split(head);
+    if let Some(t) =
+        lines.iter().position(|l| sep.split(l).first().is_some_and(|c| c.eq_ignore_ascii_case("Trajectories")))
+    {
+        return read_nexus(path, &lines, t, sep);
+    }
+    if cells.first().is_some_and(|c| c.eq_ignore_ascii_case("frame")) {
+        return read_plain(path, &lines, first, sep);
+    }
+    if cells.first().is_some_and(|c| c.parse::<f64>().is_ok()) {
+        let rate = rate.ok_or_else(|| {
+            Error::format(
+                path,
+                Location::Line(first + 1),
+                "CSV without a header carries no frame rate: give it (--rate)",
+            )
+        })?;
+        let m = cells.len().saturating_sub(2) / 3;
+        let labels = (1..=m).map(|k| format!("M{k}")).collect();
+        let warnings = vec![format!("CSV has no header: {m} markers named M1..M{m}, rate {rate} Hz, mm")];
+        let (take, w) = read_rows(path, &lines, first, sep, labels, rate, Units::Millimeters)?;
+        return Ok((take, [warnings, w].concat()));
+    }
+    Err(Error::format(
+        path,
+        Location::Line(first + 1),
+        format!(
+            "expected a 'frame,time,...' header, a Vicon 'Trajectories' export or numeric rows, found '{}'",
+            text::clip(head)
+        ),
+    ))
+}
+
+fn read_plain(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(Take, Vec<String>)> {
+    let at = |msg: String| Error::format(path, Location::Line(header + 1), msg);
+    let cells = sep.split(lines[header]);
+    if cells.len() < 2 || !cells[1].eq_ignore_ascii_case("time") {
+        return Err(at("expected 'time' as the second column".into()));
+    }
+    let coords = &cells[2..];
+    let coords = match coords.iter().rposition(|c| !c.is_empty()) {
+        Some(i) => &coords[..=i],
+        None => &coords[..0],
+    };
+    if coords.len() % 3 != 0 {
+        return Err(at(format!(
+            "{} coordinate columns, not a multiple of 3 (LABEL_x, LABEL_y, LABEL_z)",
+            coords.len()
+        )));
+    }
+    let mut labels = Vec::new();
+    for (k, triple) in coords.chunks(3).enumerate() {
+        let label = triple[0]
+            .strip_suffix("_x")
+            .or_else(|| triple[0].strip_suffix("_X"))
+            .ok_or_else(|| at(format!("column {} is '{}', expected LABEL_x", 3 + 3 * k, triple[0])))?;
+        for (a, axis) in ["y", "z"].iter().enumerate() {
+            let want = format!("{label}_{axis}");
+            if !triple[a + 1].eq_ignore_ascii_case(&want) {
+                return Err(at(format!("column {} is '{}', expected '{want}'", 4 + 3 * k + a, triple[a + 1])));
+            }
+        }
+        labels.push(label.to_string());
+    }
+    // The rate from the time column: the mean step over the whole take.
+    let data: Vec<(usize, Vec<&str>)> = lines
+        .iter()
+        .enumerate()
+        .skip(header + 1)
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| (i, sep.split(l)))
+        .collect();
+    let time = |k: usize| -> Result<f64> {
+        let (i, c) = &data[k];
+        text::number(path, i + 1, "a time in seconds", c.get(1).copied().unwrap_or(""))
+    };
+    let rate = if data.len() >= 2 {
+        let (t0, t1) = (time(0)?, time(data.len() - 1)?);
+        if t1 <= t0 {
+            return Err(Error::format(path, Location::Line(data[data.len() - 1].0 + 1), "time does not increase"));
+        }
+        snap_rate((data.len() - 1) as f64 / (t1 - t0), t1 - t0, data.len() - 1)
+    } else {
+        return Err(Error::format(path, Location::Line(header + 1), "a CSV take needs two frames to give its rate"));
+    };
+    read_rows(path, lines, header + 1, sep, labels, rate, Units::Millimeters)
+}
+
+/// A rate computed from printed times, snapped to the value with four decimals when that value
+/// explains the times as well (so 120 Hz reads back as exactly 120).
+fn snap_rate(rate: f64, span: f64, steps: usize) -> f64 {
+    let snapped = (rate * 1e4).round() / 1e4;
+    if (steps as f64 / snapped - span).abs() < 1e-9 {
+        snapped
+    } else {
+        rate
+    }
+}
+
+fn read_nexus(path: &Path, lines: &[&str], t: usize, sep: Sep) -> Result<(Take, Vec<String>)> {
+    let at = |line: usize, msg: String| Error::format(path, Location::Line(line + 1), msg);
+    let get = |i: usize| lines.get(i).copied().ok_or_else(|| at(i, "the Trajectories header ends early".into()));
+    let rate_cell = sep.split(get(t + 1)?).first().copied().unwrap_or("").to_string();
+    let rate = text::number(path, t + 2, "the frame rate", &rate_cell)?;
+    if rate <= 0.0 {
+        return Err(at(t + 1, format!("frame rate {rate} is not positive")));
+    }
+    let label_cells = sep.split(get(t + 2)?);
+    let axis_cells = sep.split(get(t + 3)?);
+    if !axis_cells.first().is_some_and(|c| c.eq_ignore_ascii_case("frame")) {
+        return Err(at(t + 3, "expected 'Frame,Sub Frame,X,Y,Z,...'".into()));
+    }
+    let mut labels = Vec::new();
+    for (i, c) in label_cells.iter().enumerate().skip(2) {
+        if !c.is_empty() {
+            if (i - 2) % 3 != 0 {
+                return Err(at(
+                    t + 2,
+                    format!("label '{c}' in column {} is not at the start of an X/Y/Z triple", i + 1),
+                ));
+            }
+            labels.push(c.to_string());
+        }
+    }
+    let unit_cells = sep.split(get(t + 4)?);
+    let units = match unit_cells.get(2).filter(|u| !u.is_empty()) {
+        Some(u) => u.parse::<Units>().map_err(|e| at(t + 4, e))?,
+        None => Units::Millimeters,
+    };
+    // The section ends at the first blank line (another section may follow).
+    let end = lines[t + 5..]
+        .iter()
+        .position(|l| l.trim().is_empty() || l.trim_matches(',').is_empty())
+        .map_or(lines.len(), |e| t + 5 + e);
+    read_rows(path, &lines[..end], t + 5, sep, labels, rate, units)
+}
+
+/// Reads rows of `frame, (time or sub frame), x, y, z, ...` from line index `start` on.
+fn read_rows(
+    path: &Path,
+    lines: &[&str],
+    start: usize,
+    sep: Sep,
+    labels: Vec<String>,
+    rate: f64,
+    units: Units,
+) -> Result<(Take, Vec<String>)> {
+    let m = labels.len();
+    let mut positions = Vec::new();
+    let mut valid = Vec::new();
+    let mut first_frame = None;
+    let mut frames = 0usize;
+    for (i, line) in lines.iter().enumerate().skip(start) {
+        let ln = i + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let cells = sep.split(line);
+        let frame_no = text::number(path, ln, "a frame number", cells[0])?;
+        first_frame.get_or_insert(frame_no);
+        if cells.len() > 2 + 3 * m && cells[2 + 3 * m..].iter().any(|c| !c.is_empty()) {
+            return Err(Error::format(
+                path,
+                Location::Line(ln),
+                format!("{} cells, more than the {} that {m} markers need", cells.len(), 2 + 3 * m),
+            ));
+        }
+        positions.resize((frames + 1) * m * 3, 0.0);
+        valid.resize((frames + 1) * m, false);
+        for k in 0..m {
+            let mut xyz = [None; 3];
+            for (a, v) in xyz.iter_mut().enumerate() {
+                let col = 2 + 3 * k + a;
+                *v = text::cell(path, ln, col + 1, cells.get(col).copied().unwrap_or(""))?;
+            }
+            let s = (frames * m + k) * 3;
+            text::store(xyz, &mut positions[s..s + 3], &mut valid[frames * m + k]);
+        }
+        frames += 1;
+    }
+    let first = first_frame.unwrap_or(1.0);
+    let take = Take {
+        labels,
+        rate,
+        units,
+        first_frame: if first >= 0.0 && first <= u32::MAX as f64 { first as u32 } else { 1 },
+        frames,
+        positions,
+        valid,
+    };
+    Ok((take, Vec::new()))
+}
+
+/// Writes a take in the plain CSV layout, coordinates in millimetres.
+pub fn write(path: &Path, take: &Take) -> Result<()> {
+    take.check()?;
+    if let Some(l) = take.labels.iter().find(|l| l.contains([',', '"', '\n', '\r'])) {
+        return Err(Error::Invalid(format!("CSV labels cannot hold commas, quotes or line breaks: {l:?}")));
+    }
+    let k = take.units.factor_to(Units::Millimeters) as f32;
+    let m = take.markers();
+    let mut s = String::with_capacity(64 + take.frames * m * 30);
+    s.push_str("frame,time");
+    for l in &take.labels {
+        let _ = write!(s, ",{l}_x,{l}_y,{l}_z");
+    }
+    s.push('\n');
+    for f in 0..take.frames {
+        let _ = write!(s, "{},{}", take.first_frame as u64 + f as u64, f as f64 / take.rate);
+        for j in 0..m {
+            let v = take.is_valid(f, j);
+            for c in take.position(f, j) {
+                s.push(',');
+                text::push_cell(&mut s, v.then_some(if k == 1.0 { c } else { c * k }));
+            }
+        }
+        s.push('\n');
+    }
+    std::fs::write(path, s).map_err(|e| Error::io(path, e))
+}

@@ -1,0 +1,105 @@
+//! Helpers shared by the text formats (TRC, CSV): reading the file, splitting rows, parsing cells.
+
+use std::path::Path;
+
+use crate::error::{Error, Location, Result};
+
+/// Reads a text file; bytes that are not UTF-8 become U+FFFD (labels survive, numbers then fail
+/// with a line number).
+pub(crate) fn read_text(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    if bytes.is_empty() {
+        return Err(Error::format(path, Location::File, "file is empty"));
+    }
+    if bytes.contains(&0) {
+        return Err(Error::format(path, Location::File, "file contains NUL bytes: not a text file"));
+    }
+    Ok(match String::from_utf8(bytes) {
+        Ok(s) => s,
+        Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
+    })
+}
+
+/// Field separator of a delimited text file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Sep {
+    Tab,
+    Comma,
+    Whitespace,
+}
+
+impl Sep {
+    /// The separator a header line uses: tabs, else commas, else runs of spaces.
+    pub(crate) fn detect(line: &str) -> Sep {
+        if line.contains('\t') {
+            Sep::Tab
+        } else if line.contains(',') {
+            Sep::Comma
+        } else {
+            Sep::Whitespace
+        }
+    }
+
+    pub(crate) fn split(self, line: &str) -> Vec<&str> {
+        let line = line.trim_end_matches(['\r', '\n']);
+        match self {
+            Sep::Tab => line.split('\t').map(str::trim).collect(),
+            Sep::Comma => line.split(',').map(str::trim).collect(),
+            Sep::Whitespace => line.split_whitespace().collect(),
+        }
+    }
+}
+
+/// A coordinate cell: empty or NaN is a gap (`None`), anything else must be a number.
+pub(crate) fn cell(path: &Path, line: usize, column: usize, s: &str) -> Result<Option<f32>> {
+    if s.is_empty() {
+        return Ok(None);
+    }
+    match s.parse::<f32>() {
+        Ok(v) if v.is_finite() => Ok(Some(v)),
+        Ok(_) => Ok(None),
+        Err(_) => Err(Error::format(
+            path,
+            Location::Line(line),
+            format!("column {column}: expected a number or an empty cell, found '{}'", clip(s)),
+        )),
+    }
+}
+
+/// A required number in a header or index column.
+pub(crate) fn number(path: &Path, line: usize, what: &str, s: &str) -> Result<f64> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        _ => Err(Error::format(path, Location::Line(line), format!("expected {what}, found '{}'", clip(s)))),
+    }
+}
+
+/// Shortens a cell for an error message.
+pub(crate) fn clip(s: &str) -> String {
+    if s.chars().count() > 40 {
+        format!("{}...", s.chars().take(40).collect::<String>())
+    } else {
+        s.to_string()
+    }
+}
+
+/// Stores one marker sample of a row (x, y, z cells) into a take's arrays; a sample with any
+/// coordinate missing is a gap.
+pub(crate) fn store(xyz: [Option<f32>; 3], out: &mut [f32], valid: &mut bool) {
+    if let [Some(x), Some(y), Some(z)] = xyz {
+        out.copy_from_slice(&[x, y, z]);
+        *valid = true;
+    } else {
+        out.fill(0.0);
+        *valid = false;
+    }
+}
+
+/// Appends a coordinate cell: the shortest text that reads back to the same f32, or nothing for
+/// a gap.
+pub(crate) fn push_cell(out: &mut String, v: Option<f32>) {
+    use std::fmt::Write;
+    if let Some(v) = v {
+        let _ = write!(out, "{v}");
+    }
+}

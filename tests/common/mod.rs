@@ -1,0 +1,24 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// The project's `../shared` folder of third-party test data, or `None` (with a printed notice)
+/// when it is absent. With `ORTHOBLEND_REQUIRE_SHARED=1` an absent folder fails the test.
+pub fn shared(what: &str) -> Option<PathBuf> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared");
+    let p = dir.join(what);
+    if p.exists() {
+        return Some(p);
+    }
+    if std::env::var("ORTHOBLEND_REQUIRE_SHARED").as_deref() == Ok("1") {
+        panic!("ORTHOBLEND_REQUIRE_SHARED=1 but {} is missing", p.display());
+    }
+    eprintln!("notice: skipping, {} is absent", p.display());
+    None
+}
+
+/// The project root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
