@@ -8,6 +8,6 @@
 pub mod error;
 pub mod layout;
 pub mod mocap;
-// pub mod sample;
+pub mod sample;
 
 pub use error::{Error, Location, Result};

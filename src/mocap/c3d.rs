@@ -197,14 +197,14 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
                 return Err(bad(body, format!("parameter '{name}' dimensions run past the parameter section")));
             }
             let dims: Vec<usize> = region[dims_at..dims_at + ndims].iter().map(|&d| d as usize).collect();
-            let len = kind.unsigned_abs() as usize * dims.iter().product::<usize>();
+            let len = dims.iter().try_fold(kind.unsigned_abs() as usize, |n, &d| n.checked_mul(d));
             let data_at = dims_at + ndims;
-            if data_at + len > region.len() {
+            let Some(len) = len.filter(|&len| data_at + len <= region.len()) else {
                 return Err(bad(
                     data_at,
-                    format!("parameter '{name}' holds {len} bytes but the parameter section ends first"),
+                    format!("parameter '{name}' has dimensions {dims:?}, past the parameter section"),
                 ));
-            }
+            };
             params.push(Param {
                 group: gid,
                 name: name.trim().to_ascii_uppercase(),
@@ -391,9 +391,9 @@ fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<S
     }
     analog_counts.push((h_analog, "the header"));
     if let Some(used) = used.filter(|_| h_analog_per_frame > 0) {
-        analog_counts.push((used * h_analog_per_frame, "ANALOG:USED x the header's samples per frame"));
+        analog_counts.push((used.saturating_mul(h_analog_per_frame), "ANALOG:USED x the header's samples per frame"));
     }
-    let bytes_of = |analog: usize| (points * 4 + analog) * word;
+    let bytes_of = |analog: usize| points.saturating_mul(4).saturating_add(analog).saturating_mul(word);
     let needed = |frames: u64, analog: usize| frames.checked_mul(bytes_of(analog) as u64);
     let chosen = analog_counts.iter().find_map(|&(a, afrom)| {
         frame_counts.iter().find_map(|&(n, s, from)| match needed(n, a) {
@@ -721,10 +721,10 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
         w.param(1, "SCALE", "Negative: float data", Value::F32(&[-1.0]));
         w.param(1, "RATE", "Frames per second", Value::F32(&[rate]));
         w.param(1, "DATA_START", "First data block", Value::I16(&[data_start as i16]));
-        if take.frames <= u16::MAX as usize {
-            w.param(1, "FRAMES", "Number of frames", Value::I16(&[take.frames as u16 as i16]));
-        } else {
-            w.param(1, "FRAMES", "Number of frames", Value::F32(&[take.frames as f32]));
+        // Past 65,535 frames: FRAMES saturates (ezc3d refuses a float FRAMES), LONG_FRAMES and the
+        // TRIAL fields below carry the count, which py-c3d, ezc3d and our reader all use.
+        w.param(1, "FRAMES", "Number of frames", Value::I16(&[take.frames.min(u16::MAX as usize) as u16 as i16]));
+        if take.frames > u16::MAX as usize {
             w.param(1, "LONG_FRAMES", "Number of frames", Value::F32(&[take.frames as f32]));
         }
         w.param(
@@ -742,7 +742,8 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
         }
         w.group(2, "ANALOG", "Analog data parameters");
         w.param(2, "USED", "Number of analog channels", Value::I16(&[0]));
-        w.param(2, "RATE", "Analog samples per second", Value::F32(&[rate]));
+        // No analog samples per frame: readers check RATE / POINT:RATE against the header's 0.
+        w.param(2, "RATE", "Analog samples per second", Value::F32(&[0.0]));
         w.group(3, "TRIAL", "Trial parameters");
         let split = |v: u32| [(v & 0xffff) as u16 as i16, (v >> 16) as u16 as i16];
         w.param(3, "ACTUAL_START_FIELD", "First frame", Value::I16(&split(first)));
@@ -750,7 +751,7 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
         w.finish()
     };
     let probe = build(0);
-    let data_start = 2 + probe.len() as u64 / BLOCK + 1;
+    let data_start = 2 + probe.len() as u64 / BLOCK;
     let data_start16 = u16::try_from(data_start).map_err(|_| Error::Invalid("too many labels for C3D".into()))?;
     let params = build(data_start16);
     if params.len() / BLOCK as usize > 255 {
@@ -785,9 +786,7 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
         }
         out.write_all(&frame).map_err(io)?;
     }
-    let data_len = take.frames as u64 * points as u64 * 16;
-    let pad = (BLOCK - data_len % BLOCK) % BLOCK;
-    out.write_all(&vec![0u8; pad as usize]).map_err(io)?;
+    // No padding after the last frame: ezc3d counts frames past 65,535 from the file size.
     out.flush().map_err(io)?;
     Ok(())
 }

@@ -44,8 +44,7 @@ pub fn read(path: &Path, rate: Option<f64>) -> Result<(Take, Vec<String>)> {
         let m = cells.len().saturating_sub(2) / 3;
         let labels = (1..=m).map(|k| format!("M{k}")).collect();
         let warnings = vec![format!("CSV has no header: {m} markers named M1..M{m}, rate {rate} Hz, mm")];
-        let (take, w) = read_rows(path, &lines, first, sep, labels, rate, Units::Millimeters)?;
-        return Ok((take, [warnings, w].concat()));
+        return Ok((read_rows(path, &lines, first, sep, labels, rate, Units::Millimeters)?, warnings));
     }
     Err(Error::format(
         path,
@@ -109,7 +108,7 @@ fn read_plain(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(T
     } else {
         return Err(Error::format(path, Location::Line(header + 1), "a CSV take needs two frames to give its rate"));
     };
-    read_rows(path, lines, header + 1, sep, labels, rate, Units::Millimeters)
+    Ok((read_rows(path, lines, header + 1, sep, labels, rate, Units::Millimeters)?, Vec::new()))
 }
 
 /// A rate computed from printed times, snapped to the value with four decimals when that value
@@ -158,10 +157,10 @@ fn read_nexus(path: &Path, lines: &[&str], t: usize, sep: Sep) -> Result<(Take, 
         .iter()
         .position(|l| l.trim().is_empty() || l.trim_matches(',').is_empty())
         .map_or(lines.len(), |e| t + 5 + e);
-    read_rows(path, &lines[..end], t + 5, sep, labels, rate, units)
+    Ok((read_rows(path, &lines[..end], t + 5, sep, labels, rate, units)?, Vec::new()))
 }
 
-/// Reads rows of `frame, (time or sub frame), x, y, z, ...` from line index `start` on.
+/// The take of the rows from line index `start` on.
 fn read_rows(
     path: &Path,
     lines: &[&str],
@@ -170,51 +169,17 @@ fn read_rows(
     labels: Vec<String>,
     rate: f64,
     units: Units,
-) -> Result<(Take, Vec<String>)> {
-    let m = labels.len();
-    let mut positions = Vec::new();
-    let mut valid = Vec::new();
-    let mut first_frame = None;
-    let mut frames = 0usize;
-    for (i, line) in lines.iter().enumerate().skip(start) {
-        let ln = i + 1;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let cells = sep.split(line);
-        let frame_no = text::number(path, ln, "a frame number", cells[0])?;
-        first_frame.get_or_insert(frame_no);
-        if cells.len() > 2 + 3 * m && cells[2 + 3 * m..].iter().any(|c| !c.is_empty()) {
-            return Err(Error::format(
-                path,
-                Location::Line(ln),
-                format!("{} cells, more than the {} that {m} markers need", cells.len(), 2 + 3 * m),
-            ));
-        }
-        positions.resize((frames + 1) * m * 3, 0.0);
-        valid.resize((frames + 1) * m, false);
-        for k in 0..m {
-            let mut xyz = [None; 3];
-            for (a, v) in xyz.iter_mut().enumerate() {
-                let col = 2 + 3 * k + a;
-                *v = text::cell(path, ln, col + 1, cells.get(col).copied().unwrap_or(""))?;
-            }
-            let s = (frames * m + k) * 3;
-            text::store(xyz, &mut positions[s..s + 3], &mut valid[frames * m + k]);
-        }
-        frames += 1;
-    }
-    let first = first_frame.unwrap_or(1.0);
-    let take = Take {
+) -> Result<Take> {
+    let rows = text::read_rows(path, lines, start, sep, labels.len())?;
+    Ok(Take {
         labels,
         rate,
         units,
-        first_frame: if first >= 0.0 && first <= u32::MAX as f64 { first as u32 } else { 1 },
-        frames,
-        positions,
-        valid,
-    };
-    Ok((take, Vec::new()))
+        first_frame: rows.first_frame,
+        frames: rows.frames,
+        positions: rows.positions,
+        valid: rows.valid,
+    })
 }
 
 /// Writes a take in the plain CSV layout, coordinates in millimetres.

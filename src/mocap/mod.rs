@@ -3,7 +3,7 @@
 
 pub mod c3d;
 pub mod csv;
-// pub mod stabilize;
+pub mod stabilize;
 mod take;
 mod text;
 pub mod trc;
@@ -126,5 +126,63 @@ pub fn write(path: &Path, take: &Take, format: Option<Format>) -> Result<()> {
         Format::C3d => c3d::write(path, take),
         Format::Trc => trc::write(path, take),
         Format::Csv => csv::write(path, take),
+    }
+}
+
+/// What `inspect` reports about a mocap file.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TakeReport {
+    /// The file.
+    pub file: String,
+    /// Its format.
+    pub format: Format,
+    /// Number of frames.
+    pub frames: usize,
+    /// Frames per second.
+    pub rate: f64,
+    /// Seconds.
+    pub duration: f64,
+    /// Length units.
+    pub units: Units,
+    /// The file's number of its first frame.
+    pub first_frame: u32,
+    /// Number of markers.
+    pub markers: usize,
+    /// Gap samples over all markers.
+    pub gaps: usize,
+    /// Fraction of samples that are gaps.
+    pub gap_fraction: f64,
+    /// Bounds of the valid samples.
+    pub bounds: Option<Bounds>,
+    /// Per marker: label and gaps.
+    pub marker_gaps: Vec<MarkerSummary>,
+    /// C3D header facts.
+    pub c3d: Option<c3d::C3dInfo>,
+    /// What the reader worked around.
+    pub warnings: Vec<String>,
+}
+
+impl TakeReport {
+    /// Summarises a loaded take.
+    pub fn new(path: &Path, loaded: &Loaded) -> TakeReport {
+        let t = &loaded.take;
+        let gaps = t.gap_count();
+        let samples = t.frames * t.markers();
+        TakeReport {
+            file: path.display().to_string(),
+            format: loaded.format,
+            frames: t.frames,
+            rate: t.rate,
+            duration: t.duration(),
+            units: t.units,
+            first_frame: t.first_frame,
+            markers: t.markers(),
+            gaps,
+            gap_fraction: if samples > 0 { gaps as f64 / samples as f64 } else { 0.0 },
+            bounds: t.bounds(),
+            marker_gaps: t.marker_summaries(),
+            c3d: loaded.c3d.clone(),
+            warnings: loaded.warnings.clone(),
+        }
     }
 }

@@ -103,3 +103,52 @@ pub(crate) fn push_cell(out: &mut String, v: Option<f32>) {
         let _ = write!(out, "{v}");
     }
 }
+
+/// The frame rows of a text take: `frame, (time or sub frame), x, y, z, ...` per line.
+pub(crate) struct Rows {
+    pub positions: Vec<f32>,
+    pub valid: Vec<bool>,
+    pub frames: usize,
+    /// The frame number of the first row (1 when there is none or it is out of range).
+    pub first_frame: u32,
+}
+
+/// Reads the rows of `m` markers from line index `start` on; blank rows (also rows of empty
+/// cells) are skipped, a cell that is not a number is an error naming its line and column.
+pub(crate) fn read_rows(path: &Path, lines: &[&str], start: usize, sep: Sep, m: usize) -> Result<Rows> {
+    let mut positions = Vec::new();
+    let mut valid = Vec::new();
+    let mut first = None;
+    let mut frames = 0usize;
+    for (i, line) in lines.iter().enumerate().skip(start) {
+        let ln = i + 1;
+        let cells = sep.split(line);
+        if cells.iter().all(|c| c.is_empty()) {
+            continue;
+        }
+        let frame_no = number(path, ln, "a frame number", cells[0])?;
+        first.get_or_insert(frame_no);
+        if cells.len() > 2 + 3 * m && cells[2 + 3 * m..].iter().any(|c| !c.is_empty()) {
+            return Err(Error::format(
+                path,
+                Location::Line(ln),
+                format!("{} cells, more than the {} that {m} markers need", cells.len(), 2 + 3 * m),
+            ));
+        }
+        positions.resize((frames + 1) * m * 3, 0.0);
+        valid.resize((frames + 1) * m, false);
+        for k in 0..m {
+            let mut xyz = [None; 3];
+            for (a, v) in xyz.iter_mut().enumerate() {
+                let col = 2 + 3 * k + a;
+                *v = cell(path, ln, col + 1, cells.get(col).copied().unwrap_or(""))?;
+            }
+            let s = (frames * m + k) * 3;
+            store(xyz, &mut positions[s..s + 3], &mut valid[frames * m + k]);
+        }
+        frames += 1;
+    }
+    let first = first.unwrap_or(1.0);
+    let first_frame = if (0.0..=u32::MAX as f64).contains(&first) { first as u32 } else { 1 };
+    Ok(Rows { positions, valid, frames, first_frame })
+}

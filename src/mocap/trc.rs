@@ -70,50 +70,21 @@ pub fn read(path: &Path) -> Result<(Take, Vec<String>)> {
     }
     let m = labels.len();
 
-    let mut positions = Vec::new();
-    let mut valid = Vec::new();
-    let mut first_frame = None;
-    let mut frames = 0usize;
-    for (i, line) in lines.iter().enumerate().skip(5) {
-        let ln = i + 1;
-        if line.trim().is_empty() {
-            continue;
-        }
-        let cells = sep.split(line);
-        let frame_no = text::number(path, ln, "a frame number", cells[0])?;
-        if first_frame.is_none() {
-            first_frame = Some(frame_no);
-        }
-        if cells.len() > 2 + 3 * m && cells[2 + 3 * m..].iter().any(|c| !c.is_empty()) {
-            return Err(at(ln, format!("{} cells, more than the {} that {m} markers need", cells.len(), 2 + 3 * m)));
-        }
-        let base = positions.len();
-        positions.resize(base + 3 * m, 0.0);
-        valid.resize(frames * m + m, false);
-        for k in 0..m {
-            let mut xyz = [None; 3];
-            for (a, v) in xyz.iter_mut().enumerate() {
-                let col = 2 + 3 * k + a;
-                *v = text::cell(path, ln, col + 1, cells.get(col).copied().unwrap_or(""))?;
-            }
-            text::store(xyz, &mut positions[base + 3 * k..base + 3 * k + 3], &mut valid[frames * m + k]);
-        }
-        frames += 1;
-    }
+    let rows = text::read_rows(path, &lines, 5, sep, m)?;
+    let frames = rows.frames;
     if let Some(n) = declared_frames {
         if n as usize != frames {
             warnings.push(format!("NumFrames says {n}, the file has {frames} frame rows"));
         }
     }
-    let first_frame = first_frame.unwrap_or(1.0);
     let take = Take {
         labels,
         rate,
         units,
-        first_frame: if first_frame >= 0.0 && first_frame <= u32::MAX as f64 { first_frame as u32 } else { 1 },
+        first_frame: rows.first_frame,
         frames,
-        positions,
-        valid,
+        positions: rows.positions,
+        valid: rows.valid,
     };
     Ok((take, warnings))
 }

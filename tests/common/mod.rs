@@ -22,3 +22,17 @@ pub fn shared(what: &str) -> Option<PathBuf> {
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
+
+/// The Python of the test venv with the reference C3D readers (`make test` creates it), or `None`
+/// with a notice. With `ORTHOBLEND_REQUIRE_CLIENTS=1` a missing venv fails the test.
+pub fn reference_python() -> Option<PathBuf> {
+    let p = root().join("tests/venv/bin/python");
+    if p.exists() {
+        return Some(p);
+    }
+    if std::env::var("ORTHOBLEND_REQUIRE_CLIENTS").as_deref() == Ok("1") {
+        panic!("ORTHOBLEND_REQUIRE_CLIENTS=1 but {} is missing (run make test)", p.display());
+    }
+    eprintln!("notice: skipping, {} is absent (make test creates it)", p.display());
+    None
+}

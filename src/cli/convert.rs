@@ -1,0 +1,71 @@
+//! `orthoblend convert`: C3D, TRC and CSV into one another, optionally without head motion.
+
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use orthoblend::layout::Layout;
+use orthoblend::mocap::{self, stabilize, Format, ReadOptions, Units};
+
+use super::Ui;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Input mocap file (.c3d, .trc, .csv).
+    input: PathBuf,
+    /// Output mocap file; its extension picks the format.
+    output: PathBuf,
+    /// Marker layout (TOML): supplies mocap_units and the stabilization markers.
+    #[arg(long)]
+    layout: Option<PathBuf>,
+    /// Remove head motion using the layout's stabilization markers (needs --layout).
+    #[arg(long, requires = "layout")]
+    stabilize: bool,
+    /// Read the input as this format (c3d, trc, csv), whatever its extension.
+    #[arg(long)]
+    format: Option<Format>,
+    /// Write the output as this format, whatever its extension.
+    #[arg(long)]
+    output_format: Option<Format>,
+    /// Frame rate for inputs that carry none (header-less CSV).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Rescale the output to these units (mm, cm, m).
+    #[arg(long)]
+    units: Option<Units>,
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
+    let layout = a.layout.as_deref().map(Layout::read).transpose()?;
+    let opts = ReadOptions { format: a.format, rate: a.rate, units: layout.as_ref().and_then(|l| l.mocap_units) };
+    let mut take = super::read_take(&a.input, &opts, ui, true)?.take;
+    if a.stabilize {
+        let Some(layout) = &layout else { bail!("--stabilize needs --layout") };
+        let resolved = layout.resolve(&take)?;
+        let motion = stabilize::stabilize(&mut take, &resolved.stabilize).context("removing head motion")?;
+        if !ui.quiet {
+            eprintln!(
+                "orthoblend: head motion removed with {} markers (rigidity residual {:.3} {}, {} frames interpolated)",
+                resolved.stabilize.len(),
+                motion.rms_residual,
+                take.units,
+                motion.interpolated_frames()
+            );
+        }
+    }
+    if let Some(u) = a.units {
+        take.convert_units(u);
+    }
+    mocap::write(&a.output, &take, a.output_format)?;
+    if !ui.quiet {
+        eprintln!(
+            "orthoblend: wrote {} ({} frames, {} markers, {} gap samples, {})",
+            a.output.display(),
+            take.frames,
+            take.markers(),
+            take.gap_count(),
+            take.units
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,75 @@
+//! `orthoblend inspect`: what is in a mocap file.
+
+use anyhow::Result;
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use orthoblend::mocap::{Format, ReadOptions, TakeReport, Units};
+
+use super::Ui;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The mocap file (.c3d, .trc, .csv).
+    file: PathBuf,
+    /// Print the report as JSON.
+    #[arg(long)]
+    json: bool,
+    /// Read as this format, whatever the extension says (c3d, trc, csv).
+    #[arg(long)]
+    format: Option<Format>,
+    /// Frame rate for files that carry none (header-less CSV).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Declare the coordinates to be in these units (mm, cm, m), whatever the file says.
+    #[arg(long)]
+    units: Option<Units>,
+    /// List every marker, not only those with gaps.
+    #[arg(long)]
+    all: bool,
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
+    let loaded = super::read_take(&a.file, &ReadOptions { format: a.format, rate: a.rate, units: a.units }, ui, false)?;
+    let report = TakeReport::new(&a.file, &loaded);
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        serde_json::to_writer_pretty(&mut out, &report)?;
+        writeln!(out)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    let r = &report;
+    writeln!(out, "{}", r.file)?;
+    writeln!(out, "  format      {:?}", r.format)?;
+    if let Some(c) = &r.c3d {
+        let data = if c.scale < 0.0 { "float".to_string() } else { format!("integer, scale {}", c.scale) };
+        writeln!(
+            out,
+            "  c3d         {:?} processor, {data} data, {} analog words per frame",
+            c.processor, c.analog_words_per_frame
+        )?;
+    }
+    writeln!(out, "  frames      {} (from {}) at {} Hz, {:.3} s", r.frames, r.first_frame, r.rate, r.duration)?;
+    writeln!(out, "  markers     {}", r.markers)?;
+    writeln!(out, "  units       {}", r.units)?;
+    writeln!(out, "  gaps        {} samples ({:.2}%)", r.gaps, 100.0 * r.gap_fraction)?;
+    if let Some(b) = &r.bounds {
+        writeln!(
+            out,
+            "  bounds      x {:.2} .. {:.2}, y {:.2} .. {:.2}, z {:.2} .. {:.2} {}",
+            b.min[0], b.max[0], b.min[1], b.max[1], b.min[2], b.max[2], r.units
+        )?;
+    }
+    let shown: Vec<_> = r.marker_gaps.iter().filter(|m| a.all || m.gaps > 0).collect();
+    if !shown.is_empty() {
+        writeln!(out, "  {:<24} {:>8} {:>8}", if a.all { "marker" } else { "marker (with gaps)" }, "gaps", "longest")?;
+        for m in shown {
+            writeln!(out, "  {:<24} {:>8} {:>8}", m.label, m.gaps, m.longest_gap)?;
+        }
+    }
+    for w in &r.warnings {
+        writeln!(out, "  warning: {w}")?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,106 @@
+//! Subcommands: one file each, an args struct plus `run`.
+
+mod convert;
+mod inspect;
+mod sample;
+
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::process::ExitCode;
+
+/// Orthogonal per-region blendshapes from facial marker motion capture.
+#[derive(Parser)]
+#[command(name = "orthoblend", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    /// No progress bars or notes on stderr.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Summarise a mocap file: labels, frames, rate, units, gaps per marker, bounds.
+    Inspect(inspect::Args),
+    /// Convert between C3D, TRC and CSV, optionally removing head motion.
+    Convert(convert::Args),
+    /// Write the embedded sample: face mesh, layout, take (C3D and TRC) and ground truth.
+    Sample(sample::Args),
+}
+
+/// Output settings every subcommand shares.
+pub struct Ui {
+    pub quiet: bool,
+}
+
+impl Ui {
+    /// A progress bar for `len` steps, hidden when quiet (indicatif hides it off a terminal).
+    pub fn progress(&self, len: u64, what: &str) -> ProgressBar {
+        if self.quiet {
+            return ProgressBar::hidden();
+        }
+        let bar = ProgressBar::new(len);
+        bar.set_style(
+            ProgressStyle::with_template("{msg:12} [{bar:40}] {percent:>3}% {elapsed}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        bar.set_message(what.to_string());
+        bar
+    }
+
+    /// A note on stderr (warnings the library returned), unless quiet.
+    pub fn note(&self, msg: &str) {
+        if !self.quiet {
+            eprintln!("orthoblend: warning: {msg}");
+        }
+    }
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let ui = Ui { quiet: cli.quiet };
+    let result = match cli.command {
+        Command::Inspect(a) => inspect::run(a, &ui),
+        Command::Convert(a) => convert::run(a, &ui),
+        Command::Sample(a) => sample::run(a, &ui),
+    };
+    match result {
+        Ok(code) => code,
+        Err(err) => {
+            if is_broken_pipe(&err) {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("orthoblend: {err:#}");
+            let bad_input = err.chain().any(|e| {
+                e.downcast_ref::<orthoblend::Error>().is_some_and(|e| e.is_bad_input())
+                    || e.downcast_ref::<std::io::Error>().is_some()
+            });
+            ExitCode::from(if bad_input { 2 } else { 1 })
+        }
+    }
+}
+
+fn is_broken_pipe(err: &anyhow::Error) -> bool {
+    err.chain().any(|e| e.downcast_ref::<std::io::Error>().is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe))
+}
+
+/// Reads a take with a progress bar; prints the reader's warnings when `notes`.
+pub fn read_take(
+    path: &std::path::Path,
+    opts: &orthoblend::mocap::ReadOptions,
+    ui: &Ui,
+    notes: bool,
+) -> anyhow::Result<orthoblend::mocap::Loaded> {
+    let bar = ui.progress(0, "reading");
+    let loaded = orthoblend::mocap::read_with_progress(path, opts, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    for w in loaded.warnings.iter().filter(|_| notes) {
+        ui.note(&format!("{}: {w}", path.display()));
+    }
+    Ok(loaded)
+}

@@ -1,0 +1,196 @@
+//! Bad input of every kind gives a clear error and never a panic: truncated, mutated and
+//! corrupted real files, wrong magic, huge counts, NaN, duplicate labels, empty files, a folder.
+
+mod common;
+
+use orthoblend::mocap::{self, ReadOptions};
+use orthoblend::sample::Rng;
+use std::path::{Path, PathBuf};
+
+/// Reads `bytes` as `name` (the extension picks the format); panics only if the reader did.
+fn read_bytes(dir: &Path, name: &str, bytes: &[u8]) -> Result<mocap::Loaded, String> {
+    let path = dir.join(name);
+    std::fs::write(&path, bytes).unwrap();
+    let result = std::panic::catch_unwind(|| mocap::read(&path, &ReadOptions::default()));
+    match result {
+        Ok(Ok(loaded)) => {
+            loaded.take.check().unwrap_or_else(|e| panic!("{name}: reader returned an inconsistent take: {e}"));
+            Ok(loaded)
+        }
+        Ok(Err(e)) => {
+            let msg = e.to_string();
+            assert!(msg.contains(name), "error does not name the file: {msg}");
+            Err(msg)
+        }
+        Err(_) => panic!("reader panicked on a mutation of {name}"),
+    }
+}
+
+fn real_c3d_files() -> Vec<PathBuf> {
+    let Some(dir) = common::shared("data/c3d/c3d-org") else { return Vec::new() };
+    [
+        "sample_01/Eb015pi.c3d",
+        "sample_01/Eb015vr.c3d",
+        "sample_01/Eb015sr.c3d",
+        "sample_02/sgi_int.c3d",
+        "sample_13/Dance.c3d",
+        "sample_28/type1.C3D",
+    ]
+    .iter()
+    .map(|f| dir.join(f))
+    .collect()
+}
+
+fn mutate(rng: &mut Rng, bytes: &[u8], focus: usize) -> Vec<u8> {
+    let mut b = bytes.to_vec();
+    match rng.below(4) {
+        0 => b.truncate(rng.below(b.len())),
+        1 => {
+            for _ in 0..1 + rng.below(8) {
+                let i = rng.below(focus.min(b.len()));
+                b[i] = rng.next_u64() as u8;
+            }
+        }
+        2 => {
+            // A 16-bit field set to an extreme value, where headers and parameter entries live.
+            let i = rng.below(focus.min(b.len()) - 1);
+            let v = [0u16, 1, 0x7fff, 0x8000, 0xffff][rng.below(5)];
+            b[i..i + 2].copy_from_slice(&v.to_le_bytes());
+        }
+        _ => {
+            let i = rng.below(b.len());
+            b.splice(i..i, (0..rng.below(64)).map(|_| rng.next_u64() as u8));
+        }
+    }
+    b
+}
+
+#[test]
+fn mutated_real_c3d_files_never_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = Rng::new(7);
+    let mut files = real_c3d_files();
+    let sample = common::root().join("samples/take.c3d");
+    files.push(sample);
+    let (mut refused, mut read) = (0, 0);
+    for path in files {
+        let bytes = std::fs::read(&path).unwrap();
+        // The header and parameter section are where a mutation changes the interpretation.
+        let focus = 512 * 12;
+        for _ in 0..300 {
+            match read_bytes(dir.path(), "mutant.c3d", &mutate(&mut rng, &bytes, focus)) {
+                Ok(_) => read += 1,
+                Err(_) => refused += 1,
+            }
+        }
+    }
+    assert!(refused > 0 && read > 0, "{refused} refused, {read} read");
+}
+
+#[test]
+fn truncated_c3d_is_refused_or_read_with_a_warning() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(common::root().join("samples/take.c3d")).unwrap();
+    let whole = read_bytes(dir.path(), "whole.c3d", &bytes).unwrap().take.frames;
+    for cut in [0, 1, 2, 100, 511, 512, 513, 1024, 2000, 5000, bytes.len() / 2, bytes.len() - 1] {
+        match read_bytes(dir.path(), "cut.c3d", &bytes[..cut]) {
+            Err(e) => assert!(e.contains("byte") || e.contains("bytes"), "{e}"),
+            Ok(l) => {
+                assert!(l.take.frames < whole, "cut at {cut} still reads {} frames", l.take.frames);
+                assert!(l.warnings.iter().any(|w| w.contains("truncated")), "cut at {cut}: {:?}", l.warnings);
+            }
+        }
+    }
+}
+
+#[test]
+fn huge_counts_are_checked_before_allocating() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = std::fs::read(common::root().join("samples/take.c3d")).unwrap();
+    bytes.truncate(512 * 20);
+    // 65,535 points and frames claimed in the header of a 10 kB file.
+    bytes[2..4].copy_from_slice(&0xffffu16.to_le_bytes());
+    bytes[8..10].copy_from_slice(&0xffffu16.to_le_bytes());
+    // Only what the file holds is allocated and read, and the reader says it is short.
+    let l = read_bytes(dir.path(), "huge.c3d", &bytes).unwrap();
+    assert_eq!(l.take.markers(), 94, "POINT:USED wins over the header");
+    assert!(l.take.frames * 94 * 16 <= bytes.len());
+    assert!(l.warnings.iter().any(|w| w.contains("65535 frames") && w.contains("truncated")), "{:?}", l.warnings);
+    // No whole frame at all is an error.
+    bytes.truncate(512 * 4 + 100);
+    let e = read_bytes(dir.path(), "huge.c3d", &bytes).unwrap_err();
+    assert!(e.contains("no whole frame"), "{e}");
+}
+
+#[test]
+fn wrong_magic_empty_files_and_folders_are_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = read_bytes(dir.path(), "empty.c3d", b"").unwrap_err();
+    assert!(e.contains("0 bytes"), "{e}");
+    let e = read_bytes(dir.path(), "gif.c3d", &b"GIF89a-not-mocap".repeat(100)).unwrap_err();
+    assert!(e.contains("not a C3D file"), "{e}");
+    for name in ["empty.trc", "empty.csv"] {
+        let e = read_bytes(dir.path(), name, b"").unwrap_err();
+        assert!(e.contains("empty"), "{e}");
+    }
+    let folder = dir.path().join("folder.c3d");
+    std::fs::create_dir(&folder).unwrap();
+    let e = mocap::read(&folder, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("directory"), "{e}");
+    let e = mocap::read(&dir.path().join("missing.trc"), &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("missing.trc"), "{e}");
+    let e = mocap::read(&dir.path().join("take.xyz"), &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("--format"), "{e}");
+}
+
+const TRC: &str = "PathFileType\t4\t(X/Y/Z)\tt.trc\n\
+DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n\
+100\t100\t2\t2\tmm\t100\t1\t2\n\
+Frame#\tTime\tA\t\t\tB\t\t\n\
+\t\tX1\tY1\tZ1\tX2\tY2\tZ2\n\
+1\t0\t1\t2\t3\t4\t5\t6\n\
+2\t0.01\t1\t2\t3\t\t\t\n";
+
+#[test]
+fn text_formats_report_the_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = read_bytes(dir.path(), "good.trc", TRC.as_bytes()).unwrap().take;
+    assert_eq!((good.frames, good.gap_count()), (2, 1));
+    let e = read_bytes(dir.path(), "bad.trc", TRC.replace("\t5\t", "\tfive\t").as_bytes()).unwrap_err();
+    assert!(e.contains("line 6") && e.contains("'five'"), "{e}");
+    let e = read_bytes(dir.path(), "rate.trc", TRC.replace("100\t100\t2", "-5\t100\t2").as_bytes()).unwrap_err();
+    assert!(e.contains("line 3"), "{e}");
+    let e = read_bytes(dir.path(), "magic.trc", TRC.replace("PathFileType", "Hello").as_bytes()).unwrap_err();
+    assert!(e.contains("line 1") && e.contains("PathFileType"), "{e}");
+    let e = read_bytes(dir.path(), "extra.trc", format!("{TRC}3\t0.02\t1\t2\t3\t4\t5\t6\t7\n").as_bytes()).unwrap_err();
+    assert!(e.contains("line 8"), "{e}");
+    // NaN cells are gaps, not numbers.
+    let nan = read_bytes(dir.path(), "nan.trc", TRC.replace("\t1\t2\t3\t4", "\tNaN\t2\t3\t4").as_bytes()).unwrap();
+    assert_eq!(nan.take.gap_count(), 2);
+    // Duplicate labels read, with a warning; a layout that uses them is refused (layout tests).
+    let dup = read_bytes(dir.path(), "dup.trc", TRC.replace("\tB\t", "\tA\t").as_bytes()).unwrap();
+    assert!(dup.warnings.iter().any(|w| w.contains("more than once")), "{:?}", dup.warnings);
+    assert!(dup.take.marker("A").is_err());
+
+    let csv = "frame,time,A_x,A_y,A_z\n1,0,1,2,3\n2,0.01,1,2,\n";
+    assert_eq!(read_bytes(dir.path(), "good.csv", csv.as_bytes()).unwrap().take.gap_count(), 1);
+    let e = read_bytes(dir.path(), "cols.csv", csv.replace("A_z", "B_z").as_bytes()).unwrap_err();
+    assert!(e.contains("line 1") && e.contains("A_z"), "{e}");
+    let e = read_bytes(dir.path(), "time.csv", csv.replace("2,0.01", "2,0").as_bytes()).unwrap_err();
+    assert!(e.contains("time"), "{e}");
+    let e = read_bytes(dir.path(), "junk.csv", b"\x01\x02garbage\n").unwrap_err();
+    assert!(e.contains("line 1"), "{e}");
+}
+
+#[test]
+fn mutated_text_files_never_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rng = Rng::new(11);
+    let csv = "frame,time,A_x,A_y,A_z,B_x,B_y,B_z\n1,0,1,2,3,4,5,6\n2,0.01,1,2,3,4,5,6\n3,0.02,,,,4,5,6\n";
+    for (name, text) in [("m.trc", TRC), ("m.csv", csv)] {
+        for _ in 0..500 {
+            let b = mutate(&mut rng, text.as_bytes(), text.len());
+            let _ = read_bytes(dir.path(), name, &b);
+        }
+    }
+}

@@ -1,0 +1,104 @@
+//! The command line: exit codes, one-line errors, inspect and convert on the sample.
+
+mod common;
+
+use assert_cmd::Command;
+
+fn orthoblend() -> Command {
+    Command::cargo_bin("orthoblend").unwrap()
+}
+
+fn sample(name: &str) -> std::path::PathBuf {
+    common::root().join("samples").join(name)
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    for sub in [&["--help"][..], &["inspect", "--help"], &["convert", "--help"], &["sample", "--help"]] {
+        orthoblend().args(sub).assert().success();
+    }
+    orthoblend().arg("frobnicate").assert().code(2);
+    orthoblend().arg("inspect").assert().code(2);
+}
+
+#[test]
+fn inspect_reports_the_sample() {
+    let out = orthoblend().arg("inspect").arg(sample("take.c3d")).assert().success().get_output().stdout.clone();
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.contains("1200 (from 1) at 120 Hz"), "{text}");
+    assert!(text.contains("markers     94"), "{text}");
+    let out =
+        orthoblend().args(["inspect", "--json"]).arg(sample("take.trc")).assert().success().get_output().stdout.clone();
+    let json: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(json["frames"], 1200);
+    assert_eq!(json["units"], "mm");
+    assert_eq!(json["marker_gaps"].as_array().unwrap().len(), 94);
+    assert!(json["gaps"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn bad_input_exits_2_with_one_line_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nope.c3d");
+    let junk = dir.path().join("junk.c3d");
+    std::fs::write(&junk, b"definitely not a c3d file, but long enough to have a header".repeat(20)).unwrap();
+    for path in [missing, junk, dir.path().to_path_buf().join(".")] {
+        let out =
+            orthoblend().arg("inspect").arg(&path).arg("--format").arg("c3d").assert().code(2).get_output().clone();
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.starts_with("orthoblend: "), "{err}");
+    }
+}
+
+#[test]
+fn convert_between_formats_and_stabilize() {
+    let dir = tempfile::tempdir().unwrap();
+    let trc = dir.path().join("t.trc");
+    let csv = dir.path().join("t.csv");
+    let c3d = dir.path().join("t.c3d");
+    orthoblend().arg("-q").arg("convert").arg(sample("take.c3d")).arg(&trc).assert().success();
+    orthoblend().arg("-q").arg("convert").arg(&trc).arg(&csv).assert().success();
+    orthoblend().arg("-q").arg("convert").arg(&csv).arg(&c3d).assert().success();
+    let read = |p: &std::path::Path| orthoblend::mocap::read(p, &Default::default()).unwrap().take;
+    assert_eq!(read(&c3d), read(&sample("take.c3d")), "C3D -> TRC -> CSV -> C3D is lossless");
+
+    let stab = dir.path().join("stab.c3d");
+    let out = orthoblend()
+        .arg("convert")
+        .arg(sample("take.c3d"))
+        .arg(&stab)
+        .arg("--layout")
+        .arg(sample("layout.toml"))
+        .arg("--stabilize")
+        .assert()
+        .success()
+        .get_output()
+        .clone();
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.contains("head motion removed with 4 markers"), "{err}");
+    assert!(err.contains("12 frames interpolated"), "{err}");
+    // The head markers stand still after stabilization (to about the marker noise).
+    let t = read(&stab);
+    let head = t.marker("HEAD1").unwrap();
+    let (a, b) = (t.position(0, head), t.position(1000, head));
+    let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+    assert!(d < 1.0, "HEAD1 moved {d} mm");
+
+    orthoblend().arg("convert").arg(sample("take.c3d")).arg(&stab).arg("--stabilize").assert().code(2);
+    let layout = dir.path().join("bad.toml");
+    std::fs::write(&layout, "[[region]]\nname = \"jaw\"\nmarkers = [\"NOPE\"]\ncomponents = 1\n").unwrap();
+    let out = orthoblend()
+        .arg("convert")
+        .arg(sample("take.c3d"))
+        .arg(&stab)
+        .arg("--layout")
+        .arg(&layout)
+        .arg("--stabilize")
+        .assert()
+        .code(2)
+        .get_output()
+        .clone();
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert!(err.contains("bad.toml: line 3: marker 'NOPE' is not in the take"), "{err}");
+}
