@@ -8,6 +8,7 @@
 pub mod error;
 pub mod layout;
 pub mod mocap;
+pub mod model;
 pub mod sample;
 
 pub use error::{Error, Location, Result};

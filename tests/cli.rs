@@ -14,7 +14,9 @@ fn sample(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in [&["--help"][..], &["inspect", "--help"], &["convert", "--help"], &["sample", "--help"]] {
+    for sub in
+        [&["--help"][..], &["inspect", "--help"], &["convert", "--help"], &["sample", "--help"], &["analyze", "--help"]]
+    {
         orthoblend().args(sub).assert().success();
     }
     orthoblend().arg("frobnicate").assert().code(2);
@@ -101,4 +103,26 @@ fn convert_between_formats_and_stabilize() {
         .clone();
     let err = String::from_utf8(out.stderr).unwrap();
     assert!(err.contains("bad.toml: line 3: marker 'NOPE' is not in the take"), "{err}");
+}
+
+#[test]
+fn analyze_reports_the_model_for_people_and_machines() {
+    let args = |json: bool| {
+        let mut c = orthoblend();
+        c.arg("-q").arg("analyze").arg("--mocap").arg(sample("take.c3d")).arg("--layout").arg(sample("layout.toml"));
+        if json {
+            c.arg("--json");
+        }
+        String::from_utf8(c.assert().success().get_output().stdout.clone()).unwrap()
+    };
+    let text = args(false);
+    for want in ["lower_lip", "30 blendshapes", "orthogonality error", "marker samples filled", "better estimator"] {
+        assert!(text.contains(want), "{want} missing from:\n{text}");
+    }
+    let json: serde_json::Value = serde_json::from_str(&args(true)).unwrap();
+    assert_eq!(json["blendshapes"], 30);
+    assert_eq!(json["regions"].as_array().unwrap().len(), 10);
+    assert!(json["orthogonality_error"].as_f64().unwrap() < 1e-9);
+    assert_eq!(json["propagation"]["regions"][0]["region"], "forehead");
+    orthoblend().args(["analyze", "--mocap", "nope.c3d", "--layout"]).arg(sample("layout.toml")).assert().code(2);
 }

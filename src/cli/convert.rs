@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use orthoblend::layout::Layout;
-use orthoblend::mocap::{self, stabilize, Format, ReadOptions, Units};
+use orthoblend::mocap::{self, stabilize, Format, Units};
 
 use super::Ui;
 
@@ -21,15 +21,11 @@ pub struct Args {
     /// Remove head motion using the layout's stabilization markers (needs --layout).
     #[arg(long, requires = "layout")]
     stabilize: bool,
-    /// Read the input as this format (c3d, trc, csv), whatever its extension.
-    #[arg(long)]
-    format: Option<Format>,
+    #[command(flatten)]
+    read: super::MocapArgs,
     /// Write the output as this format, whatever its extension.
     #[arg(long)]
     output_format: Option<Format>,
-    /// Frame rate for inputs that carry none (header-less CSV).
-    #[arg(long)]
-    rate: Option<f64>,
     /// Rescale the output to these units (mm, cm, m).
     #[arg(long)]
     units: Option<Units>,
@@ -37,7 +33,7 @@ pub struct Args {
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let layout = a.layout.as_deref().map(Layout::read).transpose()?;
-    let opts = ReadOptions { format: a.format, rate: a.rate, units: layout.as_ref().and_then(|l| l.mocap_units) };
+    let opts = a.read.options(layout.as_ref().and_then(|l| l.mocap_units));
     let mut take = super::read_take(&a.input, &opts, ui, true)?.take;
     if a.stabilize {
         let Some(layout) = &layout else { bail!("--stabilize needs --layout") };

@@ -5,7 +5,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use orthoblend::mocap::{Format, ReadOptions, TakeReport, Units};
+use orthoblend::mocap::{TakeReport, Units};
 
 use super::Ui;
 
@@ -16,12 +16,8 @@ pub struct Args {
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
-    /// Read as this format, whatever the extension says (c3d, trc, csv).
-    #[arg(long)]
-    format: Option<Format>,
-    /// Frame rate for files that carry none (header-less CSV).
-    #[arg(long)]
-    rate: Option<f64>,
+    #[command(flatten)]
+    read: super::MocapArgs,
     /// Declare the coordinates to be in these units (mm, cm, m), whatever the file says.
     #[arg(long)]
     units: Option<Units>,
@@ -31,7 +27,7 @@ pub struct Args {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
-    let loaded = super::read_take(&a.file, &ReadOptions { format: a.format, rate: a.rate, units: a.units }, ui, false)?;
+    let loaded = super::read_take(&a.file, &a.read.options(a.units), ui, false)?;
     let report = TakeReport::new(&a.file, &loaded);
     let mut out = std::io::stdout().lock();
     if a.json {

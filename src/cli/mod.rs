@@ -1,5 +1,6 @@
 //! Subcommands: one file each, an args struct plus `run`.
 
+mod analyze;
 mod convert;
 mod inspect;
 mod sample;
@@ -27,6 +28,26 @@ enum Command {
     Convert(convert::Args),
     /// Write the embedded sample: face mesh, layout, take (C3D and TRC) and ground truth.
     Sample(sample::Args),
+    /// Fit the orthogonal blendshape model to a take and report what it explains.
+    Analyze(analyze::Args),
+}
+
+/// How to read a mocap input when the file does not say everything itself.
+#[derive(clap::Args)]
+pub struct MocapArgs {
+    /// Read the capture as this format (c3d, trc, csv), whatever its extension.
+    #[arg(long)]
+    pub format: Option<orthoblend::mocap::Format>,
+    /// Frame rate for captures that carry none (header-less CSV).
+    #[arg(long)]
+    pub rate: Option<f64>,
+}
+
+impl MocapArgs {
+    /// The read options, with `units` declared when given.
+    pub fn options(&self, units: Option<orthoblend::mocap::Units>) -> orthoblend::mocap::ReadOptions {
+        orthoblend::mocap::ReadOptions { format: self.format, rate: self.rate, units }
+    }
 }
 
 /// Output settings every subcommand shares.
@@ -65,6 +86,7 @@ pub fn main() -> ExitCode {
         Command::Inspect(a) => inspect::run(a, &ui),
         Command::Convert(a) => convert::run(a, &ui),
         Command::Sample(a) => sample::run(a, &ui),
+        Command::Analyze(a) => analyze::run(a, &ui),
     };
     match result {
         Ok(code) => code,

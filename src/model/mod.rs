@@ -1,0 +1,564 @@
+//! The orthogonal blendshape model (Li and Deng 2007): region PCA of the stabilized marker motion,
+//! a hierarchy of PCA spaces above the regions for weight propagation, and weight curves.
+//!
+//! Model coordinates are the x, y, z of every modelled marker, region by region, in the take's
+//! units, in the stabilized (head) frame. Region `i` keeps `k_i` eigenvectors `b_ij` with
+//! standard deviations `sigma_ij`; blendshape `<region>_<j>` is the displacement
+//! `sigma_ij * b_ij`, so a frame is
+//!
+//! ```text
+//! markers = mean + sum_i sum_j w_ij * sigma_ij * b_ij
+//! ```
+//!
+//! with weights `w` in standard deviations of the capture (1.0 = one sigma). Regions share no
+//! markers and each region's eigenvectors are orthonormal, so all blendshapes are orthogonal.
+
+mod analyze;
+mod curves;
+mod pca;
+mod propagate;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+pub use analyze::{analyze, Analysis, SpaceReport, StabilizationReport};
+pub use curves::{CatmullRom, CubicSpline};
+pub use propagate::{propagation_check, Estimator, PropagationCheck, RegionCheck};
+
+use crate::error::{Error, Result};
+use crate::layout::{Components, Layout};
+use crate::mocap::stabilize::HeadMotion;
+use crate::mocap::{Take, Units};
+
+/// A truncated PCA space: of one region (a leaf) or of a node of the hierarchy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Subspace {
+    /// Region or node name.
+    pub name: String,
+    /// The leaf regions it covers (indices into [`Model::regions`]), in model order.
+    pub regions: Vec<usize>,
+    /// Mean of its coordinates.
+    pub mean: Vec<f64>,
+    /// Kept eigenvectors, `components x dims`, row-major, orthonormal rows.
+    pub basis: Vec<f64>,
+    /// Standard deviation of each kept component (square root of its eigenvalue).
+    pub sigmas: Vec<f64>,
+    /// All eigenvalues, descending (for variance explained and truncation error).
+    pub eigenvalues: Vec<f64>,
+    /// Frames the covariance came from.
+    pub frames: usize,
+}
+
+impl Subspace {
+    /// Number of coordinates.
+    pub fn dims(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// Number of kept components.
+    pub fn components(&self) -> usize {
+        self.sigmas.len()
+    }
+
+    /// Eigenvector `j`.
+    pub fn vector(&self, j: usize) -> &[f64] {
+        let d = self.dims();
+        &self.basis[j * d..(j + 1) * d]
+    }
+
+    /// Variance of the components beyond the kept ones, per coordinate: the noise level of the
+    /// probabilistic PCA model, used to regularise fits to partial data.
+    pub fn residual_variance(&self) -> f64 {
+        let (d, k) = (self.dims(), self.components());
+        let dropped: f64 = self.eigenvalues[k..].iter().sum();
+        let floor = 1e-9 * self.eigenvalues.first().copied().unwrap_or(1.0).max(f64::MIN_POSITIVE);
+        if d > k {
+            (dropped / (d - k) as f64).max(floor)
+        } else {
+            floor
+        }
+    }
+
+    /// Fraction of the variance explained by the first `k` components.
+    pub fn explained(&self, k: usize) -> f64 {
+        let total: f64 = self.eigenvalues.iter().sum();
+        if total > 0.0 {
+            self.eigenvalues[..k.min(self.eigenvalues.len())].iter().sum::<f64>() / total
+        } else {
+            1.0
+        }
+    }
+
+    /// The most likely component coefficients (not yet in sigmas) given the coordinates at
+    /// `known` with values `x` (deviations from the mean): least squares regularised by the
+    /// eigenvalues, `(B_K B_K^T / s2 + diag(1 / lambda)) c = B_K x / s2`.
+    pub fn fit_partial(&self, known: &[usize], x: &[f64]) -> Vec<f64> {
+        let (d, k) = (self.dims(), self.components());
+        let s2 = self.residual_variance();
+        let mut a = nalgebra::DMatrix::<f64>::zeros(k, k);
+        let mut rhs = nalgebra::DVector::<f64>::zeros(k);
+        for (&c, &v) in known.iter().zip(x) {
+            for i in 0..k {
+                let bi = self.basis[i * d + c];
+                rhs[i] += bi * v / s2;
+                for j in 0..=i {
+                    a[(i, j)] += bi * self.basis[j * d + c] / s2;
+                }
+            }
+        }
+        for i in 0..k {
+            for j in 0..i {
+                a[(j, i)] = a[(i, j)];
+            }
+            a[(i, i)] += 1.0 / (self.sigmas[i] * self.sigmas[i]).max(f64::MIN_POSITIVE);
+        }
+        match a.cholesky() {
+            Some(ch) => ch.solve(&rhs).iter().copied().collect(),
+            None => vec![0.0; k],
+        }
+    }
+}
+
+/// A child in the hierarchy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Child {
+    /// A leaf region (index into [`Model::regions`]).
+    Region(usize),
+    /// A node (index into [`Model::nodes`]).
+    Node(usize),
+}
+
+/// An internal node of the hierarchy.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Node {
+    /// Its PCA space.
+    pub space: Subspace,
+    /// Its children.
+    pub children: Vec<Child>,
+}
+
+/// The stabilization reference the model was built in: head markers and their reference shape.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stabilization {
+    /// Labels of the stabilization markers.
+    pub labels: Vec<String>,
+    /// Their reference positions, `markers x 3`, in the model's units.
+    pub reference: Vec<f32>,
+}
+
+impl From<&HeadMotion> for Stabilization {
+    fn from(m: &HeadMotion) -> Self {
+        Stabilization { labels: m.labels.clone(), reference: m.reference.clone() }
+    }
+}
+
+/// The whole model: what a glTF asset carries so that it can be turned back into mocap.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Model {
+    /// The layout it was built from.
+    pub layout: Layout,
+    /// Modelled marker labels in model order (region by region).
+    pub markers: Vec<String>,
+    /// Start of each region's coordinates in model coordinates (`regions + 1` entries).
+    pub offsets: Vec<usize>,
+    /// Leaf regions, in layout order.
+    pub regions: Vec<Subspace>,
+    /// Hierarchy nodes, children before parents.
+    pub nodes: Vec<Node>,
+    /// Frame rate of the capture (Hz).
+    pub rate: f64,
+    /// Units of the capture and of every mean and basis.
+    pub units: Units,
+    /// The head-motion reference, when the take was stabilized.
+    pub stabilization: Option<Stabilization>,
+}
+
+/// Per-frame blendshape weights, `frames x blendshapes`, in sigmas.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Weights {
+    /// Blendshape names, `<region>_<k>`.
+    pub names: Vec<String>,
+    /// Number of frames.
+    pub frames: usize,
+    /// `frames x names.len()` weights.
+    pub values: Vec<f32>,
+}
+
+impl Weights {
+    /// The weights of frame `f`.
+    pub fn frame(&self, f: usize) -> &[f32] {
+        let n = self.names.len();
+        &self.values[f * n..(f + 1) * n]
+    }
+}
+
+/// The weights of a take and what projecting it had to fill in.
+#[derive(Debug, Clone)]
+pub struct Projection {
+    /// The weights.
+    pub weights: Weights,
+    /// Marker samples that were gaps in the take and that reconstruction fills.
+    pub filled_samples: usize,
+    /// Region-frames fitted to some of their markers only.
+    pub partial_fits: usize,
+    /// Region-frames with no valid marker, whose weights were interpolated in time.
+    pub interpolated: usize,
+}
+
+/// How many components a count or variance setting keeps for these eigenvalues.
+fn keep(c: Components, eigenvalues: &[f64]) -> usize {
+    match c {
+        Components::Count(n) => n.min(eigenvalues.len()),
+        Components::Variance(v) => {
+            let total: f64 = eigenvalues.iter().sum();
+            let mut acc = 0.0;
+            for (i, e) in eigenvalues.iter().enumerate() {
+                acc += e;
+                if total <= 0.0 || acc >= v * total * (1.0 - 1e-12) {
+                    return i + 1;
+                }
+            }
+            eigenvalues.len()
+        }
+    }
+}
+
+fn subspace(name: &str, regions: Vec<usize>, mean: Vec<f64>, cov: &[f64], frames: usize, c: Components) -> Subspace {
+    let d = mean.len();
+    let (eigenvalues, vectors) = pca::eigen(cov, d);
+    let k = keep(c, &eigenvalues);
+    Subspace {
+        name: name.to_string(),
+        regions,
+        mean,
+        basis: vectors[..k * d].to_vec(),
+        sigmas: eigenvalues[..k].iter().map(|e| e.sqrt()).collect(),
+        eigenvalues,
+        frames,
+    }
+}
+
+impl Model {
+    /// Fits the model to a stabilized take over the frames `train` (all frames when `None`).
+    pub fn fit(take: &Take, layout: &Layout, train: Option<std::ops::Range<usize>>) -> Result<Model> {
+        let resolved = layout.resolve(take)?;
+        let range = train.unwrap_or(0..take.frames);
+        let moments = pca::moments(take, &resolved.regions, &|f| range.contains(&f));
+        let mut regions = Vec::new();
+        for (i, r) in layout.regions.iter().enumerate() {
+            let n = moments.frames(i);
+            if n < 2 {
+                return Err(Error::Invalid(format!(
+                    "region '{}' has {n} frames with all its markers; PCA needs at least 2",
+                    r.name
+                )));
+            }
+            regions.push(subspace(&r.name, vec![i], moments.mean(i), &moments.covariance(&[i]), n, r.components));
+        }
+        // Nodes: the leaves under each, in model order.
+        let mut nodes: Vec<Node> = Vec::new();
+        for n in &layout.nodes {
+            let mut children = Vec::new();
+            let mut leaves = Vec::new();
+            for c in &n.children {
+                if let Some(i) = layout.regions.iter().position(|r| &r.name == c) {
+                    children.push(Child::Region(i));
+                    leaves.push(i);
+                } else if let Some(j) = nodes.iter().position(|m| &m.space.name == c) {
+                    children.push(Child::Node(j));
+                    leaves.extend(&nodes[j].space.regions);
+                }
+            }
+            leaves.sort_unstable();
+            let mean: Vec<f64> = leaves.iter().flat_map(|&i| moments.mean(i)).collect();
+            let frames = leaves.iter().map(|&i| moments.frames(i)).min().unwrap_or(0);
+            let space = subspace(&n.name, leaves.clone(), mean, &moments.covariance(&leaves), frames, n.components);
+            nodes.push(Node { space, children });
+        }
+        Ok(Model {
+            layout: layout.clone(),
+            markers: layout.modelled_markers().iter().map(|s| s.to_string()).collect(),
+            offsets: moments.offsets.clone(),
+            regions,
+            nodes,
+            rate: take.rate,
+            units: take.units,
+            stabilization: None,
+        })
+    }
+
+    /// Number of model coordinates.
+    pub fn dims(&self) -> usize {
+        *self.offsets.last().unwrap_or(&0)
+    }
+
+    /// Blendshape names, `<region>_<k>` with k from 1, region by region.
+    pub fn blendshape_names(&self) -> Vec<String> {
+        self.regions.iter().flat_map(|r| (1..=r.components()).map(move |k| format!("{}_{k}", r.name))).collect()
+    }
+
+    /// Start of each region's weights in a frame's weight vector (`regions + 1` entries).
+    pub fn weight_offsets(&self) -> Vec<usize> {
+        let mut o = vec![0];
+        for r in &self.regions {
+            o.push(o.last().copied().unwrap_or(0) + r.components());
+        }
+        o
+    }
+
+    /// The full mean shape in model coordinates.
+    pub fn mean(&self) -> Vec<f64> {
+        self.regions.iter().flat_map(|r| r.mean.iter().copied()).collect()
+    }
+
+    /// Blendshape displacements, `blendshapes x dims` row-major: `sigma_ij * b_ij` embedded in
+    /// model coordinates.
+    pub fn blendshapes(&self) -> Vec<f64> {
+        let d = self.dims();
+        let mut out = Vec::new();
+        for (i, r) in self.regions.iter().enumerate() {
+            for j in 0..r.components() {
+                let mut row = vec![0.0; d];
+                for (c, v) in r.vector(j).iter().enumerate() {
+                    row[self.offsets[i] + c] = v * r.sigmas[j];
+                }
+                out.extend(row);
+            }
+        }
+        out
+    }
+
+    /// Largest `|B^T B - I|` over the unit eigenvectors of all regions together.
+    pub fn orthogonality_error(&self) -> f64 {
+        let d = self.dims();
+        let mut unit: Vec<Vec<f64>> = Vec::new();
+        for (i, r) in self.regions.iter().enumerate() {
+            for j in 0..r.components() {
+                let mut row = vec![0.0; d];
+                row[self.offsets[i]..self.offsets[i + 1]].copy_from_slice(r.vector(j));
+                unit.push(row);
+            }
+        }
+        let mut worst = 0.0f64;
+        for a in 0..unit.len() {
+            for b in 0..=a {
+                let dot: f64 = unit[a].iter().zip(&unit[b]).map(|(x, y)| x * y).sum();
+                worst = worst.max((dot - if a == b { 1.0 } else { 0.0 }).abs());
+            }
+        }
+        worst
+    }
+
+    /// Marker coordinates (model order) of one frame's weights.
+    pub fn shape(&self, weights: &[f64]) -> Vec<f64> {
+        let mut x = Vec::with_capacity(self.dims());
+        let wo = self.weight_offsets();
+        for (i, r) in self.regions.iter().enumerate() {
+            let d = r.dims();
+            let start = x.len();
+            x.extend_from_slice(&r.mean);
+            for j in 0..r.components() {
+                let s = weights[wo[i] + j] * r.sigmas[j];
+                for (xc, b) in x[start..start + d].iter_mut().zip(r.vector(j)) {
+                    *xc += s * b;
+                }
+            }
+        }
+        x
+    }
+
+    /// Weights of one region from its coordinates (deviations from nothing: raw positions),
+    /// `known` marking which coordinates are valid. `None` when none is.
+    fn region_weights(&self, i: usize, x: &[f64], known: &[bool]) -> Option<Vec<f64>> {
+        let r = &self.regions[i];
+        let d = r.dims();
+        if known.iter().all(|k| *k) {
+            return Some(
+                (0..r.components())
+                    .map(|j| {
+                        let b = r.vector(j);
+                        (0..d).map(|c| b[c] * (x[c] - r.mean[c])).sum::<f64>() / r.sigmas[j].max(f64::MIN_POSITIVE)
+                    })
+                    .collect(),
+            );
+        }
+        let idx: Vec<usize> = (0..d).filter(|&c| known[c]).collect();
+        if idx.is_empty() {
+            return None;
+        }
+        let dev: Vec<f64> = idx.iter().map(|&c| x[c] - r.mean[c]).collect();
+        let c = r.fit_partial(&idx, &dev);
+        Some(c.iter().zip(&r.sigmas).map(|(c, s)| c / s.max(f64::MIN_POSITIVE)).collect())
+    }
+
+    /// Weights of a frame's complete model coordinates.
+    pub fn weights_of_shape(&self, x: &[f64]) -> Vec<f64> {
+        let mut w = Vec::new();
+        for i in 0..self.regions.len() {
+            let s = &x[self.offsets[i]..self.offsets[i + 1]];
+            w.extend(self.region_weights(i, s, &vec![true; s.len()]).unwrap_or_default());
+        }
+        w
+    }
+
+    /// Indices into `take` of the modelled markers, in model order.
+    pub fn marker_indices(&self, take: &Take) -> Result<Vec<usize>> {
+        self.markers.iter().map(|m| take.marker(m)).collect()
+    }
+
+    /// Projects a (stabilized) take to weights. Incomplete region-frames get the most likely
+    /// weights given their valid markers; region-frames with none are interpolated in time.
+    pub fn project(&self, take: &Take) -> Result<Projection> {
+        if take.units != self.units {
+            return Err(Error::Invalid(format!("the take is in {}, the model in {}", take.units, self.units)));
+        }
+        let idx = self.marker_indices(take)?;
+        let n = self.blendshape_names().len();
+        let wo = self.weight_offsets();
+        let m = take.markers();
+        let mut values = vec![f32::NAN; take.frames * n];
+        let counts: (usize, usize) = values
+            .par_chunks_mut(n.max(1))
+            .enumerate()
+            .map(|(f, out)| {
+                let mut partial = 0;
+                let mut missing = 0;
+                for (i, r) in self.regions.iter().enumerate() {
+                    let d = r.dims();
+                    let mut x = vec![0.0; d];
+                    let mut known = vec![false; d];
+                    for c in 0..d {
+                        let k = idx[(self.offsets[i] + c) / 3];
+                        if take.valid[f * m + k] {
+                            x[c] = take.positions[(f * m + k) * 3 + c % 3] as f64;
+                            known[c] = true;
+                        }
+                    }
+                    match self.region_weights(i, &x, &known) {
+                        Some(w) => {
+                            if !known.iter().all(|k| *k) {
+                                partial += 1;
+                            }
+                            for (o, v) in out[wo[i]..wo[i + 1]].iter_mut().zip(w) {
+                                *o = v as f32;
+                            }
+                        }
+                        None => missing += 1,
+                    }
+                }
+                (partial, missing)
+            })
+            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        // Region-frames with no valid marker: linear in time between the nearest fitted frames.
+        for i in 0..self.regions.len() {
+            let col = wo[i];
+            let fitted: Vec<usize> = (0..take.frames).filter(|&f| !values[f * n + col].is_nan()).collect();
+            if fitted.is_empty() {
+                for f in 0..take.frames {
+                    values[f * n + wo[i]..f * n + wo[i + 1]].fill(0.0);
+                }
+                continue;
+            }
+            let mut next = 0;
+            for f in 0..take.frames {
+                if !values[f * n + col].is_nan() {
+                    continue;
+                }
+                while next < fitted.len() && fitted[next] < f {
+                    next += 1;
+                }
+                let (a, b) = (next.checked_sub(1).map(|p| fitted[p]), fitted.get(next).copied());
+                for j in wo[i]..wo[i + 1] {
+                    values[f * n + j] = match (a, b) {
+                        (Some(a), Some(b)) => {
+                            let s = (f - a) as f32 / (b - a) as f32;
+                            values[a * n + j] + s * (values[b * n + j] - values[a * n + j])
+                        }
+                        (Some(a), None) => values[a * n + j],
+                        (None, Some(b)) => values[b * n + j],
+                        (None, None) => 0.0,
+                    };
+                }
+            }
+        }
+        let filled = (0..take.frames).map(|f| idx.iter().filter(|&&k| !take.valid[f * m + k]).count()).sum();
+        Ok(Projection {
+            weights: Weights { names: self.blendshape_names(), frames: take.frames, values },
+            filled_samples: filled,
+            partial_fits: counts.0,
+            interpolated: counts.1,
+        })
+    }
+
+    /// The take of the modelled markers that `weights` describe (every sample valid).
+    pub fn reconstruct(&self, weights: &Weights) -> Result<Take> {
+        let n = self.blendshape_names().len();
+        if weights.names.len() != n || weights.values.len() != weights.frames * n {
+            return Err(Error::Invalid(format!("weights have {} blendshapes, the model {n}", weights.names.len())));
+        }
+        let d = self.dims();
+        let mut take = Take::empty(self.markers.clone(), self.rate, self.units, weights.frames);
+        take.positions.par_chunks_mut(d.max(1)).enumerate().for_each(|(f, out)| {
+            let w: Vec<f64> = weights.frame(f).iter().map(|&v| v as f64).collect();
+            for (o, v) in out.iter_mut().zip(self.shape(&w)) {
+                *o = v as f32;
+            }
+        });
+        take.valid.fill(true);
+        Ok(take)
+    }
+}
+
+/// Reconstruction error of a model on a take: RMSE (3D distance) per region and per marker, over
+/// the valid samples.
+#[derive(Debug, Clone, Serialize)]
+pub struct TruncationError {
+    /// Per region, RMSE in the take's units.
+    pub regions: Vec<f64>,
+    /// Per modelled marker (model order), RMSE.
+    pub markers: Vec<f64>,
+    /// Per region, what the dropped eigenvalues predict for the complete training frames:
+    /// `sqrt(sum of dropped eigenvalues / markers)`.
+    pub predicted: Vec<f64>,
+}
+
+impl Model {
+    /// RMSE of the model's reconstruction of `take` from `weights` against its valid samples
+    /// (reconstructed in f64).
+    pub fn truncation_error(&self, take: &Take, weights: &Weights) -> Result<TruncationError> {
+        let idx = self.marker_indices(take)?;
+        let mut sq = vec![0.0f64; idx.len()];
+        let mut cnt = vec![0usize; idx.len()];
+        for f in 0..take.frames {
+            let w: Vec<f64> = weights.frame(f).iter().map(|&v| v as f64).collect();
+            let x = self.shape(&w);
+            for (j, &k) in idx.iter().enumerate() {
+                if take.is_valid(f, k) {
+                    let a = take.position(f, k);
+                    sq[j] += (0..3).map(|c| (a[c] as f64 - x[j * 3 + c]).powi(2)).sum::<f64>();
+                    cnt[j] += 1;
+                }
+            }
+        }
+        let markers: Vec<f64> =
+            sq.iter().zip(&cnt).map(|(s, &c)| if c > 0 { (s / c as f64).sqrt() } else { 0.0 }).collect();
+        let regions = (0..self.regions.len())
+            .map(|i| {
+                let r = self.offsets[i] / 3..self.offsets[i + 1] / 3;
+                let (s, c): (f64, usize) =
+                    r.clone().map(|j| (sq[j], cnt[j])).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+                if c > 0 {
+                    (s / c as f64).sqrt()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let predicted = self
+            .regions
+            .iter()
+            .map(|r| (r.eigenvalues[r.components()..].iter().sum::<f64>() / (r.dims() / 3) as f64).sqrt())
+            .collect();
+        Ok(TruncationError { regions, markers, predicted })
+    }
+}

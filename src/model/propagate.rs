@@ -1,0 +1,280 @@
+//! Hierarchical weight propagation (Li and Deng 2007, Algorithm 1, after Zhang et al. 2003,
+//! "Geometry-driven photorealistic facial expression synthesis").
+//!
+//! An edit changes the weights of some regions; its marker displacement `dV` starts as the edit's
+//! displacement. Starting at the edited leaves, the nodes above them are visited upward, then the
+//! rest of the tree downward, each once. At each node the node's part of `dV` is re-estimated in
+//! the node's PCA space and written back to the markers that are free: never to the edited
+//! regions (the animator's edit sticks) nor to constrained ones (locks stick). Constrained leaves
+//! are skipped. The result is projected back to the region weights.
+//!
+//! Two estimators at each node:
+//! - `projection`: the orthogonal projection of `dV` onto the node's subspace (the paper's
+//!   wording);
+//! - `conditional`: the node's coefficients fitted to the fixed markers only (edited and
+//!   constrained), regularised by the eigenvalues, predicting the free ones: the most likely
+//!   completion under the node's Gaussian model. Nodes without fixed markers keep `dV` as is.
+
+use serde::Serialize;
+
+use super::{Child, Model, Subspace};
+use crate::error::{Error, Result};
+use crate::mocap::Take;
+
+/// How a node re-estimates the displacement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Estimator {
+    /// Orthogonal projection onto the node's subspace.
+    #[default]
+    Projection,
+    /// Most likely completion of the free markers given the fixed ones.
+    Conditional,
+}
+
+impl std::str::FromStr for Estimator {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "projection" => Ok(Estimator::Projection),
+            "conditional" => Ok(Estimator::Conditional),
+            _ => Err(format!("unknown estimator '{s}' (expected projection or conditional)")),
+        }
+    }
+}
+
+impl Model {
+    /// Index of the region named `name`.
+    pub fn region(&self, name: &str) -> Result<usize> {
+        self.regions
+            .iter()
+            .position(|r| r.name == name)
+            .ok_or_else(|| Error::Invalid(format!("the model has no region '{name}'")))
+    }
+
+    /// Parent node of each region and of each node (`None` for roots).
+    fn parents(&self) -> (Vec<Option<usize>>, Vec<Option<usize>>) {
+        let mut regions = vec![None; self.regions.len()];
+        let mut nodes = vec![None; self.nodes.len()];
+        for (n, node) in self.nodes.iter().enumerate() {
+            for c in &node.children {
+                match *c {
+                    Child::Region(i) => regions[i] = Some(n),
+                    Child::Node(j) => nodes[j] = Some(n),
+                }
+            }
+        }
+        (regions, nodes)
+    }
+
+    /// Propagates an edit of one frame. `before` are the frame's weights, `after` the same with
+    /// the edit applied; regions whose weights differ by more than `tolerance` are the edited
+    /// ones, and `constrained` (per region) lock regions in place. Returns the propagated weights.
+    pub fn propagate(
+        &self,
+        before: &[f64],
+        after: &[f64],
+        constrained: &[bool],
+        estimator: Estimator,
+        tolerance: f64,
+    ) -> Result<Vec<f64>> {
+        let n = self.weight_offsets()[self.regions.len()];
+        if before.len() != n || after.len() != n || constrained.len() != self.regions.len() {
+            return Err(Error::Invalid(format!(
+                "propagation needs {n} weights and {} region flags",
+                self.regions.len()
+            )));
+        }
+        let wo = self.weight_offsets();
+        let edited: Vec<bool> = (0..self.regions.len())
+            .map(|i| (wo[i]..wo[i + 1]).any(|j| (after[j] - before[j]).abs() > tolerance))
+            .collect();
+        let fixed: Vec<bool> = edited.iter().zip(constrained).map(|(e, c)| *e || *c).collect();
+        let x0 = self.shape(before);
+        let x1 = self.shape(after);
+        let mut dv: Vec<f64> = x1.iter().zip(&x0).map(|(a, b)| a - b).collect();
+        if !edited.iter().any(|e| *e) {
+            return Ok(after.to_vec());
+        }
+        for step in self.visit_order(&edited) {
+            match step {
+                Child::Node(j) => self.estimate(&self.nodes[j].space, &mut dv, &fixed, estimator),
+                Child::Region(i) if !fixed[i] && estimator == Estimator::Projection => {
+                    self.estimate(&self.regions[i], &mut dv, &fixed, estimator)
+                }
+                Child::Region(_) => {}
+            }
+        }
+        let x: Vec<f64> = x0.iter().zip(&dv).map(|(a, b)| a + b).collect();
+        let mut w = self.weights_of_shape(&x);
+        // Edited and constrained regions keep exactly their weights.
+        for i in (0..self.regions.len()).filter(|&i| fixed[i]) {
+            w[wo[i]..wo[i + 1]].copy_from_slice(&after[wo[i]..wo[i + 1]]);
+        }
+        Ok(w)
+    }
+
+    /// The visiting order: the ancestors of the edited leaves bottom-up, then every other node
+    /// and leaf from the roots down, each once.
+    fn visit_order(&self, edited: &[bool]) -> Vec<Child> {
+        let (region_parent, node_parent) = self.parents();
+        let mut seen_nodes = vec![false; self.nodes.len()];
+        let mut up = Vec::new();
+        for (i, _) in edited.iter().enumerate().filter(|(_, e)| **e) {
+            let mut p = region_parent[i];
+            while let Some(j) = p {
+                if !seen_nodes[j] {
+                    seen_nodes[j] = true;
+                    up.push(j);
+                }
+                p = node_parent[j];
+            }
+        }
+        // Children come before parents in `nodes`, so ascending index is bottom-up.
+        up.sort_unstable();
+        let mut order: Vec<Child> = up.iter().map(|&j| Child::Node(j)).collect();
+        let mut stack: Vec<Child> =
+            (0..self.nodes.len()).rev().filter(|&j| node_parent[j].is_none()).map(Child::Node).collect();
+        stack.extend((0..self.regions.len()).rev().filter(|&i| region_parent[i].is_none()).map(Child::Region));
+        let mut seen_regions = edited.to_vec();
+        while let Some(c) = stack.pop() {
+            match c {
+                Child::Node(j) => {
+                    if !seen_nodes[j] {
+                        seen_nodes[j] = true;
+                        order.push(c);
+                    }
+                    stack.extend(self.nodes[j].children.iter().rev().copied());
+                }
+                Child::Region(i) => {
+                    if !seen_regions[i] {
+                        seen_regions[i] = true;
+                        order.push(c);
+                    }
+                }
+            }
+        }
+        order
+    }
+
+    /// Re-estimates the part of `dv` in `space` and writes it back to the free regions.
+    fn estimate(&self, space: &Subspace, dv: &mut [f64], fixed: &[bool], estimator: Estimator) {
+        let d = space.dims();
+        let k = space.components();
+        // The space's coordinates in model coordinates, and which are fixed.
+        let mut coords = Vec::with_capacity(d);
+        let mut is_fixed = Vec::with_capacity(d);
+        for &i in &space.regions {
+            for c in self.offsets[i]..self.offsets[i + 1] {
+                coords.push(c);
+                is_fixed.push(fixed[i]);
+            }
+        }
+        let x: Vec<f64> = coords.iter().map(|&c| dv[c]).collect();
+        let coef: Vec<f64> = match estimator {
+            Estimator::Projection => (0..k).map(|j| space.vector(j).iter().zip(&x).map(|(b, v)| b * v).sum()).collect(),
+            Estimator::Conditional => {
+                let known: Vec<usize> = (0..d).filter(|&c| is_fixed[c]).collect();
+                if known.is_empty() {
+                    return;
+                }
+                let xk: Vec<f64> = known.iter().map(|&c| x[c]).collect();
+                space.fit_partial(&known, &xk)
+            }
+        };
+        for (c, (&mc, &fx)) in coords.iter().zip(&is_fixed).enumerate() {
+            if !fx {
+                dv[mc] = (0..k).map(|j| coef[j] * space.basis[j * d + c]).sum();
+            }
+        }
+    }
+}
+
+/// The propagation check of one edited region on held-out frames.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegionCheck {
+    /// The edited region.
+    pub region: String,
+    /// RMSE of the other regions' markers against the true frames with them at the mean.
+    pub without: f64,
+    /// The same after propagating the edit with the projection estimator.
+    pub projection: f64,
+    /// The same with the conditional estimator.
+    pub conditional: f64,
+}
+
+/// The paper's claim as a number: editing one region and propagating brings the rest of the face
+/// closer to the truth than leaving it at the mean.
+#[derive(Debug, Clone, Serialize)]
+pub struct PropagationCheck {
+    /// Frames the model was trained on (the first part of the take).
+    pub train_frames: usize,
+    /// Held-out frames tested.
+    pub test_frames: usize,
+    /// Per edited region.
+    pub regions: Vec<RegionCheck>,
+    /// The estimator with the lower mean RMSE over all regions.
+    pub better: Estimator,
+}
+
+/// Trains on the first `train` fraction of a stabilized take and tests on the rest: for each
+/// region and each held-out frame, set that region to the frame's true weights and every other
+/// region to its mean, propagate, and compare the other regions' markers with the frame.
+pub fn propagation_check(
+    take: &Take,
+    layout: &crate::layout::Layout,
+    train: f64,
+    max_test_frames: usize,
+) -> Result<PropagationCheck> {
+    let split = ((take.frames as f64) * train).round() as usize;
+    if split < 2 || split >= take.frames {
+        return Err(Error::Invalid(format!("cannot split {} frames at {train}", take.frames)));
+    }
+    let model = Model::fit(take, layout, Some(0..split))?;
+    let idx = model.marker_indices(take)?;
+    let step = ((take.frames - split) / max_test_frames.max(1)).max(1);
+    let test: Vec<usize> = (split..take.frames).step_by(step).collect();
+    let truth = model.project(take)?.weights;
+    let n = model.blendshape_names().len();
+    let wo = model.weight_offsets();
+    let zeros = vec![0.0; n];
+    let free = vec![false; model.regions.len()];
+    let mut regions = Vec::new();
+    for (i, r) in model.regions.iter().enumerate() {
+        let mut sq = [0.0f64; 3];
+        let mut count = 0usize;
+        for &f in &test {
+            let mut after = zeros.clone();
+            for (a, &t) in after[wo[i]..wo[i + 1]].iter_mut().zip(&truth.frame(f)[wo[i]..wo[i + 1]]) {
+                *a = t as f64;
+            }
+            let shapes = [
+                model.shape(&after),
+                model.shape(&model.propagate(&zeros, &after, &free, Estimator::Projection, 0.0)?),
+                model.shape(&model.propagate(&zeros, &after, &free, Estimator::Conditional, 0.0)?),
+            ];
+            for (mi, &k) in idx.iter().enumerate() {
+                let region = model.offsets.partition_point(|&o| o <= mi * 3) - 1;
+                if region == i || !take.is_valid(f, k) {
+                    continue;
+                }
+                let p = take.position(f, k);
+                for (s, shape) in sq.iter_mut().zip(&shapes) {
+                    *s += (0..3).map(|a| (shape[mi * 3 + a] - p[a] as f64).powi(2)).sum::<f64>();
+                }
+                count += 1;
+            }
+        }
+        let rmse = |s: f64| if count > 0 { (s / count as f64).sqrt() } else { 0.0 };
+        regions.push(RegionCheck {
+            region: r.name.clone(),
+            without: rmse(sq[0]),
+            projection: rmse(sq[1]),
+            conditional: rmse(sq[2]),
+        });
+    }
+    let mean = |f: fn(&RegionCheck) -> f64| regions.iter().map(f).sum::<f64>() / regions.len().max(1) as f64;
+    let better =
+        if mean(|r| r.conditional) < mean(|r| r.projection) { Estimator::Conditional } else { Estimator::Projection };
+    Ok(PropagationCheck { train_frames: split, test_frames: test.len(), regions, better })
+}

@@ -1,0 +1,209 @@
+//! The orthogonal blendshape model on the sample: orthogonality, exact reconstruction, truncation
+//! error, gaps, propagation with constraints, and the model as data.
+
+mod common;
+
+use orthoblend::layout::Layout;
+use orthoblend::mocap::{self, stabilize, Take};
+use orthoblend::model::{self, Estimator, Model};
+
+fn sample() -> (Take, Layout) {
+    let dir = common::root().join("samples");
+    let layout = Layout::read(&dir.join("layout.toml")).unwrap();
+    let mut take = mocap::read(&dir.join("take.c3d"), &Default::default()).unwrap().take;
+    let markers = layout.resolve(&take).unwrap().stabilize;
+    stabilize::stabilize(&mut take, &markers).unwrap();
+    (take, layout)
+}
+
+/// The frames of `take` where every modelled marker is valid.
+fn complete_frames(take: &Take, model: &Model) -> Take {
+    let idx = model.marker_indices(take).unwrap();
+    let keep: Vec<usize> = (0..take.frames).filter(|&f| idx.iter().all(|&k| take.is_valid(f, k))).collect();
+    let mut t = Take::empty(take.labels.clone(), take.rate, take.units, keep.len());
+    for (i, &f) in keep.iter().enumerate() {
+        let m = take.markers();
+        t.positions[i * m * 3..(i + 1) * m * 3].copy_from_slice(take.frame(f));
+        t.valid[i * m..(i + 1) * m].copy_from_slice(&take.valid[f * m..(f + 1) * m]);
+    }
+    t
+}
+
+#[test]
+fn blendshapes_are_orthogonal_and_named() {
+    let (take, layout) = sample();
+    let m = Model::fit(&take, &layout, None).unwrap();
+    assert!(m.orthogonality_error() < 1e-9, "{}", m.orthogonality_error());
+    let names = m.blendshape_names();
+    assert_eq!(names.len(), 30);
+    assert_eq!(names[0], "forehead_1");
+    assert_eq!(names[29], "jaw_3");
+    // Blendshape displacements of different regions touch disjoint markers; within a region they
+    // are orthogonal with lengths sigma.
+    let d = m.dims();
+    let b = m.blendshapes();
+    for a in 0..30 {
+        for c in 0..a {
+            let dot: f64 = (0..d).map(|i| b[a * d + i] * b[c * d + i]).sum();
+            assert!(dot.abs() < 1e-6, "{} . {} = {dot}", names[a], names[c]);
+        }
+    }
+}
+
+#[test]
+fn reconstruction_from_weights_is_the_pca_reconstruction() {
+    let (take, layout) = sample();
+    let m = Model::fit(&take, &layout, None).unwrap();
+    let t = complete_frames(&take, &m);
+    let p = m.project(&t).unwrap();
+    assert_eq!((p.filled_samples, p.partial_fits), (0, 0));
+    let idx = m.marker_indices(&t).unwrap();
+    let mut worst = 0.0f64;
+    for f in (0..t.frames).step_by(5) {
+        let w: Vec<f64> = p.weights.frame(f).iter().map(|&v| v as f64).collect();
+        let from_weights = m.shape(&w);
+        // PCA reconstruction, directly: mean + B B^T (x - mean), region by region.
+        for (i, r) in m.regions.iter().enumerate() {
+            let x: Vec<f64> =
+                (0..r.dims()).map(|c| t.position(f, idx[(m.offsets[i] + c) / 3])[c % 3] as f64 - r.mean[c]).collect();
+            for c in 0..r.dims() {
+                let direct: f64 = r.mean[c]
+                    + (0..r.components())
+                        .map(|j| r.vector(j)[c] * r.vector(j).iter().zip(&x).map(|(b, v)| b * v).sum::<f64>())
+                        .sum::<f64>();
+                worst = worst.max((direct - from_weights[m.offsets[i] + c]).abs());
+            }
+        }
+    }
+    assert!(worst < 1e-5, "reconstruction from weights is {worst} from the PCA reconstruction");
+}
+
+#[test]
+fn truncation_error_matches_the_dropped_eigenvalues() {
+    let (take, layout) = sample();
+    let probe = Model::fit(&take, &layout, None).unwrap();
+    let t = complete_frames(&take, &probe);
+    let m = Model::fit(&t, &layout, None).unwrap();
+    let p = m.project(&t).unwrap();
+    let e = m.truncation_error(&t, &p.weights).unwrap();
+    for (i, r) in m.regions.iter().enumerate() {
+        let rel = (e.regions[i] - e.predicted[i]).abs() / e.predicted[i];
+        assert!(rel < 1e-6, "{}: measured {} predicted {}", r.name, e.regions[i], e.predicted[i]);
+    }
+}
+
+#[test]
+fn gaps_are_filled_with_the_most_likely_weights() {
+    let (take, layout) = sample();
+    let m = Model::fit(&take, &layout, None).unwrap();
+    let idx = m.marker_indices(&take).unwrap();
+    let gaps = (0..take.frames).map(|f| idx.iter().filter(|&&k| !take.is_valid(f, k)).count()).sum::<usize>();
+    let p = m.project(&take).unwrap();
+    assert_eq!(p.filled_samples, gaps);
+    assert!(p.partial_fits > 0);
+    // Hide two jaw markers in complete frames: the partial fit predicts them within a millimetre
+    // or two, far better than the mean shape does.
+    let mut t = complete_frames(&take, &m);
+    let full = t.clone();
+    let hidden = [t.marker("JAW3").unwrap(), t.marker("JAW8").unwrap()];
+    let markers = t.markers();
+    for f in 0..t.frames {
+        for &k in &hidden {
+            t.valid[f * markers + k] = false;
+        }
+    }
+    t.normalize_gaps();
+    let rec = m.reconstruct(&m.project(&t).unwrap().weights).unwrap();
+    let mean = m.shape(&vec![0.0; 30]);
+    let (mut fit_sq, mut mean_sq) = (0.0f64, 0.0f64);
+    for f in 0..t.frames {
+        for &k in &hidden {
+            let j = m.markers.iter().position(|l| *l == t.labels[k]).unwrap();
+            let truth = full.position(f, k);
+            let got = rec.position(f, j);
+            for a in 0..3 {
+                fit_sq += ((got[a] - truth[a]) as f64).powi(2);
+                mean_sq += (mean[j * 3 + a] - truth[a] as f64).powi(2);
+            }
+        }
+    }
+    let (fit, at_mean) = ((fit_sq / t.frames as f64 / 2.0).sqrt(), (mean_sq / t.frames as f64 / 2.0).sqrt());
+    assert!(fit < 2.0 && fit < 0.2 * at_mean, "hidden markers: {fit} mm from the truth, mean shape {at_mean} mm");
+}
+
+#[test]
+fn constrained_regions_do_not_move_and_zero_edits_change_nothing() {
+    let (take, layout) = sample();
+    let m = Model::fit(&take, &layout, None).unwrap();
+    let p = m.project(&take).unwrap();
+    let before: Vec<f64> = p.weights.frame(300).iter().map(|&v| v as f64).collect();
+    let jaw = m.region("jaw").unwrap();
+    let wo = m.weight_offsets();
+    let mut after = before.clone();
+    after[wo[jaw]] += 1.5;
+    let x0 = m.shape(&before);
+    for estimator in [Estimator::Projection, Estimator::Conditional] {
+        let none = vec![false; 10];
+        assert_eq!(m.propagate(&before, &before, &none, estimator, 1e-9).unwrap(), before, "zero edit");
+        // Lock the lips: their markers stay put to 1e-9.
+        let mut locked = none.clone();
+        for name in ["upper_lip", "lower_lip"] {
+            locked[m.region(name).unwrap()] = true;
+        }
+        let w = m.propagate(&before, &after, &locked, estimator, 1e-9).unwrap();
+        let x = m.shape(&w);
+        for name in ["upper_lip", "lower_lip"] {
+            let i = m.region(name).unwrap();
+            for c in m.offsets[i]..m.offsets[i + 1] {
+                assert!((x[c] - x0[c]).abs() < 1e-9, "{name} moved by {}", x[c] - x0[c]);
+            }
+        }
+        // The edit itself sticks.
+        assert_eq!(&w[wo[jaw]..wo[jaw + 1]], &after[wo[jaw]..wo[jaw + 1]]);
+        // With everything else locked, nothing else changes.
+        let mut all = vec![true; 10];
+        all[jaw] = false;
+        let w = m.propagate(&before, &after, &all, estimator, 1e-9).unwrap();
+        let x = m.shape(&w);
+        for i in (0..10).filter(|&i| i != jaw) {
+            for c in m.offsets[i]..m.offsets[i + 1] {
+                assert!((x[c] - x0[c]).abs() < 1e-9);
+            }
+        }
+        // Unlocked, the rest of the face follows the jaw.
+        let w = m.propagate(&before, &after, &none, estimator, 1e-9).unwrap();
+        let lower_lip = m.region("lower_lip").unwrap();
+        let moved: f64 = (m.offsets[lower_lip]..m.offsets[lower_lip + 1]).map(|c| (m.shape(&w)[c] - x0[c]).abs()).sum();
+        assert!(moved > 1.0, "{estimator:?}: the lower lip moved only {moved} mm in all");
+    }
+}
+
+#[test]
+fn propagation_brings_held_out_faces_closer_to_the_truth() {
+    let (take, layout) = sample();
+    let check = model::propagation_check(&take, &layout, 0.8, 240).unwrap();
+    assert_eq!(check.train_frames, 960);
+    for r in &check.regions {
+        // The paper's estimator helps for every edited region, if only a little.
+        assert!(r.projection < r.without, "{}: projection {} vs without {}", r.region, r.projection, r.without);
+        assert!(r.projection.min(r.conditional) < r.without);
+    }
+    let mean = |f: fn(&model::RegionCheck) -> f64| check.regions.iter().map(f).sum::<f64>() / 10.0;
+    // The conditional estimator helps much more on the lower face, where regions move together.
+    assert_eq!(check.better, Estimator::Conditional);
+    assert!(mean(|r| r.conditional) < 0.8 * mean(|r| r.without));
+}
+
+#[test]
+fn the_model_is_plain_data_and_fits_deterministically() {
+    let (take, layout) = sample();
+    let (m, _) = model::analyze(&take, &layout).unwrap();
+    let json = serde_json::to_string(&m).unwrap();
+    let back: Model = serde_json::from_str(&json).unwrap();
+    assert_eq!(back.regions, m.regions);
+    assert_eq!(back.nodes, m.nodes);
+    assert_eq!(back.stabilization, m.stabilization);
+    let again = Model::fit(&take, &layout, None).unwrap();
+    let once = Model::fit(&take, &layout, None).unwrap();
+    assert!(again.regions == once.regions && again.nodes == once.nodes, "same input, same model, bit for bit");
+}
