@@ -19,8 +19,10 @@ demo: build
 	$(BIN) inspect samples/take.c3d
 	$(BIN) convert samples/take.c3d $(DEMO)/take_stabilized.trc --layout samples/layout.toml --stabilize
 	$(BIN) convert $(DEMO)/take_stabilized.trc $(DEMO)/take_stabilized.csv
+	$(BIN) analyze --mocap samples/take.c3d --layout samples/layout.toml
 	@echo
 	@echo "demo: the sample take with head motion removed is in $(DEMO)/take_stabilized.trc and .csv"
+	@echo "demo: the blendshape model of the sample is reported above (orthoblend analyze)"
 	@echo "demo: the sample itself (face.obj, layout.toml, take.c3d, take.trc, truth.bin) is in samples/"
 
 $(VENV)/.installed: tests/requirements.txt
@@ -40,6 +42,7 @@ test: test-deps lint
 # Speed and memory figures for docs/performance.md (paper-scale takes, written to target/bench).
 bench:
 	$(CARGO) bench --locked --bench mocap
+	$(CARGO) bench --locked --bench model
 	$(CARGO) run --release --locked --example memory
 
 # Regenerate the committed sample (tests check that samples/ is what this writes).

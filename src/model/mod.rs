@@ -89,6 +89,22 @@ impl Subspace {
         }
     }
 
+    /// The matrix `G` (`components x known.len()`, row-major) with `c = G x_K` the most likely
+    /// coefficients given deviations at the `known` coordinates (see [`Subspace::fit_partial`]).
+    pub fn partial_projector(&self, known: &[usize]) -> Vec<f64> {
+        let k = self.components();
+        let mut g = vec![0.0; k * known.len()];
+        let mut unit = vec![0.0; known.len()];
+        for col in 0..known.len() {
+            unit[col] = 1.0;
+            for (row, c) in self.fit_partial(known, &unit).into_iter().enumerate() {
+                g[row * known.len() + col] = c;
+            }
+            unit[col] = 0.0;
+        }
+        g
+    }
+
     /// The most likely component coefficients (not yet in sigmas) given the coordinates at
     /// `known` with values `x` (deviations from the mean): least squares regularised by the
     /// eigenvalues, `(B_K B_K^T / s2 + diag(1 / lambda)) c = B_K x / s2`.
@@ -204,6 +220,10 @@ pub struct Projection {
     /// Region-frames with no valid marker, whose weights were interpolated in time.
     pub interpolated: usize,
 }
+
+/// The known coordinates of a region and the matrix that maps them to the most likely
+/// coefficients (see [`Subspace::partial_projector`]).
+type PartialProjector = (Vec<usize>, Vec<f64>);
 
 /// How many components a count or variance setting keeps for these eigenvalues.
 fn keep(c: Components, eigenvalues: &[f64]) -> usize {
@@ -417,40 +437,91 @@ impl Model {
         let wo = self.weight_offsets();
         let m = take.markers();
         let mut values = vec![f32::NAN; take.frames * n];
-        let counts: (usize, usize) = values
-            .par_chunks_mut(n.max(1))
+        // Where each model coordinate lives in a frame of the take.
+        let source: Vec<usize> = idx.iter().flat_map(|&k| [k * 3, k * 3 + 1, k * 3 + 2]).collect();
+        const FRAMES_PER_TASK: usize = 256;
+        let d = self.dims();
+        let mean = self.mean();
+        let counts: (usize, usize, usize) = values
+            .par_chunks_mut((n * FRAMES_PER_TASK).max(1))
             .enumerate()
-            .map(|(f, out)| {
-                let mut partial = 0;
-                let mut missing = 0;
-                for (i, r) in self.regions.iter().enumerate() {
-                    let d = r.dims();
-                    let mut x = vec![0.0; d];
-                    let mut known = vec![false; d];
-                    for c in 0..d {
-                        let k = idx[(self.offsets[i] + c) / 3];
-                        if take.valid[f * m + k] {
-                            x[c] = take.positions[(f * m + k) * 3 + c % 3] as f64;
-                            known[c] = true;
-                        }
-                    }
-                    match self.region_weights(i, &x, &known) {
-                        Some(w) => {
-                            if !known.iter().all(|k| *k) {
-                                partial += 1;
-                            }
-                            for (o, v) in out[wo[i]..wo[i + 1]].iter_mut().zip(w) {
-                                *o = v as f32;
-                            }
-                        }
-                        None => missing += 1,
+            .map(|(task, chunk)| {
+                let first = task * FRAMES_PER_TASK;
+                let rows = chunk.len() / n.max(1);
+                // Deviations from the mean, rows x dims (gaps read as 0 and are fixed below).
+                let mut xc = vec![0.0f64; rows * d];
+                for (r, row) in xc.chunks_exact_mut(d.max(1)).enumerate() {
+                    let pos = &take.positions[(first + r) * m * 3..(first + r + 1) * m * 3];
+                    for ((x, &s), mu) in row.iter_mut().zip(&source).zip(&mean) {
+                        *x = pos[s] as f64 - mu;
                     }
                 }
-                (partial, missing)
+                let xc = faer::MatRef::from_row_major_slice(&xc, rows, d);
+                // Complete region-frames: w = (x - m) B^T / sigma, one matrix product per region.
+                for (i, r) in self.regions.iter().enumerate() {
+                    let (o, di, k) = (self.offsets[i], r.dims(), r.components());
+                    let basis = faer::MatRef::from_row_major_slice(&r.basis, k, di);
+                    let mut w = faer::Mat::<f64>::zeros(rows, k);
+                    faer::linalg::matmul::matmul(
+                        w.as_mut(),
+                        faer::Accum::Replace,
+                        xc.subcols(o, di),
+                        basis.transpose(),
+                        1.0,
+                        faer::Par::Seq,
+                    );
+                    for (row, out) in chunk.chunks_exact_mut(n.max(1)).enumerate() {
+                        for j in 0..k {
+                            out[wo[i] + j] = (w[(row, j)] / r.sigmas[j].max(f64::MIN_POSITIVE)) as f32;
+                        }
+                    }
+                }
+                // Incomplete region-frames: the most likely weights (the projector for each
+                // pattern of missing markers is computed once per task), or none to interpolate.
+                let (mut partial, mut missing, mut filled) = (0, 0, 0);
+                let mut projectors: std::collections::HashMap<(usize, Vec<bool>), PartialProjector> =
+                    std::collections::HashMap::new();
+                for (row, out) in chunk.chunks_exact_mut(n.max(1)).enumerate() {
+                    let f = first + row;
+                    let pos = &take.positions[f * m * 3..(f + 1) * m * 3];
+                    let valid = &take.valid[f * m..(f + 1) * m];
+                    for i in 0..self.regions.len() {
+                        let markers = &idx[self.offsets[i] / 3..self.offsets[i + 1] / 3];
+                        let hidden = markers.iter().filter(|&&k| !valid[k]).count();
+                        if hidden == 0 {
+                            continue;
+                        }
+                        let seen: Vec<bool> = markers.iter().map(|&k| valid[k]).collect();
+                        filled += hidden;
+                        let out = &mut out[wo[i]..wo[i + 1]];
+                        if hidden == markers.len() {
+                            missing += 1;
+                            out.fill(f32::NAN);
+                            continue;
+                        }
+                        partial += 1;
+                        let r = &self.regions[i];
+                        let (known, g) = projectors.entry((i, seen)).or_insert_with_key(|(_, seen)| {
+                            let known: Vec<usize> = (0..r.dims()).filter(|&c| seen[c / 3]).collect();
+                            let g = r.partial_projector(&known);
+                            (known, g)
+                        });
+                        let src = &source[self.offsets[i]..self.offsets[i + 1]];
+                        for (j, o) in out.iter_mut().enumerate() {
+                            let c: f64 = known
+                                .iter()
+                                .zip(&g[j * known.len()..(j + 1) * known.len()])
+                                .map(|(&c, gv)| gv * (pos[src[c]] as f64 - r.mean[c]))
+                                .sum();
+                            *o = (c / r.sigmas[j].max(f64::MIN_POSITIVE)) as f32;
+                        }
+                    }
+                }
+                (partial, missing, filled)
             })
-            .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+            .reduce(|| (0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
         // Region-frames with no valid marker: linear in time between the nearest fitted frames.
-        for i in 0..self.regions.len() {
+        for i in (0..self.regions.len()).filter(|_| counts.1 > 0) {
             let col = wo[i];
             let fitted: Vec<usize> = (0..take.frames).filter(|&f| !values[f * n + col].is_nan()).collect();
             if fitted.is_empty() {
@@ -481,10 +552,9 @@ impl Model {
                 }
             }
         }
-        let filled = (0..take.frames).map(|f| idx.iter().filter(|&&k| !take.valid[f * m + k]).count()).sum();
         Ok(Projection {
             weights: Weights { names: self.blendshape_names(), frames: take.frames, values },
-            filled_samples: filled,
+            filled_samples: counts.2,
             partial_fits: counts.0,
             interpolated: counts.1,
         })
