@@ -43,6 +43,7 @@ test: test-deps lint
 bench:
 	$(CARGO) bench --locked --bench mocap
 	$(CARGO) bench --locked --bench model
+	$(CARGO) bench --locked --bench mesh
 	$(CARGO) run --release --locked --example memory
 
 # Regenerate the committed sample (tests check that samples/ is what this writes).

@@ -7,6 +7,7 @@
 
 pub mod error;
 pub mod layout;
+pub mod mesh;
 pub mod mocap;
 pub mod model;
 pub mod sample;

@@ -1,0 +1,122 @@
+//! Feature-point based mesh deformation (Kshirsagar, Garchery and Magnenat-Thalmann 2000,
+//! "Feature point based mesh deformation applied to MPEG-4 facial animation").
+//!
+//! Each feature point (a marker's vertex on the mesh) reaches the surface around it up to a
+//! geodesic radius `r_i`: the distance to its nearest other feature point. A vertex at geodesic
+//! distance `d < r_i` gets the raw weight `w_i = sin(pi/2 (1 - d / r_i))` (the sine of the
+//! inverted proportional distance). Its displacement is `sum_i w_i dP_i / max(1, sum_i w_i)`:
+//! normalised where feature points overlap, so that a uniform motion moves the surface uniformly,
+//! and fading to zero at the edge of reach. So the deformation is linear in the marker
+//! displacements, a vertex at a feature point moves exactly with its marker (no other feature
+//! point reaches it), vertices no feature point reaches do not move, and it is continuous. The
+//! distances are geodesic, so motion does not jump across the open mouth or an eye opening.
+//!
+//! The weights are a sparse `vertices x markers` matrix, computed once; every morph target is a
+//! product with it.
+
+use rayon::prelude::*;
+
+use super::geodesic::{Graph, Search};
+use crate::error::{Error, Result};
+
+/// Sparse deformation weights, rows by vertex.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Deformation {
+    /// Number of feature points (markers).
+    pub markers: usize,
+    /// Row starts: vertex `v`'s weights are `entries[offsets[v]..offsets[v + 1]]`.
+    pub offsets: Vec<u32>,
+    /// `(marker, weight)` pairs, by vertex, then by marker.
+    pub entries: Vec<(u32, f32)>,
+    /// Geodesic radius of each feature point.
+    pub radii: Vec<f32>,
+}
+
+impl Deformation {
+    /// Computes the weights for feature points at `vertices` (one per marker, all distinct).
+    pub fn new(positions: &[f32], triangles: &[[u32; 3]], vertices: &[u32]) -> Result<Deformation> {
+        let graph = Graph::new(positions, triangles);
+        let n = graph.vertices();
+        let mut owner = vec![u32::MAX; n];
+        for (i, &v) in vertices.iter().enumerate() {
+            let slot = owner
+                .get_mut(v as usize)
+                .ok_or_else(|| Error::Invalid(format!("feature point {i} is at vertex {v}, past the {n} vertices")))?;
+            if *slot != u32::MAX {
+                return Err(Error::Invalid(format!("markers {} and {i} are bound to the same vertex {v}", *slot)));
+            }
+            *slot = i as u32;
+        }
+        // Per feature point: the vertices it reaches, with their distances, and its radius.
+        let reach: Vec<(f32, Vec<(u32, f32)>)> = vertices
+            .par_iter()
+            .enumerate()
+            .map_init(
+                || Search::new(n),
+                |search, (i, &v)| {
+                    let mut found = Vec::new();
+                    let mut radius = f32::INFINITY;
+                    search.run(&graph, &[(v, 0.0)], f32::INFINITY, |u, d| {
+                        if owner[u as usize] != u32::MAX && owner[u as usize] != i as u32 {
+                            radius = d;
+                            return false;
+                        }
+                        found.push((u, d));
+                        true
+                    });
+                    (radius, found)
+                },
+            )
+            .collect();
+        // A feature point alone on its piece of mesh reaches as far as a typical one does.
+        let mut finite: Vec<f32> = reach.iter().map(|r| r.0).filter(|r| r.is_finite()).collect();
+        finite.sort_by(f32::total_cmp);
+        let typical = finite.get(finite.len() / 2).copied().unwrap_or(1.0);
+        let radii: Vec<f32> = reach.iter().map(|r| if r.0.is_finite() { r.0 } else { typical }).collect();
+        let mut rows: Vec<Vec<(u32, f32)>> = vec![Vec::new(); n];
+        for (i, (_, found)) in reach.iter().enumerate() {
+            let r = radii[i];
+            for &(u, d) in found.iter().filter(|(_, d)| *d < r) {
+                let w = (std::f32::consts::FRAC_PI_2 * (1.0 - d / r)).sin();
+                if w > 0.0 {
+                    rows[u as usize].push((i as u32, w));
+                }
+            }
+        }
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut entries = Vec::new();
+        offsets.push(0u32);
+        for mut row in rows {
+            row.sort_by_key(|e| e.0);
+            let s: f32 = row.iter().map(|e| e.1).sum();
+            let norm = s.max(1.0);
+            entries.extend(row.iter().map(|&(m, w)| (m, w / norm)));
+            offsets.push(entries.len() as u32);
+        }
+        Ok(Deformation { markers: vertices.len(), offsets, entries, radii })
+    }
+
+    /// Number of mesh vertices.
+    pub fn vertices(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// The weights of vertex `v`.
+    pub fn row(&self, v: usize) -> &[(u32, f32)] {
+        &self.entries[self.offsets[v] as usize..self.offsets[v + 1] as usize]
+    }
+
+    /// Vertex displacements (`vertices x 3`) for marker displacements (`markers x 3`).
+    pub fn apply(&self, markers: &[f32]) -> Vec<f32> {
+        debug_assert_eq!(markers.len(), self.markers * 3);
+        let mut out = vec![0.0f32; self.vertices() * 3];
+        out.par_chunks_mut(3).enumerate().for_each(|(v, o)| {
+            for &(m, w) in self.row(v) {
+                for a in 0..3 {
+                    o[a] += w * markers[m as usize * 3 + a];
+                }
+            }
+        });
+        out
+    }
+}

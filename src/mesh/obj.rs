@@ -1,0 +1,212 @@
+//! Wavefront OBJ input: positions in the file's own `v` order (the indices `[bind]` refers to),
+//! UVs and normals with their own indices, polygons triangulated as fans, one group per material
+//! (`usemtl`), and MTL base colours and textures (read with tobj).
+//!
+//! Our own parser for the geometry: tobj renumbers vertices per object, which loses the `v` order
+//! that marker bindings and the `_OBJ_VERTEX` attribute refer to.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Location, Result};
+
+/// A triangle corner: OBJ vertex, UV and normal indices (`u32::MAX` where absent).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Corner {
+    /// Index into [`Mesh::positions`] (`v` order).
+    pub v: u32,
+    /// Index into [`Mesh::uvs`], or `u32::MAX`.
+    pub vt: u32,
+    /// Index into [`Mesh::normals`], or `u32::MAX`.
+    pub vn: u32,
+}
+
+/// The triangles of one material.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Group {
+    /// The material name (`usemtl`), or `None` before any.
+    pub material: Option<String>,
+    /// Triangle corners, three per triangle.
+    pub corners: Vec<Corner>,
+}
+
+/// A material from the MTL library.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Material {
+    /// Name (`newmtl`).
+    pub name: String,
+    /// Base colour (`Kd` and `d`), linear RGBA.
+    pub base_color: [f32; 4],
+    /// Base colour texture (`map_Kd`), relative to the MTL file.
+    pub texture: Option<PathBuf>,
+}
+
+/// A static mesh as read from OBJ, in the file's units and frame.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Mesh {
+    /// `vertices x 3`, in `v` order.
+    pub positions: Vec<f32>,
+    /// `uvs x 2`.
+    pub uvs: Vec<f32>,
+    /// `normals x 3`.
+    pub normals: Vec<f32>,
+    /// Triangles by material, in order of first use.
+    pub groups: Vec<Group>,
+    /// Materials of the MTL library (those it could read).
+    pub materials: Vec<Material>,
+}
+
+impl Mesh {
+    /// Number of vertices.
+    pub fn vertices(&self) -> usize {
+        self.positions.len() / 3
+    }
+
+    /// Position of vertex `v`.
+    pub fn position(&self, v: usize) -> [f32; 3] {
+        [self.positions[v * 3], self.positions[v * 3 + 1], self.positions[v * 3 + 2]]
+    }
+
+    /// Every triangle's vertex indices, all groups together.
+    pub fn triangles(&self) -> Vec<[u32; 3]> {
+        self.groups.iter().flat_map(|g| g.corners.chunks_exact(3).map(|c| [c[0].v, c[1].v, c[2].v])).collect()
+    }
+}
+
+/// A mesh read from a file, with what the reader worked around.
+#[derive(Debug, Clone)]
+pub struct ObjRead {
+    /// The mesh.
+    pub mesh: Mesh,
+    /// Missing material libraries and the like.
+    pub warnings: Vec<String>,
+}
+
+fn index(path: &Path, line: usize, s: &str, count: usize, what: &str) -> Result<u32> {
+    let bad = |msg: String| Error::format(path, Location::Line(line), msg);
+    let i: i64 = s.parse().map_err(|_| bad(format!("expected a {what} index, found '{s}'")))?;
+    let resolved = if i > 0 { i - 1 } else { count as i64 + i };
+    if i == 0 || resolved < 0 || resolved >= count as i64 {
+        return Err(bad(format!("{what} index {i} is out of range (the file has {count} so far)")));
+    }
+    Ok(resolved as u32)
+}
+
+/// Reads an OBJ file and its MTL library.
+pub fn read(path: &Path) -> Result<ObjRead> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    if bytes.is_empty() {
+        return Err(Error::format(path, Location::File, "file is empty"));
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    let mut mesh = Mesh::default();
+    let mut warnings = Vec::new();
+    let mut current: Option<usize> = None;
+    let mut libraries: Vec<PathBuf> = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let ln = i + 1;
+        let line = raw.split('#').next().unwrap_or("").trim();
+        let mut parts = line.split_whitespace();
+        let Some(tag) = parts.next() else { continue };
+        let nums = |parts: std::str::SplitWhitespace, n: usize| -> Result<Vec<f32>> {
+            let v: Vec<f32> =
+                parts.take(n).map(|p| p.parse::<f32>()).collect::<std::result::Result<_, _>>().map_err(|_| {
+                    Error::format(path, Location::Line(ln), format!("expected {n} numbers after '{tag}'"))
+                })?;
+            if v.len() < n.min(2) || v.iter().any(|x| !x.is_finite()) {
+                return Err(Error::format(
+                    path,
+                    Location::Line(ln),
+                    format!("expected {n} finite numbers after '{tag}'"),
+                ));
+            }
+            Ok(v)
+        };
+        match tag {
+            "v" => {
+                let v = nums(parts, 3)?;
+                if v.len() < 3 {
+                    return Err(Error::format(path, Location::Line(ln), "a vertex needs x, y and z"));
+                }
+                mesh.positions.extend_from_slice(&v[..3]);
+            }
+            "vt" => {
+                let v = nums(parts, 2)?;
+                mesh.uvs.extend_from_slice(&[v[0], *v.get(1).unwrap_or(&0.0)]);
+            }
+            "vn" => {
+                let v = nums(parts, 3)?;
+                if v.len() < 3 {
+                    return Err(Error::format(path, Location::Line(ln), "a normal needs x, y and z"));
+                }
+                mesh.normals.extend_from_slice(&v[..3]);
+            }
+            "f" => {
+                let (nv, nt, nn) = (mesh.positions.len() / 3, mesh.uvs.len() / 2, mesh.normals.len() / 3);
+                let mut poly = Vec::new();
+                for c in parts {
+                    let mut f = c.split('/');
+                    let v = index(path, ln, f.next().unwrap_or(""), nv, "vertex")?;
+                    let vt = match f.next() {
+                        Some(s) if !s.is_empty() => index(path, ln, s, nt, "texture coordinate")?,
+                        _ => u32::MAX,
+                    };
+                    let vn = match f.next() {
+                        Some(s) if !s.is_empty() => index(path, ln, s, nn, "normal")?,
+                        _ => u32::MAX,
+                    };
+                    poly.push(Corner { v, vt, vn });
+                }
+                if poly.len() < 3 {
+                    return Err(Error::format(
+                        path,
+                        Location::Line(ln),
+                        format!("a face needs at least 3 corners, this one has {}", poly.len()),
+                    ));
+                }
+                let g = *current.get_or_insert_with(|| {
+                    mesh.groups.push(Group { material: None, corners: Vec::new() });
+                    mesh.groups.len() - 1
+                });
+                for k in 1..poly.len() - 1 {
+                    mesh.groups[g].corners.extend_from_slice(&[poly[0], poly[k], poly[k + 1]]);
+                }
+            }
+            "usemtl" => {
+                let name = line["usemtl".len()..].trim().to_string();
+                current = Some(match mesh.groups.iter().position(|g| g.material.as_deref() == Some(&name)) {
+                    Some(g) => g,
+                    None => {
+                        mesh.groups.push(Group { material: Some(name), corners: Vec::new() });
+                        mesh.groups.len() - 1
+                    }
+                });
+            }
+            "mtllib" => {
+                let dir = path.parent().unwrap_or(Path::new("."));
+                libraries.extend(line["mtllib".len()..].split_whitespace().map(|f| dir.join(f)));
+            }
+            _ => {}
+        }
+    }
+    if mesh.positions.is_empty() {
+        return Err(Error::format(path, Location::File, "no vertices ('v' lines): not an OBJ mesh"));
+    }
+    mesh.groups.retain(|g| !g.corners.is_empty());
+    for lib in libraries {
+        match tobj::load_mtl(&lib) {
+            Ok((mats, _)) => {
+                let dir = lib.parent().unwrap_or(Path::new(".")).to_path_buf();
+                for m in mats {
+                    let [r, g, b] = m.diffuse.unwrap_or([0.8, 0.8, 0.8]);
+                    mesh.materials.push(Material {
+                        name: m.name,
+                        base_color: [r, g, b, m.dissolve.unwrap_or(1.0)],
+                        texture: m.diffuse_texture.map(|t| dir.join(t)),
+                    });
+                }
+            }
+            Err(e) => warnings.push(format!("material library {}: {e}; materials get a default colour", lib.display())),
+        }
+    }
+    Ok(ObjRead { mesh, warnings })
+}
