@@ -24,8 +24,8 @@ fn ict() -> Option<&'static (Mesh, Vec<u32>)> {
 
 #[divan::bench(sample_count = 10, sample_size = 1)]
 fn read_ict_obj() -> Option<usize> {
-    let path =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/meshes/ict-facekit/generic_neutral_mesh.obj");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/data/meshes/ict-facekit/generic_neutral_mesh.obj");
     obj::read(&path).ok().map(|r| r.mesh.vertices())
 }
 

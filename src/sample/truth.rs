@@ -26,16 +26,7 @@ use crate::error::{Error, Location, Result};
 pub const TRUTH_FILE: &str = "truth.bin";
 const MAGIC: &[u8; 8] = b"OBTRUTH1";
 
-/// A similarity transform `q = scale * rotation * p + translation`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Similarity {
-    /// Uniform scale.
-    pub scale: f64,
-    /// Rotation, row-major.
-    pub rotation: [[f64; 3]; 3],
-    /// Translation.
-    pub translation: [f64; 3],
-}
+pub use crate::mesh::Similarity;
 
 /// The sample's mesh-to-capture map: centimetres to millimetres, mesh +Y up and facing +Z to
 /// capture +Z up and facing -Y, the head 1.65 m above the floor.
@@ -47,7 +38,7 @@ pub const MESH_TO_MOCAP: Similarity = Similarity {
 
 /// Applies a similarity to a point.
 pub fn mesh_to_mocap_point(s: &Similarity, p: [f64; 3]) -> [f64; 3] {
-    std::array::from_fn(|i| s.scale * (0..3).map(|j| s.rotation[i][j] * p[j]).sum::<f64>() + s.translation[i])
+    s.point(p)
 }
 
 /// The ground truth of the sample (see the module documentation for the model).
