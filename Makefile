@@ -20,9 +20,12 @@ demo: build
 	$(BIN) convert samples/take.c3d $(DEMO)/take_stabilized.trc --layout samples/layout.toml --stabilize
 	$(BIN) convert $(DEMO)/take_stabilized.trc $(DEMO)/take_stabilized.csv
 	$(BIN) analyze --mocap samples/take.c3d --layout samples/layout.toml
+	$(BIN) build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o samples/face.glb --report $(DEMO)/build.json
 	@echo
 	@echo "demo: the sample take with head motion removed is in $(DEMO)/take_stabilized.trc and .csv"
 	@echo "demo: the blendshape model of the sample is reported above (orthoblend analyze)"
+	@echo "demo: samples/face.glb is the asset: 30 orthogonal morph targets playing the take (animation 'take');"
+	@echo "demo:   open it in Blender (File > Import > glTF 2.0) or any glTF viewer; the build report is $(DEMO)/build.json"
 	@echo "demo: the sample itself (face.obj, layout.toml, take.c3d, take.trc, truth.bin) is in samples/"
 
 $(VENV)/.installed: tests/requirements.txt
@@ -30,7 +33,11 @@ $(VENV)/.installed: tests/requirements.txt
 	$(VENV)/bin/pip install --quiet --disable-pip-version-check -r tests/requirements.txt
 	touch $@
 
-test-deps: $(VENV)/.installed
+tests/clients/node_modules/.installed: tests/clients/package.json tests/clients/package-lock.json
+	cd tests/clients && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+test-deps: $(VENV)/.installed tests/clients/node_modules/.installed
 
 lint:
 	$(CARGO) fmt --check
@@ -52,4 +59,4 @@ sample: build
 
 clean:
 	$(CARGO) clean
-	rm -rf $(VENV)
+	rm -rf $(VENV) tests/clients/node_modules

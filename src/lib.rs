@@ -5,7 +5,9 @@
 //! facial region. See `docs/` for the method and the file formats.
 #![deny(missing_docs)]
 
+pub mod build;
 pub mod error;
+pub mod gltf;
 pub mod layout;
 pub mod mesh;
 pub mod mocap;

@@ -1,6 +1,7 @@
 //! Subcommands: one file each, an args struct plus `run`.
 
 mod analyze;
+mod build;
 mod convert;
 mod inspect;
 mod sample;
@@ -30,6 +31,8 @@ enum Command {
     Sample(sample::Args),
     /// Fit the orthogonal blendshape model to a take and report what it explains.
     Analyze(analyze::Args),
+    /// Build a glTF with per-region morph targets and the capture as weight animation.
+    Build(build::Args),
 }
 
 /// How to read a mocap input when the file does not say everything itself.
@@ -87,6 +90,7 @@ pub fn main() -> ExitCode {
         Command::Convert(a) => convert::run(a, &ui),
         Command::Sample(a) => sample::run(a, &ui),
         Command::Analyze(a) => analyze::run(a, &ui),
+        Command::Build(a) => build::run(a, &ui),
     };
     match result {
         Ok(code) => code,

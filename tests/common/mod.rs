@@ -36,3 +36,17 @@ pub fn reference_python() -> Option<PathBuf> {
     eprintln!("notice: skipping, {} is absent (make test creates it)", p.display());
     None
 }
+
+/// The test suite's own glTF clients (`tests/clients`, installed by `make test` with npm), or
+/// `None` with a notice. With `ORTHOBLEND_REQUIRE_CLIENTS=1` missing clients fail the test.
+pub fn clients() -> Option<PathBuf> {
+    let dir = root().join("tests/clients");
+    if dir.join("node_modules/gltf-validator").exists() {
+        return Some(dir);
+    }
+    if std::env::var("ORTHOBLEND_REQUIRE_CLIENTS").as_deref() == Ok("1") {
+        panic!("ORTHOBLEND_REQUIRE_CLIENTS=1 but {} has no node_modules (run make test)", dir.display());
+    }
+    eprintln!("notice: skipping, the glTF clients in {} are not installed (make test installs them)", dir.display());
+    None
+}

@@ -1,0 +1,282 @@
+//! The main job: a take, a static mesh and a layout become an [`Asset`]: the mesh deformed to the
+//! mean face, one morph target per blendshape (the deformation of `sigma_ij b_ij`), the marker
+//! points with the raw eigenvectors as targets, the capture as weight animation and the head
+//! motion, all in the mesh's own frame in metres, plus the model that turns weights back into
+//! mocap.
+
+use nalgebra::{Matrix3, UnitQuaternion};
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::layout::Layout;
+use crate::mesh::{self, Binding, Deformation, Material, Mesh};
+use crate::mocap::{stabilize, Take, Units};
+use crate::model::{Model, Weights};
+
+/// One glTF primitive: the triangles of one material, vertices split where UVs or normals differ.
+#[derive(Debug, Clone)]
+pub struct Primitive {
+    /// Material index into [`Asset::materials`].
+    pub material: Option<usize>,
+    /// `vertices x 3` positions of the mean face (m).
+    pub positions: Vec<f32>,
+    /// `vertices x 3` unit normals of the mean face.
+    pub normals: Vec<f32>,
+    /// `vertices x 2` UVs (glTF convention, V down), when the OBJ has them.
+    pub uvs: Option<Vec<f32>>,
+    /// The OBJ vertex of each vertex (exact as f32 below 2^24).
+    pub obj_vertex: Vec<u32>,
+    /// Triangle indices.
+    pub indices: Vec<u32>,
+}
+
+/// Per frame head rotation (quaternion x y z w) and translation (m), in the mesh frame.
+#[derive(Debug, Clone)]
+pub struct HeadTrack {
+    /// Rotations.
+    pub rotations: Vec<[f32; 4]>,
+    /// Translations.
+    pub translations: Vec<[f32; 3]>,
+}
+
+/// Everything the glTF writer needs.
+#[derive(Debug, Clone)]
+pub struct Asset {
+    /// Blendshape names.
+    pub names: Vec<String>,
+    /// Face primitives.
+    pub primitives: Vec<Primitive>,
+    /// Per target, per OBJ vertex position deltas (m), `obj vertices x 3`.
+    pub target_positions: Vec<Vec<f32>>,
+    /// Per target, per OBJ vertex normal deltas.
+    pub target_normals: Vec<Vec<f32>>,
+    /// Materials.
+    pub materials: Vec<Material>,
+    /// Marker labels (model order).
+    pub marker_labels: Vec<String>,
+    /// Mean marker positions in the mesh frame (m).
+    pub marker_positions: Vec<f32>,
+    /// Per target, marker deltas (m).
+    pub marker_targets: Vec<Vec<f32>>,
+    /// Per frame weights.
+    pub weights: Weights,
+    /// Frame rate (Hz).
+    pub rate: f64,
+    /// The head motion in the mesh frame, when exported.
+    pub head: Option<HeadTrack>,
+    /// The model and the maps that travel in the asset.
+    pub model: AssetModel,
+    /// What the build did.
+    pub report: BuildReport,
+}
+
+/// The model data carried in the asset (`extras.orthoblend`).
+#[derive(Debug, Clone, Serialize)]
+pub struct AssetModel {
+    /// Format version of this block.
+    pub version: u32,
+    /// The blendshape model (stabilized capture frame, mocap units).
+    pub model: Model,
+    /// Capture (stabilized) to mesh (mesh units).
+    pub similarity: mesh::Similarity,
+    /// Units of the mesh.
+    pub mesh_units: Units,
+    /// Metres per mesh unit (glTF is in metres).
+    pub meters_per_mesh_unit: f64,
+}
+
+/// What `build` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct BuildReport {
+    /// Markers and where they sit on the mesh.
+    pub markers: Vec<mesh::BoundMarker>,
+    /// Scale of the capture-to-mesh similarity.
+    pub scale: f64,
+    /// Frames.
+    pub frames: usize,
+    /// Morph targets.
+    pub targets: usize,
+    /// Marker samples filled from the model.
+    pub filled_samples: usize,
+    /// Head-motion rigidity residual (mocap units).
+    pub head_rms_residual: f64,
+    /// Warnings.
+    pub warnings: Vec<String>,
+}
+
+/// Build settings.
+#[derive(Debug, Clone, Default)]
+pub struct BuildOptions {
+    /// Leave head motion out of the asset.
+    pub remove_head_motion: bool,
+    /// Distance (mesh units) above which a marker's distance from the surface is warned about.
+    pub warn_distance: Option<f64>,
+}
+
+/// Area-weighted vertex normals of a triangle mesh.
+pub fn vertex_normals(positions: &[f32], triangles: &[[u32; 3]]) -> Vec<f32> {
+    let mut n = vec![0.0f64; positions.len()];
+    let p = |v: u32| {
+        nalgebra::Vector3::new(
+            positions[v as usize * 3] as f64,
+            positions[v as usize * 3 + 1] as f64,
+            positions[v as usize * 3 + 2] as f64,
+        )
+    };
+    for t in triangles {
+        let c = (p(t[1]) - p(t[0])).cross(&(p(t[2]) - p(t[0])));
+        for &v in t {
+            for a in 0..3 {
+                n[v as usize * 3 + a] += c[a];
+            }
+        }
+    }
+    n.chunks_exact(3)
+        .flat_map(|c| {
+            let l = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+            if l > 0.0 {
+                [(c[0] / l) as f32, (c[1] / l) as f32, (c[2] / l) as f32]
+            } else {
+                [0.0, 0.0, 1.0]
+            }
+        })
+        .collect()
+}
+
+/// Builds the asset.
+pub fn build(take: &Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Asset> {
+    let mut take = take.clone();
+    if let Some(u) = layout.mocap_units {
+        take.relabel_units(u);
+    }
+    let mesh_units = layout.mesh_units.unwrap_or(Units::Centimeters);
+    let mut warnings = Vec::new();
+    if layout.mesh_units.is_none() {
+        warnings.push("the layout gives no mesh_units; assuming cm".into());
+    }
+    let resolved = layout.resolve(&take)?;
+    let motion = stabilize::stabilize(&mut take, &resolved.stabilize)?;
+    let mut model = Model::fit(&take, layout, None)?;
+    model.stabilization = Some((&motion).into());
+    let projection = model.project(&take)?;
+    let mean = model.mean();
+    let mean_pts: Vec<[f64; 3]> = mean.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let binding: Binding = mesh::bind(mesh, &model.markers, &mean_pts, &layout.bind)?;
+    let limit = opts.warn_distance.unwrap_or(0.5 / mesh_units.meters() * 0.01);
+    for m in binding.markers.iter().filter(|m| m.distance > limit) {
+        warnings.push(format!("marker {} is {:.3} {mesh_units} from the mesh surface", m.label, m.distance));
+    }
+    let s = binding.similarity;
+    let feature: Vec<u32> = binding.markers.iter().map(|m| m.vertex).collect();
+    let triangles = mesh.triangles();
+    let deformation = Deformation::new(&mesh.positions, &triangles, &feature)?;
+    let k = mesh_units.meters() as f32;
+    // The mean face: the static mesh deformed to the mean marker shape.
+    let rest: Vec<[f64; 3]> = feature.iter().map(|&v| mesh.position(v as usize).map(f64::from)).collect();
+    let dp: Vec<f32> = mean_pts
+        .iter()
+        .zip(&rest)
+        .flat_map(|(m, r)| {
+            let q = s.point(*m);
+            [(q[0] - r[0]) as f32, (q[1] - r[1]) as f32, (q[2] - r[2]) as f32]
+        })
+        .collect();
+    let base_delta = deformation.apply(&dp);
+    let base: Vec<f32> = mesh.positions.iter().zip(&base_delta).map(|(p, d)| p + d).collect();
+    let base_normals = vertex_normals(&base, &triangles);
+    // Targets: the deformation of each blendshape's marker displacement.
+    let names = model.blendshape_names();
+    let shapes = model.blendshapes();
+    let d = model.dims();
+    let mut target_positions = Vec::with_capacity(names.len());
+    let mut target_normals = Vec::with_capacity(names.len());
+    let mut marker_targets = Vec::with_capacity(names.len());
+    for t in 0..names.len() {
+        let row = &shapes[t * d..(t + 1) * d];
+        let mdp: Vec<f32> = row.chunks_exact(3).flat_map(|c| s.vector([c[0], c[1], c[2]]).map(|x| x as f32)).collect();
+        let delta = deformation.apply(&mdp);
+        let moved: Vec<f32> = base.iter().zip(&delta).map(|(b, d)| b + d).collect();
+        let normals = vertex_normals(&moved, &triangles);
+        target_normals.push(normals.iter().zip(&base_normals).map(|(a, b)| a - b).collect());
+        target_positions.push(delta.iter().map(|x| x * k).collect());
+        marker_targets.push(mdp.iter().map(|x| x * k).collect());
+    }
+    // Primitives: vertices split where the corner's UV or normal index differs.
+    let mut primitives = Vec::new();
+    for g in &mesh.groups {
+        let mut map = std::collections::HashMap::new();
+        let mut p = Primitive {
+            material: g.material.as_ref().and_then(|m| mesh.materials.iter().position(|x| &x.name == m)),
+            positions: Vec::new(),
+            normals: Vec::new(),
+            uvs: if g.corners.iter().all(|c| c.vt != u32::MAX) { Some(Vec::new()) } else { None },
+            obj_vertex: Vec::new(),
+            indices: Vec::with_capacity(g.corners.len()),
+        };
+        for c in &g.corners {
+            let key = (c.v, if p.uvs.is_some() { c.vt } else { u32::MAX });
+            let next = p.obj_vertex.len() as u32;
+            let i = *map.entry(key).or_insert_with(|| {
+                let v = c.v as usize;
+                p.positions.extend(base[v * 3..v * 3 + 3].iter().map(|x| x * k));
+                p.normals.extend_from_slice(&base_normals[v * 3..v * 3 + 3]);
+                if let Some(uv) = p.uvs.as_mut() {
+                    let t = c.vt as usize;
+                    uv.extend_from_slice(&[mesh.uvs[t * 2], 1.0 - mesh.uvs[t * 2 + 1]]);
+                }
+                p.obj_vertex.push(c.v);
+                next
+            });
+            p.indices.push(i);
+        }
+        primitives.push(p);
+    }
+    if primitives.is_empty() {
+        return Err(Error::Invalid("the mesh has no faces".into()));
+    }
+    // Head motion in the mesh frame: R' = A R A^T, t' = c - R' c + s A t, in metres.
+    let head = (!opts.remove_head_motion).then(|| {
+        let a = Matrix3::from_fn(|i, j| s.rotation[i][j]);
+        let c = nalgebra::Vector3::from(s.translation);
+        let mut rot = Vec::with_capacity(take.frames);
+        let mut tr = Vec::with_capacity(take.frames);
+        for f in 0..take.frames {
+            let [x, y, z, w] = motion.rotations[f].map(f64::from);
+            let r = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
+                .to_rotation_matrix()
+                .into_inner();
+            let r2 = a * r * a.transpose();
+            let t = nalgebra::Vector3::from(motion.translations[f].map(f64::from));
+            let t2 = (c - r2 * c + a * t * s.scale) * k as f64;
+            let q = UnitQuaternion::from_matrix(&r2);
+            rot.push([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
+            tr.push([t2.x as f32, t2.y as f32, t2.z as f32]);
+        }
+        HeadTrack { rotations: rot, translations: tr }
+    });
+    let marker_positions: Vec<f32> = mean_pts.iter().flat_map(|p| s.point(*p).map(|x| x as f32 * k)).collect();
+    let report = BuildReport {
+        markers: binding.markers.clone(),
+        scale: s.scale,
+        frames: take.frames,
+        targets: names.len(),
+        filled_samples: projection.filled_samples,
+        head_rms_residual: motion.rms_residual,
+        warnings,
+    };
+    Ok(Asset {
+        names,
+        primitives,
+        target_positions,
+        target_normals,
+        materials: mesh.materials.clone(),
+        marker_labels: model.markers.clone(),
+        marker_positions,
+        marker_targets,
+        weights: projection.weights,
+        rate: take.rate,
+        head,
+        model: AssetModel { version: 1, model, similarity: s, mesh_units, meters_per_mesh_unit: mesh_units.meters() },
+        report,
+    })
+}

@@ -1,0 +1,87 @@
+//! `orthoblend build`: mocap + face mesh + layout -> glTF with per-region morph targets and the
+//! capture as weight animation.
+
+use anyhow::{Context, Result};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use orthoblend::build::{build, BuildOptions};
+use orthoblend::layout::Layout;
+
+use super::Ui;
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum HeadMotion {
+    /// Animate node `head` with the captured head motion.
+    Keep,
+    /// Leave head motion out (the face stays still, only expressions play).
+    Remove,
+}
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The capture (.c3d, .trc, .csv).
+    #[arg(long)]
+    mocap: PathBuf,
+    /// The static face mesh (.obj).
+    #[arg(long)]
+    mesh: PathBuf,
+    /// The marker layout (TOML) with the [bind] table.
+    #[arg(long)]
+    layout: PathBuf,
+    /// Output: .glb, or .gltf with a .bin beside it.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Head motion in the asset.
+    #[arg(long, value_enum, default_value = "keep")]
+    head_motion: HeadMotion,
+    /// Also write the build report as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    #[command(flatten)]
+    read: super::MocapArgs,
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
+    let layout = Layout::read(&a.layout)?;
+    let take = super::read_take(&a.mocap, &a.read.options(layout.mocap_units), ui, true)?.take;
+    let mesh = orthoblend::mesh::obj::read(&a.mesh)?;
+    for w in &mesh.warnings {
+        ui.note(&format!("{}: {w}", a.mesh.display()));
+    }
+    let bar = ui.progress(2, "building");
+    let opts = BuildOptions { remove_head_motion: matches!(a.head_motion, HeadMotion::Remove), ..Default::default() };
+    let asset = build(&take, &mesh.mesh, &layout, &opts).context("building the asset")?;
+    bar.inc(1);
+    let written = orthoblend::gltf::write(&asset, &a.output)?;
+    bar.finish_and_clear();
+    for w in &asset.report.warnings {
+        ui.note(w);
+    }
+    let r = &asset.report;
+    let bound = r.markers.iter().filter(|m| m.bound).count();
+    let worst = r.markers.iter().map(|m| m.distance).fold(0.0, f64::max);
+    if !ui.quiet {
+        eprintln!(
+            "orthoblend: {} markers on the mesh ({bound} bound, {} projected; farthest {worst:.3} {} from the surface), capture-to-mesh scale {:.5}",
+            r.markers.len(),
+            r.markers.len() - bound,
+            asset.model.mesh_units,
+            r.scale
+        );
+        eprintln!(
+            "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {}",
+            r.targets,
+            r.frames,
+            asset.rate,
+            r.filled_samples,
+            if asset.head.is_some() { "animated on node 'head'" } else { "removed" }
+        );
+        eprintln!("orthoblend: wrote {} ({} bytes)", a.output.display(), written.bytes);
+    }
+    if let Some(p) = &a.report {
+        let json = serde_json::json!({ "build": r, "written": written });
+        std::fs::write(p, serde_json::to_vec_pretty(&json)?).with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,320 @@
+//! Writes an [`Asset`] as glTF 2.0: `.glb`, or `.gltf` with a `.bin` beside it.
+//!
+//! Scene: node `head` (animated head motion) with children `face` (mesh `face`, one primitive per
+//! material, all sharing the morph targets, `extras.targetNames` the blendshape names) and
+//! `markers` (a POINTS primitive whose targets are the raw marker eigenvectors). Animation `take`:
+//! one weights channel per node sharing one LINEAR sampler at the capture rate, and the head's
+//! rotation and translation. The model travels in the root's `extras.orthoblend`.
+
+use gltf_json as json;
+use json::validation::{Checked::Valid, USize64};
+use serde_json::value::RawValue;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::build::Asset;
+use crate::error::{Error, Result};
+
+/// What was written.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct WriteReport {
+    /// Bytes of the file (and of the `.bin` beside a `.gltf`).
+    pub bytes: u64,
+    /// Bytes of binary data.
+    pub buffer_bytes: u64,
+}
+
+struct Bin {
+    data: Vec<u8>,
+    root: json::Root,
+}
+
+impl Bin {
+    fn view(&mut self, bytes: &[u8], target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
+        while self.data.len() % 4 != 0 {
+            self.data.push(0);
+        }
+        let offset = self.data.len();
+        self.data.extend_from_slice(bytes);
+        self.root.push(json::buffer::View {
+            buffer: json::Index::new(0),
+            byte_length: USize64(bytes.len() as u64),
+            byte_offset: Some(USize64(offset as u64)),
+            byte_stride: None,
+            name: None,
+            target: target.map(Valid),
+            extensions: None,
+            extras: None,
+        })
+    }
+
+    /// A float accessor of `n`-component elements, with min and max when asked.
+    fn floats(
+        &mut self,
+        values: &[f32],
+        n: usize,
+        bounds: bool,
+        target: Option<json::buffer::Target>,
+    ) -> json::Index<json::Accessor> {
+        let count = values.len() / n;
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let view = self.view(&bytes, target);
+        let (min, max) = if bounds {
+            let mut lo = vec![f32::INFINITY; n];
+            let mut hi = vec![f32::NEG_INFINITY; n];
+            for e in values.chunks_exact(n) {
+                for i in 0..n {
+                    lo[i] = lo[i].min(e[i]);
+                    hi[i] = hi[i].max(e[i]);
+                }
+            }
+            (Some(serde_json::json!(lo)), Some(serde_json::json!(hi)))
+        } else {
+            (None, None)
+        };
+        let type_ = match n {
+            1 => json::accessor::Type::Scalar,
+            2 => json::accessor::Type::Vec2,
+            3 => json::accessor::Type::Vec3,
+            _ => json::accessor::Type::Vec4,
+        };
+        self.root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64(count as u64),
+            component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::F32)),
+            extensions: None,
+            extras: None,
+            type_: Valid(type_),
+            min,
+            max,
+            name: None,
+            normalized: false,
+            sparse: None,
+        })
+    }
+
+    fn indices(&mut self, values: &[u32]) -> json::Index<json::Accessor> {
+        let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let view = self.view(&bytes, Some(json::buffer::Target::ElementArrayBuffer));
+        self.root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64(values.len() as u64),
+            component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::U32)),
+            extensions: None,
+            extras: None,
+            type_: Valid(json::accessor::Type::Scalar),
+            min: None,
+            max: None,
+            name: None,
+            normalized: false,
+            sparse: None,
+        })
+    }
+}
+
+fn raw(v: &impl serde::Serialize) -> Result<Box<RawValue>> {
+    serde_json::value::to_raw_value(v).map_err(|e| Error::Invalid(format!("cannot serialise: {e}")))
+}
+
+fn primitive(
+    attributes: BTreeMap<json::validation::Checked<json::mesh::Semantic>, json::Index<json::Accessor>>,
+    indices: Option<json::Index<json::Accessor>>,
+    material: Option<json::Index<json::Material>>,
+    mode: json::mesh::Mode,
+    targets: Vec<json::mesh::MorphTarget>,
+) -> json::mesh::Primitive {
+    json::mesh::Primitive {
+        attributes,
+        extensions: None,
+        extras: None,
+        indices,
+        material,
+        mode: Valid(mode),
+        targets: Some(targets),
+    }
+}
+
+/// Writes the asset; `.glb` or `.gltf` (with `NAME.bin`) by extension.
+pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
+    let glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    let mut b = Bin { data: Vec::new(), root: json::Root::default() };
+    b.root.asset =
+        json::Asset { generator: Some(format!("orthoblend {}", env!("CARGO_PKG_VERSION"))), ..Default::default() };
+    let targets = asset.names.len();
+
+    for m in &asset.materials {
+        b.root.push(json::Material {
+            name: Some(m.name.clone()),
+            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                base_color_factor: json::material::PbrBaseColorFactor(m.base_color),
+                metallic_factor: json::material::StrengthFactor(0.0),
+                roughness_factor: json::material::StrengthFactor(0.8),
+                ..Default::default()
+            },
+            ..Default::default()
+        });
+    }
+
+    // Face primitives; every primitive carries every target.
+    let mut prims = Vec::new();
+    for p in &asset.primitives {
+        let mut attributes = BTreeMap::new();
+        attributes.insert(
+            Valid(json::mesh::Semantic::Positions),
+            b.floats(&p.positions, 3, true, Some(json::buffer::Target::ArrayBuffer)),
+        );
+        attributes.insert(
+            Valid(json::mesh::Semantic::Normals),
+            b.floats(&p.normals, 3, false, Some(json::buffer::Target::ArrayBuffer)),
+        );
+        if let Some(uv) = &p.uvs {
+            attributes.insert(
+                Valid(json::mesh::Semantic::TexCoords(0)),
+                b.floats(uv, 2, false, Some(json::buffer::Target::ArrayBuffer)),
+            );
+        }
+        let obj: Vec<f32> = p.obj_vertex.iter().map(|&v| v as f32).collect();
+        attributes.insert(
+            Valid(json::mesh::Semantic::Extras("OBJ_VERTEX".into())),
+            b.floats(&obj, 1, false, Some(json::buffer::Target::ArrayBuffer)),
+        );
+        let indices = b.indices(&p.indices);
+        let mut morphs = Vec::with_capacity(targets);
+        for t in 0..targets {
+            let gather = |src: &[f32]| -> Vec<f32> {
+                p.obj_vertex.iter().flat_map(|&v| src[v as usize * 3..v as usize * 3 + 3].iter().copied()).collect()
+            };
+            let pos = b.floats(&gather(&asset.target_positions[t]), 3, true, Some(json::buffer::Target::ArrayBuffer));
+            let nrm = b.floats(&gather(&asset.target_normals[t]), 3, false, Some(json::buffer::Target::ArrayBuffer));
+            morphs.push(json::mesh::MorphTarget { positions: Some(pos), normals: Some(nrm), tangents: None });
+        }
+        let material = p.material.map(|m| json::Index::new(m as u32));
+        prims.push(primitive(attributes, Some(indices), material, json::mesh::Mode::Triangles, morphs));
+    }
+    let names_extra = raw(&serde_json::json!({ "targetNames": asset.names }))?;
+    let face_mesh = b.root.push(json::Mesh {
+        extensions: None,
+        extras: Some(names_extra.clone()),
+        name: Some("face".into()),
+        primitives: prims,
+        weights: Some(vec![0.0; targets]),
+    });
+
+    // Marker points with the raw eigenvectors as targets.
+    let mut attributes = BTreeMap::new();
+    attributes.insert(
+        Valid(json::mesh::Semantic::Positions),
+        b.floats(&asset.marker_positions, 3, true, Some(json::buffer::Target::ArrayBuffer)),
+    );
+    let morphs = (0..targets)
+        .map(|t| json::mesh::MorphTarget {
+            positions: Some(b.floats(&asset.marker_targets[t], 3, true, Some(json::buffer::Target::ArrayBuffer))),
+            normals: None,
+            tangents: None,
+        })
+        .collect();
+    let marker_mesh = b.root.push(json::Mesh {
+        extensions: None,
+        extras: Some(raw(&serde_json::json!({ "targetNames": asset.names, "markerLabels": asset.marker_labels }))?),
+        name: Some("markers".into()),
+        primitives: vec![primitive(attributes, None, None, json::mesh::Mode::Points, morphs)],
+        weights: Some(vec![0.0; targets]),
+    });
+
+    let face = b.root.push(json::Node { name: Some("face".into()), mesh: Some(face_mesh), ..Default::default() });
+    let markers =
+        b.root.push(json::Node { name: Some("markers".into()), mesh: Some(marker_mesh), ..Default::default() });
+    let head = b.root.push(json::Node {
+        name: Some("head".into()),
+        children: Some(vec![face, markers]),
+        ..Default::default()
+    });
+    let scene =
+        b.root.push(json::Scene { extensions: None, extras: None, name: Some("scene".into()), nodes: vec![head] });
+    b.root.scene = Some(scene);
+
+    // Animation: weights of both meshes on one LINEAR sampler at the capture rate; head TRS.
+    let frames = asset.weights.frames;
+    if frames > 0 {
+        let times: Vec<f32> = (0..frames).map(|f| (f as f64 / asset.rate) as f32).collect();
+        let input = b.floats(&times, 1, true, None);
+        let output = b.floats(&asset.weights.values, 1, false, None);
+        let mut samplers = vec![json::animation::Sampler {
+            extensions: None,
+            extras: None,
+            input,
+            interpolation: Valid(json::animation::Interpolation::Linear),
+            output,
+        }];
+        let channel =
+            |sampler: u32, node: json::Index<json::Node>, path: json::animation::Property| json::animation::Channel {
+                sampler: json::Index::new(sampler),
+                target: json::animation::Target { extensions: None, extras: None, node, path: Valid(path) },
+                extensions: None,
+                extras: None,
+            };
+        let mut channels = vec![
+            channel(0, face, json::animation::Property::MorphTargetWeights),
+            channel(0, markers, json::animation::Property::MorphTargetWeights),
+        ];
+        if let Some(h) = &asset.head {
+            let r: Vec<f32> = h.rotations.iter().flatten().copied().collect();
+            let t: Vec<f32> = h.translations.iter().flatten().copied().collect();
+            for (data, n, path) in
+                [(&r, 4, json::animation::Property::Rotation), (&t, 3, json::animation::Property::Translation)]
+            {
+                let output = b.floats(data, n, false, None);
+                samplers.push(json::animation::Sampler {
+                    extensions: None,
+                    extras: None,
+                    input,
+                    interpolation: Valid(json::animation::Interpolation::Linear),
+                    output,
+                });
+                channels.push(channel(samplers.len() as u32 - 1, head, path));
+            }
+        }
+        b.root.push(json::Animation { extensions: None, extras: None, channels, name: Some("take".into()), samplers });
+    }
+    b.root.extras = Some(raw(&serde_json::json!({ "orthoblend": asset.model }))?);
+
+    while b.data.len() % 4 != 0 {
+        b.data.push(0);
+    }
+    let bin_name = path.with_extension("bin");
+    let uri = (!glb).then(|| bin_name.file_name().map(|n| n.to_string_lossy().into_owned())).flatten();
+    b.root.push(json::Buffer {
+        byte_length: USize64(b.data.len() as u64),
+        name: None,
+        uri,
+        extensions: None,
+        extras: None,
+    });
+    let mut text =
+        json::serialize::to_vec(&b.root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
+    let io = |e| Error::io(path, e);
+    if glb {
+        while text.len() % 4 != 0 {
+            text.push(b' ');
+        }
+        let total = 12 + 8 + text.len() + 8 + b.data.len();
+        let mut out = Vec::with_capacity(total);
+        out.extend_from_slice(b"glTF");
+        out.extend_from_slice(&2u32.to_le_bytes());
+        out.extend_from_slice(&(total as u32).to_le_bytes());
+        out.extend_from_slice(&(text.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"JSON");
+        out.extend_from_slice(&text);
+        out.extend_from_slice(&(b.data.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"BIN\0");
+        out.extend_from_slice(&b.data);
+        std::fs::write(path, &out).map_err(io)?;
+        Ok(WriteReport { bytes: total as u64, buffer_bytes: b.data.len() as u64 })
+    } else {
+        std::fs::write(path, &text).map_err(io)?;
+        std::fs::write(&bin_name, &b.data).map_err(|e| Error::io(&bin_name, e))?;
+        Ok(WriteReport { bytes: (text.len() + b.data.len()) as u64, buffer_bytes: b.data.len() as u64 })
+    }
+}

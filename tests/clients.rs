@@ -1,0 +1,93 @@
+//! Real glTF clients judge the assets we write: the Khronos glTF-Validator.
+
+mod common;
+
+use std::process::Command;
+
+fn build_sample(out: &std::path::Path) {
+    let dir = common::root().join("samples");
+    assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .args(["-q", "build", "--mocap"])
+        .arg(dir.join("take.c3d"))
+        .arg("--mesh")
+        .arg(dir.join("face.obj"))
+        .arg("--layout")
+        .arg(dir.join("layout.toml"))
+        .arg("-o")
+        .arg(out)
+        .assert()
+        .success();
+}
+
+#[test]
+fn the_khronos_validator_finds_no_errors_or_warnings() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["face.glb", "face.gltf"] {
+        let out = dir.path().join(name);
+        build_sample(&out);
+        let run = Command::new("node").arg(clients.join("validate.mjs")).arg(&out).output().unwrap();
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+        let issues = &report["issues"];
+        assert_eq!(issues["numErrors"], 0, "{name}: {issues:#}");
+        assert_eq!(issues["numWarnings"], 0, "{name}: {issues:#}");
+        for m in issues["messages"].as_array().unwrap() {
+            assert_eq!(m["code"], "UNUSED_OBJECT", "{name}: {m}");
+        }
+        assert_eq!(report["info"]["animationCount"], 1);
+        assert_eq!(report["info"]["hasMorphTargets"], true);
+        assert_eq!(report["info"]["drawCallCount"], 2, "the face and the marker points");
+    }
+}
+
+#[test]
+fn three_js_plays_our_weights() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("face.glb");
+    build_sample(&out);
+    // Our own weights, for comparison.
+    let s = common::root().join("samples");
+    let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
+    let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
+    let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
+    let asset = orthoblend::build::build(&take, &mesh, &layout, &Default::default()).unwrap();
+    let w = &asset.weights;
+    let n = w.names.len();
+    // Times on frames and between them (LINEAR interpolation).
+    let frames = [0usize, 1, 117, 600, 1198];
+    let mut times: Vec<f64> = frames.iter().map(|&f| f as f64 / asset.rate).collect();
+    times.push(250.5 / asset.rate);
+    let run = Command::new("node")
+        .arg(clients.join("three_weights.mjs"))
+        .arg(&out)
+        .arg("take")
+        .args(times.iter().map(|t| format!("{t}")))
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    for mesh in ["face", "markers"] {
+        let m = &r["meshes"][mesh];
+        let names: Vec<&str> = m["names"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+        assert_eq!(names, w.names, "{mesh}: target names");
+        let inf = m["influences"].as_array().unwrap();
+        // The keys as the file stores them: f32 times.
+        let keys: Vec<f64> = (0..w.frames).map(|f| (f as f64 / asset.rate) as f32 as f64).collect();
+        for (i, &t) in times.iter().enumerate() {
+            let f0 = keys.partition_point(|&k| k <= t).saturating_sub(1).min(w.frames - 2);
+            let s = ((t - keys[f0]) / (keys[f0 + 1] - keys[f0])).clamp(0.0, 1.0);
+            let got_row = inf[i].as_array().unwrap();
+            assert_eq!(got_row.len(), n);
+            for (j, got) in got_row.iter().enumerate() {
+                let a = w.frame(f0)[j] as f64;
+                let b = w.frame(f0 + 1)[j] as f64;
+                let expect = a + s * (b - a);
+                let got = got.as_f64().unwrap();
+                assert!((got - expect).abs() < 1e-5, "{mesh} t={t} {}: three.js {got}, ours {expect}", w.names[j]);
+            }
+        }
+    }
+}
