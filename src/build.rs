@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::layout::Layout;
 use crate::mesh::{self, Binding, Deformation, Material, Mesh};
 use crate::mocap::{stabilize, Take, Units};
-use crate::model::{Model, Weights};
+use crate::model::{CatmullRom, Model, Weights};
 
 /// One glTF primitive: the triangles of one material, vertices split where UVs or normals differ.
 #[derive(Debug, Clone)]
@@ -60,6 +60,8 @@ pub struct Asset {
     pub marker_targets: Vec<Vec<f32>>,
     /// Per frame weights.
     pub weights: Weights,
+    /// The weight curves as reduced Catmull-Rom keys, when asked for.
+    pub curve: Option<CatmullRom>,
     /// Frame rate (Hz).
     pub rate: f64,
     /// The head motion in the mesh frame, when exported.
@@ -104,9 +106,21 @@ pub struct BuildReport {
     pub warnings: Vec<String>,
 }
 
+/// How the weight animation is keyed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Interpolation {
+    /// A LINEAR key per captured frame.
+    #[default]
+    Linear,
+    /// Catmull-Rom keys reduced to this tolerance (sigmas), written as glTF CUBICSPLINE.
+    CatmullRom(f64),
+}
+
 /// Build settings.
 #[derive(Debug, Clone, Default)]
 pub struct BuildOptions {
+    /// Keys of the weight animation.
+    pub interpolation: Interpolation,
     /// Leave head motion out of the asset.
     pub remove_head_motion: bool,
     /// Distance (mesh units) above which a marker's distance from the surface is warned about.
@@ -254,6 +268,15 @@ pub fn build(take: &Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> 
         }
         HeadTrack { rotations: rot, translations: tr }
     });
+    let curve = match opts.interpolation {
+        Interpolation::Linear => None,
+        Interpolation::CatmullRom(tolerance) => {
+            let w = &projection.weights;
+            let times: Vec<f64> = (0..w.frames).map(|f| f as f64 / take.rate).collect();
+            let samples: Vec<f64> = w.values.iter().map(|&v| v as f64).collect();
+            Some(CatmullRom::fit(&times, &samples, w.names.len(), tolerance)?)
+        }
+    };
     let marker_positions: Vec<f32> = mean_pts.iter().flat_map(|p| s.point(*p).map(|x| x as f32 * k)).collect();
     let report = BuildReport {
         markers: binding.markers.clone(),
@@ -274,6 +297,7 @@ pub fn build(take: &Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> 
         marker_positions,
         marker_targets,
         weights: projection.weights,
+        curve,
         rate: take.rate,
         head,
         model: AssetModel { version: 1, model, similarity: s, mesh_units, meters_per_mesh_unit: mesh_units.meters() },

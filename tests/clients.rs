@@ -5,6 +5,10 @@ mod common;
 use std::process::Command;
 
 fn build_sample(out: &std::path::Path) {
+    build_sample_with(out, &[]);
+}
+
+fn build_sample_with(out: &std::path::Path, extra: &[&str]) {
     let dir = common::root().join("samples");
     assert_cmd::Command::cargo_bin("orthoblend")
         .unwrap()
@@ -16,6 +20,7 @@ fn build_sample(out: &std::path::Path) {
         .arg(dir.join("layout.toml"))
         .arg("-o")
         .arg(out)
+        .args(extra)
         .assert()
         .success();
 }
@@ -24,9 +29,13 @@ fn build_sample(out: &std::path::Path) {
 fn the_khronos_validator_finds_no_errors_or_warnings() {
     let Some(clients) = common::clients() else { return };
     let dir = tempfile::tempdir().unwrap();
-    for name in ["face.glb", "face.gltf"] {
+    for (name, extra) in [
+        ("face.glb", &[][..]),
+        ("face.gltf", &[][..]),
+        ("keys.glb", &["--interpolation", "catmull-rom", "--tolerance", "1"][..]),
+    ] {
         let out = dir.path().join(name);
-        build_sample(&out);
+        build_sample_with(&out, extra);
         let run = Command::new("node").arg(clients.join("validate.mjs")).arg(&out).output().unwrap();
         assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
         let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
@@ -88,6 +97,45 @@ fn three_js_plays_our_weights() {
                 let got = got.as_f64().unwrap();
                 assert!((got - expect).abs() < 1e-5, "{mesh} t={t} {}: three.js {got}, ours {expect}", w.names[j]);
             }
+        }
+    }
+}
+
+#[test]
+fn three_js_plays_our_catmull_rom_keys() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("keys.glb");
+    build_sample_with(&out, &["--interpolation", "catmull-rom", "--tolerance", "1"]);
+    let s = common::root().join("samples");
+    let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
+    let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
+    let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
+    let opts = orthoblend::build::BuildOptions {
+        interpolation: orthoblend::build::Interpolation::CatmullRom(1.0),
+        ..Default::default()
+    };
+    let asset = orthoblend::build::build(&take, &mesh, &layout, &opts).unwrap();
+    let curve = asset.curve.as_ref().unwrap();
+    assert!(curve.keys() < asset.weights.frames, "the keys are reduced");
+    let spline = curve.to_cubic_spline();
+    let times: Vec<f64> = [0.0, 0.123, 1.0, 2.5042, 7.77, 9.98].to_vec();
+    let run = Command::new("node")
+        .arg(clients.join("three_weights.mjs"))
+        .arg(&out)
+        .arg("take")
+        .args(times.iter().map(|t| format!("{t}")))
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let inf = r["meshes"]["face"]["influences"].as_array().unwrap();
+    let mut ours = vec![0.0; spline.channels];
+    for (i, &t) in times.iter().enumerate() {
+        spline.eval(t, &mut ours);
+        for (j, got) in inf[i].as_array().unwrap().iter().enumerate() {
+            let got = got.as_f64().unwrap();
+            assert!((got - ours[j]).abs() < 1e-5, "t={t} {}: three.js {got}, ours {}", asset.names[j], ours[j]);
         }
     }
 }

@@ -153,3 +153,29 @@ fn upper_lip_motion_leaves_the_lower_lip_still_across_the_open_mouth() {
     }
     assert!(lower > 20 && moved_upper > 20, "{lower} lower-lip vertices, {moved_upper} upper-lip ones moved");
 }
+
+#[test]
+fn build_works_on_the_ict_and_mediapipe_faces() {
+    let Some(dir) = common::shared("data/meshes") else { return };
+    let take = orthoblend::mocap::read(&common::root().join("samples/take.c3d"), &Default::default()).unwrap().take;
+    for (file, range, groups) in
+        [("ict-facekit/generic_neutral_mesh.obj", 0..6706, 12), ("mediapipe/canonical_face_model.obj", 0..468, 1)]
+    {
+        let mesh = obj::read(&dir.join(file)).unwrap().mesh;
+        let layout = common::layout_for(&mesh, range);
+        let asset = orthoblend::build::build(&take, &mesh, &layout, &Default::default()).unwrap();
+        assert_eq!(asset.primitives.len(), groups, "{file}");
+        assert_eq!(asset.names.len(), 30);
+        let moved = |t: &[f32]| (0..mesh.vertices()).filter(|&v| t[v * 3..v * 3 + 3].iter().any(|x| *x != 0.0)).count();
+        let jaw = asset.names.iter().position(|n| n == "jaw_1").unwrap();
+        assert!(moved(&asset.target_positions[jaw]) > 5, "{file}: jaw_1 moves nothing");
+        if file.starts_with("ict") {
+            // Teeth (17039-21450) and eyeballs (21451-24590) are out of every marker's reach.
+            for t in &asset.target_positions {
+                assert!((17039..24591).all(|v| t[v * 3..v * 3 + 3] == [0.0; 3]), "{file}: teeth or eyes move");
+            }
+        }
+        let out = tempfile::tempdir().unwrap();
+        orthoblend::gltf::write(&asset, &out.path().join("face.glb")).unwrap();
+    }
+}

@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use orthoblend::build::{build, BuildOptions};
+use orthoblend::build::{build, BuildOptions, Interpolation};
 use orthoblend::layout::Layout;
 
 use super::Ui;
@@ -16,6 +16,14 @@ enum HeadMotion {
     Keep,
     /// Leave head motion out (the face stays still, only expressions play).
     Remove,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Keys {
+    /// A LINEAR key per captured frame.
+    Linear,
+    /// Reduced Catmull-Rom keys (CUBICSPLINE).
+    CatmullRom,
 }
 
 #[derive(clap::Args)]
@@ -32,6 +40,13 @@ pub struct Args {
     /// Output: .glb, or .gltf with a .bin beside it.
     #[arg(short, long)]
     output: PathBuf,
+    /// Keys of the weight animation: one per frame (linear), or reduced Catmull-Rom keys written
+    /// as glTF CUBICSPLINE.
+    #[arg(long, value_enum, default_value = "linear")]
+    interpolation: Keys,
+    /// With catmull-rom: the largest distance (sigmas) of the curve from any captured frame.
+    #[arg(long, default_value_t = 0.01)]
+    tolerance: f64,
     /// Head motion in the asset.
     #[arg(long, value_enum, default_value = "keep")]
     head_motion: HeadMotion,
@@ -50,7 +65,15 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         ui.note(&format!("{}: {w}", a.mesh.display()));
     }
     let bar = ui.progress(2, "building");
-    let opts = BuildOptions { remove_head_motion: matches!(a.head_motion, HeadMotion::Remove), ..Default::default() };
+    let interpolation = match a.interpolation {
+        Keys::Linear => Interpolation::Linear,
+        Keys::CatmullRom => Interpolation::CatmullRom(a.tolerance),
+    };
+    let opts = BuildOptions {
+        interpolation,
+        remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
+        ..Default::default()
+    };
     let asset = build(&take, &mesh.mesh, &layout, &opts).context("building the asset")?;
     bar.inc(1);
     let written = orthoblend::gltf::write(&asset, &a.output)?;
@@ -77,7 +100,21 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             r.filled_samples,
             if asset.head.is_some() { "animated on node 'head'" } else { "removed" }
         );
-        eprintln!("orthoblend: wrote {} ({} bytes)", a.output.display(), written.bytes);
+        if let Some(c) = &asset.curve {
+            eprintln!(
+                "orthoblend: {} Catmull-Rom keys for {} frames (tolerance {} sigma)",
+                c.keys(),
+                r.frames,
+                a.tolerance
+            );
+        }
+        eprintln!(
+            "orthoblend: wrote {} ({} bytes; {} morph-target accessors sparse, {} dense)",
+            a.output.display(),
+            written.bytes,
+            written.sparse_accessors,
+            written.dense_accessors
+        );
     }
     if let Some(p) = &a.report {
         let json = serde_json::json!({ "build": r, "written": written });

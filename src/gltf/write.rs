@@ -22,6 +22,10 @@ pub struct WriteReport {
     pub bytes: u64,
     /// Bytes of binary data.
     pub buffer_bytes: u64,
+    /// Morph-target accessors written sparse.
+    pub sparse_accessors: usize,
+    /// Morph-target accessors written dense (where sparse would be larger).
+    pub dense_accessors: usize,
 }
 
 struct Bin {
@@ -94,6 +98,72 @@ impl Bin {
         })
     }
 
+    /// A VEC3 float accessor for morph-target deltas: sparse (no base buffer view, so zeros,
+    /// plus the non-zero elements) where that is smaller than dense.
+    fn deltas(&mut self, values: &[f32], bounds: bool) -> (json::Index<json::Accessor>, bool) {
+        let count = values.len() / 3;
+        let nonzero: Vec<usize> = (0..count).filter(|&i| values[i * 3..i * 3 + 3].iter().any(|v| *v != 0.0)).collect();
+        let wide = count > u16::MAX as usize;
+        let sparse_bytes = nonzero.len() * (if wide { 4 } else { 2 } + 12);
+        if nonzero.is_empty() || sparse_bytes >= count * 12 {
+            return (self.floats(values, 3, bounds, Some(json::buffer::Target::ArrayBuffer)), false);
+        }
+        let idx: Vec<u8> = if wide {
+            nonzero.iter().flat_map(|&i| (i as u32).to_le_bytes()).collect()
+        } else {
+            nonzero.iter().flat_map(|&i| (i as u16).to_le_bytes()).collect()
+        };
+        let vals: Vec<u8> =
+            nonzero.iter().flat_map(|&i| values[i * 3..i * 3 + 3].iter().flat_map(|v| v.to_le_bytes())).collect();
+        let (iv, vv) = (self.view(&idx, None), self.view(&vals, None));
+        let (min, max) = if bounds {
+            let mut lo = [0.0f32; 3];
+            let mut hi = [0.0f32; 3];
+            for &i in &nonzero {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(values[i * 3 + a]);
+                    hi[a] = hi[a].max(values[i * 3 + a]);
+                }
+            }
+            (Some(serde_json::json!(lo)), Some(serde_json::json!(hi)))
+        } else {
+            (None, None)
+        };
+        let index_type = if wide { json::accessor::ComponentType::U32 } else { json::accessor::ComponentType::U16 };
+        let accessor = self.root.push(json::Accessor {
+            buffer_view: None,
+            byte_offset: None,
+            count: USize64(count as u64),
+            component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::F32)),
+            extensions: None,
+            extras: None,
+            type_: Valid(json::accessor::Type::Vec3),
+            min,
+            max,
+            name: None,
+            normalized: false,
+            sparse: Some(json::accessor::sparse::Sparse {
+                count: USize64(nonzero.len() as u64),
+                indices: json::accessor::sparse::Indices {
+                    buffer_view: iv,
+                    byte_offset: USize64(0),
+                    component_type: Valid(json::accessor::IndexComponentType(index_type)),
+                    extensions: None,
+                    extras: None,
+                },
+                values: json::accessor::sparse::Values {
+                    buffer_view: vv,
+                    byte_offset: USize64(0),
+                    extensions: None,
+                    extras: None,
+                },
+                extensions: None,
+                extras: None,
+            }),
+        });
+        (accessor, true)
+    }
+
     fn indices(&mut self, values: &[u32]) -> json::Index<json::Accessor> {
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         let view = self.view(&bytes, Some(json::buffer::Target::ElementArrayBuffer));
@@ -159,6 +229,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
 
     // Face primitives; every primitive carries every target.
     let mut prims = Vec::new();
+    let (mut sparse, mut dense) = (0usize, 0usize);
     for p in &asset.primitives {
         let mut attributes = BTreeMap::new();
         attributes.insert(
@@ -186,8 +257,10 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
             let gather = |src: &[f32]| -> Vec<f32> {
                 p.obj_vertex.iter().flat_map(|&v| src[v as usize * 3..v as usize * 3 + 3].iter().copied()).collect()
             };
-            let pos = b.floats(&gather(&asset.target_positions[t]), 3, true, Some(json::buffer::Target::ArrayBuffer));
-            let nrm = b.floats(&gather(&asset.target_normals[t]), 3, false, Some(json::buffer::Target::ArrayBuffer));
+            let (pos, sp) = b.deltas(&gather(&asset.target_positions[t]), true);
+            let (nrm, sn) = b.deltas(&gather(&asset.target_normals[t]), false);
+            sparse += sp as usize + sn as usize;
+            dense += (!sp) as usize + (!sn) as usize;
             morphs.push(json::mesh::MorphTarget { positions: Some(pos), normals: Some(nrm), tangents: None });
         }
         let material = p.material.map(|m| json::Index::new(m as u32));
@@ -240,14 +313,26 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
     if frames > 0 {
         let times: Vec<f32> = (0..frames).map(|f| (f as f64 / asset.rate) as f32).collect();
         let input = b.floats(&times, 1, true, None);
-        let output = b.floats(&asset.weights.values, 1, false, None);
-        let mut samplers = vec![json::animation::Sampler {
-            extensions: None,
-            extras: None,
-            input,
-            interpolation: Valid(json::animation::Interpolation::Linear),
-            output,
-        }];
+        let weights_sampler = match &asset.curve {
+            None => json::animation::Sampler {
+                extensions: None,
+                extras: None,
+                input,
+                interpolation: Valid(json::animation::Interpolation::Linear),
+                output: b.floats(&asset.weights.values, 1, false, None),
+            },
+            Some(curve) => {
+                let keys = curve.to_cubic_spline();
+                json::animation::Sampler {
+                    extensions: None,
+                    extras: None,
+                    input: b.floats(&keys.times, 1, true, None),
+                    interpolation: Valid(json::animation::Interpolation::CubicSpline),
+                    output: b.floats(&keys.data, 1, false, None),
+                }
+            }
+        };
+        let mut samplers = vec![weights_sampler];
         let channel =
             |sampler: u32, node: json::Index<json::Node>, path: json::animation::Property| json::animation::Channel {
                 sampler: json::Index::new(sampler),
@@ -311,10 +396,20 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         out.extend_from_slice(b"BIN\0");
         out.extend_from_slice(&b.data);
         std::fs::write(path, &out).map_err(io)?;
-        Ok(WriteReport { bytes: total as u64, buffer_bytes: b.data.len() as u64 })
+        Ok(WriteReport {
+            bytes: total as u64,
+            buffer_bytes: b.data.len() as u64,
+            sparse_accessors: sparse,
+            dense_accessors: dense,
+        })
     } else {
         std::fs::write(path, &text).map_err(io)?;
         std::fs::write(&bin_name, &b.data).map_err(|e| Error::io(&bin_name, e))?;
-        Ok(WriteReport { bytes: (text.len() + b.data.len()) as u64, buffer_bytes: b.data.len() as u64 })
+        Ok(WriteReport {
+            bytes: (text.len() + b.data.len()) as u64,
+            buffer_bytes: b.data.len() as u64,
+            sparse_accessors: sparse,
+            dense_accessors: dense,
+        })
     }
 }

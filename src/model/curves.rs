@@ -206,22 +206,24 @@ impl CatmullRom {
 }
 
 impl CubicSpline {
-    /// Evaluates every channel at `t` as the glTF specification defines `CUBICSPLINE`.
-    pub fn eval(&self, t: f32, out: &mut [f64]) {
+    /// Evaluates every channel at `t` as the glTF specification defines `CUBICSPLINE` (key times
+    /// as stored, f32; the time itself in f64, as players evaluate it).
+    pub fn eval(&self, t: f64, out: &mut [f64]) {
         let c = self.channels;
         let n = self.times.len();
         let at = |k: usize, part: usize, ch: usize| self.data[(k * 3 + part) * c + ch] as f64;
-        if n == 1 || t <= self.times[0] {
+        let key = |k: usize| self.times[k] as f64;
+        if n == 1 || t <= key(0) {
             (0..c).for_each(|ch| out[ch] = at(0, 1, ch));
             return;
         }
-        if t >= self.times[n - 1] {
+        if t >= key(n - 1) {
             (0..c).for_each(|ch| out[ch] = at(n - 1, 1, ch));
             return;
         }
-        let k = self.times.partition_point(|&x| x <= t) - 1;
-        let td = (self.times[k + 1] - self.times[k]) as f64;
-        let s = (t - self.times[k]) as f64 / td;
+        let k = self.times.partition_point(|&x| x as f64 <= t) - 1;
+        let td = key(k + 1) - key(k);
+        let s = (t - key(k)) / td;
         for (ch, o) in out.iter_mut().enumerate() {
             *o = hermite(s, td, at(k, 1, ch), at(k, 2, ch), at(k + 1, 1, ch), at(k + 1, 0, ch));
         }
@@ -280,7 +282,7 @@ mod tests {
         for i in 0..2000 {
             let t = i as f64 * 5.0 / 2000.0;
             s.eval(t, &mut a);
-            g.eval(t as f32, &mut b);
+            g.eval(t, &mut b);
             for c in 0..2 {
                 assert!((a[c] - b[c]).abs() < 1e-5, "{t}: {} vs {}", a[c], b[c]);
             }
