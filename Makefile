@@ -51,6 +51,7 @@ bench:
 	$(CARGO) bench --locked --bench mocap
 	$(CARGO) bench --locked --bench model
 	$(CARGO) bench --locked --bench mesh
+	$(CARGO) bench --locked --bench build
 	$(CARGO) run --release --locked --example memory
 
 # Regenerate the committed sample (tests check that samples/ is what this writes).

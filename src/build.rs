@@ -157,9 +157,9 @@ pub fn vertex_normals(positions: &[f32], triangles: &[[u32; 3]]) -> Vec<f32> {
         .collect()
 }
 
-/// Builds the asset.
-pub fn build(take: &Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Asset> {
-    let mut take = take.clone();
+/// Builds the asset. Takes the take by value: head motion is removed in place, so a paper-scale
+/// capture is not copied.
+pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Asset> {
     if let Some(u) = layout.mocap_units {
         take.relabel_units(u);
     }

@@ -29,12 +29,12 @@ impl fmt::Display for Location {
 #[non_exhaustive]
 pub enum Error {
     /// The file could not be opened, read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}: {cause}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// What the operating system said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file's contents are not what its format requires.
     #[error("{}{at}: {message}", path.display())]
@@ -66,7 +66,7 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io { path: path.into(), cause: source }
     }
 
     pub(crate) fn format(path: impl Into<PathBuf>, at: Location, message: impl Into<String>) -> Self {
@@ -76,7 +76,7 @@ impl Error {
     /// True when the error is the input's fault (exit code 2) rather than an internal failure.
     pub fn is_bad_input(&self) -> bool {
         match self {
-            Error::Io { source, .. } => source.kind() != std::io::ErrorKind::OutOfMemory,
+            Error::Io { cause, .. } => cause.kind() != std::io::ErrorKind::OutOfMemory,
             Error::Format { .. } | Error::Layout { .. } | Error::Invalid(_) => true,
         }
     }

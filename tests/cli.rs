@@ -126,3 +126,46 @@ fn analyze_reports_the_model_for_people_and_machines() {
     assert_eq!(json["propagation"]["regions"][0]["region"], "forehead");
     orthoblend().args(["analyze", "--mocap", "nope.c3d", "--layout"]).arg(sample("layout.toml")).assert().code(2);
 }
+
+#[test]
+fn inspect_summarises_gltf_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = dir.path().join("face.glb");
+    orthoblend()
+        .args(["-q", "build", "--mocap"])
+        .arg(sample("take.c3d"))
+        .arg("--mesh")
+        .arg(sample("face.obj"))
+        .arg("--layout")
+        .arg(sample("layout.toml"))
+        .arg("-o")
+        .arg(&glb)
+        .assert()
+        .success();
+    let out = orthoblend().args(["inspect", "--json"]).arg(&glb).assert().success().get_output().stdout.clone();
+    let r: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(r["nodes"], serde_json::json!(["face", "markers", "head"]));
+    assert_eq!(r["meshes"][0]["targets"], 30);
+    assert_eq!(r["meshes"][0]["target_names"][29], "jaw_3");
+    let take = &r["animations"][0];
+    assert_eq!(take["name"], "take");
+    assert!((take["duration"].as_f64().unwrap() - 1199.0 / 120.0).abs() < 1e-4);
+    assert_eq!(take["channels"][0]["keys"], 1200);
+    assert_eq!(r["model"]["regions"].as_array().unwrap().len(), 10);
+    assert_eq!(r["model"]["mesh_units"], "cm");
+    let text = String::from_utf8(orthoblend().arg("inspect").arg(&glb).assert().success().get_output().stdout.clone())
+        .unwrap();
+    assert!(text.contains("30 morph targets") && text.contains("hierarchy: upper_face (10)"), "{text}");
+
+    // Others' files, as their tools wrote them.
+    let Some(gltf) = common::shared("data/gltf") else { return };
+    let cube = gltf.join("AnimatedMorphCube/glTF/AnimatedMorphCube.gltf");
+    let out = orthoblend().args(["inspect", "--json"]).arg(&cube).assert().success().get_output().stdout.clone();
+    let r: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(r["meshes"][0]["targets"], 2);
+    assert!(r["model"].is_null());
+    let stress = gltf.join("MorphStressTest/glTF/MorphStressTest.gltf");
+    let out = orthoblend().args(["inspect", "--json"]).arg(&stress).assert().success().get_output().stdout.clone();
+    let r: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(r["animations"].as_array().unwrap().len(), 3);
+}

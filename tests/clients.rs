@@ -62,7 +62,7 @@ fn three_js_plays_our_weights() {
     let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
     let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
     let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
-    let asset = orthoblend::build::build(&take, &mesh, &layout, &Default::default()).unwrap();
+    let asset = orthoblend::build::build(take.clone(), &mesh, &layout, &Default::default()).unwrap();
     let w = &asset.weights;
     let n = w.names.len();
     // Times on frames and between them (LINEAR interpolation).
@@ -115,7 +115,7 @@ fn three_js_plays_our_catmull_rom_keys() {
         interpolation: orthoblend::build::Interpolation::CatmullRom(1.0),
         ..Default::default()
     };
-    let asset = orthoblend::build::build(&take, &mesh, &layout, &opts).unwrap();
+    let asset = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
     let curve = asset.curve.as_ref().unwrap();
     assert!(curve.keys() < asset.weights.frames, "the keys are reduced");
     let spline = curve.to_cubic_spline();

@@ -163,7 +163,7 @@ fn build_works_on_the_ict_and_mediapipe_faces() {
     {
         let mesh = obj::read(&dir.join(file)).unwrap().mesh;
         let layout = common::layout_for(&mesh, range);
-        let asset = orthoblend::build::build(&take, &mesh, &layout, &Default::default()).unwrap();
+        let asset = orthoblend::build::build(take.clone(), &mesh, &layout, &Default::default()).unwrap();
         assert_eq!(asset.primitives.len(), groups, "{file}");
         assert_eq!(asset.names.len(), 30);
         let moved = |t: &[f32]| (0..mesh.vertices()).filter(|&v| t[v * 3..v * 3 + 3].iter().any(|x| *x != 0.0)).count();

@@ -74,7 +74,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
         ..Default::default()
     };
-    let asset = build(&take, &mesh.mesh, &layout, &opts).context("building the asset")?;
+    let asset = build(take, &mesh.mesh, &layout, &opts).context("building the asset")?;
     bar.inc(1);
     let written = orthoblend::gltf::write(&asset, &a.output)?;
     bar.finish_and_clear();

@@ -11,7 +11,7 @@ use super::Ui;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The mocap file (.c3d, .trc, .csv).
+    /// The file: mocap (.c3d, .trc, .csv) or glTF (.glb, .gltf).
     file: PathBuf,
     /// Print the report as JSON.
     #[arg(long)]
@@ -26,7 +26,70 @@ pub struct Args {
     all: bool,
 }
 
+fn is_gltf(path: &std::path::Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("glb") || e.eq_ignore_ascii_case("gltf"))
+}
+
+fn run_gltf(a: &Args) -> Result<ExitCode> {
+    let r = orthoblend::gltf::inspect(&a.file)?;
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        serde_json::to_writer_pretty(&mut out, &r)?;
+        writeln!(out)?;
+        return Ok(ExitCode::SUCCESS);
+    }
+    writeln!(out, "{}", r.file)?;
+    if let Some(g) = &r.generator {
+        writeln!(out, "  generator   {g}")?;
+    }
+    writeln!(out, "  nodes       {}", r.nodes.join(", "))?;
+    for m in &r.meshes {
+        writeln!(
+            out,
+            "  mesh        {}: {} primitives, {} vertices, {} morph targets",
+            m.name.as_deref().unwrap_or("(unnamed)"),
+            m.primitives,
+            m.vertices,
+            m.targets
+        )?;
+        if !m.target_names.is_empty() {
+            writeln!(out, "              targets: {}", m.target_names.join(" "))?;
+        }
+    }
+    for an in &r.animations {
+        writeln!(out, "  animation   {}: {:.3} s", an.name.as_deref().unwrap_or("(unnamed)"), an.duration)?;
+        for c in &an.channels {
+            writeln!(out, "              {} {} {} ({} keys)", c.node, c.path, c.interpolation, c.keys)?;
+        }
+    }
+    if !r.extensions_used.is_empty() {
+        writeln!(
+            out,
+            "  extensions  used {}; required {}",
+            r.extensions_used.join(", "),
+            r.extensions_required.join(", ")
+        )?;
+    }
+    if let Some(m) = &r.model {
+        let regions: Vec<String> = m.regions.iter().map(|(n, k)| format!("{n} ({k})")).collect();
+        let nodes: Vec<String> = m.nodes.iter().map(|(n, k)| format!("{n} ({k})")).collect();
+        writeln!(
+            out,
+            "  orthoblend  {} markers, {} Hz, capture in {}, mesh in {}",
+            m.markers, m.rate, m.units, m.mesh_units
+        )?;
+        writeln!(out, "              regions: {}", regions.join(", "))?;
+        writeln!(out, "              hierarchy: {}", nodes.join(", "))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
+    if is_gltf(&a.file) && a.read.format.is_none() {
+        return run_gltf(&a);
+    }
     let loaded = super::read_take(&a.file, &a.read.options(a.units), ui, false)?;
     let report = TakeReport::new(&a.file, &loaded);
     let mut out = std::io::stdout().lock();

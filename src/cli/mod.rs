@@ -23,7 +23,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Summarise a mocap file: labels, frames, rate, units, gaps per marker, bounds.
+    /// Summarise a mocap file (labels, frames, rate, units, gaps, bounds) or a glTF file (nodes,
+    /// meshes and morph targets, animations, extensions, the orthoblend model).
     Inspect(inspect::Args),
     /// Convert between C3D, TRC and CSV, optionally removing head motion.
     Convert(convert::Args),

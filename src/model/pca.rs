@@ -17,6 +17,8 @@ use crate::mocap::Take;
 
 /// Frames per matrix product.
 const CHUNK: usize = 8192;
+/// Chunks computed in parallel before their sums are merged.
+const BATCH: usize = 8;
 
 /// Accumulated second moments of the modelled coordinates.
 #[derive(Debug, Clone)]
@@ -120,70 +122,71 @@ pub fn moments(take: &Take, regions: &[Vec<usize>], use_frame: &(dyn Fn(usize) -
             }
         }
     }
-    let starts: Vec<usize> = (0..take.frames).step_by(CHUNK).collect();
-    let chunks: Vec<Vec<GroupSums>> = starts
-        .par_iter()
-        .map(|&start| {
-            let end = (start + CHUNK).min(take.frames);
-            let mut groups: HashMap<Vec<bool>, Vec<usize>> = HashMap::new();
-            for f in (start..end).filter(|&f| use_frame(f)) {
-                let key: Vec<bool> = (0..r).map(|i| complete(f, i)).collect();
-                if key.iter().any(|c| *c) {
-                    groups.entry(key).or_default().push(f);
-                }
+    let process = |start: usize| -> Vec<GroupSums> {
+        let end = (start + CHUNK).min(take.frames);
+        let mut groups: HashMap<Vec<bool>, Vec<usize>> = HashMap::new();
+        for f in (start..end).filter(|&f| use_frame(f)) {
+            let key: Vec<bool> = (0..r).map(|i| complete(f, i)).collect();
+            if key.iter().any(|c| *c) {
+                groups.entry(key).or_default().push(f);
             }
-            let mut keys: Vec<Vec<bool>> = groups.keys().cloned().collect();
-            keys.sort();
-            keys.into_iter()
-                .map(|key| {
-                    let frames = &groups[&key];
-                    let present: Vec<usize> = (0..r).filter(|&i| key[i]).collect();
-                    let cols: Vec<usize> = present.iter().flat_map(|&i| offsets[i]..offsets[i + 1]).collect();
-                    let mut rows = Vec::with_capacity(frames.len() * cols.len());
-                    for &f in frames {
-                        let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
-                        rows.extend(cols.iter().map(|&c| frame[source[c]] as f64 - centre[c]));
-                    }
-                    let x = MatRef::from_row_major_slice(&rows, frames.len(), cols.len());
-                    let mut products = Mat::<f64>::zeros(cols.len(), cols.len());
-                    matmul(
-                        products.as_mut(),
-                        BlockStructure::TriangularLower,
-                        Accum::Replace,
-                        x.transpose(),
-                        BlockStructure::Rectangular,
-                        x,
-                        BlockStructure::Rectangular,
-                        1.0,
-                        Par::Seq,
-                    );
-                    let mut col_sums = vec![0.0; cols.len()];
-                    for row in rows.chunks_exact(cols.len().max(1)) {
-                        col_sums.iter_mut().zip(row).for_each(|(s, v)| *s += v);
-                    }
-                    GroupSums { present, cols, products, col_sums, frames: frames.len() }
-                })
-                .collect()
-        })
-        .collect();
-
+        }
+        let mut keys: Vec<Vec<bool>> = groups.keys().cloned().collect();
+        keys.sort();
+        keys.into_iter()
+            .map(|key| {
+                let frames = &groups[&key];
+                let present: Vec<usize> = (0..r).filter(|&i| key[i]).collect();
+                let cols: Vec<usize> = present.iter().flat_map(|&i| offsets[i]..offsets[i + 1]).collect();
+                let mut rows = Vec::with_capacity(frames.len() * cols.len());
+                for &f in frames {
+                    let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
+                    rows.extend(cols.iter().map(|&c| frame[source[c]] as f64 - centre[c]));
+                }
+                let x = MatRef::from_row_major_slice(&rows, frames.len(), cols.len());
+                let mut products = Mat::<f64>::zeros(cols.len(), cols.len());
+                matmul(
+                    products.as_mut(),
+                    BlockStructure::TriangularLower,
+                    Accum::Replace,
+                    x.transpose(),
+                    BlockStructure::Rectangular,
+                    x,
+                    BlockStructure::Rectangular,
+                    1.0,
+                    Par::Seq,
+                );
+                let mut col_sums = vec![0.0; cols.len()];
+                for row in rows.chunks_exact(cols.len().max(1)) {
+                    col_sums.iter_mut().zip(row).for_each(|(s, v)| *s += v);
+                }
+                GroupSums { present, cols, products, col_sums, frames: frames.len() }
+            })
+            .collect()
+    };
     let mut products = vec![0.0; d * d];
     let mut pair_sums: Vec<Vec<f64>> = (0..r * r).map(|p| vec![0.0; offsets[p / r + 1] - offsets[p / r]]).collect();
     let mut pair_counts = vec![0usize; r * r];
-    for g in chunks.iter().flatten() {
-        for (a, &ca) in g.cols.iter().enumerate() {
-            for (b, &cb) in g.cols.iter().enumerate().take(a + 1) {
-                products[ca.max(cb) * d + ca.min(cb)] += g.products[(a, b)];
+    // Chunks run in parallel a batch at a time and are merged in chunk order, so the result does
+    // not depend on the thread count and only a batch of partial sums is held at once.
+    let starts: Vec<usize> = (0..take.frames).step_by(CHUNK).collect();
+    for batch in starts.chunks(BATCH) {
+        let chunks: Vec<Vec<GroupSums>> = batch.par_iter().map(|&start| process(start)).collect();
+        for g in chunks.iter().flatten() {
+            for (a, &ca) in g.cols.iter().enumerate() {
+                for (b, &cb) in g.cols.iter().enumerate().take(a + 1) {
+                    products[ca.max(cb) * d + ca.min(cb)] += g.products[(a, b)];
+                }
             }
-        }
-        let mut at = 0;
-        for &i in &g.present {
-            let len = offsets[i + 1] - offsets[i];
-            for &j in &g.present {
-                pair_counts[i * r + j] += g.frames;
-                pair_sums[i * r + j].iter_mut().zip(&g.col_sums[at..at + len]).for_each(|(s, v)| *s += v);
+            let mut at = 0;
+            for &i in &g.present {
+                let len = offsets[i + 1] - offsets[i];
+                for &j in &g.present {
+                    pair_counts[i * r + j] += g.frames;
+                    pair_sums[i * r + j].iter_mut().zip(&g.col_sums[at..at + len]).for_each(|(s, v)| *s += v);
+                }
+                at += len;
             }
-            at += len;
         }
     }
     Moments { offsets, centre, products, pair_sums, pair_counts }

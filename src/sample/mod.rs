@@ -554,3 +554,44 @@ pub fn long_take(frames: usize, markers: usize) -> Result<Take> {
     }
     Ok(take)
 }
+
+/// The sample's layout with its markers re-bound to vertices of another face mesh, to try the
+/// sample take on it: the sample's marker positions (x, y) are mapped onto the bounding box of
+/// the front-facing (+Z) vertices among `candidates`, and each marker takes the nearest free one.
+/// Both faces are taken to face +Z with +Y up.
+pub fn rebind(sample: &Sample, mesh: &crate::mesh::Mesh, candidates: std::ops::Range<usize>) -> Layout {
+    let normals = crate::build::vertex_normals(&mesh.positions, &mesh.triangles());
+    let front: Vec<usize> = candidates.filter(|&v| v < mesh.vertices() && normals[v * 3 + 2] > 0.3).collect();
+    let bbox = |pts: &mut dyn Iterator<Item = [f64; 2]>| {
+        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for p in pts {
+            b = [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])];
+        }
+        b
+    };
+    let labels: Vec<String> = sample.layout.bind.keys().cloned().collect();
+    let src: Vec<[f64; 3]> = labels.iter().map(|l| sample.mesh.position(sample.layout.bind[l])).collect();
+    let sb = bbox(&mut src.iter().filter(|p| p[2] > 0.0).map(|p| [p[0], p[1]]));
+    let tb = bbox(&mut front.iter().map(|&v| {
+        let p = mesh.position(v);
+        [p[0] as f64, p[1] as f64]
+    }));
+    let mut taken = std::collections::HashSet::new();
+    let mut layout = sample.layout.clone();
+    for (label, p) in labels.iter().zip(&src) {
+        let x = tb[0] + (p[0] - sb[0]) / (sb[2] - sb[0]) * (tb[2] - tb[0]);
+        let y = tb[1] + (p[1] - sb[1]) / (sb[3] - sb[1]) * (tb[3] - tb[1]);
+        let nearest = front.iter().filter(|v| !taken.contains(*v)).min_by(|&&a, &&b| {
+            let d = |v: usize| {
+                let q = mesh.position(v);
+                (q[0] as f64 - x).powi(2) + (q[1] as f64 - y).powi(2)
+            };
+            d(a).total_cmp(&d(b))
+        });
+        if let Some(&v) = nearest {
+            taken.insert(v);
+            layout.bind.insert(label.clone(), v);
+        }
+    }
+    layout
+}

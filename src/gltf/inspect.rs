@@ -1,0 +1,189 @@
+//! `inspect` for glTF files: nodes, meshes with their morph targets and names, animations with
+//! key counts and durations, extensions, and for orthoblend assets the model they carry.
+//!
+//! Reads without the gltf crate's validation, so files that require extensions it does not know
+//! (`KHR_mesh_quantization`) are summarised too.
+
+use serde::Serialize;
+use std::path::Path;
+
+use crate::error::{Error, Location, Result};
+
+/// One mesh.
+#[derive(Debug, Clone, Serialize)]
+pub struct MeshReport {
+    /// Name.
+    pub name: Option<String>,
+    /// Primitives.
+    pub primitives: usize,
+    /// Vertices over all primitives.
+    pub vertices: usize,
+    /// Morph targets (of the first primitive).
+    pub targets: usize,
+    /// `extras.targetNames`, or the target accessors' names where tools put them instead.
+    pub target_names: Vec<String>,
+}
+
+/// One animation channel.
+#[derive(Debug, Clone, Serialize)]
+pub struct ChannelReport {
+    /// Target node name (or index).
+    pub node: String,
+    /// Animated property.
+    pub path: String,
+    /// Sampler interpolation.
+    pub interpolation: String,
+    /// Keyframes.
+    pub keys: usize,
+}
+
+/// One animation.
+#[derive(Debug, Clone, Serialize)]
+pub struct AnimationReport {
+    /// Name.
+    pub name: Option<String>,
+    /// Duration (seconds): the largest key time.
+    pub duration: f64,
+    /// Channels.
+    pub channels: Vec<ChannelReport>,
+}
+
+/// What an orthoblend asset carries in `extras.orthoblend`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelSummary {
+    /// Regions and their blendshape counts.
+    pub regions: Vec<(String, usize)>,
+    /// Hierarchy nodes and their component counts.
+    pub nodes: Vec<(String, usize)>,
+    /// Modelled markers.
+    pub markers: usize,
+    /// Capture rate (Hz).
+    pub rate: f64,
+    /// Capture units.
+    pub units: String,
+    /// Mesh units.
+    pub mesh_units: String,
+}
+
+/// The `inspect` report of a glTF file.
+#[derive(Debug, Clone, Serialize)]
+pub struct GltfReport {
+    /// The file.
+    pub file: String,
+    /// `asset.generator`.
+    pub generator: Option<String>,
+    /// Node names (or indices), in order.
+    pub nodes: Vec<String>,
+    /// Meshes.
+    pub meshes: Vec<MeshReport>,
+    /// Animations.
+    pub animations: Vec<AnimationReport>,
+    /// `extensionsUsed`.
+    pub extensions_used: Vec<String>,
+    /// `extensionsRequired`.
+    pub extensions_required: Vec<String>,
+    /// The orthoblend model, for our assets.
+    pub model: Option<ModelSummary>,
+}
+
+/// Summarises a `.glb` or `.gltf` file.
+pub fn inspect(path: &Path) -> Result<GltfReport> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let gltf = gltf::Gltf::from_slice_without_validation(&bytes)
+        .map_err(|e| Error::format(path, Location::File, format!("not a readable glTF file: {e}")))?;
+    let doc = &gltf.document;
+    let label = |n: gltf::Node| n.name().map(str::to_string).unwrap_or_else(|| format!("#{}", n.index()));
+    let meshes = doc
+        .meshes()
+        .map(|m| {
+            let first = m.primitives().next();
+            let targets = first.as_ref().map_or(0, |p| p.morph_targets().count());
+            let mut names: Vec<String> = m
+                .extras()
+                .as_ref()
+                .and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok())
+                .and_then(|v| {
+                    v["targetNames"].as_array().map(|a| a.iter().filter_map(|s| s.as_str().map(String::from)).collect())
+                })
+                .unwrap_or_default();
+            if names.is_empty() {
+                if let Some(p) = &first {
+                    names = p
+                        .morph_targets()
+                        .filter_map(|t| t.positions().and_then(|a| a.name().map(String::from)))
+                        .collect();
+                }
+            }
+            MeshReport {
+                name: m.name().map(String::from),
+                primitives: m.primitives().count(),
+                vertices: m.primitives().filter_map(|p| p.get(&gltf::Semantic::Positions).map(|a| a.count())).sum(),
+                targets,
+                target_names: names,
+            }
+        })
+        .collect();
+    let animations = doc
+        .animations()
+        .map(|a| {
+            let mut duration = 0.0f64;
+            let channels = a
+                .channels()
+                .map(|c| {
+                    let s = c.sampler();
+                    if let Some(m) = s.input().max().and_then(|v| v.get(0).and_then(|x| x.as_f64())) {
+                        duration = duration.max(m);
+                    }
+                    ChannelReport {
+                        node: label(c.target().node()),
+                        path: format!("{:?}", c.target().property()),
+                        interpolation: format!("{:?}", s.interpolation()),
+                        keys: s.input().count(),
+                    }
+                })
+                .collect();
+            AnimationReport { name: a.name().map(String::from), duration, channels }
+        })
+        .collect();
+    let model =
+        doc.as_json().extras.as_ref().and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok()).and_then(
+            |v| {
+                let o = v.get("orthoblend")?;
+                let m = &o["model"];
+                let list = |key: &str, comps: &dyn Fn(&serde_json::Value) -> usize| -> Vec<(String, usize)> {
+                    m[key].as_array().map_or(Vec::new(), |a| {
+                        a.iter()
+                            .map(|r| {
+                                (
+                                    r.pointer("/space/name")
+                                        .or(r.get("name"))
+                                        .and_then(|n| n.as_str())
+                                        .unwrap_or("")
+                                        .to_string(),
+                                    comps(r),
+                                )
+                            })
+                            .collect()
+                    })
+                };
+                Some(ModelSummary {
+                    regions: list("regions", &|r| r["sigmas"].as_array().map_or(0, |s| s.len())),
+                    nodes: list("nodes", &|r| r["space"]["sigmas"].as_array().map_or(0, |s| s.len())),
+                    markers: m["markers"].as_array().map_or(0, |a| a.len()),
+                    rate: m["rate"].as_f64().unwrap_or(0.0),
+                    units: m["units"].as_str().unwrap_or("").to_string(),
+                    mesh_units: o["mesh_units"].as_str().unwrap_or("").to_string(),
+                })
+            },
+        );
+    Ok(GltfReport {
+        file: path.display().to_string(),
+        generator: doc.as_json().asset.generator.clone(),
+        nodes: doc.nodes().map(label).collect(),
+        meshes,
+        animations,
+        extensions_used: doc.extensions_used().map(String::from).collect(),
+        extensions_required: doc.extensions_required().map(String::from).collect(),
+        model,
+    })
+}
