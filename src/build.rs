@@ -92,8 +92,10 @@ pub struct AssetModel {
 pub struct BuildReport {
     /// Markers and where they sit on the mesh.
     pub markers: Vec<mesh::BoundMarker>,
-    /// Scale of the capture-to-mesh similarity.
+    /// Scale of the capture-to-mesh similarity (units and the fit together).
     pub scale: f64,
+    /// Where the capture's x, y and z axes point in the mesh frame (nearest axis, e.g. "+Y").
+    pub axes: [String; 3],
     /// Frames.
     pub frames: usize,
     /// Morph targets.
@@ -278,9 +280,15 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         }
     };
     let marker_positions: Vec<f32> = mean_pts.iter().flat_map(|p| s.point(*p).map(|x| x as f32 * k)).collect();
+    let axes = std::array::from_fn(|j| {
+        let col = [s.rotation[0][j], s.rotation[1][j], s.rotation[2][j]];
+        let k = (0..3).max_by(|&a, &b| col[a].abs().total_cmp(&col[b].abs())).unwrap_or(0);
+        format!("{}{}", if col[k] < 0.0 { "-" } else { "+" }, ["X", "Y", "Z"][k])
+    });
     let report = BuildReport {
         markers: binding.markers.clone(),
         scale: s.scale,
+        axes,
         frames: take.frames,
         targets: names.len(),
         filled_samples: projection.filled_samples,

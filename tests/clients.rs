@@ -139,3 +139,61 @@ fn three_js_plays_our_catmull_rom_keys() {
         }
     }
 }
+
+/// A 1x1 PNG.
+const PNG: &[u8] = &[
+    0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0x00, 0x00, 0x00, 0x0D, 0x49, 0x48, 0x44, 0x52, 0x00, 0x00, 0x00,
+    0x01, 0x00, 0x00, 0x00, 0x01, 0x08, 0x02, 0x00, 0x00, 0x00, 0x90, 0x77, 0x53, 0xDE, 0x00, 0x00, 0x00, 0x0C, 0x49,
+    0x44, 0x41, 0x54, 0x08, 0xD7, 0x63, 0xF8, 0xCF, 0xC0, 0x00, 0x00, 0x03, 0x01, 0x01, 0x00, 0x18, 0xDD, 0x8D, 0xB0,
+    0x00, 0x00, 0x00, 0x00, 0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82,
+];
+
+#[test]
+fn mtl_textures_are_embedded_and_the_validator_has_nothing_to_say() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let samples = common::root().join("samples");
+    std::fs::copy(samples.join("face.obj"), dir.path().join("face.obj")).unwrap();
+    let mtl = std::fs::read_to_string(samples.join("face.mtl")).unwrap() + "map_Kd skin.png\n";
+    std::fs::write(dir.path().join("face.mtl"), mtl).unwrap();
+    std::fs::write(dir.path().join("skin.png"), PNG).unwrap();
+    let out = dir.path().join("textured.glb");
+    assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .args(["-q", "build", "--mocap"])
+        .arg(samples.join("take.c3d"))
+        .arg("--mesh")
+        .arg(dir.path().join("face.obj"))
+        .arg("--layout")
+        .arg(samples.join("layout.toml"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success();
+    let run = Command::new("node").arg(clients.join("validate.mjs")).arg(&out).output().unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let issues = &report["issues"];
+    assert_eq!(issues["numErrors"], 0, "{issues:#}");
+    assert_eq!(issues["numWarnings"], 0, "{issues:#}");
+    assert_eq!(issues["numInfos"], 0, "with a texture the UVs are used: {issues:#}");
+    assert_eq!(report["info"]["hasTextures"], true);
+
+    // A texture that is not there is left out with a warning, not an error.
+    std::fs::remove_file(dir.path().join("skin.png")).unwrap();
+    let run = assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .args(["build", "--mocap"])
+        .arg(samples.join("take.c3d"))
+        .arg("--mesh")
+        .arg(dir.path().join("face.obj"))
+        .arg("--layout")
+        .arg(samples.join("layout.toml"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success()
+        .get_output()
+        .clone();
+    let err = String::from_utf8(run.stderr).unwrap();
+    assert!(err.contains("skin.png") && err.contains("left out"), "{err}");
+}

@@ -179,3 +179,29 @@ fn build_works_on_the_ict_and_mediapipe_faces() {
         orthoblend::gltf::write(&asset, &out.path().join("face.glb")).unwrap();
     }
 }
+
+#[test]
+fn unbound_markers_are_projected_onto_the_surface() {
+    let s = sample::generate(1).unwrap();
+    let mesh = obj::read(&common::root().join("samples/face.obj")).unwrap().mesh;
+    let mut layout = s.layout.clone();
+    let dropped: Vec<String> = ["FH3", "LCHK5", "RCHK5", "JAW8", "LBRW3", "REYE2"].map(String::from).to_vec();
+    for m in &dropped {
+        layout.bind.remove(m);
+    }
+    let asset = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap();
+    for m in &dropped {
+        let b = asset.report.markers.iter().find(|x| &x.label == m).unwrap();
+        assert!(!b.bound, "{m}");
+        // The sample's markers sit on the surface: the projection lands within a few millimetres
+        // of the vertex the marker really sits on.
+        assert!(b.distance < 0.3, "{m} is {} cm from the surface", b.distance);
+        let (p, q) = (mesh.position(b.vertex as usize), mesh.position(s.layout.bind[m]));
+        let d = ((0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f32>()).sqrt();
+        assert!(d < 0.6, "{m}: projected to vertex {} , {d} cm from its true vertex", b.vertex);
+    }
+    // Fewer than 4 bound markers cannot fix the similarity.
+    layout.bind.retain(|k, _| k.starts_with("FH1"));
+    let e = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap_err().to_string();
+    assert!(e.contains("at least 4"), "{e}");
+}

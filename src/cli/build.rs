@@ -78,7 +78,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     bar.inc(1);
     let written = orthoblend::gltf::write(&asset, &a.output)?;
     bar.finish_and_clear();
-    for w in &asset.report.warnings {
+    for w in asset.report.warnings.iter().chain(&written.warnings) {
         ui.note(w);
     }
     let r = &asset.report;
@@ -86,11 +86,14 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let worst = r.markers.iter().map(|m| m.distance).fold(0.0, f64::max);
     if !ui.quiet {
         eprintln!(
-            "orthoblend: {} markers on the mesh ({bound} bound, {} projected; farthest {worst:.3} {} from the surface), capture-to-mesh scale {:.5}",
+            "orthoblend: {} markers on the mesh ({bound} bound, {} projected; farthest {worst:.3} {} from the surface)",
             r.markers.len(),
             r.markers.len() - bound,
             asset.model.mesh_units,
-            r.scale
+        );
+        eprintln!(
+            "orthoblend: capture to mesh: scale {:.5} ({} to {}), capture x, y, z -> mesh {}, {}, {}",
+            r.scale, asset.model.model.units, asset.model.mesh_units, r.axes[0], r.axes[1], r.axes[2]
         );
         eprintln!(
             "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {}",

@@ -26,6 +26,8 @@ pub struct WriteReport {
     pub sparse_accessors: usize,
     /// Morph-target accessors written dense (where sparse would be larger).
     pub dense_accessors: usize,
+    /// What was left out (unreadable textures).
+    pub warnings: Vec<String>,
 }
 
 struct Bin {
@@ -214,11 +216,61 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         json::Asset { generator: Some(format!("orthoblend {}", env!("CARGO_PKG_VERSION"))), ..Default::default() };
     let targets = asset.names.len();
 
+    // Materials, with their base colour textures embedded (a texture that cannot be read is left
+    // out, with a warning).
+    let mut warnings = Vec::new();
+    let mut sampler = None;
     for m in &asset.materials {
+        let texture = m.texture.as_ref().and_then(|t| {
+            let mime = match t.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+                Some("png") => "image/png",
+                Some("jpg" | "jpeg") => "image/jpeg",
+                _ => {
+                    warnings.push(format!("texture {} is not PNG or JPEG; left out", t.display()));
+                    return None;
+                }
+            };
+            let bytes = match std::fs::read(t) {
+                Ok(b) => b,
+                Err(e) => {
+                    warnings.push(format!("texture {}: {e}; left out", t.display()));
+                    return None;
+                }
+            };
+            let view = b.view(&bytes, None);
+            let image = b.root.push(json::Image {
+                buffer_view: Some(view),
+                mime_type: Some(json::image::MimeType(mime.into())),
+                name: t.file_name().map(|n| n.to_string_lossy().into_owned()),
+                uri: None,
+                extensions: None,
+                extras: None,
+            });
+            let s = *sampler.get_or_insert_with(|| {
+                b.root.push(json::texture::Sampler {
+                    mag_filter: Some(Valid(json::texture::MagFilter::Linear)),
+                    min_filter: Some(Valid(json::texture::MinFilter::LinearMipmapLinear)),
+                    name: None,
+                    wrap_s: Valid(json::texture::WrappingMode::Repeat),
+                    wrap_t: Valid(json::texture::WrappingMode::Repeat),
+                    extensions: None,
+                    extras: None,
+                })
+            });
+            let tex = b.root.push(json::Texture {
+                name: None,
+                sampler: Some(s),
+                source: image,
+                extensions: None,
+                extras: None,
+            });
+            Some(json::texture::Info { index: tex, tex_coord: 0, extensions: None, extras: None })
+        });
         b.root.push(json::Material {
             name: Some(m.name.clone()),
             pbr_metallic_roughness: json::material::PbrMetallicRoughness {
                 base_color_factor: json::material::PbrBaseColorFactor(m.base_color),
+                base_color_texture: texture,
                 metallic_factor: json::material::StrengthFactor(0.0),
                 roughness_factor: json::material::StrengthFactor(0.8),
                 ..Default::default()
@@ -401,6 +453,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
             buffer_bytes: b.data.len() as u64,
             sparse_accessors: sparse,
             dense_accessors: dense,
+            warnings,
         })
     } else {
         std::fs::write(path, &text).map_err(io)?;
@@ -410,6 +463,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
             buffer_bytes: b.data.len() as u64,
             sparse_accessors: sparse,
             dense_accessors: dense,
+            warnings,
         })
     }
 }
