@@ -200,6 +200,16 @@ fn unbound_markers_are_projected_onto_the_surface() {
         let d = ((0..3).map(|a| (p[a] - q[a]).powi(2)).sum::<f32>()).sqrt();
         assert!(d < 0.6, "{m}: projected to vertex {} , {d} cm from its true vertex", b.vertex);
     }
+    // Unbound markers never share a vertex, even when they are projected to the same place.
+    let mut crowded = s.layout.clone();
+    for m in ["ULIP3", "ULIP4", "ULIP5", "LLIP4", "LLIP5"] {
+        crowded.bind.remove(m);
+    }
+    let a = orthoblend::build::build(s.take.clone(), &mesh, &crowded, &Default::default()).unwrap();
+    let mut vertices: Vec<u32> = a.report.markers.iter().map(|m| m.vertex).collect();
+    vertices.sort_unstable();
+    vertices.dedup();
+    assert_eq!(vertices.len(), 90);
     // Fewer than 4 bound markers cannot fix the similarity.
     layout.bind.retain(|k, _| k.starts_with("FH1"));
     let e = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap_err().to_string();

@@ -157,6 +157,8 @@ pub fn bind(mesh: &Mesh, labels: &[String], mean: &[[f64; 3]], vertices: &BTreeM
     let to: Vec<[f64; 3]> = bound.iter().map(|&(_, v)| at(v)).collect();
     let similarity = Similarity::fit(&from, &to)?;
     let triangles = mesh.triangles();
+    // Vertices already taken as feature points: a projected marker takes the nearest free one.
+    let mut taken: std::collections::HashSet<u32> = bound.iter().map(|&(_, v)| v as u32).collect();
     let mut markers = Vec::with_capacity(labels.len());
     for (i, label) in labels.iter().enumerate() {
         let p = Vector3::from(similarity.point(mean[i]));
@@ -168,25 +170,24 @@ pub fn bind(mesh: &Mesh, labels: &[String], mean: &[[f64; 3]], vertices: &BTreeM
                 distance: (p - Vector3::from(at(v))).norm(),
             }),
             None => {
-                let mut best = (f64::INFINITY, 0u32);
+                let mut best = (f64::INFINITY, Vector3::zeros());
                 for t in &triangles {
                     let [a, b, c] = t.map(|v| Vector3::from(at(v as usize)));
                     let q = closest_on_triangle(p, a, b, c);
                     let d = (q - p).norm();
                     if d < best.0 {
-                        // The feature point is the triangle's vertex nearest the surface point.
-                        let nearest = *t
-                            .iter()
-                            .min_by(|&&x, &&y| {
-                                (Vector3::from(at(x as usize)) - q)
-                                    .norm()
-                                    .total_cmp(&(Vector3::from(at(y as usize)) - q).norm())
-                            })
-                            .unwrap_or(&t[0]);
-                        best = (d, nearest);
+                        best = (d, q);
                     }
                 }
-                markers.push(BoundMarker { label: label.clone(), vertex: best.1, bound: false, distance: best.0 });
+                // The feature point is the free vertex nearest the surface point.
+                let q = best.1;
+                let dist = |v: u32| (Vector3::from(at(v as usize)) - q).norm();
+                let vertex = (0..mesh.vertices() as u32)
+                    .filter(|v| !taken.contains(v))
+                    .min_by(|&x, &y| dist(x).total_cmp(&dist(y)))
+                    .ok_or_else(|| Error::Invalid("the mesh has fewer vertices than markers".into()))?;
+                taken.insert(vertex);
+                markers.push(BoundMarker { label: label.clone(), vertex, bound: false, distance: best.0 });
             }
         }
     }
