@@ -73,7 +73,7 @@ pub struct Asset {
 }
 
 /// The model data carried in the asset (`extras.orthoblend`).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 pub struct AssetModel {
     /// Format version of this block.
     pub version: u32,

@@ -12,6 +12,7 @@ pub mod layout;
 pub mod mesh;
 pub mod mocap;
 pub mod model;
+pub mod reconstruct;
 pub mod sample;
 
 pub use error::{Error, Location, Result};

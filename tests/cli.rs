@@ -14,9 +14,10 @@ fn sample(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in
-        [&["--help"][..], &["inspect", "--help"], &["convert", "--help"], &["sample", "--help"], &["analyze", "--help"]]
-    {
+    for sub in ["inspect", "convert", "sample", "analyze", "build", "reconstruct"] {
+        orthoblend().args([sub, "--help"]).assert().success();
+    }
+    for sub in [&["--help"][..], &["--version"]] {
         orthoblend().args(sub).assert().success();
     }
     orthoblend().arg("frobnicate").assert().code(2);

@@ -51,6 +51,28 @@ fn the_khronos_validator_finds_no_errors_or_warnings() {
     }
 }
 
+/// The sample's asset as the library builds it, for comparing with what a client reads.
+fn sample_asset(opts: &orthoblend::build::BuildOptions) -> orthoblend::build::Asset {
+    let s = common::root().join("samples");
+    let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
+    let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
+    let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
+    orthoblend::build::build(take, &mesh, &layout, opts).unwrap()
+}
+
+/// What three.js reads from `glb`: each morphed mesh's target names and influences at `times`.
+fn three_weights(clients: &std::path::Path, glb: &std::path::Path, times: &[f64]) -> serde_json::Value {
+    let run = Command::new("node")
+        .arg(clients.join("three_weights.mjs"))
+        .arg(glb)
+        .arg("take")
+        .args(times.iter().map(|t| format!("{t}")))
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    serde_json::from_slice(&run.stdout).unwrap()
+}
+
 #[test]
 fn three_js_plays_our_weights() {
     let Some(clients) = common::clients() else { return };
@@ -58,26 +80,14 @@ fn three_js_plays_our_weights() {
     let out = dir.path().join("face.glb");
     build_sample(&out);
     // Our own weights, for comparison.
-    let s = common::root().join("samples");
-    let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
-    let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
-    let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
-    let asset = orthoblend::build::build(take.clone(), &mesh, &layout, &Default::default()).unwrap();
+    let asset = sample_asset(&Default::default());
     let w = &asset.weights;
     let n = w.names.len();
     // Times on frames and between them (LINEAR interpolation).
     let frames = [0usize, 1, 117, 600, 1198];
     let mut times: Vec<f64> = frames.iter().map(|&f| f as f64 / asset.rate).collect();
     times.push(250.5 / asset.rate);
-    let run = Command::new("node")
-        .arg(clients.join("three_weights.mjs"))
-        .arg(&out)
-        .arg("take")
-        .args(times.iter().map(|t| format!("{t}")))
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let r: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let r = three_weights(&clients, &out, &times);
     for mesh in ["face", "markers"] {
         let m = &r["meshes"][mesh];
         let names: Vec<&str> = m["names"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
@@ -107,28 +117,15 @@ fn three_js_plays_our_catmull_rom_keys() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("keys.glb");
     build_sample_with(&out, &["--interpolation", "catmull-rom", "--tolerance", "1"]);
-    let s = common::root().join("samples");
-    let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
-    let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
-    let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
-    let opts = orthoblend::build::BuildOptions {
+    let asset = sample_asset(&orthoblend::build::BuildOptions {
         interpolation: orthoblend::build::Interpolation::CatmullRom(1.0),
         ..Default::default()
-    };
-    let asset = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
+    });
     let curve = asset.curve.as_ref().unwrap();
     assert!(curve.keys() < asset.weights.frames, "the keys are reduced");
     let spline = curve.to_cubic_spline();
     let times: Vec<f64> = [0.0, 0.123, 1.0, 2.5042, 7.77, 9.98].to_vec();
-    let run = Command::new("node")
-        .arg(clients.join("three_weights.mjs"))
-        .arg(&out)
-        .arg("take")
-        .args(times.iter().map(|t| format!("{t}")))
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let r: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let r = three_weights(&clients, &out, &times);
     let inf = r["meshes"]["face"]["influences"].as_array().unwrap();
     let mut ours = vec![0.0; spline.channels];
     for (i, &t) in times.iter().enumerate() {

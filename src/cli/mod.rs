@@ -4,6 +4,7 @@ mod analyze;
 mod build;
 mod convert;
 mod inspect;
+mod reconstruct;
 mod sample;
 
 use clap::{Parser, Subcommand};
@@ -34,6 +35,8 @@ enum Command {
     Analyze(analyze::Args),
     /// Build a glTF with per-region morph targets and the capture as weight animation.
     Build(build::Args),
+    /// Turn an (edited) asset back into marker mocap, with head motion, in the capture's frame.
+    Reconstruct(reconstruct::Args),
 }
 
 /// How to read a mocap input when the file does not say everything itself.
@@ -92,6 +95,7 @@ pub fn main() -> ExitCode {
         Command::Sample(a) => sample::run(a, &ui),
         Command::Analyze(a) => analyze::run(a, &ui),
         Command::Build(a) => build::run(a, &ui),
+        Command::Reconstruct(a) => reconstruct::run(a, &ui),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,65 @@
+//! Build then reconstruct: the asset gives back the capture up to the model's truncation error.
+
+mod common;
+
+use orthoblend::mocap::{self, stabilize};
+
+#[test]
+fn build_then_reconstruct_gives_back_the_model_reconstruction() {
+    let dir = common::root().join("samples");
+    let s = orthoblend::sample::generate(1).unwrap();
+    let mesh = orthoblend::mesh::obj::read(&dir.join("face.obj")).unwrap().mesh;
+    let asset = orthoblend::build::build(s.take.clone(), &mesh, &s.layout, &Default::default()).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    for name in ["face.glb", "face.gltf"] {
+        let path = out.path().join(name);
+        orthoblend::gltf::write(&asset, &path).unwrap();
+        let imported = orthoblend::gltf::import(&path, None).unwrap();
+        assert_eq!(imported.animation, "take");
+        let (rec, report) = orthoblend::reconstruct::reconstruct(&imported, None).unwrap();
+        assert!(report.missing.is_empty() && report.extra.is_empty() && report.head_motion);
+        assert_eq!((rec.frames, rec.rate, rec.units), (s.take.frames, s.take.rate, s.take.units));
+
+        // The model's own reconstruction of the original take, with the head motion put back.
+        let mut stab = s.take.clone();
+        let resolved = s.layout.resolve(&stab).unwrap();
+        let motion = stabilize::stabilize(&mut stab, &resolved.stabilize).unwrap();
+        let model = &asset.model.model;
+        let expect = model.reconstruct(&asset.weights).unwrap();
+        // The reconstruction holds the 90 modelled markers; add the head markers' reference.
+        let heads: Vec<usize> = (0..rec.markers()).filter(|&i| !model.markers.contains(&rec.labels[i])).collect();
+        assert_eq!(heads.len(), 4);
+        let mut full = mocap::Take::empty(rec.labels.clone(), rec.rate, rec.units, rec.frames);
+        let reference = &model.stabilization.as_ref().unwrap().reference;
+        for f in 0..rec.frames {
+            for j in 0..rec.markers() {
+                let p = if j < model.markers.len() {
+                    expect.position(f, j)
+                } else {
+                    let h = motion.labels.iter().position(|l| *l == rec.labels[j]).unwrap();
+                    [reference[h * 3], reference[h * 3 + 1], reference[h * 3 + 2]]
+                };
+                full.positions[(f * rec.markers() + j) * 3..][..3].copy_from_slice(&p);
+            }
+        }
+        full.valid.fill(true);
+        stabilize::apply(&mut full, &motion).unwrap();
+        let worst = rec.positions.iter().zip(&full.positions).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        assert!(worst < 1e-3, "{name}: {worst} mm from the model's reconstruction");
+
+        // Against the capture itself: the truncation error, nothing more.
+        let (mut sq, mut n) = (0.0f64, 0usize);
+        for f in 0..rec.frames {
+            for j in 0..rec.markers() {
+                let k = s.take.marker(&rec.labels[j]).unwrap();
+                if s.take.is_valid(f, k) {
+                    let (a, b) = (rec.position(f, j), s.take.position(f, k));
+                    sq += (0..3).map(|c| ((a[c] - b[c]) as f64).powi(2)).sum::<f64>();
+                    n += 1;
+                }
+            }
+        }
+        let rmse = (sq / n as f64).sqrt();
+        assert!(rmse < 0.6, "{name}: {rmse} mm from the capture");
+    }
+}
