@@ -63,3 +63,68 @@ fn build_then_reconstruct_gives_back_the_model_reconstruction() {
         assert!(rmse < 0.6, "{name}: {rmse} mm from the capture");
     }
 }
+
+/// Standard base64, for writing a data URI in the test.
+fn base64(bytes: &[u8]) -> String {
+    const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    let mut s = String::new();
+    for c in bytes.chunks(3) {
+        let n = (c[0] as u32) << 16 | (*c.get(1).unwrap_or(&0) as u32) << 8 | *c.get(2).unwrap_or(&0) as u32;
+        for i in 0..4 {
+            s.push(if i <= c.len() { A[(n >> (18 - 6 * i) & 63) as usize] as char } else { '=' });
+        }
+    }
+    s
+}
+
+#[test]
+fn reconstruct_reads_embedded_buffers_and_takes_the_model_from_the_original() {
+    let dir = common::root().join("samples");
+    let out = tempfile::tempdir().unwrap();
+    let (glb, gltf) = (out.path().join("face.glb"), out.path().join("face.gltf"));
+    let run =
+        |args: &[&std::ffi::OsStr]| assert_cmd::Command::cargo_bin("orthoblend").unwrap().arg("-q").args(args).assert();
+    for target in [&glb, &gltf] {
+        run(&[
+            "build".as_ref(),
+            "--mocap".as_ref(),
+            dir.join("take.c3d").as_os_str(),
+            "--mesh".as_ref(),
+            dir.join("face.obj").as_os_str(),
+            "--layout".as_ref(),
+            dir.join("layout.toml").as_os_str(),
+            "-o".as_ref(),
+            target.as_os_str(),
+        ])
+        .success();
+    }
+    // What a DCC tool might write: buffers embedded as data URIs and our extras dropped.
+    let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&gltf).unwrap()).unwrap();
+    let bin = std::fs::read(out.path().join("face.bin")).unwrap();
+    json["buffers"][0]["uri"] = format!("data:application/octet-stream;base64,{}", base64(&bin)).into();
+    json.as_object_mut().unwrap().remove("extras");
+    let edited = out.path().join("embedded.gltf");
+    std::fs::write(&edited, serde_json::to_vec(&json).unwrap()).unwrap();
+    let (a, b) = (out.path().join("a.c3d"), out.path().join("b.c3d"));
+    run(&["reconstruct".as_ref(), glb.as_os_str(), "-o".as_ref(), a.as_os_str()]).success();
+    let e = assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .args(["reconstruct".as_ref(), edited.as_os_str(), "-o".as_ref(), b.as_os_str()])
+        .assert()
+        .code(2)
+        .get_output()
+        .stderr
+        .clone();
+    assert!(String::from_utf8_lossy(&e).contains("--model"), "{}", String::from_utf8_lossy(&e));
+    run(&[
+        "reconstruct".as_ref(),
+        edited.as_os_str(),
+        "-o".as_ref(),
+        b.as_os_str(),
+        "--model".as_ref(),
+        glb.as_os_str(),
+    ])
+    .success();
+    let read = |p: &std::path::Path| mocap::read(p, &Default::default()).unwrap().take;
+    assert_eq!(read(&a), read(&b));
+}

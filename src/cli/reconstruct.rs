@@ -21,13 +21,17 @@ pub struct Args {
     /// The animation to read (default: the one that drives the face's weights).
     #[arg(long)]
     animation: Option<String>,
+    /// Take the model from this asset (the original) when a tool dropped it from the input.
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Write the output as this format, whatever its extension.
     #[arg(long)]
     output_format: Option<Format>,
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
-    let imported = orthoblend::gltf::import(&a.input, a.animation.as_deref())?;
+    let model = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?;
+    let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model)?;
     let (take, report) = orthoblend::reconstruct::reconstruct(&imported, a.rate)?;
     if !report.missing.is_empty() {
         ui.note(&format!("the asset has no targets for {} (their weights are 0)", report.missing.join(", ")));

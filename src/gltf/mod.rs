@@ -5,5 +5,5 @@ mod read;
 mod write;
 
 pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshReport, ModelSummary};
-pub use read::{import, Imported, Interpolation, Track};
+pub use read::{import, import_with_model, read_model, Imported, Interpolation, Track};
 pub use write::{write, WriteReport};

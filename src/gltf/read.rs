@@ -120,8 +120,60 @@ pub struct Imported {
     pub animation: String,
 }
 
-/// Reads an orthoblend asset's model, weights and head motion.
+/// Decodes standard base64 (padding optional, whitespace ignored).
+fn base64(s: &str) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(s.len() * 3 / 4);
+    let (mut acc, mut bits) = (0u32, 0u32);
+    for c in s.bytes().filter(|c| !c.is_ascii_whitespace() && *c != b'=') {
+        let v = match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' | b'-' => 62,
+            b'/' | b'_' => 63,
+            _ => return None,
+        } as u32;
+        acc = (acc << 6) | v;
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+            acc &= (1 << bits) - 1;
+        }
+    }
+    Some(out)
+}
+
+/// Reads an orthoblend asset's model, weights and head motion. `model_from` supplies the model
+/// when a tool dropped it from the edited file (the original asset).
 pub fn import(path: &Path, animation: Option<&str>) -> Result<Imported> {
+    import_with_model(path, animation, None)
+}
+
+/// The model an asset carries in `extras.orthoblend`.
+pub fn read_model(path: &Path) -> Result<AssetModel> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let gltf = gltf::Gltf::from_slice_without_validation(&bytes)
+        .map_err(|e| Error::format(path, Location::File, format!("not a readable glTF file: {e}")))?;
+    model_of(path, &gltf.document)
+}
+
+fn model_of(path: &Path, doc: &gltf::Document) -> Result<AssetModel> {
+    let bad = |msg: String| Error::format(path, Location::File, msg);
+    let extras = doc
+        .as_json()
+        .extras
+        .as_ref()
+        .ok_or_else(|| bad("no extras.orthoblend: not an orthoblend asset (give --model)".into()))?;
+    let value: serde_json::Value = serde_json::from_str(extras.get()).map_err(|e| bad(format!("extras: {e}")))?;
+    serde_json::from_value(
+        value.get("orthoblend").cloned().ok_or_else(|| bad("no extras.orthoblend (give --model)".into()))?,
+    )
+    .map_err(|e| bad(format!("extras.orthoblend: {e}")))
+}
+
+/// As [`import`], with the model taken from `model` when given.
+pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<AssetModel>) -> Result<Imported> {
     let bad = |msg: String| Error::format(path, Location::File, msg);
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let gltf =
@@ -133,7 +185,11 @@ pub fn import(path: &Path, animation: Option<&str>) -> Result<Imported> {
         buffers.push(match b.source() {
             gltf::buffer::Source::Bin => gltf.blob.clone().ok_or_else(|| bad("the GLB has no binary chunk".into()))?,
             gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
-                return Err(bad("data URIs are not read yet: save the asset as .glb or with a .bin".into()))
+                let data = uri
+                    .split_once(";base64,")
+                    .map(|(_, d)| d)
+                    .ok_or_else(|| bad("a data URI that is not base64".into()))?;
+                base64(data).ok_or_else(|| bad("a data URI with invalid base64".into()))?
             }
             gltf::buffer::Source::Uri(uri) => {
                 let p = dir.join(uri);
@@ -142,15 +198,10 @@ pub fn import(path: &Path, animation: Option<&str>) -> Result<Imported> {
         });
     }
     let get = |b: gltf::Buffer| buffers.get(b.index()).map(|v| v.as_slice());
-    let extras = doc
-        .as_json()
-        .extras
-        .as_ref()
-        .ok_or_else(|| bad("no extras.orthoblend: not an orthoblend asset (give --model)".into()))?;
-    let value: serde_json::Value = serde_json::from_str(extras.get()).map_err(|e| bad(format!("extras: {e}")))?;
-    let model: AssetModel =
-        serde_json::from_value(value.get("orthoblend").cloned().ok_or_else(|| bad("no extras.orthoblend".into()))?)
-            .map_err(|e| bad(format!("extras.orthoblend: {e}")))?;
+    let model = match model {
+        Some(m) => m,
+        None => model_of(path, doc)?,
+    };
     let wanted = model.model.blendshape_names();
     // The face: the mesh whose target names cover the most blendshapes.
     let target_names = |m: &gltf::Mesh| -> Vec<String> {
@@ -238,4 +289,14 @@ pub fn import(path: &Path, animation: Option<&str>) -> Result<Imported> {
         weights,
         animation: anim.name().unwrap_or("").to_string(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn base64_decodes() {
+        assert_eq!(super::base64("aGVsbG8gd29ybGQ=").unwrap(), b"hello world");
+        assert_eq!(super::base64("AAEC").unwrap(), vec![0, 1, 2]);
+        assert!(super::base64("a*b").is_none());
+    }
 }
