@@ -3,6 +3,7 @@
 //! node's animation, in the capture's own frame, units, labels and rate.
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
@@ -60,40 +61,42 @@ pub fn reconstruct(imported: &Imported, rate: Option<f64>) -> Result<(Take, Reco
     let c = Vector3::from(sim.translation);
     let k = imported.model.meters_per_mesh_unit;
     let head = imported.head_rotation.is_some() || imported.head_translation.is_some();
-    let mut w_asset = vec![0.0; imported.names.len()];
-    let mut w = vec![0.0; names.len()];
-    let mut tr = [0.0; 3];
-    for f in 0..frames {
-        let t = f as f64 / rate;
-        imported.weights.eval(t, &mut w_asset);
-        for (o, i) in w.iter_mut().zip(&index) {
-            *o = i.map_or(0.0, |i| w_asset[i]);
-        }
-        let mut pts: Vec<Vector3<f64>> = m.shape(&w).chunks_exact(3).map(|p| Vector3::new(p[0], p[1], p[2])).collect();
-        pts.extend(rigid.iter().map(|r| Vector3::from(r.1)));
-        if head {
-            let r2 = imported
-                .head_rotation
-                .as_ref()
-                .map(|q| {
-                    let [x, y, z, ww] = q.eval_rotation(t);
-                    UnitQuaternion::from_quaternion(Quaternion::new(ww, x, y, z)).to_rotation_matrix().into_inner()
-                })
-                .unwrap_or_else(Matrix3::identity);
-            if let Some(tt) = &imported.head_translation {
-                tt.eval(t, &mut tr);
+    take.positions.par_chunks_mut(markers * 3).enumerate().for_each_init(
+        || (vec![0.0; imported.names.len()], vec![0.0; names.len()]),
+        |(w_asset, w), (f, out)| {
+            let t = f as f64 / rate;
+            imported.weights.eval(t, w_asset);
+            for (o, i) in w.iter_mut().zip(&index) {
+                *o = i.map_or(0.0, |i| w_asset[i]);
             }
-            let r = a.transpose() * r2 * a;
-            let tv = a.transpose() * (Vector3::from(tr) / k - c + r2 * c) / sim.scale;
-            for p in pts.iter_mut() {
-                *p = r * *p + tv;
+            let shape = m.shape(w);
+            let (r, tv) = if head {
+                let r2 = imported
+                    .head_rotation
+                    .as_ref()
+                    .map(|q| {
+                        let [x, y, z, ww] = q.eval_rotation(t);
+                        UnitQuaternion::from_quaternion(Quaternion::new(ww, x, y, z)).to_rotation_matrix().into_inner()
+                    })
+                    .unwrap_or_else(Matrix3::identity);
+                let mut tr = [0.0; 3];
+                if let Some(tt) = &imported.head_translation {
+                    tt.eval(t, &mut tr);
+                }
+                (a.transpose() * r2 * a, a.transpose() * (Vector3::from(tr) / k - c + r2 * c) / sim.scale)
+            } else {
+                (Matrix3::identity(), Vector3::zeros())
+            };
+            let points = shape
+                .chunks_exact(3)
+                .map(|p| Vector3::new(p[0], p[1], p[2]))
+                .chain(rigid.iter().map(|r| Vector3::from(r.1)));
+            for (o, p) in out.chunks_exact_mut(3).zip(points) {
+                let q = r * p + tv;
+                o.copy_from_slice(&[q.x as f32, q.y as f32, q.z as f32]);
             }
-        }
-        for (j, p) in pts.iter().enumerate() {
-            let i = (f * markers + j) * 3;
-            take.positions[i..i + 3].copy_from_slice(&[p.x as f32, p.y as f32, p.z as f32]);
-        }
-    }
+        },
+    );
     take.valid.fill(true);
     Ok((take, ReconstructReport { frames, rate, missing, extra, head_motion: head }))
 }

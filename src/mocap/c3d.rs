@@ -775,16 +775,22 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
     let mut out = BufWriter::with_capacity(1 << 20, file);
     out.write_all(&header).map_err(io)?;
     out.write_all(&params).map_err(io)?;
-    let mut frame = Vec::with_capacity(points * 16);
-    for f in 0..take.frames {
-        frame.clear();
-        for m in 0..points {
-            let (xyz, r) = if take.is_valid(f, m) { (take.position(f, m), 0.0f32) } else { ([0.0; 3], -1.0) };
-            for v in [xyz[0], xyz[1], xyz[2], r] {
-                frame.extend_from_slice(&v.to_le_bytes());
+    // Frames are encoded in parallel chunks and written in order.
+    const FRAMES_PER_CHUNK: usize = 16384;
+    let mut chunk = Vec::new();
+    for start in (0..take.frames).step_by(FRAMES_PER_CHUNK) {
+        let end = (start + FRAMES_PER_CHUNK).min(take.frames);
+        chunk.resize((end - start) * points * 16, 0);
+        chunk.par_chunks_mut(points.max(1) * 16).enumerate().for_each(|(i, out)| {
+            let f = start + i;
+            for (m, s) in out.chunks_exact_mut(16).enumerate() {
+                let (xyz, r) = if take.is_valid(f, m) { (take.position(f, m), 0.0f32) } else { ([0.0; 3], -1.0) };
+                for (k, v) in [xyz[0], xyz[1], xyz[2], r].iter().enumerate() {
+                    s[k * 4..k * 4 + 4].copy_from_slice(&v.to_le_bytes());
+                }
             }
-        }
-        out.write_all(&frame).map_err(io)?;
+        });
+        out.write_all(&chunk).map_err(io)?;
     }
     // No padding after the last frame: ezc3d counts frames past 65,535 from the file size.
     out.flush().map_err(io)?;
