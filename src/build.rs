@@ -100,6 +100,9 @@ pub struct BuildReport {
     pub frames: usize,
     /// Morph targets.
     pub targets: usize,
+    /// Per region: name, fraction of its variance the kept components explain, and the RMSE of
+    /// the reconstruction against the capture (capture units).
+    pub regions: Vec<(String, f64, f64)>,
     /// Marker samples filled from the model.
     pub filled_samples: usize,
     /// Head-motion rigidity residual (mocap units).
@@ -175,6 +178,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     let mut model = Model::fit(&take, layout, None)?;
     model.stabilization = Some((&motion).into());
     let projection = model.project(&take)?;
+    let truncation = model.truncation_error(&take, &projection.weights)?;
     let mean = model.mean();
     let mean_pts: Vec<[f64; 3]> = mean.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let binding: Binding = mesh::bind(mesh, &model.markers, &mean_pts, &layout.bind)?;
@@ -291,6 +295,12 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         axes,
         frames: take.frames,
         targets: names.len(),
+        regions: model
+            .regions
+            .iter()
+            .zip(&truncation.regions)
+            .map(|(r, &e)| (r.name.clone(), r.explained(r.components()), e))
+            .collect(),
         filled_samples: projection.filled_samples,
         head_rms_residual: motion.rms_residual,
         warnings,

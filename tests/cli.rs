@@ -141,8 +141,16 @@ fn inspect_summarises_gltf_files() {
         .arg(sample("layout.toml"))
         .arg("-o")
         .arg(&glb)
+        .arg("--report")
+        .arg(dir.path().join("report.json"))
         .assert()
         .success();
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["build"]["markers"].as_array().unwrap().len(), 90);
+    assert_eq!(report["build"]["regions"].as_array().unwrap().len(), 10);
+    assert_eq!(report["build"]["axes"], serde_json::json!(["+X", "-Z", "+Y"]), "capture Z up, mesh Y up");
+    assert!(report["written"]["sparse_saved_bytes"].as_u64().unwrap() > 1_000_000);
     let out = orthoblend().args(["inspect", "--json"]).arg(&glb).assert().success().get_output().stdout.clone();
     let r: serde_json::Value = serde_json::from_slice(&out).unwrap();
     assert_eq!(r["nodes"], serde_json::json!(["face", "markers", "head"]));

@@ -95,6 +95,13 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             "orthoblend: capture to mesh: scale {:.5} ({} to {}), capture x, y, z -> mesh {}, {}, {}",
             r.scale, asset.model.model.units, asset.model.mesh_units, r.axes[0], r.axes[1], r.axes[2]
         );
+        for (name, explained, rmse) in &r.regions {
+            eprintln!(
+                "orthoblend:   {name:<16} {:>5.1}% of its variance, reconstruction RMSE {rmse:.3} {}",
+                100.0 * explained,
+                asset.model.model.units
+            );
+        }
         eprintln!(
             "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {}",
             r.targets,
@@ -112,11 +119,12 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             );
         }
         eprintln!(
-            "orthoblend: wrote {} ({} bytes; {} morph-target accessors sparse, {} dense)",
+            "orthoblend: wrote {} ({} bytes; {} morph-target accessors sparse, {} dense, sparse saved {} bytes)",
             a.output.display(),
             written.bytes,
             written.sparse_accessors,
-            written.dense_accessors
+            written.dense_accessors,
+            written.sparse_saved_bytes
         );
     }
     if let Some(p) = &a.report {

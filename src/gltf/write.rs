@@ -26,6 +26,8 @@ pub struct WriteReport {
     pub sparse_accessors: usize,
     /// Morph-target accessors written dense (where sparse would be larger).
     pub dense_accessors: usize,
+    /// Bytes the sparse accessors saved against writing every target dense.
+    pub sparse_saved_bytes: u64,
     /// What was left out (unreadable textures).
     pub warnings: Vec<String>,
 }
@@ -33,6 +35,8 @@ pub struct WriteReport {
 struct Bin {
     data: Vec<u8>,
     root: json::Root,
+    /// Bytes saved by sparse accessors.
+    saved: u64,
 }
 
 impl Bin {
@@ -110,6 +114,7 @@ impl Bin {
         if nonzero.is_empty() || sparse_bytes >= count * 12 {
             return (self.floats(values, 3, bounds, Some(json::buffer::Target::ArrayBuffer)), false);
         }
+        self.saved += (count * 12 - sparse_bytes) as u64;
         let idx: Vec<u8> = if wide {
             nonzero.iter().flat_map(|&i| (i as u32).to_le_bytes()).collect()
         } else {
@@ -211,7 +216,7 @@ fn primitive(
 /// Writes the asset; `.glb` or `.gltf` (with `NAME.bin`) by extension.
 pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
     let glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
-    let mut b = Bin { data: Vec::new(), root: json::Root::default() };
+    let mut b = Bin { data: Vec::new(), root: json::Root::default(), saved: 0 };
     b.root.asset =
         json::Asset { generator: Some(format!("orthoblend {}", env!("CARGO_PKG_VERSION"))), ..Default::default() };
     let targets = asset.names.len();
@@ -453,6 +458,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
             buffer_bytes: b.data.len() as u64,
             sparse_accessors: sparse,
             dense_accessors: dense,
+            sparse_saved_bytes: b.saved,
             warnings,
         })
     } else {
@@ -463,6 +469,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
             buffer_bytes: b.data.len() as u64,
             sparse_accessors: sparse,
             dense_accessors: dense,
+            sparse_saved_bytes: b.saved,
             warnings,
         })
     }
