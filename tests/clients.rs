@@ -155,18 +155,19 @@ fn mtl_textures_are_embedded_and_the_validator_has_nothing_to_say() {
     std::fs::write(dir.path().join("face.mtl"), mtl).unwrap();
     std::fs::write(dir.path().join("skin.png"), PNG).unwrap();
     let out = dir.path().join("textured.glb");
-    assert_cmd::Command::cargo_bin("orthoblend")
-        .unwrap()
-        .args(["-q", "build", "--mocap"])
-        .arg(samples.join("take.c3d"))
-        .arg("--mesh")
-        .arg(dir.path().join("face.obj"))
-        .arg("--layout")
-        .arg(samples.join("layout.toml"))
-        .arg("-o")
-        .arg(&out)
-        .assert()
-        .success();
+    let build = || {
+        let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+        c.args(["build", "--mocap"])
+            .arg(samples.join("take.c3d"))
+            .arg("--mesh")
+            .arg(dir.path().join("face.obj"))
+            .arg("--layout")
+            .arg(samples.join("layout.toml"))
+            .arg("-o")
+            .arg(&out);
+        c
+    };
+    build().assert().success();
     let run = Command::new("node").arg(clients.join("validate.mjs")).arg(&out).output().unwrap();
     let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
     let issues = &report["issues"];
@@ -177,20 +178,7 @@ fn mtl_textures_are_embedded_and_the_validator_has_nothing_to_say() {
 
     // A texture that is not there is left out with a warning, not an error.
     std::fs::remove_file(dir.path().join("skin.png")).unwrap();
-    let run = assert_cmd::Command::cargo_bin("orthoblend")
-        .unwrap()
-        .args(["build", "--mocap"])
-        .arg(samples.join("take.c3d"))
-        .arg("--mesh")
-        .arg(dir.path().join("face.obj"))
-        .arg("--layout")
-        .arg(samples.join("layout.toml"))
-        .arg("-o")
-        .arg(&out)
-        .assert()
-        .success()
-        .get_output()
-        .clone();
+    let run = build().assert().success().get_output().clone();
     let err = String::from_utf8(run.stderr).unwrap();
     assert!(err.contains("skin.png") && err.contains("left out"), "{err}");
 }
