@@ -34,9 +34,7 @@ fn deformation_beats_the_mean_face() {
     let mean_pts: Vec<[f64; 3]> = mean.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let binding = mesh::bind(&mesh, &model.markers, &mean_pts, &s.layout.bind).unwrap();
     let feature: Vec<u32> = binding.markers.iter().map(|m| m.vertex).collect();
-    let fill: f32 =
-        std::env::var("FILL").ok().and_then(|v| v.parse().ok()).unwrap_or(orthoblend::mesh::deform::FILL_REACH);
-    let d = Deformation::with_fill(&mesh.positions, &mesh.triangles(), &feature, fill).unwrap();
+    let d = Deformation::new(&mesh.positions, &mesh.triangles(), &feature).unwrap();
     let rest: Vec<[f64; 3]> = feature.iter().map(|&v| mesh.position(v as usize).map(f64::from)).collect();
     // The face: vertices the truth moves.
     let mut moving = vec![false; mesh.vertices()];

@@ -444,7 +444,7 @@ pub fn generate(seed: u64) -> Result<Sample> {
         head_translations: Vec::new(),
     };
     // Head motion about the head centre (the mesh origin, in capture coordinates).
-    let centre = truth::mesh_to_mocap_point(&truth::MESH_TO_MOCAP, [0.0; 3]);
+    let centre = truth::MESH_TO_MOCAP.point([0.0; 3]);
     for f in 0..frames {
         let ([rx, ry, rz], d) = head_motion(f as f64 / RATE);
         let q = nalgebra::UnitQuaternion::from_euler_angles(rx.to_radians(), ry.to_radians(), rz.to_radians());

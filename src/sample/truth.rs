@@ -1,6 +1,6 @@
 //! The sample's dense ground truth: the true mesh vertex positions of every frame, stored as the
 //! generator's own model (neutral mesh, sparse action fields, jaw weights, per-frame parameters
-//! and head motion) so that 10 s of an 18,000-vertex face fit in about a megabyte and every frame
+//! and head motion) so that 10 s of a 16,000-vertex face fit in half a megabyte and every frame
 //! is reproduced exactly.
 //!
 //! Vertex `v` at frame `f`, in the mesh frame (cm): `p = neutral[v] + sum_k a_k(f) D_k[v]`, then
@@ -35,11 +35,6 @@ pub const MESH_TO_MOCAP: Similarity = Similarity {
     rotation: [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]],
     translation: [0.0, 0.0, 1650.0],
 };
-
-/// Applies a similarity to a point.
-pub fn mesh_to_mocap_point(s: &Similarity, p: [f64; 3]) -> [f64; 3] {
-    s.point(p)
-}
 
 /// The ground truth of the sample (see the module documentation for the model).
 #[derive(Debug, Clone, PartialEq)]
@@ -111,7 +106,7 @@ impl Truth {
         let mut out = Vec::with_capacity(self.markers.len() * 3);
         for &v in &self.markers {
             let p = [0, 1, 2].map(|i| verts[v as usize * 3 + i] as f64);
-            let c = Vector3::from(mesh_to_mocap_point(&self.mesh_to_mocap, p));
+            let c = Vector3::from(self.mesh_to_mocap.point(p));
             let h = q * c + t;
             out.extend([h.x as f32, h.y as f32, h.z as f32]);
         }
