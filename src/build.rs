@@ -58,8 +58,10 @@ pub struct Asset {
     pub marker_positions: Vec<f32>,
     /// Per target, marker deltas (m).
     pub marker_targets: Vec<Vec<f32>>,
-    /// Per frame weights.
+    /// Per frame weights, as stored (sigmas, or unit range).
     pub weights: Weights,
+    /// The meshes' default weights (the mean face).
+    pub default_weights: Vec<f32>,
     /// The weight curves as reduced Catmull-Rom keys, when asked for.
     pub curve: Option<CatmullRom>,
     /// Frame rate (Hz).
@@ -85,6 +87,13 @@ pub struct AssetModel {
     pub mesh_units: Units,
     /// Metres per mesh unit (glTF is in metres).
     pub meters_per_mesh_unit: f64,
+    /// Per blendshape `R` (sigmas) when the weights are stored in the unit range,
+    /// `u = 0.5 + w / (2 R)`, for tools that clamp weights to [0, 1]; absent: weights in sigmas.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unit_ranges: Option<Vec<f64>>,
+    /// Frames of the capture, so that reconstruction writes exactly its frame times.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<usize>,
 }
 
 /// What `build` reports.
@@ -130,7 +139,12 @@ pub struct BuildOptions {
     pub remove_head_motion: bool,
     /// Distance (mesh units) above which a marker's distance from the surface is warned about.
     pub warn_distance: Option<f64>,
+    /// Store weights in [0, 1] (see [`AssetModel::unit_ranges`]).
+    pub unit_weights: bool,
 }
+
+/// Headroom of the unit range over the capture's largest weight, for edits that exaggerate.
+pub const UNIT_HEADROOM: f64 = 1.5;
 
 /// Area-weighted vertex normals of a triangle mesh.
 pub fn vertex_normals(positions: &[f32], triangles: &[[u32; 3]]) -> Vec<f32> {
@@ -305,7 +319,8 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         head_rms_residual: motion.rms_residual,
         warnings,
     };
-    Ok(Asset {
+    let default_weights = vec![0.0; names.len()];
+    let mut asset = Asset {
         names,
         primitives,
         target_positions,
@@ -318,7 +333,82 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         curve,
         rate: take.rate,
         head,
-        model: AssetModel { version: 1, model, similarity: s, mesh_units, meters_per_mesh_unit: mesh_units.meters() },
+        default_weights,
+        model: AssetModel {
+            version: 1,
+            model,
+            similarity: s,
+            mesh_units,
+            meters_per_mesh_unit: mesh_units.meters(),
+            unit_ranges: None,
+            frames: Some(take.frames),
+        },
         report,
-    })
+    };
+    if opts.unit_weights {
+        to_unit_range(&mut asset);
+    }
+    Ok(asset)
+}
+
+/// Re-expresses the asset with weights in [0, 1]: target `j` scaled by `2 R_j` and the base
+/// moved by `-R_j` of it, so `u = 0.5` everywhere is the mean face and every captured weight,
+/// with [`UNIT_HEADROOM`], lies inside the range. Tools that clamp weights to [0, 1] (Blender's
+/// sliders, gltfpack's 8-bit weights) then keep the animation.
+fn to_unit_range(asset: &mut Asset) {
+    let n = asset.names.len();
+    let mut peak = vec![0f64; n];
+    for frame in asset.weights.values.chunks_exact(n) {
+        for (p, &w) in peak.iter_mut().zip(frame) {
+            *p = p.max((w as f64).abs());
+        }
+    }
+    if let Some(c) = &asset.curve {
+        for key in c.values.chunks_exact(n) {
+            for (p, &w) in peak.iter_mut().zip(key) {
+                *p = p.max(w.abs());
+            }
+        }
+    }
+    // Rounded up to a quarter sigma, so the ranges read well in a DCC tool.
+    let ranges: Vec<f64> = peak.iter().map(|p| ((p * UNIT_HEADROOM).max(1.0) * 4.0).ceil() / 4.0).collect();
+    for (j, &r) in ranges.iter().enumerate() {
+        let (r2, rf) = (2.0 * r as f32, r as f32);
+        for prim in &mut asset.primitives {
+            for (i, &v) in prim.obj_vertex.iter().enumerate() {
+                let v = v as usize;
+                for a in 0..3 {
+                    prim.positions[i * 3 + a] -= rf * asset.target_positions[j][v * 3 + a];
+                    prim.normals[i * 3 + a] -= rf * asset.target_normals[j][v * 3 + a];
+                }
+            }
+        }
+        for (p, d) in asset.marker_positions.iter_mut().zip(&asset.marker_targets[j]) {
+            *p -= rf * d;
+        }
+        asset.target_positions[j].iter_mut().for_each(|x| *x *= r2);
+        asset.target_normals[j].iter_mut().for_each(|x| *x *= r2);
+        asset.marker_targets[j].iter_mut().for_each(|x| *x *= r2);
+    }
+    // glTF normals are unit vectors; viewers normalise after morphing anyway.
+    for prim in &mut asset.primitives {
+        for nrm in prim.normals.chunks_exact_mut(3) {
+            let l = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt().max(f32::MIN_POSITIVE);
+            nrm.iter_mut().for_each(|x| *x /= l);
+        }
+    }
+    for frame in asset.weights.values.chunks_exact_mut(n) {
+        for (w, &r) in frame.iter_mut().zip(&ranges) {
+            *w = (0.5 + *w as f64 / (2.0 * r)) as f32;
+        }
+    }
+    if let Some(c) = &mut asset.curve {
+        for key in c.values.chunks_exact_mut(n) {
+            for (w, &r) in key.iter_mut().zip(&ranges) {
+                *w = 0.5 + *w / (2.0 * r);
+            }
+        }
+    }
+    asset.default_weights = vec![0.5; n];
+    asset.model.unit_ranges = Some(ranges);
 }

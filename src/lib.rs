@@ -2,10 +2,16 @@
 //!
 //! Data flows one way through the build: a mocap file becomes a [`mocap::Take`], head motion is
 //! removed ([`mocap::stabilize`]), and the [`layout::Layout`] says which markers form which
-//! facial region. See `docs/` for the method and the file formats.
+//! facial region. [`model::Model`] learns the region PCA and its hierarchy, [`build`] deforms
+//! the mesh into morph targets and [`gltf`] writes the asset. Back the other way, [`gltf`] reads
+//! an (edited) asset, [`edit`] changes weight curves, [`reconstruct`] propagates edits and
+//! rebuilds the mocap, and [`diff`] compares two assets by meaning. See `docs/` for the method
+//! and the file formats.
 #![deny(missing_docs)]
 
 pub mod build;
+pub mod diff;
+pub mod edit;
 pub mod error;
 pub mod gltf;
 pub mod layout;

@@ -1,14 +1,16 @@
-//! Back from an asset to mocap: the weight curves evaluated at the capture's frame times, the
-//! markers rebuilt with the model carried in the file, head motion re-applied from the `head`
-//! node's animation, in the capture's own frame, units, labels and rate.
+//! Back from an asset to mocap: the weight curves evaluated at the capture's frame times, an edit
+//! optionally propagated through the model's hierarchy, the markers rebuilt with the model
+//! carried in the file, head motion re-applied from the `head` node's animation, in the
+//! capture's own frame, units, labels and rate.
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::gltf::Imported;
+use crate::gltf::{Imported, Interpolation, Matching, Track};
 use crate::mocap::Take;
+use crate::model::{Estimator, Weights};
 
 /// What reconstruction matched and filled in.
 #[derive(Debug, Clone, Serialize)]
@@ -17,30 +19,196 @@ pub struct ReconstructReport {
     pub frames: usize,
     /// Frame rate (Hz).
     pub rate: f64,
-    /// The model's blendshapes that the asset has no target for (their weights are 0).
-    pub missing: Vec<String>,
-    /// Targets in the asset that the model does not know (ignored).
-    pub extra: Vec<String>,
+    /// The asset's targets against the model's blendshapes.
+    pub matching: Matching,
     /// Whether head motion was re-applied.
     pub head_motion: bool,
+    /// What propagation did, when asked for.
+    pub propagation: Option<PropagationReport>,
+}
+
+/// How an edit is propagated on re-import.
+#[derive(Debug, Clone)]
+pub struct PropagateOptions {
+    /// Regions locked in place.
+    pub constrain: Vec<String>,
+    /// The estimator at each node.
+    pub estimator: Estimator,
+    /// A blendshape whose weight differs from the reference by more than this (sigmas) is edited.
+    pub tolerance: f64,
+}
+
+impl Default for PropagateOptions {
+    fn default() -> Self {
+        PropagateOptions { constrain: Vec::new(), estimator: Estimator::Projection, tolerance: 1e-3 }
+    }
+}
+
+/// What propagation found and changed.
+#[derive(Debug, Clone, Serialize)]
+pub struct PropagationReport {
+    /// Frames with at least one edited blendshape.
+    pub edited_frames: usize,
+    /// Per region: frames in which it was edited.
+    pub edited_regions: Vec<(String, usize)>,
+    /// Regions locked.
+    pub constrained: Vec<String>,
+}
+
+/// The frames to evaluate at `rate`: the capture's own frames when the model knows them and the
+/// rate is the capture's, else every frame time up to the end of the curves.
+pub fn frame_count(imported: &Imported, rate: f64) -> usize {
+    let m = &imported.model;
+    let same_rate = (rate - m.model.rate).abs() < 1e-9 * rate;
+    match m.frames {
+        Some(f) if same_rate => f,
+        Some(f) if f > 0 => ((f - 1) as f64 / m.model.rate * rate + 1e-6).floor() as usize + 1,
+        _ => {
+            let end = imported.weights.times.last().copied().unwrap_or(0.0) as f64;
+            (end * rate + 1e-6).floor() as usize + 1
+        }
+    }
+}
+
+/// The face's weights (sigmas, model order; 0 for blendshapes the asset lacks) at `frames`
+/// frame times of `rate`.
+pub fn sample(imported: &Imported, rate: f64, frames: usize) -> Weights {
+    let names = imported.model.model.blendshape_names();
+    let index: Vec<Option<usize>> = names.iter().map(|n| imported.names.iter().position(|x| x == n)).collect();
+    let n = names.len();
+    let mut values = vec![0f32; frames * n];
+    values.par_chunks_mut(n.max(1)).enumerate().for_each_init(
+        || vec![0.0; imported.names.len()],
+        |w_asset, (f, out)| {
+            imported.weights.eval(f as f64 / rate, w_asset);
+            for (o, i) in out.iter_mut().zip(&index) {
+                *o = i.map_or(0.0, |i| w_asset[i] as f32);
+            }
+        },
+    );
+    Weights { names, frames, values }
 }
 
 /// Rebuilds the take of an imported asset at `rate` (the capture's rate by default).
 pub fn reconstruct(imported: &Imported, rate: Option<f64>) -> Result<(Take, ReconstructReport)> {
+    let rate = checked_rate(imported, rate)?;
+    let weights = sample(imported, rate, frame_count(imported, rate));
+    let take = markers(imported, &weights, rate);
+    Ok((take, report(imported, &weights, rate, None)))
+}
+
+/// Rebuilds the take with the edit propagated: per frame, the blendshapes whose weights differ
+/// from `reference` (the original asset) are the animator's edits, propagated through the
+/// hierarchy with the constrained regions locked. Also returns the propagated weights.
+pub fn reconstruct_propagated(
+    imported: &Imported,
+    reference: &Imported,
+    rate: Option<f64>,
+    opts: &PropagateOptions,
+) -> Result<(Take, Weights, ReconstructReport)> {
+    let rate = checked_rate(imported, rate)?;
+    let frames = frame_count(imported, rate);
+    let edited = sample(imported, rate, frames);
+    let original = sample(reference, rate, frames);
+    if original.names != edited.names {
+        return Err(Error::Invalid("the reference asset carries a different model than the edited one".into()));
+    }
+    let (weights, prop) = propagate(imported, &original, &edited, opts)?;
+    let take = markers(imported, &weights, rate);
+    let r = report(imported, &weights, rate, Some(prop));
+    Ok((take, weights, r))
+}
+
+/// Propagates per frame the difference between `original` and `edited` weights.
+pub fn propagate(
+    imported: &Imported,
+    original: &Weights,
+    edited: &Weights,
+    opts: &PropagateOptions,
+) -> Result<(Weights, PropagationReport)> {
     let m = &imported.model.model;
-    let rate = rate.unwrap_or(m.rate);
+    let mut constrained = vec![false; m.regions.len()];
+    for c in &opts.constrain {
+        constrained[m.region(c)?] = true;
+    }
+    let n = edited.names.len();
+    let mut values = edited.values.clone();
+    let flags: Vec<Vec<bool>> = values
+        .par_chunks_mut(n.max(1))
+        .enumerate()
+        .map(|(f, out)| -> Result<Vec<bool>> {
+            let before: Vec<f64> = original.frame(f).iter().map(|&x| x as f64).collect();
+            let after: Vec<f64> = edited.frame(f).iter().map(|&x| x as f64).collect();
+            let edited_regions = m.edited_regions(&before, &after, opts.tolerance);
+            if edited_regions.iter().any(|e| *e) {
+                let w = m.propagate(&before, &after, &constrained, opts.estimator, opts.tolerance)?;
+                for (o, x) in out.iter_mut().zip(w) {
+                    *o = x as f32;
+                }
+            }
+            Ok(edited_regions)
+        })
+        .collect::<Result<_>>()?;
+    let edited_frames = flags.iter().filter(|f| f.iter().any(|e| *e)).count();
+    let edited_regions = m
+        .regions
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r.name.clone(), flags.iter().filter(|f| f[i]).count()))
+        .filter(|(_, c)| *c > 0)
+        .collect();
+    Ok((
+        Weights { names: edited.names.clone(), frames: edited.frames, values },
+        PropagationReport { edited_frames, edited_regions, constrained: opts.constrain.clone() },
+    ))
+}
+
+/// The per-frame weights as a LINEAR track over the face's targets (for writing them back).
+pub fn weights_track(imported: &Imported, weights: &Weights, rate: f64) -> Track {
+    let width = imported.names.len();
+    let index: Vec<Option<usize>> = imported.names.iter().map(|n| weights.names.iter().position(|x| x == n)).collect();
+    let mut values = vec![0f32; weights.frames * width];
+    for (f, out) in values.chunks_exact_mut(width.max(1)).enumerate() {
+        let w = weights.frame(f);
+        for (o, i) in out.iter_mut().zip(&index) {
+            *o = i.map_or(0.0, |i| w[i]);
+        }
+    }
+    Track {
+        times: (0..weights.frames).map(|f| (f as f64 / rate) as f32).collect(),
+        interpolation: Interpolation::Linear,
+        width,
+        values,
+    }
+}
+
+fn checked_rate(imported: &Imported, rate: Option<f64>) -> Result<f64> {
+    let rate = rate.unwrap_or(imported.model.model.rate);
     if !(rate.is_finite() && rate > 0.0) {
         return Err(Error::Invalid(format!("frame rate {rate} is not positive")));
     }
-    let names = m.blendshape_names();
-    let index: Vec<Option<usize>> = names.iter().map(|n| imported.names.iter().position(|x| x == n)).collect();
-    let missing: Vec<String> = names.iter().zip(&index).filter(|(_, i)| i.is_none()).map(|(n, _)| n.clone()).collect();
-    let extra: Vec<String> = imported.names.iter().filter(|n| !names.contains(n)).cloned().collect();
-    let end = imported.weights.times.last().copied().unwrap_or(0.0) as f64;
-    let frames = (end * rate + 1e-6).floor() as usize + 1;
+    Ok(rate)
+}
+
+fn report(imported: &Imported, w: &Weights, rate: f64, propagation: Option<PropagationReport>) -> ReconstructReport {
+    ReconstructReport {
+        frames: w.frames,
+        rate,
+        matching: imported.matching.clone(),
+        head_motion: imported.head_rotation.is_some() || imported.head_translation.is_some(),
+        propagation,
+    }
+}
+
+/// The markers of per-frame `weights`, with the head motion of the asset re-applied and the
+/// stabilization markers carried rigidly.
+pub fn markers(imported: &Imported, weights: &Weights, rate: f64) -> Take {
+    let m = &imported.model.model;
+    let n = weights.names.len();
     // Stabilization markers that are not modelled are carried rigidly with the head.
-    let stab = m.stabilization.as_ref();
-    let rigid: Vec<(String, [f64; 3])> = stab
+    let rigid: Vec<(String, [f64; 3])> = m
+        .stabilization
+        .as_ref()
         .map(|s| {
             s.labels
                 .iter()
@@ -52,8 +220,8 @@ pub fn reconstruct(imported: &Imported, rate: Option<f64>) -> Result<(Take, Reco
         .unwrap_or_default();
     let mut labels = m.markers.clone();
     labels.extend(rigid.iter().map(|r| r.0.clone()));
-    let mut take = Take::empty(labels, rate, m.units, frames);
-    let markers = take.markers();
+    let mut take = Take::empty(labels, rate, m.units, weights.frames);
+    let count = take.markers();
     // Head motion in the mesh frame (metres) back to the capture frame: R = A^T R' A,
     // t = A^T (t' / k - c + R' c) / s.
     let sim = imported.model.similarity;
@@ -61,13 +229,12 @@ pub fn reconstruct(imported: &Imported, rate: Option<f64>) -> Result<(Take, Reco
     let c = Vector3::from(sim.translation);
     let k = imported.model.meters_per_mesh_unit;
     let head = imported.head_rotation.is_some() || imported.head_translation.is_some();
-    take.positions.par_chunks_mut(markers * 3).enumerate().for_each_init(
-        || (vec![0.0; imported.names.len()], vec![0.0; names.len()]),
-        |(w_asset, w), (f, out)| {
+    take.positions.par_chunks_mut(count * 3).enumerate().for_each_init(
+        || vec![0.0; n],
+        |w, (f, out)| {
             let t = f as f64 / rate;
-            imported.weights.eval(t, w_asset);
-            for (o, i) in w.iter_mut().zip(&index) {
-                *o = i.map_or(0.0, |i| w_asset[i]);
+            for (o, &x) in w.iter_mut().zip(weights.frame(f)) {
+                *o = x as f64;
             }
             let shape = m.shape(w);
             let (r, tv) = if head {
@@ -98,5 +265,5 @@ pub fn reconstruct(imported: &Imported, rate: Option<f64>) -> Result<(Take, Reco
         },
     );
     take.valid.fill(true);
-    Ok((take, ReconstructReport { frames, rate, missing, extra, head_motion: head }))
+    take
 }

@@ -17,7 +17,7 @@ fn build_then_reconstruct_gives_back_the_model_reconstruction() {
         let imported = orthoblend::gltf::import(&path, None).unwrap();
         assert_eq!(imported.animation, "take");
         let (rec, report) = orthoblend::reconstruct::reconstruct(&imported, None).unwrap();
-        assert!(report.missing.is_empty() && report.extra.is_empty() && report.head_motion);
+        assert!(report.matching.missing.is_empty() && report.matching.extra.is_empty() && report.head_motion);
         assert_eq!((rec.frames, rec.rate, rec.units), (s.take.frames, s.take.rate, s.take.units));
 
         // The model's own reconstruction of the original take, with the head motion put back.

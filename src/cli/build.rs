@@ -26,6 +26,15 @@ enum Keys {
     CatmullRom,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum WeightRange {
+    /// Weights in standard deviations of the capture (1.0 = one sigma, 0 = the mean face).
+    Sigma,
+    /// Weights in [0, 1] (0.5 = the mean face), for tools that clamp weights: Blender's
+    /// sliders, gltfpack's 8-bit weights. The range of each blendshape is in the model.
+    Unit,
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// The capture (.c3d, .trc, .csv).
@@ -50,6 +59,9 @@ pub struct Args {
     /// Head motion in the asset.
     #[arg(long, value_enum, default_value = "keep")]
     head_motion: HeadMotion,
+    /// How weights are stored.
+    #[arg(long, value_enum, default_value = "sigma")]
+    weights: WeightRange,
     /// Also write the build report as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -72,6 +84,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let opts = BuildOptions {
         interpolation,
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
+        unit_weights: matches!(a.weights, WeightRange::Unit),
         ..Default::default()
     };
     let asset = build(take, &mesh.mesh, &layout, &opts).context("building the asset")?;

@@ -3,11 +3,13 @@
 mod analyze;
 mod build;
 mod convert;
+mod diff;
+mod edit;
 mod inspect;
 mod reconstruct;
 mod sample;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::process::ExitCode;
 
@@ -35,8 +37,15 @@ enum Command {
     Analyze(analyze::Args),
     /// Build a glTF with per-region morph targets and the capture as weight animation.
     Build(build::Args),
-    /// Turn an (edited) asset back into marker mocap, with head motion, in the capture's frame.
+    /// Turn an (edited) asset back into marker mocap, with head motion, in the capture's frame,
+    /// optionally propagating the edit through the hierarchy.
     Reconstruct(reconstruct::Args),
+    /// Edit an asset's weight curves (set, offset, scale over a time range; move or insert keys),
+    /// optionally propagating the edit.
+    Edit(edit::Args),
+    /// Compare two glTF files by meaning: nodes, meshes, morph targets, animations, model.
+    /// Exit 0 when equal within tolerance, 1 when different.
+    Diff(diff::Args),
 }
 
 /// How to read a mocap input when the file does not say everything itself.
@@ -87,7 +96,11 @@ impl Ui {
 }
 
 pub fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
     let ui = Ui { quiet: cli.quiet };
     let result = match cli.command {
         Command::Inspect(a) => inspect::run(a, &ui),
@@ -96,6 +109,11 @@ pub fn main() -> ExitCode {
         Command::Analyze(a) => analyze::run(a, &ui),
         Command::Build(a) => build::run(a, &ui),
         Command::Reconstruct(a) => reconstruct::run(a, &ui),
+        Command::Edit(a) => {
+            let sub = matches.subcommand_matches("edit").cloned().unwrap_or_default();
+            edit::run(a, &sub, &ui)
+        }
+        Command::Diff(a) => diff::run(a, &ui),
     };
     match result {
         Ok(code) => code,

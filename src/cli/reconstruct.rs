@@ -1,10 +1,13 @@
-//! `orthoblend reconstruct`: an (edited) asset back to marker mocap.
+//! `orthoblend reconstruct`: an (edited) asset back to marker mocap, optionally propagating the
+//! edit through the model's hierarchy.
 
-use anyhow::Result;
+use anyhow::{bail, Result};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use orthoblend::mocap::{self, Format};
+use orthoblend::model::Estimator;
+use orthoblend::reconstruct::{self, PropagateOptions};
 
 use super::Ui;
 
@@ -27,19 +30,84 @@ pub struct Args {
     /// Write the output as this format, whatever its extension.
     #[arg(long)]
     output_format: Option<Format>,
+    #[command(flatten)]
+    propagation: PropagationArgs,
+    /// Also write the propagated weights back as a glTF (.glb or .gltf), to keep editing it.
+    #[arg(long, requires = "propagate")]
+    write_glb: Option<PathBuf>,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Propagation options shared by `reconstruct` and `edit`.
+#[derive(clap::Args)]
+pub struct PropagationArgs {
+    /// Propagate the edit (the weights that differ from the reference) through the hierarchy.
+    #[arg(long)]
+    pub propagate: bool,
+    /// The original asset the edit is measured against (reconstruct only).
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+    /// Regions locked in place while propagating (comma separated).
+    #[arg(long, value_delimiter = ',', requires = "propagate")]
+    pub constrain: Vec<String>,
+    /// How each node re-estimates the edit.
+    #[arg(long, default_value = "projection", requires = "propagate")]
+    pub estimator: Estimator,
+    /// A weight that differs from the reference by more than this (sigmas) is an edit.
+    #[arg(long, default_value_t = 1e-3, requires = "propagate")]
+    pub edit_tolerance: f64,
+}
+
+impl PropagationArgs {
+    pub fn options(&self) -> PropagateOptions {
+        PropagateOptions {
+            constrain: self.constrain.clone(),
+            estimator: self.estimator,
+            tolerance: self.edit_tolerance,
+        }
+    }
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let model = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?;
-    let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model)?;
-    let (take, report) = orthoblend::reconstruct::reconstruct(&imported, a.rate)?;
-    if !report.missing.is_empty() {
-        ui.note(&format!("the asset has no targets for {} (their weights are 0)", report.missing.join(", ")));
+    let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model.clone())?;
+    for w in &imported.warnings {
+        ui.note(&format!("{}: {w}", a.input.display()));
     }
-    if !report.extra.is_empty() {
-        ui.note(&format!("targets the model does not know are ignored: {}", report.extra.join(", ")));
+    let m = &imported.matching;
+    if !m.missing.is_empty() {
+        ui.note(&format!("the asset has no targets for {} (their weights are 0)", m.missing.join(", ")));
     }
+    for (want, got) in &m.renamed {
+        ui.note(&format!("target '{got}' stands where the model has '{want}': renamed by a tool? (not matched)"));
+    }
+    if !m.extra.is_empty() {
+        ui.note(&format!("targets the model does not know are ignored: {}", m.extra.join(", ")));
+    }
+    let (take, report) = if a.propagation.propagate {
+        let Some(reference) = &a.propagation.reference else {
+            bail!(orthoblend::Error::Invalid("--propagate needs --reference ORIGINAL.glb".into()));
+        };
+        let reference = orthoblend::gltf::import_with_model(reference, None, model)?;
+        let (take, weights, report) =
+            reconstruct::reconstruct_propagated(&imported, &reference, a.rate, &a.propagation.options())?;
+        if let Some(out) = &a.write_glb {
+            let track = reconstruct::weights_track(&imported, &weights, report.rate);
+            orthoblend::gltf::write_weights(&imported, &track, out)?;
+            if !ui.quiet {
+                eprintln!("orthoblend: wrote the propagated weights to {}", out.display());
+            }
+        }
+        (take, report)
+    } else {
+        reconstruct::reconstruct(&imported, a.rate)?
+    };
     mocap::write(&a.output, &take, a.output_format)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
     if !ui.quiet {
         eprintln!(
             "orthoblend: wrote {} ({} frames at {} Hz, {} markers, {}; animation '{}', head motion {})",
@@ -51,6 +119,15 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             imported.animation,
             if report.head_motion { "re-applied" } else { "absent" }
         );
+        if let Some(p) = &report.propagation {
+            let regions: Vec<String> = p.edited_regions.iter().map(|(r, n)| format!("{r} ({n} frames)")).collect();
+            eprintln!(
+                "orthoblend: propagated edits in {} frames: {}{}",
+                p.edited_frames,
+                if regions.is_empty() { "none".into() } else { regions.join(", ") },
+                if p.constrained.is_empty() { String::new() } else { format!("; locked {}", p.constrained.join(", ")) }
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

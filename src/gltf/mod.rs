@@ -1,9 +1,14 @@
-//! glTF 2.0 output (gltf-json): the asset's nodes, meshes, morph targets, animation and model.
+//! glTF 2.0 in and out: the asset written (gltf-json), any glTF file read back through our own
+//! accessor decoding, and an edited file rewritten with new weights.
 
 mod inspect;
+mod load;
 mod read;
+mod rewrite;
 mod write;
 
 pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshReport, ModelSummary};
-pub use read::{import, import_with_model, read_model, Imported, Interpolation, Track};
+pub use load::Source;
+pub use read::{import, import_with_model, read_model, Imported, Interpolation, Matching, Track};
+pub use rewrite::write_weights;
 pub use write::{write, WriteReport};

@@ -7,6 +7,7 @@
 
 use std::path::Path;
 
+use super::load::Source;
 use crate::build::AssetModel;
 use crate::error::{Error, Location, Result};
 
@@ -103,14 +104,25 @@ fn quat(v: &[f32]) -> nalgebra::Quaternion<f64> {
     nalgebra::Quaternion::new(v[3] as f64, v[0] as f64, v[1] as f64, v[2] as f64)
 }
 
-/// What reconstruction needs from an asset.
-#[derive(Debug, Clone)]
+/// How the asset's target names line up with the model's blendshapes.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Matching {
+    /// Blendshapes the asset has no target for (their weights are 0).
+    pub missing: Vec<String>,
+    /// Targets the model does not know (ignored).
+    pub extra: Vec<String>,
+    /// `(model name, asset name)` where a missing blendshape's place holds an extra target:
+    /// probably renamed by a tool. Reported, never matched.
+    pub renamed: Vec<(String, String)>,
+}
+
+/// What reconstruction and editing need from an asset.
 pub struct Imported {
-    /// The model carried in `extras.orthoblend`.
+    /// The model carried in `extras.orthoblend` (or given).
     pub model: AssetModel,
     /// The face mesh's target names, in target order.
     pub names: Vec<String>,
-    /// The face's weights, `width = names.len()`.
+    /// The face's weights in sigmas (decoded from the asset's weight range), `width = names.len()`.
     pub weights: Track,
     /// The head node's rotation, when animated.
     pub head_rotation: Option<Track>,
@@ -118,34 +130,19 @@ pub struct Imported {
     pub head_translation: Option<Track>,
     /// The animation read.
     pub animation: String,
+    /// Every animation in the file, by name.
+    pub animations: Vec<String>,
+    /// Targets against blendshapes.
+    pub matching: Matching,
+    /// What the reader noticed about the file (clamped weights, ...).
+    pub warnings: Vec<String>,
+    /// The file itself, for writing it back with new weights.
+    pub source: Source,
+    /// `(animation, sampler)` of every channel that drives weights with the face's target names.
+    pub(crate) weight_samplers: Vec<(usize, usize)>,
 }
 
-/// Decodes standard base64 (padding optional, whitespace ignored).
-fn base64(s: &str) -> Option<Vec<u8>> {
-    let mut out = Vec::with_capacity(s.len() * 3 / 4);
-    let (mut acc, mut bits) = (0u32, 0u32);
-    for c in s.bytes().filter(|c| !c.is_ascii_whitespace() && *c != b'=') {
-        let v = match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' | b'-' => 62,
-            b'/' | b'_' => 63,
-            _ => return None,
-        } as u32;
-        acc = (acc << 6) | v;
-        bits += 6;
-        if bits >= 8 {
-            bits -= 8;
-            out.push((acc >> bits) as u8);
-            acc &= (1 << bits) - 1;
-        }
-    }
-    Some(out)
-}
-
-/// Reads an orthoblend asset's model, weights and head motion. `model_from` supplies the model
-/// when a tool dropped it from the edited file (the original asset).
+/// Reads an orthoblend asset's model, weights and head motion.
 pub fn import(path: &Path, animation: Option<&str>) -> Result<Imported> {
     import_with_model(path, animation, None)
 }
@@ -160,143 +157,174 @@ pub fn read_model(path: &Path) -> Result<AssetModel> {
 
 fn model_of(path: &Path, doc: &gltf::Document) -> Result<AssetModel> {
     let bad = |msg: String| Error::format(path, Location::File, msg);
-    let extras = doc
-        .as_json()
-        .extras
-        .as_ref()
-        .ok_or_else(|| bad("no extras.orthoblend: not an orthoblend asset (give --model)".into()))?;
+    let extras = doc.as_json().extras.as_ref().ok_or_else(|| {
+        bad("no extras.orthoblend: not an orthoblend asset, or a tool dropped it (give --model ORIGINAL.glb)".into())
+    })?;
     let value: serde_json::Value = serde_json::from_str(extras.get()).map_err(|e| bad(format!("extras: {e}")))?;
     serde_json::from_value(
-        value.get("orthoblend").cloned().ok_or_else(|| bad("no extras.orthoblend (give --model)".into()))?,
+        value
+            .get("orthoblend")
+            .cloned()
+            .ok_or_else(|| bad("no extras.orthoblend: a tool dropped it (give --model ORIGINAL.glb)".into()))?,
     )
     .map_err(|e| bad(format!("extras.orthoblend: {e}")))
+}
+
+/// Reads a track through our own accessor decoding.
+fn track(src: &Source, c: &gltf::animation::Channel, width: usize) -> Result<Track> {
+    let bad = |msg: String| Error::format(&src.path, Location::File, msg);
+    let s = c.sampler();
+    let times = src.read(&s.input())?;
+    let values = src.read(&s.output())?;
+    let interpolation = match s.interpolation() {
+        gltf::animation::Interpolation::Step => Interpolation::Step,
+        gltf::animation::Interpolation::Linear => Interpolation::Linear,
+        gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
+    };
+    let per_key = if interpolation == Interpolation::CubicSpline { 3 * width } else { width };
+    if values.len() != times.len() * per_key {
+        return Err(bad(format!(
+            "animation output (accessor {}) has {} values for {} keys of {per_key}",
+            s.output().index(),
+            values.len(),
+            times.len()
+        )));
+    }
+    if times.windows(2).any(|w| w[1] <= w[0]) || times.iter().any(|t| !t.is_finite()) {
+        return Err(bad(format!("animation input (accessor {}) is not strictly increasing", s.input().index())));
+    }
+    Ok(Track { times, interpolation, width, values })
 }
 
 /// As [`import`], with the model taken from `model` when given.
 pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<AssetModel>) -> Result<Imported> {
     let bad = |msg: String| Error::format(path, Location::File, msg);
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let gltf =
-        gltf::Gltf::from_slice_without_validation(&bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
-    let doc = &gltf.document;
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let mut buffers: Vec<Vec<u8>> = Vec::new();
-    for b in doc.buffers() {
-        buffers.push(match b.source() {
-            gltf::buffer::Source::Bin => gltf.blob.clone().ok_or_else(|| bad("the GLB has no binary chunk".into()))?,
-            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
-                let data = uri
-                    .split_once(";base64,")
-                    .map(|(_, d)| d)
-                    .ok_or_else(|| bad("a data URI that is not base64".into()))?;
-                base64(data).ok_or_else(|| bad("a data URI with invalid base64".into()))?
-            }
-            gltf::buffer::Source::Uri(uri) => {
-                let p = dir.join(uri);
-                std::fs::read(&p).map_err(|e| Error::io(&p, e))?
-            }
-        });
-    }
-    let get = |b: gltf::Buffer| buffers.get(b.index()).map(|v| v.as_slice());
+    let source = Source::open(path)?;
+    let doc = &source.doc;
     let model = match model {
         Some(m) => m,
         None => model_of(path, doc)?,
     };
     let wanted = model.model.blendshape_names();
     // The face: the mesh whose target names cover the most blendshapes.
-    let target_names = |m: &gltf::Mesh| -> Vec<String> {
-        m.extras()
-            .as_ref()
-            .and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok())
-            .and_then(|v| {
-                v["targetNames"].as_array().map(|a| a.iter().filter_map(|s| s.as_str().map(String::from)).collect())
-            })
-            .unwrap_or_default()
-    };
     let face = doc
         .meshes()
         .max_by_key(|m| {
-            target_names(m).iter().filter(|n| wanted.contains(n)).count() * 2 + usize::from(m.name() == Some("face"))
+            source.target_names(m).iter().filter(|n| wanted.contains(n)).count() * 2
+                + usize::from(m.name() == Some("face"))
         })
         .ok_or_else(|| bad("the file has no meshes".into()))?;
-    let names = target_names(&face);
+    let names = source.target_names(&face);
     if !names.iter().any(|n| wanted.contains(n)) {
         return Err(bad(format!(
-            "no mesh has the model's target names (like '{}')",
-            wanted.first().cloned().unwrap_or_default()
+            "no mesh has the model's target names (like '{}'); its meshes have {}",
+            wanted.first().cloned().unwrap_or_default(),
+            doc.meshes().map(|m| format!("{} targets", source.target_names(&m).len())).collect::<Vec<_>>().join(", ")
         )));
     }
     let face_nodes: Vec<usize> =
         doc.nodes().filter(|n| n.mesh().is_some_and(|m| m.index() == face.index())).map(|n| n.index()).collect();
-    let drives = |a: &gltf::Animation| {
-        a.channels().any(|c| {
-            face_nodes.contains(&c.target().node().index())
-                && c.target().property() == gltf::animation::Property::MorphTargetWeights
-        })
+    let drives_face = |c: &gltf::animation::Channel| {
+        face_nodes.contains(&c.target().node().index())
+            && c.target().property() == gltf::animation::Property::MorphTargetWeights
     };
+    let animations: Vec<String> =
+        doc.animations().map(|a| a.name().map(String::from).unwrap_or_else(|| format!("#{}", a.index()))).collect();
     let anim = match animation {
         Some(name) => doc
             .animations()
-            .find(|a| a.name() == Some(name))
-            .ok_or_else(|| bad(format!("no animation named '{name}'")))?,
-        None => doc.animations().find(drives).ok_or_else(|| bad("no animation drives the face's weights".into()))?,
-    };
-    let track = |c: &gltf::animation::Channel, width: usize| -> Result<Track> {
-        let r = c.reader(get);
-        let times: Vec<f32> = r.read_inputs().ok_or_else(|| bad("an animation input cannot be read".into()))?.collect();
-        use gltf::animation::util::ReadOutputs;
-        let values: Vec<f32> = match r.read_outputs().ok_or_else(|| bad("an animation output cannot be read".into()))? {
-            ReadOutputs::MorphTargetWeights(w) => w.into_f32().collect(),
-            ReadOutputs::Rotations(q) => q.into_f32().flatten().collect(),
-            ReadOutputs::Translations(t) => t.flatten().collect(),
-            ReadOutputs::Scales(s) => s.flatten().collect(),
-        };
-        let interpolation = match c.sampler().interpolation() {
-            gltf::animation::Interpolation::Step => Interpolation::Step,
-            gltf::animation::Interpolation::Linear => Interpolation::Linear,
-            gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
-        };
-        let per_key = if interpolation == Interpolation::CubicSpline { 3 * width } else { width };
-        if values.len() != times.len() * per_key {
-            return Err(bad(format!(
-                "animation output has {} values for {} keys of {per_key}",
-                values.len(),
-                times.len()
-            )));
-        }
-        Ok(Track { times, interpolation, width, values })
+            .find(|a| a.name() == Some(name) || format!("#{}", a.index()) == name)
+            .ok_or_else(|| bad(format!("no animation named '{name}' (the file has: {})", animations.join(", "))))?,
+        None => doc
+            .animations()
+            .find(|a| a.channels().any(|c| drives_face(&c)))
+            .ok_or_else(|| bad("no animation drives the face's weights".into()))?,
     };
     let weights_channel = anim
         .channels()
-        .find(|c| {
-            face_nodes.contains(&c.target().node().index())
-                && c.target().property() == gltf::animation::Property::MorphTargetWeights
-        })
+        .find(drives_face)
         .ok_or_else(|| bad(format!("animation '{}' does not drive the face's weights", anim.name().unwrap_or(""))))?;
-    let weights = track(&weights_channel, names.len())?;
+    let mut weights = track(&source, &weights_channel, names.len())?;
+    let mut warnings = Vec::new();
+    let out = weights_channel.sampler().output();
+    let unsigned = matches!(out.data_type(), gltf::accessor::DataType::U8 | gltf::accessor::DataType::U16);
+    if out.normalized() && unsigned && model.unit_ranges.is_none() {
+        warnings.push(format!(
+            "the weights are stored as unsigned normalized integers ({:?}), which cannot hold the negative \
+             weights of a sigma-range asset: a tool clamped them to [0, 1]. Build with `--weights unit` \
+             for such tools",
+            out.data_type()
+        ));
+    }
+    // Every weights channel of a mesh with the same target names (the face's primitives and the
+    // markers) is rewritten together when the file is written back.
+    let weight_samplers = anim
+        .channels()
+        .filter(|c| {
+            c.target().property() == gltf::animation::Property::MorphTargetWeights
+                && c.target().node().mesh().is_some_and(|m| source.target_names(&m) == names)
+        })
+        .map(|c| (anim.index(), c.sampler().index()))
+        .collect();
+    if let Some(ranges) = &model.unit_ranges {
+        let encoding: Vec<Option<f64>> =
+            names.iter().map(|n| wanted.iter().position(|w| w == n).and_then(|j| ranges.get(j).copied())).collect();
+        decode_unit(&mut weights, &encoding);
+    }
+    let mut matching = Matching {
+        missing: wanted.iter().filter(|n| !names.contains(n)).cloned().collect(),
+        extra: names.iter().filter(|n| !wanted.contains(n)).cloned().collect(),
+        renamed: Vec::new(),
+    };
+    for (j, w) in wanted.iter().enumerate() {
+        if let Some(n) = names.get(j).filter(|n| matching.missing.contains(w) && matching.extra.contains(n)) {
+            matching.renamed.push((w.clone(), n.clone()));
+        }
+    }
     let head = doc.nodes().find(|n| n.name() == Some("head")).map(|n| n.index());
     let head_track = |p: gltf::animation::Property, width: usize| -> Result<Option<Track>> {
         anim.channels()
             .find(|c| Some(c.target().node().index()) == head && c.target().property() == p)
-            .map(|c| track(&c, width))
+            .map(|c| track(&source, &c, width))
             .transpose()
     };
+    let head_rotation = head_track(gltf::animation::Property::Rotation, 4)?;
+    let head_translation = head_track(gltf::animation::Property::Translation, 3)?;
+    let animation = anim.name().unwrap_or("").to_string();
     Ok(Imported {
-        head_rotation: head_track(gltf::animation::Property::Rotation, 4)?,
-        head_translation: head_track(gltf::animation::Property::Translation, 3)?,
+        head_rotation,
+        head_translation,
         model,
         names,
         weights,
-        animation: anim.name().unwrap_or("").to_string(),
+        animation,
+        animations,
+        matching,
+        warnings,
+        weight_samplers,
+        source,
     })
 }
 
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn base64_decodes() {
-        assert_eq!(super::base64("aGVsbG8gd29ybGQ=").unwrap(), b"hello world");
-        assert_eq!(super::base64("AAEC").unwrap(), vec![0, 1, 2]);
-        assert!(super::base64("a*b").is_none());
+/// Unit-range weights `u = 0.5 + w / (2 R)` back to sigmas, per target (`None`: left as is).
+fn decode_unit(t: &mut Track, ranges: &[Option<f64>]) {
+    unit_map(t, ranges, |v, r| (v - 0.5) * 2.0 * r, |d, r| d * 2.0 * r);
+}
+
+/// Sigmas to unit-range weights, the inverse of [`decode_unit`].
+pub(crate) fn encode_unit(t: &mut Track, ranges: &[Option<f64>]) {
+    unit_map(t, ranges, |v, r| 0.5 + v / (2.0 * r), |d, r| d / (2.0 * r));
+}
+
+/// Maps a track's values with `value` and its CUBICSPLINE tangents with `tangent`, per channel.
+fn unit_map(t: &mut Track, ranges: &[Option<f64>], value: fn(f64, f64) -> f64, tangent: fn(f64, f64) -> f64) {
+    let w = t.width;
+    let cubic = t.interpolation == Interpolation::CubicSpline;
+    for (i, v) in t.values.iter_mut().enumerate() {
+        let (slot, c) = ((i / w) % 3, i % w);
+        if let Some(r) = ranges[c] {
+            let f = if !cubic || slot == 1 { value } else { tangent };
+            *v = f(*v as f64, r) as f32;
+        }
     }
 }

@@ -329,7 +329,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         extras: Some(names_extra.clone()),
         name: Some("face".into()),
         primitives: prims,
-        weights: Some(vec![0.0; targets]),
+        weights: Some(asset.default_weights.clone()),
     });
 
     // Marker points with the raw eigenvectors as targets.
@@ -350,7 +350,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         extras: Some(raw(&serde_json::json!({ "targetNames": asset.names, "markerLabels": asset.marker_labels }))?),
         name: Some("markers".into()),
         primitives: vec![primitive(attributes, None, None, json::mesh::Mode::Points, morphs)],
-        weights: Some(vec![0.0; targets]),
+        weights: Some(asset.default_weights.clone()),
     });
 
     let face = b.root.push(json::Node { name: Some("face".into()), mesh: Some(face_mesh), ..Default::default() });
@@ -434,14 +434,28 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         extensions: None,
         extras: None,
     });
-    let mut text =
-        json::serialize::to_vec(&b.root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
+    let text = json::serialize::to_vec(&b.root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
+    let bytes = write_container(path, text, &b.data)?;
+    Ok(WriteReport {
+        bytes,
+        buffer_bytes: b.data.len() as u64,
+        sparse_accessors: sparse,
+        dense_accessors: dense,
+        sparse_saved_bytes: b.saved,
+        warnings,
+    })
+}
+
+/// Writes glTF JSON and its one binary buffer: a GLB when `path` ends in `.glb`, else the JSON
+/// with a `.bin` beside it (the JSON's buffer URI must already name it). Returns the bytes written.
+pub(crate) fn write_container(path: &Path, mut text: Vec<u8>, bin: &[u8]) -> Result<u64> {
+    let glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let io = |e| Error::io(path, e);
     if glb {
         while text.len() % 4 != 0 {
             text.push(b' ');
         }
-        let total = 12 + 8 + text.len() + 8 + b.data.len();
+        let total = 12 + 8 + text.len() + 8 + bin.len();
         let mut out = Vec::with_capacity(total);
         out.extend_from_slice(b"glTF");
         out.extend_from_slice(&2u32.to_le_bytes());
@@ -449,28 +463,15 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         out.extend_from_slice(&(text.len() as u32).to_le_bytes());
         out.extend_from_slice(b"JSON");
         out.extend_from_slice(&text);
-        out.extend_from_slice(&(b.data.len() as u32).to_le_bytes());
+        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
         out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(&b.data);
+        out.extend_from_slice(bin);
         std::fs::write(path, &out).map_err(io)?;
-        Ok(WriteReport {
-            bytes: total as u64,
-            buffer_bytes: b.data.len() as u64,
-            sparse_accessors: sparse,
-            dense_accessors: dense,
-            sparse_saved_bytes: b.saved,
-            warnings,
-        })
+        Ok(total as u64)
     } else {
+        let bin_name = path.with_extension("bin");
         std::fs::write(path, &text).map_err(io)?;
-        std::fs::write(&bin_name, &b.data).map_err(|e| Error::io(&bin_name, e))?;
-        Ok(WriteReport {
-            bytes: (text.len() + b.data.len()) as u64,
-            buffer_bytes: b.data.len() as u64,
-            sparse_accessors: sparse,
-            dense_accessors: dense,
-            sparse_saved_bytes: b.saved,
-            warnings,
-        })
+        std::fs::write(&bin_name, bin).map_err(|e| Error::io(&bin_name, e))?;
+        Ok((text.len() + bin.len()) as u64)
     }
 }

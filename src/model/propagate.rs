@@ -67,6 +67,13 @@ impl Model {
         (regions, nodes)
     }
 
+    /// Per region, whether any of its weights differ between `before` and `after` by more
+    /// than `tolerance`.
+    pub fn edited_regions(&self, before: &[f64], after: &[f64], tolerance: f64) -> Vec<bool> {
+        let wo = self.weight_offsets();
+        (0..self.regions.len()).map(|i| (wo[i]..wo[i + 1]).any(|j| (after[j] - before[j]).abs() > tolerance)).collect()
+    }
+
     /// Propagates an edit of one frame. `before` are the frame's weights, `after` the same with
     /// the edit applied; regions whose weights differ by more than `tolerance` are the edited
     /// ones, and `constrained` (per region) lock regions in place. Returns the propagated weights.
@@ -86,9 +93,7 @@ impl Model {
             )));
         }
         let wo = self.weight_offsets();
-        let edited: Vec<bool> = (0..self.regions.len())
-            .map(|i| (wo[i]..wo[i + 1]).any(|j| (after[j] - before[j]).abs() > tolerance))
-            .collect();
+        let edited = self.edited_regions(before, after, tolerance);
         let fixed: Vec<bool> = edited.iter().zip(constrained).map(|(e, c)| *e || *c).collect();
         let x0 = self.shape(before);
         let x1 = self.shape(after);

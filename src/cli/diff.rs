@@ -1,0 +1,42 @@
+//! `orthoblend diff`: two glTF files compared by meaning.
+
+use anyhow::Result;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use super::Ui;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The first file (A).
+    a: PathBuf,
+    /// The second file (B).
+    b: PathBuf,
+    /// Largest difference that still counts as equal, in each quantity's own units (metres for
+    /// geometry, the file's weights, seconds).
+    #[arg(long, default_value_t = 1e-6)]
+    tolerance: f64,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(a: Args, _ui: &Ui) -> Result<ExitCode> {
+    if !(a.tolerance >= 0.0 && a.tolerance.is_finite()) {
+        return Err(
+            orthoblend::Error::Invalid(format!("tolerance {} is not a non-negative number", a.tolerance)).into()
+        );
+    }
+    let report = orthoblend::diff::diff(&a.a, &a.b, a.tolerance)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        let compared: Vec<String> = report.compared.iter().map(|(k, v)| format!("{v} {k}")).collect();
+        println!("compared {} (tolerance {})", compared.join(", "), report.tolerance);
+        for d in &report.differences {
+            println!("  {}: {}", d.what, d.detail);
+        }
+        println!("{}", if report.equal { "equal" } else { "different" });
+    }
+    Ok(if report.equal { ExitCode::SUCCESS } else { ExitCode::from(1) })
+}

@@ -1,0 +1,84 @@
+//! `orthoblend edit`: the paper's frame- and sequence-level edits on an asset's weight curves.
+
+use anyhow::Result;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use orthoblend::edit::{self, Op};
+
+use super::reconstruct::PropagationArgs;
+use super::Ui;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The asset (.glb or .gltf).
+    input: PathBuf,
+    /// The edited asset to write (.glb, or .gltf with a .bin beside it).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Set weights: `PATTERN=VALUE[@T0..T1]` (sigmas; PATTERN a glob over blendshape names,
+    /// e.g. `jaw_1=2@1.5..2.0`; either end of the range may be left out).
+    #[arg(long, value_name = "SPEC")]
+    set: Vec<String>,
+    /// Add to weights: `PATTERN=DELTA[@T0..T1]`.
+    #[arg(long, value_name = "SPEC")]
+    offset: Vec<String>,
+    /// Multiply weights: `PATTERN=FACTOR[@T0..T1]`, e.g. `'left_cheek_*=1.5'` to exaggerate.
+    #[arg(long, value_name = "SPEC")]
+    scale: Vec<String>,
+    /// Move or insert a control point: `NAME@TIME=VALUE`.
+    #[arg(long, value_name = "SPEC")]
+    key: Vec<String>,
+    /// The animation to edit (default: the one that drives the face's weights).
+    #[arg(long)]
+    animation: Option<String>,
+    /// Take the model from this asset when a tool dropped it from the input.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    #[command(flatten)]
+    propagation: PropagationArgs,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The operations in command-line order, whatever flag each came from.
+fn ordered(a: &Args, matches: &clap::ArgMatches) -> Result<Vec<Op>> {
+    let mut ops = Vec::new();
+    for (kind, specs) in [("set", &a.set), ("offset", &a.offset), ("scale", &a.scale), ("key", &a.key)] {
+        let at = matches.indices_of(kind).map(|i| i.collect::<Vec<_>>()).unwrap_or_default();
+        for (i, spec) in specs.iter().enumerate() {
+            ops.push((at.get(i).copied().unwrap_or(usize::MAX), Op::parse(kind, spec)?));
+        }
+    }
+    ops.sort_by_key(|o| o.0);
+    Ok(ops.into_iter().map(|o| o.1).collect())
+}
+
+pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
+    let ops = ordered(&a, matches)?;
+    if ops.is_empty() && !a.propagation.propagate {
+        return Err(orthoblend::Error::Invalid("nothing to do: give --set, --offset, --scale or --key".into()).into());
+    }
+    let model = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?;
+    let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model)?;
+    for w in &imported.warnings {
+        ui.note(&format!("{}: {w}", a.input.display()));
+    }
+    let opts = a.propagation.propagate.then(|| a.propagation.options());
+    let (track, report) = edit::edit(&imported, &ops, opts.as_ref())?;
+    orthoblend::gltf::write_weights(&imported, &track, &a.output)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    }
+    if !ui.quiet {
+        for (op, n) in &report.operations {
+            eprintln!("orthoblend: {op}: {n} key values changed");
+        }
+        if let Some(k) = report.propagated_keys {
+            eprintln!("orthoblend: propagated the edit at {k} keys");
+        }
+        eprintln!("orthoblend: wrote {} ({} keys)", a.output.display(), report.keys);
+    }
+    Ok(ExitCode::SUCCESS)
+}

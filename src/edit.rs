@@ -1,0 +1,418 @@
+//! The paper's editing operations on weight curves, without a DCC tool: frame-level (`set`,
+//! `offset`, `scale` over a time range) and sequence-level (`key`: move or insert a control
+//! point), applied in order to an asset's weight track, optionally followed by propagation
+//! through the hierarchy with locked regions.
+//!
+//! Operations act on the track's keys. On a LINEAR track written by `build` there is a key per
+//! captured frame, so a range edit is exact at every frame; on a CUBICSPLINE track (Catmull-Rom
+//! keys) a key edit re-derives the Catmull-Rom tangents around the key, so the curve stays
+//! smooth, and an inserted key keeps every other channel's curve exactly.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::error::{Error, Result};
+use crate::gltf::{Imported, Interpolation, Track};
+use crate::reconstruct::PropagateOptions;
+
+/// A time range in seconds; an open end reaches the end of the curve.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TimeRange {
+    /// First time (inclusive).
+    pub start: Option<f64>,
+    /// Last time (inclusive).
+    pub end: Option<f64>,
+}
+
+impl TimeRange {
+    /// Whether `t` lies in the range (to a microsecond, as key times are f32).
+    pub fn contains(&self, t: f64) -> bool {
+        self.start.is_none_or(|s| t >= s - 1e-6) && self.end.is_none_or(|e| t <= e + 1e-6)
+    }
+}
+
+/// What an operation does to the values it selects.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Action {
+    /// Replace with the value (tangents flattened).
+    Set(f64),
+    /// Add the value.
+    Offset(f64),
+    /// Multiply by the value (tangents too).
+    Scale(f64),
+}
+
+/// One editing operation.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Op {
+    /// `PATTERN=VALUE[@T0..T1]` on the blendshapes matching the glob pattern.
+    Range {
+        /// Glob over target names (`*` any run, `?` one character).
+        pattern: String,
+        /// The change.
+        action: Action,
+        /// Where.
+        range: TimeRange,
+    },
+    /// `NAME@T=VALUE`: the curve of one blendshape passes through `VALUE` at `T`.
+    Key {
+        /// The blendshape.
+        name: String,
+        /// Time (s).
+        time: f64,
+        /// Weight (sigmas).
+        value: f64,
+    },
+}
+
+fn number(s: &str, what: &str, spec: &str) -> Result<f64> {
+    s.trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|v| v.is_finite())
+        .ok_or_else(|| Error::Invalid(format!("'{spec}': {what} '{s}' is not a number")))
+}
+
+impl Op {
+    /// Parses the argument of `--set`, `--offset` or `--scale` (`kind`), or of `--key`.
+    pub fn parse(kind: &str, spec: &str) -> Result<Op> {
+        if kind == "key" {
+            let (lhs, value) =
+                spec.split_once('=').ok_or_else(|| Error::Invalid(format!("'{spec}': expected NAME@TIME=VALUE")))?;
+            let (name, time) =
+                lhs.split_once('@').ok_or_else(|| Error::Invalid(format!("'{spec}': expected NAME@TIME=VALUE")))?;
+            return Ok(Op::Key {
+                name: name.trim().to_string(),
+                time: number(time, "time", spec)?,
+                value: number(value, "value", spec)?,
+            });
+        }
+        let (pattern, rest) =
+            spec.split_once('=').ok_or_else(|| Error::Invalid(format!("'{spec}': expected PATTERN=VALUE[@T0..T1]")))?;
+        let (value, range) = match rest.split_once('@') {
+            None => (rest, TimeRange::default()),
+            Some((v, r)) => {
+                let (a, b) = r.split_once("..").ok_or_else(|| {
+                    Error::Invalid(format!("'{spec}': a range is T0..T1 (either end may be left out)"))
+                })?;
+                let end = |s: &str| -> Result<Option<f64>> {
+                    if s.trim().is_empty() {
+                        Ok(None)
+                    } else {
+                        number(s, "time", spec).map(Some)
+                    }
+                };
+                (v, TimeRange { start: end(a)?, end: end(b)? })
+            }
+        };
+        let v = number(value, "value", spec)?;
+        let action = match kind {
+            "set" => Action::Set(v),
+            "offset" => Action::Offset(v),
+            "scale" => Action::Scale(v),
+            _ => return Err(Error::Invalid(format!("unknown edit '{kind}'"))),
+        };
+        Ok(Op::Range { pattern: pattern.trim().to_string(), action, range })
+    }
+}
+
+impl fmt::Display for Op {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Op::Key { name, time, value } => write!(f, "key {name}@{time}={value}"),
+            Op::Range { pattern, action, range } => {
+                let (k, v) = match action {
+                    Action::Set(v) => ("set", v),
+                    Action::Offset(v) => ("offset", v),
+                    Action::Scale(v) => ("scale", v),
+                };
+                let end = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
+                write!(f, "{k} {pattern}={v}@{}..{}", end(range.start), end(range.end))
+            }
+        }
+    }
+}
+
+impl FromStr for TimeRange {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<TimeRange> {
+        match Op::parse("set", &format!("x=0@{s}"))? {
+            Op::Range { range, .. } => Ok(range),
+            Op::Key { .. } => Err(Error::Invalid(format!("'{s}' is not a time range"))),
+        }
+    }
+}
+
+/// Whether `name` matches the glob `pattern` (`*` any run, `?` one character).
+pub fn glob(pattern: &str, name: &str) -> bool {
+    let (p, n): (Vec<char>, Vec<char>) = (pattern.chars().collect(), name.chars().collect());
+    let (mut i, mut j, mut star, mut mark) = (0, 0, None, 0);
+    while j < n.len() {
+        if i < p.len() && (p[i] == '?' || p[i] == n[j]) {
+            i += 1;
+            j += 1;
+        } else if i < p.len() && p[i] == '*' {
+            star = Some(i);
+            mark = j;
+            i += 1;
+        } else if let Some(s) = star {
+            i = s + 1;
+            mark += 1;
+            j = mark;
+        } else {
+            return false;
+        }
+    }
+    p[i..].iter().all(|&c| c == '*')
+}
+
+fn cubic(t: &Track) -> bool {
+    t.interpolation == Interpolation::CubicSpline
+}
+
+/// Index of value `c` of key `k` (and of its tangents) in the track's values.
+fn at(t: &Track, k: usize, part: usize, c: usize) -> usize {
+    if cubic(t) {
+        (k * 3 + part) * t.width + c
+    } else {
+        k * t.width + c
+    }
+}
+
+/// The derivative (per second) of every channel at `time`.
+fn derivative(t: &Track, time: f64) -> Vec<f64> {
+    let h = 1e-4;
+    let (mut a, mut b) = (vec![0.0; t.width], vec![0.0; t.width]);
+    t.eval(time - h, &mut a);
+    t.eval(time + h, &mut b);
+    a.iter().zip(&b).map(|(a, b)| (b - a) / (2.0 * h)).collect()
+}
+
+/// The key at `time` (within a microsecond), inserting one that leaves every curve unchanged
+/// (its value, and for CUBICSPLINE its derivative, taken from the curve).
+fn key_at(t: &mut Track, time: f64) -> usize {
+    let k = t.times.partition_point(|&x| (x as f64) < time - 1e-6);
+    if k < t.times.len() && (t.times[k] as f64 - time).abs() <= 1e-6 {
+        return k;
+    }
+    let mut v = vec![0.0; t.width];
+    t.eval(time, &mut v);
+    let w = t.width;
+    if cubic(t) {
+        let d = derivative(t, time);
+        // The neighbours' tangents are per second, so they stay valid across the split.
+        let mut block: Vec<f32> = d.iter().map(|&x| x as f32).collect();
+        block.extend(v.iter().map(|&x| x as f32));
+        block.extend(d.iter().map(|&x| x as f32));
+        let at = k * 3 * w;
+        t.values.splice(at..at, block);
+    } else {
+        let at = k * w;
+        t.values.splice(at..at, v.iter().map(|&x| x as f32));
+    }
+    t.times.insert(k, time as f32);
+    k
+}
+
+/// Catmull-Rom tangents for channel `c` at keys `ks` from the current key values.
+fn retangent(t: &mut Track, c: usize, ks: impl Iterator<Item = usize>) {
+    let n = t.times.len();
+    if !cubic(t) || n < 2 {
+        return;
+    }
+    for k in ks.filter(|&k| k < n) {
+        let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+        let m = (t.values[at(t, b, 1, c)] - t.values[at(t, a, 1, c)]) / (t.times[b] - t.times[a]);
+        let (i, o) = (at(t, k, 0, c), at(t, k, 2, c));
+        t.values[i] = m;
+        t.values[o] = m;
+    }
+}
+
+/// Applies one operation to a track over targets `names`. Returns how many key values changed.
+pub fn apply(t: &mut Track, names: &[String], op: &Op) -> Result<usize> {
+    match op {
+        Op::Key { name, time, value } => {
+            let c = names
+                .iter()
+                .position(|n| n == name)
+                .ok_or_else(|| Error::Invalid(format!("no blendshape '{name}' in the asset")))?;
+            let k = key_at(t, *time);
+            let i = at(t, k, 1, c);
+            t.values[i] = *value as f32;
+            retangent(t, c, k.saturating_sub(1)..k + 2);
+            Ok(1)
+        }
+        Op::Range { pattern, action, range } => {
+            let chans: Vec<usize> = (0..names.len()).filter(|&c| glob(pattern, &names[c])).collect();
+            if chans.is_empty() {
+                return Err(Error::Invalid(format!("no blendshape matches '{pattern}'")));
+            }
+            let keys: Vec<usize> = (0..t.times.len()).filter(|&k| range.contains(t.times[k] as f64)).collect();
+            if keys.is_empty() {
+                return Err(Error::Invalid(format!("no key lies in the time range of '{op}'")));
+            }
+            for &k in &keys {
+                for &c in &chans {
+                    let i = at(t, k, 1, c);
+                    let v = t.values[i] as f64;
+                    t.values[i] = match action {
+                        Action::Set(x) => *x,
+                        Action::Offset(x) => v + x,
+                        Action::Scale(x) => v * x,
+                    } as f32;
+                    if cubic(t) {
+                        for part in [0, 2] {
+                            let j = at(t, k, part, c);
+                            t.values[j] = match action {
+                                Action::Set(_) => 0.0,
+                                Action::Offset(_) => t.values[j],
+                                Action::Scale(x) => (t.values[j] as f64 * x) as f32,
+                            };
+                        }
+                    }
+                }
+            }
+            Ok(keys.len() * chans.len())
+        }
+    }
+}
+
+/// What [`edit`] did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct EditReport {
+    /// Per operation, its text and the key values it changed.
+    pub operations: Vec<(String, usize)>,
+    /// Keys of the result.
+    pub keys: usize,
+    /// Propagation, when asked for: keys at which an edit was propagated.
+    pub propagated_keys: Option<usize>,
+}
+
+/// Applies `ops` in order to the imported face weights (sigmas), then propagates the change when
+/// `propagate` is given: at every key, the blendshapes the operations changed are the edits.
+pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions>) -> Result<(Track, EditReport)> {
+    let mut t = imported.weights.clone();
+    let mut operations = Vec::new();
+    for op in ops {
+        operations.push((op.to_string(), apply(&mut t, &imported.names, op)?));
+    }
+    let mut propagated_keys = None;
+    if let Some(opts) = propagate {
+        let m = &imported.model.model;
+        let mut constrained = vec![false; m.regions.len()];
+        for c in &opts.constrain {
+            constrained[m.region(c)?] = true;
+        }
+        let names = m.blendshape_names();
+        let index: Vec<Option<usize>> = names.iter().map(|n| imported.names.iter().position(|x| x == n)).collect();
+        let mut count = 0;
+        let mut changed = vec![false; t.width];
+        let (mut orig, mut now) = (vec![0.0; t.width], vec![0.0; t.width]);
+        for k in 0..t.times.len() {
+            imported.weights.eval(t.times[k] as f64, &mut orig);
+            (0..t.width).for_each(|c| now[c] = t.values[at(&t, k, 1, c)] as f64);
+            let pick = |v: &[f64]| -> Vec<f64> { index.iter().map(|i| i.map_or(0.0, |i| v[i])).collect() };
+            let (before, after) = (pick(&orig), pick(&now));
+            if !m.edited_regions(&before, &after, opts.tolerance).iter().any(|e| *e) {
+                continue;
+            }
+            count += 1;
+            let w = m.propagate(&before, &after, &constrained, opts.estimator, opts.tolerance)?;
+            for (j, i) in index.iter().enumerate() {
+                if let Some(c) = *i {
+                    let slot = at(&t, k, 1, c);
+                    if (t.values[slot] as f64 - w[j]).abs() > 1e-7 {
+                        changed[c] = true;
+                    }
+                    t.values[slot] = w[j] as f32;
+                }
+            }
+        }
+        let keys = t.times.len();
+        for (c, _) in changed.iter().enumerate().filter(|(_, ch)| **ch) {
+            retangent(&mut t, c, 0..keys);
+        }
+        propagated_keys = Some(count);
+    }
+    let keys = t.times.len();
+    Ok((t, EditReport { operations, keys, propagated_keys }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn linear() -> Track {
+        Track {
+            times: vec![0.0, 1.0, 2.0, 3.0],
+            interpolation: Interpolation::Linear,
+            width: 2,
+            values: vec![0.0, 1.0, 1.0, 1.0, 2.0, 1.0, 3.0, 1.0],
+        }
+    }
+
+    #[test]
+    fn globs_match_like_a_shell() {
+        assert!(glob("left_cheek_*", "left_cheek_2"));
+        assert!(glob("*_1", "jaw_1"));
+        assert!(glob("jaw_?", "jaw_3"));
+        assert!(!glob("jaw_?", "jaw_10"));
+        assert!(!glob("left_*", "right_cheek_1"));
+        assert!(glob("*", "anything"));
+    }
+
+    #[test]
+    fn specs_parse_with_open_ranges() {
+        let op = Op::parse("scale", "left_cheek_*=1.5@..2.5").unwrap();
+        assert_eq!(
+            op,
+            Op::Range {
+                pattern: "left_cheek_*".into(),
+                action: Action::Scale(1.5),
+                range: TimeRange { start: None, end: Some(2.5) }
+            }
+        );
+        assert!(Op::parse("set", "jaw_1=x").is_err());
+        assert!(Op::parse("set", "jaw_1=1@2").is_err());
+        assert_eq!(Op::parse("key", "jaw_1@0.5=2").unwrap(), Op::Key { name: "jaw_1".into(), time: 0.5, value: 2.0 });
+    }
+
+    #[test]
+    fn range_edits_touch_only_their_keys_and_channels() {
+        let names = vec!["a_1".to_string(), "b_1".to_string()];
+        let mut t = linear();
+        assert_eq!(apply(&mut t, &names, &Op::parse("offset", "a_*=10@1..2").unwrap()).unwrap(), 2);
+        assert_eq!(t.values, vec![0.0, 1.0, 11.0, 1.0, 12.0, 1.0, 3.0, 1.0]);
+        apply(&mut t, &names, &Op::parse("scale", "b_1=2").unwrap()).unwrap();
+        assert_eq!(t.values, vec![0.0, 2.0, 11.0, 2.0, 12.0, 2.0, 3.0, 2.0]);
+        assert!(apply(&mut t, &names, &Op::parse("set", "c_*=0").unwrap()).is_err());
+    }
+
+    #[test]
+    fn an_inserted_cubic_key_keeps_the_other_curves() {
+        let mut t = Track {
+            times: vec![0.0, 1.0, 2.0],
+            interpolation: Interpolation::CubicSpline,
+            width: 2,
+            values: vec![
+                0.5, 0.5, 0.0, 0.0, 0.5, 0.5, // key 0: in, value, out
+                1.0, -1.0, 1.0, 2.0, 1.0, -1.0, // key 1
+                0.5, 0.0, 2.0, 1.0, 0.5, 0.0, // key 2
+            ],
+        };
+        let before = t.clone();
+        let names = vec!["a_1".to_string(), "b_1".to_string()];
+        apply(&mut t, &names, &Op::Key { name: "a_1".into(), time: 0.5, value: 3.0 }).unwrap();
+        assert_eq!(t.times.len(), 4);
+        let (mut x, mut y) = ([0.0; 2], [0.0; 2]);
+        t.eval(0.5, &mut x);
+        assert!((x[0] - 3.0).abs() < 1e-6);
+        for s in 0..=40 {
+            let time = s as f64 * 0.05;
+            t.eval(time, &mut x);
+            before.eval(time, &mut y);
+            assert!((x[1] - y[1]).abs() < 1e-3, "b_1 changed at {time}: {} vs {}", x[1], y[1]);
+        }
+    }
+}

@@ -1,0 +1,310 @@
+//! Opening any glTF 2.0 file for reading: `.glb`, `.gltf` with external buffers or data URIs,
+//! and accessors decoded by our own code (f32, normalized or plain integers as
+//! `KHR_mesh_quantization` allows, sparse with or without a bufferView), because the gltf crate
+//! refuses quantized files and panics on some of their data.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Matrix4;
+
+use crate::error::{Error, Location, Result};
+
+/// Compression extensions whose data only their decoder can read.
+pub(crate) const COMPRESSION: [&str; 3] =
+    ["EXT_meshopt_compression", "KHR_meshopt_compression", "KHR_draco_mesh_compression"];
+
+/// A glTF file with its buffers loaded.
+pub struct Source {
+    /// The file.
+    pub path: PathBuf,
+    /// The document (read without the gltf crate's validation).
+    pub doc: gltf::Document,
+    /// The raw JSON, for rewriting the file.
+    pub json: serde_json::Value,
+    /// Buffer contents, by buffer index (empty for a buffer without data).
+    pub buffers: Vec<Vec<u8>>,
+    /// Whether the file was a GLB.
+    pub glb: bool,
+}
+
+impl Source {
+    /// Reads `path` and every buffer it refers to.
+    pub fn open(path: &Path) -> Result<Source> {
+        let bad = |msg: String| Error::format(path, Location::File, msg);
+        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let gltf = gltf::Gltf::from_slice_without_validation(&bytes)
+            .map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
+        let glb = bytes.starts_with(b"glTF");
+        let json_bytes: &[u8] = if glb {
+            let len = bytes.get(12..16).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize).unwrap_or(0);
+            bytes.get(20..20 + len).ok_or_else(|| bad("the GLB's JSON chunk is cut short".into()))?
+        } else {
+            &bytes
+        };
+        let json: serde_json::Value =
+            serde_json::from_slice(json_bytes).map_err(|e| bad(format!("the glTF JSON cannot be read: {e}")))?;
+        let doc = gltf.document;
+        let required: Vec<&str> = doc.extensions_required().collect();
+        if let Some(ext) = COMPRESSION.iter().find(|e| required.contains(e)) {
+            return Err(bad(format!(
+                "the file is compressed with {ext}, which orthoblend does not decode; export it again without \
+                 that compression (glTF-Transform without `meshopt`/`draco`, gltfpack without -c/-cc)"
+            )));
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut buffers = Vec::new();
+        for b in doc.buffers() {
+            buffers.push(match b.source() {
+                gltf::buffer::Source::Bin if b.index() == 0 => gltf.blob.clone().unwrap_or_default(),
+                gltf::buffer::Source::Bin => Vec::new(),
+                gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
+                    let data = uri
+                        .split_once(";base64,")
+                        .map(|(_, d)| d)
+                        .ok_or_else(|| bad("a data URI that is not base64".into()))?;
+                    base64(data).ok_or_else(|| bad("a data URI with invalid base64".into()))?
+                }
+                gltf::buffer::Source::Uri(uri) => {
+                    let p = dir.join(percent_decode(uri));
+                    std::fs::read(&p).map_err(|e| Error::io(&p, e))?
+                }
+            });
+        }
+        Ok(Source { path: path.to_path_buf(), doc, json, buffers, glb })
+    }
+
+    fn bad(&self, msg: String) -> Error {
+        Error::format(&self.path, Location::File, msg)
+    }
+
+    /// The bytes of a buffer view, refusing views that only a decoder could fill.
+    fn view_bytes(&self, view: &gltf::buffer::View) -> Result<&[u8]> {
+        let ext = self.json["bufferViews"][view.index()]["extensions"].as_object();
+        if let Some(name) = ext.and_then(|e| COMPRESSION.iter().find(|c| e.contains_key(**c))) {
+            return Err(self.bad(format!(
+                "buffer view {} is compressed with {name}, which orthoblend does not decode; export the file \
+                 again without that compression",
+                view.index()
+            )));
+        }
+        let buf = &self.buffers[view.buffer().index()];
+        buf.get(view.offset()..view.offset() + view.length()).ok_or_else(|| {
+            self.bad(format!(
+                "buffer view {} reaches byte {} of buffer {}, which holds {} bytes",
+                view.index(),
+                view.offset() + view.length(),
+                view.buffer().index(),
+                buf.len()
+            ))
+        })
+    }
+
+    /// An accessor's elements as f32, `count x components` (normalized integers mapped to
+    /// [-1, 1] or [0, 1], other integers converted), sparse substitution applied.
+    pub fn read(&self, a: &gltf::Accessor) -> Result<Vec<f32>> {
+        use gltf::accessor::{DataType, Dimensions};
+        let n = match a.dimensions() {
+            Dimensions::Scalar => 1,
+            Dimensions::Vec2 => 2,
+            Dimensions::Vec3 => 3,
+            Dimensions::Vec4 => 4,
+            _ => return Err(self.bad(format!("accessor {} is a matrix, which is not supported here", a.index()))),
+        };
+        let (ty, norm) = (a.data_type(), a.normalized());
+        let size = ty.size();
+        // Each element starts on a 4-byte boundary in a vertex attribute; the column stride is
+        // the component size otherwise.
+        let decode = move |b: &[u8]| -> f32 {
+            match (ty, norm) {
+                (DataType::F32, _) => f32::from_le_bytes([b[0], b[1], b[2], b[3]]),
+                (DataType::I8, true) => (b[0] as i8 as f32 / 127.0).max(-1.0),
+                (DataType::I8, false) => b[0] as i8 as f32,
+                (DataType::U8, true) => b[0] as f32 / 255.0,
+                (DataType::U8, false) => b[0] as f32,
+                (DataType::I16, true) => (i16::from_le_bytes([b[0], b[1]]) as f32 / 32767.0).max(-1.0),
+                (DataType::I16, false) => i16::from_le_bytes([b[0], b[1]]) as f32,
+                (DataType::U16, true) => u16::from_le_bytes([b[0], b[1]]) as f32 / 65535.0,
+                (DataType::U16, false) => u16::from_le_bytes([b[0], b[1]]) as f32,
+                (DataType::U32, _) => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f32,
+            }
+        };
+        let count = a.count();
+        let mut out = vec![0f32; count * n];
+        if let Some(view) = a.view() {
+            let bytes = self.view_bytes(&view)?;
+            let stride = view.stride().unwrap_or(size * n);
+            let need = if count == 0 { 0 } else { a.offset() + (count - 1) * stride + size * n };
+            if need > bytes.len() {
+                return Err(self.bad(format!(
+                    "accessor {} needs {need} bytes of buffer view {}, which has {}",
+                    a.index(),
+                    view.index(),
+                    bytes.len()
+                )));
+            }
+            let data = &bytes[a.offset()..];
+            if ty == DataType::F32 && stride == 4 * n {
+                for (o, b) in out.iter_mut().zip(data.chunks_exact(4)) {
+                    *o = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
+            } else {
+                for (e, o) in out.chunks_exact_mut(n).enumerate() {
+                    let el = &data[e * stride..];
+                    for (c, v) in o.iter_mut().enumerate() {
+                        *v = decode(&el[c * size..]);
+                    }
+                }
+            }
+        }
+        if let Some(sparse) = a.sparse() {
+            let k = sparse.count();
+            let iv = self.view_bytes(&sparse.indices().view())?;
+            let isize = match sparse.indices().index_type() {
+                gltf::accessor::sparse::IndexType::U8 => 1,
+                gltf::accessor::sparse::IndexType::U16 => 2,
+                gltf::accessor::sparse::IndexType::U32 => 4,
+            };
+            let vv = self.view_bytes(&sparse.values().view())?;
+            let (io, vo) = (sparse.indices().offset(), sparse.values().offset());
+            if io + k * isize > iv.len() || vo + k * size * n > vv.len() {
+                return Err(self.bad(format!("accessor {}: its sparse data is cut short", a.index())));
+            }
+            for s in 0..k {
+                let b = &iv[io + s * isize..];
+                let i = match isize {
+                    1 => b[0] as usize,
+                    2 => u16::from_le_bytes([b[0], b[1]]) as usize,
+                    _ => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize,
+                };
+                if i >= count {
+                    return Err(
+                        self.bad(format!("accessor {}: sparse index {i} is past its {count} elements", a.index()))
+                    );
+                }
+                for c in 0..n {
+                    out[i * n + c] = decode(&vv[vo + (s * n + c) * size..]);
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The scene-space (rest pose) matrix of every node; nodes outside any scene get their own
+    /// local chain.
+    pub fn world_matrices(&self) -> Vec<Matrix4<f64>> {
+        let nodes: Vec<gltf::Node> = self.doc.nodes().collect();
+        let mut parent = vec![None; nodes.len()];
+        for n in &nodes {
+            for c in n.children() {
+                parent[c.index()] = Some(n.index());
+            }
+        }
+        let local: Vec<Matrix4<f64>> = nodes
+            .iter()
+            .map(|n| {
+                let m = n.transform().matrix();
+                Matrix4::from_fn(|r, c| m[c][r] as f64)
+            })
+            .collect();
+        (0..nodes.len())
+            .map(|i| {
+                let mut m = local[i];
+                let mut p = parent[i];
+                let mut guard = 0;
+                while let Some(j) = p {
+                    m = local[j] * m;
+                    p = parent[j];
+                    guard += 1;
+                    if guard > nodes.len() {
+                        break;
+                    }
+                }
+                m
+            })
+            .collect()
+    }
+
+    /// A mesh's target names: `extras.targetNames`, or else the names of its first primitive's
+    /// POSITION target accessors.
+    pub fn target_names(&self, mesh: &gltf::Mesh) -> Vec<String> {
+        let from_extras: Option<Vec<String>> =
+            mesh.extras().as_ref().and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok()).and_then(
+                |v| {
+                    v["targetNames"].as_array().map(|a| a.iter().filter_map(|s| s.as_str().map(String::from)).collect())
+                },
+            );
+        from_extras.unwrap_or_else(|| {
+            mesh.primitives()
+                .next()
+                .map(|p| {
+                    p.morph_targets()
+                        .enumerate()
+                        .map(|(k, t)| {
+                            t.positions().and_then(|a| a.name().map(String::from)).unwrap_or_else(|| format!("#{k}"))
+                        })
+                        .collect()
+                })
+                .unwrap_or_default()
+        })
+    }
+}
+
+/// Decodes `%XX` escapes in a relative URI.
+fn percent_decode(uri: &str) -> String {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let (Some(h), Some(l)) = (hex(b[i + 1]), hex(b[i + 2])) {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// Decodes standard base64 (padding optional, whitespace ignored).
+pub(crate) fn base64(s: &str) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(s.len() * 3 / 4);
+    let (mut acc, mut bits) = (0u32, 0u32);
+    for c in s.bytes().filter(|c| !c.is_ascii_whitespace() && *c != b'=') {
+        let v = match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' | b'-' => 62,
+            b'/' | b'_' => 63,
+            _ => return None,
+        } as u32;
+        acc = (acc << 6) | v;
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+            acc &= (1 << bits) - 1;
+        }
+    }
+    Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn base64_decodes() {
+        assert_eq!(super::base64("aGVsbG8gd29ybGQ=").unwrap(), b"hello world");
+        assert_eq!(super::base64("AAEC").unwrap(), vec![0, 1, 2]);
+        assert!(super::base64("a*b").is_none());
+    }
+
+    #[test]
+    fn percent_escapes_decode() {
+        assert_eq!(super::percent_decode("my%20face.bin"), "my face.bin");
+        assert_eq!(super::percent_decode("100%"), "100%");
+    }
+}

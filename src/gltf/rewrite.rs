@@ -1,0 +1,272 @@
+//! Writes an imported glTF file back with new face weights, keeping everything else of it: nodes,
+//! meshes, materials, other animations, extensions and extras. All buffers are merged into one
+//! (the GLB's binary chunk, or one `.bin` beside a `.gltf`); buffer views that only the old
+//! weights used are dropped, so the file carries no dead data.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use serde_json::{json, Value};
+
+use super::read::{encode_unit, Imported, Interpolation, Track};
+use crate::error::{Error, Result};
+
+fn index(v: &Value) -> Option<usize> {
+    v.as_u64().map(|x| x as usize)
+}
+
+/// Every buffer view a document refers to, as (JSON pointer to the reference, view).
+fn view_refs(root: &Value) -> Vec<(String, usize)> {
+    let mut refs = Vec::new();
+    for (i, a) in root["accessors"].as_array().into_iter().flatten().enumerate() {
+        if let Some(v) = index(&a["bufferView"]) {
+            refs.push((format!("/accessors/{i}/bufferView"), v));
+        }
+        for part in ["indices", "values"] {
+            if let Some(v) = index(&a["sparse"][part]["bufferView"]) {
+                refs.push((format!("/accessors/{i}/sparse/{part}/bufferView"), v));
+            }
+        }
+    }
+    for (i, im) in root["images"].as_array().into_iter().flatten().enumerate() {
+        if let Some(v) = index(&im["bufferView"]) {
+            refs.push((format!("/images/{i}/bufferView"), v));
+        }
+    }
+    for (m, mesh) in root["meshes"].as_array().into_iter().flatten().enumerate() {
+        for (p, prim) in mesh["primitives"].as_array().into_iter().flatten().enumerate() {
+            if let Some(v) = index(&prim["extensions"]["KHR_draco_mesh_compression"]["bufferView"]) {
+                refs.push((format!("/meshes/{m}/primitives/{p}/extensions/KHR_draco_mesh_compression/bufferView"), v));
+            }
+        }
+    }
+    refs
+}
+
+/// How many samplers, meshes and skins refer to each accessor.
+fn accessor_uses(root: &Value) -> BTreeMap<usize, usize> {
+    let mut uses = BTreeMap::new();
+    let mut add = |v: &Value| {
+        if let Some(i) = index(v) {
+            *uses.entry(i).or_insert(0) += 1;
+        }
+    };
+    for a in root["animations"].as_array().into_iter().flatten() {
+        for s in a["samplers"].as_array().into_iter().flatten() {
+            add(&s["input"]);
+            add(&s["output"]);
+        }
+    }
+    for m in root["meshes"].as_array().into_iter().flatten() {
+        for p in m["primitives"].as_array().into_iter().flatten() {
+            add(&p["indices"]);
+            for v in p["attributes"].as_object().into_iter().flatten().map(|(_, v)| v) {
+                add(v);
+            }
+            for t in p["targets"].as_array().into_iter().flatten() {
+                for v in t.as_object().into_iter().flatten().map(|(_, v)| v) {
+                    add(v);
+                }
+            }
+        }
+    }
+    for s in root["skins"].as_array().into_iter().flatten() {
+        add(&s["inverseBindMatrices"]);
+    }
+    uses
+}
+
+fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Writes `imported`'s file to `out` (`.glb` or `.gltf`) with `weights` (sigmas, the face's
+/// target order) as the face's weight animation, stored in the asset's weight range. The model
+/// goes into `extras.orthoblend`, so a file that had lost it carries it again. Returns the bytes
+/// written.
+pub fn write_weights(imported: &Imported, weights: &Track, out: &Path) -> Result<u64> {
+    let src = &imported.source;
+    let mut root = src.json.clone();
+    if let Some(ext) = root["extensionsUsed"]
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.as_str())
+        .find(|e| super::load::COMPRESSION.contains(e))
+    {
+        return Err(Error::Invalid(format!(
+            "{}: uses {ext}; orthoblend cannot rewrite compressed files (export without compression)",
+            src.path.display()
+        )));
+    }
+    let glb = out.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    let mut stored = weights.clone();
+    if let Some(ranges) = &imported.model.unit_ranges {
+        let wanted = imported.model.model.blendshape_names();
+        let enc: Vec<Option<f64>> = imported
+            .names
+            .iter()
+            .map(|n| wanted.iter().position(|w| w == n).and_then(|j| ranges.get(j).copied()))
+            .collect();
+        encode_unit(&mut stored, &enc);
+    }
+    let views_before: BTreeSet<usize> = view_refs(&root).into_iter().map(|r| r.1).collect();
+    let uses = accessor_uses(&root);
+    let mut new_views: Vec<Vec<u8>> = Vec::new();
+    let n_views = root["bufferViews"].as_array().map_or(0, |a| a.len());
+    let accessors_len = root["accessors"].as_array().map_or(0, |a| a.len());
+    let mut new_accessors: Vec<Value> = Vec::new();
+    // Samplers sharing accessors are rewritten once.
+    let mut done: BTreeMap<usize, usize> = BTreeMap::new();
+    let times_min = stored.times.first().copied().unwrap_or(0.0);
+    let times_max = stored.times.last().copied().unwrap_or(0.0);
+    let input_accessor = json!({
+        "componentType": 5126, "type": "SCALAR", "count": stored.times.len(),
+        "min": [times_min], "max": [times_max],
+    });
+    let output_accessor = json!({ "componentType": 5126, "type": "SCALAR", "count": stored.values.len() });
+    let mut input_index = None;
+    let mut output_index = None;
+    let interp = match stored.interpolation {
+        Interpolation::Step => "STEP",
+        Interpolation::Linear => "LINEAR",
+        Interpolation::CubicSpline => "CUBICSPLINE",
+    };
+    for &(a, s) in &imported.weight_samplers {
+        let sampler = &root["animations"][a]["samplers"][s];
+        let (old_in, old_out) = (index(&sampler["input"]), index(&sampler["output"]));
+        // The output is replaced in place when only weight samplers use it, else appended.
+        let out_idx = match old_out {
+            Some(o) if done.contains_key(&o) => done[&o],
+            Some(o) if uses.get(&o).copied().unwrap_or(0) <= imported.weight_samplers.len() => {
+                new_views.push(f32_bytes(&stored.values));
+                let mut acc = output_accessor.clone();
+                acc["bufferView"] = json!(n_views + new_views.len() - 1);
+                root["accessors"][o] = acc;
+                done.insert(o, o);
+                o
+            }
+            _ => *output_index.get_or_insert_with(|| {
+                new_views.push(f32_bytes(&stored.values));
+                let mut acc = output_accessor.clone();
+                acc["bufferView"] = json!(n_views + new_views.len() - 1);
+                new_accessors.push(acc);
+                accessors_len + new_accessors.len() - 1
+            }),
+        };
+        // The input (often shared with the head's samplers) is kept when the times are unchanged.
+        let same_times = old_in
+            .and_then(|i| src.doc.accessors().nth(i))
+            .and_then(|acc| src.read(&acc).ok())
+            .is_some_and(|t| t == stored.times);
+        let in_idx = match old_in {
+            Some(i) if same_times => i,
+            _ => *input_index.get_or_insert_with(|| {
+                new_views.push(f32_bytes(&stored.times));
+                let mut acc = input_accessor.clone();
+                acc["bufferView"] = json!(n_views + new_views.len() - 1);
+                new_accessors.push(acc);
+                accessors_len + new_accessors.len() - 1
+            }),
+        };
+        let sampler = &mut root["animations"][a]["samplers"][s];
+        sampler["input"] = json!(in_idx);
+        sampler["output"] = json!(out_idx);
+        sampler["interpolation"] = json!(interp);
+    }
+    if let Some(acc) = root.get_mut("accessors").and_then(|v| v.as_array_mut()) {
+        acc.extend(new_accessors);
+    }
+    // Rebuild the binary: each referenced view's bytes, then the new ones; views that only the
+    // replaced accessors used are dropped and the rest renumbered.
+    let refs = view_refs(&root);
+    let used: BTreeSet<usize> = refs.iter().map(|r| r.1).collect();
+    let total_views = n_views + new_views.len();
+    let keep: Vec<bool> = (0..total_views).map(|v| used.contains(&v) || !views_before.contains(&v)).collect();
+    let mut renumber = vec![usize::MAX; total_views];
+    let mut bin: Vec<u8> = Vec::new();
+    let mut views_out = Vec::new();
+    for v in 0..total_views {
+        if !keep[v] {
+            continue;
+        }
+        let (bytes, mut view): (&[u8], Value) = if v < n_views {
+            let view = root["bufferViews"][v].clone();
+            let b = index(&view["buffer"]).unwrap_or(0);
+            let off = index(&view["byteOffset"]).unwrap_or(0);
+            let len = index(&view["byteLength"]).unwrap_or(0);
+            let data = src.buffers.get(b).and_then(|d| d.get(off..off + len)).ok_or_else(|| {
+                Error::Invalid(format!("{}: buffer view {v} is outside its buffer", src.path.display()))
+            })?;
+            (data, view)
+        } else {
+            (&new_views[v - n_views], json!({}))
+        };
+        while bin.len() % 8 != 0 {
+            bin.push(0);
+        }
+        view["buffer"] = json!(0);
+        view["byteOffset"] = json!(bin.len());
+        view["byteLength"] = json!(bytes.len());
+        bin.extend_from_slice(bytes);
+        renumber[v] = views_out.len();
+        views_out.push(view);
+    }
+    while bin.len() % 4 != 0 {
+        bin.push(0);
+    }
+    for (ptr, v) in refs {
+        if let Some(slot) = root.pointer_mut(&ptr) {
+            *slot = json!(renumber[v]);
+        }
+    }
+    root["bufferViews"] = Value::Array(views_out);
+    // Images referred to by relative URIs are embedded, so the output stands alone.
+    let dir = src.path.parent().unwrap_or(Path::new("."));
+    if let Some(images) = root.get_mut("images").and_then(|v| v.as_array_mut()) {
+        let mut extra_views = Vec::new();
+        for im in images.iter_mut() {
+            let Some(uri) = im["uri"].as_str().filter(|u| !u.starts_with("data:")).map(String::from) else {
+                continue;
+            };
+            let p = dir.join(&uri);
+            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+            let mime = if uri.to_ascii_lowercase().ends_with(".png") { "image/png" } else { "image/jpeg" };
+            while bin.len() % 8 != 0 {
+                bin.push(0);
+            }
+            extra_views.push(json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }));
+            bin.extend_from_slice(&bytes);
+            let obj = im.as_object_mut().ok_or_else(|| Error::Invalid("an image is not an object".into()))?;
+            obj.remove("uri");
+            obj.insert("mimeType".into(), json!(mime));
+            obj.insert("bufferView".into(), json!(usize::MAX));
+        }
+        let base = root["bufferViews"].as_array().map_or(0, |a| a.len());
+        let mut next = base;
+        if let Some(images) = root.get_mut("images").and_then(|v| v.as_array_mut()) {
+            for im in images.iter_mut().filter(|im| im["bufferView"] == json!(usize::MAX)) {
+                im["bufferView"] = json!(next);
+                next += 1;
+            }
+        }
+        if let Some(views) = root.get_mut("bufferViews").and_then(|v| v.as_array_mut()) {
+            views.extend(extra_views);
+        }
+        while bin.len() % 4 != 0 {
+            bin.push(0);
+        }
+    }
+    let bin_path = out.with_extension("bin");
+    let mut buffer = json!({ "byteLength": bin.len() });
+    if !glb {
+        buffer["uri"] = json!(bin_path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
+    }
+    root["buffers"] = json!([buffer]);
+    let extras = root.as_object_mut().ok_or_else(|| Error::Invalid("the glTF root is not an object".into()))?;
+    let mut ext = extras.get("extras").cloned().filter(|e| e.is_object()).unwrap_or_else(|| json!({}));
+    ext["orthoblend"] = serde_json::to_value(&imported.model).map_err(|e| Error::Invalid(e.to_string()))?;
+    extras.insert("extras".into(), ext);
+    let text = serde_json::to_vec(&root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
+    super::write::write_container(out, text, &bin)
+}
