@@ -1,5 +1,6 @@
 # orthoblend: `make demo` runs the main job on the embedded sample, `make test` runs every test.
-# Both install what they need (the Rust build, a Python venv with the reference C3D readers).
+# Both install what they need (the Rust build, a Python venv with the reference C3D readers, the
+# npm glTF clients, and Debian's Blender when run as root).
 
 CARGO ?= cargo
 PYTHON ?= python3
@@ -7,7 +8,7 @@ VENV := tests/venv
 BIN := target/release/orthoblend
 DEMO := target/demo
 
-.PHONY: all build demo test test-deps lint bench sample clean
+.PHONY: all build demo test test-deps blender lint bench sample clean
 
 all: build
 
@@ -37,7 +38,16 @@ tests/clients/node_modules/.installed: tests/clients/package.json tests/clients/
 	cd tests/clients && npm ci --no-audit --no-fund --loglevel=error
 	touch $@
 
-test-deps: $(VENV)/.installed tests/clients/node_modules/.installed
+# Blender for the import-edit-export round trip: Debian's package, installed when missing and
+# make runs as root (otherwise the Blender tests print a notice and skip).
+blender:
+	@if command -v blender >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+		echo "installing Blender and python3-numpy (Debian packages) for the round-trip tests"; \
+		(apt-get update -qq || true) && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends blender python3-numpy >/dev/null; \
+	else echo "notice: blender is not installed and make is not root; the Blender round trip will be skipped"; fi
+
+test-deps: $(VENV)/.installed tests/clients/node_modules/.installed blender
 
 lint:
 	$(CARGO) fmt --check

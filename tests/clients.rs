@@ -5,24 +5,11 @@ mod common;
 use std::process::Command;
 
 fn build_sample(out: &std::path::Path) {
-    build_sample_with(out, &[]);
+    common::build_sample(out, &[]);
 }
 
 fn build_sample_with(out: &std::path::Path, extra: &[&str]) {
-    let dir = common::root().join("samples");
-    assert_cmd::Command::cargo_bin("orthoblend")
-        .unwrap()
-        .args(["-q", "build", "--mocap"])
-        .arg(dir.join("take.c3d"))
-        .arg("--mesh")
-        .arg(dir.join("face.obj"))
-        .arg("--layout")
-        .arg(dir.join("layout.toml"))
-        .arg("-o")
-        .arg(out)
-        .args(extra)
-        .assert()
-        .success();
+    common::build_sample(out, extra);
 }
 
 #[test]

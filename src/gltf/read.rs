@@ -62,6 +62,15 @@ impl Track {
             return;
         }
         let k = self.times.partition_point(|&x| x as f64 <= t) - 1;
+        // Key times are f32: a time that rounds to a key is that key (frame times of long takes
+        // would otherwise land a fraction of a frame off their keys).
+        let eps = t.abs() * f32::EPSILON as f64;
+        for kk in [k, k + 1] {
+            if (t - key(kk)).abs() <= eps {
+                (0..w).for_each(|c| out[c] = value(kk, c));
+                return;
+            }
+        }
         let td = key(k + 1) - key(k);
         let s = (t - key(k)) / td;
         for (c, o) in out.iter_mut().enumerate() {
@@ -88,7 +97,14 @@ impl Track {
             let n = self.times.len();
             let k = self.times.partition_point(|&x| (x as f64) <= t).saturating_sub(1).min(n - 2);
             let (t0, t1) = (self.times[k] as f64, self.times[k + 1] as f64);
-            let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
+            let eps = t.abs() * f32::EPSILON as f64;
+            let s = if (t - t0).abs() <= eps {
+                0.0
+            } else if (t - t1).abs() <= eps {
+                1.0
+            } else {
+                ((t - t0) / (t1 - t0)).clamp(0.0, 1.0)
+            };
             let q0 = nalgebra::UnitQuaternion::from_quaternion(quat(&self.values[k * 4..k * 4 + 4]));
             let q1 = nalgebra::UnitQuaternion::from_quaternion(quat(&self.values[(k + 1) * 4..(k + 1) * 4 + 4]));
             let r = q0.slerp(&q1, s);

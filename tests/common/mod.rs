@@ -56,3 +56,77 @@ pub fn layout_for(mesh: &orthoblend::mesh::Mesh, candidates: std::ops::Range<usi
     let s = orthoblend::sample::generate(1).unwrap();
     orthoblend::sample::rebind(&s, mesh, candidates)
 }
+
+/// Blender on the PATH (`make test` installs Debian's package when it runs as root), or `None`
+/// with a notice. With `ORTHOBLEND_REQUIRE_CLIENTS=1` a missing Blender fails the test.
+pub fn blender() -> Option<PathBuf> {
+    let found = std::env::var_os("PATH")
+        .and_then(|p| std::env::split_paths(&p).map(|d| d.join("blender")).find(|b| b.is_file()));
+    if found.is_some() {
+        return found;
+    }
+    if std::env::var("ORTHOBLEND_REQUIRE_CLIENTS").as_deref() == Ok("1") {
+        panic!("ORTHOBLEND_REQUIRE_CLIENTS=1 but blender is not installed (make test installs it as root)");
+    }
+    eprintln!("notice: skipping, blender is not installed (make test installs it when run as root)");
+    None
+}
+
+/// Builds the sample asset with extra `build` arguments.
+pub fn build_sample(out: &std::path::Path, extra: &[&str]) {
+    let dir = root().join("samples");
+    assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .args(["-q", "build", "--mocap"])
+        .arg(dir.join("take.c3d"))
+        .arg("--mesh")
+        .arg(dir.join("face.obj"))
+        .arg("--layout")
+        .arg(dir.join("layout.toml"))
+        .arg("-o")
+        .arg(out)
+        .args(extra)
+        .assert()
+        .success();
+}
+
+/// Per marker, the largest distance between two takes of the same labels (their units), over
+/// the frames `frames` selects.
+pub fn marker_errors(
+    a: &orthoblend::mocap::Take,
+    b: &orthoblend::mocap::Take,
+    frames: impl Fn(usize) -> bool,
+) -> Vec<f64> {
+    assert_eq!(a.labels, b.labels);
+    assert_eq!(a.frames, b.frames);
+    let m = a.markers();
+    let mut out = vec![0f64; m];
+    for f in (0..a.frames).filter(|&f| frames(f)) {
+        for (i, o) in out.iter_mut().enumerate() {
+            let p = &a.positions[(f * m + i) * 3..(f * m + i) * 3 + 3];
+            let q = &b.positions[(f * m + i) * 3..(f * m + i) * 3 + 3];
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt() as f64;
+            *o = o.max(d);
+        }
+    }
+    out
+}
+
+/// RMS and largest marker distance between two takes.
+pub fn take_error(a: &orthoblend::mocap::Take, b: &orthoblend::mocap::Take) -> (f64, f64) {
+    assert_eq!(a.positions.len(), b.positions.len());
+    let (mut sum, mut max) = (0f64, 0f64);
+    for (p, q) in a.positions.chunks_exact(3).zip(b.positions.chunks_exact(3)) {
+        let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)) as f64;
+        sum += d;
+        max = max.max(d.sqrt());
+    }
+    ((sum / (a.positions.len() / 3) as f64).sqrt(), max)
+}
+
+/// Reconstructs an asset through the library, the model taken from `model` when given.
+pub fn reconstruct(path: &std::path::Path, model: Option<&std::path::Path>) -> orthoblend::mocap::Take {
+    let model = model.map(|m| orthoblend::gltf::read_model(m).unwrap());
+    let imported = orthoblend::gltf::import_with_model(path, None, model).unwrap();
+    orthoblend::reconstruct::reconstruct(&imported, None).unwrap().0
+}

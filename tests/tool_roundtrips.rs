@@ -1,0 +1,209 @@
+//! Round trips through the tools animators and pipelines put between `build` and
+//! `reconstruct`: glTF-Transform, gltfpack and Blender. Each output must give back the take
+//! within the error the tool's own resampling or quantization causes, measured here and stated
+//! in docs/roundtrip.md.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn tool(clients: &Path, name: &str) -> PathBuf {
+    clients.join("node_modules/.bin").join(name)
+}
+
+fn run(cmd: &mut Command) {
+    let out = cmd.output().unwrap();
+    assert!(
+        out.status.success(),
+        "{cmd:?} failed: {}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Marker indices of a region of the model an asset carries.
+fn region_markers(asset: &Path, region: &str) -> Vec<usize> {
+    let m = orthoblend::gltf::read_model(asset).unwrap().model;
+    let i = m.region(region).unwrap();
+    (m.offsets[i] / 3..m.offsets[i + 1] / 3).collect()
+}
+
+#[test]
+fn gltf_transform_outputs_reconstruct_the_take() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("face.glb");
+    common::build_sample(&original, &[]);
+    let reference = common::reconstruct(&original, None);
+    // (transform, largest marker error allowed in mm, whether `diff` finds the assets equal).
+    // `resample` drops keys that it finds linear within its own tolerance: 0.12 mm measured.
+    for (transform, max_mm, same) in [
+        ("resample", 0.25, false),
+        ("quantize", 1e-3, true),
+        ("sparse", 1e-3, true),
+        ("dedup", 1e-3, true),
+        ("prune", 1e-3, true),
+    ] {
+        let out = dir.path().join(format!("{transform}.glb"));
+        run(Command::new(tool(&clients, "gltf-transform")).arg(transform).arg(&original).arg(&out));
+        let take = common::reconstruct(&out, None);
+        let (rms, max) = common::take_error(&reference, &take);
+        assert!(max <= max_mm, "{transform}: max {max} mm (rms {rms})");
+        // Quantized positions are within 0.1 mm of the originals, so the assets mean the same.
+        let report = orthoblend::diff::diff(&original, &out, 1e-4).unwrap();
+        assert_eq!(report.equal, same, "{transform}: {:#?}", report.differences);
+    }
+}
+
+#[test]
+fn gltfpack_outputs_reconstruct_a_unit_range_take() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("unit.glb");
+    common::build_sample(&original, &["--weights", "unit"]);
+    let reference = common::reconstruct(&original, None);
+    // gltfpack resamples to 30 Hz and stores weights in 8 bits; -noq keeps float geometry only.
+    for args in [&[][..], &["-noq"][..]] {
+        let out = dir.path().join("packed.glb");
+        run(Command::new(tool(&clients, "gltfpack")).args(args).arg("-i").arg(&original).arg("-o").arg(&out));
+        // gltfpack drops the root's extras, so the model comes from the original.
+        let take = common::reconstruct(&out, Some(&original));
+        let (rms, max) = common::take_error(&reference, &take);
+        assert!(rms < 0.3 && max < 3.0, "gltfpack {args:?}: rms {rms} mm, max {max} mm");
+    }
+    // With -af 0 (no resampling) only the 8-bit weights remain: 0.13 mm measured.
+    let out = dir.path().join("keys.glb");
+    run(Command::new(tool(&clients, "gltfpack")).args(["-af", "0", "-i"]).arg(&original).arg("-o").arg(&out));
+    let (_, max) = common::take_error(&reference, &common::reconstruct(&out, Some(&original)));
+    assert!(max < 0.25, "8-bit weights: max {max} mm");
+}
+
+#[test]
+fn gltfpack_clamping_of_sigma_weights_is_reported() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("sigma.glb");
+    common::build_sample(&original, &[]);
+    let out = dir.path().join("packed.glb");
+    run(Command::new(tool(&clients, "gltfpack")).arg("-i").arg(&original).arg("-o").arg(&out));
+    let model = orthoblend::gltf::read_model(&original).unwrap();
+    let imported = orthoblend::gltf::import_with_model(&out, None, Some(model)).unwrap();
+    assert!(imported.warnings.iter().any(|w| w.contains("--weights unit")), "{:?}", imported.warnings);
+    // And diff says what changed: the weights, not the geometry.
+    let report = orthoblend::diff::diff(&original, &out, 1e-3).unwrap();
+    assert!(!report.equal);
+    assert!(report.differences.iter().any(|d| d.what.contains("face.weights")), "{:#?}", report.differences);
+}
+
+#[test]
+fn meshopt_compressed_files_are_refused_naming_the_extension() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("face.glb");
+    common::build_sample(&original, &[]);
+    let out = dir.path().join("meshopt.glb");
+    run(Command::new(tool(&clients, "gltf-transform")).arg("meshopt").arg(&original).arg(&out));
+    let run = assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .arg("reconstruct")
+        .arg(&out)
+        .arg("-o")
+        .arg(dir.path().join("x.trc"))
+        .assert()
+        .code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+    assert!(err.contains("EXT_meshopt_compression"), "{err}");
+}
+
+/// Runs our Blender script; returns what it reported.
+fn blender(blender: &Path, input: &Path, output: &Path, sampling: &str, edit: &[&str]) -> serde_json::Value {
+    let script = common::root().join("tests/clients/blender_edit.py");
+    let out = Command::new(blender)
+        .args(["-b", "--factory-startup", "--python"])
+        .arg(&script)
+        .arg("--")
+        .arg(input)
+        .arg(output)
+        .arg(sampling)
+        .args(edit)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout.lines().find_map(|l| l.strip_prefix("orthoblend-blender "));
+    assert!(
+        out.status.success() && line.is_some() && output.exists(),
+        "blender: {stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(line.unwrap_or("{}")).unwrap()
+}
+
+#[test]
+fn a_blender_edit_shows_in_its_region_and_nowhere_else() {
+    let Some(bl) = common::blender() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("unit.glb");
+    common::build_sample(&original, &["--weights", "unit"]);
+    let reference = common::reconstruct(&original, None);
+    let jaw = region_markers(&original, "jaw");
+    let rate = orthoblend::gltf::read_model(&original).unwrap().model.rate;
+    let in_edit = |f: usize| (2.0..=3.0).contains(&(f as f64 / rate));
+
+    // Keys kept: the unedited round trip is exact, and the edit (+0.1 of jaw_1's unit range,
+    // 2 s to 3 s) moves the jaw's markers in that time and nothing else.
+    let plain = dir.path().join("plain.glb");
+    let report = blender(&bl, &original, &plain, "keys", &[]);
+    let shapes = report["shapes"].as_object().unwrap();
+    assert_eq!(shapes.len(), 30);
+    assert!(shapes.values().all(|s| s["outside"] == 0), "unit weights stay inside Blender's sliders");
+    // Blender drops the root's extras, so the model comes from the original.
+    let (_, max) = common::take_error(&reference, &common::reconstruct(&plain, Some(&original)));
+    assert!(max < 1e-3, "unedited round trip: {max} mm");
+    let edited = dir.path().join("edited.glb");
+    blender(&bl, &original, &edited, "keys", &["jaw_1", "2", "3", "0.1"]);
+    let take = common::reconstruct(&edited, Some(&original));
+    let inside = common::marker_errors(&reference, &take, in_edit);
+    let outside = common::marker_errors(&reference, &take, |f| !in_edit(f));
+    for (i, e) in inside.iter().enumerate() {
+        if jaw.contains(&i) {
+            assert!(*e > 0.1, "jaw marker {} moved only {e} mm", take.labels[i]);
+        } else {
+            assert!(*e < 1e-3, "marker {} moved {e} mm", take.labels[i]);
+        }
+    }
+    assert!(outside.iter().all(|e| *e < 1e-3), "outside the edited time: {outside:?}");
+
+    // Blender's default export bakes every scene frame (24 fps): the round trip is then within
+    // the resampling error, and the edit still touches only the jaw.
+    let plain = dir.path().join("plain_sampled.glb");
+    blender(&bl, &original, &plain, "sampled", &[]);
+    let base = common::reconstruct(&plain, Some(&original));
+    let (rms, max) = common::take_error(&reference, &base);
+    assert!(rms < 0.5 && max < 5.0, "24 fps resampling: rms {rms} mm, max {max} mm");
+    let edited = dir.path().join("edited_sampled.glb");
+    blender(&bl, &original, &edited, "sampled", &["jaw_1", "2", "3", "0.1"]);
+    let moved = common::marker_errors(&base, &common::reconstruct(&edited, Some(&original)), |_| true);
+    for (i, e) in moved.iter().enumerate() {
+        assert_eq!(jaw.contains(&i), *e > 1e-3, "marker {}: {e} mm", base.labels[i]);
+    }
+}
+
+#[test]
+fn blender_clamps_sigma_weights_outside_its_sliders() {
+    let Some(bl) = common::blender() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("sigma.glb");
+    common::build_sample(&original, &[]);
+    let out = dir.path().join("out.glb");
+    let report = blender(&bl, &original, &out, "keys", &[]);
+    // Blender widens a slider only from the first key, so most sigma weights fall outside and
+    // show clamped; this is why `--weights unit` exists. The exported curves are unchanged.
+    let outside: u64 = report["shapes"].as_object().unwrap().values().map(|s| s["outside"].as_u64().unwrap()).sum();
+    assert!(outside > 1000, "{outside}");
+    let ex = &report["clamped_example"];
+    assert!((ex["curve"].as_f64().unwrap() - ex["slider_value"].as_f64().unwrap()).abs() > 1e-3, "{ex}");
+    let (_, max) =
+        common::take_error(&common::reconstruct(&original, None), &common::reconstruct(&out, Some(&original)));
+    assert!(max < 1e-3, "{max} mm");
+}
