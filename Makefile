@@ -62,6 +62,7 @@ bench:
 	$(CARGO) bench --locked --bench model
 	$(CARGO) bench --locked --bench mesh
 	$(CARGO) bench --locked --bench build
+	$(CARGO) bench --locked --bench roundtrip
 	$(CARGO) run --release --locked --example memory
 
 # Regenerate the committed sample (tests check that samples/ is what this writes).
