@@ -12,7 +12,8 @@ use nalgebra::{Matrix4, Vector4};
 use serde::Serialize;
 
 use crate::error::Result;
-use crate::gltf::{Interpolation, Source, Track};
+use crate::gltf::read::track;
+use crate::gltf::Source;
 
 /// One difference found.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -187,20 +188,6 @@ fn mesh_data(side: &Side, m: &gltf::Mesh) -> Result<(usize, Vec<f64>, Vec<Vec<f6
     Ok((vertices, base, targets))
 }
 
-fn track(src: &Source, c: &gltf::animation::Channel, width: usize) -> Result<Track> {
-    let s = c.sampler();
-    Ok(Track {
-        times: src.read(&s.input())?,
-        interpolation: match s.interpolation() {
-            gltf::animation::Interpolation::Step => Interpolation::Step,
-            gltf::animation::Interpolation::Linear => Interpolation::Linear,
-            gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
-        },
-        width,
-        values: src.read(&s.output())?,
-    })
-}
-
 fn property(p: gltf::animation::Property) -> &'static str {
     match p {
         gltf::animation::Property::Translation => "translation",
@@ -345,12 +332,13 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
                 _ => (["x", "y", "z"].map(String::from).to_vec(), vec![]),
             };
             let wb = if wb.is_empty() { wa.clone() } else { wb };
-            let (ta, tb) = (track(&sa.src, p, wa.len())?, track(&sb.src, q, wb.len())?);
-            let per_key = |t: &Track| if t.interpolation == Interpolation::CubicSpline { 3 } else { 1 } * t.width;
-            if ta.values.len() != ta.times.len() * per_key(&ta) || tb.values.len() != tb.times.len() * per_key(&tb) {
-                d.push(format!("animation '{name}' {ch}"), "output does not match its keys", None);
-                continue;
-            }
+            let (ta, tb) = match (track(&sa.src, p, wa.len()), track(&sb.src, q, wb.len())) {
+                (Ok(a), Ok(b)) => (a, b),
+                (Err(e), _) | (_, Err(e)) => {
+                    d.push(format!("animation '{name}' {ch}"), e.to_string(), None);
+                    continue;
+                }
+            };
             let mut times: Vec<f64> = ta.times.iter().chain(&tb.times).map(|&t| t as f64).collect();
             times.sort_by(f64::total_cmp);
             times.dedup();

@@ -5,7 +5,8 @@
 //! facial region. [`model::Model`] learns the region PCA and its hierarchy, [`build`] deforms
 //! the mesh into morph targets and [`gltf`] writes the asset. Back the other way, [`gltf`] reads
 //! an (edited) asset, [`edit`] changes weight curves, [`reconstruct`] propagates edits and
-//! rebuilds the mocap, and [`diff`] compares two assets by meaning. See `docs/` for the method
+//! rebuilds the mocap, and [`diff`] compares two assets by meaning. [`render`] draws previews,
+//! contact sheets and weight plots, and [`vat`] bakes vertex animation textures. See `docs/` for the method
 //! and the file formats.
 #![deny(missing_docs)]
 
@@ -19,6 +20,8 @@ pub mod mesh;
 pub mod mocap;
 pub mod model;
 pub mod reconstruct;
+pub mod render;
 pub mod sample;
+pub mod vat;
 
 pub use error::{Error, Location, Result};

@@ -6,8 +6,11 @@ mod convert;
 mod diff;
 mod edit;
 mod inspect;
+mod plot;
+mod preview;
 mod reconstruct;
 mod sample;
+mod vat;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -46,6 +49,13 @@ enum Command {
     /// Compare two glTF files by meaning: nodes, meshes, morph targets, animations, model.
     /// Exit 0 when equal within tolerance, 1 when different.
     Diff(diff::Args),
+    /// Draw the face as a PNG: a moment of the animation, assets side by side, or the
+    /// blendshape contact sheet.
+    Preview(preview::Args),
+    /// Plot the weight curves as a PNG, one panel per region.
+    Plot(plot::Args),
+    /// Bake a vertex animation texture (float32 EXR) with a JSON sidecar for engine shaders.
+    Vat(vat::Args),
 }
 
 /// How to read a mocap input when the file does not say everything itself.
@@ -114,6 +124,9 @@ pub fn main() -> ExitCode {
             edit::run(a, &sub, &ui)
         }
         Command::Diff(a) => diff::run(a, &ui),
+        Command::Preview(a) => preview::run(a, &ui),
+        Command::Plot(a) => plot::run(a, &ui),
+        Command::Vat(a) => vat::run(a, &ui),
     };
     match result {
         Ok(code) => code,

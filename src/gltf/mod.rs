@@ -3,12 +3,14 @@
 
 mod inspect;
 mod load;
-mod read;
+mod posed;
+pub(crate) mod read;
 mod rewrite;
 mod write;
 
 pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshReport, ModelSummary};
 pub use load::Source;
+pub use posed::{Points, Posed};
 pub use read::{import, import_with_model, read_model, Imported, Interpolation, Matching, Track};
 pub use rewrite::write_weights;
 pub use write::{write, WriteReport};

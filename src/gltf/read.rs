@@ -186,8 +186,8 @@ fn model_of(path: &Path, doc: &gltf::Document) -> Result<AssetModel> {
     .map_err(|e| bad(format!("extras.orthoblend: {e}")))
 }
 
-/// Reads a track through our own accessor decoding.
-fn track(src: &Source, c: &gltf::animation::Channel, width: usize) -> Result<Track> {
+/// Reads a channel's track through our own accessor decoding, checking its shape.
+pub(crate) fn track(src: &Source, c: &gltf::animation::Channel, width: usize) -> Result<Track> {
     let bad = |msg: String| Error::format(&src.path, Location::File, msg);
     let s = c.sampler();
     let times = src.read(&s.input())?;

@@ -1,0 +1,48 @@
+//! `orthoblend plot`: the weight curves as a PNG.
+
+use anyhow::Result;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use orthoblend::gltf::Posed;
+use orthoblend::render::{self, PlotOptions};
+
+use super::Ui;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The asset (.glb or .gltf).
+    input: PathBuf,
+    /// The plot to write (.png).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Only this region.
+    #[arg(long)]
+    region: Option<String>,
+    /// Another asset whose curves are drawn underneath (the original of an edit).
+    #[arg(long)]
+    compare: Option<PathBuf>,
+    /// Picture size, WIDTHxHEIGHT (default: 1400 wide, 190 pixels per region).
+    #[arg(long)]
+    size: Option<String>,
+    /// The animation to plot (default: the one that drives the face).
+    #[arg(long)]
+    animation: Option<String>,
+}
+
+pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
+    let (width, height) = a.size.as_deref().map(render::parse_size).transpose()?.unwrap_or((1400, 0));
+    let posed = Posed::load(&a.input, a.animation.as_deref())?;
+    let other = a.compare.as_deref().map(|p| Posed::load(p, a.animation.as_deref())).transpose()?;
+    let name = |p: &std::path::Path| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let title = match &a.compare {
+        Some(c) => format!("{} (colour) over {} (grey): weights in \u{3c3}", name(&a.input), name(c)),
+        None => format!("{}: weights in \u{3c3}", name(&a.input)),
+    };
+    let picture = render::plot(&posed, other.as_ref(), &title, &PlotOptions { width, height, region: a.region })?;
+    picture.save_png(&a.output)?;
+    if !ui.quiet {
+        eprintln!("orthoblend: wrote {} ({}x{})", a.output.display(), picture.width, picture.height);
+    }
+    Ok(ExitCode::SUCCESS)
+}

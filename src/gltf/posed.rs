@@ -1,0 +1,385 @@
+//! Any glTF face with morph targets, ready to pose: the face mesh (all primitives, in the
+//! face node's frame), its targets, the marker points when the asset has them, the weight
+//! animation and the node animations above the face, so that the face can be evaluated at any
+//! time or with any weights. What the pictures and vertex animation textures are made of.
+
+use std::path::Path;
+
+use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
+
+use super::load::Source;
+use super::read::Track;
+use crate::error::{Error, Location, Result};
+
+/// A point set with targets (the asset's markers).
+#[derive(Debug, Clone)]
+pub struct Points {
+    /// Labels (from `extras.markerLabels`, else numbers).
+    pub labels: Vec<String>,
+    /// `points x 3` rest positions (scene space at rest, metres).
+    pub base: Vec<f32>,
+    /// Per target, `points x 3` deltas.
+    pub targets: Vec<Vec<f32>>,
+}
+
+/// A face mesh with its targets and animation.
+#[derive(Debug, Clone)]
+pub struct Posed {
+    /// Target names, in target order.
+    pub names: Vec<String>,
+    /// `vertices x 3` rest positions, every primitive's vertices one after another, in the face
+    /// node's frame (metres).
+    pub base: Vec<f32>,
+    /// Per target, `vertices x 3` position deltas.
+    pub targets: Vec<Vec<f32>>,
+    /// Triangles (indices into `base`).
+    pub triangles: Vec<[u32; 3]>,
+    /// The mesh's default weights (the rest pose).
+    pub default_weights: Vec<f32>,
+    /// The marker points, when the asset has a mesh of points with the same targets.
+    pub markers: Option<Points>,
+    /// The weight track of the animation (stored values, as in the file).
+    pub weights: Option<Track>,
+    /// Per target, the unit-range `R` when the asset stores weights in [0, 1] (from the model).
+    pub unit_ranges: Vec<Option<f64>>,
+    /// The capture's rate when the asset carries an orthoblend model.
+    pub rate: Option<f64>,
+    /// The face node's chain from the root: (rest matrix, animated TRS tracks).
+    chain: Vec<NodeMotion>,
+    /// Triangles with vertices that share a rest position (split at UV seams) merged, for
+    /// smooth normals across seams.
+    welded: Vec<[u32; 3]>,
+    /// Each vertex's representative in `welded`.
+    weld: Vec<u32>,
+}
+
+#[derive(Debug, Clone)]
+struct NodeMotion {
+    translation: Vector3<f64>,
+    rotation: UnitQuaternion<f64>,
+    scale: Vector3<f64>,
+    t: Option<Track>,
+    r: Option<Track>,
+    s: Option<Track>,
+}
+
+impl NodeMotion {
+    fn matrix(&self, time: Option<f64>) -> Matrix4<f64> {
+        let mut tr = self.translation;
+        let mut rot = self.rotation;
+        let mut sc = self.scale;
+        if let Some(t) = time {
+            let mut v = [0.0; 3];
+            if let Some(k) = &self.t {
+                k.eval(t, &mut v);
+                tr = Vector3::from(v);
+            }
+            if let Some(k) = &self.r {
+                let [x, y, z, w] = k.eval_rotation(t);
+                rot = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+            }
+            if let Some(k) = &self.s {
+                k.eval(t, &mut v);
+                sc = Vector3::from(v);
+            }
+        }
+        Matrix4::new_translation(&tr) * rot.to_homogeneous() * Matrix4::new_nonuniform_scaling(&sc)
+    }
+}
+
+fn transform(m: &Matrix4<f64>, v: &[f32], w: f64) -> Vec<f32> {
+    v.chunks_exact(3)
+        .flat_map(|c| {
+            let q = m * Vector4::new(c[0] as f64, c[1] as f64, c[2] as f64, w);
+            [q.x as f32, q.y as f32, q.z as f32]
+        })
+        .collect()
+}
+
+impl Posed {
+    /// Loads the face of `path`: the mesh with the most targets (named `face` on a tie), the
+    /// animation `animation` (default: the first that drives its weights).
+    pub fn load(path: &Path, animation: Option<&str>) -> Result<Posed> {
+        let bad = |msg: String| Error::format(path, Location::File, msg);
+        let src = Source::open(path)?;
+        let doc = &src.doc;
+        let is_points = |m: &gltf::Mesh| m.primitives().all(|p| p.mode() == gltf::mesh::Mode::Points);
+        let face = doc
+            .meshes()
+            .filter(|m| !is_points(m))
+            .max_by_key(|m| (src.target_names(m).len(), m.name() == Some("face")))
+            .ok_or_else(|| bad("the file has no triangle mesh".into()))?;
+        let names = src.target_names(&face);
+        let node = doc
+            .nodes()
+            .find(|n| n.mesh().is_some_and(|m| m.index() == face.index()))
+            .ok_or_else(|| bad("no node shows the face mesh".into()))?;
+        let mut parent = vec![None; doc.nodes().len()];
+        for n in doc.nodes() {
+            for c in n.children() {
+                parent[c.index()] = Some(n.index());
+            }
+        }
+        let anim = match animation {
+            Some(name) => Some(
+                doc.animations()
+                    .find(|a| a.name() == Some(name))
+                    .ok_or_else(|| bad(format!("no animation named '{name}'")))?,
+            ),
+            None => doc
+                .animations()
+                .find(|a| {
+                    a.channels().any(|c| {
+                        c.target().property() == gltf::animation::Property::MorphTargetWeights
+                            && c.target().node().mesh().is_some_and(|m| m.index() == face.index())
+                    })
+                })
+                .or_else(|| doc.animations().next()),
+        };
+        let channel_track = |node: usize, prop: gltf::animation::Property, width: usize| -> Result<Option<Track>> {
+            let Some(a) = &anim else { return Ok(None) };
+            let Some(c) = a.channels().find(|c| c.target().node().index() == node && c.target().property() == prop)
+            else {
+                return Ok(None);
+            };
+            super::read::track(&src, &c, width).map(Some)
+        };
+        use gltf::animation::Property as P;
+        // The chain from the root down to the face node; the face node's own transform is
+        // applied to the geometry at rest (a quantizer's dequantization lives there).
+        let mut chain_nodes = Vec::new();
+        let mut p = parent[node.index()];
+        while let Some(i) = p {
+            chain_nodes.push(i);
+            p = parent[i];
+            if chain_nodes.len() > parent.len() {
+                break;
+            }
+        }
+        chain_nodes.reverse();
+        let nodes: Vec<gltf::Node> = doc.nodes().collect();
+        let mut chain = Vec::new();
+        for &i in &chain_nodes {
+            let (t, r, s) = nodes[i].transform().decomposed();
+            chain.push(NodeMotion {
+                translation: Vector3::from(t.map(f64::from)),
+                rotation: UnitQuaternion::from_quaternion(Quaternion::new(
+                    r[3] as f64,
+                    r[0] as f64,
+                    r[1] as f64,
+                    r[2] as f64,
+                )),
+                scale: Vector3::from(s.map(f64::from)),
+                t: channel_track(i, P::Translation, 3)?,
+                r: channel_track(i, P::Rotation, 4)?,
+                s: channel_track(i, P::Scale, 3)?,
+            });
+        }
+        let own = {
+            let m = node.transform().matrix();
+            Matrix4::from_fn(|r, c| m[c][r] as f64)
+        };
+        // Geometry: every triangle primitive, vertices concatenated.
+        let mut base = Vec::new();
+        let mut targets = vec![Vec::new(); names.len()];
+        let mut triangles = Vec::new();
+        for prim in face.primitives() {
+            let Some(pos) = prim.get(&gltf::Semantic::Positions) else { continue };
+            let first = (base.len() / 3) as u32;
+            let count = pos.count();
+            base.extend(transform(&own, &src.read(&pos)?, 1.0));
+            let mut morphs = prim.morph_targets();
+            for t in targets.iter_mut() {
+                match morphs.next().and_then(|m| m.positions()) {
+                    Some(a) => t.extend(transform(&own, &src.read(&a)?, 0.0)),
+                    None => t.extend(std::iter::repeat_n(0.0, count * 3)),
+                }
+            }
+            let idx: Vec<u32> = match prim.indices() {
+                Some(a) => src.read(&a)?.into_iter().map(|x| x as u32).collect(),
+                None => (0..count as u32).collect(),
+            };
+            match prim.mode() {
+                gltf::mesh::Mode::Triangles => {
+                    for t in idx.chunks_exact(3) {
+                        triangles.push([t[0] + first, t[1] + first, t[2] + first]);
+                    }
+                }
+                gltf::mesh::Mode::TriangleStrip => {
+                    for k in 2..idx.len() {
+                        let (a, b, c) = (idx[k - 2], idx[k - 1], idx[k]);
+                        let t = if k % 2 == 0 { [a, b, c] } else { [b, a, c] };
+                        triangles.push(t.map(|x| x + first));
+                    }
+                }
+                gltf::mesh::Mode::TriangleFan => {
+                    for k in 2..idx.len() {
+                        triangles.push([idx[0] + first, idx[k - 1] + first, idx[k] + first]);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if triangles.iter().flatten().any(|&i| i as usize >= base.len() / 3) {
+            return Err(bad("a triangle index is past the face's vertices".into()));
+        }
+        let default_weights: Vec<f32> = {
+            let w: Vec<f32> = face.weights().map(|w| w.to_vec()).unwrap_or_default();
+            (0..names.len()).map(|i| w.get(i).copied().unwrap_or(0.0)).collect()
+        };
+        // Markers: a points mesh with the same target names.
+        let markers = doc.meshes().filter(|m| is_points(m) && src.target_names(m) == names).find_map(|m| {
+            let n = doc.nodes().find(|n| n.mesh().is_some_and(|x| x.index() == m.index()))?;
+            let world = src.world_matrices()[n.index()];
+            let face_world = src.world_matrices()[node.index()];
+            // Into the face node's parent frame, like the face.
+            let to_face = face_world * own.try_inverse()?;
+            let m_local = to_face.try_inverse()? * world;
+            let prim = m.primitives().next()?;
+            let pos = prim.get(&gltf::Semantic::Positions)?;
+            let base = transform(&m_local, &src.read(&pos).ok()?, 1.0);
+            let targets = prim
+                .morph_targets()
+                .map(|t| t.positions().and_then(|a| src.read(&a).ok()).map(|d| transform(&m_local, &d, 0.0)))
+                .collect::<Option<Vec<_>>>()?;
+            let labels = m
+                .extras()
+                .as_ref()
+                .and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok())
+                .and_then(|v| {
+                    v["markerLabels"]
+                        .as_array()
+                        .map(|a| a.iter().filter_map(|s| s.as_str().map(String::from)).collect())
+                })
+                .unwrap_or_else(|| (0..pos.count()).map(|i| i.to_string()).collect());
+            Some(Points { labels, base, targets })
+        });
+        let weights = channel_track(node.index(), P::MorphTargetWeights, names.len())?;
+        let model = doc
+            .as_json()
+            .extras
+            .as_ref()
+            .and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok())
+            .and_then(|v| v.get("orthoblend").cloned())
+            .and_then(|v| serde_json::from_value::<crate::build::AssetModel>(v).ok());
+        let unit_ranges = match &model {
+            Some(m) => {
+                let bs = m.model.blendshape_names();
+                names
+                    .iter()
+                    .map(|n| {
+                        m.unit_ranges
+                            .as_ref()
+                            .and_then(|r| bs.iter().position(|b| b == n).and_then(|j| r.get(j).copied()))
+                    })
+                    .collect()
+            }
+            None => vec![None; names.len()],
+        };
+        let mut first: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
+        let weld: Vec<u32> = base
+            .chunks_exact(3)
+            .enumerate()
+            .map(|(i, p)| *first.entry([p[0].to_bits(), p[1].to_bits(), p[2].to_bits()]).or_insert(i as u32))
+            .collect();
+        let welded = triangles.iter().map(|t| t.map(|i| weld[i as usize])).collect();
+        Ok(Posed {
+            welded,
+            weld,
+            names,
+            base,
+            targets,
+            triangles,
+            default_weights,
+            markers,
+            weights,
+            unit_ranges,
+            rate: model.map(|m| m.model.rate),
+            chain,
+        })
+    }
+
+    /// Vertices.
+    pub fn vertices(&self) -> usize {
+        self.base.len() / 3
+    }
+
+    /// The animation's end (s), 0 without animation.
+    pub fn duration(&self) -> f64 {
+        self.weights.as_ref().and_then(|w| w.times.last()).map_or(0.0, |&t| t as f64)
+    }
+
+    /// The stored weights at time `t` (the default weights without animation).
+    pub fn weights_at(&self, t: f64) -> Vec<f32> {
+        match &self.weights {
+            Some(track) => {
+                let mut w = vec![0.0; self.names.len()];
+                track.eval(t, &mut w);
+                w.into_iter().map(|x| x as f32).collect()
+            }
+            None => self.default_weights.clone(),
+        }
+    }
+
+    /// A weight in sigmas as the asset stores it (unit-range assets map it into [0, 1]).
+    pub fn stored(&self, target: usize, sigma: f64) -> f32 {
+        match self.unit_ranges[target] {
+            Some(r) => (0.5 + sigma / (2.0 * r)) as f32,
+            None => sigma as f32,
+        }
+    }
+
+    /// A stored weight in sigmas.
+    pub fn sigma(&self, target: usize, stored: f64) -> f64 {
+        match self.unit_ranges[target] {
+            Some(r) => (stored - 0.5) * 2.0 * r,
+            None => stored,
+        }
+    }
+
+    /// The stored weights of the mean face (every blendshape at 0 sigma).
+    pub fn mean_weights(&self) -> Vec<f32> {
+        (0..self.names.len()).map(|i| self.stored(i, 0.0)).collect()
+    }
+
+    /// The matrix above the face at time `t` (`None`: at rest).
+    pub fn head_matrix(&self, t: Option<f64>) -> Matrix4<f64> {
+        self.chain.iter().fold(Matrix4::identity(), |m, n| m * n.matrix(t))
+    }
+
+    /// Face positions for `weights` (stored values), before the head matrix.
+    pub fn positions(&self, weights: &[f32]) -> Vec<f32> {
+        let mut p = self.base.clone();
+        for (t, &w) in self.targets.iter().zip(weights) {
+            if w != 0.0 {
+                for (o, d) in p.iter_mut().zip(t) {
+                    *o += w * d;
+                }
+            }
+        }
+        p
+    }
+
+    /// Unit vertex normals of posed `positions`, smooth across seams.
+    pub fn normals(&self, positions: &[f32]) -> Vec<f32> {
+        let n = crate::build::vertex_normals(positions, &self.welded);
+        self.weld.iter().flat_map(|&r| n[r as usize * 3..r as usize * 3 + 3].to_vec()).collect()
+    }
+
+    /// Marker positions for `weights`, when the asset has markers.
+    pub fn marker_positions(&self, weights: &[f32]) -> Option<Vec<f32>> {
+        let m = self.markers.as_ref()?;
+        let mut p = m.base.clone();
+        for (t, &w) in m.targets.iter().zip(weights) {
+            for (o, d) in p.iter_mut().zip(t) {
+                *o += w * d;
+            }
+        }
+        Some(p)
+    }
+
+    /// Applies a matrix to points.
+    pub fn apply(m: &Matrix4<f64>, points: &[f32]) -> Vec<f32> {
+        transform(m, points, 1.0)
+    }
+}
