@@ -8,7 +8,7 @@ VENV := tests/venv
 BIN := target/release/orthoblend
 DEMO := target/demo
 
-.PHONY: all build demo test test-deps blender lint bench sample clean
+.PHONY: all build demo images test test-deps blender lint bench sample clean
 
 all: build
 
@@ -21,12 +21,18 @@ demo: build
 	$(BIN) convert samples/take.c3d $(DEMO)/take_stabilized.trc --layout samples/layout.toml --stabilize
 	$(BIN) convert $(DEMO)/take_stabilized.trc $(DEMO)/take_stabilized.csv
 	$(BIN) analyze --mocap samples/take.c3d --layout samples/layout.toml
-	$(BIN) build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o samples/face.glb --report $(DEMO)/build.json
+	$(BIN) build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o samples/face.glb --report $(DEMO)/build.json --preview samples/face_blendshapes.png
+	$(BIN) preview samples/face.glb --time 2.5 -o samples/face_preview.png
+	$(BIN) plot samples/face.glb -o samples/face_weights.png
+	$(BIN) vat samples/face.glb -o $(DEMO)/face_vat.exr --rate 30 --normals
 	@echo
 	@echo "demo: the sample take with head motion removed is in $(DEMO)/take_stabilized.trc and .csv"
 	@echo "demo: the blendshape model of the sample is reported above (orthoblend analyze)"
 	@echo "demo: samples/face.glb is the asset: 30 orthogonal morph targets playing the take (animation 'take');"
 	@echo "demo:   open it in Blender (File > Import > glTF 2.0) or any glTF viewer; the build report is $(DEMO)/build.json"
+	@echo "demo: pictures: samples/face_blendshapes.png (every blendshape at -2, 0, +2 sigma), samples/face_preview.png"
+	@echo "demo:   (the face at 2.5 s with its markers), samples/face_weights.png (the weight curves)"
+	@echo "demo: a vertex animation texture at 30 Hz: $(DEMO)/face_vat.exr, $(DEMO)/face_vat_normals.exr, $(DEMO)/face_vat.json"
 	@echo "demo: the sample itself (face.obj, layout.toml, take.c3d, take.trc, truth.bin) is in samples/"
 
 $(VENV)/.installed: tests/requirements.txt
@@ -63,7 +69,24 @@ bench:
 	$(CARGO) bench --locked --bench mesh
 	$(CARGO) bench --locked --bench build
 	$(CARGO) bench --locked --bench roundtrip
+	$(CARGO) bench --locked --bench render
 	$(CARGO) run --release --locked --example memory
+
+# The pictures in docs/images (committed; README and docs/method.md show them): the sample's
+# blendshapes, a frame, an edit with and without propagation (the paper's figures 6 to 9), and
+# the edited weight curves over the original.
+IMG := target/images
+images: build
+	@mkdir -p $(IMG) docs/images
+	$(BIN) -q build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o $(IMG)/face.glb
+	$(BIN) -q preview $(IMG)/face.glb --blendshapes --size 1152x1440 -o docs/images/blendshapes.png
+	$(BIN) -q preview $(IMG)/face.glb --time 2.5 -o docs/images/frame.png --size 768x900
+	$(BIN) -q edit $(IMG)/face.glb -o $(IMG)/edited.glb --set 'jaw_1=3@2.0..3.0'
+	$(BIN) -q edit $(IMG)/face.glb -o $(IMG)/propagated.glb --set 'jaw_1=3@2.0..3.0' --propagate --estimator conditional
+	$(BIN) -q edit $(IMG)/face.glb -o $(IMG)/constrained.glb --set 'jaw_1=3@2.0..3.0' --propagate --estimator conditional --constrain lower_lip
+	$(BIN) -q preview $(IMG)/face.glb --compare $(IMG)/edited.glb --compare $(IMG)/propagated.glb --compare $(IMG)/constrained.glb --time 2.5 --size 1600x560 --captions 'original,edit: jaw_1 = 3,propagated,lower lip locked' -o docs/images/edit.png
+	$(BIN) -q plot $(IMG)/propagated.glb --compare $(IMG)/face.glb --region lower_lip -o docs/images/weights.png
+	@echo "images: wrote docs/images/blendshapes.png, frame.png, edit.png, weights.png"
 
 # Regenerate the committed sample (tests check that samples/ is what this writes).
 sample: build

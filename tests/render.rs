@@ -211,3 +211,15 @@ fn a_vertex_animation_texture_reads_back_as_the_assets_own_positions() {
         assert!(((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 1e-5);
     }
 }
+
+#[test]
+fn build_writes_the_contact_sheet_when_asked() {
+    let dir = tempfile::tempdir().unwrap();
+    let sheet = dir.path().join("sheet.png");
+    common::build_sample(&dir.path().join("face.glb"), &["--preview", sheet.to_str().unwrap()]);
+    let img = image::open(&sheet).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (1536, 1920));
+    // Tinted skin (moved by a blendshape) is in the picture.
+    let tinted = img.pixels().filter(|p| p[0] > 150 && (p[0] as i32 - p[1] as i32) > 60).count();
+    assert!(tinted > 2000, "{tinted} tinted pixels");
+}

@@ -65,6 +65,10 @@ pub struct Args {
     /// Also write the build report as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Also write the blendshape contact sheet (PNG): every region's components at -2, 0 and
+    /// +2 sigma.
+    #[arg(long)]
+    preview: Option<PathBuf>,
     #[command(flatten)]
     read: super::MocapArgs,
 }
@@ -139,6 +143,18 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             written.dense_accessors,
             written.sparse_saved_bytes
         );
+    }
+    if let Some(p) = &a.preview {
+        let posed = orthoblend::gltf::Posed::load(&a.output, None)?;
+        let sheet = orthoblend::render::blendshape_sheet(
+            &posed,
+            &orthoblend::render::sheet_title(&a.output),
+            &orthoblend::render::PreviewOptions { width: 1536, height: 1920, ..Default::default() },
+        );
+        sheet.save_png(p)?;
+        if !ui.quiet {
+            eprintln!("orthoblend: wrote the blendshape contact sheet to {}", p.display());
+        }
     }
     if let Some(p) = &a.report {
         let json = serde_json::json!({ "build": r, "written": written });

@@ -56,7 +56,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let opts = PreviewOptions { width, height, markers: !a.no_markers, labels: a.labels };
     let posed = Posed::load(&a.input, a.animation.as_deref())?;
     let picture = if a.blendshapes {
-        render::blendshape_sheet(&posed, &format!("{}: blendshapes at -2\u{3c3}, 0, +2\u{3c3}", name(&a.input)), &opts)
+        render::blendshape_sheet(&posed, &render::sheet_title(&a.input), &opts)
     } else {
         let t = match (a.frame, a.time) {
             (Some(f), _) => Some(f as f64 / posed.rate.unwrap_or(30.0)),
@@ -67,8 +67,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             a.compare.iter().map(|p| Posed::load(p, a.animation.as_deref())).collect::<Result<_, _>>()?;
         let files: Vec<&PathBuf> = std::iter::once(&a.input).chain(&a.compare).collect();
         let moment = match t {
-            Some(t) => format!(" at {t:.3} s"),
-            None => " (mean face)".into(),
+            Some(t) => format!(", {t:.2} s"),
+            None => ", mean face".into(),
         };
         let panels: Vec<(&Posed, String)> = std::iter::once(&posed)
             .chain(&others)

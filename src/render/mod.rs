@@ -292,6 +292,12 @@ pub(crate) fn regions(names: &[String]) -> Vec<(String, Vec<usize>)> {
     out
 }
 
+/// The contact sheet's title for an asset file.
+pub fn sheet_title(asset: &Path) -> String {
+    let name = asset.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    format!("{name}: blendshapes at -2\u{3c3}, 0, +2\u{3c3}")
+}
+
 /// Width in pixels of `s` in the font at `scale`.
 pub fn text_width(s: &str, scale: usize) -> f64 {
     (s.chars().count() * 8 * scale) as f64

@@ -124,8 +124,10 @@ pub fn compare(panels: &[(&Posed, Caption)], t: Option<f64>, opts: &PreviewOptio
         };
         let head = posed.head_matrix(t);
         draw_face(&mut c, &view, posed, &weights, &head, None, opts, (pw / 220.0).clamp(1.5, 5.0));
-        let tw = text_width(caption, scale);
-        c.text(rect.x + (pw - tw).max(0.0) / 2.0, 8.0, caption, scale, INK);
+        // The largest scale at which the caption fits its panel.
+        let fit = (1..=scale).rev().find(|&s| text_width(caption, s) <= pw - 8.0).unwrap_or(1);
+        let tw = text_width(caption, fit);
+        c.text(rect.x + (pw - tw).max(0.0) / 2.0, 8.0 + ((scale - fit) * 4) as f64, caption, fit, INK);
         if i > 0 {
             c.fill(Rect { x: rect.x, y: 0.0, w: 1.0, h: opts.height as f64 }, [200, 200, 200]);
         }
