@@ -9,7 +9,25 @@ fn build_then_reconstruct_gives_back_the_model_reconstruction() {
     let dir = common::root().join("samples");
     let s = orthoblend::sample::generate(1).unwrap();
     let mesh = orthoblend::mesh::obj::read(&dir.join("face.obj")).unwrap().mesh;
-    let asset = orthoblend::build::build(s.take.clone(), &mesh, &s.layout, &Default::default()).unwrap();
+    lossless_up_to_truncation(&s, &mesh, &s.layout);
+}
+
+#[test]
+fn build_over_the_ict_head_then_reconstruct_is_lossless_up_to_truncation() {
+    // The ICT head has its own units, axes and scale: the head motion's mapping back is tested.
+    let Some(path) = common::shared("data/meshes/ict-facekit/generic_neutral_mesh.obj") else { return };
+    let mesh = orthoblend::mesh::obj::read(&path).unwrap().mesh;
+    let s = orthoblend::sample::generate(1).unwrap();
+    let layout = common::layout_for(&mesh, 0..6706);
+    lossless_up_to_truncation(&s, &mesh, &layout);
+}
+
+fn lossless_up_to_truncation(
+    s: &orthoblend::sample::Sample,
+    mesh: &orthoblend::mesh::Mesh,
+    layout: &orthoblend::layout::Layout,
+) {
+    let asset = orthoblend::build::build(s.take.clone(), mesh, layout, &Default::default()).unwrap();
     let out = tempfile::tempdir().unwrap();
     for name in ["face.glb", "face.gltf"] {
         let path = out.path().join(name);
@@ -22,7 +40,7 @@ fn build_then_reconstruct_gives_back_the_model_reconstruction() {
 
         // The model's own reconstruction of the original take, with the head motion put back.
         let mut stab = s.take.clone();
-        let resolved = s.layout.resolve(&stab).unwrap();
+        let resolved = layout.resolve(&stab).unwrap();
         let motion = stabilize::stabilize(&mut stab, &resolved.stabilize).unwrap();
         let model = &asset.model.model;
         let expect = model.reconstruct(&asset.weights).unwrap();

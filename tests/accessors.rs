@@ -1,0 +1,103 @@
+//! Our accessor reader on every encoding the round trip meets: normalized and plain integers
+//! (`KHR_mesh_quantization`, quantized animation), sparse accessors with and without a base
+//! bufferView, strided views.
+
+use orthoblend::gltf::Source;
+
+struct Builder {
+    bin: Vec<u8>,
+    views: Vec<serde_json::Value>,
+    accessors: Vec<serde_json::Value>,
+}
+
+impl Builder {
+    fn view(&mut self, bytes: &[u8], stride: Option<usize>) -> usize {
+        while self.bin.len() % 4 != 0 {
+            self.bin.push(0);
+        }
+        let mut v = serde_json::json!({ "buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len() });
+        if let Some(s) = stride {
+            v["byteStride"] = s.into();
+        }
+        self.bin.extend_from_slice(bytes);
+        self.views.push(v);
+        self.views.len() - 1
+    }
+
+    fn accessor(&mut self, a: serde_json::Value) -> usize {
+        self.accessors.push(a);
+        self.accessors.len() - 1
+    }
+}
+
+#[test]
+fn every_encoding_decodes_as_the_specification_says() {
+    let mut b = Builder { bin: Vec::new(), views: Vec::new(), accessors: Vec::new() };
+    let i8s = b.view(&[(-127i8) as u8, 0, 64, 127, (-128i8) as u8], None);
+    let u8s = b.view(&[0, 51, 255], None);
+    let i16s: Vec<u8> = [-32767i16, 16384, 32767].iter().flat_map(|x| x.to_le_bytes()).collect();
+    let i16s = b.view(&i16s, None);
+    let u16s: Vec<u8> = [0u16, 65535, 300].iter().flat_map(|x| x.to_le_bytes()).collect();
+    let u16s = b.view(&u16s, None);
+    let idx = b.view(&[1u8, 3], None);
+    let vals: Vec<u8> = [2.5f32, -1.0].iter().flat_map(|x| x.to_le_bytes()).collect();
+    let vals = b.view(&vals, None);
+    let base: Vec<u8> = [1f32, 2.0, 3.0, 4.0].iter().flat_map(|x| x.to_le_bytes()).collect();
+    let base = b.view(&base, None);
+    let idx16 = b.view(&0u16.to_le_bytes(), None);
+    let nine = b.view(&9f32.to_le_bytes(), None);
+    // Two VEC3 elements in a 16-byte stride (4 bytes of padding each).
+    let strided: Vec<u8> = [1f32, 2.0, 3.0, -7.0, 4.0, 5.0, 6.0, -7.0].iter().flat_map(|x| x.to_le_bytes()).collect();
+    let strided = b.view(&strided, Some(16));
+    let a = [
+        b.accessor(serde_json::json!({ "bufferView": i8s, "componentType": 5120, "normalized": true, "count": 5, "type": "SCALAR" })),
+        b.accessor(serde_json::json!({ "bufferView": u8s, "componentType": 5121, "normalized": true, "count": 3, "type": "SCALAR" })),
+        b.accessor(serde_json::json!({ "bufferView": i16s, "componentType": 5122, "normalized": true, "count": 3, "type": "SCALAR" })),
+        b.accessor(serde_json::json!({ "bufferView": u16s, "componentType": 5123, "normalized": true, "count": 3, "type": "SCALAR" })),
+        b.accessor(serde_json::json!({ "bufferView": u16s, "componentType": 5123, "count": 3, "type": "SCALAR" })),
+        b.accessor(serde_json::json!({ "componentType": 5126, "count": 4, "type": "SCALAR",
+            "sparse": { "count": 2, "indices": { "bufferView": idx, "componentType": 5121 }, "values": { "bufferView": vals } } })),
+        b.accessor(serde_json::json!({ "bufferView": base, "componentType": 5126, "count": 4, "type": "SCALAR",
+            "sparse": { "count": 1, "indices": { "bufferView": idx16, "componentType": 5123 }, "values": { "bufferView": nine } } })),
+        b.accessor(serde_json::json!({ "bufferView": strided, "componentType": 5126, "count": 2, "type": "VEC3" })),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("a.bin"), &b.bin).unwrap();
+    let doc = serde_json::json!({
+        "asset": { "version": "2.0" },
+        "extensionsUsed": ["KHR_mesh_quantization"],
+        "extensionsRequired": ["KHR_mesh_quantization"],
+        "bufferViews": b.views,
+        "accessors": b.accessors,
+        "buffers": [{ "uri": "a.bin", "byteLength": b.bin.len() }],
+    });
+    let path = dir.path().join("a.gltf");
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let src = Source::open(&path).unwrap();
+    let read = |i: usize| src.read(&src.doc.accessors().nth(i).unwrap()).unwrap();
+    assert_eq!(read(a[0]), vec![-1.0, 0.0, 64.0 / 127.0, 1.0, -1.0]);
+    assert_eq!(read(a[1]), vec![0.0, 0.2, 1.0]);
+    assert_eq!(read(a[2]), vec![-1.0, 16384.0 / 32767.0, 1.0]);
+    assert_eq!(read(a[3]), vec![0.0, 1.0, 300.0 / 65535.0]);
+    assert_eq!(read(a[4]), vec![0.0, 65535.0, 300.0]);
+    assert_eq!(read(a[5]), vec![0.0, 2.5, 0.0, -1.0]);
+    assert_eq!(read(a[6]), vec![9.0, 2.0, 3.0, 4.0]);
+    assert_eq!(read(a[7]), vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+}
+
+#[test]
+fn an_accessor_past_its_view_is_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("a.bin"), [0u8; 8]).unwrap();
+    let doc = serde_json::json!({
+        "asset": { "version": "2.0" },
+        "bufferViews": [{ "buffer": 0, "byteLength": 8 }],
+        "accessors": [{ "bufferView": 0, "componentType": 5126, "count": 3, "type": "SCALAR" }],
+        "buffers": [{ "uri": "a.bin", "byteLength": 8 }],
+    });
+    let path = dir.path().join("a.gltf");
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let src = Source::open(&path).unwrap();
+    let err = src.read(&src.doc.accessors().next().unwrap()).unwrap_err();
+    assert!(err.to_string().contains("needs 12 bytes"), "{err}");
+}
