@@ -194,3 +194,49 @@ fn mutated_text_files_never_panic() {
         }
     }
 }
+
+/// The way back refuses what it cannot do, by name, with exit code 2 (never a panic).
+#[test]
+fn edit_reconstruct_and_diff_refuse_bad_requests_clearly() {
+    let golden = common::root().join("tests/golden/build.glb");
+    let g = golden.to_str().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.glb");
+    let o = out.to_str().unwrap();
+    let trc = dir.path().join("out.trc");
+    let t = trc.to_str().unwrap();
+    for (args, says) in [
+        (vec!["edit", g, "-o", o], "nothing to do"),
+        (vec!["edit", g, "-o", o, "--set", "nose_*=1"], "no blendshape matches 'nose_*'"),
+        (vec!["edit", g, "-o", o, "--set", "jaw_1=high"], "is not a number"),
+        (vec!["edit", g, "-o", o, "--set", "jaw_1=1@5..6"], "no key lies in the time range"),
+        (vec!["edit", g, "-o", o, "--key", "jaw_9@0.5=1"], "no blendshape 'jaw_9'"),
+        (vec!["edit", g, "-o", o, "--set", "jaw_1=1", "--propagate", "--constrain", "nose"], "no region 'nose'"),
+        (vec!["reconstruct", g, "-o", t, "--propagate"], "--propagate needs --reference"),
+        (vec!["reconstruct", g, "-o", t, "--animation", "walk"], "no animation named 'walk'"),
+        (vec!["reconstruct", g, "-o", t, "--rate=-5"], "not positive"),
+        (vec!["diff", g, g, "--tolerance=-1"], "not a non-negative number"),
+        (vec!["vat", g, "-o", o, "--rate", "0"], "not positive"),
+    ] {
+        let run = assert_cmd::Command::cargo_bin("orthoblend").unwrap().args(&args).assert().code(2);
+        let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+        assert!(err.contains(says), "{args:?}: {err}");
+    }
+    // A file that is not glTF, and a glTF that is not an orthoblend asset.
+    let junk = dir.path().join("junk.glb");
+    std::fs::write(&junk, b"glTF\x02\0\0\0garbage").unwrap();
+    let run = assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .args(["reconstruct", junk.to_str().unwrap(), "-o", t])
+        .assert()
+        .code(2);
+    assert!(String::from_utf8_lossy(&run.get_output().stderr).contains("junk.glb"));
+    if let Some(cube) = common::shared("data/gltf/AnimatedMorphCube/glTF/AnimatedMorphCube.gltf") {
+        let run = assert_cmd::Command::cargo_bin("orthoblend")
+            .unwrap()
+            .args(["reconstruct", cube.to_str().unwrap(), "-o", t])
+            .assert()
+            .code(2);
+        assert!(String::from_utf8_lossy(&run.get_output().stderr).contains("--model"));
+    }
+}

@@ -17,7 +17,8 @@ pub struct Args {
     /// The picture to write (.png).
     #[arg(short, long)]
     output: PathBuf,
-    /// The frame to show (at the capture's rate; default: the mean face at rest).
+    /// The frame to show, at the capture's rate (30 Hz for assets without an orthoblend model;
+    /// default: the mean face at rest).
     #[arg(long, conflicts_with = "time")]
     frame: Option<usize>,
     /// The time to show (seconds).

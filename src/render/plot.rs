@@ -163,8 +163,10 @@ pub fn plot(posed: &Posed, other: Option<&Posed>, title: &str, opts: &PlotOption
             for s in cv.points.windows(2) {
                 c.line([px(s[0][0]), py(s[0][1])], [px(s[1][0]), py(s[1][1])], 1.4, col);
             }
+            // Keys as dots, smaller where they crowd.
+            let r = (area.w / cv.keys.len().max(1) as f64 / 4.0).clamp(1.0, 3.0);
             for key in &cv.keys {
-                c.dot(px(key[0]), py(key[1]), 2.5, col);
+                c.dot(px(key[0]), py(key[1]), r, col);
             }
             let ly = area.y + 8.0 + k as f64 * 18.0;
             c.line([area.x + area.w + 14.0, ly + 4.0], [area.x + area.w + 34.0, ly + 4.0], 3.0, col);
