@@ -207,3 +207,50 @@ fn blender_clamps_sigma_weights_outside_its_sliders() {
         common::take_error(&common::reconstruct(&original, None), &common::reconstruct(&out, Some(&original)));
     assert!(max < 1e-3, "{max} mm");
 }
+
+#[test]
+fn edited_files_stay_valid_whatever_tool_wrote_them() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("face.glb");
+    common::build_sample(&original, &[]);
+    let mut inputs = vec![original.clone()];
+    for transform in ["quantize", "sparse"] {
+        let out = dir.path().join(format!("{transform}.glb"));
+        run(Command::new(tool(&clients, "gltf-transform")).arg(transform).arg(&original).arg(&out));
+        inputs.push(out);
+    }
+    for (i, input) in inputs.iter().enumerate() {
+        for ext in ["glb", "gltf"] {
+            let out = dir.path().join(format!("edited_{i}.{ext}"));
+            assert_cmd::Command::cargo_bin("orthoblend")
+                .unwrap()
+                .args(["-q", "edit"])
+                .arg(input)
+                .arg("-o")
+                .arg(&out)
+                .args(["--set", "jaw_1=1@1..2", "--key", "forehead_1@0.5=2"])
+                .assert()
+                .success();
+            let v = Command::new("node").arg(clients.join("validate.mjs")).arg(&out).output().unwrap();
+            let report: serde_json::Value = serde_json::from_slice(&v.stdout).unwrap();
+            assert_eq!(report["issues"]["numErrors"], 0, "{}: {:#}", out.display(), report["issues"]);
+            assert_eq!(report["issues"]["numWarnings"], 0, "{}: {:#}", out.display(), report["issues"]);
+            // The edit is there, and only the edit.
+            let d = orthoblend::diff::diff(input, &out, 1e-4).unwrap();
+            let mut what: Vec<&str> = d.differences.iter().map(|x| x.what.as_str()).collect();
+            what.sort();
+            assert_eq!(
+                what,
+                [
+                    "animation 'take' face.weights 'forehead_1'",
+                    "animation 'take' face.weights 'jaw_1'",
+                    "animation 'take' markers.weights 'forehead_1'",
+                    "animation 'take' markers.weights 'jaw_1'"
+                ],
+                "{}",
+                out.display()
+            );
+        }
+    }
+}
