@@ -101,3 +101,34 @@ fn an_accessor_past_its_view_is_an_error_not_a_panic() {
     let err = src.read(&src.doc.accessors().next().unwrap()).unwrap_err();
     assert!(err.to_string().contains("needs 12 bytes"), "{err}");
 }
+
+#[test]
+fn indices_out_of_range_are_refused_before_anything_walks_them() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("a.bin"), [0u8; 8]).unwrap();
+    let doc = serde_json::json!({
+        "asset": { "version": "2.0" },
+        "nodes": [{ "mesh": 0 }],
+        "meshes": [{ "primitives": [{ "attributes": { "POSITION": 7 } }] }],
+        "animations": [{ "channels": [{ "sampler": 0, "target": { "node": 0, "path": "weights" } }],
+                         "samplers": [{ "input": 0, "output": 9 }] }],
+        "bufferViews": [{ "buffer": 0, "byteLength": 8 }],
+        "accessors": [{ "bufferView": 0, "componentType": 5126, "count": 2, "type": "SCALAR" }],
+        "buffers": [{ "uri": "a.bin", "byteLength": 8 }],
+    });
+    let path = dir.path().join("a.gltf");
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let err = Source::open(&path).err().expect("refused");
+    assert!(err.to_string().contains("invalid glTF"), "{err}");
+    for cmd in ["reconstruct", "vat"] {
+        assert_cmd::Command::cargo_bin("orthoblend")
+            .unwrap()
+            .arg(cmd)
+            .arg(&path)
+            .arg("-o")
+            .arg(dir.path().join("out.trc"))
+            .assert()
+            .code(2);
+    }
+    assert_cmd::Command::cargo_bin("orthoblend").unwrap().arg("diff").arg(&path).arg(&path).assert().code(2);
+}

@@ -7,7 +7,7 @@
 use serde::Serialize;
 use std::path::Path;
 
-use crate::error::{Error, Location, Result};
+use crate::error::{Error, Result};
 
 /// One mesh.
 #[derive(Debug, Clone, Serialize)]
@@ -89,8 +89,7 @@ pub struct GltfReport {
 /// Summarises a `.glb` or `.gltf` file.
 pub fn inspect(path: &Path) -> Result<GltfReport> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let gltf = gltf::Gltf::from_slice_without_validation(&bytes)
-        .map_err(|e| Error::format(path, Location::File, format!("not a readable glTF file: {e}")))?;
+    let (gltf, _) = super::load::checked(path, &bytes)?;
     let doc = &gltf.document;
     let label = |n: gltf::Node| n.name().map(str::to_string).unwrap_or_else(|| format!("#{}", n.index()));
     let meshes = doc

@@ -13,6 +13,159 @@ use crate::error::{Error, Location, Result};
 pub(crate) const COMPRESSION: [&str; 3] =
     ["EXT_meshopt_compression", "KHR_meshopt_compression", "KHR_draco_mesh_compression"];
 
+/// Every index reference of a glTF document that points past its array, as `pointer -> array`.
+/// (The gltf crate's own checks index some arrays before checking the index.)
+fn bad_indices(root: &serde_json::Value) -> Vec<String> {
+    use serde_json::Value;
+    let len = |key: &str| root[key].as_array().map_or(0, |a| a.len());
+    let mut out = Vec::new();
+    let mut check = |at: String, v: &Value, array: &str, n: usize| {
+        if let Some(i) = v.as_u64() {
+            if i as usize >= n {
+                out.push(format!("{at} = {i}, but there are {n} {array}"));
+            }
+        } else if !v.is_null() {
+            out.push(format!("{at} is not an index"));
+        }
+    };
+    let each = |key: &str| root[key].as_array().cloned().unwrap_or_default().into_iter().enumerate();
+    let (accessors, views, buffers, nodes, meshes) =
+        (len("accessors"), len("bufferViews"), len("buffers"), len("nodes"), len("meshes"));
+    let (materials, textures, images, samplers, skins, cameras, scenes) = (
+        len("materials"),
+        len("textures"),
+        len("images"),
+        len("samplers"),
+        len("skins"),
+        len("cameras"),
+        len("scenes"),
+    );
+    check("/scene".into(), &root["scene"], "scenes", scenes);
+    for (i, sc) in each("scenes") {
+        for (k, n) in sc["nodes"].as_array().into_iter().flatten().enumerate() {
+            check(format!("/scenes/{i}/nodes/{k}"), n, "nodes", nodes);
+        }
+    }
+    for (i, n) in each("nodes") {
+        for (k, c) in n["children"].as_array().into_iter().flatten().enumerate() {
+            check(format!("/nodes/{i}/children/{k}"), c, "nodes", nodes);
+        }
+        check(format!("/nodes/{i}/mesh"), &n["mesh"], "meshes", meshes);
+        check(format!("/nodes/{i}/skin"), &n["skin"], "skins", skins);
+        check(format!("/nodes/{i}/camera"), &n["camera"], "cameras", cameras);
+    }
+    for (i, m) in each("meshes") {
+        for (p, prim) in m["primitives"].as_array().into_iter().flatten().enumerate() {
+            for (k, a) in prim["attributes"].as_object().into_iter().flatten() {
+                check(format!("/meshes/{i}/primitives/{p}/attributes/{k}"), a, "accessors", accessors);
+            }
+            check(format!("/meshes/{i}/primitives/{p}/indices"), &prim["indices"], "accessors", accessors);
+            check(format!("/meshes/{i}/primitives/{p}/material"), &prim["material"], "materials", materials);
+            for (t, target) in prim["targets"].as_array().into_iter().flatten().enumerate() {
+                for (k, a) in target.as_object().into_iter().flatten() {
+                    check(format!("/meshes/{i}/primitives/{p}/targets/{t}/{k}"), a, "accessors", accessors);
+                }
+            }
+        }
+    }
+    for (i, a) in each("accessors") {
+        check(format!("/accessors/{i}/bufferView"), &a["bufferView"], "bufferViews", views);
+        for part in ["indices", "values"] {
+            check(
+                format!("/accessors/{i}/sparse/{part}/bufferView"),
+                &a["sparse"][part]["bufferView"],
+                "bufferViews",
+                views,
+            );
+        }
+    }
+    for (i, v) in each("bufferViews") {
+        check(format!("/bufferViews/{i}/buffer"), &v["buffer"], "buffers", buffers);
+    }
+    for (i, a) in each("animations") {
+        let sampler_count = a["samplers"].as_array().map_or(0, |s| s.len());
+        for (c, ch) in a["channels"].as_array().into_iter().flatten().enumerate() {
+            check(
+                format!("/animations/{i}/channels/{c}/sampler"),
+                &ch["sampler"],
+                "samplers of the animation",
+                sampler_count,
+            );
+            check(format!("/animations/{i}/channels/{c}/target/node"), &ch["target"]["node"], "nodes", nodes);
+        }
+        for (k, s) in a["samplers"].as_array().into_iter().flatten().enumerate() {
+            check(format!("/animations/{i}/samplers/{k}/input"), &s["input"], "accessors", accessors);
+            check(format!("/animations/{i}/samplers/{k}/output"), &s["output"], "accessors", accessors);
+        }
+    }
+    for (i, s) in each("skins") {
+        check(format!("/skins/{i}/inverseBindMatrices"), &s["inverseBindMatrices"], "accessors", accessors);
+        check(format!("/skins/{i}/skeleton"), &s["skeleton"], "nodes", nodes);
+        for (k, j) in s["joints"].as_array().into_iter().flatten().enumerate() {
+            check(format!("/skins/{i}/joints/{k}"), j, "nodes", nodes);
+        }
+    }
+    for (i, t) in each("textures") {
+        check(format!("/textures/{i}/sampler"), &t["sampler"], "samplers", samplers);
+        check(format!("/textures/{i}/source"), &t["source"], "images", images);
+    }
+    for (i, im) in each("images") {
+        check(format!("/images/{i}/bufferView"), &im["bufferView"], "bufferViews", views);
+    }
+    for (i, m) in each("materials") {
+        let pbr = &m["pbrMetallicRoughness"];
+        for (name, info) in [
+            ("pbrMetallicRoughness/baseColorTexture", &pbr["baseColorTexture"]),
+            ("pbrMetallicRoughness/metallicRoughnessTexture", &pbr["metallicRoughnessTexture"]),
+            ("normalTexture", &m["normalTexture"]),
+            ("occlusionTexture", &m["occlusionTexture"]),
+            ("emissiveTexture", &m["emissiveTexture"]),
+        ] {
+            check(format!("/materials/{i}/{name}/index"), &info["index"], "textures", textures);
+        }
+    }
+    out
+}
+
+/// Parses a glTF file (its JSON, and for a GLB the binary chunk) and checks it: every index in
+/// range, then the gltf crate's checks less its refusal of extensions it does not know (such as
+/// KHR_mesh_quantization, which we read), so that walking the document cannot panic.
+pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json::Value)> {
+    let bad = |msg: String| Error::format(path, Location::File, msg);
+    let json_bytes: &[u8] = if bytes.starts_with(b"glTF") {
+        let len = bytes.get(12..16).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize).unwrap_or(0);
+        bytes.get(20..20 + len).ok_or_else(|| bad("the GLB's JSON chunk is cut short".into()))?
+    } else {
+        bytes
+    };
+    let json: serde_json::Value =
+        serde_json::from_slice(json_bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
+    if let Some(first) = bad_indices(&json).first() {
+        return Err(bad(format!("invalid glTF: {first}")));
+    }
+    let gltf =
+        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
+    let mut problems = Vec::new();
+    {
+        use gltf_json::validation::Validate;
+        let root = gltf.document.as_json();
+        root.validate(root, gltf_json::Path::new, &mut |path, error| {
+            let at = path().to_string();
+            if !(at.starts_with("extensionsRequired") && error == gltf_json::validation::Error::Unsupported) {
+                problems.push(format!("{at}: {error}"));
+            }
+        });
+    }
+    if let Some(first) = problems.first() {
+        let more = if problems.len() > 1 { format!(" (and {} more)", problems.len() - 1) } else { String::new() };
+        return Err(bad(format!("invalid glTF: {first}{more}")));
+    }
+    Ok((gltf, json))
+}
+
+/// Most values an accessor without a buffer view (zeros, or sparse values over zeros) may claim.
+const MAX_VIEWLESS: usize = 1 << 27;
+
 /// A glTF file with its buffers loaded.
 pub struct Source {
     /// The file.
@@ -32,17 +185,8 @@ impl Source {
     pub fn open(path: &Path) -> Result<Source> {
         let bad = |msg: String| Error::format(path, Location::File, msg);
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let gltf = gltf::Gltf::from_slice_without_validation(&bytes)
-            .map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
+        let (gltf, json) = checked(path, &bytes)?;
         let glb = bytes.starts_with(b"glTF");
-        let json_bytes: &[u8] = if glb {
-            let len = bytes.get(12..16).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize).unwrap_or(0);
-            bytes.get(20..20 + len).ok_or_else(|| bad("the GLB's JSON chunk is cut short".into()))?
-        } else {
-            &bytes
-        };
-        let json: serde_json::Value =
-            serde_json::from_slice(json_bytes).map_err(|e| bad(format!("the glTF JSON cannot be read: {e}")))?;
         let doc = gltf.document;
         let required: Vec<&str> = doc.extensions_required().collect();
         if let Some(ext) = COMPRESSION.iter().find(|e| required.contains(e)) {
@@ -129,19 +273,33 @@ impl Source {
             }
         };
         let count = a.count();
-        let mut out = vec![0f32; count * n];
-        if let Some(view) = a.view() {
-            let bytes = self.view_bytes(&view)?;
+        // Checked before allocating: a count can claim anything.
+        let view_bytes = a.view().map(|v| self.view_bytes(&v).map(|b| (v, b))).transpose()?;
+        if let Some((view, bytes)) = &view_bytes {
             let stride = view.stride().unwrap_or(size * n);
-            let need = if count == 0 { 0 } else { a.offset() + (count - 1) * stride + size * n };
-            if need > bytes.len() {
+            let need = match count {
+                0 => Some(0),
+                c => (c - 1).checked_mul(stride).and_then(|x| x.checked_add(a.offset() + size * n)),
+            };
+            if need.is_none_or(|need| need > bytes.len()) {
                 return Err(self.bad(format!(
-                    "accessor {} needs {need} bytes of buffer view {}, which has {}",
+                    "accessor {} needs {} bytes of buffer view {}, which has {}",
                     a.index(),
+                    need.map_or("more than 2^64".to_string(), |n| n.to_string()),
                     view.index(),
                     bytes.len()
                 )));
             }
+        } else if count.saturating_mul(n) > MAX_VIEWLESS {
+            return Err(self.bad(format!(
+                "accessor {} claims {count} elements without a buffer view (at most {} values are read)",
+                a.index(),
+                MAX_VIEWLESS
+            )));
+        }
+        let mut out = vec![0f32; count * n];
+        if let Some((view, bytes)) = view_bytes {
+            let stride = view.stride().unwrap_or(size * n);
             let data = &bytes[a.offset()..];
             if ty == DataType::F32 && stride == 4 * n {
                 for (o, b) in out.iter_mut().zip(data.chunks_exact(4)) {

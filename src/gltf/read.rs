@@ -166,9 +166,7 @@ pub fn import(path: &Path, animation: Option<&str>) -> Result<Imported> {
 /// The model an asset carries in `extras.orthoblend`.
 pub fn read_model(path: &Path) -> Result<AssetModel> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let gltf = gltf::Gltf::from_slice_without_validation(&bytes)
-        .map_err(|e| Error::format(path, Location::File, format!("not a readable glTF file: {e}")))?;
-    model_of(path, &gltf.document)
+    model_of(path, &super::load::checked(path, &bytes)?.0.document)
 }
 
 fn model_of(path: &Path, doc: &gltf::Document) -> Result<AssetModel> {
