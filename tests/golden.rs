@@ -244,3 +244,49 @@ fn diff_reports_what_changed_and_exits_by_it() {
         .code(0);
     orthoblend(&["diff".as_ref(), golden.as_os_str(), inp.path.join("missing.glb").as_os_str()]).code(2);
 }
+
+#[test]
+fn unit_range_assets_edit_and_reconstruct_in_sigmas() {
+    let inp = inputs();
+    let p = |n: &str| inp.path.join(n);
+    let os = |p: &PathBuf| p.as_os_str().to_owned();
+    let mut takes = Vec::new();
+    for range in ["sigma", "unit"] {
+        let built = p(&format!("{range}.glb"));
+        let edited = p(&format!("{range}_edited.glb"));
+        orthoblend(&[
+            "build".as_ref(),
+            "--mocap".as_ref(),
+            &os(&p("take.c3d")),
+            "--mesh".as_ref(),
+            &os(&p("head.obj")),
+            "--layout".as_ref(),
+            &os(&p("layout.toml")),
+            "--weights".as_ref(),
+            range.as_ref(),
+            "-o".as_ref(),
+            &os(&built),
+        ])
+        .success();
+        orthoblend(&[
+            "edit".as_ref(),
+            &os(&built),
+            "-o".as_ref(),
+            &os(&edited),
+            "--set".as_ref(),
+            "jaw_1=2@0.5..1.0".as_ref(),
+            "--propagate".as_ref(),
+        ])
+        .success();
+        // The edit is in sigmas whatever the asset stores.
+        let imported = orthoblend::gltf::import(&edited, None).unwrap();
+        let jaw = imported.names.iter().position(|n| n == "jaw_1").unwrap();
+        let mut w = vec![0.0; imported.names.len()];
+        imported.weights.eval(0.75, &mut w);
+        assert!((w[jaw] - 2.0).abs() < 1e-5, "{range}: {}", w[jaw]);
+        takes.push(orthoblend::reconstruct::reconstruct(&imported, None).unwrap().0);
+    }
+    // Both ranges give the same mocap back, to float precision.
+    let (_, max) = common::take_error(&takes[0], &takes[1]);
+    assert!(max < 1e-3, "sigma and unit assets differ by {max} mm");
+}
