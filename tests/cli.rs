@@ -14,7 +14,9 @@ fn sample(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in ["inspect", "convert", "sample", "analyze", "build", "reconstruct"] {
+    for sub in
+        ["inspect", "convert", "sample", "analyze", "build", "reconstruct", "edit", "diff", "preview", "plot", "vat"]
+    {
         orthoblend().args([sub, "--help"]).assert().success();
     }
     for sub in [&["--help"][..], &["--version"]] {
@@ -162,6 +164,8 @@ fn inspect_summarises_gltf_files() {
     assert_eq!(take["channels"][0]["keys"], 1200);
     assert_eq!(r["model"]["regions"].as_array().unwrap().len(), 10);
     assert_eq!(r["model"]["mesh_units"], "cm");
+    assert_eq!(r["model"]["weights"], "sigma");
+    assert_eq!(r["model"]["frames"], 1200);
     let text = String::from_utf8(orthoblend().arg("inspect").arg(&glb).assert().success().get_output().stdout.clone())
         .unwrap();
     assert!(text.contains("30 morph targets") && text.contains("hierarchy: upper_face (10)"), "{text}");

@@ -77,8 +77,13 @@ fn run_gltf(a: &Args) -> Result<ExitCode> {
         let nodes: Vec<String> = m.nodes.iter().map(|(n, k)| format!("{n} ({k})")).collect();
         writeln!(
             out,
-            "  orthoblend  {} markers, {} Hz, capture in {}, mesh in {}",
-            m.markers, m.rate, m.units, m.mesh_units
+            "  orthoblend  {} markers, {}{} Hz, capture in {}, mesh in {}, weights in the {} range",
+            m.markers,
+            m.frames.map(|f| format!("{f} frames at ")).unwrap_or_default(),
+            m.rate,
+            m.units,
+            m.mesh_units,
+            m.weights
         )?;
         writeln!(out, "              regions: {}", regions.join(", "))?;
         writeln!(out, "              hierarchy: {}", nodes.join(", "))?;

@@ -63,6 +63,10 @@ pub struct ModelSummary {
     pub units: String,
     /// Mesh units.
     pub mesh_units: String,
+    /// How weights are stored: `sigma`, or `unit` (in [0, 1], see `build --weights`).
+    pub weights: String,
+    /// Frames of the capture, when recorded.
+    pub frames: Option<u64>,
 }
 
 /// The `inspect` report of a glTF file.
@@ -172,6 +176,8 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
                     rate: m["rate"].as_f64().unwrap_or(0.0),
                     units: m["units"].as_str().unwrap_or("").to_string(),
                     mesh_units: o["mesh_units"].as_str().unwrap_or("").to_string(),
+                    weights: if o.get("unit_ranges").is_some_and(|r| r.is_array()) { "unit" } else { "sigma" }.into(),
+                    frames: o["frames"].as_u64(),
                 })
             },
         );
