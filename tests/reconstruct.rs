@@ -146,3 +146,19 @@ fn reconstruct_reads_embedded_buffers_and_takes_the_model_from_the_original() {
     let read = |p: &std::path::Path| mocap::read(p, &Default::default()).unwrap().take;
     assert_eq!(read(&a), read(&b));
 }
+
+#[test]
+fn another_rate_samples_the_same_curves() {
+    let golden = common::root().join("tests/golden/build.glb");
+    let imported = orthoblend::gltf::import(&golden, None).unwrap();
+    let (full, r) = orthoblend::reconstruct::reconstruct(&imported, None).unwrap();
+    assert_eq!((r.frames, r.rate), (240, 120.0));
+    let (half, r) = orthoblend::reconstruct::reconstruct(&imported, Some(60.0)).unwrap();
+    // 239 frame intervals at 120 Hz are 119.5 at 60 Hz: 120 frames, each on a key of the asset.
+    assert_eq!((r.frames, r.rate, half.rate), (120, 60.0, 60.0));
+    let m = full.markers();
+    for f in 0..half.frames {
+        assert_eq!(half.frame(f), full.frame(2 * f), "frame {f}");
+    }
+    assert_eq!(half.positions.len(), 120 * m * 3);
+}
