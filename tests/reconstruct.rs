@@ -162,3 +162,71 @@ fn another_rate_samples_the_same_curves() {
     }
     assert_eq!(half.positions.len(), 120 * m * 3);
 }
+
+/// The golden asset with two more animations: `idle` (head rotation only) first, and `slow`
+/// (the take at half speed) last.
+fn with_more_animations(dir: &std::path::Path) -> std::path::PathBuf {
+    let glb = std::fs::read(common::root().join("tests/golden/build.glb")).unwrap();
+    let n = u32::from_le_bytes([glb[12], glb[13], glb[14], glb[15]]) as usize;
+    let mut json: serde_json::Value = serde_json::from_slice(&glb[20..20 + n]).unwrap();
+    let mut bin = glb[20 + n + 8..].to_vec();
+    let take = json["animations"][0].clone();
+    let input = take["samplers"][0]["input"].as_u64().unwrap() as usize;
+    let src = orthoblend::gltf::Source::open(&common::root().join("tests/golden/build.glb")).unwrap();
+    let times = src.read(&src.doc.accessors().nth(input).unwrap()).unwrap();
+    let slow_times: Vec<f32> = times.iter().map(|t| t * 2.0).collect();
+    let offset = bin.len();
+    bin.extend(slow_times.iter().flat_map(|t| t.to_le_bytes()));
+    let views = json["bufferViews"].as_array_mut().unwrap();
+    views.push(serde_json::json!({ "buffer": 0, "byteOffset": offset, "byteLength": slow_times.len() * 4 }));
+    let view = views.len() - 1;
+    let accessors = json["accessors"].as_array_mut().unwrap();
+    accessors.push(serde_json::json!({ "bufferView": view, "componentType": 5126, "count": slow_times.len(),
+        "type": "SCALAR", "min": [slow_times[0]], "max": [slow_times[slow_times.len() - 1]] }));
+    let slow_input = accessors.len() - 1;
+    let mut slow = take.clone();
+    slow["name"] = "slow".into();
+    for s in slow["samplers"].as_array_mut().unwrap() {
+        s["input"] = slow_input.into();
+    }
+    let rotation = take["channels"].as_array().unwrap().iter().find(|c| c["target"]["path"] == "rotation").unwrap();
+    let idle = serde_json::json!({ "name": "idle",
+        "channels": [{ "sampler": 0, "target": rotation["target"] }],
+        "samplers": [take["samplers"][rotation["sampler"].as_u64().unwrap() as usize]] });
+    json["animations"] = serde_json::json!([idle, take, slow]);
+    json["buffers"][0]["byteLength"] = bin.len().into();
+    let mut text = serde_json::to_vec(&json).unwrap();
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    let mut out = b"glTF".to_vec();
+    out.extend(2u32.to_le_bytes());
+    out.extend(((28 + text.len() + bin.len()) as u32).to_le_bytes());
+    out.extend((text.len() as u32).to_le_bytes());
+    out.extend(b"JSON");
+    out.extend(&text);
+    out.extend((bin.len() as u32).to_le_bytes());
+    out.extend(b"BIN\0");
+    out.extend(&bin);
+    let path = dir.join("three.glb");
+    std::fs::write(&path, out).unwrap();
+    path
+}
+
+#[test]
+fn the_animation_is_picked_by_name_and_by_default_the_one_that_drives_the_face() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = with_more_animations(dir.path());
+    let default = orthoblend::gltf::import(&path, None).unwrap();
+    assert_eq!(default.animation, "take");
+    assert_eq!(default.animations, ["idle", "take", "slow"]);
+    let (take, _) = orthoblend::reconstruct::reconstruct(&default, None).unwrap();
+    let slow = orthoblend::gltf::import(&path, Some("slow")).unwrap();
+    let (slow, _) = orthoblend::reconstruct::reconstruct(&slow, None).unwrap();
+    // At half speed, frame 2f of `slow` is frame f of `take`.
+    for f in 0..take.frames / 2 {
+        assert_eq!(slow.frame(2 * f), take.frame(f), "frame {f}");
+    }
+    let err = orthoblend::gltf::import(&path, Some("idle")).err().unwrap().to_string();
+    assert!(err.contains("does not drive the face's weights"), "{err}");
+}
