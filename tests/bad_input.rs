@@ -245,10 +245,7 @@ fn edit_reconstruct_and_diff_refuse_bad_requests_clearly() {
 /// the readers of the way back (import, diff, pose) give errors, never panics.
 #[test]
 fn mutated_gltf_indices_and_counts_never_panic() {
-    let golden = std::fs::read(common::root().join("tests/golden/build.glb")).unwrap();
-    let json_len = u32::from_le_bytes([golden[12], golden[13], golden[14], golden[15]]) as usize;
-    let json: serde_json::Value = serde_json::from_slice(&golden[20..20 + json_len]).unwrap();
-    let bin = &golden[20 + json_len..];
+    let (json, bin) = common::glb_parts(&std::fs::read(common::root().join("tests/golden/build.glb")).unwrap());
     // Pointers to every integer outside extras (the model is data, not structure).
     fn ints(v: &serde_json::Value, at: String, out: &mut Vec<String>) {
         match v {
@@ -277,18 +274,7 @@ fn mutated_gltf_indices_and_counts_never_panic() {
         let mut j = json.clone();
         let old = j.pointer(at).and_then(|v| v.as_u64()).unwrap();
         *j.pointer_mut(at).unwrap() = serde_json::json!([old + 1, 1u64 << 31, 0, old.saturating_sub(1)][k % 4]);
-        let mut text = serde_json::to_vec(&j).unwrap();
-        while text.len() % 4 != 0 {
-            text.push(b' ');
-        }
-        let mut file = b"glTF".to_vec();
-        file.extend_from_slice(&2u32.to_le_bytes());
-        file.extend_from_slice(&((12 + 8 + text.len() + bin.len()) as u32).to_le_bytes());
-        file.extend_from_slice(&(text.len() as u32).to_le_bytes());
-        file.extend_from_slice(b"JSON");
-        file.extend_from_slice(&text);
-        file.extend_from_slice(bin);
-        std::fs::write(&path, &file).unwrap();
+        std::fs::write(&path, common::glb(&j, &bin)).unwrap();
         let outcome = std::panic::catch_unwind(|| {
             let _ = orthoblend::gltf::import(&path, None).map(|i| orthoblend::reconstruct::reconstruct(&i, None));
             let _ = orthoblend::gltf::Posed::load(&path, None);

@@ -99,6 +99,25 @@ struct Inputs {
     path: PathBuf,
 }
 
+impl Inputs {
+    /// Builds the golden inputs into `out` with extra `build` arguments.
+    fn build(&self, out: &Path, extra: &[&str]) {
+        assert_cmd::Command::cargo_bin("orthoblend")
+            .unwrap()
+            .args(["-q", "build", "--mocap"])
+            .arg(self.path.join("take.c3d"))
+            .arg("--mesh")
+            .arg(self.path.join("head.obj"))
+            .arg("--layout")
+            .arg(self.path.join("layout.toml"))
+            .arg("-o")
+            .arg(out)
+            .args(extra)
+            .assert()
+            .success();
+    }
+}
+
 /// The golden build's inputs: the coarse head, the sample layout re-bound to it, two seconds
 /// of the sample take.
 fn inputs() -> Inputs {
@@ -124,18 +143,7 @@ fn build_edit_and_propagation_match_their_goldens() {
     let p = |n: &str| inp.path.join(n);
     let os = |p: &PathBuf| p.as_os_str().to_owned();
     let build = p("build.glb");
-    orthoblend(&[
-        "build".as_ref(),
-        "--mocap".as_ref(),
-        &os(&p("take.c3d")),
-        "--mesh".as_ref(),
-        &os(&p("head.obj")),
-        "--layout".as_ref(),
-        &os(&p("layout.toml")),
-        "-o".as_ref(),
-        &os(&build),
-    ])
-    .success();
+    inp.build(&build, &[]);
     check(&build, "build.glb");
 
     // Frame- and sequence-level edits, in command-line order.
@@ -254,20 +262,7 @@ fn unit_range_assets_edit_and_reconstruct_in_sigmas() {
     for range in ["sigma", "unit"] {
         let built = p(&format!("{range}.glb"));
         let edited = p(&format!("{range}_edited.glb"));
-        orthoblend(&[
-            "build".as_ref(),
-            "--mocap".as_ref(),
-            &os(&p("take.c3d")),
-            "--mesh".as_ref(),
-            &os(&p("head.obj")),
-            "--layout".as_ref(),
-            &os(&p("layout.toml")),
-            "--weights".as_ref(),
-            range.as_ref(),
-            "-o".as_ref(),
-            &os(&built),
-        ])
-        .success();
+        inp.build(&built, &["--weights", range]);
         orthoblend(&[
             "edit".as_ref(),
             &os(&built),

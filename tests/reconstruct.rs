@@ -166,10 +166,7 @@ fn another_rate_samples_the_same_curves() {
 /// The golden asset with two more animations: `idle` (head rotation only) first, and `slow`
 /// (the take at half speed) last.
 fn with_more_animations(dir: &std::path::Path) -> std::path::PathBuf {
-    let glb = std::fs::read(common::root().join("tests/golden/build.glb")).unwrap();
-    let n = u32::from_le_bytes([glb[12], glb[13], glb[14], glb[15]]) as usize;
-    let mut json: serde_json::Value = serde_json::from_slice(&glb[20..20 + n]).unwrap();
-    let mut bin = glb[20 + n + 8..].to_vec();
+    let (mut json, mut bin) = common::glb_parts(&std::fs::read(common::root().join("tests/golden/build.glb")).unwrap());
     let take = json["animations"][0].clone();
     let input = take["samplers"][0]["input"].as_u64().unwrap() as usize;
     let src = orthoblend::gltf::Source::open(&common::root().join("tests/golden/build.glb")).unwrap();
@@ -195,21 +192,8 @@ fn with_more_animations(dir: &std::path::Path) -> std::path::PathBuf {
         "samplers": [take["samplers"][rotation["sampler"].as_u64().unwrap() as usize]] });
     json["animations"] = serde_json::json!([idle, take, slow]);
     json["buffers"][0]["byteLength"] = bin.len().into();
-    let mut text = serde_json::to_vec(&json).unwrap();
-    while text.len() % 4 != 0 {
-        text.push(b' ');
-    }
-    let mut out = b"glTF".to_vec();
-    out.extend(2u32.to_le_bytes());
-    out.extend(((28 + text.len() + bin.len()) as u32).to_le_bytes());
-    out.extend((text.len() as u32).to_le_bytes());
-    out.extend(b"JSON");
-    out.extend(&text);
-    out.extend((bin.len() as u32).to_le_bytes());
-    out.extend(b"BIN\0");
-    out.extend(&bin);
     let path = dir.join("three.glb");
-    std::fs::write(&path, out).unwrap();
+    std::fs::write(&path, common::glb(&json, &bin)).unwrap();
     path
 }
 

@@ -130,3 +130,27 @@ pub fn reconstruct(path: &std::path::Path, model: Option<&std::path::Path>) -> o
     let imported = orthoblend::gltf::import_with_model(path, None, model).unwrap();
     orthoblend::reconstruct::reconstruct(&imported, None).unwrap().0
 }
+
+/// A GLB of `json` and binary chunk `bin`.
+pub fn glb(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
+    let mut text = serde_json::to_vec(json).unwrap();
+    while text.len() % 4 != 0 {
+        text.push(b' ');
+    }
+    let mut out = b"glTF".to_vec();
+    out.extend(2u32.to_le_bytes());
+    out.extend(((28 + text.len() + bin.len()) as u32).to_le_bytes());
+    out.extend((text.len() as u32).to_le_bytes());
+    out.extend(b"JSON");
+    out.extend(&text);
+    out.extend((bin.len() as u32).to_le_bytes());
+    out.extend(b"BIN\0");
+    out.extend(bin);
+    out
+}
+
+/// The JSON and binary chunk of a GLB.
+pub fn glb_parts(bytes: &[u8]) -> (serde_json::Value, Vec<u8>) {
+    let n = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
+    (serde_json::from_slice(&bytes[20..20 + n]).unwrap(), bytes[20 + n + 8..].to_vec())
+}
