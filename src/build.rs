@@ -96,6 +96,16 @@ pub struct AssetModel {
     pub frames: Option<usize>,
 }
 
+impl AssetModel {
+    /// The unit-range `R` of each of `targets` (asset target names), matched by name; `None`
+    /// for targets the model does not know and for every target of a sigma-range asset.
+    pub fn unit_ranges_for(&self, targets: &[String]) -> Vec<Option<f64>> {
+        let Some(ranges) = &self.unit_ranges else { return vec![None; targets.len()] };
+        let names = self.model.blendshape_names();
+        targets.iter().map(|t| names.iter().position(|n| n == t).and_then(|j| ranges.get(j).copied())).collect()
+    }
+}
+
 /// What `build` reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct BuildReport {

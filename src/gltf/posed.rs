@@ -262,20 +262,7 @@ impl Posed {
             .and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok())
             .and_then(|v| v.get("orthoblend").cloned())
             .and_then(|v| serde_json::from_value::<crate::build::AssetModel>(v).ok());
-        let unit_ranges = match &model {
-            Some(m) => {
-                let bs = m.model.blendshape_names();
-                names
-                    .iter()
-                    .map(|n| {
-                        m.unit_ranges
-                            .as_ref()
-                            .and_then(|r| bs.iter().position(|b| b == n).and_then(|j| r.get(j).copied()))
-                    })
-                    .collect()
-            }
-            None => vec![None; names.len()],
-        };
+        let unit_ranges = model.as_ref().map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&names));
         let mut first: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
         let weld: Vec<u32> = base
             .chunks_exact(3)

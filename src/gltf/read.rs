@@ -280,10 +280,8 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
         })
         .map(|c| (anim.index(), c.sampler().index()))
         .collect();
-    if let Some(ranges) = &model.unit_ranges {
-        let encoding: Vec<Option<f64>> =
-            names.iter().map(|n| wanted.iter().position(|w| w == n).and_then(|j| ranges.get(j).copied())).collect();
-        decode_unit(&mut weights, &encoding);
+    if model.unit_ranges.is_some() {
+        decode_unit(&mut weights, &model.unit_ranges_for(&names));
     }
     let mut matching = Matching {
         missing: wanted.iter().filter(|n| !names.contains(n)).cloned().collect(),

@@ -101,14 +101,8 @@ pub fn write_weights(imported: &Imported, weights: &Track, out: &Path) -> Result
     }
     let glb = out.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let mut stored = weights.clone();
-    if let Some(ranges) = &imported.model.unit_ranges {
-        let wanted = imported.model.model.blendshape_names();
-        let enc: Vec<Option<f64>> = imported
-            .names
-            .iter()
-            .map(|n| wanted.iter().position(|w| w == n).and_then(|j| ranges.get(j).copied()))
-            .collect();
-        encode_unit(&mut stored, &enc);
+    if imported.model.unit_ranges.is_some() {
+        encode_unit(&mut stored, &imported.model.unit_ranges_for(&imported.names));
     }
     let views_before: BTreeSet<usize> = view_refs(&root).into_iter().map(|r| r.1).collect();
     let uses = accessor_uses(&root);
