@@ -111,6 +111,10 @@ impl AssetModel {
 pub struct BuildReport {
     /// Markers and where they sit on the mesh.
     pub markers: Vec<mesh::BoundMarker>,
+    /// What the capture-to-mesh similarity was fitted to, and its residual (mesh units).
+    pub binding: mesh::BindFit,
+    /// How the mesh follows the markers.
+    pub deformation: DeformReport,
     /// Scale of the capture-to-mesh similarity (units and the fit together).
     pub scale: f64,
     /// Where the capture's x, y and z axes point in the mesh frame (nearest axis, e.g. "+Y").
@@ -129,6 +133,44 @@ pub struct BuildReport {
     /// Warnings.
     pub warnings: Vec<String>,
 }
+
+/// How the mesh follows the markers.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Deform {
+    /// Biharmonic interpolation of the marker displacements ([`mesh::Biharmonic`]).
+    #[default]
+    Biharmonic,
+    /// The paper's feature-point deformation: geodesic sine falloff ([`Deformation::new`]).
+    Fpd,
+}
+
+/// What the deformation did.
+#[derive(Debug, Clone, Serialize)]
+pub struct DeformReport {
+    /// The method.
+    pub method: Deform,
+    /// Biharmonic: skin farther than this from every marker holds still (mesh units).
+    pub radius: Option<f64>,
+    /// Biharmonic: the median geodesic distance between neighbouring markers (mesh units).
+    pub spacing: Option<f64>,
+    /// Biharmonic: welded vertices solved for, and held still on the parts with markers.
+    pub solved: Option<usize>,
+    /// Biharmonic: welded vertices held still.
+    pub held: Option<usize>,
+    /// Connected parts of the mesh that carry no marker (they stay still unless attached).
+    pub still_parts: Option<usize>,
+    /// Parts attached by the layout's `[[attach]]`, with their vertex counts.
+    pub attached: Vec<(String, usize)>,
+    /// Target offsets below [`ZERO_OFFSET`] are stored as zero; the largest so dropped (m).
+    pub largest_dropped: f64,
+    /// Seconds spent on the binding and the deformation map.
+    pub seconds: f64,
+}
+
+/// Target offsets (m) at most this long are stored as exact zeros, so the biharmonic field's
+/// far tail, which decays but never vanishes, does not make sparse targets dense.
+pub const ZERO_OFFSET: f32 = 1e-6;
 
 /// How the weight animation is keyed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -151,6 +193,8 @@ pub struct BuildOptions {
     pub warn_distance: Option<f64>,
     /// Store weights in [0, 1] (see [`AssetModel::unit_ranges`]).
     pub unit_weights: bool,
+    /// How the mesh follows the markers.
+    pub deform: Deform,
 }
 
 /// Headroom of the unit range over the capture's largest weight, for edits that exaggerate.
@@ -203,17 +247,67 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     model.stabilization = Some((&motion).into());
     let projection = model.project(&take)?;
     let truncation = model.truncation_error(&take, &projection.weights)?;
+    let started = std::time::Instant::now();
     let mean = model.mean();
     let mean_pts: Vec<[f64; 3]> = mean.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let binding: Binding = mesh::bind(mesh, &model.markers, &mean_pts, &layout.bind)?;
+    let names = model.blendshape_names();
+    let shapes = model.blendshapes();
+    let d = model.dims();
+    let stillness: Vec<f64> = (0..model.markers.len())
+        .map(|m| (0..names.len()).map(|t| (0..3).map(|a| shapes[t * d + m * 3 + a].powi(2)).sum::<f64>()).sum())
+        .collect();
+    let rigid = rigid_markers(&take, &layout.stabilize);
+    let input = mesh::BindInput { labels: &model.markers, mean: &mean_pts, motion: &stillness, rigid: &rigid };
+    let binding: Binding = mesh::bind(mesh, input, &layout.bind)?;
     let limit = opts.warn_distance.unwrap_or(0.5 / mesh_units.meters() * 0.01);
     for m in binding.markers.iter().filter(|m| m.distance > limit) {
         warnings.push(format!("marker {} is {:.3} {mesh_units} from the mesh surface", m.label, m.distance));
     }
+    warnings.extend(binding.fit.note.clone());
+    if binding.fit.rms_residual > 0.5 * limit {
+        warnings.push(format!(
+            "the capture-to-mesh fit to the {} markers {} is off by {:.3} {mesh_units} RMS ({:.3} at most): \
+             check their [bind] vertices",
+            binding.fit.source,
+            binding.fit.markers.join(", "),
+            binding.fit.rms_residual,
+            binding.fit.max_residual
+        ));
+    }
     let s = binding.similarity;
     let feature: Vec<u32> = binding.markers.iter().map(|m| m.vertex).collect();
     let triangles = mesh.triangles();
-    let deformation = Deformation::new(&mesh.positions, &triangles, &feature)?;
+    let mut report = DeformReport {
+        method: opts.deform,
+        radius: None,
+        spacing: None,
+        solved: None,
+        held: None,
+        still_parts: None,
+        attached: Vec::new(),
+        largest_dropped: 0.0,
+        seconds: 0.0,
+    };
+    let deformation = match opts.deform {
+        Deform::Fpd => Deformation::new(&mesh.positions, &triangles, &feature)?,
+        Deform::Biharmonic => {
+            let b = mesh::Biharmonic::new(
+                &mesh.positions,
+                &triangles,
+                &feature,
+                &mesh::BiharmonicOptions { radius: layout.deform.radius.map(|r| r as f32) },
+            )?;
+            report.radius = Some(b.radius as f64);
+            report.spacing = Some(b.spacing as f64);
+            report.solved = Some(b.solved);
+            report.held = Some(b.held);
+            report.still_parts = Some(b.still_parts);
+            b.deformation
+        }
+    };
+    let mut deformation = deformation;
+    report.attached = attach_parts(&mut deformation, mesh, layout, &binding)?;
+    report.seconds = started.elapsed().as_secs_f64();
     let k = mesh_units.meters() as f32;
     // The mean face: the static mesh deformed to the mean marker shape.
     let rest: Vec<[f64; 3]> = feature.iter().map(|&v| mesh.position(v as usize).map(f64::from)).collect();
@@ -229,9 +323,6 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     let base: Vec<f32> = mesh.positions.iter().zip(&base_delta).map(|(p, d)| p + d).collect();
     let base_normals = vertex_normals(&base, &triangles);
     // Targets: the deformation of each blendshape's marker displacement.
-    let names = model.blendshape_names();
-    let shapes = model.blendshapes();
-    let d = model.dims();
     let mut target_positions = Vec::with_capacity(names.len());
     let mut target_normals = Vec::with_capacity(names.len());
     let mut marker_targets = Vec::with_capacity(names.len());
@@ -242,7 +333,9 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         let moved: Vec<f32> = base.iter().zip(&delta).map(|(b, d)| b + d).collect();
         let normals = vertex_normals(&moved, &triangles);
         target_normals.push(normals.iter().zip(&base_normals).map(|(a, b)| a - b).collect());
-        target_positions.push(delta.iter().map(|x| x * k).collect());
+        let mut offsets: Vec<f32> = delta.iter().map(|x| x * k).collect();
+        report.largest_dropped = report.largest_dropped.max(drop_tiny(&mut offsets) as f64);
+        target_positions.push(offsets);
         marker_targets.push(mdp.iter().map(|x| x * k).collect());
     }
     // Primitives: vertices split where the corner's UV or normal index differs.
@@ -315,6 +408,8 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     });
     let report = BuildReport {
         markers: binding.markers.clone(),
+        binding: binding.fit.clone(),
+        deformation: report,
         scale: s.scale,
         axes,
         frames: take.frames,
@@ -359,6 +454,104 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         to_unit_range(&mut asset);
     }
     Ok(asset)
+}
+
+/// Applies the layout's `[[attach]]` parts to the deformation; returns each part's vertex count.
+fn attach_parts(
+    deformation: &mut Deformation,
+    mesh: &Mesh,
+    layout: &Layout,
+    binding: &Binding,
+) -> Result<Vec<(String, usize)>> {
+    let mut parts = Vec::new();
+    let mut counts = Vec::new();
+    let err = |line: usize, message: String| Error::Layout {
+        path: layout.lines.path.clone(),
+        at: crate::error::Location::Line(line),
+        message,
+    };
+    for a in &layout.attach {
+        let mut vertices = match &a.part {
+            Some(p) => mesh
+                .part(p)
+                .ok_or_else(|| err(a.line, format!("attach: the mesh has no object, group or material '{p}'")))?,
+            None => Vec::new(),
+        };
+        for &[first, last] in &a.vertices {
+            if last as usize >= mesh.vertices() {
+                return Err(err(
+                    a.line,
+                    format!("attach: vertices [{first}, {last}] run past the mesh's {} vertices", mesh.vertices()),
+                ));
+            }
+            vertices.extend(first..=last);
+        }
+        vertices.sort_unstable();
+        vertices.dedup();
+        let carried: Vec<&str> = binding
+            .markers
+            .iter()
+            .filter(|m| vertices.binary_search(&m.vertex).is_ok())
+            .map(|m| m.label.as_str())
+            .collect();
+        if !carried.is_empty() {
+            return Err(err(
+                a.line,
+                format!(
+                    "attach: part '{}' carries the markers {}; it follows them already",
+                    a.name(),
+                    carried.join(", ")
+                ),
+            ));
+        }
+        counts.push((a.name(), vertices.len()));
+        parts.push(match &a.follow {
+            crate::layout::Follow::Skin => mesh::attach::Attachment::Skin(vertices),
+            crate::layout::Follow::Markers(labels) => {
+                let mut markers = Vec::with_capacity(labels.len());
+                for l in labels {
+                    let i = binding.markers.iter().position(|m| &m.label == l).ok_or_else(|| {
+                        err(a.line, format!("attach '{}': marker '{l}' is not a region marker", a.name()))
+                    })?;
+                    let v = binding.markers[i].vertex as usize;
+                    markers.push((i as u32, mesh.position(v).map(f64::from)));
+                }
+                mesh::attach::Attachment::Markers(vertices, markers)
+            }
+        });
+    }
+    mesh::attach::attach(deformation, &mesh.positions, &parts)?;
+    Ok(counts)
+}
+
+/// The stabilized mean position of each rigid marker (the `[stabilize]` list) that the take has.
+fn rigid_markers(take: &Take, labels: &[String]) -> Vec<(String, [f64; 3])> {
+    labels
+        .iter()
+        .filter_map(|l| {
+            let m = take.marker(l).ok()?;
+            let (mut sum, mut n) = ([0.0f64; 3], 0usize);
+            for f in (0..take.frames).filter(|&f| take.is_valid(f, m)) {
+                let p = take.position(f, m);
+                (0..3).for_each(|a| sum[a] += p[a] as f64);
+                n += 1;
+            }
+            (n > 0).then(|| (l.clone(), sum.map(|x| x / n as f64)))
+        })
+        .collect()
+}
+
+/// Sets every vertex offset of at most [`ZERO_OFFSET`] to zero; returns the longest so dropped.
+fn drop_tiny(offsets: &mut [f32]) -> f32 {
+    let mut largest = 0.0f32;
+    for o in offsets.chunks_exact_mut(3) {
+        let len = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
+        if len <= ZERO_OFFSET && len > 0.0 {
+            largest = largest.max(len);
+            o.fill(0.0);
+        }
+    }
+    largest
 }
 
 /// Re-expresses the asset with weights in [0, 1]: target `j` scaled by `2 R_j` and the base

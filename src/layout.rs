@@ -46,6 +46,53 @@ pub struct Node {
     pub components: Components,
 }
 
+/// How a mesh part without markers follows the face.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Follow {
+    /// Each vertex moves with its nearest skin vertex (a part's vertices keep their spacing to the
+    /// skin they sit on: lashes on the eyelids).
+    Skin,
+    /// The whole part moves with the least-squares affine motion of these markers (lower teeth
+    /// and tongue with the jaw markers).
+    Markers(Vec<String>),
+}
+
+/// A mesh part attached to the face: an OBJ object, group or material name, and/or ranges of
+/// vertex indices.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Attach {
+    /// The OBJ object (`o`), group (`g`) or material (`usemtl`) name.
+    pub part: Option<String>,
+    /// Inclusive ranges of OBJ vertex indices (0-based, `v` order).
+    pub vertices: Vec<[u32; 2]>,
+    /// What it follows.
+    pub follow: Follow,
+    /// The layout line, for errors against the mesh.
+    #[serde(skip)]
+    pub line: usize,
+}
+
+/// Settings of the deformation.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct DeformSettings {
+    /// Skin farther than this geodesic distance (mesh units) from every marker holds still.
+    pub radius: Option<f64>,
+}
+
+impl Attach {
+    /// The part as the user named it, for messages.
+    pub fn name(&self) -> String {
+        let ranges = self.vertices.iter().map(|[a, b]| format!("vertices {a}-{b}"));
+        self.part.iter().cloned().chain(ranges).collect::<Vec<_>>().join(" + ")
+    }
+}
+
+impl DeformSettings {
+    fn is_default(&self) -> bool {
+        self == &DeformSettings::default()
+    }
+}
+
 /// A validated layout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Layout {
@@ -61,6 +108,12 @@ pub struct Layout {
     pub nodes: Vec<Node>,
     /// Marker label to mesh vertex index (feature points), sorted by label.
     pub bind: BTreeMap<String, usize>,
+    /// The deformation's settings (`[deform]`).
+    #[serde(default, skip_serializing_if = "DeformSettings::is_default")]
+    pub deform: DeformSettings,
+    /// Mesh parts attached to the face (`[[attach]]`); other parts without markers stay still.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub attach: Vec<Attach>,
     /// Where each entry was in the file, for error messages against a take or a mesh.
     #[serde(skip)]
     pub lines: Lines,
@@ -95,6 +148,24 @@ struct RawLayout {
     node: Vec<Spanned<RawNode>>,
     #[serde(default)]
     bind: BTreeMap<String, Spanned<i64>>,
+    deform: Option<Spanned<RawDeform>>,
+    #[serde(default)]
+    attach: Vec<Spanned<RawAttach>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDeform {
+    radius: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAttach {
+    part: Option<Spanned<String>>,
+    vertices: Option<Vec<Spanned<[i64; 2]>>>,
+    follow: Spanned<String>,
+    markers: Option<Vec<Spanned<String>>>,
 }
 
 #[derive(Deserialize)]
@@ -350,7 +421,73 @@ impl Layout {
             lines.bind.insert(label.clone(), line);
             bind.insert(label, i as usize);
         }
-        Ok(Layout { mocap_units, mesh_units, stabilize, regions, nodes, bind, lines })
+        let mut deform = DeformSettings::default();
+        if let Some(d) = raw.deform {
+            if let Some(r) = d.into_inner().radius {
+                let x = *r.get_ref();
+                if !(x > 0.0 && x.is_finite()) {
+                    let line = line_of(src, r.span().start);
+                    return Err(lines.error(Some(line), format!("deform: radius = {x}, expected a positive length")));
+                }
+                deform.radius = Some(x);
+            }
+        }
+        let mut attach = Vec::new();
+        for a in raw.attach {
+            let line = line_of(src, a.span().start);
+            let a = a.into_inner();
+            let name = a.part.as_ref().map(|p| p.get_ref().clone());
+            if name.as_deref() == Some("") {
+                return Err(lines.error(Some(line), "attach: empty part name".into()));
+            }
+            let mut vertices = Vec::new();
+            for r in a.vertices.into_iter().flatten() {
+                let [first, last] = *r.get_ref();
+                if first < 0 || last < first || last > u32::MAX as i64 {
+                    let at = line_of(src, r.span().start);
+                    return Err(lines.error(
+                        Some(at),
+                        format!("attach: vertices [{first}, {last}] is not a range of vertex indices (first <= last)"),
+                    ));
+                }
+                vertices.push([first as u32, last as u32]);
+            }
+            if name.is_none() && vertices.is_empty() {
+                return Err(
+                    lines.error(Some(line), "attach: needs part = \"NAME\" or vertices = [[FIRST, LAST]]".into())
+                );
+            }
+            let mut entry = Attach { part: name, vertices, follow: Follow::Skin, line };
+            let part = entry.name();
+            entry.follow = match (a.follow.get_ref().as_str(), a.markers) {
+                ("skin", None) => Follow::Skin,
+                ("markers", Some(m)) if !m.is_empty() => {
+                    for l in &m {
+                        lines.markers.entry(l.get_ref().clone()).or_insert(line_of(src, l.span().start));
+                    }
+                    Follow::Markers(m.into_iter().map(Spanned::into_inner).collect())
+                }
+                ("markers", _) => {
+                    return Err(
+                        lines.error(Some(line), format!("attach '{part}': follow = \"markers\" needs markers = [...]"))
+                    )
+                }
+                ("skin", Some(_)) => {
+                    return Err(lines.error(Some(line), format!("attach '{part}': follow = \"skin\" takes no markers")))
+                }
+                (other, _) => {
+                    return Err(lines.error(
+                        Some(line_of(src, a.follow.span().start)),
+                        format!("attach '{part}': follow = \"{other}\", expected \"skin\" or \"markers\""),
+                    ))
+                }
+            };
+            if attach.iter().any(|x: &Attach| x.name() == part) {
+                return Err(lines.error(Some(line), format!("attach: part '{part}' is attached twice")));
+            }
+            attach.push(entry);
+        }
+        Ok(Layout { mocap_units, mesh_units, stabilize, regions, nodes, bind, deform, attach, lines })
     }
 
     /// The stabilization markers: the `[stabilize]` list, or every region marker without one.
@@ -399,6 +536,13 @@ impl Layout {
         for label in self.bind.keys() {
             find(label, self.lines.bind.get(label).copied())?;
         }
+        for a in &self.attach {
+            if let Follow::Markers(m) = &a.follow {
+                for label in m {
+                    find(label, Some(a.line))?;
+                }
+            }
+        }
         Ok(Resolved { regions, stabilize })
     }
 
@@ -437,6 +581,25 @@ impl Layout {
                 list(&n.children),
                 comp(&n.components)
             );
+        }
+        if let Some(r) = self.deform.radius {
+            let _ = writeln!(s, "\n[deform]\nradius = {r:?}");
+        }
+        for a in &self.attach {
+            s.push_str("\n[[attach]]\n");
+            if let Some(p) = &a.part {
+                let _ = writeln!(s, "part = \"{p}\"");
+            }
+            if !a.vertices.is_empty() {
+                let ranges: Vec<String> = a.vertices.iter().map(|[x, y]| format!("[{x}, {y}]")).collect();
+                let _ = writeln!(s, "vertices = [{}]", ranges.join(", "));
+            }
+            match &a.follow {
+                Follow::Skin => s.push_str("follow = \"skin\"\n"),
+                Follow::Markers(m) => {
+                    let _ = writeln!(s, "follow = \"markers\"\nmarkers = [{}]", list(m));
+                }
+            }
         }
         if !self.bind.is_empty() {
             s.push_str("\n[bind]\n");

@@ -1,20 +1,28 @@
 //! The asset's surface, evaluated by our own code from the written file (base + weights x
-//! targets, per frame, as a player would), against the sample's ground truth: it must equal the
-//! mesh-space deformation (tests/deform_quality.rs) and keep its numbers (docs/performance.md).
+//! targets, per frame, as a player would), against the sample's ground truth, for both
+//! deformations: biharmonic interpolation (the default) must beat the feature-point falloff on the
+//! error and on the crease measure, and both keep their numbers (docs/performance.md).
 
 mod common;
 
+use common::Quality;
 use gltf::mesh::util::ReadMorphTargets;
-use std::collections::HashMap;
+use orthoblend::build::{BuildOptions, Deform};
 
-#[test]
-fn the_written_surface_matches_the_truth_as_well_as_the_deformation_does() {
-    let dir = common::root().join("samples");
+// Measured 0.494, 2.094, 0.580 (biharmonic) and 0.566, 2.628, 1.675 (fpd).
+const MEAN_B: f64 = 0.52;
+const P95_B: f64 = 2.2;
+const CREASE_B: f64 = 0.62;
+const MEAN_F: f64 = 0.60;
+const P95_F: f64 = 2.75;
+
+/// The written asset's error against the truth over the face vertices (mm), and the mean norm of
+/// the Laplacian of the error field (mm/cm^2).
+fn written_quality(s: &orthoblend::sample::Sample, mesh: &orthoblend::mesh::Mesh, deform: Deform) -> Quality {
     let out = tempfile::tempdir().unwrap();
     let glb = out.path().join("face.glb");
-    let s = orthoblend::sample::generate(1).unwrap();
-    let mesh = orthoblend::mesh::obj::read(&dir.join("face.obj")).unwrap().mesh;
-    let asset = orthoblend::build::build(s.take.clone(), &mesh, &s.layout, &Default::default()).unwrap();
+    let opts = BuildOptions { deform, ..Default::default() };
+    let asset = orthoblend::build::build(s.take.clone(), mesh, &s.layout, &opts).unwrap();
     orthoblend::gltf::write(&asset, &glb).unwrap();
 
     let bytes = std::fs::read(&glb).unwrap();
@@ -70,36 +78,43 @@ fn the_written_surface_matches_the_truth_as_well_as_the_deformation_does() {
     let frames = weights.len() / names.len();
     assert_eq!(frames, s.take.frames);
 
-    let mut moving: HashMap<usize, ()> = HashMap::new();
-    for a in &s.truth.actions {
-        a.vertices.iter().for_each(|&v| {
-            moving.insert(v as usize, ());
-        });
-    }
-    s.truth.jaw_vertices.iter().for_each(|&v| {
-        moving.insert(v as usize, ());
-    });
-    let face_vertices: Vec<usize> = (0..n).filter(|v| moving.contains_key(v) && seen[*v]).collect();
-    let mut errors = Vec::new();
-    for f in (0..frames).step_by(6) {
+    let face_vertices: Vec<usize> = common::face_vertices(s).into_iter().filter(|&v| seen[v]).collect();
+    assert!(face_vertices.len() > 5000);
+    let fields = (0..frames).step_by(12).map(|f| {
         let truth = s.truth.frame(f);
         let w = &weights[f * names.len()..(f + 1) * names.len()];
-        for &v in &face_vertices {
+        // glTF is in metres, the truth in the mesh's centimetres; the error field in mm.
+        let mut field = vec![0.0f64; n * 3];
+        for v in (0..n).filter(|&v| seen[v]) {
             let mut p = base[v].map(f64::from);
             for (t, &wt) in w.iter().enumerate() {
                 for a in 0..3 {
                     p[a] += wt as f64 * targets[t][v][a] as f64;
                 }
             }
-            // glTF is in metres, the truth in the mesh's centimetres.
-            let e: f64 = (0..3).map(|a| (p[a] - truth[v * 3 + a] as f64 * 0.01).powi(2)).sum::<f64>().sqrt();
-            errors.push(e * 1000.0);
+            for a in 0..3 {
+                field[v * 3 + a] = (p[a] - truth[v * 3 + a] as f64 * 0.01) * 1000.0;
+            }
         }
-    }
-    errors.sort_by(f64::total_cmp);
-    let mean = errors.iter().sum::<f64>() / errors.len() as f64;
-    let p95 = errors[errors.len() * 95 / 100];
-    println!("glTF surface vs truth over {} face vertices: mean {mean:.3} mm, p95 {p95:.3} mm", face_vertices.len());
-    // The same numbers as the mesh-space deformation (1.107 mm, 3.557 mm), to f32 rounding.
-    assert!((mean - 1.107).abs() < 0.01 && (p95 - 3.557).abs() < 0.02, "mean {mean} p95 {p95}");
+        field
+    });
+    common::quality(mesh, &face_vertices, fields)
+}
+
+#[test]
+fn the_written_surface_follows_the_truth_and_biharmonic_beats_the_falloff() {
+    let s = orthoblend::sample::generate(1).unwrap();
+    let mesh = orthoblend::mesh::obj::read(&common::root().join("samples/face.obj")).unwrap().mesh;
+    let b = written_quality(&s, &mesh, Deform::Biharmonic);
+    let f = written_quality(&s, &mesh, Deform::Fpd);
+    println!(
+        "written asset vs truth over the face (mm; crease in mm/cm^2): biharmonic mean {:.3} p95 {:.3} crease {:.3}; \
+         fpd mean {:.3} p95 {:.3} crease {:.3}",
+        b.mean, b.p95, b.crease, f.mean, f.p95, f.crease
+    );
+    assert!(b.mean < f.mean && b.p95 < f.p95, "biharmonic must follow the truth better than the falloff");
+    assert!(b.crease < f.crease, "biharmonic must crease less than the falloff");
+    // Do not regress from the figures in docs/performance.md.
+    assert!(b.mean < MEAN_B && b.p95 < P95_B && b.crease < CREASE_B, "biharmonic regressed");
+    assert!(f.mean < MEAN_F && f.p95 < P95_F, "fpd regressed");
 }

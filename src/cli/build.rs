@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use orthoblend::build::{build, BuildOptions, Interpolation};
+use orthoblend::build::{build, BuildOptions, Deform, Interpolation};
 use orthoblend::layout::Layout;
 
 use super::Ui;
@@ -35,6 +35,15 @@ enum WeightRange {
     Unit,
 }
 
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum DeformMethod {
+    /// Biharmonic interpolation: the skin follows every marker exactly and smoothly; skin far
+    /// from every marker holds still ([deform] radius in the layout).
+    Biharmonic,
+    /// The paper's feature-point deformation (geodesic sine falloff, Kshirsagar et al.).
+    Fpd,
+}
+
 #[derive(clap::Args)]
 pub struct Args {
     /// The capture (.c3d, .trc, .csv).
@@ -59,6 +68,9 @@ pub struct Args {
     /// Head motion in the asset.
     #[arg(long, value_enum, default_value = "keep")]
     head_motion: HeadMotion,
+    /// How the mesh follows the markers.
+    #[arg(long, value_enum, default_value = "biharmonic")]
+    deform: DeformMethod,
     /// How weights are stored.
     #[arg(long, value_enum, default_value = "sigma")]
     weights: WeightRange,
@@ -89,6 +101,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         interpolation,
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
         unit_weights: matches!(a.weights, WeightRange::Unit),
+        deform: match a.deform {
+            DeformMethod::Biharmonic => Deform::Biharmonic,
+            DeformMethod::Fpd => Deform::Fpd,
+        },
         ..Default::default()
     };
     let asset = build(take, &mesh.mesh, &layout, &opts).context("building the asset")?;
@@ -112,6 +128,29 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             "orthoblend: capture to mesh: scale {:.5} ({} to {}), capture x, y, z -> mesh {}, {}, {}",
             r.scale, asset.model.model.units, asset.model.mesh_units, r.axes[0], r.axes[1], r.axes[2]
         );
+        let units = asset.model.mesh_units;
+        eprintln!(
+            "orthoblend: fitted to the {} {} markers ({}), residual {:.4} {units} RMS, {:.4} at most",
+            r.binding.markers.len(),
+            r.binding.source,
+            r.binding.markers.join(", "),
+            r.binding.rms_residual,
+            r.binding.max_residual,
+        );
+        let d = &r.deformation;
+        match (d.radius, d.spacing, d.solved, d.held) {
+            (Some(radius), Some(spacing), Some(solved), Some(held)) => eprintln!(
+                "orthoblend: biharmonic deformation: {solved} vertices solved, {held} held still (farther than \
+                 {radius:.3} {units} from every marker; marker spacing {spacing:.3}), {} parts without markers, \
+                 {:.2} s",
+                d.still_parts.unwrap_or(0),
+                d.seconds
+            ),
+            _ => eprintln!("orthoblend: feature-point deformation (geodesic falloff), {:.2} s", d.seconds),
+        }
+        for (part, n) in &d.attached {
+            eprintln!("orthoblend:   part '{part}' ({n} vertices) attached as the layout says");
+        }
         for (name, explained, rmse) in &r.regions {
             eprintln!(
                 "orthoblend:   {name:<16} {:>5.1}% of its variance, reconstruction RMSE {rmse:.3} {}",

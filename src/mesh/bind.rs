@@ -92,6 +92,23 @@ pub struct BoundMarker {
     pub distance: f64,
 }
 
+/// Which markers the capture-to-mesh similarity was fitted to, and how well it fits them.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BindFit {
+    /// `"rigid"`: the bound `[stabilize]` markers, which carry no expression; `"stillest"`: the
+    /// bound face markers that move least over the take (fewer than 3 rigid markers are bound).
+    pub source: String,
+    /// The markers fitted.
+    pub markers: Vec<String>,
+    /// RMS distance of the mapped markers from their vertices (mesh units).
+    pub rms_residual: f64,
+    /// The largest of those distances (mesh units).
+    pub max_residual: f64,
+    /// Why the rigid markers were not used, when they were bound but disagree with the mesh.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub note: Option<String>,
+}
+
 /// The markers on the mesh and the map from the capture to the mesh.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Binding {
@@ -99,6 +116,22 @@ pub struct Binding {
     pub similarity: Similarity,
     /// One per marker, in the given order.
     pub markers: Vec<BoundMarker>,
+    /// What the similarity was fitted to.
+    pub fit: BindFit,
+}
+
+/// The capture as binding sees it: the modelled markers' mean shape and how much each moves,
+/// and the rigid head markers, all in the stabilized frame.
+#[derive(Debug, Clone, Copy)]
+pub struct BindInput<'a> {
+    /// Modelled marker labels.
+    pub labels: &'a [String],
+    /// Their mean positions.
+    pub mean: &'a [[f64; 3]],
+    /// Their RMS motion about the mean (any unit; only the order matters).
+    pub motion: &'a [f64],
+    /// Rigid (`[stabilize]`) marker labels and positions; those not bound are ignored.
+    pub rigid: &'a [(String, [f64; 3])],
 }
 
 /// Closest point to `p` on triangle `abc` (Ericson, Real-Time Collision Detection, 5.1.5).
@@ -134,9 +167,32 @@ fn closest_on_triangle(p: Vector3<f64>, a: Vector3<f64>, b: Vector3<f64>, c: Vec
     a + ab * (vb * denom) + ac * (vc * denom)
 }
 
-/// Binds markers (`labels`, their mean positions in the capture) to `mesh` using the `[bind]`
-/// vertices; needs at least 4 bound markers.
-pub fn bind(mesh: &Mesh, labels: &[String], mean: &[[f64; 3]], vertices: &BTreeMap<String, usize>) -> Result<Binding> {
+/// The rigid markers are not used when their fit's RMS residual exceeds this fraction of their
+/// RMS spread on the mesh.
+const RIGID_TOLERANCE: f64 = 0.1;
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// RMS distance of points from their centroid.
+fn rms_spread(points: &[[f64; 3]]) -> f64 {
+    let n = points.len().max(1) as f64;
+    let c = points.iter().fold([0.0; 3], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n, a[2] + p[2] / n]);
+    (points.iter().map(|p| distance(*p, c).powi(2)).sum::<f64>() / n).sqrt()
+}
+
+/// Fewest stillest face markers the similarity is fitted to when too few rigid markers are bound.
+const STILLEST_MIN: usize = 8;
+
+/// Binds markers to `mesh` using the `[bind]` vertices; needs at least 4 bound face markers.
+///
+/// The similarity from the capture to the mesh is fitted to markers that carry no expression, so
+/// the capture's mean expression (an open mouth, say) is not absorbed into it: the bound rigid
+/// head markers when there are 3 or more, else the stillest half of the bound face markers (at
+/// least [`STILLEST_MIN`], or all of them). Unbound markers are then projected to the surface.
+pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -> Result<Binding> {
+    let BindInput { labels, mean, motion, rigid } = input;
     let bound: Vec<(usize, usize)> =
         labels.iter().enumerate().filter_map(|(i, l)| vertices.get(l).map(|&v| (i, v))).collect();
     if bound.len() < 4 {
@@ -145,17 +201,64 @@ pub fn bind(mesh: &Mesh, labels: &[String], mean: &[[f64; 3]], vertices: &BTreeM
             bound.len()
         )));
     }
-    if let Some(&(i, v)) = bound.iter().find(|(_, v)| *v >= mesh.vertices()) {
-        return Err(Error::Invalid(format!(
-            "marker '{}' is bound to vertex {v}, but the mesh has {} vertices",
-            labels[i],
+    let past = |label: &str, v: usize| {
+        Error::Invalid(format!(
+            "marker '{label}' is bound to vertex {v}, but the mesh has {} vertices",
             mesh.vertices()
-        )));
+        ))
+    };
+    if let Some(&(i, v)) = bound.iter().find(|(_, v)| *v >= mesh.vertices()) {
+        return Err(past(&labels[i], v));
     }
     let at = |v: usize| mesh.position(v).map(f64::from);
-    let from: Vec<[f64; 3]> = bound.iter().map(|&(i, _)| mean[i]).collect();
-    let to: Vec<[f64; 3]> = bound.iter().map(|&(_, v)| at(v)).collect();
-    let similarity = Similarity::fit(&from, &to)?;
+    let rigid_bound: Vec<(&str, [f64; 3], usize)> =
+        rigid.iter().filter_map(|(l, p)| vertices.get(l).map(|&v| (l.as_str(), *p, v))).collect();
+    if let Some(&(l, _, v)) = rigid_bound.iter().find(|r| r.2 >= mesh.vertices()) {
+        return Err(past(l, v));
+    }
+    let fit_to = |source: &str, pairs: &[(&str, [f64; 3], usize)]| -> Result<(Similarity, BindFit)> {
+        let from: Vec<[f64; 3]> = pairs.iter().map(|p| p.1).collect();
+        let to: Vec<[f64; 3]> = pairs.iter().map(|p| at(p.2)).collect();
+        let similarity = Similarity::fit(&from, &to)?;
+        let residuals: Vec<f64> = from.iter().zip(&to).map(|(a, b)| distance(similarity.point(*a), *b)).collect();
+        let fit = BindFit {
+            source: source.into(),
+            markers: pairs.iter().map(|p| p.0.to_string()).collect(),
+            rms_residual: (residuals.iter().map(|r| r * r).sum::<f64>() / residuals.len() as f64).sqrt(),
+            max_residual: residuals.iter().copied().fold(0.0, f64::max),
+            note: None,
+        };
+        Ok((similarity, fit))
+    };
+    let stillest = || {
+        let mut still = bound.clone();
+        still.sort_by(|a, b| motion[a.0].total_cmp(&motion[b.0]).then(a.0.cmp(&b.0)));
+        let keep = (still.len() / 2).max(STILLEST_MIN).min(still.len());
+        still.truncate(keep);
+        still.sort_unstable();
+        fit_to("stillest", &still.iter().map(|&(i, v)| (labels[i].as_str(), mean[i], v)).collect::<Vec<_>>())
+    };
+    let (similarity, fit) = if rigid_bound.len() >= 3 {
+        let (similarity, fit) = fit_to("rigid", &rigid_bound)?;
+        // Rigid markers whose vertices disagree with their shape (a head band off the skin, a
+        // careless binding) would tilt the whole face: fall back to the face markers.
+        let spread = rms_spread(&rigid_bound.iter().map(|r| at(r.2)).collect::<Vec<_>>());
+        if fit.rms_residual > RIGID_TOLERANCE * spread {
+            let (similarity, mut still) = stillest()?;
+            still.note = Some(format!(
+                "the bound rigid markers {} fit the mesh only to {:.3} RMS ({:.0}% of their spread); \
+                 fitted to the stillest face markers instead",
+                fit.markers.join(", "),
+                fit.rms_residual,
+                100.0 * fit.rms_residual / spread
+            ));
+            (similarity, still)
+        } else {
+            (similarity, fit)
+        }
+    } else {
+        stillest()?
+    };
     let triangles = mesh.triangles();
     // Vertices already taken as feature points: a projected marker takes the nearest free one.
     let mut taken: std::collections::HashSet<u32> = bound.iter().map(|&(_, v)| v as u32).collect();
@@ -191,7 +294,7 @@ pub fn bind(mesh: &Mesh, labels: &[String], mean: &[[f64; 3]], vertices: &BTreeM
             }
         }
     }
-    Ok(Binding { similarity, markers })
+    Ok(Binding { similarity, markers, fit })
 }
 
 #[cfg(test)]

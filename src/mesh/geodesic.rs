@@ -120,3 +120,46 @@ impl Search {
         }
     }
 }
+
+impl Graph {
+    /// Every edge once per direction, with its length.
+    pub fn for_each_edge(&self, mut f: impl FnMut(u32, u32, f32)) {
+        for v in 0..self.vertices() {
+            let (a, b) = (self.offsets[v] as usize, self.offsets[v + 1] as usize);
+            for (&u, &len) in self.neighbours[a..b].iter().zip(&self.lengths[a..b]) {
+                f(v as u32, u, len);
+            }
+        }
+    }
+
+    /// The distance from every vertex to the nearest of `seeds` and that seed's index
+    /// (`INFINITY` and `u32::MAX` where none is reached); ties are settled in a fixed order.
+    pub fn nearest_seed(&self, seeds: &[u32]) -> (Vec<f32>, Vec<u32>) {
+        let n = self.vertices();
+        let mut dist = vec![f32::INFINITY; n];
+        let mut label = vec![u32::MAX; n];
+        let mut heap = BinaryHeap::new();
+        for (i, &v) in seeds.iter().enumerate() {
+            if dist[v as usize] > 0.0 {
+                dist[v as usize] = 0.0;
+                label[v as usize] = i as u32;
+                heap.push(Item(0.0, v));
+            }
+        }
+        while let Some(Item(d, v)) = heap.pop() {
+            if d > dist[v as usize] {
+                continue;
+            }
+            let (a, b) = (self.offsets[v as usize] as usize, self.offsets[v as usize + 1] as usize);
+            for (&u, &len) in self.neighbours[a..b].iter().zip(&self.lengths[a..b]) {
+                let nd = d + len;
+                if nd < dist[u as usize] {
+                    dist[u as usize] = nd;
+                    label[u as usize] = label[v as usize];
+                    heap.push(Item(nd, u));
+                }
+            }
+        }
+        (dist, label)
+    }
+}

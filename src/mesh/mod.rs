@@ -1,11 +1,15 @@
-//! The static face mesh: OBJ input, binding markers to it, geodesic distance, and feature-point
-//! deformation.
+//! The static face mesh: OBJ input, welding and parts, binding markers to it, geodesic distance,
+//! and the two deformations (biharmonic interpolation, feature-point falloff).
 
+pub mod attach;
+pub mod biharmonic;
 pub mod bind;
 pub mod deform;
 pub mod geodesic;
 pub mod obj;
+pub mod topology;
 
-pub use bind::{bind, Binding, BoundMarker, Similarity};
+pub use biharmonic::{Biharmonic, BiharmonicOptions};
+pub use bind::{bind, BindFit, BindInput, Binding, BoundMarker, Similarity};
 pub use deform::Deformation;
-pub use obj::{Corner, Group, Material, Mesh};
+pub use obj::{Corner, Group, Material, Mesh, Named};

@@ -40,6 +40,15 @@ pub struct Material {
     pub texture: Option<PathBuf>,
 }
 
+/// The vertices of the faces under one object (`o`) or group (`g`) name.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Named {
+    /// The name.
+    pub name: String,
+    /// Vertices (sorted, distinct).
+    pub vertices: Vec<u32>,
+}
+
 /// A static mesh as read from OBJ, in the file's units and frame.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Mesh {
@@ -53,6 +62,8 @@ pub struct Mesh {
     pub groups: Vec<Group>,
     /// Materials of the MTL library (those it could read).
     pub materials: Vec<Material>,
+    /// Object and group names, in order of first use.
+    pub names: Vec<Named>,
 }
 
 impl Mesh {
@@ -64,6 +75,24 @@ impl Mesh {
     /// Position of vertex `v`.
     pub fn position(&self, v: usize) -> [f32; 3] {
         [self.positions[v * 3], self.positions[v * 3 + 1], self.positions[v * 3 + 2]]
+    }
+
+    /// The vertices of the faces under an object, group or material name (sorted, distinct), or
+    /// `None` when the mesh has no such name.
+    pub fn part(&self, name: &str) -> Option<Vec<u32>> {
+        let mut found = false;
+        let mut out = Vec::new();
+        for n in self.names.iter().filter(|n| n.name == name) {
+            found = true;
+            out.extend_from_slice(&n.vertices);
+        }
+        for g in self.groups.iter().filter(|g| g.material.as_deref() == Some(name)) {
+            found = true;
+            out.extend(g.corners.iter().map(|c| c.v));
+        }
+        out.sort_unstable();
+        out.dedup();
+        found.then_some(out)
     }
 
     /// Every triangle's vertex indices, all groups together.
@@ -101,6 +130,17 @@ pub fn read(path: &Path) -> Result<ObjRead> {
     let mut mesh = Mesh::default();
     let mut warnings = Vec::new();
     let mut current: Option<usize> = None;
+    // Indices into `mesh.names` of the current object and groups.
+    let (mut object, mut groups): (Option<usize>, Vec<usize>) = (None, Vec::new());
+    fn name_index(mesh: &mut Mesh, name: &str) -> usize {
+        match mesh.names.iter().position(|n| n.name == name) {
+            Some(i) => i,
+            None => {
+                mesh.names.push(Named { name: name.to_string(), vertices: Vec::new() });
+                mesh.names.len() - 1
+            }
+        }
+    }
     let mut libraries: Vec<PathBuf> = Vec::new();
     for (i, raw) in text.lines().enumerate() {
         let ln = i + 1;
@@ -170,6 +210,9 @@ pub fn read(path: &Path) -> Result<ObjRead> {
                 for k in 1..poly.len() - 1 {
                     mesh.groups[g].corners.extend_from_slice(&[poly[0], poly[k], poly[k + 1]]);
                 }
+                for &n in object.iter().chain(&groups) {
+                    mesh.names[n].vertices.extend(poly.iter().map(|c| c.v));
+                }
             }
             "usemtl" => {
                 let name = line["usemtl".len()..].trim().to_string();
@@ -180,6 +223,13 @@ pub fn read(path: &Path) -> Result<ObjRead> {
                         mesh.groups.len() - 1
                     }
                 });
+            }
+            "o" => {
+                let name = line[1..].trim();
+                object = (!name.is_empty()).then(|| name_index(&mut mesh, name));
+            }
+            "g" => {
+                groups = line[1..].split_whitespace().map(|n| name_index(&mut mesh, n)).collect();
             }
             "mtllib" => {
                 let dir = path.parent().unwrap_or(Path::new("."));
@@ -192,6 +242,10 @@ pub fn read(path: &Path) -> Result<ObjRead> {
         return Err(Error::format(path, Location::File, "no vertices ('v' lines): not an OBJ mesh"));
     }
     mesh.groups.retain(|g| !g.corners.is_empty());
+    for n in &mut mesh.names {
+        n.vertices.sort_unstable();
+        n.vertices.dedup();
+    }
     for lib in libraries {
         match tobj::load_mtl(&lib) {
             Ok((mats, _)) => {

@@ -423,6 +423,8 @@ pub fn generate(seed: u64) -> Result<Sample> {
         regions: layout_regions,
         nodes: default_hierarchy(),
         bind: labels.iter().cloned().zip(bound.iter().map(|&v| v as usize)).collect(),
+        deform: Default::default(),
+        attach: Vec::new(),
         lines: Default::default(),
     };
 
@@ -557,7 +559,8 @@ pub fn long_take(frames: usize, markers: usize) -> Result<Take> {
 
 /// The sample's layout with its markers re-bound to vertices of another face mesh, to try the
 /// sample take on it: the sample's marker positions (x, y) are mapped onto the bounding box of
-/// the front-facing (+Z) vertices among `candidates`, and each marker takes the nearest free one.
+/// the front-facing (+Z) vertices among `candidates`, and each face marker takes the nearest free one
+/// (the head markers are left unbound).
 /// Both faces are taken to face +Z with +Y up.
 pub fn rebind(sample: &Sample, mesh: &crate::mesh::Mesh, candidates: std::ops::Range<usize>) -> Layout {
     let normals = crate::build::vertex_normals(&mesh.positions, &mesh.triangles());
@@ -569,7 +572,9 @@ pub fn rebind(sample: &Sample, mesh: &crate::mesh::Mesh, candidates: std::ops::R
         }
         b
     };
-    let labels: Vec<String> = sample.layout.bind.keys().cloned().collect();
+    // The head markers of the sample sit where the other face has no counterpart: not bound.
+    let labels: Vec<String> =
+        sample.layout.bind.keys().filter(|l| !sample.layout.stabilize.contains(l)).cloned().collect();
     let src: Vec<[f64; 3]> = labels.iter().map(|l| sample.mesh.position(sample.layout.bind[l])).collect();
     let sb = bbox(&mut src.iter().filter(|p| p[2] > 0.0).map(|p| [p[0], p[1]]));
     let tb = bbox(&mut front.iter().map(|&v| {
@@ -578,6 +583,7 @@ pub fn rebind(sample: &Sample, mesh: &crate::mesh::Mesh, candidates: std::ops::R
     }));
     let mut taken = std::collections::HashSet::new();
     let mut layout = sample.layout.clone();
+    layout.bind.retain(|l, _| labels.contains(l));
     for (label, p) in labels.iter().zip(&src) {
         let x = tb[0] + (p[0] - sb[0]) / (sb[2] - sb[0]) * (tb[2] - tb[0]);
         let y = tb[1] + (p[1] - sb[1]) / (sb[3] - sb[1]) * (tb[3] - tb[1]);

@@ -154,3 +154,40 @@ pub fn glb_parts(bytes: &[u8]) -> (serde_json::Value, Vec<u8>) {
     let n = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
     (serde_json::from_slice(&bytes[20..20 + n]).unwrap(), bytes[20 + n + 8..].to_vec())
 }
+
+/// How closely a surface follows the sample's truth over the face: error (mm) and crease (the
+/// mean norm of the Laplacian of the error field, mm/cm^2).
+pub struct Quality {
+    pub mean: f64,
+    pub p95: f64,
+    pub crease: f64,
+}
+
+/// The vertices the sample's truth moves (its actions and the jaw): the face.
+pub fn face_vertices(s: &orthoblend::sample::Sample) -> Vec<usize> {
+    let mut moving = vec![false; s.mesh.vertices()];
+    for a in &s.truth.actions {
+        a.vertices.iter().for_each(|&v| moving[v as usize] = true);
+    }
+    s.truth.jaw_vertices.iter().for_each(|&v| moving[v as usize] = true);
+    (0..moving.len()).filter(|&v| moving[v]).collect()
+}
+
+/// The [`Quality`] of per-frame error fields (`vertices x 3`, mm) over the `face` vertices.
+pub fn quality(mesh: &orthoblend::mesh::Mesh, face: &[usize], fields: impl Iterator<Item = Vec<f64>>) -> Quality {
+    let tris = mesh.triangles();
+    let (mut errors, mut creases) = (Vec::new(), Vec::new());
+    for field in fields {
+        let lap = orthoblend::mesh::biharmonic::laplacian_norms(&mesh.positions, &tris, &field);
+        for &v in face {
+            errors.push((0..3).map(|a| field[v * 3 + a].powi(2)).sum::<f64>().sqrt());
+            creases.push(lap[v]);
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    Quality {
+        mean: errors.iter().sum::<f64>() / errors.len() as f64,
+        p95: errors[errors.len() * 95 / 100],
+        crease: creases.iter().sum::<f64>() / creases.len() as f64,
+    }
+}
