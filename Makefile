@@ -76,6 +76,7 @@ bench:
 # blendshapes, a frame, an edit with and without propagation (the paper's figures 6 to 9), and
 # the edited weight curves over the original.
 IMG := target/images
+ICT := ../shared/data/meshes/ict-facekit/generic_neutral_mesh.obj
 images: build
 	@mkdir -p $(IMG) docs/images
 	$(BIN) -q build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o $(IMG)/face.glb
@@ -87,6 +88,12 @@ images: build
 	$(BIN) -q preview $(IMG)/face.glb --compare $(IMG)/edited.glb --compare $(IMG)/propagated.glb --compare $(IMG)/constrained.glb --time 2.5 --size 1600x560 --captions 'original,edit: jaw_1 = 3,propagated,lower lip locked' -o docs/images/edit.png
 	$(BIN) -q plot $(IMG)/propagated.glb --compare $(IMG)/face.glb --region lower_lip -o docs/images/weights.png
 	@echo "images: wrote docs/images/blendshapes.png, frame.png, edit.png, weights.png"
+	@if [ -f $(ICT) ]; then \
+		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml --deform fpd -o $(IMG)/ict_fpd.glb && \
+		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml -o $(IMG)/ict.glb && \
+		$(BIN) -q preview $(IMG)/ict_fpd.glb --compare $(IMG)/ict.glb --time 1.0 --size 1400x820 --captions 'feature-point falloff,biharmonic' -o docs/images/deformation.png && \
+		echo "images: wrote docs/images/deformation.png (the ICT head, both deformations)"; \
+	else echo "notice: $(ICT) is absent; docs/images/deformation.png is left as it is"; fi
 
 # Regenerate the committed sample (tests check that samples/ is what this writes).
 sample: build

@@ -37,6 +37,14 @@ fn build_paper_scale_ict(bencher: Bencher) {
         .bench_values(|take| build(take, mesh, layout, &BuildOptions::default()).expect("build"));
 }
 
+/// The same with the feature-point falloff, to compare the deformations in one run.
+#[divan::bench(sample_count = 5, sample_size = 1)]
+fn build_paper_scale_ict_fpd(bencher: Bencher) {
+    let Some((take, mesh, layout)) = ict() else { return };
+    let opts = BuildOptions { deform: orthoblend::build::Deform::Fpd, ..Default::default() };
+    bencher.with_inputs(|| take.clone()).bench_values(|take| build(take, mesh, layout, &opts).expect("build"));
+}
+
 #[divan::bench(sample_count = 5, sample_size = 1)]
 fn write_glb_paper_scale_ict(bencher: Bencher) {
     let Some((take, mesh, layout)) = ict() else { return };

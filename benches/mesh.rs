@@ -1,25 +1,43 @@
-//! Speed of the mesh stage (`make bench`; figures in docs/performance.md): deformation weights
-//! for the 26,719-vertex ICT-FaceKit head with 90 feature points (needs ../shared).
+//! Speed of the mesh stage (`make bench`; figures in docs/performance.md): binding and the
+//! deformation map for the 26,719-vertex ICT-FaceKit head with the 90 face markers of
+//! docs/ict-layout.toml, both methods in one run (needs ../shared).
 
 use divan::Bencher;
-use orthoblend::mesh::{obj, Deformation, Mesh};
+use orthoblend::layout::Layout;
+use orthoblend::mesh::{self, obj, Biharmonic, Deformation, Mesh};
+use orthoblend::mocap::stabilize;
+use orthoblend::model::Model;
 use std::sync::OnceLock;
 
 fn main() {
     divan::main();
 }
 
-fn ict() -> Option<&'static (Mesh, Vec<u32>)> {
-    static MESH: OnceLock<Option<(Mesh, Vec<u32>)>> = OnceLock::new();
-    MESH.get_or_init(|| {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("../shared/data/meshes/ict-facekit/generic_neutral_mesh.obj");
-        let mesh = obj::read(&path).ok()?.mesh;
-        // 90 feature points spread over the narrow face area (vertices 0-6705).
-        let points = (0..90u32).map(|i| i * 6705 / 90).collect();
-        Some((mesh, points))
+struct Ict {
+    mesh: Mesh,
+    layout: Layout,
+    model: Model,
+    points: Vec<u32>,
+}
+
+fn ict() -> Option<&'static Ict> {
+    static DATA: OnceLock<Option<Ict>> = OnceLock::new();
+    DATA.get_or_init(|| {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let mesh = obj::read(&root.join("../shared/data/meshes/ict-facekit/generic_neutral_mesh.obj")).ok()?.mesh;
+        let layout = Layout::read(&root.join("docs/ict-layout.toml")).ok()?;
+        let mut take = orthoblend::mocap::read(&root.join("samples/take.c3d"), &Default::default()).ok()?.take;
+        let resolved = layout.resolve(&take).ok()?;
+        stabilize::stabilize(&mut take, &resolved.stabilize).ok()?;
+        let model = Model::fit(&take, &layout, None).ok()?;
+        let points = model.markers.iter().filter_map(|m| layout.bind.get(m).map(|&v| v as u32)).collect();
+        Some(Ict { mesh, layout, model, points })
     })
     .as_ref()
+}
+
+fn skip() {
+    eprintln!("notice: ../shared is absent, skipping the ICT benchmark");
 }
 
 #[divan::bench(sample_count = 10, sample_size = 1)]
@@ -30,11 +48,30 @@ fn read_ict_obj() -> Option<usize> {
 }
 
 #[divan::bench(sample_count = 10, sample_size = 1)]
-fn deformation_weights_ict_90_markers(bencher: Bencher) {
-    let Some((mesh, points)) = ict() else {
-        eprintln!("notice: ../shared is absent, skipping the ICT benchmark");
-        return;
-    };
-    let tris = mesh.triangles();
-    bencher.bench(|| Deformation::new(&mesh.positions, &tris, points).expect("weights"));
+fn deformation_fpd_ict_90_markers(bencher: Bencher) {
+    let Some(d) = ict() else { return skip() };
+    let tris = d.mesh.triangles();
+    bencher.bench(|| Deformation::new(&d.mesh.positions, &tris, &d.points).expect("weights"));
+}
+
+#[divan::bench(sample_count = 10, sample_size = 1)]
+fn deformation_biharmonic_ict_90_markers(bencher: Bencher) {
+    let Some(d) = ict() else { return skip() };
+    let tris = d.mesh.triangles();
+    bencher.bench(|| Biharmonic::new(&d.mesh.positions, &tris, &d.points, &Default::default()).expect("weights"));
+}
+
+/// What `build` spends on the mesh before any target: binding (the similarity fit and the
+/// projection of unbound markers) plus the biharmonic map.
+#[divan::bench(sample_count = 10, sample_size = 1)]
+fn bind_and_biharmonic_ict_90_markers(bencher: Bencher) {
+    let Some(d) = ict() else { return skip() };
+    let mean: Vec<[f64; 3]> = d.model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let motion = vec![1.0; mean.len()];
+    bencher.bench(|| {
+        let input = mesh::BindInput { labels: &d.model.markers, mean: &mean, motion: &motion, rigid: &[] };
+        let binding = mesh::bind(&d.mesh, input, &d.layout.bind).expect("bind");
+        let points: Vec<u32> = binding.markers.iter().map(|m| m.vertex).collect();
+        Biharmonic::new(&d.mesh.positions, &d.mesh.triangles(), &points, &Default::default()).expect("weights")
+    });
 }

@@ -269,7 +269,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
             "the capture-to-mesh fit to the {} markers {} is off by {:.3} {mesh_units} RMS ({:.3} at most): \
              check their [bind] vertices",
             binding.fit.source,
-            binding.fit.markers.join(", "),
+            crate::mesh::bind::list_labels(&binding.fit.markers),
             binding.fit.rms_residual,
             binding.fit.max_residual
         ));
@@ -371,21 +371,21 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     if primitives.is_empty() {
         return Err(Error::Invalid("the mesh has no faces".into()));
     }
-    // Head motion in the mesh frame: R' = A R A^T, t' = c - R' c + s A t, in metres.
+    // Head motion in the mesh frame: R' = A R A^T (the quaternion conjugated by A's), t' = c - R' c
+    // + s A t, in metres.
     let head = (!opts.remove_head_motion).then(|| {
         let a = Matrix3::from_fn(|i, j| s.rotation[i][j]);
+        let qa = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(a));
         let c = nalgebra::Vector3::from(s.translation);
         let mut rot = Vec::with_capacity(take.frames);
         let mut tr = Vec::with_capacity(take.frames);
         for f in 0..take.frames {
             let [x, y, z, w] = motion.rotations[f].map(f64::from);
-            let r = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z))
-                .to_rotation_matrix()
-                .into_inner();
-            let r2 = a * r * a.transpose();
+            let q = qa * UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)) * qa.inverse();
             let t = nalgebra::Vector3::from(motion.translations[f].map(f64::from));
-            let t2 = (c - r2 * c + a * t * s.scale) * k as f64;
-            let q = UnitQuaternion::from_matrix(&r2);
+            let t2 = (c - q * c + a * t * s.scale) * k as f64;
+            // One hemisphere, so keys interpolate the short way.
+            let q = if q.w < 0.0 { -q.into_inner() } else { q.into_inner() };
             rot.push([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
             tr.push([t2.x as f32, t2.y as f32, t2.z as f32]);
         }

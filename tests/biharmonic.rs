@@ -224,3 +224,40 @@ fn attached_parts_follow_the_jaw_or_the_skin_and_other_parts_stay_still() {
     let e = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap_err().to_string();
     assert!(e.contains("'eyelashes'"), "{e}");
 }
+
+#[test]
+fn binding_uses_the_rigid_markers_and_falls_back_to_the_stillest_face_markers() {
+    let s = sample::generate(1).unwrap();
+    let mesh = obj::read(&common::root().join("samples/face.obj")).unwrap().mesh;
+    let build = |layout: &orthoblend::layout::Layout| {
+        orthoblend::build::build(s.take.clone(), &mesh, layout, &Default::default()).unwrap().report
+    };
+    // The sample's four head markers are bound where they really sit: the fit is exact to the
+    // noise, in centimetres (the capture's millimetres scaled to the mesh).
+    let r = build(&s.layout);
+    assert_eq!(r.binding.source, "rigid");
+    assert_eq!(r.binding.markers, ["HEAD1", "HEAD2", "HEAD3", "HEAD4"]);
+    assert!(r.binding.rms_residual < 0.01, "{}", r.binding.rms_residual);
+    assert!((r.scale - 0.1).abs() < 1e-3);
+    // Two bound head markers are too few: the stillest half of the face markers.
+    let mut two = s.layout.clone();
+    two.bind.remove("HEAD3");
+    two.bind.remove("HEAD4");
+    let r = build(&two);
+    assert_eq!(r.binding.source, "stillest");
+    assert_eq!(r.binding.markers.len(), 45);
+    assert!(
+        r.binding.markers.iter().all(|m| !m.starts_with("JAW") && !m.starts_with("LLIP")),
+        "{:?}",
+        r.binding.markers
+    );
+    // Head markers bound to the wrong vertices disagree with the mesh: noted, and not used.
+    let mut wrong = s.layout.clone();
+    let (a, b) = (wrong.bind["HEAD1"], wrong.bind["FH5"]);
+    wrong.bind.insert("HEAD1".into(), b);
+    wrong.bind.insert("HEAD2".into(), a + 40);
+    let r = build(&wrong);
+    assert_eq!(r.binding.source, "stillest");
+    assert!(r.binding.note.as_deref().is_some_and(|n| n.contains("HEAD1")), "{:?}", r.binding.note);
+    assert!(r.warnings.iter().any(|w| w.contains("stillest face markers instead")), "{:?}", r.warnings);
+}

@@ -215,3 +215,49 @@ fn unbound_markers_are_projected_onto_the_surface() {
     let e = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap_err().to_string();
     assert!(e.contains("at least 4"), "{e}");
 }
+
+#[test]
+fn the_ict_worked_example_moves_the_lower_teeth_with_the_jaw_and_holds_the_rest_still() {
+    let Some(path) = common::shared("data/meshes/ict-facekit/generic_neutral_mesh.obj") else { return };
+    let mesh = obj::read(&path).unwrap().mesh;
+    let layout = orthoblend::layout::Layout::read(&common::root().join("docs/ict-layout.toml")).unwrap();
+    let take = orthoblend::mocap::read(&common::root().join("samples/take.c3d"), &Default::default()).unwrap().take;
+    let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).unwrap();
+    let r = &asset.report;
+    assert_eq!(r.deformation.attached, vec![("vertices 19247-21450".to_string(), 2204)]);
+    assert_eq!(r.binding.source, "stillest", "the head markers are not bound in the example");
+    // Upper teeth (17039-19246), eyeballs (21451-24590): still under every blendshape.
+    for t in &asset.target_positions {
+        assert!(
+            (17039..19247).chain(21451..24591).all(|v| t[v * 3..v * 3 + 3] == [0.0; 3]),
+            "upper teeth or eyes move"
+        );
+    }
+    // Per frame, the lower teeth's mean displacement follows the jaw markers' mean displacement.
+    let jaw: Vec<usize> =
+        asset.marker_labels.iter().enumerate().filter(|(_, l)| l.starts_with("JAW")).map(|(i, _)| i).collect();
+    let n = asset.names.len();
+    let (mut dot, mut tt, mut jj) = (0.0f64, 0.0f64, 0.0f64);
+    for f in 0..asset.weights.frames {
+        let w = &asset.weights.values[f * n..(f + 1) * n];
+        let mean = |rows: &mut dyn Iterator<Item = usize>, of: &dyn Fn(usize, usize) -> f32| {
+            let (mut m, mut c) = ([0.0f64; 3], 0.0);
+            for v in rows {
+                for (a, m) in m.iter_mut().enumerate() {
+                    *m += (0..n).map(|t| w[t] as f64 * of(t, v * 3 + a) as f64).sum::<f64>();
+                }
+                c += 1.0;
+            }
+            m.map(|x| x / c)
+        };
+        let teeth = mean(&mut (19247..21451).step_by(37), &|t, i| asset.target_positions[t][i]);
+        let markers = mean(&mut jaw.iter().copied(), &|t, i| asset.marker_targets[t][i]);
+        for a in 0..3 {
+            dot += teeth[a] * markers[a];
+            tt += teeth[a] * teeth[a];
+            jj += markers[a] * markers[a];
+        }
+    }
+    let (correlation, ratio) = (dot / (tt * jj).sqrt(), (tt / jj).sqrt());
+    assert!(correlation > 0.9 && (0.4..1.6).contains(&ratio), "correlation {correlation}, ratio {ratio}");
+}

@@ -133,7 +133,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             "orthoblend: fitted to the {} {} markers ({}), residual {:.4} {units} RMS, {:.4} at most",
             r.binding.markers.len(),
             r.binding.source,
-            r.binding.markers.join(", "),
+            orthoblend::mesh::bind::list_labels(&r.binding.markers),
             r.binding.rms_residual,
             r.binding.max_residual,
         );
@@ -147,6 +147,13 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
                 d.seconds
             ),
             _ => eprintln!("orthoblend: feature-point deformation (geodesic falloff), {:.2} s", d.seconds),
+        }
+        if d.largest_dropped > 0.0 {
+            eprintln!(
+                "orthoblend: target offsets up to {} um stored as zero (the largest dropped: {:.3} um)",
+                orthoblend::build::ZERO_OFFSET * 1e6,
+                d.largest_dropped * 1e6
+            );
         }
         for (part, n) in &d.attached {
             eprintln!("orthoblend:   part '{part}' ({n} vertices) attached as the layout says");

@@ -167,6 +167,16 @@ fn closest_on_triangle(p: Vector3<f64>, a: Vector3<f64>, b: Vector3<f64>, c: Vec
     a + ab * (vb * denom) + ac * (vc * denom)
 }
 
+/// `labels` for a message: the first few, and how many more.
+pub fn list_labels(labels: &[String]) -> String {
+    const SHOWN: usize = 6;
+    let mut s = labels.iter().take(SHOWN).cloned().collect::<Vec<_>>().join(", ");
+    if labels.len() > SHOWN {
+        s.push_str(&format!(" and {} more", labels.len() - SHOWN));
+    }
+    s
+}
+
 /// The rigid markers are not used when their fit's RMS residual exceeds this fraction of their
 /// RMS spread on the mesh.
 const RIGID_TOLERANCE: f64 = 0.1;
@@ -248,7 +258,7 @@ pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -
             still.note = Some(format!(
                 "the bound rigid markers {} fit the mesh only to {:.3} RMS ({:.0}% of their spread); \
                  fitted to the stillest face markers instead",
-                fit.markers.join(", "),
+                list_labels(&fit.markers),
                 fit.rms_residual,
                 100.0 * fit.rms_residual / spread
             ));
