@@ -96,6 +96,22 @@ pub struct AssetModel {
     pub frames: Option<usize>,
 }
 
+impl Asset {
+    /// The per-frame weights in sigmas, whatever range the asset stores.
+    pub fn sigma_weights(&self) -> Weights {
+        let mut w = self.weights.clone();
+        if let Some(ranges) = &self.model.unit_ranges {
+            let n = w.names.len();
+            for frame in w.values.chunks_exact_mut(n) {
+                for (v, &r) in frame.iter_mut().zip(ranges) {
+                    *v = ((*v as f64 - 0.5) * 2.0 * r) as f32;
+                }
+            }
+        }
+        w
+    }
+}
+
 impl AssetModel {
     /// The unit-range `R` of each of `targets` (asset target names), matched by name; `None`
     /// for targets the model does not know and for every target of a sigma-range asset.
@@ -172,6 +188,22 @@ pub struct DeformReport {
 /// far tail, which decays but never vanishes, does not make sparse targets dense.
 pub const ZERO_OFFSET: f32 = 1e-6;
 
+/// How an asset stores its weights; every command speaks sigmas either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WeightRange {
+    /// In [0, 1], 0.5 = the mean face (see [`AssetModel::unit_ranges`]): what every client keeps
+    /// (Blender's sliders and gltfpack's 8-bit weights clamp to [0, 1]).
+    #[default]
+    Unit,
+    /// In standard deviations of the capture, 0 = the mean face.
+    Sigma,
+}
+
+/// Normal deltas at most this long (a turn of 0.06 degrees, invisible in shading) are stored as
+/// exact zeros, for the same reason.
+pub const ZERO_NORMAL: f32 = 1e-3;
+
 /// How the weight animation is keyed.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum Interpolation {
@@ -191,8 +223,8 @@ pub struct BuildOptions {
     pub remove_head_motion: bool,
     /// Distance (mesh units) above which a marker's distance from the surface is warned about.
     pub warn_distance: Option<f64>,
-    /// Store weights in [0, 1] (see [`AssetModel::unit_ranges`]).
-    pub unit_weights: bool,
+    /// How weights are stored.
+    pub weights: WeightRange,
     /// How the mesh follows the markers.
     pub deform: Deform,
 }
@@ -330,11 +362,17 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         let row = &shapes[t * d..(t + 1) * d];
         let mdp: Vec<f32> = row.chunks_exact(3).flat_map(|c| s.vector([c[0], c[1], c[2]]).map(|x| x as f32)).collect();
         let delta = deformation.apply(&mdp);
-        let moved: Vec<f32> = base.iter().zip(&delta).map(|(b, d)| b + d).collect();
-        let normals = vertex_normals(&moved, &triangles);
-        target_normals.push(normals.iter().zip(&base_normals).map(|(a, b)| a - b).collect());
         let mut offsets: Vec<f32> = delta.iter().map(|x| x * k).collect();
         report.largest_dropped = report.largest_dropped.max(drop_tiny(&mut offsets) as f64);
+        let moved: Vec<f32> = base.iter().zip(&offsets).map(|(b, o)| b + o / k).collect();
+        let normals = vertex_normals(&moved, &triangles);
+        let mut normal_deltas: Vec<f32> = normals.iter().zip(&base_normals).map(|(a, b)| a - b).collect();
+        for n in normal_deltas.chunks_exact_mut(3) {
+            if n[0] * n[0] + n[1] * n[1] + n[2] * n[2] <= ZERO_NORMAL * ZERO_NORMAL {
+                n.fill(0.0);
+            }
+        }
+        target_normals.push(normal_deltas);
         target_positions.push(offsets);
         marker_targets.push(mdp.iter().map(|x| x * k).collect());
     }
@@ -450,7 +488,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         },
         report,
     };
-    if opts.unit_weights {
+    if opts.weights == WeightRange::Unit {
         to_unit_range(&mut asset);
     }
     Ok(asset)

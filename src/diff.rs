@@ -3,7 +3,8 @@
 //! transform does not count as a change), animations by name with every curve compared on the
 //! union of both files' key times, and the orthoblend model data.
 //!
-//! One tolerance applies to every number in the file's own units (metres, weights, seconds).
+//! One tolerance applies to every number in the file's own units (metres, seconds), and to weights
+//! in sigmas wherever an orthoblend asset says it stores them in the unit range.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -12,7 +13,7 @@ use nalgebra::{Matrix4, Vector4};
 use serde::Serialize;
 
 use crate::error::Result;
-use crate::gltf::read::track;
+use crate::gltf::read::{decode_unit, track};
 use crate::gltf::Source;
 
 /// One difference found.
@@ -96,6 +97,14 @@ impl Side {
         let x = self.src.doc.as_json().extras.as_ref()?;
         let v: serde_json::Value = serde_json::from_str(x.get()).ok()?;
         v.get("orthoblend").cloned()
+    }
+
+    /// Per target of `names`, the unit range to decode its stored weights with (`None`: as stored).
+    fn unit_ranges(&self, names: &[String]) -> Vec<Option<f64>> {
+        self.extras_model()
+            .and_then(|m| serde_json::from_value::<crate::build::AssetModel>(m).ok())
+            .map(|m| m.unit_ranges_for(names))
+            .unwrap_or_else(|| vec![None; names.len()])
     }
 }
 
@@ -332,13 +341,17 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
                 _ => (["x", "y", "z"].map(String::from).to_vec(), vec![]),
             };
             let wb = if wb.is_empty() { wa.clone() } else { wb };
-            let (ta, tb) = match (track(&sa.src, p, wa.len()), track(&sb.src, q, wb.len())) {
+            let (mut ta, mut tb) = match (track(&sa.src, p, wa.len()), track(&sb.src, q, wb.len())) {
                 (Ok(a), Ok(b)) => (a, b),
                 (Err(e), _) | (_, Err(e)) => {
                     d.push(format!("animation '{name}' {ch}"), e.to_string(), None);
                     continue;
                 }
             };
+            if prop == gltf::animation::Property::MorphTargetWeights {
+                decode_unit(&mut ta, &sa.unit_ranges(&wa));
+                decode_unit(&mut tb, &sb.unit_ranges(&wb));
+            }
             let mut times: Vec<f64> = ta.times.iter().chain(&tb.times).map(|&t| t as f64).collect();
             times.sort_by(f64::total_cmp);
             times.dedup();

@@ -164,7 +164,7 @@ fn inspect_summarises_gltf_files() {
     assert_eq!(take["channels"][0]["keys"], 1200);
     assert_eq!(r["model"]["regions"].as_array().unwrap().len(), 10);
     assert_eq!(r["model"]["mesh_units"], "cm");
-    assert_eq!(r["model"]["weights"], "sigma");
+    assert_eq!(r["model"]["weights"], "unit", "the default range");
     assert_eq!(r["model"]["frames"], 1200);
     let text = String::from_utf8(orthoblend().arg("inspect").arg(&glb).assert().success().get_output().stdout.clone())
         .unwrap();

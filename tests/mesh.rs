@@ -222,7 +222,9 @@ fn the_ict_worked_example_moves_the_lower_teeth_with_the_jaw_and_holds_the_rest_
     let mesh = obj::read(&path).unwrap().mesh;
     let layout = orthoblend::layout::Layout::read(&common::root().join("docs/ict-layout.toml")).unwrap();
     let take = orthoblend::mocap::read(&common::root().join("samples/take.c3d"), &Default::default()).unwrap().take;
-    let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).unwrap();
+    // Sigma weights: the stored weights times the targets are the displacements.
+    let opts = orthoblend::build::BuildOptions { weights: orthoblend::build::WeightRange::Sigma, ..Default::default() };
+    let asset = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
     let r = &asset.report;
     assert_eq!(r.deformation.attached, vec![("vertices 19247-21450".to_string(), 2204)]);
     assert_eq!(r.binding.source, "stillest", "the head markers are not bound in the example");

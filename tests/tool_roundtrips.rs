@@ -61,7 +61,7 @@ fn gltfpack_outputs_reconstruct_a_unit_range_take() {
     let Some(clients) = common::clients() else { return };
     let dir = tempfile::tempdir().unwrap();
     let original = dir.path().join("unit.glb");
-    common::build_sample(&original, &["--weights", "unit"]);
+    common::build_sample(&original, &[]);
     let reference = common::reconstruct(&original, None);
     // gltfpack resamples to 30 Hz and stores weights in 8 bits; -noq keeps float geometry only.
     for args in [&[][..], &["-noq"][..]] {
@@ -84,7 +84,7 @@ fn gltfpack_clamping_of_sigma_weights_is_reported() {
     let Some(clients) = common::clients() else { return };
     let dir = tempfile::tempdir().unwrap();
     let original = dir.path().join("sigma.glb");
-    common::build_sample(&original, &[]);
+    common::build_sample(&original, &["--weights", "sigma"]);
     let out = dir.path().join("packed.glb");
     run(Command::new(tool(&clients, "gltfpack")).arg("-i").arg(&original).arg("-o").arg(&out));
     let model = orthoblend::gltf::read_model(&original).unwrap();
@@ -144,7 +144,7 @@ fn a_blender_edit_shows_in_its_region_and_nowhere_else() {
     let Some(bl) = common::blender() else { return };
     let dir = tempfile::tempdir().unwrap();
     let original = dir.path().join("unit.glb");
-    common::build_sample(&original, &["--weights", "unit"]);
+    common::build_sample(&original, &[]);
     let reference = common::reconstruct(&original, None);
     let jaw = region_markers(&original, "jaw");
     let rate = orthoblend::gltf::read_model(&original).unwrap().model.rate;
@@ -194,7 +194,7 @@ fn blender_clamps_sigma_weights_outside_its_sliders() {
     let Some(bl) = common::blender() else { return };
     let dir = tempfile::tempdir().unwrap();
     let original = dir.path().join("sigma.glb");
-    common::build_sample(&original, &[]);
+    common::build_sample(&original, &["--weights", "sigma"]);
     let out = dir.path().join("out.glb");
     let report = blender(&bl, &original, &out, "keys", &[]);
     // Blender widens a slider only from the first key, so most sigma weights fall outside and
@@ -252,5 +252,86 @@ fn edited_files_stay_valid_whatever_tool_wrote_them() {
                 out.display()
             );
         }
+    }
+}
+
+/// The sample face with a marker-less part of its own material (a box inside the head), so its
+/// primitive's morph targets are all zero: accessors without data.
+fn build_with_a_still_part(dir: &Path) -> PathBuf {
+    let samples = common::root().join("samples");
+    let mut obj = std::fs::read_to_string(samples.join("face.obj")).unwrap();
+    let base = obj.lines().filter(|l| l.starts_with("v ")).count();
+    obj.push_str("o still\nusemtl still\n");
+    for k in 0..8 {
+        let d = |bit: usize| if k >> bit & 1 == 1 { 0.5 } else { -0.5 };
+        obj.push_str(&format!("v {} {} {}\n", d(0), d(1) - 2.0, d(2)));
+    }
+    for q in [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]] {
+        obj.push_str(&format!("f {} {} {} {}\n", base + 1 + q[0], base + 1 + q[1], base + 1 + q[2], base + 1 + q[3]));
+    }
+    let mesh = dir.join("face.obj");
+    std::fs::write(&mesh, obj).unwrap();
+    std::fs::copy(samples.join("face.mtl"), dir.join("face.mtl")).unwrap();
+    let out = dir.join("still.glb");
+    assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .args(["-q", "build", "--mocap"])
+        .arg(samples.join("take.c3d"))
+        .arg("--mesh")
+        .arg(&mesh)
+        .arg("--layout")
+        .arg(samples.join("layout.toml"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success();
+    out
+}
+
+#[test]
+fn zero_targets_without_data_pass_every_client() {
+    let Some(clients) = common::clients() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let original = build_with_a_still_part(dir.path());
+    let (json, _) = common::glb_parts(&std::fs::read(&original).unwrap());
+    let still = &json["meshes"][0]["primitives"][1]["targets"];
+    assert_eq!(still.as_array().unwrap().len(), 30);
+    for t in still.as_array().unwrap() {
+        for attr in ["POSITION", "NORMAL"] {
+            let a = &json["accessors"][t[attr].as_u64().unwrap() as usize];
+            assert!(a.get("bufferView").is_none() && a.get("sparse").is_none(), "{attr}: {a}");
+        }
+    }
+    // The validator.
+    let v = Command::new("node").arg(clients.join("validate.mjs")).arg(&original).output().unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&v.stdout).unwrap();
+    assert_eq!(report["issues"]["numErrors"], 0, "{:#}", report["issues"]);
+    assert_eq!(report["issues"]["numWarnings"], 0, "{:#}", report["issues"]);
+    // three.js plays it.
+    let three = Command::new("node")
+        .arg(clients.join("three_weights.mjs"))
+        .arg(&original)
+        .args(["take", "0", "2.5"])
+        .output()
+        .unwrap();
+    assert!(three.status.success(), "three.js: {}", String::from_utf8_lossy(&three.stderr));
+    let reference = common::reconstruct(&original, None);
+    // glTF-Transform and gltfpack read it and their outputs give back the take.
+    for transform in ["dedup", "prune", "quantize", "sparse"] {
+        let out = dir.path().join(format!("{transform}.glb"));
+        run(Command::new(tool(&clients, "gltf-transform")).arg(transform).arg(&original).arg(&out));
+        let (_, max) = common::take_error(&reference, &common::reconstruct(&out, Some(&original)));
+        assert!(max < 1e-3, "glTF-Transform {transform}: {max} mm");
+    }
+    let out = dir.path().join("packed.glb");
+    run(Command::new(tool(&clients, "gltfpack")).args(["-af", "0", "-i"]).arg(&original).arg("-o").arg(&out));
+    let (_, max) = common::take_error(&reference, &common::reconstruct(&out, Some(&original)));
+    assert!(max < 0.25, "gltfpack: {max} mm");
+    // Blender imports it and exports it with the keys kept.
+    if let Some(bl) = common::blender() {
+        let out = dir.path().join("blender.glb");
+        blender(&bl, &original, &out, "keys", &[]);
+        let (_, max) = common::take_error(&reference, &common::reconstruct(&out, Some(&original)));
+        assert!(max < 1e-2, "Blender: {max} mm");
     }
 }

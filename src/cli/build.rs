@@ -28,11 +28,11 @@ enum Keys {
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum WeightRange {
+    /// Weights in [0, 1] (0.5 = the mean face), which every client keeps: Blender's sliders and
+    /// gltfpack's 8-bit weights clamp to [0, 1]. The range of each blendshape is in the model.
+    Unit,
     /// Weights in standard deviations of the capture (1.0 = one sigma, 0 = the mean face).
     Sigma,
-    /// Weights in [0, 1] (0.5 = the mean face), for tools that clamp weights: Blender's
-    /// sliders, gltfpack's 8-bit weights. The range of each blendshape is in the model.
-    Unit,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -72,7 +72,7 @@ pub struct Args {
     #[arg(long, value_enum, default_value = "biharmonic")]
     deform: DeformMethod,
     /// How weights are stored.
-    #[arg(long, value_enum, default_value = "sigma")]
+    #[arg(long, value_enum, default_value = "unit")]
     weights: WeightRange,
     /// Also write the build report as JSON.
     #[arg(long)]
@@ -100,7 +100,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let opts = BuildOptions {
         interpolation,
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
-        unit_weights: matches!(a.weights, WeightRange::Unit),
+        weights: match a.weights {
+            WeightRange::Unit => orthoblend::build::WeightRange::Unit,
+            WeightRange::Sigma => orthoblend::build::WeightRange::Sigma,
+        },
         deform: match a.deform {
             DeformMethod::Biharmonic => Deform::Biharmonic,
             DeformMethod::Fpd => Deform::Fpd,
@@ -182,11 +185,13 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             );
         }
         eprintln!(
-            "orthoblend: wrote {} ({} bytes; {} morph-target accessors sparse, {} dense, sparse saved {} bytes)",
+            "orthoblend: wrote {} ({} bytes; morph-target accessors: {} sparse, {} dense, {} zero without data; \
+             {} bytes saved against dense)",
             a.output.display(),
             written.bytes,
             written.sparse_accessors,
             written.dense_accessors,
+            written.zero_accessors,
             written.sparse_saved_bytes
         );
     }

@@ -151,7 +151,14 @@ pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_js
         let root = gltf.document.as_json();
         root.validate(root, gltf_json::Path::new, &mut |path, error| {
             let at = path().to_string();
-            if !(at.starts_with("extensionsRequired") && error == gltf_json::validation::Error::Unsupported) {
+            let unsupported_extension =
+                at.starts_with("extensionsRequired") && error == gltf_json::validation::Error::Unsupported;
+            // gltf-json 1.4.1 asks every accessor for a buffer view or sparse values, but glTF
+            // 2.0 lets an accessor have neither: it is all zeros (our zero morph targets).
+            let zeros = at.starts_with("accessors[")
+                && at.ends_with("].bufferView")
+                && error == gltf_json::validation::Error::Missing;
+            if !unsupported_extension && !zeros {
                 problems.push(format!("{at}: {error}"));
             }
         });

@@ -265,8 +265,8 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
     if out.normalized() && unsigned && model.unit_ranges.is_none() {
         warnings.push(format!(
             "the weights are stored as unsigned normalized integers ({:?}), which cannot hold the negative \
-             weights of a sigma-range asset: a tool clamped them to [0, 1]. Build with `--weights unit` \
-             for such tools",
+             weights of a sigma-range asset: a tool clamped them to [0, 1]. Build with `--weights unit` (the default, \
+             not `--weights sigma`) for such tools",
             out.data_type()
         ));
     }
@@ -319,7 +319,7 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
 }
 
 /// Unit-range weights `u = 0.5 + w / (2 R)` back to sigmas, per target (`None`: left as is).
-fn decode_unit(t: &mut Track, ranges: &[Option<f64>]) {
+pub(crate) fn decode_unit(t: &mut Track, ranges: &[Option<f64>]) {
     unit_map(t, ranges, |v, r| (v - 0.5) * 2.0 * r, |d, r| d * 2.0 * r);
 }
 

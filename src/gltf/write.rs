@@ -26,10 +26,44 @@ pub struct WriteReport {
     pub sparse_accessors: usize,
     /// Morph-target accessors written dense (where sparse would be larger).
     pub dense_accessors: usize,
-    /// Bytes the sparse accessors saved against writing every target dense.
+    /// Morph-target accessors that are zero: no data at all (no buffer view; the specification
+    /// initialises such an accessor with zeros).
+    pub zero_accessors: usize,
+    /// Bytes the sparse and zero accessors saved against writing every target dense.
     pub sparse_saved_bytes: u64,
     /// What was left out (unreadable textures).
     pub warnings: Vec<String>,
+}
+
+/// A VEC3 float accessor without a buffer view: zeros, with `sparse` values over them if given.
+fn viewless_vec3(
+    count: usize,
+    min: Option<serde_json::Value>,
+    max: Option<serde_json::Value>,
+    sparse: Option<json::accessor::sparse::Sparse>,
+) -> json::Accessor {
+    json::Accessor {
+        buffer_view: None,
+        byte_offset: None,
+        count: USize64(count as u64),
+        component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::F32)),
+        extensions: None,
+        extras: None,
+        type_: Valid(json::accessor::Type::Vec3),
+        min,
+        max,
+        name: None,
+        normalized: false,
+        sparse,
+    }
+}
+
+/// How a morph-target accessor was written.
+#[derive(Clone, Copy, PartialEq)]
+enum Delta {
+    Zero,
+    Sparse,
+    Dense,
 }
 
 struct Bin {
@@ -104,15 +138,22 @@ impl Bin {
         })
     }
 
-    /// A VEC3 float accessor for morph-target deltas: sparse (no base buffer view, so zeros,
-    /// plus the non-zero elements) where that is smaller than dense.
-    fn deltas(&mut self, values: &[f32], bounds: bool) -> (json::Index<json::Accessor>, bool) {
+    /// A VEC3 float accessor for morph-target deltas: no data where every delta is zero, sparse
+    /// (no base buffer view, so zeros, plus the non-zero elements) where that is smaller than
+    /// dense, else dense.
+    fn deltas(&mut self, values: &[f32], bounds: bool) -> (json::Index<json::Accessor>, Delta) {
         let count = values.len() / 3;
         let nonzero: Vec<usize> = (0..count).filter(|&i| values[i * 3..i * 3 + 3].iter().any(|v| *v != 0.0)).collect();
+        if nonzero.is_empty() {
+            self.saved += (count * 12) as u64;
+            let zero = bounds.then(|| serde_json::json!([0.0, 0.0, 0.0]));
+            let accessor = self.root.push(viewless_vec3(count, zero.clone(), zero, None));
+            return (accessor, Delta::Zero);
+        }
         let wide = count > u16::MAX as usize;
         let sparse_bytes = nonzero.len() * (if wide { 4 } else { 2 } + 12);
-        if nonzero.is_empty() || sparse_bytes >= count * 12 {
-            return (self.floats(values, 3, bounds, Some(json::buffer::Target::ArrayBuffer)), false);
+        if sparse_bytes >= count * 12 {
+            return (self.floats(values, 3, bounds, Some(json::buffer::Target::ArrayBuffer)), Delta::Dense);
         }
         self.saved += (count * 12 - sparse_bytes) as u64;
         let idx: Vec<u8> = if wide {
@@ -137,38 +178,26 @@ impl Bin {
             (None, None)
         };
         let index_type = if wide { json::accessor::ComponentType::U32 } else { json::accessor::ComponentType::U16 };
-        let accessor = self.root.push(json::Accessor {
-            buffer_view: None,
-            byte_offset: None,
-            count: USize64(count as u64),
-            component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::F32)),
-            extensions: None,
-            extras: None,
-            type_: Valid(json::accessor::Type::Vec3),
-            min,
-            max,
-            name: None,
-            normalized: false,
-            sparse: Some(json::accessor::sparse::Sparse {
-                count: USize64(nonzero.len() as u64),
-                indices: json::accessor::sparse::Indices {
-                    buffer_view: iv,
-                    byte_offset: USize64(0),
-                    component_type: Valid(json::accessor::IndexComponentType(index_type)),
-                    extensions: None,
-                    extras: None,
-                },
-                values: json::accessor::sparse::Values {
-                    buffer_view: vv,
-                    byte_offset: USize64(0),
-                    extensions: None,
-                    extras: None,
-                },
+        let sparse = json::accessor::sparse::Sparse {
+            count: USize64(nonzero.len() as u64),
+            indices: json::accessor::sparse::Indices {
+                buffer_view: iv,
+                byte_offset: USize64(0),
+                component_type: Valid(json::accessor::IndexComponentType(index_type)),
                 extensions: None,
                 extras: None,
-            }),
-        });
-        (accessor, true)
+            },
+            values: json::accessor::sparse::Values {
+                buffer_view: vv,
+                byte_offset: USize64(0),
+                extensions: None,
+                extras: None,
+            },
+            extensions: None,
+            extras: None,
+        };
+        let accessor = self.root.push(viewless_vec3(count, min, max, Some(sparse)));
+        (accessor, Delta::Sparse)
     }
 
     fn indices(&mut self, values: &[u32]) -> json::Index<json::Accessor> {
@@ -286,7 +315,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
 
     // Face primitives; every primitive carries every target.
     let mut prims = Vec::new();
-    let (mut sparse, mut dense) = (0usize, 0usize);
+    let (mut sparse, mut dense, mut zero) = (0usize, 0usize, 0usize);
     for p in &asset.primitives {
         let mut attributes = BTreeMap::new();
         attributes.insert(
@@ -316,8 +345,13 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
             };
             let (pos, sp) = b.deltas(&gather(&asset.target_positions[t]), true);
             let (nrm, sn) = b.deltas(&gather(&asset.target_normals[t]), false);
-            sparse += sp as usize + sn as usize;
-            dense += (!sp) as usize + (!sn) as usize;
+            for d in [sp, sn] {
+                match d {
+                    Delta::Zero => zero += 1,
+                    Delta::Sparse => sparse += 1,
+                    Delta::Dense => dense += 1,
+                }
+            }
             morphs.push(json::mesh::MorphTarget { positions: Some(pos), normals: Some(nrm), tangents: None });
         }
         let material = p.material.map(|m| json::Index::new(m as u32));
@@ -441,6 +475,7 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         buffer_bytes: b.data.len() as u64,
         sparse_accessors: sparse,
         dense_accessors: dense,
+        zero_accessors: zero,
         sparse_saved_bytes: b.saved,
         warnings,
     })
