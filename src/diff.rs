@@ -93,18 +93,14 @@ impl Side {
             .unwrap_or_else(Matrix4::identity)
     }
 
+    /// The model data with its packed arrays restored (`None` where it is absent or unreadable).
     fn extras_model(&self) -> Option<serde_json::Value> {
-        let x = self.src.doc.as_json().extras.as_ref()?;
-        let v: serde_json::Value = serde_json::from_str(x.get()).ok()?;
-        v.get("orthoblend").cloned()
+        crate::gltf::model::model_json(&self.src).ok().flatten()
     }
 
-    /// Per target of `names`, the unit range to decode its stored weights with (`None`: as stored).
-    fn unit_ranges(&self, names: &[String]) -> Vec<Option<f64>> {
-        self.extras_model()
-            .and_then(|m| serde_json::from_value::<crate::build::AssetModel>(m).ok())
-            .map(|m| m.unit_ranges_for(names))
-            .unwrap_or_else(|| vec![None; names.len()])
+    /// The orthoblend model, when the file carries a readable one.
+    fn model(&self) -> Option<crate::build::AssetModel> {
+        self.extras_model().and_then(|m| serde_json::from_value(m).ok())
     }
 }
 
@@ -349,8 +345,14 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
                 }
             };
             if prop == gltf::animation::Property::MorphTargetWeights {
-                decode_unit(&mut ta, &sa.unit_ranges(&wa));
-                decode_unit(&mut tb, &sb.unit_ranges(&wb));
+                // Weights in sigmas; a file that lost its model (a tool dropped it) is read with
+                // the other file's, as `--model` would.
+                let (ma, mb) = (sa.model(), sb.model());
+                let ranges = |m: Option<&crate::build::AssetModel>, names: &[String]| {
+                    m.map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(names))
+                };
+                decode_unit(&mut ta, &ranges(ma.as_ref().or(mb.as_ref()), &wa));
+                decode_unit(&mut tb, &ranges(mb.as_ref().or(ma.as_ref()), &wb));
             }
             let mut times: Vec<f64> = ta.times.iter().chain(&tb.times).map(|&t| t as f64).collect();
             times.sort_by(f64::total_cmp);

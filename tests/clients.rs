@@ -160,7 +160,12 @@ fn mtl_textures_are_embedded_and_the_validator_has_nothing_to_say() {
     let issues = &report["issues"];
     assert_eq!(issues["numErrors"], 0, "{issues:#}");
     assert_eq!(issues["numWarnings"], 0, "{issues:#}");
-    assert_eq!(issues["numInfos"], 0, "with a texture the UVs are used: {issues:#}");
+    // With a texture the UVs are used; the one object nothing refers to is the model's arrays.
+    let infos: Vec<&str> =
+        issues["messages"].as_array().unwrap().iter().map(|m| m["pointer"].as_str().unwrap()).collect();
+    let (json, _) = common::glb_parts(&std::fs::read(&out).unwrap());
+    assert_eq!(infos.len(), 1, "{issues:#}");
+    assert_eq!(json.pointer(infos[0]).unwrap()["name"], "orthoblend.model", "{issues:#}");
     assert_eq!(report["info"]["hasTextures"], true);
 
     // A texture that is not there is left out with a warning, not an error.

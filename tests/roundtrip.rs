@@ -122,3 +122,32 @@ fn real_vicon_nexus_csv_reads_with_and_without_its_header() {
     assert_eq!(bare.positions, full.positions);
     assert_eq!(bare.valid, full.valid);
 }
+
+#[test]
+fn the_model_travels_in_binary_exactly_and_a_dropped_copy_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let glb = dir.path().join("face.glb");
+    common::build_sample(&glb, &[]);
+    let bytes = std::fs::read(&glb).unwrap();
+    let json_chunk = u32::from_le_bytes(bytes[12..16].try_into().unwrap());
+    assert!(json_chunk <= 100_000, "the JSON chunk is {json_chunk} bytes");
+    // Every bit of the model comes back.
+    let s = common::root().join("samples");
+    let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
+    let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
+    let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
+    let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).unwrap();
+    let read = orthoblend::gltf::read_model(&glb).unwrap();
+    assert_eq!(serde_json::to_value(&read).unwrap(), serde_json::to_value(&asset.model).unwrap());
+    // A file whose model arrays no longer match their checksum (a tool rewrote the data) is
+    // refused with the way out, never read as another model.
+    let (mut json, bin) = common::glb_parts(&bytes);
+    json["extras"]["orthoblend"]["data"]["fnv1a"] = serde_json::json!("0000000000000000");
+    let broken = dir.path().join("broken.glb");
+    std::fs::write(&broken, common::glb(&json, &bin)).unwrap();
+    let e = orthoblend::gltf::read_model(&broken).unwrap_err().to_string();
+    assert!(e.contains("orthoblend.model") && e.contains("--model"), "{e}");
+    // With --model the file still reconstructs.
+    let imported = orthoblend::gltf::import_with_model(&broken, None, Some(read)).unwrap();
+    assert_eq!(imported.names.len(), 30);
+}

@@ -47,12 +47,17 @@ fn gltf_transform_outputs_reconstruct_the_take() {
     ] {
         let out = dir.path().join(format!("{transform}.glb"));
         run(Command::new(tool(&clients, "gltf-transform")).arg(transform).arg(&original).arg(&out));
-        let take = common::reconstruct(&out, None);
+        // prune (also run by quantize) drops the model's arrays, which nothing else refers to:
+        // those outputs read with --model.
+        let dropped = matches!(transform, "quantize" | "prune");
+        assert_eq!(orthoblend::gltf::read_model(&out).is_err(), dropped, "{transform}");
+        let take = common::reconstruct(&out, dropped.then_some(original.as_path()));
         let (rms, max) = common::take_error(&reference, &take);
         assert!(max <= max_mm, "{transform}: max {max} mm (rms {rms})");
         // Quantized positions are within 0.1 mm of the originals, so the assets mean the same.
         let report = orthoblend::diff::diff(&original, &out, 1e-4).unwrap();
-        assert_eq!(report.equal, same, "{transform}: {:#?}", report.differences);
+        let real: Vec<_> = report.differences.iter().filter(|d| !(dropped && d.what == "model")).collect();
+        assert_eq!(real.is_empty(), same, "{transform}: {real:#?}");
     }
 }
 
@@ -230,6 +235,8 @@ fn edited_files_stay_valid_whatever_tool_wrote_them() {
                 .arg("-o")
                 .arg(&out)
                 .args(["--set", "jaw_1=1@1..2", "--key", "forehead_1@0.5=2"])
+                .arg("--model")
+                .arg(&original)
                 .assert()
                 .success();
             let v = Command::new("node").arg(clients.join("validate.mjs")).arg(&out).output().unwrap();
@@ -240,6 +247,13 @@ fn edited_files_stay_valid_whatever_tool_wrote_them() {
             let d = orthoblend::diff::diff(input, &out, 1e-4).unwrap();
             let mut what: Vec<&str> = d.differences.iter().map(|x| x.what.as_str()).collect();
             what.sort();
+            // glTF-Transform's quantize prunes the model's unreferenced arrays; the edit, given
+            // --model, writes them back.
+            if orthoblend::gltf::read_model(input).is_err() {
+                assert!(d.differences.iter().any(|x| x.what == "model" && x.detail == "only in B"), "{what:?}");
+                what.retain(|w| *w != "model");
+                assert!(orthoblend::gltf::read_model(&out).is_ok(), "the edited file carries the model again");
+            }
             assert_eq!(
                 what,
                 [

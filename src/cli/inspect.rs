@@ -87,6 +87,14 @@ fn run_gltf(a: &Args) -> Result<ExitCode> {
         )?;
         writeln!(out, "              regions: {}", regions.join(", "))?;
         writeln!(out, "              hierarchy: {}", nodes.join(", "))?;
+        writeln!(
+            out,
+            "              model: {} bytes of JSON, {} bytes of arrays in accessor 'orthoblend.model'",
+            m.json_bytes, m.binary_bytes
+        )?;
+    }
+    if let Some(p) = &r.model_problem {
+        writeln!(out, "  orthoblend  {p}")?;
     }
     Ok(ExitCode::SUCCESS)
 }

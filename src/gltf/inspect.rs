@@ -7,7 +7,7 @@
 use serde::Serialize;
 use std::path::Path;
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 
 /// One mesh.
 #[derive(Debug, Clone, Serialize)]
@@ -67,6 +67,10 @@ pub struct ModelSummary {
     pub weights: String,
     /// Frames of the capture, when recorded.
     pub frames: Option<u64>,
+    /// Bytes of the model's metadata in `extras.orthoblend`.
+    pub json_bytes: u64,
+    /// Bytes of its arrays in the accessor `orthoblend.model`.
+    pub binary_bytes: u64,
 }
 
 /// The `inspect` report of a glTF file.
@@ -88,13 +92,14 @@ pub struct GltfReport {
     pub extensions_required: Vec<String>,
     /// The orthoblend model, for our assets.
     pub model: Option<ModelSummary>,
+    /// Why the model could not be read, when the file names one that is not there.
+    pub model_problem: Option<String>,
 }
 
 /// Summarises a `.glb` or `.gltf` file.
 pub fn inspect(path: &Path) -> Result<GltfReport> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let (gltf, _) = super::load::checked(path, &bytes)?;
-    let doc = &gltf.document;
+    let src = super::load::Source::open(path)?;
+    let doc = &src.doc;
     let label = |n: gltf::Node| n.name().map(str::to_string).unwrap_or_else(|| format!("#{}", n.index()));
     let meshes = doc
         .meshes()
@@ -148,39 +153,44 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
             AnimationReport { name: a.name().map(String::from), duration, channels }
         })
         .collect();
-    let model =
-        doc.as_json().extras.as_ref().and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok()).and_then(
-            |v| {
-                let o = v.get("orthoblend")?;
-                let m = &o["model"];
-                let list = |key: &str, comps: &dyn Fn(&serde_json::Value) -> usize| -> Vec<(String, usize)> {
-                    m[key].as_array().map_or(Vec::new(), |a| {
-                        a.iter()
-                            .map(|r| {
-                                (
-                                    r.pointer("/space/name")
-                                        .or(r.get("name"))
-                                        .and_then(|n| n.as_str())
-                                        .unwrap_or("")
-                                        .to_string(),
-                                    comps(r),
-                                )
-                            })
-                            .collect()
+    let (unpacked, model_problem) = match super::model::model_json(&src) {
+        Ok(m) => (m, None),
+        Err(e) => (None, Some(e.to_string())),
+    };
+    let packed = src.json.get("extras").and_then(|e| e.get("orthoblend"));
+    let json_bytes = packed.and_then(|p| serde_json::to_vec(p).ok()).map_or(0, |v| v.len() as u64);
+    let binary_bytes = packed.and_then(|p| p["data"]["byteLength"].as_u64()).unwrap_or(0);
+    let model = unpacked.as_ref().map(|o| {
+        let m = &o["model"];
+        let list = |key: &str, comps: &dyn Fn(&serde_json::Value) -> usize| -> Vec<(String, usize)> {
+            m[key].as_array().map_or(Vec::new(), |a| {
+                a.iter()
+                    .map(|r| {
+                        (
+                            r.pointer("/space/name")
+                                .or(r.get("name"))
+                                .and_then(|n| n.as_str())
+                                .unwrap_or("")
+                                .to_string(),
+                            comps(r),
+                        )
                     })
-                };
-                Some(ModelSummary {
-                    regions: list("regions", &|r| r["sigmas"].as_array().map_or(0, |s| s.len())),
-                    nodes: list("nodes", &|r| r["space"]["sigmas"].as_array().map_or(0, |s| s.len())),
-                    markers: m["markers"].as_array().map_or(0, |a| a.len()),
-                    rate: m["rate"].as_f64().unwrap_or(0.0),
-                    units: m["units"].as_str().unwrap_or("").to_string(),
-                    mesh_units: o["mesh_units"].as_str().unwrap_or("").to_string(),
-                    weights: if o.get("unit_ranges").is_some_and(|r| r.is_array()) { "unit" } else { "sigma" }.into(),
-                    frames: o["frames"].as_u64(),
-                })
-            },
-        );
+                    .collect()
+            })
+        };
+        ModelSummary {
+            regions: list("regions", &|r| r["sigmas"].as_array().map_or(0, |s| s.len())),
+            nodes: list("nodes", &|r| r["space"]["sigmas"].as_array().map_or(0, |s| s.len())),
+            markers: m["markers"].as_array().map_or(0, |a| a.len()),
+            rate: m["rate"].as_f64().unwrap_or(0.0),
+            units: m["units"].as_str().unwrap_or("").to_string(),
+            mesh_units: o["mesh_units"].as_str().unwrap_or("").to_string(),
+            weights: if o.get("unit_ranges").is_some_and(|r| r.is_array()) { "unit" } else { "sigma" }.into(),
+            frames: o["frames"].as_u64(),
+            json_bytes,
+            binary_bytes,
+        }
+    });
     Ok(GltfReport {
         file: path.display().to_string(),
         generator: doc.as_json().asset.generator.clone(),
@@ -190,5 +200,6 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
         extensions_used: doc.extensions_used().map(String::from).collect(),
         extensions_required: doc.extensions_required().map(String::from).collect(),
         model,
+        model_problem,
     })
 }

@@ -229,7 +229,7 @@ impl Source {
     }
 
     /// The bytes of a buffer view, refusing views that only a decoder could fill.
-    fn view_bytes(&self, view: &gltf::buffer::View) -> Result<&[u8]> {
+    pub(crate) fn view_bytes(&self, view: &gltf::buffer::View) -> Result<&[u8]> {
         let ext = self.json["bufferViews"][view.index()]["extensions"].as_object();
         if let Some(name) = ext.and_then(|e| COMPRESSION.iter().find(|c| e.contains_key(**c))) {
             return Err(self.bad(format!(

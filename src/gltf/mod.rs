@@ -3,6 +3,7 @@
 
 mod inspect;
 mod load;
+pub mod model;
 mod posed;
 pub(crate) mod read;
 mod rewrite;

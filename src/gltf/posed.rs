@@ -255,13 +255,7 @@ impl Posed {
             Some(Points { labels, base, targets })
         });
         let weights = channel_track(node.index(), P::MorphTargetWeights, names.len())?;
-        let model = doc
-            .as_json()
-            .extras
-            .as_ref()
-            .and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok())
-            .and_then(|v| v.get("orthoblend").cloned())
-            .and_then(|v| serde_json::from_value::<crate::build::AssetModel>(v).ok());
+        let model = super::model::read(&src).ok();
         let unit_ranges = model.as_ref().map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&names));
         let mut first: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
         let weld: Vec<u32> = base

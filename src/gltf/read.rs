@@ -163,25 +163,9 @@ pub fn import(path: &Path, animation: Option<&str>) -> Result<Imported> {
     import_with_model(path, animation, None)
 }
 
-/// The model an asset carries in `extras.orthoblend`.
+/// The model an asset carries in `extras.orthoblend` (and its binary buffer view).
 pub fn read_model(path: &Path) -> Result<AssetModel> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    model_of(path, &super::load::checked(path, &bytes)?.0.document)
-}
-
-fn model_of(path: &Path, doc: &gltf::Document) -> Result<AssetModel> {
-    let bad = |msg: String| Error::format(path, Location::File, msg);
-    let extras = doc.as_json().extras.as_ref().ok_or_else(|| {
-        bad("no extras.orthoblend: not an orthoblend asset, or a tool dropped it (give --model ORIGINAL.glb)".into())
-    })?;
-    let value: serde_json::Value = serde_json::from_str(extras.get()).map_err(|e| bad(format!("extras: {e}")))?;
-    serde_json::from_value(
-        value
-            .get("orthoblend")
-            .cloned()
-            .ok_or_else(|| bad("no extras.orthoblend: a tool dropped it (give --model ORIGINAL.glb)".into()))?,
-    )
-    .map_err(|e| bad(format!("extras.orthoblend: {e}")))
+    super::model::read(&Source::open(path)?)
 }
 
 /// Reads a channel's track through our own accessor decoding, checking its shape.
@@ -217,7 +201,7 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
     let doc = &source.doc;
     let model = match model {
         Some(m) => m,
-        None => model_of(path, doc)?,
+        None => super::model::read(&source)?,
     };
     let wanted = model.model.blendshape_names();
     // The face: the mesh whose target names cover the most blendshapes.

@@ -168,6 +168,18 @@ pub fn write_weights(imported: &Imported, weights: &Track, out: &Path) -> Result
         sampler["output"] = json!(out_idx);
         sampler["interpolation"] = json!(interp);
     }
+    // The model's arrays, written again: into the accessor that held them (its old view then goes
+    // with the other unreferenced ones), or a new one for a file that had lost them.
+    let packed = super::model::pack(&imported.model)?;
+    if !packed.bytes.is_empty() {
+        new_views.push(packed.bytes.clone());
+        let acc = packed.accessor(n_views + new_views.len() - 1);
+        let name = json!(super::model::ACCESSOR_NAME);
+        match root["accessors"].as_array().and_then(|a| a.iter().position(|x| x["name"] == name)) {
+            Some(i) => root["accessors"][i] = acc,
+            None => new_accessors.push(acc),
+        }
+    }
     if let Some(acc) = root.get_mut("accessors").and_then(|v| v.as_array_mut()) {
         acc.extend(new_accessors);
     }
@@ -259,7 +271,7 @@ pub fn write_weights(imported: &Imported, weights: &Track, out: &Path) -> Result
     root["buffers"] = json!([buffer]);
     let extras = root.as_object_mut().ok_or_else(|| Error::Invalid("the glTF root is not an object".into()))?;
     let mut ext = extras.get("extras").cloned().filter(|e| e.is_object()).unwrap_or_else(|| json!({}));
-    ext["orthoblend"] = serde_json::to_value(&imported.model).map_err(|e| Error::Invalid(e.to_string()))?;
+    ext["orthoblend"] = packed.extras();
     extras.insert("extras".into(), ext);
     let text = serde_json::to_vec(&root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
     super::write::write_container(out, text, &bin)

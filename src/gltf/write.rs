@@ -31,6 +31,10 @@ pub struct WriteReport {
     pub zero_accessors: usize,
     /// Bytes the sparse and zero accessors saved against writing every target dense.
     pub sparse_saved_bytes: u64,
+    /// Bytes of the model's JSON metadata in `extras.orthoblend`.
+    pub model_json_bytes: u64,
+    /// Bytes of the model's arrays in its buffer view.
+    pub model_binary_bytes: u64,
     /// What was left out (unreadable textures).
     pub warnings: Vec<String>,
 }
@@ -203,17 +207,27 @@ impl Bin {
     fn indices(&mut self, values: &[u32]) -> json::Index<json::Accessor> {
         let bytes: Vec<u8> = values.iter().flat_map(|v| v.to_le_bytes()).collect();
         let view = self.view(&bytes, Some(json::buffer::Target::ElementArrayBuffer));
+        self.u32_scalars(view, values.len(), None)
+    }
+
+    /// A SCALAR unsigned 32-bit accessor over all of `view`.
+    fn u32_scalars(
+        &mut self,
+        view: json::Index<json::buffer::View>,
+        count: usize,
+        name: Option<String>,
+    ) -> json::Index<json::Accessor> {
         self.root.push(json::Accessor {
             buffer_view: Some(view),
             byte_offset: None,
-            count: USize64(values.len() as u64),
+            count: USize64(count as u64),
             component_type: Valid(json::accessor::GenericComponentType(json::accessor::ComponentType::U32)),
             extensions: None,
             extras: None,
             type_: Valid(json::accessor::Type::Scalar),
             min: None,
             max: None,
-            name: None,
+            name,
             normalized: false,
             sparse: None,
         })
@@ -454,7 +468,19 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         }
         b.root.push(json::Animation { extensions: None, extras: None, channels, name: Some("take".into()), samplers });
     }
-    b.root.extras = Some(raw(&serde_json::json!({ "orthoblend": asset.model }))?);
+    // The model: metadata in the JSON, its arrays as exact f64 in a named buffer view (8-aligned).
+    let packed = super::model::pack(&asset.model)?;
+    if !packed.bytes.is_empty() {
+        while b.data.len() % 8 != 0 {
+            b.data.push(0);
+        }
+        let view = b.view(&packed.bytes, None);
+        b.u32_scalars(view, packed.bytes.len() / 4, Some(super::model::ACCESSOR_NAME.into()));
+    }
+    let extras = packed.extras();
+    let model_json_bytes = serde_json::to_vec(&extras).map_or(0, |v| v.len()) as u64;
+    let model_binary_bytes = packed.bytes.len() as u64;
+    b.root.extras = Some(raw(&serde_json::json!({ "orthoblend": extras }))?);
 
     while b.data.len() % 4 != 0 {
         b.data.push(0);
@@ -476,6 +502,8 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         sparse_accessors: sparse,
         dense_accessors: dense,
         zero_accessors: zero,
+        model_json_bytes,
+        model_binary_bytes,
         sparse_saved_bytes: b.saved,
         warnings,
     })
