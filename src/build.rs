@@ -144,6 +144,8 @@ pub struct BuildReport {
     pub regions: Vec<(String, f64, f64)>,
     /// Marker samples filled from the model.
     pub filled_samples: usize,
+    /// The key reduction, with `--interpolation catmull-rom`.
+    pub keys: Option<KeyReport>,
     /// Head-motion rigidity residual (mocap units).
     pub head_rms_residual: f64,
     /// Warnings.
@@ -210,8 +212,34 @@ pub enum Interpolation {
     /// A LINEAR key per captured frame.
     #[default]
     Linear,
-    /// Catmull-Rom keys reduced to this tolerance (sigmas), written as glTF CUBICSPLINE.
-    CatmullRom(f64),
+    /// Catmull-Rom keys reduced to a tolerance, written as glTF CUBICSPLINE.
+    CatmullRom(Tolerance),
+}
+
+/// How far reduced weight curves may stray from the captured frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tolerance {
+    /// At most this many sigmas on every curve at every frame.
+    Sigma(f64),
+    /// Every reconstructed marker within this many millimetres of its unreduced position at every
+    /// frame: each blendshape curve gets the sigma bound that its largest marker displacement
+    /// per sigma turns into a share of the distance (the region's curves add up, so each gets
+    /// `1/k` of it).
+    Millimetres(f64),
+}
+
+/// What the key reduction did.
+#[derive(Debug, Clone, Serialize)]
+pub struct KeyReport {
+    /// Keys kept (shared by every blendshape: glTF has one sampler for a mesh's weights).
+    pub keys: usize,
+    /// Frames of the capture.
+    pub frames: usize,
+    /// Per blendshape, the curve's tolerance in sigmas.
+    pub tolerances: Vec<(String, f64)>,
+    /// The largest distance of a reconstructed marker from its unreduced position, over every
+    /// frame (mm).
+    pub worst_marker_mm: f64,
 }
 
 /// Build settings.
@@ -429,13 +457,11 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         }
         HeadTrack { rotations: rot, translations: tr }
     });
-    let curve = match opts.interpolation {
-        Interpolation::Linear => None,
+    let (curve, keys) = match opts.interpolation {
+        Interpolation::Linear => (None, None),
         Interpolation::CatmullRom(tolerance) => {
-            let w = &projection.weights;
-            let times: Vec<f64> = (0..w.frames).map(|f| f as f64 / take.rate).collect();
-            let samples: Vec<f64> = w.values.iter().map(|&v| v as f64).collect();
-            Some(CatmullRom::fit(&times, &samples, w.names.len(), tolerance)?)
+            let (c, r) = reduce_keys(&model, &projection.weights, take.rate, tolerance)?;
+            (Some(c), Some(r))
         }
     };
     let marker_positions: Vec<f32> = mean_pts.iter().flat_map(|p| s.point(*p).map(|x| x as f32 * k)).collect();
@@ -459,6 +485,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
             .map(|(r, &e)| (r.name.clone(), r.explained(r.components()), e))
             .collect(),
         filled_samples: projection.filled_samples,
+        keys,
         head_rms_residual: motion.rms_residual,
         warnings,
     };
@@ -492,6 +519,69 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         to_unit_range(&mut asset);
     }
     Ok(asset)
+}
+
+/// Reduces the weight curves to Catmull-Rom keys within `tolerance`, and measures the worst
+/// marker error of the reduction over every frame.
+fn reduce_keys(model: &Model, w: &Weights, rate: f64, tolerance: Tolerance) -> Result<(CatmullRom, KeyReport)> {
+    let n = w.names.len();
+    let times: Vec<f64> = (0..w.frames).map(|f| f as f64 / rate).collect();
+    let samples: Vec<f64> = w.values.iter().map(|&v| v as f64).collect();
+    let to_mm = model.units.factor_to(Units::Millimeters);
+    // Per blendshape: the region, and each marker's displacement per sigma (capture units).
+    let offsets = model.weight_offsets();
+    let mut per_sigma: Vec<Vec<f64>> = Vec::with_capacity(n);
+    let mut region_of = Vec::with_capacity(n);
+    for (i, r) in model.regions.iter().enumerate() {
+        for j in 0..r.components() {
+            let v = r.vector(j);
+            per_sigma.push(
+                v.chunks_exact(3).map(|c| r.sigmas[j] * (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()).collect(),
+            );
+            region_of.push(i);
+        }
+    }
+    let tolerances: Vec<f64> = match tolerance {
+        Tolerance::Sigma(t) => vec![t; n],
+        Tolerance::Millimetres(mm) => (0..n)
+            .map(|t| {
+                let k = model.regions[region_of[t]].components() as f64;
+                let peak = per_sigma[t].iter().copied().fold(0.0, f64::max) * to_mm;
+                // A blendshape that moves nothing may stray as it likes; keep the bound finite.
+                mm / k / peak.max(mm * 1e-6)
+            })
+            .collect(),
+    };
+    let curve = CatmullRom::fit_each(&times, &samples, n, &tolerances)?;
+    // The worst marker error: per frame and region, the markers' displacement by the curves'
+    // deviations from the frames.
+    let mut worst = 0.0f64;
+    let mut at = vec![0.0; n];
+    let mut buf = vec![0.0f64; model.regions.iter().map(|r| r.dims()).max().unwrap_or(0)];
+    for (f, &t) in times.iter().enumerate() {
+        curve.eval(t, &mut at);
+        for (i, r) in model.regions.iter().enumerate() {
+            let (a, b) = (offsets[i], offsets[i + 1]);
+            let dx = &mut buf[..r.dims()];
+            dx.fill(0.0);
+            for j in 0..b - a {
+                let e = (at[a + j] - samples[f * n + a + j]) * r.sigmas[j];
+                for (x, v) in dx.iter_mut().zip(r.vector(j)) {
+                    *x += e * v;
+                }
+            }
+            for c in dx.chunks_exact(3) {
+                worst = worst.max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() * to_mm);
+            }
+        }
+    }
+    let report = KeyReport {
+        keys: curve.keys(),
+        frames: w.frames,
+        tolerances: w.names.iter().cloned().zip(tolerances).collect(),
+        worst_marker_mm: worst,
+    };
+    Ok((curve, report))
 }
 
 /// Applies the layout's `[[attach]]` parts to the deformation; returns each part's vertex count.

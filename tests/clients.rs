@@ -105,7 +105,7 @@ fn three_js_plays_our_catmull_rom_keys() {
     let out = dir.path().join("keys.glb");
     build_sample_with(&out, &["--interpolation", "catmull-rom", "--tolerance", "1"]);
     let asset = sample_asset(&orthoblend::build::BuildOptions {
-        interpolation: orthoblend::build::Interpolation::CatmullRom(1.0),
+        interpolation: orthoblend::build::Interpolation::CatmullRom(orthoblend::build::Tolerance::Sigma(1.0)),
         ..Default::default()
     });
     let curve = asset.curve.as_ref().unwrap();

@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use orthoblend::build::{build, BuildOptions, Deform, Interpolation};
+use orthoblend::build::{build, BuildOptions, Deform, Interpolation, Tolerance};
 use orthoblend::layout::Layout;
 
 use super::Ui;
@@ -35,6 +35,22 @@ enum WeightRange {
     Sigma,
 }
 
+fn parse_tolerance(s: &str) -> Result<Tolerance, String> {
+    let (number, unit) = match s.find(|c: char| c.is_ascii_alphabetic()) {
+        Some(i) => s.split_at(i),
+        None => (s, "sigma"),
+    };
+    let x: f64 = number.trim().parse().map_err(|_| format!("'{s}' is not a tolerance such as 0.3mm or 0.01"))?;
+    if !(x.is_finite() && x > 0.0) {
+        return Err(format!("the tolerance must be positive, got {s}"));
+    }
+    match unit.trim() {
+        "mm" => Ok(Tolerance::Millimetres(x)),
+        "sigma" | "sigmas" => Ok(Tolerance::Sigma(x)),
+        other => Err(format!("unknown tolerance unit '{other}' (mm or sigma)")),
+    }
+}
+
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum DeformMethod {
     /// Biharmonic interpolation: the skin follows every marker exactly and smoothly; skin far
@@ -62,9 +78,11 @@ pub struct Args {
     /// as glTF CUBICSPLINE.
     #[arg(long, value_enum, default_value = "linear")]
     interpolation: Keys,
-    /// With catmull-rom: the largest distance (sigmas) of the curve from any captured frame.
-    #[arg(long, default_value_t = 0.01)]
-    tolerance: f64,
+    /// With catmull-rom: how far the reduced curves may stray from the captured frames, at every
+    /// frame: `0.3mm` bounds every reconstructed marker (and so the face) in millimetres; a plain
+    /// number (or `0.01sigma`) bounds every weight curve in sigmas.
+    #[arg(long, default_value = "0.01", value_parser = parse_tolerance)]
+    tolerance: Tolerance,
     /// Head motion in the asset.
     #[arg(long, value_enum, default_value = "keep")]
     head_motion: HeadMotion,
@@ -176,12 +194,15 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             r.filled_samples,
             if asset.head.is_some() { "animated on node 'head'" } else { "removed" }
         );
-        if let Some(c) = &asset.curve {
+        if let Some(k) = &r.keys {
+            let tolerance = match a.tolerance {
+                Tolerance::Millimetres(mm) => format!("{mm} mm"),
+                Tolerance::Sigma(x) => format!("{x} sigma"),
+            };
             eprintln!(
-                "orthoblend: {} Catmull-Rom keys for {} frames (tolerance {} sigma)",
-                c.keys(),
-                r.frames,
-                a.tolerance
+                "orthoblend: {} Catmull-Rom keys for {} frames (tolerance {tolerance}); the worst marker is {:.3} mm \
+                 from its unreduced position",
+                k.keys, k.frames, k.worst_marker_mm
             );
         }
         eprintln!(

@@ -146,9 +146,19 @@ impl CatmullRom {
     /// Fits keys to samples (`times.len() x channels`) so that every sample is within `tolerance`
     /// of the curve, by greedy insertion of the worst sample.
     pub fn fit(times: &[f64], samples: &[f64], channels: usize, tolerance: f64) -> Result<CatmullRom> {
+        Self::fit_each(times, samples, channels, &vec![tolerance; channels])
+    }
+
+    /// As [`CatmullRom::fit`] with a tolerance per channel: keys are inserted, worst sample first
+    /// (the largest error relative to its channel's tolerance), until every channel is within its
+    /// own tolerance at every sample.
+    pub fn fit_each(times: &[f64], samples: &[f64], channels: usize, tolerances: &[f64]) -> Result<CatmullRom> {
         let n = times.len();
-        if n == 0 || samples.len() != n * channels || channels == 0 {
-            return Err(Error::Invalid("a fit needs samples for every channel".into()));
+        if n == 0 || samples.len() != n * channels || channels == 0 || tolerances.len() != channels {
+            return Err(Error::Invalid("a fit needs samples and a tolerance for every channel".into()));
+        }
+        if let Some(t) = tolerances.iter().find(|t| t.is_nan() || **t <= 0.0) {
+            return Err(Error::Invalid(format!("a curve tolerance must be positive, got {t}")));
         }
         let row = |i: usize| &samples[i * channels..(i + 1) * channels];
         if n == 1 {
@@ -165,7 +175,7 @@ impl CatmullRom {
             let mut worst = (0.0, keys[s]);
             for (i, &t) in times.iter().enumerate().take(keys[s + 1]).skip(keys[s] + 1) {
                 spline.eval(t, buf);
-                let e = buf.iter().zip(row(i)).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+                let e = buf.iter().zip(row(i)).zip(tolerances).map(|((a, b), t)| (a - b).abs() / t).fold(0.0, f64::max);
                 if e > worst.0 {
                     worst = (e, i);
                 }
@@ -176,7 +186,7 @@ impl CatmullRom {
         let mut spline = build(&keys);
         let mut spans = vec![span_error(&spline, &keys, 0, &mut buf)];
         while let Some((s, &(err, at))) = spans.iter().enumerate().max_by(|a, b| a.1 .0.total_cmp(&b.1 .0)) {
-            if err <= tolerance {
+            if err <= 1.0 {
                 break;
             }
             keys.insert(s + 1, at);

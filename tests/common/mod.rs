@@ -74,20 +74,22 @@ pub fn blender() -> Option<PathBuf> {
 
 /// Builds the sample asset with extra `build` arguments.
 pub fn build_sample(out: &std::path::Path, extra: &[&str]) {
+    build_sample_command(out).args(extra).assert().success();
+}
+
+/// The `orthoblend -q build` command over the sample, writing `out`, for more arguments.
+pub fn build_sample_command(out: &std::path::Path) -> assert_cmd::Command {
     let dir = root().join("samples");
-    assert_cmd::Command::cargo_bin("orthoblend")
-        .unwrap()
-        .args(["-q", "build", "--mocap"])
+    let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    c.args(["-q", "build", "--mocap"])
         .arg(dir.join("take.c3d"))
         .arg("--mesh")
         .arg(dir.join("face.obj"))
         .arg("--layout")
         .arg(dir.join("layout.toml"))
         .arg("-o")
-        .arg(out)
-        .args(extra)
-        .assert()
-        .success();
+        .arg(out);
+    c
 }
 
 /// Per marker, the largest distance between two takes of the same labels (their units), over
