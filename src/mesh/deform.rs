@@ -27,7 +27,8 @@ use rayon::prelude::*;
 use super::geodesic::{Graph, Search};
 use crate::error::{Error, Result};
 
-/// Sparse deformation weights, rows by vertex.
+/// Deformation weights, rows by vertex: a vertex moves by the weighted sum of the marker
+/// displacements (both methods produce this).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Deformation {
     /// Number of feature points (markers).
@@ -36,7 +37,8 @@ pub struct Deformation {
     pub offsets: Vec<u32>,
     /// `(marker, weight)` pairs, by vertex, then by marker.
     pub entries: Vec<(u32, f32)>,
-    /// Geodesic radius of each feature point.
+    /// Geodesic reach of each feature point (mesh units): its falloff radius (feature-point
+    /// deformation), or the hold radius (biharmonic).
     pub radii: Vec<f32>,
 }
 
