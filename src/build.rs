@@ -172,9 +172,9 @@ pub struct DeformReport {
     pub radius: Option<f64>,
     /// Biharmonic: the median geodesic distance between neighbouring markers (mesh units).
     pub spacing: Option<f64>,
-    /// Biharmonic: welded vertices solved for, and held still on the parts with markers.
+    /// Biharmonic: welded vertices solved for.
     pub solved: Option<usize>,
-    /// Biharmonic: welded vertices held still.
+    /// Biharmonic: welded vertices held still on the parts that carry markers.
     pub held: Option<usize>,
     /// Connected parts of the mesh that carry no marker (they stay still unless attached).
     pub still_parts: Option<usize>,
@@ -348,7 +348,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         largest_dropped: 0.0,
         seconds: 0.0,
     };
-    let deformation = match opts.deform {
+    let mut deformation = match opts.deform {
         Deform::Fpd => Deformation::new(&mesh.positions, &triangles, &feature)?,
         Deform::Biharmonic => {
             let b = mesh::Biharmonic::new(
@@ -365,7 +365,6 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
             b.deformation
         }
     };
-    let mut deformation = deformation;
     report.attached = attach_parts(&mut deformation, mesh, layout, &binding)?;
     report.seconds = started.elapsed().as_secs_f64();
     let k = mesh_units.meters() as f32;
