@@ -316,7 +316,18 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     let stillness: Vec<f64> = (0..model.markers.len())
         .map(|m| (0..names.len()).map(|t| (0..3).map(|a| shapes[t * d + m * 3 + a].powi(2)).sum::<f64>()).sum())
         .collect();
-    let rigid = rigid_markers(&take, &layout.stabilize);
+    // The rigid markers in the stabilized frame are head-motion removal's reference shape, when
+    // the layout names them (without [stabilize] every face marker is used, which is not rigid).
+    let rigid: Vec<(String, [f64; 3])> = if layout.stabilize.is_empty() {
+        Vec::new()
+    } else {
+        motion
+            .labels
+            .iter()
+            .zip(motion.reference.chunks_exact(3))
+            .map(|(l, p)| (l.clone(), [p[0] as f64, p[1] as f64, p[2] as f64]))
+            .collect()
+    };
     let input = mesh::BindInput { labels: &model.markers, mean: &mean_pts, motion: &stillness, rigid: &rigid };
     let binding: Binding = mesh::bind(mesh, input, &layout.bind)?;
     let limit = opts.warn_distance.unwrap_or(0.5 / mesh_units.meters() * 0.01);
@@ -649,23 +660,6 @@ fn attach_parts(
     }
     mesh::attach::attach(deformation, &mesh.positions, &parts)?;
     Ok(counts)
-}
-
-/// The stabilized mean position of each rigid marker (the `[stabilize]` list) that the take has.
-fn rigid_markers(take: &Take, labels: &[String]) -> Vec<(String, [f64; 3])> {
-    labels
-        .iter()
-        .filter_map(|l| {
-            let m = take.marker(l).ok()?;
-            let (mut sum, mut n) = ([0.0f64; 3], 0usize);
-            for f in (0..take.frames).filter(|&f| take.is_valid(f, m)) {
-                let p = take.position(f, m);
-                (0..3).for_each(|a| sum[a] += p[a] as f64);
-                n += 1;
-            }
-            (n > 0).then(|| (l.clone(), sum.map(|x| x / n as f64)))
-        })
-        .collect()
 }
 
 /// Sets every vertex offset of at most [`ZERO_OFFSET`] to zero; returns the longest so dropped.
