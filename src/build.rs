@@ -5,6 +5,7 @@
 //! mocap.
 
 use nalgebra::{Matrix3, UnitQuaternion};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
@@ -144,6 +145,8 @@ pub struct BuildReport {
     pub regions: Vec<(String, f64, f64)>,
     /// Marker samples filled from the model.
     pub filled_samples: usize,
+    /// What `--smooth` removed.
+    pub smoothing: Option<SmoothReport>,
     /// The key reduction, with `--interpolation catmull-rom`.
     pub keys: Option<KeyReport>,
     /// Head-motion rigidity residual (mocap units).
@@ -222,9 +225,8 @@ pub enum Tolerance {
     /// At most this many sigmas on every curve at every frame.
     Sigma(f64),
     /// Every reconstructed marker within this many millimetres of its unreduced position at every
-    /// frame: each blendshape curve gets the sigma bound that its largest marker displacement
-    /// per sigma turns into a share of the distance (the region's curves add up, so each gets
-    /// `1/k` of it).
+    /// frame: keys go where the reduced curves move a marker farthest from where the captured
+    /// weights put it, until no marker is farther than this anywhere.
     Millimetres(f64),
 }
 
@@ -235,11 +237,23 @@ pub struct KeyReport {
     pub keys: usize,
     /// Frames of the capture.
     pub frames: usize,
-    /// Per blendshape, the curve's tolerance in sigmas.
-    pub tolerances: Vec<(String, f64)>,
+    /// Per blendshape, the keys whose span its curve ended (the one that would have moved a marker
+    /// too far had the span reached farther): which curves the key count is spent on.
+    pub limited_by: Vec<(String, usize)>,
     /// The largest distance of a reconstructed marker from its unreduced position, over every
     /// frame (mm).
     pub worst_marker_mm: f64,
+}
+
+/// What smoothing removed from the weight curves.
+#[derive(Debug, Clone, Serialize)]
+pub struct SmoothReport {
+    /// RMS over every marker and frame of the distance smoothing moved the marker (mm).
+    pub removed_rms_mm: f64,
+    /// The largest such distance (mm).
+    pub removed_max_mm: f64,
+    /// Per blendshape, the noise level of its curve (sigmas).
+    pub noise: Vec<(String, f64)>,
 }
 
 /// Build settings.
@@ -255,6 +269,8 @@ pub struct BuildOptions {
     pub weights: WeightRange,
     /// How the mesh follows the markers.
     pub deform: Deform,
+    /// Remove frame-to-frame noise below the capture's noise level from the weight curves.
+    pub smooth: bool,
 }
 
 /// Headroom of the unit range over the capture's largest weight, for edits that exaggerate.
@@ -305,8 +321,9 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     let motion = stabilize::stabilize(&mut take, &resolved.stabilize)?;
     let mut model = Model::fit(&take, layout, None)?;
     model.stabilization = Some((&motion).into());
-    let projection = model.project(&take)?;
+    let mut projection = model.project(&take)?;
     let truncation = model.truncation_error(&take, &projection.weights)?;
+    let smoothing = opts.smooth.then(|| smooth_weights(&model, &mut projection.weights));
     let started = std::time::Instant::now();
     let mean = model.mean();
     let mean_pts: Vec<[f64; 3]> = mean.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
@@ -495,6 +512,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
             .map(|(r, &e)| (r.name.clone(), r.explained(r.components()), e))
             .collect(),
         filled_samples: projection.filled_samples,
+        smoothing,
         keys,
         head_rms_residual: motion.rms_residual,
         warnings,
@@ -531,64 +549,153 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     Ok(asset)
 }
 
+/// Smooths every weight curve (sigmas) within its noise level ([`crate::model::smooth`]).
+fn smooth_weights(model: &Model, w: &mut Weights) -> SmoothReport {
+    let n = w.names.len();
+    let curves: Vec<(Vec<f64>, f64)> = (0..n)
+        .into_par_iter()
+        .map(|c| {
+            let mut y: Vec<f64> = (0..w.frames).map(|f| w.values[f * n + c] as f64).collect();
+            let noise = crate::model::smooth::smooth(&mut y);
+            (y, noise)
+        })
+        .collect();
+    let (rms, max) = marker_deviation(model, w.frames, |f, out| {
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = curves[c].0[f] - w.values[f * n + c] as f64;
+        }
+    });
+    for (c, (y, _)) in curves.iter().enumerate() {
+        for (f, v) in y.iter().enumerate() {
+            w.values[f * n + c] = *v as f32;
+        }
+    }
+    SmoothReport {
+        removed_rms_mm: rms,
+        removed_max_mm: max,
+        noise: w.names.iter().cloned().zip(curves.iter().map(|c| c.1)).collect(),
+    }
+}
+
+/// How far weight deviations (sigmas) move the markers: per region, the sum of its blendshapes'
+/// marker displacements, in millimetres.
+struct MarkerShift<'a> {
+    model: &'a Model,
+    offsets: Vec<usize>,
+    to_mm: f64,
+}
+
+impl<'a> MarkerShift<'a> {
+    fn new(model: &'a Model) -> MarkerShift<'a> {
+        MarkerShift { model, offsets: model.weight_offsets(), to_mm: model.units.factor_to(Units::Millimeters) }
+    }
+
+    fn buffer(&self) -> Vec<f64> {
+        vec![0.0; self.model.regions.iter().map(|r| r.dims()).max().unwrap_or(0)]
+    }
+
+    /// Calls `each(region, distance)` for every marker, region by region.
+    fn each(&self, dev: &[f64], buf: &mut [f64], mut each: impl FnMut(usize, f64)) {
+        for (i, r) in self.model.regions.iter().enumerate() {
+            let dx = &mut buf[..r.dims()];
+            dx.fill(0.0);
+            for j in 0..self.offsets[i + 1] - self.offsets[i] {
+                let e = dev[self.offsets[i] + j] * r.sigmas[j];
+                for (x, v) in dx.iter_mut().zip(r.vector(j)) {
+                    *x += e * v;
+                }
+            }
+            for c in dx.chunks_exact(3) {
+                each(i, (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() * self.to_mm);
+            }
+        }
+    }
+
+    /// The farthest moved marker (mm), and the blendshape that moves it most.
+    fn worst(&self, dev: &[f64], buf: &mut [f64]) -> (f64, usize) {
+        let mut worst = (0.0, 0usize, 0usize);
+        let mut marker = 0;
+        let mut region = usize::MAX;
+        self.each(dev, buf, |r, d| {
+            marker = if r == region { marker + 1 } else { 0 };
+            region = r;
+            if d > worst.0 {
+                worst = (d, r, marker);
+            }
+        });
+        let (d, r, m) = worst;
+        let region = &self.model.regions[r];
+        let blame = (0..region.components())
+            .map(|j| {
+                let v = &region.vector(j)[m * 3..m * 3 + 3];
+                let size = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() * region.sigmas[j];
+                (dev[self.offsets[r] + j].abs() * size, self.offsets[r] + j)
+            })
+            .fold((-1.0, 0), |a, b| if b.0 > a.0 { b } else { a });
+        (d, blame.1)
+    }
+}
+
+/// RMS and largest distance (mm), over every marker and frame, of the marker displacement that
+/// per-frame weight deviations (sigmas, filled by `delta(frame, out)`) make.
+fn marker_deviation(model: &Model, frames: usize, delta: impl Fn(usize, &mut [f64]) + Sync) -> (f64, f64) {
+    let shift = MarkerShift::new(model);
+    let n = *shift.offsets.last().unwrap_or(&0);
+    // Fixed chunks combined in order, so the sums are the same on any thread count.
+    let starts: Vec<usize> = (0..frames).step_by(256).collect();
+    let parts: Vec<(f64, f64, usize)> = starts
+        .par_iter()
+        .map(|&start| {
+            let (mut sum, mut max, mut count) = (0.0f64, 0.0f64, 0usize);
+            let (mut e, mut buf) = (vec![0.0; n], shift.buffer());
+            for f in start..(start + 256).min(frames) {
+                delta(f, &mut e);
+                shift.each(&e, &mut buf, |_, d| {
+                    sum += d * d;
+                    max = max.max(d);
+                    count += 1;
+                });
+            }
+            (sum, max, count)
+        })
+        .collect();
+    let (sum, max, count) = parts.iter().fold((0.0, 0.0f64, 0), |a, p| (a.0 + p.0, a.1.max(p.1), a.2 + p.2));
+    ((sum / count.max(1) as f64).sqrt(), max)
+}
+
 /// Reduces the weight curves to Catmull-Rom keys within `tolerance`, and measures the worst
 /// marker error of the reduction over every frame.
 fn reduce_keys(model: &Model, w: &Weights, rate: f64, tolerance: Tolerance) -> Result<(CatmullRom, KeyReport)> {
     let n = w.names.len();
     let times: Vec<f64> = (0..w.frames).map(|f| f as f64 / rate).collect();
     let samples: Vec<f64> = w.values.iter().map(|&v| v as f64).collect();
-    let to_mm = model.units.factor_to(Units::Millimeters);
-    // Per blendshape: the region, and each marker's displacement per sigma (capture units).
-    let offsets = model.weight_offsets();
-    let mut per_sigma: Vec<Vec<f64>> = Vec::with_capacity(n);
-    let mut region_of = Vec::with_capacity(n);
-    for (i, r) in model.regions.iter().enumerate() {
-        for j in 0..r.components() {
-            let v = r.vector(j);
-            per_sigma.push(
-                v.chunks_exact(3).map(|c| r.sigmas[j] * (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt()).collect(),
-            );
-            region_of.push(i);
+    let shift = MarkerShift::new(model);
+    let (curve, blame) = match tolerance {
+        Tolerance::Sigma(t) => CatmullRom::fit_with(&times, &samples, n, |_, dev| {
+            dev.iter().enumerate().fold((0.0, 0), |w, (c, d)| if d.abs() / t > w.0 { (d.abs() / t, c) } else { w })
+        })?,
+        Tolerance::Millimetres(mm) => {
+            let buf = std::cell::RefCell::new(shift.buffer());
+            let f = |_: usize, dev: &[f64]| {
+                let (d, c) = shift.worst(dev, &mut buf.borrow_mut());
+                (d / mm, c)
+            };
+            CatmullRom::fit_with(&times, &samples, n, f)?
         }
-    }
-    let tolerances: Vec<f64> = match tolerance {
-        Tolerance::Sigma(t) => vec![t; n],
-        Tolerance::Millimetres(mm) => (0..n)
-            .map(|t| {
-                let k = model.regions[region_of[t]].components() as f64;
-                let peak = per_sigma[t].iter().copied().fold(0.0, f64::max) * to_mm;
-                // A blendshape that moves nothing may stray as it likes; keep the bound finite.
-                mm / k / peak.max(mm * 1e-6)
-            })
-            .collect(),
     };
-    let curve = CatmullRom::fit_each(&times, &samples, n, &tolerances)?;
-    // The worst marker error: per frame and region, the markers' displacement by the curves'
-    // deviations from the frames.
-    let mut worst = 0.0f64;
-    let mut at = vec![0.0; n];
-    let mut buf = vec![0.0f64; model.regions.iter().map(|r| r.dims()).max().unwrap_or(0)];
-    for (f, &t) in times.iter().enumerate() {
-        curve.eval(t, &mut at);
-        for (i, r) in model.regions.iter().enumerate() {
-            let (a, b) = (offsets[i], offsets[i + 1]);
-            let dx = &mut buf[..r.dims()];
-            dx.fill(0.0);
-            for j in 0..b - a {
-                let e = (at[a + j] - samples[f * n + a + j]) * r.sigmas[j];
-                for (x, v) in dx.iter_mut().zip(r.vector(j)) {
-                    *x += e * v;
-                }
-            }
-            for c in dx.chunks_exact(3) {
-                worst = worst.max((c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt() * to_mm);
-            }
+    let (_, worst) = marker_deviation(model, w.frames, |f, out| {
+        let mut at = vec![0.0; out.len()];
+        curve.eval(times[f], &mut at);
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = at[c] - samples[f * n + c];
         }
-    }
+    });
+    let mut limited = vec![0usize; n];
+    blame.iter().flatten().for_each(|&c| limited[c] += 1);
     let report = KeyReport {
         keys: curve.keys(),
         frames: w.frames,
-        tolerances: w.names.iter().cloned().zip(tolerances).collect(),
+        limited_by: w.names.iter().cloned().zip(limited).collect(),
         worst_marker_mm: worst,
     };
     Ok((curve, report))
@@ -730,6 +837,11 @@ fn to_unit_range(asset: &mut Asset) {
         for key in c.values.chunks_exact_mut(n) {
             for (w, &r) in key.iter_mut().zip(&ranges) {
                 *w = 0.5 + *w / (2.0 * r);
+            }
+        }
+        for key in c.slopes.chunks_exact_mut(n) {
+            for (m, &r) in key.iter_mut().zip(&ranges) {
+                *m /= 2.0 * r;
             }
         }
     }

@@ -37,7 +37,9 @@ fn a_millimetre_tolerance_holds_at_every_frame() {
     // The capture is in millimetres.
     assert!(worst <= 1.0 + 1e-4, "a marker strays {worst} mm");
     assert!((worst - report.worst_marker_mm).abs() < 1e-3, "measured {worst}, reported {}", report.worst_marker_mm);
-    assert!(report.tolerances.iter().all(|(_, t)| *t > 0.0));
+    // Every key after the first was stopped by some curve, and the report names which.
+    let limited: usize = report.limited_by.iter().map(|(_, k)| k).sum();
+    assert!(limited + 2 >= curve.keys() && limited < curve.keys(), "{limited} of {} keys", curve.keys());
 }
 
 #[test]
@@ -52,4 +54,39 @@ fn tolerances_are_read_with_their_unit() {
         let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
         assert!(err.contains("tolerance"), "{bad}: {err}");
     }
+}
+
+#[test]
+fn smoothing_and_reduction_keep_the_asset_on_the_truth() {
+    let s = orthoblend::sample::generate(1).unwrap();
+    let mesh = orthoblend::mesh::obj::read(&common::root().join("samples/face.obj")).unwrap().mesh;
+    let dense = common::written_quality(&s, &mesh, &BuildOptions::default(), 4);
+    let reduced = BuildOptions {
+        interpolation: Interpolation::CatmullRom(Tolerance::Millimetres(0.3)),
+        smooth: true,
+        ..Default::default()
+    };
+    let asset = orthoblend::build::build(s.take.clone(), &mesh, &s.layout, &reduced).unwrap();
+    let keys = asset.report.keys.as_ref().unwrap();
+    let smoothing = asset.report.smoothing.as_ref().unwrap();
+    let smoothed = common::written_quality(&s, &mesh, &reduced, 4);
+    println!(
+        "dense asset {:.4} mm mean error; smoothed and reduced to {} of {} keys (worst marker {:.3} mm, smoothing \
+         removed {:.3} mm RMS, {:.3} max): {:.4} mm",
+        dense.mean,
+        keys.keys,
+        keys.frames,
+        keys.worst_marker_mm,
+        smoothing.removed_rms_mm,
+        smoothing.removed_max_mm,
+        smoothed.mean
+    );
+    // The targets of docs/performance.md: at most 15% of frames as keys, and the asset no farther
+    // from the truth than the dense one plus 0.02 mm.
+    assert!(keys.keys * 100 <= keys.frames * 15, "{} keys for {} frames", keys.keys, keys.frames);
+    assert!(smoothed.mean <= dense.mean + 0.02, "{} against {}", smoothed.mean, dense.mean);
+    assert!(keys.worst_marker_mm <= 0.3 + 1e-6);
+    // Smoothing takes out noise, not motion: it moves markers by about the capture's noise.
+    let noise_3d = orthoblend::sample::NOISE_MM * 3f64.sqrt();
+    assert!(smoothing.removed_rms_mm <= 1.5 * noise_3d, "removed {} mm RMS", smoothing.removed_rms_mm);
 }

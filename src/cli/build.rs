@@ -83,6 +83,10 @@ pub struct Args {
     /// number (or `0.01sigma`) bounds every weight curve in sigmas.
     #[arg(long, default_value = "0.01", value_parser = parse_tolerance)]
     tolerance: Tolerance,
+    /// Remove frame-to-frame noise below the capture's noise level from the weight curves before
+    /// they are keyed; the report says how much it moved the markers.
+    #[arg(long)]
+    smooth: bool,
     /// Head motion in the asset.
     #[arg(long, value_enum, default_value = "keep")]
     head_motion: HeadMotion,
@@ -117,6 +121,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     };
     let opts = BuildOptions {
         interpolation,
+        smooth: a.smooth,
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
         weights: match a.weights {
             WeightRange::Unit => orthoblend::build::WeightRange::Unit,
@@ -194,6 +199,13 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             r.filled_samples,
             if asset.head.is_some() { "animated on node 'head'" } else { "removed" }
         );
+        if let Some(sm) = &r.smoothing {
+            eprintln!(
+                "orthoblend: smoothing moved the markers {:.3} mm RMS, {:.3} mm at most (noise below the capture's \
+                 own level)",
+                sm.removed_rms_mm, sm.removed_max_mm
+            );
+        }
         if let Some(k) = &r.keys {
             let tolerance = match a.tolerance {
                 Tolerance::Millimetres(mm) => format!("{mm} mm"),

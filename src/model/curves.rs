@@ -4,21 +4,21 @@
 //! Keys have non-uniform times `t_k` and values `v_k` for several channels at once (a glTF weights
 //! sampler animates all morph targets of a mesh with one set of key times). The tangent at a key
 //! is the Catmull-Rom (finite difference) slope `m_k = (v_{k+1} - v_{k-1}) / (t_{k+1} - t_{k-1})`,
-//! one-sided at the ends; between keys the curve is the cubic Hermite segment. glTF's
-//! `CUBICSPLINE` is the same Hermite form with in- and out-tangents per key in value per second
-//! (the spec multiplies them by the key interval), so writing `a_k = b_k = m_k` reproduces the
-//! spline exactly.
+//! one-sided at the ends, unless the key carries its own; between keys the curve is the cubic
+//! Hermite segment. glTF's `CUBICSPLINE` is the same Hermite form with in- and out-tangents per
+//! key in value per second (the spec multiplies them by the key interval), so writing
+//! `a_k = b_k = m_k` reproduces the spline exactly.
 //!
-//! Keyframe reduction is greedy insertion: start from the first and last sample, then repeatedly
-//! insert the sample where the curve is furthest from the data (over all channels) until every
-//! sample is within the tolerance. Only the spans whose tangents an insertion changes are
-//! re-evaluated.
+//! Keyframe reduction ([`CatmullRom::fit_with`]) keeps keys on captured frames and gives each the
+//! capture's own slope there, so every span depends on its two keys alone and keys can be placed
+//! by farthest reach. Keys added later (by an edit) take Catmull-Rom tangents.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
-/// A Catmull-Rom spline of several channels through shared key times.
+/// A Catmull-Rom spline of several channels through shared key times (keys may carry their own
+/// tangents).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CatmullRom {
     /// Key times (seconds), strictly increasing.
@@ -27,6 +27,10 @@ pub struct CatmullRom {
     pub channels: usize,
     /// `keys x channels` values.
     pub values: Vec<f64>,
+    /// `keys x channels` tangents (value per second) where they are not Catmull-Rom's; empty:
+    /// every tangent is Catmull-Rom's.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub slopes: Vec<f64>,
 }
 
 /// glTF `CUBICSPLINE` keyframes: per key, `channels` in-tangents, values and out-tangents.
@@ -61,7 +65,7 @@ impl CatmullRom {
         {
             return Err(Error::Invalid("key times must be finite and strictly increasing".into()));
         }
-        Ok(CatmullRom { times, channels, values })
+        Ok(CatmullRom { times, channels, values, slopes: Vec::new() })
     }
 
     /// Number of keys.
@@ -75,6 +79,9 @@ impl CatmullRom {
 
     /// The Catmull-Rom tangent (value per second) of channel `c` at key `k`.
     pub fn tangent(&self, k: usize, c: usize) -> f64 {
+        if !self.slopes.is_empty() {
+            return self.slopes[k * self.channels + c];
+        }
         let n = self.keys();
         if n < 2 {
             return 0.0;
@@ -115,6 +122,17 @@ impl CatmullRom {
             self.times.insert(k, t);
             let at = k * self.channels;
             self.values.splice(at..at, values.iter().copied());
+            if !self.slopes.is_empty() {
+                self.slopes.splice(at..at, std::iter::repeat_n(0.0, self.channels));
+            }
+        }
+        if !self.slopes.is_empty() {
+            // The new key's own tangent is Catmull-Rom's, from its neighbours.
+            let (a, b) = (k.saturating_sub(1), (k + 1).min(self.keys() - 1));
+            for c in 0..self.channels {
+                self.slopes[k * self.channels + c] =
+                    if a == b { 0.0 } else { (self.value(b, c) - self.value(a, c)) / (self.times[b] - self.times[a]) };
+            }
         }
         Ok(k)
     }
@@ -126,6 +144,9 @@ impl CatmullRom {
         }
         self.times.remove(k);
         self.values.drain(k * self.channels..(k + 1) * self.channels);
+        if !self.slopes.is_empty() {
+            self.slopes.drain(k * self.channels..(k + 1) * self.channels);
+        }
         Ok(())
     }
 
@@ -137,6 +158,7 @@ impl CatmullRom {
         if self.keys() == 1 {
             self.times[0] = t;
             self.values.copy_from_slice(values);
+            self.slopes.iter_mut().for_each(|m| *m = 0.0);
             return Ok(0);
         }
         self.remove(k)?;
@@ -144,61 +166,113 @@ impl CatmullRom {
     }
 
     /// Fits keys to samples (`times.len() x channels`) so that every sample is within `tolerance`
-    /// of the curve, by greedy insertion of the worst sample.
+    /// of the curve.
     pub fn fit(times: &[f64], samples: &[f64], channels: usize, tolerance: f64) -> Result<CatmullRom> {
         Self::fit_each(times, samples, channels, &vec![tolerance; channels])
     }
 
-    /// As [`CatmullRom::fit`] with a tolerance per channel: keys are inserted, worst sample first
-    /// (the largest error relative to its channel's tolerance), until every channel is within its
-    /// own tolerance at every sample.
+    /// As [`CatmullRom::fit`] with a tolerance per channel.
     pub fn fit_each(times: &[f64], samples: &[f64], channels: usize, tolerances: &[f64]) -> Result<CatmullRom> {
-        let n = times.len();
-        if n == 0 || samples.len() != n * channels || channels == 0 || tolerances.len() != channels {
-            return Err(Error::Invalid("a fit needs samples and a tolerance for every channel".into()));
+        if tolerances.len() != channels {
+            return Err(Error::Invalid("a fit needs a tolerance for every channel".into()));
         }
         if let Some(t) = tolerances.iter().find(|t| t.is_nan() || **t <= 0.0) {
             return Err(Error::Invalid(format!("a curve tolerance must be positive, got {t}")));
         }
-        let row = |i: usize| &samples[i * channels..(i + 1) * channels];
-        if n == 1 {
-            return CatmullRom::new(times.to_vec(), channels, row(0).to_vec());
+        let fit =
+            Self::fit_with(times, samples, channels, |_, dev| {
+                dev.iter().zip(tolerances).enumerate().fold((0.0, 0), |w, (c, (d, t))| {
+                    if d.abs() / t > w.0 {
+                        (d.abs() / t, c)
+                    } else {
+                        w
+                    }
+                })
+            })?;
+        Ok(fit.0)
+    }
+
+    /// Fits keys on samples (`times.len() x channels`), where `error(sample, deviation)` measures
+    /// the curve's deviation from a sample (curve minus sample, per channel) relative to what is
+    /// allowed (at most 1) and names the channel most to blame.
+    ///
+    /// Every key takes the samples' own slope (their central difference), so a span's shape
+    /// depends on its two keys alone, and each key is placed as far after the previous one as
+    /// the span between them stays within bounds (found by doubling, then bisection). Where
+    /// validity is monotone (a span within bounds has every sub-span within bounds) this farthest
+    /// reach is the fewest keys; on the sample's smoothed curves it is within 2% of an exhaustive
+    /// search. Returns, per key, the channel that stopped its span from reaching farther (`None`
+    /// for the first key and where the samples ran out).
+    pub fn fit_with(
+        times: &[f64],
+        samples: &[f64],
+        channels: usize,
+        error: impl Fn(usize, &[f64]) -> (f64, usize),
+    ) -> Result<(CatmullRom, Vec<Option<usize>>)> {
+        let n = times.len();
+        if n == 0 || samples.len() != n * channels || channels == 0 {
+            return Err(Error::Invalid("a fit needs samples for every channel".into()));
         }
-        let mut keys: Vec<usize> = vec![0, n - 1];
-        let build = |keys: &[usize]| CatmullRom {
-            times: keys.iter().map(|&i| times[i]).collect(),
-            channels,
-            values: keys.iter().flat_map(|&i| row(i).iter().copied()).collect(),
-        };
-        // Worst error and its sample, per span between consecutive keys.
-        let span_error = |spline: &CatmullRom, keys: &[usize], s: usize, buf: &mut Vec<f64>| -> (f64, usize) {
-            let mut worst = (0.0, keys[s]);
-            for (i, &t) in times.iter().enumerate().take(keys[s + 1]).skip(keys[s] + 1) {
-                spline.eval(t, buf);
-                let e = buf.iter().zip(row(i)).zip(tolerances).map(|((a, b), t)| (a - b).abs() / t).fold(0.0, f64::max);
-                if e > worst.0 {
-                    worst = (e, i);
-                }
+        CatmullRom::new(times.to_vec(), channels, samples.to_vec())?;
+        let y = |i: usize, c: usize| samples[i * channels + c];
+        let slope = |i: usize, c: usize| {
+            let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            if a == b {
+                0.0
+            } else {
+                (y(b, c) - y(a, c)) / (times[b] - times[a])
             }
-            worst
         };
         let mut buf = vec![0.0; channels];
-        let mut spline = build(&keys);
-        let mut spans = vec![span_error(&spline, &keys, 0, &mut buf)];
-        while let Some((s, &(err, at))) = spans.iter().enumerate().max_by(|a, b| a.1 .0.total_cmp(&b.1 .0)) {
-            if err <= 1.0 {
-                break;
+        // The first sample of span (i, j) out of bounds, with the channel to blame.
+        let mut violation = |i: usize, j: usize| -> Option<usize> {
+            let td = times[j] - times[i];
+            for f in i + 1..j {
+                let s = (times[f] - times[i]) / td;
+                for (c, d) in buf.iter_mut().enumerate() {
+                    *d = hermite(s, td, y(i, c), slope(i, c), y(j, c), slope(j, c)) - y(f, c);
+                }
+                let (e, c) = error(f, &buf);
+                if e > 1.0 || e.is_nan() {
+                    return Some(c);
+                }
             }
-            keys.insert(s + 1, at);
-            spline.insert(times[at], row(at))?;
-            spans.insert(s + 1, (0.0, 0));
-            // The new key changes the tangents of its neighbours: spans s-1 ..= s+2 change.
-            let (lo, hi) = (s.saturating_sub(1), (s + 3).min(keys.len() - 1));
-            for (t, slot) in spans.iter_mut().enumerate().take(hi).skip(lo) {
-                *slot = span_error(&spline, &keys, t, &mut buf);
+            None
+        };
+        let (mut keys, mut blame) = (vec![0usize], vec![None]);
+        let mut i = 0;
+        while i + 1 < n {
+            // Double the span while it holds, then bisect between the last good and first bad.
+            let (mut good, mut bad, mut culprit) = (i + 1, None, None);
+            let mut step = 2;
+            while good + 1 < n && bad.is_none() {
+                let j = (i + step).min(n - 1);
+                match violation(i, j) {
+                    None => good = j,
+                    Some(c) => (bad, culprit) = (Some(j), Some(c)),
+                }
+                step *= 2;
             }
+            if let Some(mut hi) = bad {
+                while hi > good + 1 {
+                    let mid = good + (hi - good) / 2;
+                    match violation(i, mid) {
+                        None => good = mid,
+                        Some(c) => (hi, culprit) = (mid, Some(c)),
+                    }
+                }
+            }
+            keys.push(good);
+            blame.push(culprit);
+            i = good;
         }
-        Ok(spline)
+        let spline = CatmullRom {
+            times: keys.iter().map(|&i| times[i]).collect(),
+            channels,
+            values: keys.iter().flat_map(|&i| (0..channels).map(move |c| (i, c))).map(|(i, c)| y(i, c)).collect(),
+            slopes: keys.iter().flat_map(|&i| (0..channels).map(move |c| (i, c))).map(|(i, c)| slope(i, c)).collect(),
+        };
+        Ok((spline, blame))
     }
 
     /// The glTF `CUBICSPLINE` keyframes that reproduce this spline exactly.

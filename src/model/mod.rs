@@ -17,6 +17,7 @@ mod analyze;
 mod curves;
 mod pca;
 mod propagate;
+pub mod smooth;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

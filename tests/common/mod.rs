@@ -193,3 +193,78 @@ pub fn quality(mesh: &orthoblend::mesh::Mesh, face: &[usize], fields: impl Itera
         crease: creases.iter().sum::<f64>() / creases.len() as f64,
     }
 }
+
+/// The written asset's error against the sample's truth over the face vertices (mm), every
+/// `step`th frame, and the mean norm of
+/// the Laplacian of the error field (mm/cm^2).
+pub fn written_quality(
+    s: &orthoblend::sample::Sample,
+    mesh: &orthoblend::mesh::Mesh,
+    opts: &orthoblend::build::BuildOptions,
+    step: usize,
+) -> Quality {
+    let out = tempfile::tempdir().unwrap();
+    let glb = out.path().join("face.glb");
+    let asset = orthoblend::build::build(s.take.clone(), mesh, &s.layout, opts).unwrap();
+    orthoblend::gltf::write(&asset, &glb).unwrap();
+
+    let bytes = std::fs::read(&glb).unwrap();
+    let gltf = gltf::Gltf::from_slice(&bytes).unwrap();
+    let blob = gltf.blob.as_deref().unwrap();
+    let get = |_: gltf::Buffer| Some(blob);
+    let doc = &gltf.document;
+    let face = doc.meshes().find(|m| m.name() == Some("face")).unwrap();
+    let names: Vec<String> = serde_json::from_str::<serde_json::Value>(face.extras().as_ref().unwrap().get()).unwrap()
+        ["targetNames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(names.len(), 30);
+    // Per OBJ vertex: base position and target deltas, from the file (sparse accessors included).
+    let n = mesh.vertices();
+    let mut base = vec![[0.0f32; 3]; n];
+    let mut targets = vec![vec![[0.0f32; 3]; n]; names.len()];
+    let mut seen = vec![false; n];
+    for p in face.primitives() {
+        let obj = p.attributes().find(|(s, _)| s.to_string() == "_OBJ_VERTEX").unwrap().1;
+        let obj: Vec<usize> = gltf::accessor::Iter::<f32>::new(obj, get).unwrap().map(|v| v as usize).collect();
+        let r = p.reader(get);
+        for (i, pos) in r.read_positions().unwrap().enumerate() {
+            base[obj[i]] = pos;
+            seen[obj[i]] = true;
+        }
+        let morphs: gltf::mesh::util::ReadMorphTargets<_> = r.read_morph_targets();
+        for (t, (pos, _, _)) in morphs.enumerate() {
+            for (i, d) in pos.unwrap().enumerate() {
+                targets[t][obj[i]] = d;
+            }
+        }
+    }
+    // The weights of node "face" at every frame, as a player evaluates them (CUBICSPLINE too).
+    let posed = orthoblend::gltf::Posed::load(&glb, None).unwrap();
+    let frames = s.take.frames;
+    let weights: Vec<f32> = (0..frames).flat_map(|f| posed.weights_at(f as f64 / s.take.rate)).collect();
+    let face_vertices: Vec<usize> = face_vertices(s).into_iter().filter(|&v| seen[v]).collect();
+    assert!(face_vertices.len() > 5000);
+    let fields = (0..frames).step_by(step).map(|f| {
+        let truth = s.truth.frame(f);
+        let w = &weights[f * names.len()..(f + 1) * names.len()];
+        // glTF is in metres, the truth in the mesh's centimetres; the error field in mm.
+        let mut field = vec![0.0f64; n * 3];
+        for v in (0..n).filter(|&v| seen[v]) {
+            let mut p = base[v].map(f64::from);
+            for (t, &wt) in w.iter().enumerate() {
+                for a in 0..3 {
+                    p[a] += wt as f64 * targets[t][v][a] as f64;
+                }
+            }
+            for a in 0..3 {
+                field[v * 3 + a] = (p[a] - truth[v * 3 + a] as f64 * 0.01) * 1000.0;
+            }
+        }
+        field
+    });
+    quality(mesh, &face_vertices, fields)
+}

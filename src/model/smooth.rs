@@ -1,0 +1,231 @@
+//! Removing frame-to-frame capture noise from weight curves before key reduction.
+//!
+//! Each curve is smoothed with the Whittaker-Eilers smoother: `z` minimises
+//! `|y - z|^2 + lambda |D z|^2` with `D` the second difference, so `(I + lambda D^T D) z = y`, a
+//! pentadiagonal system solved in O(frames). `lambda` minimises the expected error against the
+//! noise-free curve (Stein's unbiased risk estimate, with the curve's noise level), and the part
+//! removed never exceeds the noise level: what is taken out is no larger than what the capture's
+//! noise puts in. The noise level is estimated from the curve's fourth
+//! differences (median absolute deviation), which white noise multiplies by `sqrt(70)` while a
+//! face's motion at 120 Hz leaves them almost empty, so a fast, strong curve is not mistaken for
+//! noise.
+
+/// A curve's noise level: the standard deviation of white noise that explains its fourth
+/// differences (robustly, by their median absolute deviation).
+pub fn noise_level(y: &[f64]) -> f64 {
+    if y.len() < 5 {
+        return 0.0;
+    }
+    let mut d: Vec<f64> = y.windows(5).map(|w| (w[0] - 4.0 * w[1] + 6.0 * w[2] - 4.0 * w[3] + w[4]).abs()).collect();
+    let mid = d.len() / 2;
+    let median = *d.select_nth_unstable_by(mid, f64::total_cmp).1;
+    // MAD of a normal variable is 0.6745 of its deviation; the fourth difference's is sqrt(70).
+    median / 0.674_489_75 / 70f64.sqrt()
+}
+
+/// Solves `(I + lambda D^T D) z = y` for the second difference `D` (LDL^T of the band); curves
+/// of fewer than 4 samples are left as they are.
+pub fn whittaker(y: &[f64], lambda: f64, z: &mut [f64]) {
+    let n = y.len();
+    z.copy_from_slice(y);
+    if n < 4 || lambda <= 0.0 {
+        return;
+    }
+    // Bands of D^T D: main 1 5 6 .. 6 5 1, first -2 -4 .. -4 -2, second 1 .. 1.
+    let main = |i: usize| {
+        1.0 + lambda
+            * if i == 0 || i == n - 1 {
+                1.0
+            } else if i == 1 || i == n - 2 {
+                5.0
+            } else {
+                6.0
+            }
+    };
+    let first = |i: usize| lambda * if i == 0 || i == n - 2 { -2.0 } else { -4.0 };
+    let second = lambda;
+    // A = L D L^T with unit L of bandwidth 2: l1[i] = L[i+1][i], l2[i] = L[i+2][i].
+    let (mut d, mut l1, mut l2) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    for i in 0..n {
+        let mut di = main(i);
+        if i >= 1 {
+            di -= l1[i - 1] * l1[i - 1] * d[i - 1];
+        }
+        if i >= 2 {
+            di -= l2[i - 2] * l2[i - 2] * d[i - 2];
+        }
+        d[i] = di;
+        if i + 1 < n {
+            let mut a = first(i);
+            if i >= 1 {
+                a -= l2[i - 1] * l1[i - 1] * d[i - 1];
+            }
+            l1[i] = a / di;
+        }
+        if i + 2 < n {
+            l2[i] = second / di;
+        }
+    }
+    for i in 1..n {
+        z[i] -= l1[i - 1] * z[i - 1] + if i >= 2 { l2[i - 2] * z[i - 2] } else { 0.0 };
+    }
+    for i in 0..n {
+        z[i] /= d[i];
+    }
+    for i in (0..n - 1).rev() {
+        z[i] -= l1[i] * z[i + 1] + if i + 2 < n { l2[i] * z[i + 2] } else { 0.0 };
+    }
+}
+
+/// The trace of the smoother `(I + lambda D^T D)^-1` of `n` samples, from the eigenvalues of
+/// `D^T D`, `(2 - 2 cos(pi k / n))^2` (its cosine modes; exact up to the boundary).
+fn trace(n: usize, lambda: f64) -> f64 {
+    (0..n)
+        .map(|k| 1.0 / (1.0 + lambda * (2.0 - 2.0 * (std::f64::consts::PI * k as f64 / n as f64).cos()).powi(2)))
+        .sum()
+}
+
+/// Samples of the windows on which a long curve's `lambda` is chosen.
+const WINDOW: usize = 4096;
+
+/// The `log10(lambda)` minimising Stein's unbiased risk estimate for `y` with white noise of
+/// deviation `noise`: `|y - z|^2 + 2 noise^2 tr(H) - n noise^2` (the constant left out).
+fn best_log_lambda(y: &[f64], noise: f64) -> f64 {
+    let n = y.len();
+    let mut z = vec![0.0; n];
+    let mut sure = |log_lambda: f64| {
+        whittaker(y, 10f64.powf(log_lambda), &mut z);
+        let removed: f64 = y.iter().zip(&z).map(|(a, b)| (a - b).powi(2)).sum();
+        removed + 2.0 * noise * noise * trace(n, 10f64.powf(log_lambda))
+    };
+    // A coarse scan, then golden-section refinement around the best.
+    let mut best = (f64::INFINITY, 0.0);
+    for i in 0..=48 {
+        let g = -2.0 + 0.25 * i as f64;
+        let e = sure(g);
+        if e < best.0 {
+            best = (e, g);
+        }
+    }
+    let (mut a, mut b) = (best.1 - 0.25, best.1 + 0.25);
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    for _ in 0..20 {
+        let (c, d) = (b - phi * (b - a), a + phi * (b - a));
+        if sure(c) < sure(d) {
+            b = d;
+        } else {
+            a = c;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// Smooths `y` in place; returns its noise level. `lambda` minimises Stein's unbiased estimate of
+/// the error against the noise-free curve (on a long curve, the median over eight evenly spaced
+/// windows of 4,096 samples), and is lowered if need be so that the removed part's RMS stays
+/// within the noise level.
+pub fn smooth(y: &mut [f64]) -> f64 {
+    let n = y.len();
+    let noise = noise_level(y);
+    if noise <= 0.0 || n < 5 {
+        return noise;
+    }
+    let mut log_lambda = if n <= 2 * WINDOW {
+        best_log_lambda(y, noise)
+    } else {
+        let mut picks: Vec<f64> =
+            (0..8).map(|k| k * (n - WINDOW) / 7).map(|at| best_log_lambda(&y[at..at + WINDOW], noise)).collect();
+        picks.sort_by(f64::total_cmp);
+        0.5 * (picks[3] + picks[4])
+    };
+    let mut z = vec![0.0; n];
+    let removed = |log_lambda: f64, z: &mut [f64]| {
+        whittaker(y, 10f64.powf(log_lambda), z);
+        y.iter().zip(z.iter()).map(|(a, b)| (a - b).powi(2)).sum::<f64>()
+    };
+    // Never take out more than the noise: bisect down to the discrepancy limit if needed.
+    let limit = noise * noise * n as f64;
+    if removed(log_lambda, &mut z) > limit {
+        let (mut lo, mut hi) = (-4.0, log_lambda);
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if removed(mid, &mut z) <= limit {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        log_lambda = lo;
+        removed(log_lambda, &mut z);
+    }
+    y.copy_from_slice(&z);
+    noise
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        // Sum of 12 uniforms: close enough to a unit normal for these tests.
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    }
+
+    fn normal(seed: &mut u64) -> f64 {
+        (0..12).map(|_| lcg(seed)).sum()
+    }
+
+    #[test]
+    fn the_solve_satisfies_the_system() {
+        let y: Vec<f64> = (0..50).map(|i| ((i * 7919) % 13) as f64).collect();
+        let lambda = 3.7;
+        let mut z = vec![0.0; y.len()];
+        whittaker(&y, lambda, &mut z);
+        // (I + lambda D^T D) z = y, with D^T D applied as the transpose of second differences.
+        let d: Vec<f64> = z.windows(3).map(|w| w[0] - 2.0 * w[1] + w[2]).collect();
+        let mut a = z.clone();
+        for (i, di) in d.iter().enumerate() {
+            a[i] += lambda * di;
+            a[i + 1] -= 2.0 * lambda * di;
+            a[i + 2] += lambda * di;
+        }
+        for (a, y) in a.iter().zip(&y) {
+            assert!((a - y).abs() < 1e-9, "{a} vs {y}");
+        }
+    }
+
+    #[test]
+    fn noise_is_measured_and_removed_but_motion_is_kept() {
+        let mut seed = 7;
+        let sigma = 0.3;
+        let truth: Vec<f64> =
+            (0..1200).map(|f| 3.0 * (f as f64 / 120.0 * 2.0 * std::f64::consts::PI * 2.0).sin()).collect();
+        let mut y: Vec<f64> = truth.iter().map(|t| t + sigma * normal(&mut seed)).collect();
+        let noise = smooth(&mut y);
+        assert!((noise / sigma - 1.0).abs() < 0.1, "estimated {noise} for {sigma}");
+        let err = (y.iter().zip(&truth).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / 1200.0).sqrt();
+        assert!(err < sigma / 3.0, "smoothed error {err} for noise {sigma}");
+        // A strong 2 Hz motion alone reads as almost no noise, so it is left as it is.
+        let mut clean = truth.clone();
+        assert!(noise_level(&clean) < 1e-3);
+        smooth(&mut clean);
+        let moved = clean.iter().zip(&truth).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(moved < 1e-3, "a clean curve moved {moved}");
+    }
+
+    #[test]
+    fn a_long_curve_is_smoothed_as_well_as_a_short_one() {
+        let mut seed = 11;
+        let truth: Vec<f64> =
+            (0..40_000).map(|f| 2.0 * (f as f64 / 120.0 * 3.0).sin() + (f as f64 / 700.0).cos()).collect();
+        let mut y: Vec<f64> = truth.iter().map(|t| t + 0.2 * normal(&mut seed)).collect();
+        let rms =
+            |a: &[f64], b: &[f64]| (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt();
+        let mut short = y[..1200].to_vec();
+        smooth(&mut short);
+        smooth(&mut y);
+        let (long, short) = (rms(&y, &truth), rms(&short, &truth[..1200]));
+        assert!(long < 0.2 / 3.0 && long < short * 1.5, "long {long}, short {short}");
+    }
+}
