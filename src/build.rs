@@ -189,9 +189,10 @@ pub struct DeformReport {
     pub seconds: f64,
 }
 
-/// Target offsets (m) at most this long are stored as exact zeros, so the biharmonic field's
-/// far tail, which decays but never vanishes, does not make sparse targets dense.
-pub const ZERO_OFFSET: f32 = 1e-6;
+/// Target offsets (m per sigma) at most this long are stored as exact zeros, so the biharmonic
+/// field's far tail, which decays but never vanishes, does not make sparse targets dense: 3 µm
+/// per sigma is under 0.01 mm at three sigma, a tenth of an optical capture's marker noise.
+pub const ZERO_OFFSET: f32 = 3e-6;
 
 /// How an asset stores its weights; every command speaks sigmas either way.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
