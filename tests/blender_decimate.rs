@@ -132,7 +132,12 @@ fn blender_decimate(bl: &std::path::Path, dense: &Asset, glb: &std::path::Path, 
                     curves[f][t] = (v.as_f64().unwrap() - 0.5) * 2.0 * ranges[t];
                 }
             }
-            Kept { per_curve, shared: times.len(), worst_mm: worst_marker_mm(dense, &curves), deviation: deviation(dense, &curves) }
+            Kept {
+                per_curve,
+                shared: times.len(),
+                worst_mm: worst_marker_mm(dense, &curves),
+                deviation: deviation(dense, &curves),
+            }
         })
         .collect()
 }
@@ -190,6 +195,11 @@ fn fewer_keys_than_blenders_decimate_at_the_same_worst_error() {
             let per_curve = ours_per_curve(&dense, &k.deviation);
             let (a, b) = (per_curve.iter().sum::<usize>(), k.per_curve.iter().sum::<usize>());
             println!("  curve by curve at Blender's deviations (scale {scale}): ours {a} keys, Blender {b}");
+            // On smooth curves our placement beats Decimate's; on raw ones its refitted handles
+            // win (docs/performance.md).
+            if smooth {
+                assert!(a < b, "curve by curve at scale {scale}: ours {a}, Blender {b}");
+            }
         }
         // Blender's best at no larger a worst error than ours.
         let best = theirs.iter().filter(|k| k.worst_mm <= us.worst_mm).min_by_key(|k| k.shared);
