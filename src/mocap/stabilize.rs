@@ -207,30 +207,30 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
         let c = reference.iter().sum::<Vector3<f64>>() / k as f64;
         (reference.iter().map(|p| (p - c).norm_squared()).sum::<f64>() / k as f64).sqrt().max(f64::MIN_POSITIVE)
     };
+    const SUM_CHUNK: usize = 64;
     for _ in 0..MAX_ITERATIONS {
-        let sums = sample
-            .par_iter()
-            .map_init(
-                || (vec![Vector3::zeros(); k], vec![true; k]),
-                |(pos, valid), &f| {
-                    gather(take, markers, f, pos, valid);
-                    let mut acc = vec![Vector3::zeros(); k];
-                    if let Some((q, t, _)) = fit(&reference, pos, valid) {
+        // Fixed chunks summed in order, so the mean is the same bits on any thread count.
+        let parts: Vec<Vec<Vector3<f64>>> = sample
+            .par_chunks(SUM_CHUNK)
+            .map(|chunk| {
+                let (mut pos, mut valid) = (vec![Vector3::zeros(); k], vec![true; k]);
+                let mut acc = vec![Vector3::zeros(); k];
+                for &f in chunk {
+                    gather(take, markers, f, &mut pos, &mut valid);
+                    if let Some((q, t, _)) = fit(&reference, &pos, &valid) {
                         let inv = q.inverse();
                         for (a, p) in acc.iter_mut().zip(pos.iter()) {
-                            *a = inv * (p - t);
+                            *a += inv * (p - t);
                         }
                     }
-                    acc
-                },
-            )
-            .reduce(
-                || vec![Vector3::zeros(); k],
-                |mut a, b| {
-                    a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-                    a
-                },
-            );
+                }
+                acc
+            })
+            .collect();
+        let mut sums = vec![Vector3::zeros(); k];
+        for part in &parts {
+            sums.iter_mut().zip(part).for_each(|(x, y)| *x += y);
+        }
         let mean: Vec<Vector3<f64>> = sums.iter().map(|s| s / sample.len() as f64).collect();
         // Keep the mean where the first reference was: align it back onto the starting shape.
         let all = vec![true; k];
@@ -270,7 +270,9 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
             }
             (err, count)
         })
-        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        .collect::<Vec<_>>()
+        .into_iter()
+        .fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     // Keep consecutive quaternions in one hemisphere so interpolation takes the short way.
     let mut last: Option<[f32; 4]> = None;
     for (r, _) in rotations.iter_mut().zip(&interpolated).filter(|(_, i)| !**i) {
