@@ -211,10 +211,16 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
                 Tolerance::Millimetres(mm) => format!("{mm} mm"),
                 Tolerance::Sigma(x) => format!("{x} sigma"),
             };
+            let mut busiest: Vec<&(String, usize)> = k.limited_by.iter().filter(|(_, n)| *n > 0).collect();
+            busiest.sort_by_key(|b| std::cmp::Reverse(b.1));
+            let busiest: Vec<String> = busiest.iter().take(3).map(|(name, n)| format!("{name} {n}")).collect();
             eprintln!(
-                "orthoblend: {} Catmull-Rom keys for {} frames (tolerance {tolerance}); the worst marker is {:.3} mm \
-                 from its unreduced position",
-                k.keys, k.frames, k.worst_marker_mm
+                "orthoblend: {} keys for {} frames (tolerance {tolerance}); the worst marker is {:.3} mm from its \
+                 unreduced position; the curves that need the most keys: {}",
+                k.keys,
+                k.frames,
+                k.worst_marker_mm,
+                busiest.join(", ")
             );
         }
         eprintln!(
