@@ -685,11 +685,8 @@ fn reduce_keys(model: &Model, w: &Weights, rate: f64, tolerance: Tolerance) -> R
         }
     };
     let (_, worst) = marker_deviation(model, w.frames, |f, out| {
-        let mut at = vec![0.0; out.len()];
-        curve.eval(times[f], &mut at);
-        for (c, o) in out.iter_mut().enumerate() {
-            *o = at[c] - samples[f * n + c];
-        }
+        curve.eval(times[f], out);
+        out.iter_mut().zip(&samples[f * n..(f + 1) * n]).for_each(|(o, s)| *o -= s);
     });
     let mut limited = vec![0usize; n];
     blame.iter().flatten().for_each(|&c| limited[c] += 1);

@@ -44,6 +44,16 @@ pub struct CubicSpline {
     pub data: Vec<f32>,
 }
 
+/// Refuses times that are not finite and strictly increasing.
+fn increasing(times: &[f64]) -> Result<()> {
+    if times.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
+        || times.iter().any(|t| !t.is_finite())
+    {
+        return Err(Error::Invalid("key times must be finite and strictly increasing".into()));
+    }
+    Ok(())
+}
+
 fn hermite(s: f64, td: f64, v0: f64, b0: f64, v1: f64, a1: f64) -> f64 {
     let (s2, s3) = (s * s, s * s * s);
     (2.0 * s3 - 3.0 * s2 + 1.0) * v0 + td * (s3 - 2.0 * s2 + s) * b0 + (-2.0 * s3 + 3.0 * s2) * v1 + td * (s3 - s2) * a1
@@ -60,11 +70,7 @@ impl CatmullRom {
                 values.len()
             )));
         }
-        if times.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
-            || times.iter().any(|t| !t.is_finite())
-        {
-            return Err(Error::Invalid("key times must be finite and strictly increasing".into()));
-        }
+        increasing(&times)?;
         Ok(CatmullRom { times, channels, values, slopes: Vec::new() })
     }
 
@@ -213,7 +219,7 @@ impl CatmullRom {
         if n == 0 || samples.len() != n * channels || channels == 0 {
             return Err(Error::Invalid("a fit needs samples for every channel".into()));
         }
-        CatmullRom::new(times.to_vec(), channels, samples.to_vec())?;
+        increasing(times)?;
         let y = |i: usize, c: usize| samples[i * channels + c];
         let slope = |i: usize, c: usize| {
             let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
