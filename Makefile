@@ -70,6 +70,7 @@ bench:
 	$(CARGO) bench --locked --bench build
 	$(CARGO) bench --locked --bench roundtrip
 	$(CARGO) bench --locked --bench render
+	$(CARGO) bench --locked --bench commands
 	$(CARGO) run --release --locked --example memory
 
 # The pictures in docs/images (committed; README and docs/method.md show them): the sample's

@@ -23,7 +23,7 @@ fn ict() -> Option<&'static (Take, Mesh, Layout)> {
         let mesh = obj::read(&path).ok()?.mesh;
         let sample = orthoblend::sample::generate(1).ok()?;
         let layout = orthoblend::sample::rebind(&sample, &mesh, 0..6706);
-        let take = orthoblend::sample::long_take(FRAMES, 94).ok()?;
+        let take = orthoblend::sample::long_take(FRAMES, 1).ok()?;
         Some((take, mesh, layout))
     })
     .as_ref()

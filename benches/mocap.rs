@@ -18,7 +18,7 @@ fn main() {
 
 fn take() -> &'static Take {
     static TAKE: OnceLock<Take> = OnceLock::new();
-    TAKE.get_or_init(|| orthoblend::sample::long_take(FRAMES, MARKERS).expect("sample"))
+    TAKE.get_or_init(|| orthoblend::sample::long_take(FRAMES, 1).expect("sample"))
 }
 
 fn c3d_file() -> PathBuf {

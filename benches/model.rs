@@ -19,7 +19,7 @@ fn data() -> &'static (Take, Layout, Model) {
     static DATA: OnceLock<(Take, Layout, Model)> = OnceLock::new();
     DATA.get_or_init(|| {
         let layout = orthoblend::sample::generate(1).expect("sample").layout;
-        let mut take = orthoblend::sample::long_take(FRAMES, 94).expect("take");
+        let mut take = orthoblend::sample::long_take(FRAMES, 1).expect("take");
         let markers = layout.resolve(&take).expect("layout").stabilize;
         stabilize::stabilize(&mut take, &markers).expect("stabilize");
         let model = Model::fit(&take, &layout, None).expect("fit");

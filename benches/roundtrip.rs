@@ -35,7 +35,7 @@ fn asset(frames: usize, name: &str) -> PathBuf {
     let out = bench_dir().join(name);
     let layout = orthoblend::layout::Layout::read(&root.join("layout.toml")).expect("layout");
     let mesh = orthoblend::mesh::obj::read(&root.join("face.obj")).expect("mesh").mesh;
-    let take = orthoblend::sample::long_take(frames, 94).expect("take");
+    let take = orthoblend::sample::long_take(frames, 1).expect("take");
     let built = build(take, &mesh, &layout, &BuildOptions::default()).expect("build");
     orthoblend::gltf::write(&built, &out).expect("write");
     out

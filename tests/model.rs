@@ -197,7 +197,7 @@ fn propagation_brings_held_out_faces_closer_to_the_truth() {
 #[test]
 fn the_model_is_plain_data_and_fits_deterministically() {
     let (take, layout) = sample();
-    let (m, _) = model::analyze(&take, &layout).unwrap();
+    let (m, _) = model::analyze(take.clone(), &layout).unwrap();
     let json = serde_json::to_string(&m).unwrap();
     let back: Model = serde_json::from_str(&json).unwrap();
     assert_eq!(back.regions, m.regions);

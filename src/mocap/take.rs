@@ -293,6 +293,29 @@ impl Take {
             valid,
         }
     }
+
+    /// A take of the frames at `frames` (in range, in that order), all markers.
+    pub fn select_frames(&self, frames: &[usize]) -> Take {
+        let m = self.markers();
+        let mut take = Take { frames: frames.len(), positions: Vec::new(), valid: Vec::new(), ..self.clone_header() };
+        for &f in frames {
+            take.positions.extend_from_slice(self.frame(f));
+            take.valid.extend_from_slice(&self.valid[f * m..(f + 1) * m]);
+        }
+        take
+    }
+
+    fn clone_header(&self) -> Take {
+        Take {
+            labels: self.labels.clone(),
+            rate: self.rate,
+            units: self.units,
+            first_frame: self.first_frame,
+            frames: 0,
+            positions: Vec::new(),
+            valid: Vec::new(),
+        }
+    }
 }
 
 #[cfg(test)]

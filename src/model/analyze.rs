@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use super::{propagation_check, Model, PropagationCheck, Subspace};
+use super::{held_out_check, holdout_split, Model, PropagationCheck, Subspace};
 use crate::error::Result;
 use crate::layout::Layout;
 use crate::mocap::{stabilize, Take, Units};
@@ -88,20 +88,21 @@ pub struct Analysis {
 /// Held-out frames the propagation check tests at most (evenly spread).
 const CHECK_FRAMES: usize = 240;
 
-/// Stabilizes `take` with the layout's stabilization markers, fits the model on all frames, and
-/// reports; the propagation check trains on the first 80% of the frames.
-pub fn analyze(take: &Take, layout: &Layout) -> Result<(Model, Analysis)> {
-    let mut take = take.clone();
+/// Stabilizes `take` (in place: it is consumed) with the layout's stabilization markers, fits
+/// the model on all frames, and reports; the propagation check trains on the first 80% of the
+/// frames, from the same covariance pass.
+pub fn analyze(mut take: Take, layout: &Layout) -> Result<(Model, Analysis)> {
     if let Some(u) = layout.mocap_units {
         take.relabel_units(u);
     }
     let resolved = layout.resolve(&take)?;
     let motion = stabilize::stabilize(&mut take, &resolved.stabilize)?;
-    let mut model = Model::fit(&take, layout, None)?;
+    let split = holdout_split(take.frames, 0.8)?;
+    let (mut model, trained) = Model::fit_with_holdout(&take, layout, split)?;
     model.stabilization = Some((&motion).into());
     let projection = model.project(&take)?;
     let errors = model.truncation_error(&take, &projection.weights)?;
-    let propagation = propagation_check(&take, layout, 0.8, CHECK_FRAMES)?;
+    let propagation = held_out_check(&trained, &take, split, CHECK_FRAMES)?;
     let analysis = Analysis {
         frames: take.frames,
         rate: take.rate,

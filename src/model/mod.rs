@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 
 pub use analyze::{analyze, Analysis, SpaceReport, StabilizationReport};
 pub use curves::{CatmullRom, CubicSpline};
-pub use propagate::{propagation_check, Estimator, PropagationCheck, RegionCheck};
+pub use propagate::{held_out_check, holdout_split, propagation_check, Estimator, PropagationCheck, RegionCheck};
 
 use crate::error::{Error, Result};
 use crate::layout::{Components, Layout};
@@ -90,50 +90,97 @@ impl Subspace {
         }
     }
 
-    /// The matrix `G` (`components x known.len()`, row-major) with `c = G x_K` the most likely
-    /// coefficients given deviations at the `known` coordinates (see [`Subspace::fit_partial`]).
-    pub fn partial_projector(&self, known: &[usize]) -> Vec<f64> {
+    /// The normal matrix of a fit to all coordinates, `B B^T + s2 diag(1 / lambda)` (`k x k`,
+    /// row-major): see [`Subspace::fit_partial`]. Removing a coordinate `c` subtracts
+    /// `b_c b_c^T` ([`Subspace::drop_coordinate`]).
+    fn normal_matrix(&self) -> Vec<f64> {
         let k = self.components();
-        let mut g = vec![0.0; k * known.len()];
-        let mut unit = vec![0.0; known.len()];
-        for col in 0..known.len() {
-            unit[col] = 1.0;
-            for (row, c) in self.fit_partial(known, &unit).into_iter().enumerate() {
-                g[row * known.len() + col] = c;
+        let s2 = self.residual_variance();
+        let mut a = vec![0.0; k * k];
+        for i in 0..k {
+            for j in 0..=i {
+                let v: f64 = self.vector(i).iter().zip(self.vector(j)).map(|(x, y)| x * y).sum();
+                a[i * k + j] = v;
+                a[j * k + i] = v;
             }
-            unit[col] = 0.0;
+            let lambda = self.sigmas[i] * self.sigmas[i];
+            a[i * k + i] += s2 / lambda.max(s2 * 1e-12).max(f64::MIN_POSITIVE);
         }
-        g
+        a
+    }
+
+    /// Subtracts coordinate `c`'s part `b_c b_c^T` from a normal matrix.
+    fn drop_coordinate(&self, a: &mut [f64], c: usize) {
+        let (d, k) = (self.dims(), self.components());
+        for i in 0..k {
+            let bi = self.basis[i * d + c];
+            for j in 0..k {
+                a[i * k + j] -= bi * self.basis[j * d + c];
+            }
+        }
     }
 
     /// The most likely component coefficients (not yet in sigmas) given the coordinates at
     /// `known` with values `x` (deviations from the mean): least squares regularised by the
-    /// eigenvalues, `(B_K B_K^T / s2 + diag(1 / lambda)) c = B_K x / s2`.
-    pub fn fit_partial(&self, known: &[usize], x: &[f64]) -> Vec<f64> {
+    /// eigenvalues (the posterior mean of probabilistic PCA),
+    /// `(B_K B_K^T + s2 diag(1 / lambda)) c = B_K x` with `s2` the residual variance. `None` when
+    /// the system cannot be solved, which only non-finite input causes.
+    pub fn fit_partial(&self, known: &[usize], x: &[f64]) -> Option<Vec<f64>> {
         let (d, k) = (self.dims(), self.components());
         let s2 = self.residual_variance();
-        let mut a = nalgebra::DMatrix::<f64>::zeros(k, k);
-        let mut rhs = nalgebra::DVector::<f64>::zeros(k);
-        for (&c, &v) in known.iter().zip(x) {
+        let mut a = vec![0.0; k * k];
+        let mut c = vec![0.0; k];
+        for (&col, &v) in known.iter().zip(x) {
             for i in 0..k {
-                let bi = self.basis[i * d + c];
-                rhs[i] += bi * v / s2;
+                let bi = self.basis[i * d + col];
+                c[i] += bi * v;
                 for j in 0..=i {
-                    a[(i, j)] += bi * self.basis[j * d + c] / s2;
+                    a[i * k + j] += bi * self.basis[j * d + col];
                 }
             }
         }
         for i in 0..k {
             for j in 0..i {
-                a[(j, i)] = a[(i, j)];
+                a[j * k + i] = a[i * k + j];
             }
-            a[(i, i)] += 1.0 / (self.sigmas[i] * self.sigmas[i]).max(f64::MIN_POSITIVE);
+            let lambda = self.sigmas[i] * self.sigmas[i];
+            a[i * k + i] += s2 / lambda.max(s2 * 1e-12).max(f64::MIN_POSITIVE);
         }
-        match a.cholesky() {
-            Some(ch) => ch.solve(&rhs).iter().copied().collect(),
-            None => vec![0.0; k],
+        solve_spd(&mut a, &mut c).then_some(c)
+    }
+}
+
+/// Solves `a x = b` in place (`b` becomes `x`) for a symmetric positive definite `a`
+/// (`n x n` row-major, overwritten by its Cholesky factor): false when `a` is not.
+fn solve_spd(a: &mut [f64], b: &mut [f64]) -> bool {
+    let n = b.len();
+    for j in 0..n {
+        let mut diag = a[j * n + j];
+        for p in 0..j {
+            diag -= a[j * n + p] * a[j * n + p];
+        }
+        if !(diag > 0.0 && diag.is_finite()) {
+            return false;
+        }
+        let l = diag.sqrt();
+        a[j * n + j] = l;
+        for i in j + 1..n {
+            let mut v = a[i * n + j];
+            for p in 0..j {
+                v -= a[i * n + p] * a[j * n + p];
+            }
+            a[i * n + j] = v / l;
         }
     }
+    for i in 0..n {
+        let v = b[i] - (0..i).map(|p| a[i * n + p] * b[p]).sum::<f64>();
+        b[i] = v / a[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let v = b[i] - (i + 1..n).map(|p| a[p * n + i] * b[p]).sum::<f64>();
+        b[i] = v / a[i * n + i];
+    }
+    b.iter().all(|v| v.is_finite())
 }
 
 /// A child in the hierarchy.
@@ -222,10 +269,6 @@ pub struct Projection {
     pub interpolated: usize,
 }
 
-/// The known coordinates of a region and the matrix that maps them to the most likely
-/// coefficients (see [`Subspace::partial_projector`]).
-type PartialProjector = (Vec<usize>, Vec<f64>);
-
 /// How many components a count or variance setting keeps for these eigenvalues.
 fn keep(c: Components, eigenvalues: &[f64]) -> usize {
     match c {
@@ -264,7 +307,24 @@ impl Model {
     pub fn fit(take: &Take, layout: &Layout, train: Option<std::ops::Range<usize>>) -> Result<Model> {
         let resolved = layout.resolve(take)?;
         let range = train.unwrap_or(0..take.frames);
-        let moments = pca::moments(take, &resolved.regions, &|f| range.contains(&f));
+        let range = range.start.min(take.frames)..range.end.min(take.frames);
+        let moments = pca::moments(take, &resolved.regions, &[range]);
+        Model::from_moments(&moments[0], take, layout)
+    }
+
+    /// Fits the model on all frames and, from the same pass, on the first `split` frames only
+    /// (for checks on the frames after it): `(all, first)`.
+    pub fn fit_with_holdout(take: &Take, layout: &Layout, split: usize) -> Result<(Model, Model)> {
+        let resolved = layout.resolve(take)?;
+        let split = split.min(take.frames);
+        let parts = pca::moments(take, &resolved.regions, &[0..split, split..take.frames]);
+        let first = Model::from_moments(&parts[0], take, layout)?;
+        let mut all = parts[0].clone();
+        all.add(&parts[1]);
+        Ok((Model::from_moments(&all, take, layout)?, first))
+    }
+
+    fn from_moments(moments: &pca::Moments, take: &Take, layout: &Layout) -> Result<Model> {
         let mut regions = Vec::new();
         for (i, r) in layout.regions.iter().enumerate() {
             let n = moments.frames(i);
@@ -373,19 +433,25 @@ impl Model {
     /// Marker coordinates (model order) of one frame's weights.
     pub fn shape(&self, weights: &[f64]) -> Vec<f64> {
         let mut x = Vec::with_capacity(self.dims());
-        let wo = self.weight_offsets();
-        for (i, r) in self.regions.iter().enumerate() {
-            let d = r.dims();
-            let start = x.len();
+        self.shape_into(weights, &mut x);
+        x
+    }
+
+    /// [`Model::shape`] into a buffer (cleared first), for loops over frames.
+    pub fn shape_into(&self, weights: &[f64], x: &mut Vec<f64>) {
+        x.clear();
+        let mut at = 0;
+        for r in &self.regions {
+            let (d, start) = (r.dims(), x.len());
             x.extend_from_slice(&r.mean);
-            for j in 0..r.components() {
-                let s = weights[wo[i] + j] * r.sigmas[j];
+            for (j, s) in r.sigmas.iter().enumerate() {
+                let s = weights[at + j] * s;
                 for (xc, b) in x[start..start + d].iter_mut().zip(r.vector(j)) {
                     *xc += s * b;
                 }
             }
+            at += r.components();
         }
-        x
     }
 
     /// Weights of one region from its coordinates (deviations from nothing: raw positions),
@@ -408,7 +474,7 @@ impl Model {
             return None;
         }
         let dev: Vec<f64> = idx.iter().map(|&c| x[c] - r.mean[c]).collect();
-        let c = r.fit_partial(&idx, &dev);
+        let c = r.fit_partial(&idx, &dev)?;
         Some(c.iter().zip(&r.sigmas).map(|(c, s)| c / s.max(f64::MIN_POSITIVE)).collect())
     }
 
@@ -443,84 +509,92 @@ impl Model {
         const FRAMES_PER_TASK: usize = 256;
         let d = self.dims();
         let mean = self.mean();
-        let counts: (usize, usize, usize) = values
+        let normal: Vec<Vec<f64>> = self.regions.iter().map(Subspace::normal_matrix).collect();
+        let counts: Vec<(usize, usize, usize)> = values
             .par_chunks_mut((n * FRAMES_PER_TASK).max(1))
             .enumerate()
             .map(|(task, chunk)| {
                 let first = task * FRAMES_PER_TASK;
                 let rows = chunk.len() / n.max(1);
-                // Deviations from the mean, rows x dims (gaps read as 0 and are fixed below).
+                // Deviations from the mean, rows x dims, zero at gaps: `x B^T` is then `B_K x_K`,
+                // what both complete and partial fits need.
                 let mut xc = vec![0.0f64; rows * d];
                 for (r, row) in xc.chunks_exact_mut(d.max(1)).enumerate() {
-                    let pos = &take.positions[(first + r) * m * 3..(first + r + 1) * m * 3];
-                    for ((x, &s), mu) in row.iter_mut().zip(&source).zip(&mean) {
-                        *x = pos[s] as f64 - mu;
+                    let f = first + r;
+                    let pos = &take.positions[f * m * 3..(f + 1) * m * 3];
+                    let valid = &take.valid[f * m..(f + 1) * m];
+                    for (c, ((x, &s), mu)) in row.iter_mut().zip(&source).zip(&mean).enumerate() {
+                        if valid[idx[c / 3]] {
+                            *x = pos[s] as f64 - mu;
+                        }
                     }
                 }
                 let xc = faer::MatRef::from_row_major_slice(&xc, rows, d);
-                // Complete region-frames: w = (x - m) B^T / sigma, one matrix product per region.
-                for (i, r) in self.regions.iter().enumerate() {
-                    let (o, di, k) = (self.offsets[i], r.dims(), r.components());
-                    let basis = faer::MatRef::from_row_major_slice(&r.basis, k, di);
-                    let mut w = faer::Mat::<f64>::zeros(rows, k);
-                    faer::linalg::matmul::matmul(
-                        w.as_mut(),
-                        faer::Accum::Replace,
-                        xc.subcols(o, di),
-                        basis.transpose(),
-                        1.0,
-                        faer::Par::Seq,
-                    );
-                    for (row, out) in chunk.chunks_exact_mut(n.max(1)).enumerate() {
-                        for j in 0..k {
-                            out[wo[i] + j] = (w[(row, j)] / r.sigmas[j].max(f64::MIN_POSITIVE)) as f32;
-                        }
-                    }
-                }
-                // Incomplete region-frames: the most likely weights (the projector for each
-                // pattern of missing markers is computed once per task), or none to interpolate.
+                // One matrix product per region: rows x components.
+                let products: Vec<faer::Mat<f64>> = self
+                    .regions
+                    .iter()
+                    .enumerate()
+                    .map(|(i, r)| {
+                        let (o, di, k) = (self.offsets[i], r.dims(), r.components());
+                        let basis = faer::MatRef::from_row_major_slice(&r.basis, k, di);
+                        let mut w = faer::Mat::<f64>::zeros(rows, k);
+                        faer::linalg::matmul::matmul(
+                            w.as_mut(),
+                            faer::Accum::Replace,
+                            xc.subcols(o, di),
+                            basis.transpose(),
+                            1.0,
+                            faer::Par::Seq,
+                        );
+                        w
+                    })
+                    .collect();
+                // Complete region-frames: w = B x / sigma. Incomplete ones: the most likely
+                // coefficients, one small solve each with the missing coordinates taken out of
+                // the normal matrix; none valid: NaN, interpolated below.
                 let (mut partial, mut missing, mut filled) = (0, 0, 0);
-                let mut projectors: std::collections::HashMap<(usize, Vec<bool>), PartialProjector> =
-                    std::collections::HashMap::new();
+                let mut a = Vec::new();
+                let mut c = Vec::new();
                 for (row, out) in chunk.chunks_exact_mut(n.max(1)).enumerate() {
                     let f = first + row;
-                    let pos = &take.positions[f * m * 3..(f + 1) * m * 3];
                     let valid = &take.valid[f * m..(f + 1) * m];
-                    for i in 0..self.regions.len() {
+                    for (i, r) in self.regions.iter().enumerate() {
                         let markers = &idx[self.offsets[i] / 3..self.offsets[i + 1] / 3];
                         let hidden = markers.iter().filter(|&&k| !valid[k]).count();
+                        let out = &mut out[wo[i]..wo[i + 1]];
+                        let w = &products[i];
                         if hidden == 0 {
+                            for (j, o) in out.iter_mut().enumerate() {
+                                *o = (w[(row, j)] / r.sigmas[j].max(f64::MIN_POSITIVE)) as f32;
+                            }
                             continue;
                         }
-                        let seen: Vec<bool> = markers.iter().map(|&k| valid[k]).collect();
                         filled += hidden;
-                        let out = &mut out[wo[i]..wo[i + 1]];
-                        if hidden == markers.len() {
+                        let solved = hidden < markers.len() && {
+                            a.clone_from(&normal[i]);
+                            for (mi, _) in markers.iter().enumerate().filter(|(_, &k)| !valid[k]) {
+                                (mi * 3..mi * 3 + 3).for_each(|col| r.drop_coordinate(&mut a, col));
+                            }
+                            c.clear();
+                            c.extend((0..out.len()).map(|j| w[(row, j)]));
+                            solve_spd(&mut a, &mut c)
+                        };
+                        if solved {
+                            partial += 1;
+                            for ((o, &cj), s) in out.iter_mut().zip(&c).zip(&r.sigmas) {
+                                *o = (cj / s.max(f64::MIN_POSITIVE)) as f32;
+                            }
+                        } else {
                             missing += 1;
                             out.fill(f32::NAN);
-                            continue;
-                        }
-                        partial += 1;
-                        let r = &self.regions[i];
-                        let (known, g) = projectors.entry((i, seen)).or_insert_with_key(|(_, seen)| {
-                            let known: Vec<usize> = (0..r.dims()).filter(|&c| seen[c / 3]).collect();
-                            let g = r.partial_projector(&known);
-                            (known, g)
-                        });
-                        let src = &source[self.offsets[i]..self.offsets[i + 1]];
-                        for (j, o) in out.iter_mut().enumerate() {
-                            let c: f64 = known
-                                .iter()
-                                .zip(&g[j * known.len()..(j + 1) * known.len()])
-                                .map(|(&c, gv)| gv * (pos[src[c]] as f64 - r.mean[c]))
-                                .sum();
-                            *o = (c / r.sigmas[j].max(f64::MIN_POSITIVE)) as f32;
                         }
                     }
                 }
                 (partial, missing, filled)
             })
-            .reduce(|| (0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+            .collect();
+        let counts = counts.iter().fold((0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
         // Region-frames with no valid marker: linear in time between the nearest fitted frames.
         for i in (0..self.regions.len()).filter(|_| counts.1 > 0) {
             let col = wo[i];
@@ -598,18 +672,42 @@ impl Model {
     /// (reconstructed in f64).
     pub fn truncation_error(&self, take: &Take, weights: &Weights) -> Result<TruncationError> {
         let idx = self.marker_indices(take)?;
+        let n = self.blendshape_names().len();
+        if weights.frames != take.frames || weights.values.len() != take.frames * n {
+            return Err(Error::Invalid(format!(
+                "{} frames of {} weights for a take of {} frames and a model of {n} blendshapes",
+                weights.frames,
+                weights.names.len(),
+                take.frames
+            )));
+        }
+        // Fixed chunks of frames in parallel, summed in chunk order: the same on any thread count.
+        const CHUNK: usize = 4096;
+        let chunks: Vec<(Vec<f64>, Vec<usize>)> = (0..take.frames.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let mut sq = vec![0.0f64; idx.len()];
+                let mut cnt = vec![0usize; idx.len()];
+                let (mut w, mut x) = (vec![0.0f64; n], Vec::with_capacity(self.dims()));
+                for f in c * CHUNK..((c + 1) * CHUNK).min(take.frames) {
+                    w.iter_mut().zip(weights.frame(f)).for_each(|(a, &b)| *a = b as f64);
+                    self.shape_into(&w, &mut x);
+                    for (j, &k) in idx.iter().enumerate() {
+                        if take.is_valid(f, k) {
+                            let a = take.position(f, k);
+                            sq[j] += (0..3).map(|c| (a[c] as f64 - x[j * 3 + c]).powi(2)).sum::<f64>();
+                            cnt[j] += 1;
+                        }
+                    }
+                }
+                (sq, cnt)
+            })
+            .collect();
         let mut sq = vec![0.0f64; idx.len()];
         let mut cnt = vec![0usize; idx.len()];
-        for f in 0..take.frames {
-            let w: Vec<f64> = weights.frame(f).iter().map(|&v| v as f64).collect();
-            let x = self.shape(&w);
-            for (j, &k) in idx.iter().enumerate() {
-                if take.is_valid(f, k) {
-                    let a = take.position(f, k);
-                    sq[j] += (0..3).map(|c| (a[c] as f64 - x[j * 3 + c]).powi(2)).sum::<f64>();
-                    cnt[j] += 1;
-                }
-            }
+        for (s, c) in &chunks {
+            sq.iter_mut().zip(s).for_each(|(a, b)| *a += b);
+            cnt.iter_mut().zip(c).for_each(|(a, b)| *a += b);
         }
         let markers: Vec<f64> =
             sq.iter().zip(&cnt).map(|(s, &c)| if c > 0 { (s / c as f64).sqrt() } else { 0.0 }).collect();

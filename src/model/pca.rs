@@ -3,15 +3,18 @@
 //! Coordinates are the concatenated x, y, z of every region's markers, region by region. A
 //! region's covariance uses the frames where all its markers are valid; the cross-covariance of
 //! two regions uses the frames where both are complete. So every node's covariance (a principal
-//! sub-block over its regions) comes from the same pass. Frames are grouped by which regions they
-//! have complete; each group's `X^T X` is one triangular matrix product (faer) per chunk of
-//! frames, accumulated in f64 from the f32 positions. Sums are taken about a provisional centre
-//! (the first complete sample of each region) to keep the products well conditioned.
+//! sub-block over its regions) comes from the same pass. Per chunk of frames, `X` holds the
+//! centred coordinates with the columns of incomplete regions zeroed and `M` says which regions
+//! are complete (0 or 1); then `X^T X` has every pair's products over the frames where both are
+//! complete, `X^T M` every region's sums over the frames where another is complete, and
+//! `M^T M` their counts: one triangular matrix product (faer) per chunk, whatever the gaps.
+//! Sums are taken in f64 about a provisional centre (the first complete sample of each region)
+//! to keep the products well conditioned.
 
 use faer::linalg::matmul::triangular::{matmul, BlockStructure};
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
-use std::collections::HashMap;
+use std::ops::Range;
 
 use crate::mocap::Take;
 
@@ -21,7 +24,7 @@ const CHUNK: usize = 8192;
 const BATCH: usize = 8;
 
 /// Accumulated second moments of the modelled coordinates.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Moments {
     /// Offsets of each region's coordinates (region `i` is `offsets[i]..offsets[i + 1]`).
     pub offsets: Vec<usize>,
@@ -30,10 +33,11 @@ pub struct Moments {
     /// `d x d` (lower triangle filled) sums of centred products over frames where both regions
     /// of the pair are complete.
     pub products: Vec<f64>,
-    /// Per region pair `(i, j)`, `regions x regions x` region `i`'s centred sums over those frames.
-    pub pair_sums: Vec<Vec<f64>>,
-    /// Per region pair, the number of those frames.
-    pub pair_counts: Vec<usize>,
+    /// `d x regions`: coordinate `c`'s centred sum over the frames where its region and region
+    /// `j` are both complete, at `c * regions + j`.
+    pub sums: Vec<f64>,
+    /// `regions x regions`: the number of frames where both regions are complete.
+    pub counts: Vec<usize>,
 }
 
 impl Moments {
@@ -48,14 +52,21 @@ impl Moments {
 
     /// Frames in which region `i` is complete.
     pub fn frames(&self, i: usize) -> usize {
-        self.pair_counts[i * self.regions() + i]
+        self.counts[i * self.regions() + i]
     }
 
     /// Mean of region `i`'s coordinates over its complete frames.
     pub fn mean(&self, i: usize) -> Vec<f64> {
-        let n = self.frames(i).max(1) as f64;
-        let s = &self.pair_sums[i * self.regions() + i];
-        (self.offsets[i]..self.offsets[i + 1]).zip(s).map(|(c, s)| self.centre[c] + s / n).collect()
+        let (n, r) = (self.frames(i).max(1) as f64, self.regions());
+        (self.offsets[i]..self.offsets[i + 1]).map(|c| self.centre[c] + self.sums[c * r + i] / n).collect()
+    }
+
+    /// Adds the moments of other frames taken about the same centre.
+    pub fn add(&mut self, other: &Moments) {
+        debug_assert!(self.offsets == other.offsets && self.centre == other.centre);
+        self.products.iter_mut().zip(&other.products).for_each(|(a, b)| *a += b);
+        self.sums.iter_mut().zip(&other.sums).for_each(|(a, b)| *a += b);
+        self.counts.iter_mut().zip(&other.counts).for_each(|(a, b)| *a += b);
     }
 
     /// Covariance (population, `/ n`) over the coordinates of `regions`, assembled from the
@@ -69,15 +80,14 @@ impl Moments {
         let mut out = vec![0.0; m * m];
         for (a, &(ri, ci)) in cols.iter().enumerate() {
             for (b, &(rj, cj)) in cols.iter().enumerate().take(a + 1) {
-                let n = self.pair_counts[ri * r + rj];
+                let n = self.counts[ri * r + rj];
                 let v = if n == 0 {
                     0.0
                 } else {
                     let nf = n as f64;
                     let (hi, lo) = if ci >= cj { (ci, cj) } else { (cj, ci) };
                     let sij = self.products[hi * d + lo];
-                    let si = self.pair_sums[ri * r + rj][ci - self.offsets[ri]];
-                    let sj = self.pair_sums[rj * r + ri][cj - self.offsets[rj]];
+                    let (si, sj) = (self.sums[ci * r + rj], self.sums[cj * r + ri]);
                     sij / nf - (si / nf) * (sj / nf)
                 };
                 out[a * m + b] = v;
@@ -88,20 +98,20 @@ impl Moments {
     }
 }
 
-/// One chunk's sums for one set of complete regions.
-struct GroupSums {
-    present: Vec<usize>,
-    cols: Vec<usize>,
-    /// `cols x cols` column-major, lower triangle.
+/// One chunk's sums.
+struct ChunkSums {
+    /// `d x d` column-major, lower triangle.
     products: Mat<f64>,
-    col_sums: Vec<f64>,
-    frames: usize,
+    /// `d x regions` row-major.
+    sums: Vec<f64>,
+    counts: Vec<usize>,
 }
 
 /// Accumulates the moments of `take` over the markers of each region (`regions[i]` lists take
-/// marker indices), over the frames where `use_frame` is true. Chunks of frames run in parallel
-/// and are merged in chunk order, so the result does not depend on the number of threads.
-pub fn moments(take: &Take, regions: &[Vec<usize>], use_frame: &(dyn Fn(usize) -> bool + Sync)) -> Moments {
+/// marker indices), separately over each of the frame ranges `ranges`, all about the same
+/// centre (so they can be added). Chunks of frames run in parallel and are merged in chunk
+/// order, so the result does not depend on the number of threads.
+pub fn moments(take: &Take, regions: &[Vec<usize>], ranges: &[Range<usize>]) -> Vec<Moments> {
     let r = regions.len();
     let mut offsets = vec![0usize];
     for reg in regions {
@@ -113,83 +123,82 @@ pub fn moments(take: &Take, regions: &[Vec<usize>], use_frame: &(dyn Fn(usize) -
     let source: Vec<usize> =
         regions.iter().flat_map(|reg| reg.iter().flat_map(|&k| [k * 3, k * 3 + 1, k * 3 + 2])).collect();
     let complete = |f: usize, i: usize| regions[i].iter().all(|&k| take.valid[f * m + k]);
+    let used = |f: usize| ranges.iter().any(|rg| rg.contains(&f));
     // Provisional centre: the first complete sample of each region.
     let mut centre = vec![0.0; d];
     for i in 0..r {
-        if let Some(f) = (0..take.frames).find(|&f| use_frame(f) && complete(f, i)) {
+        if let Some(f) = (0..take.frames).find(|&f| used(f) && complete(f, i)) {
             for c in offsets[i]..offsets[i + 1] {
                 centre[c] = take.positions[f * m * 3 + source[c]] as f64;
             }
         }
     }
-    let process = |start: usize| -> Vec<GroupSums> {
-        let end = (start + CHUNK).min(take.frames);
-        let mut groups: HashMap<Vec<bool>, Vec<usize>> = HashMap::new();
-        for f in (start..end).filter(|&f| use_frame(f)) {
-            let key: Vec<bool> = (0..r).map(|i| complete(f, i)).collect();
-            if key.iter().any(|c| *c) {
-                groups.entry(key).or_default().push(f);
+    let process = |frames: Range<usize>| -> ChunkSums {
+        let rows = frames.len();
+        let mut x = vec![0.0f64; rows * d];
+        let mut mask = vec![0.0f64; rows * r];
+        for (row, f) in frames.enumerate() {
+            let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
+            for i in (0..r).filter(|&i| complete(f, i)) {
+                mask[row * r + i] = 1.0;
+                let out = &mut x[row * d + offsets[i]..row * d + offsets[i + 1]];
+                for ((o, &s), &c) in out.iter_mut().zip(&source[offsets[i]..]).zip(&centre[offsets[i]..]) {
+                    *o = frame[s] as f64 - c;
+                }
             }
         }
-        let mut keys: Vec<Vec<bool>> = groups.keys().cloned().collect();
-        keys.sort();
-        keys.into_iter()
-            .map(|key| {
-                let frames = &groups[&key];
-                let present: Vec<usize> = (0..r).filter(|&i| key[i]).collect();
-                let cols: Vec<usize> = present.iter().flat_map(|&i| offsets[i]..offsets[i + 1]).collect();
-                let mut rows = Vec::with_capacity(frames.len() * cols.len());
-                for &f in frames {
-                    let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
-                    rows.extend(cols.iter().map(|&c| frame[source[c]] as f64 - centre[c]));
-                }
-                let x = MatRef::from_row_major_slice(&rows, frames.len(), cols.len());
-                let mut products = Mat::<f64>::zeros(cols.len(), cols.len());
-                matmul(
-                    products.as_mut(),
-                    BlockStructure::TriangularLower,
-                    Accum::Replace,
-                    x.transpose(),
-                    BlockStructure::Rectangular,
-                    x,
-                    BlockStructure::Rectangular,
-                    1.0,
-                    Par::Seq,
-                );
-                let mut col_sums = vec![0.0; cols.len()];
-                for row in rows.chunks_exact(cols.len().max(1)) {
-                    col_sums.iter_mut().zip(row).for_each(|(s, v)| *s += v);
-                }
-                GroupSums { present, cols, products, col_sums, frames: frames.len() }
-            })
-            .collect()
+        let xm = MatRef::from_row_major_slice(&x, rows, d);
+        let mm = MatRef::from_row_major_slice(&mask, rows, r);
+        let mut products = Mat::<f64>::zeros(d, d);
+        matmul(
+            products.as_mut(),
+            BlockStructure::TriangularLower,
+            Accum::Replace,
+            xm.transpose(),
+            BlockStructure::Rectangular,
+            xm,
+            BlockStructure::Rectangular,
+            1.0,
+            Par::Seq,
+        );
+        let mut sums = Mat::<f64>::zeros(d, r);
+        faer::linalg::matmul::matmul(sums.as_mut(), Accum::Replace, xm.transpose(), mm, 1.0, Par::Seq);
+        let mut both = Mat::<f64>::zeros(r, r);
+        faer::linalg::matmul::matmul(both.as_mut(), Accum::Replace, mm.transpose(), mm, 1.0, Par::Seq);
+        // Sums of zeros and ones below 2^53: exact.
+        let counts = (0..r * r).map(|p| both[(p / r, p % r)] as usize).collect();
+        let sums = (0..d * r).map(|p| sums[(p / r, p % r)]).collect();
+        ChunkSums { products, sums, counts }
     };
-    let mut products = vec![0.0; d * d];
-    let mut pair_sums: Vec<Vec<f64>> = (0..r * r).map(|p| vec![0.0; offsets[p / r + 1] - offsets[p / r]]).collect();
-    let mut pair_counts = vec![0usize; r * r];
-    // Chunks run in parallel a batch at a time and are merged in chunk order, so the result does
-    // not depend on the thread count and only a batch of partial sums is held at once.
-    let starts: Vec<usize> = (0..take.frames).step_by(CHUNK).collect();
-    for batch in starts.chunks(BATCH) {
-        let chunks: Vec<Vec<GroupSums>> = batch.par_iter().map(|&start| process(start)).collect();
-        for g in chunks.iter().flatten() {
-            for (a, &ca) in g.cols.iter().enumerate() {
-                for (b, &cb) in g.cols.iter().enumerate().take(a + 1) {
-                    products[ca.max(cb) * d + ca.min(cb)] += g.products[(a, b)];
+    ranges
+        .iter()
+        .map(|range| {
+            let mut out = Moments {
+                offsets: offsets.clone(),
+                centre: centre.clone(),
+                products: vec![0.0; d * d],
+                sums: vec![0.0; d * r],
+                counts: vec![0; r * r],
+            };
+            // Chunks run in parallel a batch at a time and are merged in chunk order, so the
+            // result does not depend on the thread count and only a batch of sums is held at once.
+            let chunks: Vec<Range<usize>> =
+                range.clone().step_by(CHUNK).map(|start| start..(start + CHUNK).min(range.end)).collect();
+            for batch in chunks.chunks(BATCH) {
+                let done: Vec<ChunkSums> = batch.par_iter().map(|c| process(c.clone())).collect();
+                for c in &done {
+                    for b in 0..d {
+                        for a in b..d {
+                            out.products[a * d + b] += c.products[(a, b)];
+                        }
+                    }
+                    out.sums.iter_mut().zip(&c.sums).for_each(|(a, b)| *a += b);
+                    out.counts.iter_mut().zip(&c.counts).for_each(|(a, b)| *a += b);
                 }
             }
-            let mut at = 0;
-            for &i in &g.present {
-                let len = offsets[i + 1] - offsets[i];
-                for &j in &g.present {
-                    pair_counts[i * r + j] += g.frames;
-                    pair_sums[i * r + j].iter_mut().zip(&g.col_sums[at..at + len]).for_each(|(s, v)| *s += v);
-                }
-                at += len;
-            }
-        }
-    }
-    Moments { offsets, centre, products, pair_sums, pair_counts }
+            out
+        })
+        .collect()
 }
 
 /// Eigenvalues (descending, negatives from rounding clamped to 0) and eigenvectors (one per row,
@@ -234,7 +243,8 @@ mod tests {
         }
         t.normalize_gaps();
         let regions = vec![vec![0, 1], vec![2]];
-        let mo = moments(&t, &regions, &|_| true);
+        let all = 0..500;
+        let mo = moments(&t, &regions, std::slice::from_ref(&all)).remove(0);
         assert_eq!((mo.frames(0), mo.frames(1)), (500, 500 - 72));
         // Region 1 alone, directly, over its complete frames.
         let frames: Vec<usize> = (0..500).filter(|f| f % 7 != 0).collect();

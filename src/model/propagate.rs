@@ -184,7 +184,11 @@ impl Model {
                     return;
                 }
                 let xk: Vec<f64> = known.iter().map(|&c| x[c]).collect();
-                space.fit_partial(&known, &xk)
+                // Unsolvable only for non-finite edits: leave them as they are.
+                match space.fit_partial(&known, &xk) {
+                    Some(c) => c,
+                    None => return,
+                }
             }
         };
         for (c, (&mc, &fx)) in coords.iter().zip(&is_fixed).enumerate() {
@@ -222,6 +226,15 @@ pub struct PropagationCheck {
     pub better: Estimator,
 }
 
+/// Where a take of `frames` frames splits into training and held-out frames at `train`.
+pub fn holdout_split(frames: usize, train: f64) -> Result<usize> {
+    let split = ((frames as f64) * train).round() as usize;
+    if split < 2 || split >= frames {
+        return Err(Error::Invalid(format!("cannot split {frames} frames at {train}")));
+    }
+    Ok(split)
+}
+
 /// Trains on the first `train` fraction of a stabilized take and tests on the rest: for each
 /// region and each held-out frame, set that region to the frame's true weights and every other
 /// region to its mean, propagate, and compare the other regions' markers with the frame.
@@ -231,15 +244,22 @@ pub fn propagation_check(
     train: f64,
     max_test_frames: usize,
 ) -> Result<PropagationCheck> {
-    let split = ((take.frames as f64) * train).round() as usize;
-    if split < 2 || split >= take.frames {
-        return Err(Error::Invalid(format!("cannot split {} frames at {train}", take.frames)));
-    }
+    let split = holdout_split(take.frames, train)?;
     let model = Model::fit(take, layout, Some(0..split))?;
-    let idx = model.marker_indices(take)?;
+    held_out_check(&model, take, split, max_test_frames)
+}
+
+/// The propagation check of `model`, trained on the frames before `split`, on at most
+/// `max_test_frames` evenly spread frames after it (only those are projected).
+pub fn held_out_check(model: &Model, take: &Take, split: usize, max_test_frames: usize) -> Result<PropagationCheck> {
+    if split >= take.frames {
+        return Err(Error::Invalid(format!("no held-out frames after frame {split} of {}", take.frames)));
+    }
     let step = ((take.frames - split) / max_test_frames.max(1)).max(1);
     let test: Vec<usize> = (split..take.frames).step_by(step).collect();
-    let truth = model.project(take)?.weights;
+    let take = take.select_frames(&test);
+    let idx = model.marker_indices(&take)?;
+    let truth = model.project(&take)?.weights;
     let n = model.blendshape_names().len();
     let wo = model.weight_offsets();
     let zeros = vec![0.0; n];
@@ -248,7 +268,7 @@ pub fn propagation_check(
     for (i, r) in model.regions.iter().enumerate() {
         let mut sq = [0.0f64; 3];
         let mut count = 0usize;
-        for &f in &test {
+        for f in 0..take.frames {
             let mut after = zeros.clone();
             for (a, &t) in after[wo[i]..wo[i + 1]].iter_mut().zip(&truth.frame(f)[wo[i]..wo[i + 1]]) {
                 *a = t as f64;

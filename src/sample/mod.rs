@@ -9,6 +9,7 @@
 //! +Z up, facing -Y), moved by head motion, with 0.15 mm noise and occlusion gaps.
 
 mod face;
+mod long;
 mod rng;
 mod truth;
 
@@ -16,6 +17,7 @@ use std::path::Path;
 
 use face::smoothstep;
 pub use face::FaceMesh;
+pub use long::long_take;
 pub use rng::Rng;
 pub use truth::{Truth, TRUTH_FILE};
 
@@ -510,6 +512,32 @@ fn occlude(take: &mut Take, truth: &Truth, rng: &mut Rng) {
 /// Writes the sample to `dir`: `face.obj` and `face.mtl`, `layout.toml`, `take.c3d`, `take.trc`
 /// and the ground truth.
 pub fn write(sample: &Sample, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+    let mut out = write_scene(sample, dir)?;
+    let c3d = dir.join("take.c3d");
+    mocap::c3d::write(&c3d, &sample.take)?;
+    out.push(c3d);
+    let trc = dir.join("take.trc");
+    mocap::trc::write(&trc, &sample.take)?;
+    out.push(trc);
+    let truth = dir.join(TRUTH_FILE);
+    sample.truth.write(&truth)?;
+    out.push(truth);
+    Ok(out)
+}
+
+/// Writes a long take ([`long_take`]) to `dir` with the sample's face and layout: `face.obj`,
+/// `face.mtl`, `layout.toml` and `take.c3d` (no ground truth: the sample's truth is of its own
+/// take).
+pub fn write_long(sample: &Sample, take: &Take, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+    let mut out = write_scene(sample, dir)?;
+    let c3d = dir.join("take.c3d");
+    mocap::c3d::write(&c3d, take)?;
+    out.push(c3d);
+    Ok(out)
+}
+
+/// The face and the layout.
+fn write_scene(sample: &Sample, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let put = |name: &str, bytes: &[u8]| -> Result<std::path::PathBuf> {
         let p = dir.join(name);
@@ -524,37 +552,7 @@ pub fn write(sample: &Sample, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
                   # 90 face markers in the ten regions of Li and Deng, 4 rigid head markers, the default\n\
                   # hierarchy, and every marker bound to a vertex of face.obj.\n";
     out.push(put("layout.toml", format!("{header}{}", sample.layout.to_toml()).as_bytes())?);
-    let c3d = dir.join("take.c3d");
-    mocap::c3d::write(&c3d, &sample.take)?;
-    out.push(c3d);
-    let trc = dir.join("take.trc");
-    mocap::trc::write(&trc, &sample.take)?;
-    out.push(trc);
-    let truth = dir.join(TRUTH_FILE);
-    sample.truth.write(&truth)?;
-    out.push(truth);
     Ok(out)
-}
-
-/// A paper-scale take for benchmarks: the sample take repeated to `frames` frames (Li and Deng
-/// captured 135 minutes at 120 Hz, 972,000 frames), its first `markers` markers (at most 94).
-pub fn long_take(frames: usize, markers: usize) -> Result<Take> {
-    let base = generate(1)?.take;
-    if markers > base.markers() {
-        return Err(Error::Invalid(format!("the sample has {} markers, not {markers}", base.markers())));
-    }
-    let keep: Vec<usize> = (0..markers).collect();
-    let base = base.select(&keep);
-    let mut take = Take::empty(base.labels.clone(), base.rate, base.units, 0);
-    take.frames = frames;
-    take.positions = Vec::with_capacity(frames * markers * 3);
-    take.valid = Vec::with_capacity(frames * markers);
-    for f in 0..frames {
-        let src = f % base.frames;
-        take.positions.extend_from_slice(base.frame(src));
-        take.valid.extend_from_slice(&base.valid[src * markers..(src + 1) * markers]);
-    }
-    Ok(take)
 }
 
 /// The sample's layout with its markers re-bound to vertices of another face mesh, to try the
