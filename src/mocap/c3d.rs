@@ -22,8 +22,39 @@ use crate::error::{Error, Location, Result};
 
 const BLOCK: u64 = 512;
 const KEY: u8 = 0x50;
-/// Frames decoded per chunk: large enough to keep both cores busy, small enough to stay in cache.
+/// Point data per progress step.
 const CHUNK_BYTES: usize = 8 << 20;
+/// Point data each reading task reads and decodes: large enough for few system calls, small
+/// enough to stay in the L2 cache.
+const TASK_BYTES: usize = 256 << 10;
+
+/// Reads `buf.len()` bytes at `offset` without moving the file's cursor, so tasks can read
+/// different parts of one file at once.
+fn read_at(file: &File, buf: &mut [u8], offset: u64) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::FileExt::read_exact_at(file, buf, offset)
+    }
+    #[cfg(windows)]
+    {
+        let mut done = 0;
+        while done < buf.len() {
+            match std::os::windows::fs::FileExt::seek_read(file, &mut buf[done..], offset + done as u64)? {
+                0 => return Err(std::io::ErrorKind::UnexpectedEof.into()),
+                k => done += k,
+            }
+        }
+        Ok(())
+    }
+    #[cfg(not(any(unix, windows)))]
+    {
+        static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _guard = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        let mut f = file;
+        f.seek(SeekFrom::Start(offset))?;
+        f.read_exact(buf)
+    }
+}
 
 /// The processor type a C3D file was written on, which fixes its byte order and float format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -487,38 +518,60 @@ fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<S
 }
 
 /// Decodes whole frames of point data from `buf` into `positions` (`frames x points x 3`) and
-/// `valid` (`frames x points`).
+/// `valid` (`frames x points`), with the sample format chosen once, outside the loop.
 fn decode_frames(l: &Layout, buf: &[u8], positions: &mut [f32], valid: &mut [bool]) {
-    let n = l.points;
-    let p = l.info.processor;
-    let float = l.info.scale < 0.0;
     let scale = l.info.scale.abs();
-    debug_assert_eq!(buf.len() % l.frame_bytes, 0);
-    let frames = buf.len() / l.frame_bytes;
-    debug_assert_eq!(positions.len(), frames * n * 3);
-    debug_assert_eq!(valid.len(), frames * n);
-    let per_task = (64 << 10) / l.frame_bytes.max(1) + 1;
-    buf.par_chunks(l.frame_bytes * per_task)
-        .zip(positions.par_chunks_mut(n * 3 * per_task))
-        .zip(valid.par_chunks_mut(n * per_task))
-        .for_each(|((buf, pos), val)| {
-            for ((frame, pos), val) in
-                buf.chunks_exact(l.frame_bytes).zip(pos.chunks_exact_mut(n * 3)).zip(val.chunks_exact_mut(n))
-            {
-                if float {
-                    for ((s, o), v) in frame.chunks_exact(16).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
-                        let (x, y, z, r) = (p.f32(&s[0..]), p.f32(&s[4..]), p.f32(&s[8..]), p.f32(&s[12..]));
-                        store(o, v, x, y, z, r >= 0.0);
-                    }
-                } else {
-                    for ((s, o), v) in frame.chunks_exact(8).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
-                        let (x, y, z) = (p.i16(&s[0..]), p.i16(&s[2..]), p.i16(&s[4..]));
-                        let r = p.i16(&s[6..]);
-                        store(o, v, x as f32 * scale, y as f32 * scale, z as f32 * scale, r >= 0);
-                    }
-                }
-            }
-        });
+    let (n, fb) = (l.points, l.frame_bytes);
+    let le = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+    let be = |b: &[u8]| f32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    let dec = |b: &[u8]| dec_f32([b[0], b[1], b[2], b[3]]);
+    let ile = |b: &[u8]| i16::from_le_bytes([b[0], b[1]]);
+    let ibe = |b: &[u8]| i16::from_be_bytes([b[0], b[1]]);
+    match (l.info.scale < 0.0, l.info.processor) {
+        (true, Processor::Intel) => decode_floats(buf, fb, n, positions, valid, le),
+        (true, Processor::Mips) => decode_floats(buf, fb, n, positions, valid, be),
+        (true, Processor::Dec) => decode_floats(buf, fb, n, positions, valid, dec),
+        (false, Processor::Mips) => decode_ints(buf, fb, n, scale, positions, valid, ibe),
+        (false, _) => decode_ints(buf, fb, n, scale, positions, valid, ile),
+    }
+}
+
+#[inline(always)]
+fn decode_floats(
+    buf: &[u8],
+    frame_bytes: usize,
+    n: usize,
+    positions: &mut [f32],
+    valid: &mut [bool],
+    f: impl Fn(&[u8]) -> f32,
+) {
+    for ((frame, pos), val) in
+        buf.chunks_exact(frame_bytes).zip(positions.chunks_exact_mut(n * 3)).zip(valid.chunks_exact_mut(n))
+    {
+        for ((s, o), v) in frame.chunks_exact(16).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
+            store(o, v, f(&s[0..]), f(&s[4..]), f(&s[8..]), f(&s[12..]) >= 0.0);
+        }
+    }
+}
+
+#[inline(always)]
+fn decode_ints(
+    buf: &[u8],
+    frame_bytes: usize,
+    n: usize,
+    scale: f32,
+    positions: &mut [f32],
+    valid: &mut [bool],
+    i: impl Fn(&[u8]) -> i16,
+) {
+    for ((frame, pos), val) in
+        buf.chunks_exact(frame_bytes).zip(positions.chunks_exact_mut(n * 3)).zip(valid.chunks_exact_mut(n))
+    {
+        for ((s, o), v) in frame.chunks_exact(8).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
+            let (x, y, z) = (i(&s[0..]) as f32 * scale, i(&s[2..]) as f32 * scale, i(&s[4..]) as f32 * scale);
+            store(o, v, x, y, z, i(&s[6..]) >= 0);
+        }
+    }
 }
 
 #[inline(always)]
@@ -560,28 +613,31 @@ pub fn read_with_progress(path: &Path, progress: &mut dyn FnMut(usize, usize)) -
     let mut warnings = Vec::new();
     let l = read_layout(path, &mut file, file_len, &mut warnings)?;
     let n = l.points * l.frames;
-    let mut positions = Vec::new();
-    let mut valid = Vec::new();
-    positions.try_reserve_exact(n * 3).map_err(|_| Error::Invalid(format!("not enough memory for {n} samples")))?;
-    valid.try_reserve_exact(n).map_err(|_| Error::Invalid(format!("not enough memory for {n} samples")))?;
-    positions.resize(n * 3, 0.0);
-    valid.resize(n, false);
+    // Zeroed allocations come from the system as untouched zero pages: the decoding tasks touch
+    // them first, on every core, instead of a serial fill.
+    let mut positions = vec![0.0f32; n * 3];
+    let mut valid = vec![false; n];
     if n > 0 {
-        file.seek(SeekFrom::Start(l.info.data_offset)).map_err(io)?;
-        let per_chunk = (CHUNK_BYTES / l.frame_bytes).max(1);
-        let mut buf = vec![0u8; per_chunk.min(l.frames) * l.frame_bytes];
+        // Each task reads its own frames at their offset and decodes them, so reading overlaps
+        // decoding on every core; chunks of tasks run in order, for the progress.
+        let task_frames = (TASK_BYTES / l.frame_bytes).max(1);
+        let chunk_frames = task_frames * (CHUNK_BYTES / TASK_BYTES).max(1);
+        let (pn, data) = (l.points, l.info.data_offset);
         let mut done = 0;
-        while done < l.frames {
-            let k = per_chunk.min(l.frames - done);
-            let bytes = &mut buf[..k * l.frame_bytes];
-            file.read_exact(bytes).map_err(io)?;
-            decode_frames(
-                &l,
-                bytes,
-                &mut positions[done * l.points * 3..(done + k) * l.points * 3],
-                &mut valid[done * l.points..(done + k) * l.points],
-            );
-            done += k;
+        for (pos, val) in positions.chunks_mut(chunk_frames * pn * 3).zip(valid.chunks_mut(chunk_frames * pn)) {
+            let first = done;
+            pos.par_chunks_mut(task_frames * pn * 3)
+                .zip(val.par_chunks_mut(task_frames * pn))
+                .enumerate()
+                .try_for_each_init(Vec::new, |buf, (t, (pos, val))| {
+                    let frames = val.len() / pn;
+                    let at = data + ((first + t * task_frames) * l.frame_bytes) as u64;
+                    buf.resize(frames * l.frame_bytes, 0);
+                    read_at(&file, buf, at).map_err(io)?;
+                    decode_frames(&l, buf, pos, val);
+                    Ok::<(), Error>(())
+                })?;
+            done += val.len() / pn;
             progress(done, l.frames);
         }
     }
