@@ -323,7 +323,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     let mut model = Model::fit(&take, layout, None)?;
     model.stabilization = Some((&motion).into());
     let mut projection = model.project(&take)?;
-    let truncation = model.truncation_error(&take, &projection.weights)?;
+    let truncation = projection.truncation_error(&model);
     let smoothing = opts.smooth.then(|| smooth_weights(&model, &mut projection.weights));
     let started = std::time::Instant::now();
     let mean = model.mean();

@@ -93,6 +93,19 @@ fn truncation_error_matches_the_dropped_eigenvalues() {
 }
 
 #[test]
+fn the_error_measured_while_projecting_is_the_error_of_the_weights() {
+    // On the sample take with its gaps, partial fits and all.
+    let (take, layout) = sample();
+    let m = Model::fit(&take, &layout, None).unwrap();
+    let p = m.project(&take).unwrap();
+    assert!(p.partial_fits > 0);
+    let (during, after) = (p.truncation_error(&m), m.truncation_error(&take, &p.weights).unwrap());
+    for (a, b) in during.markers.iter().zip(&after.markers).chain(during.regions.iter().zip(&after.regions)) {
+        assert!((a - b).abs() <= 1e-5 * b.max(1e-3), "{a} while projecting, {b} from the weights");
+    }
+}
+
+#[test]
 fn gaps_are_filled_with_the_most_likely_weights() {
     let (take, layout) = sample();
     let m = Model::fit(&take, &layout, None).unwrap();

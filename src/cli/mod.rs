@@ -23,6 +23,10 @@ struct Cli {
     /// No progress bars or notes on stderr.
     #[arg(short, long, global = true)]
     quiet: bool,
+    /// Worker threads for the parallel stages (default: one per core; also RAYON_NUM_THREADS).
+    /// The output is the same on any number.
+    #[arg(long, global = true, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    threads: Option<u16>,
     #[command(subcommand)]
     command: Command,
 }
@@ -112,6 +116,12 @@ pub fn main() -> ExitCode {
         Err(e) => e.exit(),
     };
     let ui = Ui { quiet: cli.quiet };
+    if let Some(n) = cli.threads {
+        if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n.into()).build_global() {
+            eprintln!("orthoblend: cannot start {n} threads: {e}");
+            return ExitCode::from(1);
+        }
+    }
     let result = match cli.command {
         Command::Inspect(a) => inspect::run(a, &ui),
         Command::Convert(a) => convert::run(a, &ui),

@@ -101,7 +101,7 @@ pub fn analyze(mut take: Take, layout: &Layout) -> Result<(Model, Analysis)> {
     let (mut model, trained) = Model::fit_with_holdout(&take, layout, split)?;
     model.stabilization = Some((&motion).into());
     let projection = model.project(&take)?;
-    let errors = model.truncation_error(&take, &projection.weights)?;
+    let errors = projection.truncation_error(&model);
     let propagation = held_out_check(&trained, &take, split, CHECK_FRAMES)?;
     let analysis = Analysis {
         frames: take.frames,

@@ -267,6 +267,18 @@ pub struct Projection {
     pub partial_fits: usize,
     /// Region-frames with no valid marker, whose weights were interpolated in time.
     pub interpolated: usize,
+    /// Per modelled marker (model order), the summed squared 3D distance between the model's
+    /// reconstruction and the take over its valid samples, and their number: the truncation
+    /// error, measured while projecting ([`Projection::truncation_error`]).
+    pub squared_error: Vec<(f64, usize)>,
+}
+
+impl Projection {
+    /// RMSE of the model's reconstruction against the take's valid samples, per region and
+    /// per marker.
+    pub fn truncation_error(&self, model: &Model) -> TruncationError {
+        TruncationError::from_sums(model, &self.squared_error)
+    }
 }
 
 /// How many components a count or variance setting keeps for these eigenvalues.
@@ -510,7 +522,7 @@ impl Model {
         let d = self.dims();
         let mean = self.mean();
         let normal: Vec<Vec<f64>> = self.regions.iter().map(Subspace::normal_matrix).collect();
-        let counts: Vec<(usize, usize, usize)> = values
+        let tasks: Vec<TaskCounts> = values
             .par_chunks_mut((n * FRAMES_PER_TASK).max(1))
             .enumerate()
             .map(|(task, chunk)| {
@@ -531,7 +543,7 @@ impl Model {
                 }
                 let xc = faer::MatRef::from_row_major_slice(&xc, rows, d);
                 // One matrix product per region: rows x components.
-                let products: Vec<faer::Mat<f64>> = self
+                let mut products: Vec<faer::Mat<f64>> = self
                     .regions
                     .iter()
                     .enumerate()
@@ -556,6 +568,7 @@ impl Model {
                 let (mut partial, mut missing, mut filled) = (0, 0, 0);
                 let mut a = Vec::new();
                 let mut c = Vec::new();
+                let mut fitted = vec![true; rows * self.regions.len()];
                 for (row, out) in chunk.chunks_exact_mut(n.max(1)).enumerate() {
                     let f = first + row;
                     let valid = &take.valid[f * m..(f + 1) * m];
@@ -563,7 +576,7 @@ impl Model {
                         let markers = &idx[self.offsets[i] / 3..self.offsets[i + 1] / 3];
                         let hidden = markers.iter().filter(|&&k| !valid[k]).count();
                         let out = &mut out[wo[i]..wo[i + 1]];
-                        let w = &products[i];
+                        let w = &mut products[i];
                         if hidden == 0 {
                             for (j, o) in out.iter_mut().enumerate() {
                                 *o = (w[(row, j)] / r.sigmas[j].max(f64::MIN_POSITIVE)) as f32;
@@ -582,19 +595,50 @@ impl Model {
                         };
                         if solved {
                             partial += 1;
-                            for ((o, &cj), s) in out.iter_mut().zip(&c).zip(&r.sigmas) {
+                            for (j, ((o, &cj), s)) in out.iter_mut().zip(&c).zip(&r.sigmas).enumerate() {
                                 *o = (cj / s.max(f64::MIN_POSITIVE)) as f32;
+                                w[(row, j)] = cj;
                             }
                         } else {
                             missing += 1;
+                            fitted[row * self.regions.len() + i] = false;
                             out.fill(f32::NAN);
                         }
                     }
                 }
-                (partial, missing, filled)
+                // Residuals of the fitted region-frames at their valid markers: x - c B.
+                let mut squared = vec![(0.0f64, 0usize); idx.len()];
+                for (i, r) in self.regions.iter().enumerate() {
+                    let (o, di, k) = (self.offsets[i], r.dims(), r.components());
+                    let basis = faer::MatRef::from_row_major_slice(&r.basis, k, di);
+                    let mut res = xc.subcols(o, di).to_owned();
+                    faer::linalg::matmul::matmul(
+                        res.as_mut(),
+                        faer::Accum::Add,
+                        products[i].as_ref(),
+                        basis,
+                        -1.0,
+                        faer::Par::Seq,
+                    );
+                    for row in (0..rows).filter(|&row| fitted[row * self.regions.len() + i]) {
+                        let valid = &take.valid[(first + row) * m..(first + row + 1) * m];
+                        for (mi, _) in idx[o / 3..(o + di) / 3].iter().enumerate().filter(|(_, &k)| valid[k]) {
+                            let e = (0..3).map(|a| res[(row, mi * 3 + a)].powi(2)).sum::<f64>();
+                            let (s, cnt) = &mut squared[o / 3 + mi];
+                            *s += e;
+                            *cnt += 1;
+                        }
+                    }
+                }
+                TaskCounts { partial, missing, filled, squared }
             })
             .collect();
-        let counts = counts.iter().fold((0, 0, 0), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2));
+        // Summed in task order: the same on any thread count.
+        let mut squared_error = vec![(0.0f64, 0usize); idx.len()];
+        for t in &tasks {
+            add_sums(&mut squared_error, &t.squared);
+        }
+        let counts = tasks.iter().fold((0, 0, 0), |a, t| (a.0 + t.partial, a.1 + t.missing, a.2 + t.filled));
         // Region-frames with no valid marker: linear in time between the nearest fitted frames.
         for i in (0..self.regions.len()).filter(|_| counts.1 > 0) {
             let col = wo[i];
@@ -632,6 +676,7 @@ impl Model {
             filled_samples: counts.2,
             partial_fits: counts.0,
             interpolated: counts.1,
+            squared_error,
         })
     }
 
@@ -683,51 +728,67 @@ impl Model {
         }
         // Fixed chunks of frames in parallel, summed in chunk order: the same on any thread count.
         const CHUNK: usize = 4096;
-        let chunks: Vec<(Vec<f64>, Vec<usize>)> = (0..take.frames.div_ceil(CHUNK))
+        let chunks: Vec<Vec<(f64, usize)>> = (0..take.frames.div_ceil(CHUNK))
             .into_par_iter()
             .map(|c| {
-                let mut sq = vec![0.0f64; idx.len()];
-                let mut cnt = vec![0usize; idx.len()];
+                let mut squared = vec![(0.0f64, 0usize); idx.len()];
                 let (mut w, mut x) = (vec![0.0f64; n], Vec::with_capacity(self.dims()));
                 for f in c * CHUNK..((c + 1) * CHUNK).min(take.frames) {
                     w.iter_mut().zip(weights.frame(f)).for_each(|(a, &b)| *a = b as f64);
                     self.shape_into(&w, &mut x);
-                    for (j, &k) in idx.iter().enumerate() {
+                    for ((j, &k), (s, cnt)) in idx.iter().enumerate().zip(squared.iter_mut()) {
                         if take.is_valid(f, k) {
                             let a = take.position(f, k);
-                            sq[j] += (0..3).map(|c| (a[c] as f64 - x[j * 3 + c]).powi(2)).sum::<f64>();
-                            cnt[j] += 1;
+                            *s += (0..3).map(|c| (a[c] as f64 - x[j * 3 + c]).powi(2)).sum::<f64>();
+                            *cnt += 1;
                         }
                     }
                 }
-                (sq, cnt)
+                squared
             })
             .collect();
-        let mut sq = vec![0.0f64; idx.len()];
-        let mut cnt = vec![0usize; idx.len()];
-        for (s, c) in &chunks {
-            sq.iter_mut().zip(s).for_each(|(a, b)| *a += b);
-            cnt.iter_mut().zip(c).for_each(|(a, b)| *a += b);
+        let mut squared = vec![(0.0f64, 0usize); idx.len()];
+        for chunk in &chunks {
+            add_sums(&mut squared, chunk);
         }
-        let markers: Vec<f64> =
-            sq.iter().zip(&cnt).map(|(s, &c)| if c > 0 { (s / c as f64).sqrt() } else { 0.0 }).collect();
-        let regions = (0..self.regions.len())
+        Ok(TruncationError::from_sums(self, &squared))
+    }
+}
+
+/// What one projection task fitted, and its residuals per marker.
+struct TaskCounts {
+    partial: usize,
+    missing: usize,
+    filled: usize,
+    squared: Vec<(f64, usize)>,
+}
+
+/// Adds per-marker sums of squares and counts.
+fn add_sums(to: &mut [(f64, usize)], from: &[(f64, usize)]) {
+    for (a, b) in to.iter_mut().zip(from) {
+        a.0 += b.0;
+        a.1 += b.1;
+    }
+}
+
+impl TruncationError {
+    /// From per-marker sums of squared distances and their counts.
+    fn from_sums(model: &Model, squared: &[(f64, usize)]) -> TruncationError {
+        let rmse = |s: f64, c: usize| if c > 0 { (s / c as f64).sqrt() } else { 0.0 };
+        let markers = squared.iter().map(|&(s, c)| rmse(s, c)).collect();
+        let regions = (0..model.regions.len())
             .map(|i| {
-                let r = self.offsets[i] / 3..self.offsets[i + 1] / 3;
-                let (s, c): (f64, usize) =
-                    r.clone().map(|j| (sq[j], cnt[j])).fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
-                if c > 0 {
-                    (s / c as f64).sqrt()
-                } else {
-                    0.0
-                }
+                let (s, c) = squared[model.offsets[i] / 3..model.offsets[i + 1] / 3]
+                    .iter()
+                    .fold((0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+                rmse(s, c)
             })
             .collect();
-        let predicted = self
+        let predicted = model
             .regions
             .iter()
             .map(|r| (r.eigenvalues[r.components()..].iter().sum::<f64>() / (r.dims() / 3) as f64).sqrt())
             .collect();
-        Ok(TruncationError { regions, markers, predicted })
+        TruncationError { regions, markers, predicted }
     }
 }
