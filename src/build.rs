@@ -323,7 +323,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     let mut model = Model::fit(&take, layout, None)?;
     model.stabilization = Some((&motion).into());
     let mut projection = model.project(&take)?;
-    let truncation = projection.truncation_error(&model);
+    let rmse = projection.region_rmse();
     let smoothing = opts.smooth.then(|| smooth_weights(&model, &mut projection.weights));
     let started = std::time::Instant::now();
     let mean = model.mean();
@@ -509,7 +509,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         regions: model
             .regions
             .iter()
-            .zip(&truncation.regions)
+            .zip(&rmse)
             .map(|(r, &e)| (r.name.clone(), r.explained(r.components()), e))
             .collect(),
         filled_samples: projection.filled_samples,

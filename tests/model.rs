@@ -99,8 +99,8 @@ fn the_error_measured_while_projecting_is_the_error_of_the_weights() {
     let m = Model::fit(&take, &layout, None).unwrap();
     let p = m.project(&take).unwrap();
     assert!(p.partial_fits > 0);
-    let (during, after) = (p.truncation_error(&m), m.truncation_error(&take, &p.weights).unwrap());
-    for (a, b) in during.markers.iter().zip(&after.markers).chain(during.regions.iter().zip(&after.regions)) {
+    let (during, after) = (p.region_rmse(), m.truncation_error(&take, &p.weights).unwrap());
+    for (a, b) in during.iter().zip(&after.regions) {
         assert!((a - b).abs() <= 1e-5 * b.max(1e-3), "{a} while projecting, {b} from the weights");
     }
 }

@@ -101,7 +101,7 @@ pub fn analyze(mut take: Take, layout: &Layout) -> Result<(Model, Analysis)> {
     let (mut model, trained) = Model::fit_with_holdout(&take, layout, split)?;
     model.stabilization = Some((&motion).into());
     let projection = model.project(&take)?;
-    let errors = projection.truncation_error(&model);
+    let rmse = projection.region_rmse();
     let propagation = held_out_check(&trained, &take, split, CHECK_FRAMES)?;
     let analysis = Analysis {
         frames: take.frames,
@@ -112,7 +112,7 @@ pub fn analyze(mut take: Take, layout: &Layout) -> Result<(Model, Analysis)> {
             rms_residual: motion.rms_residual,
             interpolated_frames: motion.interpolated_frames(),
         },
-        regions: model.regions.iter().zip(&errors.regions).map(|(r, &e)| SpaceReport::new(r, Some(e))).collect(),
+        regions: model.regions.iter().zip(&rmse).map(|(r, &e)| SpaceReport::new(r, Some(e))).collect(),
         nodes: model.nodes.iter().map(|n| SpaceReport::new(&n.space, None)).collect(),
         blendshapes: model.blendshape_names().len(),
         orthogonality_error: model.orthogonality_error(),

@@ -90,21 +90,34 @@ impl Subspace {
         }
     }
 
+    /// `B B^T` (`k x k`, row-major; the identity up to rounding).
+    fn gram(&self) -> Vec<f64> {
+        let k = self.components();
+        let mut g = vec![0.0; k * k];
+        for i in 0..k {
+            for j in 0..=i {
+                let v: f64 = self.vector(i).iter().zip(self.vector(j)).map(|(x, y)| x * y).sum();
+                g[i * k + j] = v;
+                g[j * k + i] = v;
+            }
+        }
+        g
+    }
+
+    /// The regulariser `s2 / lambda_j` of each component in a partial fit.
+    fn prior(&self) -> Vec<f64> {
+        let s2 = self.residual_variance();
+        self.sigmas.iter().map(|s| s2 / (s * s).max(s2 * 1e-12).max(f64::MIN_POSITIVE)).collect()
+    }
+
     /// The normal matrix of a fit to all coordinates, `B B^T + s2 diag(1 / lambda)` (`k x k`,
     /// row-major): see [`Subspace::fit_partial`]. Removing a coordinate `c` subtracts
     /// `b_c b_c^T` ([`Subspace::drop_coordinate`]).
     fn normal_matrix(&self) -> Vec<f64> {
         let k = self.components();
-        let s2 = self.residual_variance();
-        let mut a = vec![0.0; k * k];
-        for i in 0..k {
-            for j in 0..=i {
-                let v: f64 = self.vector(i).iter().zip(self.vector(j)).map(|(x, y)| x * y).sum();
-                a[i * k + j] = v;
-                a[j * k + i] = v;
-            }
-            let lambda = self.sigmas[i] * self.sigmas[i];
-            a[i * k + i] += s2 / lambda.max(s2 * 1e-12).max(f64::MIN_POSITIVE);
+        let mut a = self.gram();
+        for (j, p) in self.prior().iter().enumerate() {
+            a[j * k + j] += p;
         }
         a
     }
@@ -127,7 +140,6 @@ impl Subspace {
     /// the system cannot be solved, which only non-finite input causes.
     pub fn fit_partial(&self, known: &[usize], x: &[f64]) -> Option<Vec<f64>> {
         let (d, k) = (self.dims(), self.components());
-        let s2 = self.residual_variance();
         let mut a = vec![0.0; k * k];
         let mut c = vec![0.0; k];
         for (&col, &v) in known.iter().zip(x) {
@@ -139,12 +151,11 @@ impl Subspace {
                 }
             }
         }
-        for i in 0..k {
+        for (i, p) in self.prior().iter().enumerate() {
             for j in 0..i {
                 a[j * k + i] = a[i * k + j];
             }
-            let lambda = self.sigmas[i] * self.sigmas[i];
-            a[i * k + i] += s2 / lambda.max(s2 * 1e-12).max(f64::MIN_POSITIVE);
+            a[i * k + i] += p;
         }
         solve_spd(&mut a, &mut c).then_some(c)
     }
@@ -267,17 +278,16 @@ pub struct Projection {
     pub partial_fits: usize,
     /// Region-frames with no valid marker, whose weights were interpolated in time.
     pub interpolated: usize,
-    /// Per modelled marker (model order), the summed squared 3D distance between the model's
-    /// reconstruction and the take over its valid samples, and their number: the truncation
-    /// error, measured while projecting ([`Projection::truncation_error`]).
+    /// Per region, the summed squared 3D distance between the model's reconstruction and the
+    /// take over its valid marker samples, and their number, measured while projecting.
     pub squared_error: Vec<(f64, usize)>,
 }
 
 impl Projection {
-    /// RMSE of the model's reconstruction against the take's valid samples, per region and
-    /// per marker.
-    pub fn truncation_error(&self, model: &Model) -> TruncationError {
-        TruncationError::from_sums(model, &self.squared_error)
+    /// Per region, the RMSE (3D distance) of the model's reconstruction against the take's
+    /// valid samples: [`TruncationError::regions`] without reconstructing the take again.
+    pub fn region_rmse(&self) -> Vec<f64> {
+        self.squared_error.iter().map(|&(s, c)| if c > 0 { (s / c as f64).sqrt() } else { 0.0 }).collect()
     }
 }
 
@@ -516,12 +526,11 @@ impl Model {
         let wo = self.weight_offsets();
         let m = take.markers();
         let mut values = vec![f32::NAN; take.frames * n];
-        // Where each model coordinate lives in a frame of the take.
-        let source: Vec<usize> = idx.iter().flat_map(|&k| [k * 3, k * 3 + 1, k * 3 + 2]).collect();
-        const FRAMES_PER_TASK: usize = 256;
+        const FRAMES_PER_TASK: usize = 128;
         let d = self.dims();
         let mean = self.mean();
         let normal: Vec<Vec<f64>> = self.regions.iter().map(Subspace::normal_matrix).collect();
+        let gram: Vec<Vec<f64>> = self.regions.iter().map(Subspace::gram).collect();
         let tasks: Vec<TaskCounts> = values
             .par_chunks_mut((n * FRAMES_PER_TASK).max(1))
             .enumerate()
@@ -535,15 +544,17 @@ impl Model {
                     let f = first + r;
                     let pos = &take.positions[f * m * 3..(f + 1) * m * 3];
                     let valid = &take.valid[f * m..(f + 1) * m];
-                    for (c, ((x, &s), mu)) in row.iter_mut().zip(&source).zip(&mean).enumerate() {
-                        if valid[idx[c / 3]] {
-                            *x = pos[s] as f64 - mu;
+                    for ((x, &k), mu) in row.chunks_exact_mut(3).zip(&idx).zip(mean.chunks_exact(3)) {
+                        if valid[k] {
+                            let p = &pos[k * 3..k * 3 + 3];
+                            x.iter_mut().zip(p).zip(mu).for_each(|((x, &p), mu)| *x = p as f64 - mu);
                         }
                     }
                 }
-                let xc = faer::MatRef::from_row_major_slice(&xc, rows, d);
+                let xc_rows = &xc;
+                let xc = faer::MatRef::from_row_major_slice(xc_rows, rows, d);
                 // One matrix product per region: rows x components.
-                let mut products: Vec<faer::Mat<f64>> = self
+                let products: Vec<faer::Mat<f64>> = self
                     .regions
                     .iter()
                     .enumerate()
@@ -568,7 +579,7 @@ impl Model {
                 let (mut partial, mut missing, mut filled) = (0, 0, 0);
                 let mut a = Vec::new();
                 let mut c = Vec::new();
-                let mut fitted = vec![true; rows * self.regions.len()];
+                let mut squared = vec![(0.0f64, 0usize); self.regions.len()];
                 for (row, out) in chunk.chunks_exact_mut(n.max(1)).enumerate() {
                     let f = first + row;
                     let valid = &take.valid[f * m..(f + 1) * m];
@@ -576,11 +587,25 @@ impl Model {
                         let markers = &idx[self.offsets[i] / 3..self.offsets[i + 1] / 3];
                         let hidden = markers.iter().filter(|&&k| !valid[k]).count();
                         let out = &mut out[wo[i]..wo[i + 1]];
-                        let w = &mut products[i];
+                        let w = &products[i];
+                        // The residual energy |x_K - c B_K|^2 = |x_K|^2 - 2 c.(B_K x_K) + c^T B_K B_K^T c,
+                        // with B_K B_K^T = B B^T less the missing coordinates' parts.
+                        let xr = &xc_rows[row * d + self.offsets[i]..row * d + self.offsets[i + 1]];
+                        let energy: f64 = xr.iter().map(|v| v * v).sum();
+                        let g = &gram[i];
+                        let k = out.len();
+                        let quad = |c: &[f64]| -> f64 {
+                            (0..k).map(|p| c[p] * (0..k).map(|q| g[p * k + q] * c[q]).sum::<f64>()).sum()
+                        };
                         if hidden == 0 {
-                            for (j, o) in out.iter_mut().enumerate() {
-                                *o = (w[(row, j)] / r.sigmas[j].max(f64::MIN_POSITIVE)) as f32;
+                            c.clear();
+                            c.extend((0..k).map(|j| w[(row, j)]));
+                            for ((o, &cj), s) in out.iter_mut().zip(&c).zip(&r.sigmas) {
+                                *o = (cj / s.max(f64::MIN_POSITIVE)) as f32;
                             }
+                            let e = energy - 2.0 * c.iter().map(|v| v * v).sum::<f64>() + quad(&c);
+                            squared[i].0 += e.max(0.0);
+                            squared[i].1 += markers.len();
                             continue;
                         }
                         filled += hidden;
@@ -590,43 +615,27 @@ impl Model {
                                 (mi * 3..mi * 3 + 3).for_each(|col| r.drop_coordinate(&mut a, col));
                             }
                             c.clear();
-                            c.extend((0..out.len()).map(|j| w[(row, j)]));
+                            c.extend((0..k).map(|j| w[(row, j)]));
                             solve_spd(&mut a, &mut c)
                         };
                         if solved {
                             partial += 1;
-                            for (j, ((o, &cj), s)) in out.iter_mut().zip(&c).zip(&r.sigmas).enumerate() {
+                            let mut e = energy + quad(&c);
+                            for ((o, &cj), (j, s)) in out.iter_mut().zip(&c).zip(r.sigmas.iter().enumerate()) {
                                 *o = (cj / s.max(f64::MIN_POSITIVE)) as f32;
-                                w[(row, j)] = cj;
+                                e -= 2.0 * cj * w[(row, j)];
                             }
+                            for (mi, _) in markers.iter().enumerate().filter(|(_, &k)| !valid[k]) {
+                                for col in mi * 3..mi * 3 + 3 {
+                                    let v: f64 = (0..k).map(|j| c[j] * r.basis[j * r.dims() + col]).sum();
+                                    e -= v * v;
+                                }
+                            }
+                            squared[i].0 += e.max(0.0);
+                            squared[i].1 += markers.len() - hidden;
                         } else {
                             missing += 1;
-                            fitted[row * self.regions.len() + i] = false;
                             out.fill(f32::NAN);
-                        }
-                    }
-                }
-                // Residuals of the fitted region-frames at their valid markers: x - c B.
-                let mut squared = vec![(0.0f64, 0usize); idx.len()];
-                for (i, r) in self.regions.iter().enumerate() {
-                    let (o, di, k) = (self.offsets[i], r.dims(), r.components());
-                    let basis = faer::MatRef::from_row_major_slice(&r.basis, k, di);
-                    let mut res = xc.subcols(o, di).to_owned();
-                    faer::linalg::matmul::matmul(
-                        res.as_mut(),
-                        faer::Accum::Add,
-                        products[i].as_ref(),
-                        basis,
-                        -1.0,
-                        faer::Par::Seq,
-                    );
-                    for row in (0..rows).filter(|&row| fitted[row * self.regions.len() + i]) {
-                        let valid = &take.valid[(first + row) * m..(first + row + 1) * m];
-                        for (mi, _) in idx[o / 3..(o + di) / 3].iter().enumerate().filter(|(_, &k)| valid[k]) {
-                            let e = (0..3).map(|a| res[(row, mi * 3 + a)].powi(2)).sum::<f64>();
-                            let (s, cnt) = &mut squared[o / 3 + mi];
-                            *s += e;
-                            *cnt += 1;
                         }
                     }
                 }
@@ -634,41 +643,39 @@ impl Model {
             })
             .collect();
         // Summed in task order: the same on any thread count.
-        let mut squared_error = vec![(0.0f64, 0usize); idx.len()];
+        let mut squared_error = vec![(0.0f64, 0usize); self.regions.len()];
         for t in &tasks {
             add_sums(&mut squared_error, &t.squared);
         }
         let counts = tasks.iter().fold((0, 0, 0), |a, t| (a.0 + t.partial, a.1 + t.missing, a.2 + t.filled));
-        // Region-frames with no valid marker: linear in time between the nearest fitted frames.
+        // Region-frames with no valid marker: linear in time between the nearest fitted frames
+        // (held at the ends; zero when the region is never seen), one run of NaN at a time.
         for i in (0..self.regions.len()).filter(|_| counts.1 > 0) {
-            let col = wo[i];
-            let fitted: Vec<usize> = (0..take.frames).filter(|&f| !values[f * n + col].is_nan()).collect();
-            if fitted.is_empty() {
-                for f in 0..take.frames {
-                    values[f * n + wo[i]..f * n + wo[i + 1]].fill(0.0);
-                }
-                continue;
-            }
-            let mut next = 0;
-            for f in 0..take.frames {
-                if !values[f * n + col].is_nan() {
+            let cols = wo[i]..wo[i + 1];
+            let nan = |values: &[f32], f: usize| values[f * n + cols.start].is_nan();
+            let mut f = 0;
+            let mut last: Option<usize> = None;
+            while f < take.frames {
+                if !nan(&values, f) {
+                    last = Some(f);
+                    f += 1;
                     continue;
                 }
-                while next < fitted.len() && fitted[next] < f {
-                    next += 1;
+                let end = (f..take.frames).find(|&g| !nan(&values, g));
+                for g in f..end.unwrap_or(take.frames) {
+                    for j in cols.clone() {
+                        values[g * n + j] = match (last, end) {
+                            (Some(a), Some(b)) => {
+                                let s = (g - a) as f32 / (b - a) as f32;
+                                values[a * n + j] + s * (values[b * n + j] - values[a * n + j])
+                            }
+                            (Some(a), None) => values[a * n + j],
+                            (None, Some(b)) => values[b * n + j],
+                            (None, None) => 0.0,
+                        };
+                    }
                 }
-                let (a, b) = (next.checked_sub(1).map(|p| fitted[p]), fitted.get(next).copied());
-                for j in wo[i]..wo[i + 1] {
-                    values[f * n + j] = match (a, b) {
-                        (Some(a), Some(b)) => {
-                            let s = (f - a) as f32 / (b - a) as f32;
-                            values[a * n + j] + s * (values[b * n + j] - values[a * n + j])
-                        }
-                        (Some(a), None) => values[a * n + j],
-                        (None, Some(b)) => values[b * n + j],
-                        (None, None) => 0.0,
-                    };
-                }
+                f = end.unwrap_or(take.frames);
             }
         }
         Ok(Projection {
