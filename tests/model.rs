@@ -20,13 +20,7 @@ fn sample() -> (Take, Layout) {
 fn complete_frames(take: &Take, model: &Model) -> Take {
     let idx = model.marker_indices(take).unwrap();
     let keep: Vec<usize> = (0..take.frames).filter(|&f| idx.iter().all(|&k| take.is_valid(f, k))).collect();
-    let mut t = Take::empty(take.labels.clone(), take.rate, take.units, keep.len());
-    for (i, &f) in keep.iter().enumerate() {
-        let m = take.markers();
-        t.positions[i * m * 3..(i + 1) * m * 3].copy_from_slice(take.frame(f));
-        t.valid[i * m..(i + 1) * m].copy_from_slice(&take.valid[f * m..(f + 1) * m]);
-    }
-    t
+    take.select_frames(&keep)
 }
 
 #[test]
@@ -90,6 +84,21 @@ fn truncation_error_matches_the_dropped_eigenvalues() {
         let rel = (e.regions[i] - e.predicted[i]).abs() / e.predicted[i];
         assert!(rel < 1e-6, "{}: measured {} predicted {}", r.name, e.regions[i], e.predicted[i]);
     }
+}
+
+#[test]
+fn analyze_says_how_much_of_a_nodes_variance_was_not_positive() {
+    // Node covariances come from pairwise-complete blocks: with the sample's gaps (a cheek hidden
+    // on head turns) they are not positive semi-definite, and the report says by how much; on
+    // the complete frames alone they are, up to rounding.
+    let (take, layout) = sample();
+    let (_, gappy) = model::analyze(take.clone(), &layout).unwrap();
+    let probe = Model::fit(&take, &layout, None).unwrap();
+    let (_, complete) = model::analyze(complete_frames(&take, &probe), &layout).unwrap();
+    let share = |a: &model::Analysis| a.nodes.iter().map(|n| n.clamped.unwrap()).fold(0.0f64, f64::max);
+    assert!(share(&gappy) > 1e-4, "{}", share(&gappy));
+    assert!(share(&complete) < 1e-9, "{}", share(&complete));
+    assert!(gappy.regions.iter().all(|r| r.clamped.is_none()));
 }
 
 #[test]

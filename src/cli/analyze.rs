@@ -81,6 +81,14 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             100.0 * last,
             g.predicted_rmse
         )?;
+        // Above rounding: the pairwise-complete covariance was not positive semi-definite.
+        if let Some(c) = g.clamped.filter(|c| *c > 1e-9) {
+            writeln!(
+                out,
+                "  {:<16} {:.2e} of its variance was in negative eigenvalues, set to zero (regions miss markers in different frames)",
+                "", c
+            )?;
+        }
     }
     writeln!(out, "\n{} blendshapes, orthogonality error {:.1e}", r.blendshapes, r.orthogonality_error)?;
     writeln!(

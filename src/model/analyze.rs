@@ -27,10 +27,14 @@ pub struct SpaceReport {
     pub predicted_rmse: f64,
     /// RMSE of the reconstruction against the take's valid samples (regions only).
     pub rmse: Option<f64>,
+    /// Share of the covariance's variance in negative eigenvalues, set to zero (nodes only: their
+    /// covariance is assembled from pairwise-complete blocks, see [`super::Holdout::clamped`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clamped: Option<f64>,
 }
 
 impl SpaceReport {
-    fn new(s: &Subspace, rmse: Option<f64>) -> SpaceReport {
+    fn new(s: &Subspace, rmse: Option<f64>, clamped: Option<f64>) -> SpaceReport {
         let k = s.components();
         SpaceReport {
             name: s.name.clone(),
@@ -41,6 +45,7 @@ impl SpaceReport {
             sigmas: s.sigmas.clone(),
             predicted_rmse: (s.eigenvalues[k..].iter().sum::<f64>() / (s.dims() / 3).max(1) as f64).sqrt(),
             rmse,
+            clamped,
         }
     }
 }
@@ -98,7 +103,7 @@ pub fn analyze(mut take: Take, layout: &Layout) -> Result<(Model, Analysis)> {
     let resolved = layout.resolve(&take)?;
     let motion = stabilize::stabilize(&mut take, &resolved.stabilize)?;
     let split = holdout_split(take.frames, 0.8)?;
-    let (mut model, trained) = Model::fit_with_holdout(&take, layout, split)?;
+    let super::Holdout { all: mut model, first: trained, clamped } = Model::fit_with_holdout(&take, layout, split)?;
     model.stabilization = Some((&motion).into());
     let projection = model.project(&take)?;
     let rmse = projection.region_rmse();
@@ -112,8 +117,8 @@ pub fn analyze(mut take: Take, layout: &Layout) -> Result<(Model, Analysis)> {
             rms_residual: motion.rms_residual,
             interpolated_frames: motion.interpolated_frames(),
         },
-        regions: model.regions.iter().zip(&rmse).map(|(r, &e)| SpaceReport::new(r, Some(e))).collect(),
-        nodes: model.nodes.iter().map(|n| SpaceReport::new(&n.space, None)).collect(),
+        regions: model.regions.iter().zip(&rmse).map(|(r, &e)| SpaceReport::new(r, Some(e), None)).collect(),
+        nodes: model.nodes.iter().zip(&clamped).map(|(n, &c)| SpaceReport::new(&n.space, None, Some(c))).collect(),
         blendshapes: model.blendshape_names().len(),
         orthogonality_error: model.orthogonality_error(),
         filled_samples: projection.filled_samples,

@@ -309,11 +309,21 @@ fn keep(c: Components, eigenvalues: &[f64]) -> usize {
     }
 }
 
-fn subspace(name: &str, regions: Vec<usize>, mean: Vec<f64>, cov: &[f64], frames: usize, c: Components) -> Subspace {
+/// A truncated PCA space and the share of its covariance's variance that sat in negative
+/// eigenvalues and was set to zero.
+fn subspace(
+    name: &str,
+    regions: Vec<usize>,
+    mean: Vec<f64>,
+    cov: &[f64],
+    frames: usize,
+    c: Components,
+) -> (Subspace, f64) {
     let d = mean.len();
-    let (eigenvalues, vectors) = pca::eigen(cov, d);
+    let (eigenvalues, vectors, clamped) = pca::eigen(cov, d);
     let k = keep(c, &eigenvalues);
-    Subspace {
+    let total: f64 = eigenvalues.iter().sum();
+    let space = Subspace {
         name: name.to_string(),
         regions,
         mean,
@@ -321,7 +331,23 @@ fn subspace(name: &str, regions: Vec<usize>, mean: Vec<f64>, cov: &[f64], frames
         sigmas: eigenvalues[..k].iter().map(|e| e.sqrt()).collect(),
         eigenvalues,
         frames,
-    }
+    };
+    (space, if total > 0.0 { clamped / total } else { 0.0 })
+}
+
+/// A model fitted on all frames of a take and one fitted on its first frames only, from one pass.
+#[derive(Debug, Clone)]
+pub struct Holdout {
+    /// The model of all frames.
+    pub all: Model,
+    /// The model of the frames before the split.
+    pub first: Model,
+    /// Per node of `all`, the share of its covariance's variance that sat in negative
+    /// eigenvalues and was set to zero. A node's covariance is assembled from pairwise-complete
+    /// blocks (each pair of regions over the frames where both are complete), which need not be
+    /// positive semi-definite when regions miss markers in different frames; clamping is the
+    /// nearest positive semi-definite matrix, and this says how far that was.
+    pub clamped: Vec<f64>,
 }
 
 impl Model {
@@ -331,22 +357,24 @@ impl Model {
         let range = train.unwrap_or(0..take.frames);
         let range = range.start.min(take.frames)..range.end.min(take.frames);
         let moments = pca::moments(take, &resolved.regions, &[range]);
-        Model::from_moments(&moments[0], take, layout)
+        Ok(Model::from_moments(&moments[0], take, layout)?.0)
     }
 
     /// Fits the model on all frames and, from the same pass, on the first `split` frames only
-    /// (for checks on the frames after it): `(all, first)`.
-    pub fn fit_with_holdout(take: &Take, layout: &Layout, split: usize) -> Result<(Model, Model)> {
+    /// (for checks on the frames after it).
+    pub fn fit_with_holdout(take: &Take, layout: &Layout, split: usize) -> Result<Holdout> {
         let resolved = layout.resolve(take)?;
         let split = split.min(take.frames);
         let parts = pca::moments(take, &resolved.regions, &[0..split, split..take.frames]);
-        let first = Model::from_moments(&parts[0], take, layout)?;
+        let (first, _) = Model::from_moments(&parts[0], take, layout)?;
         let mut all = parts[0].clone();
         all.add(&parts[1]);
-        Ok((Model::from_moments(&all, take, layout)?, first))
+        let (all, clamped) = Model::from_moments(&all, take, layout)?;
+        Ok(Holdout { all, first, clamped })
     }
 
-    fn from_moments(moments: &pca::Moments, take: &Take, layout: &Layout) -> Result<Model> {
+    /// The model of these moments, and per node the share of variance clamped (see [`Holdout`]).
+    fn from_moments(moments: &pca::Moments, take: &Take, layout: &Layout) -> Result<(Model, Vec<f64>)> {
         let mut regions = Vec::new();
         for (i, r) in layout.regions.iter().enumerate() {
             let n = moments.frames(i);
@@ -356,10 +384,11 @@ impl Model {
                     r.name
                 )));
             }
-            regions.push(subspace(&r.name, vec![i], moments.mean(i), &moments.covariance(&[i]), n, r.components));
+            regions.push(subspace(&r.name, vec![i], moments.mean(i), &moments.covariance(&[i]), n, r.components).0);
         }
         // Nodes: the leaves under each, in model order.
         let mut nodes: Vec<Node> = Vec::new();
+        let mut clamped = Vec::new();
         for n in &layout.nodes {
             let mut children = Vec::new();
             let mut leaves = Vec::new();
@@ -375,10 +404,12 @@ impl Model {
             leaves.sort_unstable();
             let mean: Vec<f64> = leaves.iter().flat_map(|&i| moments.mean(i)).collect();
             let frames = leaves.iter().map(|&i| moments.frames(i)).min().unwrap_or(0);
-            let space = subspace(&n.name, leaves.clone(), mean, &moments.covariance(&leaves), frames, n.components);
+            let (space, share) =
+                subspace(&n.name, leaves.clone(), mean, &moments.covariance(&leaves), frames, n.components);
+            clamped.push(share);
             nodes.push(Node { space, children });
         }
-        Ok(Model {
+        let model = Model {
             layout: layout.clone(),
             markers: layout.modelled_markers().iter().map(|s| s.to_string()).collect(),
             offsets: moments.offsets.clone(),
@@ -387,7 +418,8 @@ impl Model {
             rate: take.rate,
             units: take.units,
             stabilization: None,
-        })
+        };
+        Ok((model, clamped))
     }
 
     /// Number of model coordinates.

@@ -201,18 +201,21 @@ pub fn moments(take: &Take, regions: &[Vec<usize>], ranges: &[Range<usize>]) -> 
         .collect()
 }
 
-/// Eigenvalues (descending, negatives from rounding clamped to 0) and eigenvectors (one per row,
-/// each with its largest-magnitude entry positive, so the same data always gives the same signs)
-/// of a symmetric `d x d` row-major matrix.
-pub fn eigen(cov: &[f64], d: usize) -> (Vec<f64>, Vec<f64>) {
+/// Eigenvalues (descending, negatives clamped to 0), eigenvectors (one per row, each with its
+/// largest-magnitude entry positive, so the same data always gives the same signs) of a
+/// symmetric `d x d` row-major matrix, and the sum of the negative eigenvalues' magnitudes that
+/// were clamped (rounding, or a covariance assembled from pairwise-complete blocks, which need not
+/// be positive semi-definite).
+pub fn eigen(cov: &[f64], d: usize) -> (Vec<f64>, Vec<f64>, f64) {
     if d == 0 {
-        return (Vec::new(), Vec::new());
+        return (Vec::new(), Vec::new(), 0.0);
     }
     let m = nalgebra::DMatrix::from_row_slice(d, d, cov);
     let e = nalgebra::SymmetricEigen::new(m);
     let mut order: Vec<usize> = (0..d).collect();
     order.sort_by(|&a, &b| e.eigenvalues[b].total_cmp(&e.eigenvalues[a]).then(a.cmp(&b)));
     let values = order.iter().map(|&i| e.eigenvalues[i].max(0.0)).collect();
+    let clamped = e.eigenvalues.iter().filter(|v| **v < 0.0).map(|v| -v).sum();
     let mut vectors = Vec::with_capacity(d * d);
     for &i in &order {
         let v = e.eigenvectors.column(i);
@@ -220,7 +223,7 @@ pub fn eigen(cov: &[f64], d: usize) -> (Vec<f64>, Vec<f64>) {
         let sign = if v[big] < 0.0 { -1.0 } else { 1.0 };
         vectors.extend(v.iter().map(|x| x * sign));
     }
-    (values, vectors)
+    (values, vectors, clamped)
 }
 
 #[cfg(test)]
@@ -263,10 +266,10 @@ mod tests {
     #[test]
     fn eigenvectors_have_a_fixed_sign() {
         let cov = [2.0, 1.0, 1.0, 2.0];
-        let (vals, vecs) = eigen(&cov, 2);
+        let (vals, vecs, _) = eigen(&cov, 2);
         assert!((vals[0] - 3.0).abs() < 1e-12 && (vals[1] - 1.0).abs() < 1e-12);
         assert!(vecs[0] > 0.0 && vecs[1] > 0.0);
-        let (_, again) = eigen(&cov.map(|x| x), 2);
+        let (_, again, _) = eigen(&cov.map(|x| x), 2);
         assert_eq!(vecs, again);
     }
 }
