@@ -29,6 +29,16 @@ const BLOCK: usize = 4096;
 /// A take of `frames` frames of all the sample's markers (see the module documentation), the
 /// same for the same `seed` on any machine and thread count.
 pub fn long_take(frames: usize, seed: u64) -> Result<Take> {
+    generate(frames, seed, true)
+}
+
+/// [`long_take`] without occlusions: the same motion and noise with every marker seen, to
+/// measure what gaps cost.
+pub fn long_take_without_gaps(frames: usize, seed: u64) -> Result<Take> {
+    generate(frames, seed, false)
+}
+
+fn generate(frames: usize, seed: u64, gaps: bool) -> Result<Take> {
     let sample = super::generate(seed)?;
     let base = base_motion(&sample);
     let m = sample.take.markers();
@@ -51,7 +61,9 @@ pub fn long_take(frames: usize, seed: u64) -> Result<Take> {
         }
     });
     take.valid.fill(true);
-    occlude(&mut take, &sample, seed);
+    if gaps {
+        occlude(&mut take, &sample, seed);
+    }
     take.normalize_gaps();
     Ok(take)
 }

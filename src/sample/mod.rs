@@ -17,7 +17,7 @@ use std::path::Path;
 
 use face::smoothstep;
 pub use face::FaceMesh;
-pub use long::long_take;
+pub use long::{long_take, long_take_without_gaps};
 pub use rng::Rng;
 pub use truth::{Truth, TRUTH_FILE};
 
