@@ -134,17 +134,13 @@ fn fit(reference: &[Vector3<f64>], frame: &[Vector3<f64>], valid: &[bool]) -> Op
             break;
         }
     }
-    // The eigenvector: the largest column of the adjugate of K - l I.
+    // The eigenvector: the largest column of the adjugate of K - l I (each column is a multiple
+    // of it, as K - l I has rank 3).
     let m = k - nalgebra::Matrix4::identity() * l;
     let mut best = nalgebra::Vector4::zeros();
     let mut best_norm = 0.0;
     for col in 0..4 {
-        let mut v = nalgebra::Vector4::zeros();
-        for row in 0..4 {
-            let minor = m.remove_row(col).remove_column(row);
-            let sign = if (row + col) % 2 == 0 { 1.0 } else { -1.0 };
-            v[row] = sign * minor.determinant();
-        }
+        let v = nalgebra::Vector4::from_fn(|row, _| cofactor(&m, col, row));
         let nv = v.norm_squared();
         if nv > best_norm {
             best_norm = nv;
@@ -160,6 +156,31 @@ fn fit(reference: &[Vector3<f64>], frame: &[Vector3<f64>], valid: &[bool]) -> Op
     };
     let t = cb - q * ca;
     Some((q, t, (e - 2.0 * l).max(0.0)))
+}
+
+/// The cofactor of `m` at (`row`, `col`): the signed determinant of `m` without that row and column.
+#[inline]
+fn cofactor(m: &nalgebra::Matrix4<f64>, row: usize, col: usize) -> f64 {
+    let r: [usize; 3] = match row {
+        0 => [1, 2, 3],
+        1 => [0, 2, 3],
+        2 => [0, 1, 3],
+        _ => [0, 1, 2],
+    };
+    let c: [usize; 3] = match col {
+        0 => [1, 2, 3],
+        1 => [0, 2, 3],
+        2 => [0, 1, 3],
+        _ => [0, 1, 2],
+    };
+    let a = |i: usize, j: usize| m[(r[i], c[j])];
+    let det = a(0, 0) * (a(1, 1) * a(2, 2) - a(1, 2) * a(2, 1)) - a(0, 1) * (a(1, 0) * a(2, 2) - a(1, 2) * a(2, 0))
+        + a(0, 2) * (a(1, 0) * a(2, 1) - a(1, 1) * a(2, 0));
+    if (row + col) % 2 == 0 {
+        det
+    } else {
+        -det
+    }
 }
 
 /// The rotation of an SVD of the cross-covariance `h` (Kabsch), for the rare ill-conditioned frame.
