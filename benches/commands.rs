@@ -1,7 +1,7 @@
 //! The commands end to end at paper scale, as a user runs them (`make bench`; figures in
 //! docs/performance.md): wall time and peak RSS of whole `orthoblend` processes on a
 //! 972,000-frame take of 94 markers whose gaps do not repeat (`orthoblend sample --frames`),
-//! with the file in the page cache.
+//! with the file in the page cache and the outputs written to /dev/shm.
 //!
 //! `ORTHOBLEND_BASELINE=/path/to/orthoblend` runs that binary too, alternating with this one in
 //! the same run, to measure a change before and after. `BENCH_RUNS` sets the runs per command (5).
@@ -52,6 +52,8 @@ fn main() {
         .expect("sample");
     assert!(status.success(), "orthoblend sample --frames failed");
     let take = dir.join("take.c3d");
+    // Flush the new file to disk so that no writeback runs during the measurements.
+    std::fs::File::open(&take).and_then(|f| f.sync_all()).expect("sync the take");
     let size = std::fs::metadata(&take).map(|m| m.len()).unwrap_or(0);
     eprintln!(
         "input: {} ({:.2} GB), generated in {:.1} s",
@@ -75,7 +77,11 @@ fn main() {
             (dir.join("face.obj"), dir.join("layout.toml"))
         }
     };
-    let glb = dir.join("face.glb");
+    // Outputs go to memory when it can hold them (/dev/shm), so the code is measured, not the disk.
+    let shm = Path::new("/dev/shm");
+    let out = if shm.is_dir() { shm.join("orthoblend-bench") } else { dir.clone() };
+    std::fs::create_dir_all(&out).expect("output folder");
+    let glb = out.join("face.glb");
     let commands: Vec<(&str, Vec<String>)> = vec![
         ("read", vec!["-q".into(), "inspect".into(), s(&take)]),
         (
@@ -107,7 +113,7 @@ fn main() {
         ),
         (
             "reconstruct",
-            vec!["-q".into(), "reconstruct".into(), s(&glb), "-o".into(), s(&dir.join("reconstructed.c3d"))],
+            vec!["-q".into(), "reconstruct".into(), s(&glb), "-o".into(), s(&out.join("reconstructed.c3d"))],
         ),
     ];
     let mut binaries = vec![("this build", exe.clone())];
