@@ -672,9 +672,9 @@ fn reduce_keys(model: &Model, w: &Weights, rate: f64, tolerance: Tolerance) -> R
     let samples: Vec<f64> = w.values.iter().map(|&v| v as f64).collect();
     let shift = MarkerShift::new(model);
     let (curve, blame) = match tolerance {
-        Tolerance::Sigma(t) => CatmullRom::fit_with(&times, &samples, n, |_, dev| {
-            dev.iter().enumerate().fold((0.0, 0), |w, (c, d)| if d.abs() / t > w.0 { (d.abs() / t, c) } else { w })
-        })?,
+        Tolerance::Sigma(t) => {
+            CatmullRom::fit_with(&times, &samples, n, |_, dev| crate::model::worst_ratio(dev, |_| t))?
+        }
         Tolerance::Millimetres(mm) => {
             let buf = std::cell::RefCell::new(shift.buffer());
             let f = |_: usize, dev: &[f64]| {

@@ -185,16 +185,7 @@ impl CatmullRom {
         if let Some(t) = tolerances.iter().find(|t| t.is_nan() || **t <= 0.0) {
             return Err(Error::Invalid(format!("a curve tolerance must be positive, got {t}")));
         }
-        let fit =
-            Self::fit_with(times, samples, channels, |_, dev| {
-                dev.iter().zip(tolerances).enumerate().fold((0.0, 0), |w, (c, (d, t))| {
-                    if d.abs() / t > w.0 {
-                        (d.abs() / t, c)
-                    } else {
-                        w
-                    }
-                })
-            })?;
+        let fit = Self::fit_with(times, samples, channels, |_, dev| worst_ratio(dev, |c| tolerances[c]))?;
         Ok(fit.0)
     }
 
@@ -318,6 +309,19 @@ impl CubicSpline {
             *o = hermite(s, td, at(k, 1, ch), at(k, 2, ch), at(k + 1, 1, ch), at(k + 1, 0, ch));
         }
     }
+}
+
+/// The largest `|dev[c]| / tolerance(c)` over the channels, and its channel (the first on ties;
+/// `(0, 0)` when every deviation is zero): the error measure of a per-channel tolerance.
+pub(crate) fn worst_ratio(dev: &[f64], tolerance: impl Fn(usize) -> f64) -> (f64, usize) {
+    dev.iter().enumerate().fold((0.0, 0), |w, (c, d)| {
+        let r = d.abs() / tolerance(c);
+        if r > w.0 {
+            (r, c)
+        } else {
+            w
+        }
+    })
 }
 
 #[cfg(test)]

@@ -23,6 +23,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 pub use analyze::{analyze, Analysis, SpaceReport, StabilizationReport};
+pub(crate) use curves::worst_ratio;
 pub use curves::{CatmullRom, CubicSpline};
 pub use propagate::{held_out_check, holdout_split, propagation_check, Estimator, PropagationCheck, RegionCheck};
 
