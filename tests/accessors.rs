@@ -2,6 +2,8 @@
 //! (`KHR_mesh_quantization`, quantized animation), sparse accessors with and without a base
 //! bufferView, strided views.
 
+mod common;
+
 use orthoblend::gltf::Source;
 
 struct Builder {
@@ -131,4 +133,45 @@ fn indices_out_of_range_are_refused_before_anything_walks_them() {
             .code(2);
     }
     assert_cmd::Command::cargo_bin("orthoblend").unwrap().arg("diff").arg(&path).arg(&path).assert().code(2);
+}
+
+#[test]
+fn channels_of_properties_an_extension_animates_are_ignored_with_a_note() {
+    // KHR_animation_pointer animates `"path": "pointer"`; any other name is legal under some
+    // extension too. Every command reads such an asset, ignoring the channel; inspect says so.
+    let dir = tempfile::tempdir().unwrap();
+    let gltf = dir.path().join("face.gltf");
+    let bin = || assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    common::build_sample_command(&gltf).assert().success();
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&gltf).unwrap()).unwrap();
+    let pointer = serde_json::json!({ "sampler": 0, "target": { "node": 0, "path": "pointer",
+        "extensions": { "KHR_animation_pointer": { "pointer": "/nodes/0/translation" } } } });
+    for (name, path) in [("pointer", "pointer"), ("empty", ""), ("long", &"x".repeat(10_000)[..])] {
+        let mut channel = pointer.clone();
+        channel["target"]["path"] = path.into();
+        let mut d = doc.clone();
+        d["animations"][0]["channels"].as_array_mut().unwrap().push(channel);
+        let file = dir.path().join(format!("{name}.gltf"));
+        std::fs::write(&file, serde_json::to_vec(&d).unwrap()).unwrap();
+        let out = bin().arg("inspect").arg(&file).assert().success();
+        let text = String::from_utf8_lossy(&out.get_output().stdout).to_string();
+        assert!(text.contains("1 channel(s) animate a property other than"), "{name}: {text}");
+        let o = |ext: &str| dir.path().join(format!("{name}_out.{ext}"));
+        bin().args(["-q", "reconstruct"]).arg(&file).arg("-o").arg(o("c3d")).assert().success();
+        bin().args(["-q", "preview"]).arg(&file).arg("-o").arg(o("png")).assert().success();
+        bin()
+            .args(["-q", "edit"])
+            .arg(&file)
+            .arg("-o")
+            .arg(o("gltf"))
+            .args(["--offset", "jaw_1=0.5@0..1"])
+            .assert()
+            .success();
+        bin().args(["-q", "vat"]).arg(&file).arg("-o").arg(o("exr")).assert().success();
+        bin().args(["-q", "diff"]).arg(&file).arg(&gltf).assert().code(0);
+        // The edit keeps the channel it could not read: only the weights it changed differ.
+        let edited: serde_json::Value = serde_json::from_slice(&std::fs::read(o("gltf")).unwrap()).unwrap();
+        let channels = edited["animations"][0]["channels"].as_array().unwrap();
+        assert_eq!(channels.last().unwrap()["target"]["path"], path, "{name}");
+    }
 }

@@ -96,6 +96,9 @@ fn run_gltf(a: &Args) -> Result<ExitCode> {
     if let Some(p) = &r.model_problem {
         writeln!(out, "  orthoblend  {p}")?;
     }
+    for n in &r.notes {
+        writeln!(out, "  note        {n}")?;
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -94,6 +94,9 @@ pub struct GltfReport {
     pub model: Option<ModelSummary>,
     /// Why the model could not be read, when the file names one that is not there.
     pub model_problem: Option<String>,
+    /// What reading set aside (animation channels of properties glTF 2.0 does not name).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub notes: Vec<String>,
 }
 
 /// Summarises a `.glb` or `.gltf` file.
@@ -201,5 +204,6 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
         extensions_required: doc.extensions_required().map(String::from).collect(),
         model,
         model_problem,
+        notes: src.notes.clone(),
     })
 }

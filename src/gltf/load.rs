@@ -127,10 +127,47 @@ fn bad_indices(root: &serde_json::Value) -> Vec<String> {
     out
 }
 
+/// Removes the animation channels whose target path is none of the four glTF 2.0 names
+/// (`translation`, `rotation`, `scale`, `weights`) from the document, and says which. Extensions
+/// may animate other properties (KHR_animation_pointer's `pointer`), so such a file is legal; the
+/// gltf crate does not check the path and panics when it is asked for one it does not know.
+fn drop_unknown_channels(gltf: &mut gltf::Gltf) -> Vec<String> {
+    use gltf_json::validation::Checked;
+    let mut root =
+        std::mem::replace(&mut gltf.document, gltf::Document::from_json_without_validation(Default::default()))
+            .into_json();
+    let mut notes = Vec::new();
+    for (i, a) in root.animations.iter_mut().enumerate() {
+        let before = a.channels.len();
+        a.channels.retain(|c| matches!(c.target.path, Checked::Valid(_)));
+        if a.channels.len() < before {
+            let name = a.name.as_deref().map_or_else(|| format!("#{i}"), |n| format!("'{}'", clip(n)));
+            notes.push(format!(
+                "animation {name}: {} channel(s) animate a property other than translation, rotation, scale or \
+                 weights (an extension's, such as KHR_animation_pointer's); ignored",
+                before - a.channels.len()
+            ));
+        }
+    }
+    gltf.document = gltf::Document::from_json_without_validation(root);
+    notes
+}
+
+/// At most 60 characters of a name from a file, for messages.
+fn clip(s: &str) -> String {
+    let mut out: String = s.chars().filter(|c| !c.is_control()).take(60).collect();
+    if s.chars().count() > 60 {
+        out.push_str("...");
+    }
+    out
+}
+
 /// Parses a glTF file (its JSON, and for a GLB the binary chunk) and checks it: every index in
 /// range, then the gltf crate's checks less its refusal of extensions it does not know (such as
-/// KHR_mesh_quantization, which we read), so that walking the document cannot panic.
-pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json::Value)> {
+/// KHR_mesh_quantization, which we read), so that walking the document cannot panic. Animation
+/// channels of properties glTF 2.0 does not name are dropped from the document (not from the
+/// JSON); the notes say so.
+pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json::Value, Vec<String>)> {
     let bad = |msg: String| Error::format(path, Location::File, msg);
     let json_bytes: &[u8] = if bytes.starts_with(b"glTF") {
         let len = bytes.get(12..16).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize).unwrap_or(0);
@@ -143,8 +180,9 @@ pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_js
     if let Some(first) = bad_indices(&json).first() {
         return Err(bad(format!("invalid glTF: {first}")));
     }
-    let gltf =
+    let mut gltf =
         gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
+    let notes = drop_unknown_channels(&mut gltf);
     let mut problems = Vec::new();
     {
         use gltf_json::validation::Validate;
@@ -167,7 +205,7 @@ pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_js
         let more = if problems.len() > 1 { format!(" (and {} more)", problems.len() - 1) } else { String::new() };
         return Err(bad(format!("invalid glTF: {first}{more}")));
     }
-    Ok((gltf, json))
+    Ok((gltf, json, notes))
 }
 
 /// Most values an accessor without a buffer view (zeros, or sparse values over zeros) may claim.
@@ -185,6 +223,8 @@ pub struct Source {
     pub buffers: Vec<Vec<u8>>,
     /// Whether the file was a GLB.
     pub glb: bool,
+    /// What was set aside while reading (animation channels of unknown properties).
+    pub notes: Vec<String>,
 }
 
 impl Source {
@@ -192,7 +232,7 @@ impl Source {
     pub fn open(path: &Path) -> Result<Source> {
         let bad = |msg: String| Error::format(path, Location::File, msg);
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let (gltf, json) = checked(path, &bytes)?;
+        let (gltf, json, notes) = checked(path, &bytes)?;
         let glb = bytes.starts_with(b"glTF");
         let doc = gltf.document;
         let required: Vec<&str> = doc.extensions_required().collect();
@@ -221,7 +261,7 @@ impl Source {
                 }
             });
         }
-        Ok(Source { path: path.to_path_buf(), doc, json, buffers, glb })
+        Ok(Source { path: path.to_path_buf(), doc, json, buffers, glb, notes })
     }
 
     fn bad(&self, msg: String) -> Error {
