@@ -367,16 +367,16 @@ impl Model {
         let resolved = layout.resolve(take)?;
         let split = split.min(take.frames);
         let parts = pca::moments(take, &resolved.regions, &[0..split, split..take.frames]);
-        let (first, _) = Model::from_moments(&parts[0], take, layout)?;
         let mut all = parts[0].clone();
         all.add(&parts[1]);
-        let (all, clamped) = Model::from_moments(&all, take, layout)?;
+        let (first, all) =
+            rayon::join(|| Model::from_moments(&parts[0], take, layout), || Model::from_moments(&all, take, layout));
+        let ((all, clamped), (first, _)) = (all?, first?);
         Ok(Holdout { all, first, clamped })
     }
 
     /// The model of these moments, and per node the share of variance clamped (see [`Holdout`]).
     fn from_moments(moments: &pca::Moments, take: &Take, layout: &Layout) -> Result<(Model, Vec<f64>)> {
-        let mut regions = Vec::new();
         for (i, r) in layout.regions.iter().enumerate() {
             let n = moments.frames(i);
             if n < 2 {
@@ -385,11 +385,9 @@ impl Model {
                     r.name
                 )));
             }
-            regions.push(subspace(&r.name, vec![i], moments.mean(i), &moments.covariance(&[i]), n, r.components).0);
         }
-        // Nodes: the leaves under each, in model order.
-        let mut nodes: Vec<Node> = Vec::new();
-        let mut clamped = Vec::new();
+        // The hierarchy first: each node's children and the leaves under it, in model order.
+        let mut structure: Vec<(Vec<Child>, Vec<usize>)> = Vec::new();
         for n in &layout.nodes {
             let mut children = Vec::new();
             let mut leaves = Vec::new();
@@ -397,19 +395,41 @@ impl Model {
                 if let Some(i) = layout.regions.iter().position(|r| &r.name == c) {
                     children.push(Child::Region(i));
                     leaves.push(i);
-                } else if let Some(j) = nodes.iter().position(|m| &m.space.name == c) {
+                } else if let Some(j) = layout.nodes.iter().take(structure.len()).position(|m| &m.name == c) {
                     children.push(Child::Node(j));
-                    leaves.extend(&nodes[j].space.regions);
+                    leaves.extend(structure[j].1.iter().copied());
                 }
             }
             leaves.sort_unstable();
-            let mean: Vec<f64> = leaves.iter().flat_map(|&i| moments.mean(i)).collect();
-            let frames = leaves.iter().map(|&i| moments.frames(i)).min().unwrap_or(0);
-            let (space, share) =
-                subspace(&n.name, leaves.clone(), mean, &moments.covariance(&leaves), frames, n.components);
-            clamped.push(share);
-            nodes.push(Node { space, children });
+            structure.push((children, leaves));
         }
+        // Then every space's eigendecomposition, each on one core, in parallel.
+        let spaces: Vec<(Subspace, f64)> = (0..layout.regions.len() + layout.nodes.len())
+            .into_par_iter()
+            .map(|s| match s.checked_sub(layout.regions.len()) {
+                None => {
+                    let r = &layout.regions[s];
+                    subspace(
+                        &r.name,
+                        vec![s],
+                        moments.mean(s),
+                        &moments.covariance(&[s]),
+                        moments.frames(s),
+                        r.components,
+                    )
+                }
+                Some(j) => {
+                    let (n, leaves) = (&layout.nodes[j], &structure[j].1);
+                    let mean: Vec<f64> = leaves.iter().flat_map(|&i| moments.mean(i)).collect();
+                    let frames = leaves.iter().map(|&i| moments.frames(i)).min().unwrap_or(0);
+                    subspace(&n.name, leaves.clone(), mean, &moments.covariance(leaves), frames, n.components)
+                }
+            })
+            .collect();
+        let mut spaces = spaces.into_iter();
+        let regions: Vec<Subspace> = spaces.by_ref().take(layout.regions.len()).map(|(s, _)| s).collect();
+        let (nodes, clamped): (Vec<Node>, Vec<f64>) =
+            spaces.zip(structure).map(|((space, share), (children, _))| (Node { space, children }, share)).unzip();
         let model = Model {
             layout: layout.clone(),
             markers: layout.modelled_markers().iter().map(|s| s.to_string()).collect(),
