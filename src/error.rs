@@ -3,6 +3,23 @@
 use std::fmt;
 use std::path::PathBuf;
 
+/// Text from a file quoted in a message: at most 40 characters, control characters escaped
+/// (`\r`, `\u{1b}`), so that a corrupt or hostile file can neither flood nor garble a terminal.
+pub(crate) fn quote(s: &str) -> String {
+    let mut out = String::new();
+    for c in s.chars().take(40) {
+        if c.is_control() {
+            out.extend(c.escape_debug());
+        } else {
+            out.push(c);
+        }
+    }
+    if s.chars().nth(40).is_some() {
+        out.push_str("...");
+    }
+    out
+}
+
 /// Where in a file a problem was found.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Location {

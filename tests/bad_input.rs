@@ -20,6 +20,9 @@ fn read_bytes(dir: &Path, name: &str, bytes: &[u8]) -> Result<mocap::Loaded, Str
         Ok(Err(e)) => {
             let msg = e.to_string();
             assert!(msg.contains(name), "error does not name the file: {msg}");
+            // One line, no raw bytes of the file, a bounded length.
+            assert!(!msg.chars().any(char::is_control), "error carries control characters: {msg:?}");
+            assert!(msg.len() < 400 + path.as_os_str().len(), "error of {} bytes: {msg}", msg.len());
             Err(msg)
         }
         Err(_) => panic!("reader panicked on a mutation of {name}"),

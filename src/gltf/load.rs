@@ -141,7 +141,7 @@ fn drop_unknown_channels(gltf: &mut gltf::Gltf) -> Vec<String> {
         let before = a.channels.len();
         a.channels.retain(|c| matches!(c.target.path, Checked::Valid(_)));
         if a.channels.len() < before {
-            let name = a.name.as_deref().map_or_else(|| format!("#{i}"), |n| format!("'{}'", clip(n)));
+            let name = a.name.as_deref().map_or_else(|| format!("#{i}"), |n| format!("'{}'", crate::error::quote(n)));
             notes.push(format!(
                 "animation {name}: {} channel(s) animate a property other than translation, rotation, scale or \
                  weights (an extension's, such as KHR_animation_pointer's); ignored",
@@ -151,15 +151,6 @@ fn drop_unknown_channels(gltf: &mut gltf::Gltf) -> Vec<String> {
     }
     gltf.document = gltf::Document::from_json_without_validation(root);
     notes
-}
-
-/// At most 60 characters of a name from a file, for messages.
-fn clip(s: &str) -> String {
-    let mut out: String = s.chars().filter(|c| !c.is_control()).take(60).collect();
-    if s.chars().count() > 60 {
-        out.push_str("...");
-    }
-    out
 }
 
 /// Parses a glTF file (its JSON, and for a GLB the binary chunk) and checks it: every index in

@@ -210,22 +210,23 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
             return Err(bad(pos, format!("parameter entry of {nlen}-character name runs past the parameter section")));
         }
         let name: String = region[pos + 2..name_end].iter().map(|&b| b as char).collect();
+        let quoted = crate::error::quote(&name);
         let next = p.i16(&region[off_at..]);
         let body = off_at + 2;
         if gid < 0 {
             groups.insert(-gid, name.trim().to_ascii_uppercase());
         } else {
             if body + 2 > region.len() {
-                return Err(bad(pos, format!("parameter '{name}' is cut off by the end of the parameter section")));
+                return Err(bad(pos, format!("parameter '{quoted}' is cut off by the end of the parameter section")));
             }
             let kind = region[body] as i8;
             let ndims = region[body + 1] as usize;
             let dims_at = body + 2;
             if !matches!(kind, -1 | 1 | 2 | 4) {
-                return Err(bad(body, format!("parameter '{name}' has data type {kind} (expected -1, 1, 2 or 4)")));
+                return Err(bad(body, format!("parameter '{quoted}' has data type {kind} (expected -1, 1, 2 or 4)")));
             }
             if dims_at + ndims > region.len() {
-                return Err(bad(body, format!("parameter '{name}' dimensions run past the parameter section")));
+                return Err(bad(body, format!("parameter '{quoted}' dimensions run past the parameter section")));
             }
             let dims: Vec<usize> = region[dims_at..dims_at + ndims].iter().map(|&d| d as usize).collect();
             let len = dims.iter().try_fold(kind.unsigned_abs() as usize, |n, &d| n.checked_mul(d));
@@ -233,7 +234,10 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
             let Some(len) = len.filter(|&len| data_at + len <= region.len()) else {
                 return Err(bad(
                     data_at,
-                    format!("parameter '{name}' has dimensions {dims:?}, past the parameter section"),
+                    format!(
+                        "parameter '{quoted}' has {} dimensions whose data runs past the parameter section",
+                        dims.len()
+                    ),
                 ));
             };
             params.push(Param {
@@ -250,7 +254,7 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
         let to = off_at as i64 + next as i64;
         if to <= pos as i64 {
             warnings.push(format!(
-                "parameter '{name}' at byte {} points backwards to the next entry; parameters after it are ignored",
+                "parameter '{quoted}' at byte {} points backwards to the next entry; parameters after it are ignored",
                 base + pos as u64
             ));
             break;

@@ -51,7 +51,7 @@ pub fn read(path: &Path, rate: Option<f64>) -> Result<(Take, Vec<String>)> {
         Location::Line(first + 1),
         format!(
             "expected a 'frame,time,...' header, a Vicon 'Trajectories' export or numeric rows, found '{}'",
-            text::clip(head)
+            crate::error::quote(head)
         ),
     ))
 }
@@ -75,14 +75,18 @@ fn read_plain(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(T
     }
     let mut labels = Vec::new();
     for (k, triple) in coords.chunks(3).enumerate() {
-        let label = triple[0]
-            .strip_suffix("_x")
-            .or_else(|| triple[0].strip_suffix("_X"))
-            .ok_or_else(|| at(format!("column {} is '{}', expected LABEL_x", 3 + 3 * k, triple[0])))?;
+        let label = triple[0].strip_suffix("_x").or_else(|| triple[0].strip_suffix("_X")).ok_or_else(|| {
+            at(format!("column {} is '{}', expected LABEL_x", 3 + 3 * k, crate::error::quote(triple[0])))
+        })?;
         for (a, axis) in ["y", "z"].iter().enumerate() {
             let want = format!("{label}_{axis}");
             if !triple[a + 1].eq_ignore_ascii_case(&want) {
-                return Err(at(format!("column {} is '{}', expected '{want}'", 4 + 3 * k + a, triple[a + 1])));
+                return Err(at(format!(
+                    "column {} is '{}', expected '{}'",
+                    4 + 3 * k + a,
+                    crate::error::quote(triple[a + 1]),
+                    crate::error::quote(&want)
+                )));
             }
         }
         labels.push(label.to_string());
@@ -141,7 +145,11 @@ fn read_nexus(path: &Path, lines: &[&str], t: usize, sep: Sep) -> Result<(Take, 
             if (i - 2) % 3 != 0 {
                 return Err(at(
                     t + 2,
-                    format!("label '{c}' in column {} is not at the start of an X/Y/Z triple", i + 1),
+                    format!(
+                        "label '{}' in column {} is not at the start of an X/Y/Z triple",
+                        crate::error::quote(c),
+                        i + 1
+                    ),
                 ));
             }
             labels.push(c.to_string());

@@ -53,7 +53,7 @@ impl std::str::FromStr for Format {
             "c3d" => Ok(Format::C3d),
             "trc" => Ok(Format::Trc),
             "csv" => Ok(Format::Csv),
-            _ => Err(format!("unknown format '{s}' (expected c3d, trc or csv)")),
+            _ => Err(format!("unknown format '{}' (expected c3d, trc or csv)", crate::error::quote(s))),
         }
     }
 }

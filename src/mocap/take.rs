@@ -71,7 +71,7 @@ impl FromStr for Units {
             other if other.len() >= 3 && ("meters".starts_with(other) || "metres".starts_with(other)) => {
                 Ok(Units::Meters)
             }
-            other => Err(format!("unknown length unit '{other}' (expected mm, cm or m)")),
+            other => Err(format!("unknown length unit '{}' (expected mm, cm or m)", crate::error::quote(other))),
         }
     }
 }
@@ -180,7 +180,9 @@ impl Take {
         let mut found = self.labels.iter().enumerate().filter(|(_, l)| l.as_str() == label).map(|(i, _)| i);
         match (found.next(), found.next()) {
             (Some(i), None) => Ok(i),
-            (None, _) => Err(Error::Invalid(format!("the take has no marker labelled '{label}'"))),
+            (None, _) => {
+                Err(Error::Invalid(format!("the take has no marker labelled '{}'", crate::error::quote(label))))
+            }
             (Some(a), Some(b)) => Err(Error::Invalid(format!(
                 "the take has more than one marker labelled '{label}' (markers {} and {})",
                 a + 1,

@@ -61,7 +61,7 @@ pub(crate) fn cell(path: &Path, line: usize, column: usize, s: &str) -> Result<O
         Err(_) => Err(Error::format(
             path,
             Location::Line(line),
-            format!("column {column}: expected a number or an empty cell, found '{}'", clip(s)),
+            format!("column {column}: expected a number or an empty cell, found '{}'", crate::error::quote(s)),
         )),
     }
 }
@@ -70,16 +70,11 @@ pub(crate) fn cell(path: &Path, line: usize, column: usize, s: &str) -> Result<O
 pub(crate) fn number(path: &Path, line: usize, what: &str, s: &str) -> Result<f64> {
     match s.trim().parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
-        _ => Err(Error::format(path, Location::Line(line), format!("expected {what}, found '{}'", clip(s)))),
-    }
-}
-
-/// Shortens a cell for an error message.
-pub(crate) fn clip(s: &str) -> String {
-    if s.chars().count() > 40 {
-        format!("{}...", s.chars().take(40).collect::<String>())
-    } else {
-        s.to_string()
+        _ => Err(Error::format(
+            path,
+            Location::Line(line),
+            format!("expected {what}, found '{}'", crate::error::quote(s)),
+        )),
     }
 }
 

@@ -21,7 +21,7 @@ pub fn read(path: &Path) -> Result<(Take, Vec<String>)> {
         return Err(at(lines.len().max(1), format!("a TRC file has 5 header lines, this one has {}", lines.len())));
     }
     if !lines[0].trim_start().starts_with("PathFileType") {
-        return Err(at(1, format!("expected 'PathFileType', found '{}'", text::clip(lines[0]))));
+        return Err(at(1, format!("expected 'PathFileType', found '{}'", crate::error::quote(lines[0]))));
     }
     let sep = Sep::detect(lines[1]);
     let names = sep.split(lines[1]);
@@ -48,13 +48,23 @@ pub fn read(path: &Path) -> Result<(Take, Vec<String>)> {
 
     let label_cells = sep.split(lines[3]);
     if label_cells.len() < 2 || !label_cells[0].to_ascii_lowercase().starts_with("frame") {
-        return Err(at(4, format!("expected 'Frame#' and 'Time' before the labels, found '{}'", text::clip(lines[3]))));
+        return Err(at(
+            4,
+            format!("expected 'Frame#' and 'Time' before the labels, found '{}'", crate::error::quote(lines[3])),
+        ));
     }
     let mut labels: Vec<String> = Vec::new();
     for (i, c) in label_cells.iter().enumerate().skip(2) {
         if !c.is_empty() {
             if (i - 2) % 3 != 0 {
-                return Err(at(4, format!("label '{c}' in column {} is not at the start of an X/Y/Z triple", i + 1)));
+                return Err(at(
+                    4,
+                    format!(
+                        "label '{}' in column {} is not at the start of an X/Y/Z triple",
+                        crate::error::quote(c),
+                        i + 1
+                    ),
+                ));
             }
             let k = (i - 2) / 3;
             while labels.len() < k {
