@@ -157,7 +157,9 @@ fn channels_of_properties_an_extension_animates_are_ignored_with_a_note() {
         let text = String::from_utf8_lossy(&out.get_output().stdout).to_string();
         assert!(text.contains("1 channel(s) animate a property other than"), "{name}: {text}");
         let o = |ext: &str| dir.path().join(format!("{name}_out.{ext}"));
-        bin().args(["-q", "reconstruct"]).arg(&file).arg("-o").arg(o("c3d")).assert().success();
+        let rec = bin().arg("reconstruct").arg(&file).arg("-o").arg(o("c3d")).assert().success();
+        let said = String::from_utf8_lossy(&rec.get_output().stderr).to_string();
+        assert!(said.contains("1 channel(s) animate a property other than"), "{name}: {said}");
         bin().args(["-q", "preview"]).arg(&file).arg("-o").arg(o("png")).assert().success();
         bin()
             .args(["-q", "edit"])

@@ -243,7 +243,7 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
         .find(drives_face)
         .ok_or_else(|| bad(format!("animation '{}' does not drive the face's weights", anim.name().unwrap_or(""))))?;
     let mut weights = track(&source, &weights_channel, names.len())?;
-    let mut warnings = Vec::new();
+    let mut warnings = source.notes.clone();
     let out = weights_channel.sampler().output();
     let unsigned = matches!(out.data_type(), gltf::accessor::DataType::U8 | gltf::accessor::DataType::U16);
     if out.normalized() && unsigned && model.unit_ranges.is_none() {
