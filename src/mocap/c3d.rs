@@ -524,56 +524,51 @@ fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<S
 /// Decodes whole frames of point data from `buf` into `positions` (`frames x points x 3`) and
 /// `valid` (`frames x points`), with the sample format chosen once, outside the loop.
 fn decode_frames(l: &Layout, buf: &[u8], positions: &mut [f32], valid: &mut [bool]) {
-    let scale = l.info.scale.abs();
-    let (n, fb) = (l.points, l.frame_bytes);
+    let s = l.info.scale.abs();
     let le = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
     let be = |b: &[u8]| f32::from_be_bytes([b[0], b[1], b[2], b[3]]);
     let dec = |b: &[u8]| dec_f32([b[0], b[1], b[2], b[3]]);
     let ile = |b: &[u8]| i16::from_le_bytes([b[0], b[1]]);
     let ibe = |b: &[u8]| i16::from_be_bytes([b[0], b[1]]);
     match (l.info.scale < 0.0, l.info.processor) {
-        (true, Processor::Intel) => decode_floats(buf, fb, n, positions, valid, le),
-        (true, Processor::Mips) => decode_floats(buf, fb, n, positions, valid, be),
-        (true, Processor::Dec) => decode_floats(buf, fb, n, positions, valid, dec),
-        (false, Processor::Mips) => decode_ints(buf, fb, n, scale, positions, valid, ibe),
-        (false, _) => decode_ints(buf, fb, n, scale, positions, valid, ile),
+        (true, Processor::Intel) => decode(l, buf, positions, valid, 16, float(le)),
+        (true, Processor::Mips) => decode(l, buf, positions, valid, 16, float(be)),
+        (true, Processor::Dec) => decode(l, buf, positions, valid, 16, float(dec)),
+        (false, Processor::Mips) => decode(l, buf, positions, valid, 8, int(ibe, s)),
+        (false, _) => decode(l, buf, positions, valid, 8, int(ile, s)),
     }
 }
 
+/// A float sample: x, y, z and the residual as 4-byte floats.
 #[inline(always)]
-fn decode_floats(
-    buf: &[u8],
-    frame_bytes: usize,
-    n: usize,
-    positions: &mut [f32],
-    valid: &mut [bool],
-    f: impl Fn(&[u8]) -> f32,
-) {
-    for ((frame, pos), val) in
-        buf.chunks_exact(frame_bytes).zip(positions.chunks_exact_mut(n * 3)).zip(valid.chunks_exact_mut(n))
-    {
-        for ((s, o), v) in frame.chunks_exact(16).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
-            store(o, v, f(&s[0..]), f(&s[4..]), f(&s[8..]), f(&s[12..]) >= 0.0);
-        }
-    }
+fn float(f: impl Fn(&[u8]) -> f32) -> impl Fn(&[u8]) -> ([f32; 3], bool) {
+    move |b| ([f(&b[0..]), f(&b[4..]), f(&b[8..])], f(&b[12..]) >= 0.0)
 }
 
+/// An integer sample: x, y, z and the residual as 2-byte integers, the coordinates scaled.
 #[inline(always)]
-fn decode_ints(
+fn int(i: impl Fn(&[u8]) -> i16, s: f32) -> impl Fn(&[u8]) -> ([f32; 3], bool) {
+    move |b| ([i(&b[0..]) as f32 * s, i(&b[2..]) as f32 * s, i(&b[4..]) as f32 * s], i(&b[6..]) >= 0)
+}
+
+/// The frame loop of [`decode_frames`] for one sample format: `sample` reads a sample's
+/// coordinates and whether its residual says it was seen.
+#[inline(always)]
+fn decode(
+    l: &Layout,
     buf: &[u8],
-    frame_bytes: usize,
-    n: usize,
-    scale: f32,
     positions: &mut [f32],
     valid: &mut [bool],
-    i: impl Fn(&[u8]) -> i16,
+    sample_bytes: usize,
+    sample: impl Fn(&[u8]) -> ([f32; 3], bool),
 ) {
+    let n = l.points;
     for ((frame, pos), val) in
-        buf.chunks_exact(frame_bytes).zip(positions.chunks_exact_mut(n * 3)).zip(valid.chunks_exact_mut(n))
+        buf.chunks_exact(l.frame_bytes).zip(positions.chunks_exact_mut(n * 3)).zip(valid.chunks_exact_mut(n))
     {
-        for ((s, o), v) in frame.chunks_exact(8).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
-            let (x, y, z) = (i(&s[0..]) as f32 * scale, i(&s[2..]) as f32 * scale, i(&s[4..]) as f32 * scale);
-            store(o, v, x, y, z, i(&s[6..]) >= 0);
+        for ((b, o), v) in frame.chunks_exact(sample_bytes).zip(pos.chunks_exact_mut(3)).zip(val.iter_mut()) {
+            let ([x, y, z], seen) = sample(b);
+            store(o, v, x, y, z, seen);
         }
     }
 }
