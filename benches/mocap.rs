@@ -26,7 +26,7 @@ fn c3d_file() -> PathBuf {
     let path = dir.join(format!("long_{FRAMES}x{MARKERS}.c3d"));
     if !path.exists() {
         std::fs::create_dir_all(&dir).expect("bench folder");
-        c3d::write(&path, take()).expect("write the bench take");
+        orthoblend::mocap::write(&path, take(), Some(orthoblend::mocap::Format::C3d)).expect("write the bench take");
     }
     path
 }
@@ -60,5 +60,7 @@ fn estimate_head_motion_1m_frames(bencher: Bencher) {
 fn write_c3d_1m_frames(bencher: Bencher) {
     let t = take();
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("target/bench/written.c3d");
-    bencher.counter(ItemsCount::new(FRAMES)).bench(|| c3d::write(&path, t).expect("write"));
+    bencher
+        .counter(ItemsCount::new(FRAMES))
+        .bench(|| orthoblend::mocap::write(&path, t, Some(orthoblend::mocap::Format::C3d)).expect("write"));
 }

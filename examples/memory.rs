@@ -40,7 +40,7 @@ fn main() {
     if !path.exists() {
         std::fs::create_dir_all(&dir).expect("bench folder");
         let take = orthoblend::sample::long_take(FRAMES, 1).expect("sample");
-        orthoblend::mocap::c3d::write(&path, &take).expect("write");
+        orthoblend::mocap::write(&path, &take, Some(orthoblend::mocap::Format::C3d)).expect("write");
     }
     let exe = std::env::current_exe().expect("own path");
     let status = Command::new(exe).arg("--measure").status().expect("run");

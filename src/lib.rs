@@ -19,6 +19,7 @@ pub mod layout;
 pub mod mesh;
 pub mod mocap;
 pub mod model;
+pub mod output;
 pub mod reconstruct;
 pub mod render;
 pub mod sample;

@@ -14,6 +14,7 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::gltf::Posed;
+use crate::output::Outputs;
 
 /// Widest texture written; wider meshes wrap onto more rows per frame.
 pub const MAX_WIDTH: usize = 4096;
@@ -88,10 +89,10 @@ pub fn bake(posed: &Posed, opts: &VatOptions) -> Result<Baked> {
     if v == 0 {
         return Err(Error::Invalid("the face has no vertices".into()));
     }
-    let frames = (posed.duration() * rate + 1e-6).floor() as usize + 1;
     let width = v.min(opts.max_width.unwrap_or(MAX_WIDTH).max(1));
     let rows = v.div_ceil(width);
     let frame_len = width * rows * 3;
+    let frames = (posed.duration() * rate + 1e-6).floor() as usize + 1;
     let mut values = vec![0f32; frames * frame_len];
     let mut normals = opts.normals.then(|| vec![0f32; frames * frame_len]);
     let rest = posed.positions(&posed.default_weights);
@@ -162,14 +163,17 @@ fn fill(out: &mut [f32], p: &[f32], rest: &[f32], offsets: bool) {
     }
 }
 
-fn write_exr(path: &Path, width: usize, height: usize, data: &[f32]) -> Result<()> {
-    exr::prelude::write_rgb_file(path, width, height, |x, y| {
+fn write_exr(out: &mut Outputs, path: &Path, width: usize, height: usize, data: &[f32]) -> Result<()> {
+    use exr::prelude::{Image, SpecificChannels, Vec2, WritableImage};
+    let channels = SpecificChannels::rgb(|Vec2(x, y): Vec2<usize>| {
         let i = (y * width + x) * 3;
         (data[i], data[i + 1], data[i + 2])
-    })
-    .map_err(|e| match e {
-        exr::error::Error::Io(io) => Error::io(path, io),
-        other => Error::Invalid(format!("{}: cannot write EXR: {other}", path.display())),
+    });
+    out.write_with(path, |w| {
+        Image::from_channels((width, height), channels).write().to_buffered(w).map_err(|e| match e {
+            exr::error::Error::Io(io) => Error::io(path, io),
+            other => Error::Invalid(format!("{}: cannot write EXR: {other}", path.display())),
+        })
     })
 }
 
@@ -179,21 +183,26 @@ pub fn companions(path: &Path) -> (PathBuf, PathBuf) {
     (path.with_extension("json"), path.with_file_name(format!("{stem}_normals.exr")))
 }
 
-/// Writes the texture, its normals (`<stem>_normals.exr`) and the sidecar (`<stem>.json`).
-/// Returns the files written.
+/// Writes the texture, its normals (`<stem>_normals.exr`) and the sidecar (`<stem>.json`), all
+/// or none. Returns the files written.
 pub fn write(baked: &Baked, path: &Path) -> Result<Vec<PathBuf>> {
+    crate::output::atomically(|out| write_to(out, baked, path))
+}
+
+/// [`write`], staged among a command's [`Outputs`].
+pub fn write_to(out: &mut Outputs, baked: &Baked, path: &Path) -> Result<Vec<PathBuf>> {
     let l = &baked.layout;
-    write_exr(path, l.width, l.height, &baked.values)?;
+    write_exr(out, path, l.width, l.height, &baked.values)?;
     let (json, normals) = companions(path);
     let mut layout = l.clone();
     let mut written = vec![path.to_path_buf()];
     if let Some(n) = &baked.normals {
-        write_exr(&normals, l.width, l.height, n)?;
+        write_exr(out, &normals, l.width, l.height, n)?;
         layout.normals = normals.file_name().map(|n| n.to_string_lossy().into_owned());
         written.push(normals);
     }
     let text = serde_json::to_string_pretty(&layout).map_err(|e| Error::Invalid(e.to_string()))?;
-    std::fs::write(&json, text + "\n").map_err(|e| Error::io(&json, e))?;
+    out.write(&json, (text + "\n").as_bytes())?;
     written.push(json);
     Ok(written)
 }

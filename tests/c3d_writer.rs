@@ -25,7 +25,7 @@ fn check_with_reference_readers(t: &Take, name: &str) {
     let Some(python) = common::reference_python() else { return };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join(name);
-    c3d::write(&path, t).unwrap();
+    orthoblend::mocap::write(&path, t, Some(orthoblend::mocap::Format::C3d)).unwrap();
     assert_eq!(c3d::read(&path).unwrap().take, *t, "our reader gives back what we wrote");
     let out = Command::new(python)
         .arg(common::root().join("tests/c3d_readers.py"))
@@ -71,6 +71,6 @@ fn labels_past_255_markers_go_to_labels2() {
     let t = take(4, 300, Units::Millimeters);
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("many.c3d");
-    c3d::write(&path, &t).unwrap();
+    orthoblend::mocap::write(&path, &t, Some(orthoblend::mocap::Format::C3d)).unwrap();
     assert_eq!(c3d::read(&path).unwrap().take, t);
 }

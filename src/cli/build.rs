@@ -7,6 +7,7 @@ use std::process::ExitCode;
 
 use orthoblend::build::{build, BuildOptions, Deform, Interpolation, Tolerance};
 use orthoblend::layout::Layout;
+use orthoblend::output::Outputs;
 
 use super::Ui;
 
@@ -114,6 +115,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     for w in &mesh.warnings {
         ui.note(&format!("{}: {w}", a.mesh.display()));
     }
+    let mut out = Outputs::protecting(
+        [a.mocap.as_path(), a.layout.as_path()].into_iter().chain(mesh.files.iter().map(|p| p.as_path())),
+    );
     let bar = ui.progress(2, "building");
     let interpolation = match a.interpolation {
         Keys::Linear => Interpolation::Linear,
@@ -135,7 +139,21 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     };
     let asset = build(take, &mesh.mesh, &layout, &opts).context("building the asset")?;
     bar.inc(1);
-    let written = orthoblend::gltf::write(&asset, &a.output)?;
+    let written = orthoblend::gltf::write_to(&mut out, &asset, &a.output)?;
+    if let Some(p) = &a.preview {
+        let posed = orthoblend::gltf::Posed::of_asset(&asset)?;
+        let sheet = orthoblend::render::blendshape_sheet(
+            &posed,
+            &orthoblend::render::sheet_title(&a.output),
+            &orthoblend::render::PreviewOptions { width: 1536, height: 1920, ..Default::default() },
+        );
+        sheet.stage_png(&mut out, p)?;
+    }
+    if let Some(p) = &a.report {
+        let json = serde_json::json!({ "build": &asset.report, "written": &written });
+        out.write(p, &serde_json::to_vec_pretty(&json)?)?;
+    }
+    out.commit()?;
     bar.finish_and_clear();
     for w in asset.report.warnings.iter().chain(&written.warnings) {
         ui.note(w);
@@ -234,21 +252,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             written.sparse_saved_bytes
         );
     }
-    if let Some(p) = &a.preview {
-        let posed = orthoblend::gltf::Posed::load(&a.output, None)?;
-        let sheet = orthoblend::render::blendshape_sheet(
-            &posed,
-            &orthoblend::render::sheet_title(&a.output),
-            &orthoblend::render::PreviewOptions { width: 1536, height: 1920, ..Default::default() },
-        );
-        sheet.save_png(p)?;
-        if !ui.quiet {
-            eprintln!("orthoblend: wrote the blendshape contact sheet to {}", p.display());
-        }
-    }
-    if let Some(p) = &a.report {
-        let json = serde_json::json!({ "build": r, "written": written });
-        std::fs::write(p, serde_json::to_vec_pretty(&json)?).with_context(|| format!("writing {}", p.display()))?;
+    if let Some(p) = a.preview.as_ref().filter(|_| !ui.quiet) {
+        eprintln!("orthoblend: wrote the blendshape contact sheet to {}", p.display());
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use orthoblend::layout::Layout;
 use orthoblend::mocap::{self, stabilize, Format, Units};
+use orthoblend::output::Outputs;
 
 use super::Ui;
 
@@ -52,7 +53,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     if let Some(u) = a.units {
         take.convert_units(u);
     }
-    mocap::write(&a.output, &take, a.output_format)?;
+    let mut out = Outputs::protecting([a.input.as_path()].into_iter().chain(a.layout.as_deref()));
+    mocap::write_to(&mut out, &a.output, &take, a.output_format)?;
+    out.commit()?;
     if !ui.quiet {
         eprintln!(
             "orthoblend: wrote {} ({} frames, {} markers, {} gap samples, {})",

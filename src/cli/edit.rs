@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use orthoblend::edit::{self, Op};
+use orthoblend::output::Outputs;
 
 use super::reconstruct::PropagationArgs;
 use super::Ui;
@@ -14,8 +15,11 @@ pub struct Args {
     /// The asset (.glb or .gltf).
     input: PathBuf,
     /// The edited asset to write (.glb, or .gltf with a .bin beside it).
-    #[arg(short, long)]
-    output: PathBuf,
+    #[arg(short, long, required_unless_present = "in_place")]
+    output: Option<PathBuf>,
+    /// Write the edit over the input (atomically: an interrupted edit leaves it as it was).
+    #[arg(long)]
+    in_place: bool,
     /// Set weights: `PATTERN=VALUE[@T0..T1]` (sigmas; PATTERN a glob over blendshape names,
     /// e.g. `jaw_1=2@1.5..2.0`; either end of the range may be left out).
     #[arg(long, value_name = "SPEC")]
@@ -67,7 +71,14 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
     }
     let opts = a.propagation.propagate.then(|| a.propagation.options());
     let (track, report) = edit::edit(&imported, &ops, opts.as_ref())?;
-    orthoblend::gltf::write_weights(&imported, &track, &a.output)?;
+    let mut out = Outputs::protecting(imported.source.files.iter().map(|p| p.as_path()).chain(a.model.as_deref()));
+    out.in_place_flag("--in-place");
+    if a.in_place {
+        out.allow_in_place();
+    }
+    let output = a.output.as_ref().unwrap_or(&a.input);
+    orthoblend::gltf::write_weights_to(&mut out, &imported, &track, output)?;
+    out.commit()?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     }
@@ -78,7 +89,7 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
         if let Some(k) = report.propagated_keys {
             eprintln!("orthoblend: propagated the edit at {k} keys");
         }
-        eprintln!("orthoblend: wrote {} ({} keys)", a.output.display(), report.keys);
+        eprintln!("orthoblend: wrote {} ({} keys)", output.display(), report.keys);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -109,11 +109,31 @@ impl Ui {
     }
 }
 
+/// A bad value (`-o ""`, `--rate x`) is one line naming the option; other usage errors keep
+/// clap's own multi-line form with the usage.
+fn usage_error(e: clap::Error) -> ! {
+    use clap::error::ErrorKind;
+    if matches!(e.kind(), ErrorKind::InvalidValue | ErrorKind::ValueValidation | ErrorKind::InvalidUtf8) {
+        let text = e.render().to_string();
+        let first = text.lines().next().unwrap_or_default();
+        eprintln!("orthoblend: {}", first.strip_prefix("error: ").unwrap_or(first));
+        std::process::exit(2);
+    }
+    e.exit()
+}
+
 pub fn main() -> ExitCode {
-    let matches = Cli::command().get_matches();
+    // Past a file-size limit a write then fails with an error, which the output writer cleans up
+    // after, instead of the signal killing the process with a temporary file left behind.
+    #[cfg(unix)]
+    // SAFETY: sets the disposition of one signal before any thread starts; no handler runs.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
+    let matches = Cli::command().try_get_matches().unwrap_or_else(|e| usage_error(e));
     let cli = match Cli::from_arg_matches(&matches) {
         Ok(c) => c,
-        Err(e) => e.exit(),
+        Err(e) => usage_error(e),
     };
     let ui = Ui { quiet: cli.quiet };
     if let Some(n) = cli.threads {

@@ -7,6 +7,8 @@ use std::process::ExitCode;
 use orthoblend::gltf::Posed;
 use orthoblend::render::{self, PlotOptions};
 
+use orthoblend::output::Outputs;
+
 use super::Ui;
 
 #[derive(clap::Args)]
@@ -40,7 +42,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         None => format!("{}: weights in \u{3c3}", name(&a.input)),
     };
     let picture = render::plot(&posed, other.as_ref(), &title, &PlotOptions { width, height, region: a.region })?;
-    picture.save_png(&a.output)?;
+    let mut out =
+        Outputs::protecting(posed.files.iter().chain(other.iter().flat_map(|o| &o.files)).map(|p| p.as_path()));
+    picture.stage_png(&mut out, &a.output)?;
+    out.commit()?;
     if !ui.quiet {
         eprintln!("orthoblend: wrote {} ({}x{})", a.output.display(), picture.width, picture.height);
     }

@@ -8,6 +8,8 @@ use std::process::ExitCode;
 use orthoblend::gltf::Posed;
 use orthoblend::render::{self, PreviewOptions};
 
+use orthoblend::output::Outputs;
+
 use super::Ui;
 
 #[derive(clap::Args)]
@@ -79,7 +81,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             .collect();
         render::compare(&panels, t, &opts)
     };
-    picture.save_png(&a.output)?;
+    let mut out = Outputs::protecting(std::iter::once(a.input.as_path()).chain(a.compare.iter().map(|p| p.as_path())));
+    posed.files.iter().for_each(|f| out.protect(f));
+    picture.stage_png(&mut out, &a.output)?;
+    out.commit()?;
     if !ui.quiet {
         eprintln!("orthoblend: wrote {} ({}x{})", a.output.display(), picture.width, picture.height);
     }

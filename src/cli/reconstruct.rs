@@ -9,6 +9,8 @@ use orthoblend::mocap::{self, Format};
 use orthoblend::model::Estimator;
 use orthoblend::reconstruct::{self, PropagateOptions};
 
+use orthoblend::output::Outputs;
+
 use super::Ui;
 
 #[derive(clap::Args)]
@@ -86,25 +88,28 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     if !m.extra.is_empty() {
         ui.note(&format!("targets the model does not know are ignored: {}", m.extra.join(", ")));
     }
+    let mut out = Outputs::protecting(imported.source.files.iter().map(|p| p.as_path()).chain(a.model.as_deref()));
     let (take, report) = if a.propagation.propagate {
         let Some(reference) = &a.propagation.reference else {
             bail!(orthoblend::Error::Invalid("--propagate needs --reference ORIGINAL.glb".into()));
         };
         let reference = orthoblend::gltf::import_with_model(reference, None, model)?;
+        reference.source.files.iter().for_each(|f| out.protect(f));
         let (take, weights, report) =
             reconstruct::reconstruct_propagated(&imported, &reference, a.rate, &a.propagation.options())?;
-        if let Some(out) = &a.write_glb {
+        if let Some(glb) = &a.write_glb {
             let track = reconstruct::weights_track(&imported, &weights, report.rate);
-            orthoblend::gltf::write_weights(&imported, &track, out)?;
-            if !ui.quiet {
-                eprintln!("orthoblend: wrote the propagated weights to {}", out.display());
-            }
+            orthoblend::gltf::write_weights_to(&mut out, &imported, &track, glb)?;
         }
         (take, report)
     } else {
         reconstruct::reconstruct(&imported, a.rate)?
     };
-    mocap::write(&a.output, &take, a.output_format)?;
+    mocap::write_to(&mut out, &a.output, &take, a.output_format)?;
+    out.commit()?;
+    if let Some(glb) = a.write_glb.as_ref().filter(|_| !ui.quiet) {
+        eprintln!("orthoblend: wrote the propagated weights to {}", glb.display());
+    }
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     }

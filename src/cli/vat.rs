@@ -7,6 +7,8 @@ use std::process::ExitCode;
 use orthoblend::gltf::Posed;
 use orthoblend::vat::{self, VatOptions};
 
+use orthoblend::output::Outputs;
+
 use super::Ui;
 
 #[derive(clap::Args)]
@@ -48,7 +50,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     };
     let baked = vat::bake(&posed, &opts)?;
     bar.inc(1);
-    let files = vat::write(&baked, &a.output)?;
+    let mut out = Outputs::protecting(posed.files.iter().map(|p| p.as_path()));
+    let files = vat::write_to(&mut out, &baked, &a.output)?;
+    out.commit()?;
     bar.finish_and_clear();
     if !ui.quiet {
         let l = &baked.layout;

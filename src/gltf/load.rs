@@ -202,6 +202,9 @@ pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_js
 /// Most values an accessor without a buffer view (zeros, or sparse values over zeros) may claim.
 const MAX_VIEWLESS: usize = 1 << 27;
 
+/// Resolves a buffer URI to its bytes and the file they came from.
+type External<'a> = dyn FnMut(&str) -> Result<(Vec<u8>, Option<PathBuf>)> + 'a;
+
 /// A glTF file with its buffers loaded.
 pub struct Source {
     /// The file.
@@ -216,14 +219,40 @@ pub struct Source {
     pub glb: bool,
     /// What was set aside while reading (animation channels of unknown properties).
     pub notes: Vec<String>,
+    /// Every file read: the glTF and its external buffers (the inputs an output must not replace).
+    pub files: Vec<PathBuf>,
 }
 
 impl Source {
     /// Reads `path` and every buffer it refers to.
     pub fn open(path: &Path) -> Result<Source> {
-        let bad = |msg: String| Error::format(path, Location::File, msg);
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-        let (gltf, json, notes) = checked(path, &bytes)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        Self::parse(path, &bytes, &mut |uri| {
+            let p = dir.join(percent_decode(uri));
+            let data = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+            Ok((data, Some(p)))
+        })
+    }
+
+    /// A glTF JSON document (`text`) whose one buffer holds `bin`, as written in memory, named
+    /// `path` in messages.
+    pub(crate) fn from_parts(path: &Path, text: &[u8], bin: Vec<u8>) -> Result<Source> {
+        let mut bin = Some(bin);
+        let mut external = |_: &str| Ok((bin.take().unwrap_or_default(), None));
+        let mut src = Self::parse(path, text, &mut external)?;
+        src.files.clear();
+        if let (Some(b), Some(first)) = (bin, src.buffers.first_mut()) {
+            *first = b;
+        }
+        Ok(src)
+    }
+
+    /// `bytes` (GLB or JSON) with buffer URIs resolved by `external`, which returns the buffer
+    /// and the file it came from.
+    fn parse(path: &Path, bytes: &[u8], external: &mut External<'_>) -> Result<Source> {
+        let bad = |msg: String| Error::format(path, Location::File, msg);
+        let (gltf, json, notes) = checked(path, bytes)?;
         let glb = bytes.starts_with(b"glTF");
         let doc = gltf.document;
         let required: Vec<&str> = doc.extensions_required().collect();
@@ -233,8 +262,8 @@ impl Source {
                  that compression (glTF-Transform without `meshopt`/`draco`, gltfpack without -c/-cc)"
             )));
         }
-        let dir = path.parent().unwrap_or(Path::new("."));
         let mut buffers = Vec::new();
+        let mut files = vec![path.to_path_buf()];
         for b in doc.buffers() {
             buffers.push(match b.source() {
                 gltf::buffer::Source::Bin if b.index() == 0 => gltf.blob.clone().unwrap_or_default(),
@@ -247,12 +276,13 @@ impl Source {
                     base64(data).ok_or_else(|| bad("a data URI with invalid base64".into()))?
                 }
                 gltf::buffer::Source::Uri(uri) => {
-                    let p = dir.join(percent_decode(uri));
-                    std::fs::read(&p).map_err(|e| Error::io(&p, e))?
+                    let (data, file) = external(uri)?;
+                    files.extend(file);
+                    data
                 }
             });
         }
-        Ok(Source { path: path.to_path_buf(), doc, json, buffers, glb, notes })
+        Ok(Source { path: path.to_path_buf(), doc, json, buffers, glb, notes, files })
     }
 
     fn bad(&self, msg: String) -> Error {

@@ -13,5 +13,5 @@ pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshRepor
 pub use load::Source;
 pub use posed::{Points, Posed};
 pub use read::{import, import_with_model, read_model, Imported, Interpolation, Matching, Track};
-pub use rewrite::write_weights;
-pub use write::{write, WriteReport};
+pub use rewrite::{write_weights, write_weights_to};
+pub use write::{write, write_to, WriteReport};

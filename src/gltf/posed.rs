@@ -51,6 +51,8 @@ pub struct Posed {
     welded: Vec<[u32; 3]>,
     /// Each vertex's representative in `welded`.
     weld: Vec<u32>,
+    /// The files it was read from (the glTF and its external buffers).
+    pub files: Vec<std::path::PathBuf>,
 }
 
 #[derive(Debug, Clone)]
@@ -100,8 +102,18 @@ impl Posed {
     /// Loads the face of `path`: the mesh with the most targets (named `face` on a tie), the
     /// animation `animation` (default: the first that drives its weights).
     pub fn load(path: &Path, animation: Option<&str>) -> Result<Posed> {
-        let bad = |msg: String| Error::format(path, Location::File, msg);
-        let src = Source::open(path)?;
+        Self::from_source(&Source::open(path)?, animation)
+    }
+
+    /// The face of an asset built in memory, as [`Posed::load`] would read it once written.
+    pub fn of_asset(asset: &crate::build::Asset) -> Result<Posed> {
+        let (text, bin, _) = super::write::encode(asset, None)?;
+        Self::from_source(&Source::from_parts(Path::new("the built asset"), &text, bin)?, None)
+    }
+
+    /// The face of a loaded file.
+    pub fn from_source(src: &Source, animation: Option<&str>) -> Result<Posed> {
+        let bad = |msg: String| Error::format(&src.path, Location::File, msg);
         let doc = &src.doc;
         let is_points = |m: &gltf::Mesh| m.primitives().all(|p| p.mode() == gltf::mesh::Mode::Points);
         let face = doc
@@ -142,7 +154,7 @@ impl Posed {
             else {
                 return Ok(None);
             };
-            super::read::track(&src, &c, width).map(Some)
+            super::read::track(src, &c, width).map(Some)
         };
         use gltf::animation::Property as P;
         // The chain from the root down to the face node; the face node's own transform is
@@ -255,7 +267,7 @@ impl Posed {
             Some(Points { labels, base, targets })
         });
         let weights = channel_track(node.index(), P::MorphTargetWeights, names.len())?;
-        let model = super::model::read(&src).ok();
+        let model = super::model::read(src).ok();
         let unit_ranges = model.as_ref().map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&names));
         let mut first: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
         let weld: Vec<u32> = base
@@ -277,6 +289,7 @@ impl Posed {
             unit_ranges,
             rate: model.map(|m| m.model.rate),
             chain,
+            files: src.files.clone(),
         })
     }
 

@@ -85,6 +85,16 @@ fn f32_bytes(v: &[f32]) -> Vec<u8> {
 /// goes into `extras.orthoblend`, so a file that had lost it carries it again. Returns the bytes
 /// written.
 pub fn write_weights(imported: &Imported, weights: &Track, out: &Path) -> Result<u64> {
+    crate::output::atomically(|o| write_weights_to(o, imported, weights, out))
+}
+
+/// [`write_weights`], staged among a command's [`Outputs`](crate::output::Outputs).
+pub fn write_weights_to(
+    outputs: &mut crate::output::Outputs,
+    imported: &Imported,
+    weights: &Track,
+    out: &Path,
+) -> Result<u64> {
     let src = &imported.source;
     let mut root = src.json.clone();
     if let Some(ext) = root["extensionsUsed"]
@@ -274,5 +284,5 @@ pub fn write_weights(imported: &Imported, weights: &Track, out: &Path) -> Result
     ext["orthoblend"] = packed.extras();
     extras.insert("extras".into(), ext);
     let text = serde_json::to_vec(&root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
-    super::write::write_container(out, text, &bin)
+    super::write::write_container(outputs, out, text, &bin)
 }

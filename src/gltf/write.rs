@@ -10,10 +10,12 @@ use gltf_json as json;
 use json::validation::{Checked::Valid, USize64};
 use serde_json::value::RawValue;
 use std::collections::BTreeMap;
+use std::io::Write;
 use std::path::Path;
 
 use crate::build::Asset;
 use crate::error::{Error, Result};
+use crate::output::Outputs;
 
 /// What was written.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -256,9 +258,25 @@ fn primitive(
     }
 }
 
-/// Writes the asset; `.glb` or `.gltf` (with `NAME.bin`) by extension.
+/// Writes the asset, atomically; `.glb` or `.gltf` (with `NAME.bin`) by extension.
 pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
+    crate::output::atomically(|out| write_to(out, asset, path))
+}
+
+/// Stages the asset among a command's [`Outputs`]; `.glb` or `.gltf` (with `NAME.bin`) by
+/// extension.
+pub fn write_to(out: &mut Outputs, asset: &Asset, path: &Path) -> Result<WriteReport> {
     let glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
+    let bin_name = path.with_extension("bin");
+    let uri = (!glb).then(|| bin_name.file_name().map(|n| n.to_string_lossy().into_owned())).flatten();
+    let (text, bin, mut report) = encode(asset, uri)?;
+    report.bytes = write_container(out, path, text, &bin)?;
+    Ok(report)
+}
+
+/// The asset's glTF JSON and binary buffer, the buffer at `bin_uri` (none: a GLB's own chunk),
+/// with the report (`bytes` still zero).
+pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>, Vec<u8>, WriteReport)> {
     let mut b = Bin { data: Vec::new(), root: json::Root::default(), saved: 0 };
     b.root.asset =
         json::Asset { generator: Some(format!("orthoblend {}", env!("CARGO_PKG_VERSION"))), ..Default::default() };
@@ -485,19 +503,16 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
     while b.data.len() % 4 != 0 {
         b.data.push(0);
     }
-    let bin_name = path.with_extension("bin");
-    let uri = (!glb).then(|| bin_name.file_name().map(|n| n.to_string_lossy().into_owned())).flatten();
     b.root.push(json::Buffer {
         byte_length: USize64(b.data.len() as u64),
         name: None,
-        uri,
+        uri: bin_uri,
         extensions: None,
         extras: None,
     });
     let text = json::serialize::to_vec(&b.root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
-    let bytes = write_container(path, text, &b.data)?;
-    Ok(WriteReport {
-        bytes,
+    let report = WriteReport {
+        bytes: 0,
         buffer_bytes: b.data.len() as u64,
         sparse_accessors: sparse,
         dense_accessors: dense,
@@ -506,35 +521,43 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
         model_binary_bytes,
         sparse_saved_bytes: b.saved,
         warnings,
-    })
+    };
+    Ok((text, b.data, report))
 }
 
 /// Writes glTF JSON and its one binary buffer: a GLB when `path` ends in `.glb`, else the JSON
 /// with a `.bin` beside it (the JSON's buffer URI must already name it). Returns the bytes written.
-pub(crate) fn write_container(path: &Path, mut text: Vec<u8>, bin: &[u8]) -> Result<u64> {
+pub(crate) fn write_container(out: &mut Outputs, path: &Path, mut text: Vec<u8>, bin: &[u8]) -> Result<u64> {
     let glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
-    let io = |e| Error::io(path, e);
     if glb {
         while text.len() % 4 != 0 {
             text.push(b' ');
         }
         let total = 12 + 8 + text.len() + 8 + bin.len();
-        let mut out = Vec::with_capacity(total);
-        out.extend_from_slice(b"glTF");
-        out.extend_from_slice(&2u32.to_le_bytes());
-        out.extend_from_slice(&(total as u32).to_le_bytes());
-        out.extend_from_slice(&(text.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"JSON");
-        out.extend_from_slice(&text);
-        out.extend_from_slice(&(bin.len() as u32).to_le_bytes());
-        out.extend_from_slice(b"BIN\0");
-        out.extend_from_slice(bin);
-        std::fs::write(path, &out).map_err(io)?;
+        let total32 = u32::try_from(total).map_err(|_| {
+            Error::Invalid(format!(
+                "{}: a GLB holds at most 4 GiB; this one would take {total} bytes (write .gltf)",
+                path.display()
+            ))
+        })?;
+        let mut head = Vec::with_capacity(28);
+        head.extend_from_slice(b"glTF");
+        head.extend_from_slice(&2u32.to_le_bytes());
+        head.extend_from_slice(&total32.to_le_bytes());
+        head.extend_from_slice(&(text.len() as u32).to_le_bytes());
+        head.extend_from_slice(b"JSON");
+        let io = |e| Error::io(path, e);
+        out.write_with(path, |w| {
+            w.write_all(&head).map_err(io)?;
+            w.write_all(&text).map_err(io)?;
+            w.write_all(&(bin.len() as u32).to_le_bytes()).map_err(io)?;
+            w.write_all(b"BIN\0").map_err(io)?;
+            w.write_all(bin).map_err(io)
+        })?;
         Ok(total as u64)
     } else {
-        let bin_name = path.with_extension("bin");
-        std::fs::write(path, &text).map_err(io)?;
-        std::fs::write(&bin_name, bin).map_err(|e| Error::io(&bin_name, e))?;
+        out.write(path, &text)?;
+        out.write(&path.with_extension("bin"), bin)?;
         Ok((text.len() + bin.len()) as u64)
     }
 }

@@ -108,6 +108,8 @@ pub struct ObjRead {
     pub mesh: Mesh,
     /// Missing material libraries and the like.
     pub warnings: Vec<String>,
+    /// The files it refers to: the OBJ, its material libraries and their textures.
+    pub files: Vec<std::path::PathBuf>,
 }
 
 fn index(path: &Path, line: usize, s: &str, count: usize, what: &str) -> Result<u32> {
@@ -246,9 +248,11 @@ pub fn read(path: &Path) -> Result<ObjRead> {
         n.vertices.sort_unstable();
         n.vertices.dedup();
     }
+    let mut files = vec![path.to_path_buf()];
     for lib in libraries {
         match tobj::load_mtl(&lib) {
             Ok((mats, _)) => {
+                files.push(lib.clone());
                 let dir = lib.parent().unwrap_or(Path::new(".")).to_path_buf();
                 for m in mats {
                     let [r, g, b] = m.diffuse.unwrap_or([0.8, 0.8, 0.8]);
@@ -262,5 +266,6 @@ pub fn read(path: &Path) -> Result<ObjRead> {
             Err(e) => warnings.push(format!("material library {}: {e}; materials get a default colour", lib.display())),
         }
     }
-    Ok(ObjRead { mesh, warnings })
+    files.extend(mesh.materials.iter().filter_map(|m| m.texture.clone()));
+    Ok(ObjRead { mesh, warnings, files })
 }

@@ -14,11 +14,12 @@
 use rayon::prelude::*;
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufWriter, Read, Seek, SeekFrom, Write};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use super::take::{Take, Units};
 use crate::error::{Error, Location, Result};
+use crate::output::Outputs;
 
 const BLOCK: u64 = 512;
 const KEY: u8 = 0x50;
@@ -751,9 +752,8 @@ impl ParamWriter {
 const LABELS_PER_PARAM: usize = 255;
 
 /// Writes a take as an Intel float C3D file (gaps: residual -1), readable by other C3D readers.
-pub fn write(path: &Path, take: &Take) -> Result<()> {
+pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
     take.check()?;
-    let io = |e| Error::io(path, e);
     let points = take.markers();
     if points > u16::MAX as usize {
         return Err(Error::Invalid(format!("C3D holds at most 65535 points, the take has {points}")));
@@ -826,10 +826,14 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
     // Word 150: this file supports 4-character event labels (none are written).
     header[298..300].copy_from_slice(&12345u16.to_le_bytes());
 
-    let file = File::create(path).map_err(io)?;
-    let mut out = BufWriter::with_capacity(1 << 20, file);
-    out.write_all(&header).map_err(io)?;
-    out.write_all(&params).map_err(io)?;
+    out.write_with(path, |out| write_data(out, path, take, &header, &params))
+}
+
+fn write_data(out: &mut impl Write, path: &Path, take: &Take, header: &[u8], params: &[u8]) -> Result<()> {
+    let io = |e| Error::io(path, e);
+    let points = take.markers();
+    out.write_all(header).map_err(io)?;
+    out.write_all(params).map_err(io)?;
     // Frames are encoded in parallel chunks and written in order.
     const FRAMES_PER_CHUNK: usize = 16384;
     let mut chunk = Vec::new();
@@ -848,7 +852,6 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
         out.write_all(&chunk).map_err(io)?;
     }
     // No padding after the last frame: ezc3d counts frames past 65,535 from the file size.
-    out.flush().map_err(io)?;
     Ok(())
 }
 

@@ -13,6 +13,7 @@ use std::path::Path;
 use super::take::{Take, Units};
 use super::text::{self, Sep};
 use crate::error::{Error, Location, Result};
+use crate::output::Outputs;
 
 /// Reads a CSV take. `rate` is needed only for header-less Vicon exports, which carry none.
 pub fn read(path: &Path, rate: Option<f64>) -> Result<(Take, Vec<String>)> {
@@ -191,7 +192,7 @@ fn read_rows(
 }
 
 /// Writes a take in the plain CSV layout, coordinates in millimetres.
-pub fn write(path: &Path, take: &Take) -> Result<()> {
+pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
     take.check()?;
     if let Some(l) = take.labels.iter().find(|l| l.contains([',', '"', '\n', '\r'])) {
         return Err(Error::Invalid(format!("CSV labels cannot hold commas, quotes or line breaks: {l:?}")));
@@ -215,5 +216,5 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
         }
         s.push('\n');
     }
-    std::fs::write(path, s).map_err(|e| Error::io(path, e))
+    out.write(path, s.as_bytes())
 }

@@ -120,12 +120,18 @@ pub fn read_with_progress(path: &Path, opts: &ReadOptions, progress: &mut dyn Fn
     Ok(loaded)
 }
 
-/// Writes a take; `format` overrides the extension.
+/// Writes a take, atomically; `format` overrides the extension.
 pub fn write(path: &Path, take: &Take, format: Option<Format>) -> Result<()> {
+    crate::output::atomically(|out| write_to(out, path, take, format))
+}
+
+/// Stages a take among a command's [`Outputs`](crate::output::Outputs); `format` overrides the
+/// extension.
+pub fn write_to(out: &mut crate::output::Outputs, path: &Path, take: &Take, format: Option<Format>) -> Result<()> {
     match Format::resolve(path, format)? {
-        Format::C3d => c3d::write(path, take),
-        Format::Trc => trc::write(path, take),
-        Format::Csv => csv::write(path, take),
+        Format::C3d => c3d::write(out, path, take),
+        Format::Trc => trc::write(out, path, take),
+        Format::Csv => csv::write(out, path, take),
     }
 }
 

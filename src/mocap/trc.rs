@@ -11,6 +11,7 @@ use std::path::Path;
 use super::take::{Take, Units};
 use super::text::{self, Sep};
 use crate::error::{Error, Location, Result};
+use crate::output::Outputs;
 
 /// Reads a TRC file; returns the take and warnings about inconsistent headers.
 pub fn read(path: &Path) -> Result<(Take, Vec<String>)> {
@@ -100,7 +101,7 @@ pub fn read(path: &Path) -> Result<(Take, Vec<String>)> {
 }
 
 /// Writes a take as a tab-separated TRC file.
-pub fn write(path: &Path, take: &Take) -> Result<()> {
+pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
     take.check()?;
     if let Some(l) = take.labels.iter().find(|l| l.contains(['\t', '\n', '\r'])) {
         return Err(Error::Invalid(format!("TRC labels cannot hold tabs or line breaks: {l:?}")));
@@ -136,5 +137,5 @@ pub fn write(path: &Path, take: &Take) -> Result<()> {
         }
         s.push('\n');
     }
-    std::fs::write(path, s).map_err(|e| Error::io(path, e))
+    out.write(path, s.as_bytes())
 }

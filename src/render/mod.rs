@@ -262,19 +262,21 @@ impl Canvas {
         (s.chars().count() * 8 * scale) as f64
     }
 
-    /// Writes the canvas as PNG.
+    /// Writes the canvas as PNG, atomically.
     pub fn save_png(&self, path: &Path) -> Result<()> {
-        image::save_buffer_with_format(
-            path,
-            &self.rgb,
-            self.width as u32,
-            self.height as u32,
-            image::ExtendedColorType::Rgb8,
-            image::ImageFormat::Png,
-        )
-        .map_err(|e| match e {
-            image::ImageError::IoError(io) => Error::io(path, io),
-            other => Error::Invalid(format!("{}: cannot write PNG: {other}", path.display())),
+        crate::output::atomically(|out| self.stage_png(out, path))
+    }
+
+    /// Stages the canvas as PNG among a command's [`Outputs`](crate::output::Outputs).
+    pub fn stage_png(&self, out: &mut crate::output::Outputs, path: &Path) -> Result<()> {
+        use image::ImageEncoder;
+        out.write_with(path, |w| {
+            image::codecs::png::PngEncoder::new(w)
+                .write_image(&self.rgb, self.width as u32, self.height as u32, image::ExtendedColorType::Rgb8)
+                .map_err(|e| match e {
+                    image::ImageError::IoError(io) => Error::io(path, io),
+                    other => Error::Invalid(format!("{}: cannot write PNG: {other}", path.display())),
+                })
         })
     }
 }

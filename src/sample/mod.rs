@@ -24,6 +24,7 @@ pub use truth::{Truth, TRUTH_FILE};
 use crate::error::{Error, Result};
 use crate::layout::{default_hierarchy, Components, Layout, Region};
 use crate::mocap::{self, Take, Units};
+use crate::output::Outputs;
 
 /// Frame rate of the sample take (Hz).
 pub const RATE: f64 = 120.0;
@@ -509,49 +510,38 @@ fn occlude(take: &mut Take, truth: &Truth, rng: &mut Rng) {
     }
 }
 
-/// Writes the sample to `dir`: `face.obj` and `face.mtl`, `layout.toml`, `take.c3d`, `take.trc`
-/// and the ground truth.
+/// Writes the sample to `dir`, all files or none: `face.obj` and `face.mtl`, `layout.toml`,
+/// `take.c3d`, `take.trc` and the ground truth.
 pub fn write(sample: &Sample, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
-    let mut out = write_scene(sample, dir)?;
-    let c3d = dir.join("take.c3d");
-    mocap::c3d::write(&c3d, &sample.take)?;
-    out.push(c3d);
-    let trc = dir.join("take.trc");
-    mocap::trc::write(&trc, &sample.take)?;
-    out.push(trc);
-    let truth = dir.join(TRUTH_FILE);
-    sample.truth.write(&truth)?;
-    out.push(truth);
-    Ok(out)
+    let mut out = scene(sample, dir)?;
+    mocap::c3d::write(&mut out, &dir.join("take.c3d"), &sample.take)?;
+    mocap::trc::write(&mut out, &dir.join("take.trc"), &sample.take)?;
+    out.write(&dir.join(TRUTH_FILE), &sample.truth.to_bytes())?;
+    out.commit()
 }
 
 /// Writes a long take ([`long_take`]) to `dir` with the sample's face and layout: `face.obj`,
 /// `face.mtl`, `layout.toml` and `take.c3d` (no ground truth: the sample's truth is of its own
 /// take).
 pub fn write_long(sample: &Sample, take: &Take, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
-    let mut out = write_scene(sample, dir)?;
-    let c3d = dir.join("take.c3d");
-    mocap::c3d::write(&c3d, take)?;
-    out.push(c3d);
-    Ok(out)
+    let mut out = scene(sample, dir)?;
+    mocap::c3d::write(&mut out, &dir.join("take.c3d"), take)?;
+    out.commit()
 }
 
-/// The face and the layout.
-fn write_scene(sample: &Sample, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
+/// The face and the layout, staged.
+fn scene(sample: &Sample, dir: &Path) -> Result<Outputs> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let put = |name: &str, bytes: &[u8]| -> Result<std::path::PathBuf> {
-        let p = dir.join(name);
-        std::fs::write(&p, bytes).map_err(|e| Error::io(&p, e))?;
-        Ok(p)
-    };
-    let mut out = vec![
-        put("face.obj", sample.mesh.to_obj("face.mtl").as_bytes())?,
-        put("face.mtl", b"# orthoblend sample face\nnewmtl skin\nKd 0.80 0.62 0.52\nKs 0.05 0.05 0.05\nNs 20\n")?,
-    ];
+    let mut out = Outputs::new();
+    out.write(&dir.join("face.obj"), sample.mesh.to_obj("face.mtl").as_bytes())?;
+    out.write(
+        &dir.join("face.mtl"),
+        b"# orthoblend sample face\nnewmtl skin\nKd 0.80 0.62 0.52\nKs 0.05 0.05 0.05\nNs 20\n",
+    )?;
     let header = "# The orthoblend sample layout, written by `orthoblend sample`; see docs/layout.md.\n\
                   # 90 face markers in the ten regions of Li and Deng, 4 rigid head markers, the default\n\
                   # hierarchy, and every marker bound to a vertex of face.obj.\n";
-    out.push(put("layout.toml", format!("{header}{}", sample.layout.to_toml()).as_bytes())?);
+    out.write(&dir.join("layout.toml"), format!("{header}{}", sample.layout.to_toml()).as_bytes())?;
     Ok(out)
 }
 

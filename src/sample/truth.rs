@@ -113,8 +113,8 @@ impl Truth {
         out
     }
 
-    /// Writes the ground truth file.
-    pub fn write(&self, path: &Path) -> Result<()> {
+    /// The ground truth file's bytes (read back by [`Truth::read`]).
+    pub fn to_bytes(&self) -> Vec<u8> {
         let mut b: Vec<u8> = Vec::new();
         let u32s = |b: &mut Vec<u8>, v: usize| b.extend_from_slice(&(v as u32).to_le_bytes());
         let f32s = |b: &mut Vec<u8>, v: &[f32]| v.iter().for_each(|x| b.extend_from_slice(&x.to_le_bytes()));
@@ -149,7 +149,7 @@ impl Truth {
             f32s(&mut b, t);
         }
         self.markers.iter().for_each(|&v| u32s(&mut b, v as usize));
-        std::fs::write(path, b).map_err(|e| Error::io(path, e))
+        b
     }
 
     /// Reads a ground truth file.
