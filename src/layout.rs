@@ -192,13 +192,24 @@ struct RawNode {
     variance: Option<Spanned<f64>>,
 }
 
-fn line_of(src: &str, offset: usize) -> usize {
-    src.as_bytes()[..offset.min(src.len())].iter().filter(|&&b| b == b'\n').count() + 1
+/// Line numbers of byte offsets, from where each line starts (one pass over the text, so that
+/// naming lines stays linear in the layout's size).
+struct LineStarts(Vec<usize>);
+
+impl LineStarts {
+    fn new(src: &str) -> Self {
+        Self(std::iter::once(0).chain(src.bytes().enumerate().filter(|b| b.1 == b'\n').map(|b| b.0 + 1)).collect())
+    }
+
+    /// The 1-based line of `offset`.
+    fn line(&self, offset: usize) -> usize {
+        self.0.partition_point(|&s| s <= offset)
+    }
 }
 
 fn components(
     lines: &Lines,
-    src: &str,
+    starts: &LineStarts,
     what: &str,
     at: usize,
     count: Option<Spanned<i64>>,
@@ -206,7 +217,7 @@ fn components(
 ) -> Result<Components> {
     match (count, variance) {
         (Some(c), None) => {
-            let line = line_of(src, c.span().start);
+            let line = starts.line(c.span().start);
             let n = *c.get_ref();
             if n < 1 {
                 return Err(lines.error(Some(line), format!("{what}: components = {n}, expected 1 or more")));
@@ -216,14 +227,14 @@ fn components(
         (None, Some(v)) => {
             let x = *v.get_ref();
             if !(x > 0.0 && x <= 1.0) {
-                let line = line_of(src, v.span().start);
+                let line = starts.line(v.span().start);
                 return Err(lines.error(Some(line), format!("{what}: variance = {x}, expected a fraction in (0, 1]")));
             }
             Ok(Components::Variance(x))
         }
         (Some(c), Some(_)) => {
             Err(lines
-                .error(Some(line_of(src, c.span().start)), format!("{what}: give components or variance, not both")))
+                .error(Some(starts.line(c.span().start)), format!("{what}: give components or variance, not both")))
         }
         (None, None) => Err(lines.error(Some(at), format!("{what}: needs components = N or variance = F"))),
     }
@@ -238,13 +249,14 @@ impl Layout {
 
     /// Parses and validates layout text; `path` names it in errors.
     pub fn parse(src: &str, path: &Path) -> Result<Layout> {
+        let starts = LineStarts::new(src);
         let mut lines = Lines { path: path.to_path_buf(), ..Lines::default() };
         let raw: RawLayout = toml::from_str(src).map_err(|e| {
-            let line = e.span().map(|s| line_of(src, s.start));
+            let line = e.span().map(|s| starts.line(s.start));
             lines.error(line, e.message().trim().to_string())
         })?;
         let units = |u: Option<Spanned<String>>, lines: &Lines| -> Result<Option<Units>> {
-            u.map(|u| u.get_ref().parse::<Units>().map_err(|e| lines.error(Some(line_of(src, u.span().start)), e)))
+            u.map(|u| u.get_ref().parse::<Units>().map_err(|e| lines.error(Some(starts.line(u.span().start)), e)))
                 .transpose()
         };
         let mocap_units = units(raw.mocap_units, &lines)?;
@@ -252,7 +264,7 @@ impl Layout {
 
         let mut names: HashMap<String, usize> = HashMap::new();
         let mut claim = |name: &Spanned<String>, lines: &Lines| -> Result<()> {
-            let line = line_of(src, name.span().start);
+            let line = starts.line(name.span().start);
             if name.get_ref().is_empty() {
                 return Err(lines.error(Some(line), "empty name".into()));
             }
@@ -267,7 +279,7 @@ impl Layout {
         let mut regions = Vec::new();
         let mut owner: HashMap<String, (String, usize)> = HashMap::new();
         for r in raw.region {
-            let at = line_of(src, r.span().start);
+            let at = starts.line(r.span().start);
             let r = r.into_inner();
             claim(&r.name, &lines)?;
             let name = r.name.get_ref().clone();
@@ -276,7 +288,7 @@ impl Layout {
             }
             let mut markers = Vec::new();
             for m in &r.markers {
-                let line = line_of(src, m.span().start);
+                let line = starts.line(m.span().start);
                 let label = m.get_ref().clone();
                 if let Some((other, prev)) = owner.get(&label) {
                     return Err(lines.error(
@@ -288,7 +300,7 @@ impl Layout {
                 lines.markers.entry(label.clone()).or_insert(line);
                 markers.push(label);
             }
-            let components = components(&lines, src, &format!("region '{name}'"), at, r.components, r.variance)?;
+            let components = components(&lines, &starts, &format!("region '{name}'"), at, r.components, r.variance)?;
             if let Components::Count(n) = components {
                 if n > 3 * markers.len() {
                     return Err(lines.error(
@@ -309,7 +321,7 @@ impl Layout {
         let region_markers: HashMap<&str, usize> = regions.iter().map(|r| (r.name.as_str(), r.markers.len())).collect();
         let mut raw_nodes = Vec::new();
         for n in raw.node {
-            let at = line_of(src, n.span().start);
+            let at = starts.line(n.span().start);
             let n = n.into_inner();
             claim(&n.name, &lines)?;
             raw_nodes.push((at, n));
@@ -323,7 +335,7 @@ impl Layout {
                 return Err(lines.error(Some(*at), format!("node '{name}' has no children")));
             }
             for c in &n.children {
-                let line = line_of(src, c.span().start);
+                let line = starts.line(c.span().start);
                 let child = c.get_ref();
                 if !region_markers.contains_key(child.as_str()) && !node_index.contains_key(child) {
                     return Err(lines.error(Some(line), format!("node '{name}' has unknown child '{child}'")));
@@ -339,37 +351,39 @@ impl Layout {
                 }
             }
         }
-        let mut order: Vec<usize> = Vec::new();
+        // Depth-first, children before parents, with an explicit stack: a deep chain cannot
+        // overflow the call stack. 0 unseen, 1 on the current path, 2 done.
+        let mut order: Vec<usize> = Vec::with_capacity(raw_nodes.len());
         let mut state = vec![0u8; raw_nodes.len()];
-        fn visit(
-            i: usize,
-            raw: &[(usize, RawNode)],
-            index: &HashMap<String, usize>,
-            state: &mut [u8],
-            order: &mut Vec<usize>,
-            lines: &Lines,
-        ) -> Result<()> {
-            match state[i] {
-                2 => return Ok(()),
-                1 => {
-                    return Err(
-                        lines.error(Some(raw[i].0), format!("node '{}' is part of a cycle", raw[i].1.name.get_ref()))
-                    )
-                }
-                _ => {}
+        let child_nodes = |i: usize| -> Vec<usize> {
+            raw_nodes[i].1.children.iter().filter_map(|c| node_index.get(c.get_ref()).copied()).collect()
+        };
+        for root in 0..raw_nodes.len() {
+            if state[root] != 0 {
+                continue;
             }
-            state[i] = 1;
-            for c in &raw[i].1.children {
-                if let Some(&j) = index.get(c.get_ref()) {
-                    visit(j, raw, index, state, order, lines)?;
+            state[root] = 1;
+            let mut stack: Vec<(usize, Vec<usize>, usize)> = vec![(root, child_nodes(root), 0)];
+            while let Some((i, children, next)) = stack.last_mut() {
+                let Some(&j) = children.get(*next) else {
+                    state[*i] = 2;
+                    order.push(*i);
+                    stack.pop();
+                    continue;
+                };
+                *next += 1;
+                match state[j] {
+                    0 => {
+                        state[j] = 1;
+                        stack.push((j, child_nodes(j), 0));
+                    }
+                    1 => {
+                        let (at, n) = &raw_nodes[j];
+                        return Err(lines.error(Some(*at), format!("node '{}' is part of a cycle", n.name.get_ref())));
+                    }
+                    _ => {}
                 }
             }
-            state[i] = 2;
-            order.push(i);
-            Ok(())
-        }
-        for i in 0..raw_nodes.len() {
-            visit(i, &raw_nodes, &node_index, &mut state, &mut order, &lines)?;
         }
         let mut coords: HashMap<String, usize> = region_markers.iter().map(|(k, v)| (k.to_string(), 3 * v)).collect();
         let mut nodes = Vec::new();
@@ -379,7 +393,7 @@ impl Layout {
             let total: usize = n.children.iter().map(|c| coords[c.get_ref()]).sum();
             coords.insert(name.clone(), total);
             let components =
-                components(&lines, src, &format!("node '{name}'"), *at, n.components.clone(), n.variance.clone())?;
+                components(&lines, &starts, &format!("node '{name}'"), *at, n.components.clone(), n.variance.clone())?;
             if let Components::Count(k) = components {
                 if k > total {
                     return Err(lines.error(
@@ -396,7 +410,7 @@ impl Layout {
                 let mut seen = HashSet::new();
                 let mut out = Vec::new();
                 for m in s.markers {
-                    let line = line_of(src, m.span().start);
+                    let line = starts.line(m.span().start);
                     if !seen.insert(m.get_ref().clone()) {
                         return Err(lines.error(Some(line), format!("stabilize lists '{}' twice", m.get_ref())));
                     }
@@ -413,7 +427,7 @@ impl Layout {
 
         let mut bind = BTreeMap::new();
         for (label, v) in raw.bind {
-            let line = line_of(src, v.span().start);
+            let line = starts.line(v.span().start);
             let i = *v.get_ref();
             if i < 0 || i > u32::MAX as i64 {
                 return Err(lines.error(Some(line), format!("bind: {label} = {i} is not a vertex index")));
@@ -426,7 +440,7 @@ impl Layout {
             if let Some(r) = d.into_inner().radius {
                 let x = *r.get_ref();
                 if !(x > 0.0 && x.is_finite()) {
-                    let line = line_of(src, r.span().start);
+                    let line = starts.line(r.span().start);
                     return Err(lines.error(Some(line), format!("deform: radius = {x}, expected a positive length")));
                 }
                 deform.radius = Some(x);
@@ -434,7 +448,7 @@ impl Layout {
         }
         let mut attach = Vec::new();
         for a in raw.attach {
-            let line = line_of(src, a.span().start);
+            let line = starts.line(a.span().start);
             let a = a.into_inner();
             let name = a.part.as_ref().map(|p| p.get_ref().clone());
             if name.as_deref() == Some("") {
@@ -444,7 +458,7 @@ impl Layout {
             for r in a.vertices.into_iter().flatten() {
                 let [first, last] = *r.get_ref();
                 if first < 0 || last < first || last > u32::MAX as i64 {
-                    let at = line_of(src, r.span().start);
+                    let at = starts.line(r.span().start);
                     return Err(lines.error(
                         Some(at),
                         format!("attach: vertices [{first}, {last}] is not a range of vertex indices (first <= last)"),
@@ -463,7 +477,7 @@ impl Layout {
                 ("skin", None) => Follow::Skin,
                 ("markers", Some(m)) if !m.is_empty() => {
                     for l in &m {
-                        lines.markers.entry(l.get_ref().clone()).or_insert(line_of(src, l.span().start));
+                        lines.markers.entry(l.get_ref().clone()).or_insert(starts.line(l.span().start));
                     }
                     Follow::Markers(m.into_iter().map(Spanned::into_inner).collect())
                 }
@@ -477,7 +491,7 @@ impl Layout {
                 }
                 (other, _) => {
                     return Err(lines.error(
-                        Some(line_of(src, a.follow.span().start)),
+                        Some(starts.line(a.follow.span().start)),
                         format!("attach '{part}': follow = \"{other}\", expected \"skin\" or \"markers\""),
                     ))
                 }

@@ -3,7 +3,7 @@
 
 mod common;
 
-use orthoblend::layout::Layout;
+use orthoblend::layout::{Components, Layout};
 use orthoblend::mocap::{self, stabilize, Take};
 use orthoblend::model::{self, Estimator, Model};
 
@@ -228,4 +228,42 @@ fn the_model_is_plain_data_and_fits_deterministically() {
     let again = Model::fit(&take, &layout, None).unwrap();
     let once = Model::fit(&take, &layout, None).unwrap();
     assert!(again.regions == once.regions && again.nodes == once.nodes, "same input, same model, bit for bit");
+}
+
+#[test]
+fn one_region_is_global_pca_and_its_gap_fits_solve_the_same_system() {
+    // Every face marker in one region, nearly every component kept: the gap fits then take the
+    // low-rank path, which must give the partial fit's own answer.
+    let (take, layout) = sample();
+    let markers: Vec<String> = layout.regions.iter().flat_map(|r| r.markers.clone()).collect();
+    let mut global = layout.clone();
+    global.regions = vec![orthoblend::layout::Region {
+        name: "face".into(),
+        markers,
+        components: Components::Variance(0.999999999),
+    }];
+    global.nodes.clear();
+    let m = Model::fit(&take, &global, None).unwrap();
+    let r = &m.regions[0];
+    assert!(r.components() > 100, "{} components", r.components());
+    let p = m.project(&take).unwrap();
+    assert!(p.partial_fits > 0);
+    let idx = m.marker_indices(&take).unwrap();
+    let mut checked = 0;
+    for f in (0..take.frames).filter(|&f| idx.iter().any(|&k| !take.is_valid(f, k))).take(40) {
+        let (mut known, mut x) = (Vec::new(), Vec::new());
+        for (j, &k) in idx.iter().enumerate().filter(|(_, &k)| take.is_valid(f, k)) {
+            for (a, &v) in take.position(f, k).iter().enumerate() {
+                known.push(j * 3 + a);
+                x.push(v as f64 - r.mean[j * 3 + a]);
+            }
+        }
+        let Some(c) = r.fit_partial(&known, &x) else { continue };
+        for (j, (&c, s)) in c.iter().zip(&r.sigmas).enumerate() {
+            let got = p.weights.values[f * r.components() + j] as f64;
+            assert!((got - c / s).abs() < 1e-4 * (1.0 + (c / s).abs()), "frame {f} component {j}: {got} vs {}", c / s);
+        }
+        checked += 1;
+    }
+    assert!(checked > 10, "{checked} partial frames compared");
 }
