@@ -443,15 +443,35 @@ fn nearest(a: &[f64], b: &[f64]) -> Vec<usize> {
     }
     let extent = (0..3).map(|k| hi[k] - lo[k]).fold(0.0, f64::max).max(1e-12);
     let h = extent / (n as f64).cbrt().max(1.0);
+    let dist = |i: usize, q: &[f64]| (0..3).map(|k| (a[i * 3 + k] - q[k]).powi(2)).sum::<f64>();
     let cell = |p: &[f64]| -> [i64; 3] { std::array::from_fn(|k| ((p[k] - lo[k]) / h).floor() as i64) };
+    // The grid spans cells 0..=span on each axis; a query farther out than that is scanned.
+    let span = (0..3).map(|k| ((hi[k] - lo[k]) / h).floor() as i64).max().unwrap_or(0).max(0);
+    let scan = |q: &[f64]| {
+        (0..n).fold((f64::INFINITY, 0), |best, i| {
+            let e = dist(i, q);
+            if e < best.0 {
+                (e, i)
+            } else {
+                best
+            }
+        })
+    };
     let mut grid: std::collections::HashMap<[i64; 3], Vec<usize>> = std::collections::HashMap::new();
     for (i, p) in a.chunks_exact(3).enumerate() {
         grid.entry(cell(p)).or_default().push(i);
     }
-    let dist = |i: usize, q: &[f64]| (0..3).map(|k| (a[i * 3 + k] - q[k]).powi(2)).sum::<f64>();
     b.chunks_exact(3)
         .map(|q| {
             let c = cell(q);
+            // Shells past this radius hold no point.
+            let reach = (0..3)
+                .map(|k| c[k].saturating_abs().max(c[k].saturating_sub(span).saturating_abs()))
+                .max()
+                .unwrap_or(0);
+            if !q.iter().all(|v| v.is_finite()) || reach > 2 * span + 2 {
+                return scan(q).1;
+            }
             let mut best = (f64::INFINITY, 0);
             let mut r = 0i64;
             // Search shells until the best candidate is closer than the unsearched ones.
@@ -471,7 +491,7 @@ fn nearest(a: &[f64], b: &[f64]) -> Vec<usize> {
                         }
                     }
                 }
-                if best.0.is_finite() && best.0.sqrt() <= r as f64 * h || r > 4 * n as i64 {
+                if best.0.is_finite() && best.0.sqrt() <= r as f64 * h || r >= reach {
                     break;
                 }
                 r += 1;
@@ -491,6 +511,17 @@ fn find<'a, T>(v: &'a [(String, T)], name: &str) -> Option<&'a T> {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn the_nearest_point_search_ends_for_far_and_non_finite_queries() {
+        let a: Vec<f64> = (0..1000).flat_map(|i| [(i % 10) as f64, (i / 10 % 10) as f64, (i / 100) as f64]).collect();
+        let b = [3.2, 4.9, 7.1, 100.0, -50.0, 5.0, 1e300, -1e300, 0.0, f64::NAN, 0.0, 0.0, f64::INFINITY, 1.0, 1.0];
+        let got = super::nearest(&a, &b);
+        assert_eq!(got[0], 3 + 50 + 700);
+        assert_eq!(got[1], 9 + 500, "far outside: x 9, y 0, z 5");
+        assert_eq!(got.len(), 5, "every query answered, even the ones with no nearest point");
+    }
+
     #[test]
     fn json_numbers_compare_numerically() {
         let a = serde_json::json!({"m": [1.0, 2.0], "u": "mm"});

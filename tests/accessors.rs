@@ -177,3 +177,52 @@ fn channels_of_properties_an_extension_animates_are_ignored_with_a_note() {
         assert_eq!(channels.last().unwrap()["target"]["path"], path, "{name}");
     }
 }
+
+#[test]
+fn non_finite_floats_are_refused_by_every_command() {
+    // A buffer overwritten with 0xff keeps its structure but holds NaN: once, `diff` searched
+    // for nearest vertices among NaN positions without end.
+    let dir = tempfile::tempdir().unwrap();
+    let gltf = dir.path().join("face.gltf");
+    common::build_sample_command(&gltf).assert().success();
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&gltf).unwrap()).unwrap();
+    let bin_path = dir.path().join("face.bin");
+    let clean = std::fs::read(&bin_path).unwrap();
+    let float_ranges: Vec<(usize, usize)> = doc["accessors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|a| a["componentType"] == 5126 && a["bufferView"].is_u64())
+        .map(|a| {
+            let v = &doc["bufferViews"][a["bufferView"].as_u64().unwrap() as usize];
+            let start = (v["byteOffset"].as_u64().unwrap_or(0) + a["byteOffset"].as_u64().unwrap_or(0)) as usize;
+            let width = match a["type"].as_str().unwrap() {
+                "SCALAR" => 1,
+                "VEC2" => 2,
+                "VEC3" => 3,
+                _ => 4,
+            };
+            (start, start + 4 * width * a["count"].as_u64().unwrap() as usize)
+        })
+        .collect();
+    for (name, fill) in [("nan", [0xffu8; 4]), ("infinity", f32::INFINITY.to_le_bytes())] {
+        let mut bytes = clean.clone();
+        for &(a, b) in &float_ranges {
+            bytes[a..b].chunks_exact_mut(4).for_each(|c| c.copy_from_slice(&fill));
+        }
+        std::fs::write(&bin_path, &bytes).unwrap();
+        let run = |args: &[&str]| {
+            let out = assert_cmd::Command::cargo_bin("orthoblend").unwrap().current_dir(dir.path()).args(args).output();
+            let out = out.unwrap();
+            let err = String::from_utf8_lossy(&out.stderr).into_owned();
+            assert_eq!(out.status.code(), Some(2), "{name} {args:?}: {err}");
+            assert!(err.contains("face.gltf") && err.contains("must be finite"), "{name} {args:?}: {err}");
+        };
+        run(&["diff", "face.gltf", "face.gltf"]);
+        run(&["reconstruct", "face.gltf", "-o", "out.c3d"]);
+        run(&["vat", "face.gltf", "-o", "out.exr"]);
+        run(&["preview", "face.gltf", "-o", "out.png"]);
+        run(&["plot", "face.gltf", "-o", "out.png"]);
+        run(&["edit", "face.gltf", "-o", "out.glb", "--set", "jaw_1=1"]);
+    }
+}

@@ -412,6 +412,16 @@ impl Source {
                 }
             }
         }
+        // The validator's ACCESSOR_INVALID_FLOAT: NaN and infinity have no meaning in a position,
+        // a time or a weight, and would poison every sum and search downstream.
+        if let Some(e) = out.iter().position(|v| !v.is_finite()) {
+            return Err(self.bad(format!(
+                "accessor {}: element {} holds {}, and glTF floats must be finite",
+                a.index(),
+                e / n,
+                out[e]
+            )));
+        }
         Ok(out)
     }
 
