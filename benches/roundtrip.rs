@@ -97,7 +97,7 @@ fn edit_pair() -> &'static (Imported, Imported) {
 fn propagate_12000_frames(bencher: Bencher, estimator: &str) {
     let (edited, original) = edit_pair();
     let rate = edited.model.model.rate;
-    let frames = reconstruct::frame_count(edited, rate);
+    let frames = reconstruct::frame_count(edited, rate).expect("frames");
     let (after, before) = (reconstruct::sample(edited, rate, frames), reconstruct::sample(original, rate, frames));
     let opts = PropagateOptions {
         constrain: vec!["upper_lip".into()],

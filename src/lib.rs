@@ -16,6 +16,7 @@ pub mod edit;
 pub mod error;
 pub mod gltf;
 pub mod layout;
+pub mod limits;
 pub mod mesh;
 pub mod mocap;
 pub mod model;

@@ -57,17 +57,29 @@ pub struct PropagationReport {
 
 /// The frames to evaluate at `rate`: the capture's own frames when the model knows them and the
 /// rate is the capture's, else every frame time up to the end of the curves.
-pub fn frame_count(imported: &Imported, rate: f64) -> usize {
+/// Refused, with the size it would take, when the frames would not fit in memory (a rate or a
+/// frame count from the file can ask for anything).
+pub fn frame_count(imported: &Imported, rate: f64) -> Result<usize> {
     let m = &imported.model;
     let same_rate = (rate - m.model.rate).abs() < 1e-9 * rate;
-    match m.frames {
-        Some(f) if same_rate => f,
-        Some(f) if f > 0 => ((f - 1) as f64 / m.model.rate * rate + 1e-6).floor() as usize + 1,
+    let frames = match m.frames {
+        Some(f) if same_rate => f as f64,
+        Some(f) if f > 0 => ((f - 1) as f64 / m.model.rate * rate + 1e-6).floor() + 1.0,
         _ => {
             let end = imported.weights.times.last().copied().unwrap_or(0.0) as f64;
-            (end * rate + 1e-6).floor() as usize + 1
+            (end * rate + 1e-6).floor() + 1.0
         }
-    }
+    };
+    // Per frame: the weights (f32) and the markers (xyz f32 and a validity byte), twice over
+    // while propagating.
+    let per_frame = 2.0 * (4.0 * imported.names.len() as f64 + 13.0 * m.model.markers.len() as f64);
+    crate::limits::fit(
+        frames,
+        per_frame,
+        "frames",
+        || format!("{} at {rate} Hz", imported.source.path.display()),
+        " (lower --rate)",
+    )
 }
 
 /// The face's weights (sigmas, model order; 0 for blendshapes the asset lacks) at `frames`
@@ -92,7 +104,7 @@ pub fn sample(imported: &Imported, rate: f64, frames: usize) -> Weights {
 /// Rebuilds the take of an imported asset at `rate` (the capture's rate by default).
 pub fn reconstruct(imported: &Imported, rate: Option<f64>) -> Result<(Take, ReconstructReport)> {
     let rate = checked_rate(imported, rate)?;
-    let weights = sample(imported, rate, frame_count(imported, rate));
+    let weights = sample(imported, rate, frame_count(imported, rate)?);
     let take = markers(imported, &weights, rate);
     Ok((take, report(imported, &weights, rate, None)))
 }
@@ -107,7 +119,7 @@ pub fn reconstruct_propagated(
     opts: &PropagateOptions,
 ) -> Result<(Take, Weights, ReconstructReport)> {
     let rate = checked_rate(imported, rate)?;
-    let frames = frame_count(imported, rate);
+    let frames = frame_count(imported, rate)?;
     let edited = sample(imported, rate, frames);
     let original = sample(reference, rate, frames);
     if original.names != edited.names {

@@ -92,7 +92,21 @@ pub fn bake(posed: &Posed, opts: &VatOptions) -> Result<Baked> {
     let width = v.min(opts.max_width.unwrap_or(MAX_WIDTH).max(1));
     let rows = v.div_ceil(width);
     let frame_len = width * rows * 3;
-    let frames = (posed.duration() * rate + 1e-6).floor() as usize + 1;
+    let textures = if opts.normals { 2.0 } else { 1.0 };
+    let frames = crate::limits::fit(
+        (posed.duration() * rate + 1e-6).floor() + 1.0,
+        textures * 4.0 * frame_len as f64,
+        "frames",
+        || format!("a texture of {v} vertices over {:.3} s at {rate} Hz", posed.duration()),
+        " (lower --rate)",
+    )?;
+    // EXR sizes are 32-bit signed.
+    if frames.checked_mul(rows).is_none_or(|h| h > i32::MAX as usize) {
+        return Err(Error::Invalid(format!(
+            "{frames} frames of {rows} rows each exceed an EXR's {} rows (lower --rate)",
+            i32::MAX
+        )));
+    }
     let mut values = vec![0f32; frames * frame_len];
     let mut normals = opts.normals.then(|| vec![0f32; frames * frame_len]);
     let rest = posed.positions(&posed.default_weights);

@@ -244,6 +244,41 @@ fn edit_reconstruct_and_diff_refuse_bad_requests_clearly() {
     }
 }
 
+#[test]
+fn sizes_from_options_and_file_fields_are_refused_before_allocating() {
+    // A rate or a frame count can ask for terabytes: the command says how much, and exits 2
+    // instead of aborting in the allocator.
+    let golden = common::root().join("tests/golden/build.glb");
+    let dir = tempfile::tempdir().unwrap();
+    let (mut json, bin) = common::glb_parts(&std::fs::read(&golden).unwrap());
+    json["extras"]["orthoblend"]["model"]["rate"] = 1e12.into();
+    let fast = dir.path().join("fast.glb");
+    std::fs::write(&fast, common::glb(&json, &bin)).unwrap();
+    json["extras"]["orthoblend"]["model"]["rate"] = 120.0.into();
+    json["extras"]["orthoblend"]["frames"] = 1_000_000_000_000_000u64.into();
+    let long = dir.path().join("long.glb");
+    std::fs::write(&long, common::glb(&json, &bin)).unwrap();
+    let (g, f, l) = (golden.to_str().unwrap(), fast.to_str().unwrap(), long.to_str().unwrap());
+    let out = |ext: &str| dir.path().join(format!("out.{ext}")).to_str().unwrap().to_string();
+    let (exr, c3d) = (out("exr"), out("c3d"));
+    for args in [
+        vec!["vat", g, "-o", &exr, "--rate", "1e12"],
+        vec!["vat", f, "-o", &exr],
+        vec!["reconstruct", g, "-o", &c3d, "--rate", "1e12"],
+        vec!["reconstruct", l, "-o", &c3d],
+    ] {
+        let run = assert_cmd::Command::cargo_bin("orthoblend").unwrap().args(&args).assert().code(2);
+        let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+        assert!(err.contains("frames would need") && err.contains("B"), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+    }
+    assert!(std::fs::read_dir(dir.path()).unwrap().all(|e| !e
+        .unwrap()
+        .file_name()
+        .to_string_lossy()
+        .starts_with("out")));
+}
+
 /// Every integer of a real asset's glTF JSON, one at a time, pushed out of range or zeroed:
 /// the readers of the way back (import, diff, pose) give errors, never panics.
 #[test]
