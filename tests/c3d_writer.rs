@@ -74,3 +74,106 @@ fn labels_past_255_markers_go_to_labels2() {
     orthoblend::mocap::write(&path, &t, Some(orthoblend::mocap::Format::C3d)).unwrap();
     assert_eq!(c3d::read(&path).unwrap().take, t);
 }
+
+/// `convert` of a vendor's C3D into C3D keeps what it does not change: ezc3d reads the same
+/// analog samples, events and parameters (all but the ones the point writer sets) from our
+/// output as from the input, and the same points.
+#[test]
+fn c3d_rewrites_keep_analog_data_events_and_parameters() {
+    let Some(dir) = common::shared("data/c3d") else { return };
+    let Some(python) = common::reference_python() else { return };
+    let out = tempfile::tempdir().unwrap();
+    for file in [
+        "ezc3d-testfiles/Vicon.c3d",
+        "c3d-org/sample_00/Motion Analysis Corporation/Walk1.c3d",
+        "c3d-org/sample_00/Motion Analysis Corporation/Sample_Jump2.c3d",
+        "c3d-org/sample_00/Vicon Motion Systems/pyCGM2 lower limb CGM24 Walking01.c3d",
+        "c3d-org/sample_23/Vicon_analysis.c3d",
+        "c3d-org/sample_32/vicon_zerowire.c3d",
+    ] {
+        let input = dir.join(file);
+        let rewritten = out.path().join("rewritten.c3d");
+        let run = assert_cmd::Command::cargo_bin("orthoblend")
+            .unwrap()
+            .arg("convert")
+            .arg(&input)
+            .arg(&rewritten)
+            .assert()
+            .success();
+        let said = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+        assert!(said.contains("kept the input's") && said.contains("analog channels"), "{file}: {said}");
+        let script = common::root().join("tests/c3d_carry.py");
+        let cmp = Command::new(&python).arg(script).arg(&input).arg(&rewritten).output().unwrap();
+        assert!(cmp.status.success(), "{file}: {}", String::from_utf8_lossy(&cmp.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&cmp.stdout).unwrap();
+        assert_eq!(report["mismatches"], serde_json::json!([]), "{file}");
+        assert!(report["analog_samples"].as_u64().unwrap() > 0 && report["parameters"].as_u64().unwrap() > 10);
+
+        // --drop-analog writes the points alone, and says what it left out.
+        let points = out.path().join("points.c3d");
+        let run = assert_cmd::Command::cargo_bin("orthoblend")
+            .unwrap()
+            .arg("convert")
+            .arg(&input)
+            .arg(&points)
+            .arg("--drop-analog")
+            .assert()
+            .success();
+        let said = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+        assert!(said.contains("left out the input's") && said.contains("--drop-analog"), "{file}: {said}");
+        let r = c3d::read(&points).unwrap();
+        assert_eq!(r.extras.analog_words, 0, "{file}");
+        assert_eq!(r.take, c3d::read(&rewritten).unwrap().take, "{file}: the same points either way");
+    }
+}
+
+/// `reconstruct --capture` writes the reconstruction with the original capture's analog
+/// samples, events and parameters; a capture of other frames is refused.
+#[test]
+fn reconstruct_carries_the_original_captures_analog_data() {
+    let Some(python) = common::reference_python() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let script = common::root().join("tests/c3d_carry.py");
+    let capture = dir.path().join("capture.c3d");
+    let added = Command::new(&python)
+        .arg(&script)
+        .arg("--add-analog")
+        .arg(common::root().join("samples/take.c3d"))
+        .arg(&capture)
+        .output()
+        .unwrap();
+    assert!(added.status.success(), "{}", String::from_utf8_lossy(&added.stderr));
+    let samples = common::root().join("samples");
+    let glb = dir.path().join("face.glb");
+    let bin = || assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    bin()
+        .args(["-q", "build", "--mocap"])
+        .arg(&capture)
+        .arg("--mesh")
+        .arg(samples.join("face.obj"))
+        .arg("--layout")
+        .arg(samples.join("layout.toml"))
+        .arg("-o")
+        .arg(&glb)
+        .assert()
+        .success();
+    let rec = dir.path().join("rec.c3d");
+    bin().arg("reconstruct").arg(&glb).arg("-o").arg(&rec).arg("--capture").arg(&capture).assert().success();
+    let cmp = Command::new(&python).arg(&script).arg(&capture).arg(&rec).arg("--no-points").output().unwrap();
+    let report: serde_json::Value = serde_json::from_slice(&cmp.stdout).unwrap();
+    assert_eq!(report["mismatches"], serde_json::json!([]));
+    assert_eq!(report["analog_samples"], 3 * 4 * 1200);
+    let other = bin()
+        .arg("reconstruct")
+        .arg(&glb)
+        .arg("-o")
+        .arg(&rec)
+        .arg("--rate")
+        .arg("60")
+        .arg("--capture")
+        .arg(&capture)
+        .assert()
+        .code(2);
+    let said = String::from_utf8_lossy(&other.get_output().stderr).into_owned();
+    assert!(said.contains("belong to 1200 frames at 120 Hz"), "{said}");
+}

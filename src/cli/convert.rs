@@ -30,12 +30,17 @@ pub struct Args {
     /// Rescale the output to these units (mm, cm, m).
     #[arg(long)]
     units: Option<Units>,
+    /// Write the points only: leave out a C3D input's analog samples, events and the parameters
+    /// that are not about points (by default a C3D output keeps them all).
+    #[arg(long)]
+    drop_analog: bool,
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let layout = a.layout.as_deref().map(Layout::read).transpose()?;
     let opts = a.read.options(layout.as_ref().and_then(|l| l.mocap_units));
-    let mut take = super::read_take(&a.input, &opts, ui, true)?.take;
+    let loaded = super::read_take(&a.input, &opts, ui, true)?;
+    let (mut take, extras) = (loaded.take, loaded.extras);
     if a.stabilize {
         let Some(layout) = &layout else { bail!("--stabilize needs --layout") };
         let resolved = layout.resolve(&take)?;
@@ -54,7 +59,23 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         take.convert_units(u);
     }
     let mut out = Outputs::protecting([a.input.as_path()].into_iter().chain(a.layout.as_deref()));
-    mocap::write_to(&mut out, &a.output, &take, a.output_format)?;
+    let format = Format::resolve(&a.output, a.output_format)?;
+    let lost = extras.as_ref().and_then(|e| e.would_lose());
+    match (&extras, format) {
+        (Some(e), Format::C3d) if !a.drop_analog => {
+            mocap::c3d::write_with_extras(&mut out, &a.output, &take, Some(e))?;
+            if let Some(kept) = lost.filter(|_| !ui.quiet) {
+                eprintln!("orthoblend: kept the input's {kept}");
+            }
+        }
+        _ => {
+            mocap::write_to(&mut out, &a.output, &take, Some(format))?;
+            if let Some(lost) = lost {
+                let why = if a.drop_analog { "--drop-analog" } else { "the output format holds points only" };
+                ui.note(&format!("left out the input's {lost} ({why})"));
+            }
+        }
+    }
     out.commit()?;
     if !ui.quiet {
         eprintln!(

@@ -32,6 +32,10 @@ pub struct Args {
     /// Write the output as this format, whatever its extension.
     #[arg(long)]
     output_format: Option<Format>,
+    /// The original capture (.c3d): a C3D output carries its analog samples, events and the
+    /// parameters that are not about points (the output must keep its frames and rate).
+    #[arg(long, value_name = "ORIGINAL.c3d")]
+    capture: Option<PathBuf>,
     #[command(flatten)]
     propagation: PropagationArgs,
     /// Also write the propagated weights back as a glTF (.glb or .gltf), to keep editing it.
@@ -105,7 +109,23 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     } else {
         reconstruct::reconstruct(&imported, a.rate)?
     };
-    mocap::write_to(&mut out, &a.output, &take, a.output_format)?;
+    let format = Format::resolve(&a.output, a.output_format)?;
+    match &a.capture {
+        Some(capture) => {
+            out.protect(capture);
+            let extras = mocap::c3d::read(capture)?.extras;
+            if format != Format::C3d {
+                bail!(orthoblend::Error::Invalid(format!(
+                    "--capture carries C3D analog data and parameters, which a {format:?} file cannot hold"
+                )));
+            }
+            mocap::c3d::write_with_extras(&mut out, &a.output, &take, Some(&extras))?;
+            if let Some(kept) = extras.would_lose().filter(|_| !ui.quiet) {
+                eprintln!("orthoblend: kept the capture's {kept}");
+            }
+        }
+        None => mocap::write_to(&mut out, &a.output, &take, Some(format))?,
+    }
     out.commit()?;
     if let Some(glb) = a.write_glb.as_ref().filter(|_| !ui.quiet) {
         eprintln!("orthoblend: wrote the propagated weights to {}", glb.display());

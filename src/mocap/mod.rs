@@ -69,6 +69,8 @@ pub struct Loaded {
     pub warnings: Vec<String>,
     /// Header facts, for C3D files.
     pub c3d: Option<c3d::C3dInfo>,
+    /// A C3D file's parameters, analog samples and events, for rewriting it without loss.
+    pub extras: Option<c3d::C3dExtras>,
 }
 
 /// How to read a mocap file when the file does not say everything itself.
@@ -96,15 +98,15 @@ pub fn read_with_progress(path: &Path, opts: &ReadOptions, progress: &mut dyn Fn
     let mut loaded = match format {
         Format::C3d => {
             let r = c3d::read_with_progress(path, progress)?;
-            Loaded { take: r.take, format, warnings: r.warnings, c3d: Some(r.info) }
+            Loaded { take: r.take, format, warnings: r.warnings, c3d: Some(r.info), extras: Some(r.extras) }
         }
         Format::Trc => {
             let (take, warnings) = trc::read(path)?;
-            Loaded { take, format, warnings, c3d: None }
+            Loaded { take, format, warnings, c3d: None, extras: None }
         }
         Format::Csv => {
             let (take, warnings) = csv::read(path, opts.rate)?;
-            Loaded { take, format, warnings, c3d: None }
+            Loaded { take, format, warnings, c3d: None, extras: None }
         }
     };
     if format != Format::C3d {

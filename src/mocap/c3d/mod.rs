@@ -21,6 +21,9 @@ use super::take::{Take, Units};
 use crate::error::{Error, Location, Result};
 use crate::output::Outputs;
 
+mod extras;
+pub use extras::C3dExtras;
+
 const BLOCK: u64 = 512;
 const KEY: u8 = 0x50;
 /// Point data per progress step.
@@ -130,11 +133,16 @@ pub struct C3dInfo {
 #[derive(Debug, Clone)]
 struct Param {
     group: i8,
+    /// Upper case, for lookups.
     name: String,
+    /// As stored, for rewriting (readers such as ezc3d keep the case).
+    stored: String,
     /// -1 char, 1 byte, 2 int16, 4 float.
     kind: i8,
     dims: Vec<usize>,
     data: Vec<u8>,
+    /// The description, as stored.
+    desc: Vec<u8>,
 }
 
 impl Param {
@@ -160,6 +168,15 @@ impl Param {
         }
     }
 
+    /// The data in Intel byte order and IEEE floats.
+    fn intel(&self, p: Processor) -> Vec<u8> {
+        match self.kind {
+            2 => self.data.chunks_exact(2).flat_map(|c| p.u16(c).to_le_bytes()).collect(),
+            4 => self.data.chunks_exact(4).flat_map(|c| p.f32(c).to_le_bytes()).collect(),
+            _ => self.data.clone(),
+        }
+    }
+
     fn strings(&self) -> Vec<String> {
         if self.kind != -1 {
             return Vec::new();
@@ -175,9 +192,21 @@ impl Param {
     }
 }
 
+/// A parameter group: its id, name and description, in file order.
+#[derive(Debug, Clone)]
+struct Group {
+    id: i8,
+    /// Upper case, for lookups.
+    name: String,
+    /// As stored, for rewriting.
+    stored: String,
+    desc: Vec<u8>,
+}
+
 /// The parsed parameter section.
 struct Params {
     groups: HashMap<i8, String>,
+    order: Vec<Group>,
     params: Vec<Param>,
 }
 
@@ -193,8 +222,14 @@ impl Params {
 fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &mut Vec<String>) -> Result<Params> {
     let bad = |at: usize, msg: String| Error::format(path, Location::Byte(base + at as u64), msg);
     let mut groups = HashMap::new();
+    let mut order = Vec::new();
     let mut params = Vec::new();
     let mut pos = 4usize;
+    // A description is a length byte and that many characters; one cut off is kept short.
+    let desc = |at: usize| -> Vec<u8> {
+        let len = region.get(at).copied().unwrap_or(0) as usize;
+        region.get(at + 1..(at + 1 + len).min(region.len())).unwrap_or_default().to_vec()
+    };
     loop {
         if pos + 2 > region.len() {
             warnings.push(format!("parameter section ends at byte {} without a closing entry", base + pos as u64));
@@ -215,7 +250,10 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
         let next = p.i16(&region[off_at..]);
         let body = off_at + 2;
         if gid < 0 {
-            groups.insert(-gid, name.trim().to_ascii_uppercase());
+            let upper = name.trim().to_ascii_uppercase();
+            if groups.insert(-gid, upper.clone()).is_none() {
+                order.push(Group { id: -gid, name: upper, stored: name.clone(), desc: desc(body) });
+            }
         } else {
             if body + 2 > region.len() {
                 return Err(bad(pos, format!("parameter '{quoted}' is cut off by the end of the parameter section")));
@@ -244,9 +282,11 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
             params.push(Param {
                 group: gid,
                 name: name.trim().to_ascii_uppercase(),
+                stored: name.clone(),
                 kind,
                 dims,
                 data: region[data_at..data_at + len].to_vec(),
+                desc: desc(data_at + len),
             });
         }
         if next == 0 {
@@ -262,7 +302,7 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
         }
         pos = to as usize;
     }
-    Ok(Params { groups, params })
+    Ok(Params { groups, order, params })
 }
 
 /// Header and parameters of a file, all that is needed to read its point data.
@@ -275,6 +315,8 @@ struct Layout {
     units: Units,
     labels: Vec<String>,
     frame_bytes: usize,
+    params: Params,
+    header: [u8; BLOCK as usize],
 }
 
 fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<String>) -> Result<Layout> {
@@ -519,7 +561,43 @@ fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<S
         units,
         labels,
         frame_bytes,
+        params,
+        header,
     })
+}
+
+/// The raw analog values of every frame (`frames x analog words`), as stored: ints (signed,
+/// or unsigned when `ANALOG:FORMAT` says so) or floats, before offset and scales.
+fn read_analog(path: &Path, file: &File, l: &Layout) -> Result<Vec<f32>> {
+    let aw = l.info.analog_words_per_frame;
+    if aw == 0 || l.frames == 0 {
+        return Ok(Vec::new());
+    }
+    let p = l.info.processor;
+    let float = l.info.scale < 0.0;
+    let unsigned =
+        l.params.get("ANALOG", "FORMAT").and_then(|q| q.strings().into_iter().next()).as_deref() == Some("UNSIGNED");
+    let word = if float { 4 } else { 2 };
+    let skip = l.points * 4 * word;
+    let mut out = vec![0f32; l.frames * aw];
+    let frames_per_read = (CHUNK_BYTES / l.frame_bytes).max(1);
+    let mut buf = Vec::new();
+    for (k, chunk) in out.chunks_mut(frames_per_read * aw).enumerate() {
+        let frames = chunk.len() / aw;
+        buf.resize(frames * l.frame_bytes, 0);
+        read_at(file, &mut buf, l.info.data_offset + (k * frames_per_read * l.frame_bytes) as u64)
+            .map_err(|e| Error::io(path, e))?;
+        for (frame, o) in buf.chunks_exact(l.frame_bytes).zip(chunk.chunks_exact_mut(aw)) {
+            for (b, v) in frame[skip..].chunks_exact(word).zip(o.iter_mut()) {
+                *v = match (float, unsigned) {
+                    (true, _) => p.f32(b),
+                    (false, true) => p.u16(b) as f32,
+                    (false, false) => p.i16(b) as f32,
+                };
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// Decodes whole frames of point data from `buf` into `positions` (`frames x points x 3`) and
@@ -594,6 +672,8 @@ pub struct C3dRead {
     pub info: C3dInfo,
     /// Inconsistencies that were worked around.
     pub warnings: Vec<String>,
+    /// Everything besides the points (parameters, analog samples, events), for rewriting.
+    pub extras: C3dExtras,
 }
 
 /// Reads the point data of a C3D file.
@@ -641,6 +721,16 @@ pub fn read_with_progress(path: &Path, progress: &mut dyn FnMut(usize, usize)) -
             progress(done, l.frames);
         }
     }
+    let analog = read_analog(path, &file, &l)?;
+    let extras = C3dExtras::new(
+        &l.params,
+        l.info.processor,
+        &l.header,
+        &l.labels,
+        (l.info.analog_words_per_frame, analog),
+        l.frames,
+        l.rate,
+    );
     let take = Take {
         labels: l.labels,
         rate: l.rate,
@@ -654,7 +744,7 @@ pub fn read_with_progress(path: &Path, progress: &mut dyn FnMut(usize, usize)) -
     if !dups.is_empty() {
         warnings.push(format!("labels appear more than once: {}", dups.join(", ")));
     }
-    Ok(C3dRead { take, info: l.info, warnings })
+    Ok(C3dRead { take, info: l.info, warnings, extras })
 }
 
 /// Builds a parameter section: groups and parameters in the C3D entry format (Intel).
@@ -689,14 +779,30 @@ impl ParamWriter {
         self.bytes[at..at + 2].copy_from_slice(&next.to_le_bytes());
     }
 
-    fn group(&mut self, id: i8, name: &str, desc: &str) {
+    fn group(&mut self, id: i8, name: &str, desc: &[u8]) {
         let at = self.entry_head(name, -id);
-        self.bytes.push(desc.len() as u8);
-        self.bytes.extend_from_slice(desc.as_bytes());
+        self.desc(desc);
         self.close_entry(at);
     }
 
-    fn param(&mut self, id: i8, name: &str, desc: &str, value: Value) {
+    fn desc(&mut self, desc: &[u8]) {
+        let desc = &desc[..desc.len().min(255)];
+        self.bytes.push(desc.len() as u8);
+        self.bytes.extend_from_slice(desc);
+    }
+
+    /// A parameter carried from another file (data already in Intel order).
+    fn raw(&mut self, id: i8, q: &Param) {
+        let at = self.entry_head(&q.stored, id);
+        self.bytes.push(q.kind as u8);
+        self.bytes.push(q.dims.len() as u8);
+        self.bytes.extend(q.dims.iter().map(|&d| d as u8));
+        self.bytes.extend_from_slice(&q.data);
+        self.desc(&q.desc);
+        self.close_entry(at);
+    }
+
+    fn param(&mut self, id: i8, name: &str, desc: &[u8], value: &Value) {
         let at = self.entry_head(name, id);
         match value {
             Value::I16(v) => {
@@ -709,7 +815,7 @@ impl ParamWriter {
                 self.push_dims(v.len(), &[]);
                 v.iter().for_each(|x| self.bytes.extend_from_slice(&x.to_le_bytes()));
             }
-            Value::Strings(v, len) => {
+            &Value::Strings(v, len) => {
                 self.bytes.push(-1i8 as u8);
                 if v.len() == 1 {
                     self.bytes.extend_from_slice(&[1, len as u8]);
@@ -723,8 +829,7 @@ impl ParamWriter {
                 }
             }
         }
-        self.bytes.push(desc.len() as u8);
-        self.bytes.extend_from_slice(desc.as_bytes());
+        self.desc(desc);
         self.close_entry(at);
     }
 
@@ -753,6 +858,16 @@ const LABELS_PER_PARAM: usize = 255;
 
 /// Writes a take as an Intel float C3D file (gaps: residual -1), readable by other C3D readers.
 pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
+    write_with_extras(out, path, take, None)
+}
+
+/// A parameter the point writer sets: group, name, description, value.
+type Own<'a> = (&'static str, String, &'static str, Value<'a>);
+
+/// [`write`], carrying `extras` from the file the take was read from: its analog samples, its
+/// events and every parameter the point data does not decide. The take must still have the
+/// frames and rate they belong to.
+pub fn write_with_extras(out: &mut Outputs, path: &Path, take: &Take, extras: Option<&C3dExtras>) -> Result<()> {
     take.check()?;
     let points = take.markers();
     if points > u16::MAX as usize {
@@ -760,49 +875,90 @@ pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
     }
     let label_len = take.labels.iter().map(|l| l.len()).max().unwrap_or(0).clamp(1, 255);
     if let Some(l) = take.labels.iter().find(|l| !l.is_ascii()) {
-        return Err(Error::Invalid(format!("C3D labels are ASCII; '{l}' is not")));
+        return Err(Error::Invalid(format!("C3D labels are ASCII; '{}' is not", crate::error::quote(l))));
+    }
+    if let Some(e) = extras {
+        if e.frames != take.frames || (e.rate - take.rate).abs() > 1e-6 * e.rate {
+            return Err(Error::Invalid(format!(
+                "{}: the input's analog samples and events belong to {} frames at {} Hz, the take has {} at {} Hz",
+                path.display(),
+                e.frames,
+                e.rate,
+                take.frames,
+                take.rate
+            )));
+        }
     }
     let first = take.first_frame.max(1);
     let last = first as u64 + take.frames as u64 - 1;
     let last32 = u32::try_from(last).map_err(|_| Error::Invalid("too many frames for C3D".into()))?;
     let rate = take.rate as f32;
+    let carried_analog = extras.filter(|e| e.find("ANALOG", "USED").is_some());
+    let analog_words = carried_analog.map_or(0, |e| e.analog_words);
+    // Point descriptions follow the labels: they stay only while the labels do.
+    let same_points = extras.is_some_and(|e| e.labels == take.labels);
+    let units = [take.units.as_str().to_string()];
+    let split = |v: u32| [(v & 0xffff) as u16 as i16, (v >> 16) as u16 as i16];
+    let (start_field, end_field) = (split(first), split(last32));
+    let empty = [String::new()];
 
     // Data-start depends on the parameter section's size, which holds the data start: write with a
     // placeholder, measure, then write again with the real value.
     let build = |data_start: u16| {
-        let mut w = ParamWriter::new();
-        w.group(1, "POINT", "3-D point parameters");
-        w.param(1, "USED", "Number of points", Value::I16(&[points as u16 as i16]));
-        w.param(1, "SCALE", "Negative: float data", Value::F32(&[-1.0]));
-        w.param(1, "RATE", "Frames per second", Value::F32(&[rate]));
-        w.param(1, "DATA_START", "First data block", Value::I16(&[data_start as i16]));
-        // Past 65,535 frames: FRAMES saturates (ezc3d refuses a float FRAMES), LONG_FRAMES and the
-        // TRIAL fields below carry the count, which py-c3d, ezc3d and our reader all use.
-        w.param(1, "FRAMES", "Number of frames", Value::I16(&[take.frames.min(u16::MAX as usize) as u16 as i16]));
+        let used = [points as u16 as i16];
+        let frames16 = [take.frames.min(u16::MAX as usize) as u16 as i16];
+        let long = [take.frames as f32];
+        let start = [data_start as i16];
+        let mut own: Vec<Own> = vec![
+            ("POINT", "USED".into(), "Number of points", Value::I16(&used)),
+            ("POINT", "SCALE".into(), "Negative: float data", Value::F32(&[-1.0])),
+            ("POINT", "RATE".into(), "Frames per second", Value::F32(std::slice::from_ref(&rate))),
+            ("POINT", "DATA_START".into(), "First data block", Value::I16(&start)),
+            // Past 65,535 frames: FRAMES saturates (ezc3d refuses a float FRAMES), LONG_FRAMES and
+            // the TRIAL fields carry the count, which py-c3d, ezc3d and our reader all use.
+            ("POINT", "FRAMES".into(), "Number of frames", Value::I16(&frames16)),
+        ];
         if take.frames > u16::MAX as usize {
-            w.param(1, "LONG_FRAMES", "Number of frames", Value::F32(&[take.frames as f32]));
+            own.push(("POINT", "LONG_FRAMES".into(), "Number of frames", Value::F32(&long)));
         }
-        w.param(
-            1,
-            "UNITS",
-            "Length units",
-            Value::Strings(&[take.units.as_str().to_string()], 2.max(take.units.as_str().len())),
-        );
+        own.push(("POINT", "UNITS".into(), "Length units", Value::Strings(&units, 2.max(units[0].len()))));
         for (k, chunk) in take.labels.chunks(LABELS_PER_PARAM).enumerate() {
             let name = if k == 0 { "LABELS".to_string() } else { format!("LABELS{}", k + 1) };
-            w.param(1, &name, "Point labels", Value::Strings(chunk, label_len));
+            own.push(("POINT", name, "Point labels", Value::Strings(chunk, label_len)));
         }
         if take.labels.is_empty() {
-            w.param(1, "LABELS", "Point labels", Value::Strings(&[String::new()], 1));
+            own.push(("POINT", "LABELS".into(), "Point labels", Value::Strings(&empty, 1)));
         }
-        w.group(2, "ANALOG", "Analog data parameters");
-        w.param(2, "USED", "Number of analog channels", Value::I16(&[0]));
-        // No analog samples per frame: readers check RATE / POINT:RATE against the header's 0.
-        w.param(2, "RATE", "Analog samples per second", Value::F32(&[0.0]));
-        w.group(3, "TRIAL", "Trial parameters");
-        let split = |v: u32| [(v & 0xffff) as u16 as i16, (v >> 16) as u16 as i16];
-        w.param(3, "ACTUAL_START_FIELD", "First frame", Value::I16(&split(first)));
-        w.param(3, "ACTUAL_END_FIELD", "Last frame", Value::I16(&split(last32)));
+        if carried_analog.is_none() {
+            own.push(("ANALOG", "USED".into(), "Number of analog channels", Value::I16(&[0])));
+            // No analog samples per frame: readers check RATE / POINT:RATE against the header's 0.
+            own.push(("ANALOG", "RATE".into(), "Analog samples per second", Value::F32(&[0.0])));
+        }
+        own.push(("TRIAL", "ACTUAL_START_FIELD".into(), "First frame", Value::I16(&start_field)));
+        own.push(("TRIAL", "ACTUAL_END_FIELD".into(), "Last frame", Value::I16(&end_field)));
+
+        let mut groups: Vec<Group> = extras.map(|e| e.groups.clone()).unwrap_or_default();
+        for (name, desc) in
+            [("POINT", "3-D point parameters"), ("ANALOG", "Analog data parameters"), ("TRIAL", "Trial parameters")]
+        {
+            if !groups.iter().any(|g| g.name == name) {
+                let id = (1..=i8::MAX).find(|id| !groups.iter().any(|g| g.id == *id)).unwrap_or(i8::MAX);
+                groups.push(Group { id, name: name.into(), stored: name.into(), desc: desc.as_bytes().to_vec() });
+            }
+        }
+        let mut w = ParamWriter::new();
+        for g in &groups {
+            w.group(g.id, &g.stored, &g.desc);
+            for (_, name, desc, value) in own.iter().filter(|o| o.0 == g.name) {
+                w.param(g.id, name, desc.as_bytes(), value);
+            }
+            for q in extras.iter().flat_map(|e| &e.params).filter(|q| q.group == g.id) {
+                let descriptions = g.name == "POINT" && q.name.starts_with("DESCRIPTIONS");
+                if !extras::owned(&g.name, &q.name) && (same_points || !descriptions) {
+                    w.raw(g.id, q);
+                }
+            }
+        }
         w.finish()
     };
     let probe = build(0);
@@ -817,36 +973,52 @@ pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
     header[0] = 2;
     header[1] = KEY;
     header[2..4].copy_from_slice(&(points as u16).to_le_bytes());
-    header[4..6].copy_from_slice(&0u16.to_le_bytes());
+    header[4..6].copy_from_slice(&(analog_words.min(u16::MAX as usize) as u16).to_le_bytes());
     header[6..8].copy_from_slice(&(first.min(u16::MAX as u32) as u16).to_le_bytes());
     header[8..10].copy_from_slice(&(last.min(u16::MAX as u64) as u16).to_le_bytes());
     header[12..16].copy_from_slice(&(-1.0f32).to_le_bytes());
     header[16..18].copy_from_slice(&data_start16.to_le_bytes());
+    header[18..20].copy_from_slice(&carried_analog.map_or(0, |e| e.analog_per_frame).to_le_bytes());
     header[20..24].copy_from_slice(&rate.to_le_bytes());
-    // Word 150: this file supports 4-character event labels (none are written).
-    header[298..300].copy_from_slice(&12345u16.to_le_bytes());
-
-    out.write_with(path, |out| write_data(out, path, take, &header, &params))
+    match extras {
+        Some(e) => header[298..512].copy_from_slice(&e.events),
+        // Word 150: this file supports 4-character event labels (none are written).
+        None => header[298..300].copy_from_slice(&12345u16.to_le_bytes()),
+    }
+    let analog = carried_analog.map_or(&[][..], |e| &e.analog[..]);
+    out.write_with(path, |out| write_data(out, path, take, &header, &params, (analog_words, analog)))
 }
 
-fn write_data(out: &mut impl Write, path: &Path, take: &Take, header: &[u8], params: &[u8]) -> Result<()> {
+fn write_data(
+    out: &mut impl Write,
+    path: &Path,
+    take: &Take,
+    header: &[u8],
+    params: &[u8],
+    (aw, analog): (usize, &[f32]),
+) -> Result<()> {
     let io = |e| Error::io(path, e);
     let points = take.markers();
     out.write_all(header).map_err(io)?;
     out.write_all(params).map_err(io)?;
+    let frame_bytes = points * 16 + aw * 4;
     // Frames are encoded in parallel chunks and written in order.
     const FRAMES_PER_CHUNK: usize = 16384;
     let mut chunk = Vec::new();
     for start in (0..take.frames).step_by(FRAMES_PER_CHUNK) {
         let end = (start + FRAMES_PER_CHUNK).min(take.frames);
-        chunk.resize((end - start) * points * 16, 0);
-        chunk.par_chunks_mut(points.max(1) * 16).enumerate().for_each(|(i, out)| {
+        chunk.resize((end - start) * frame_bytes, 0);
+        chunk.par_chunks_mut(frame_bytes.max(1)).enumerate().for_each(|(i, out)| {
             let f = start + i;
-            for (m, s) in out.chunks_exact_mut(16).enumerate() {
+            let (pts, rest) = out.split_at_mut(points * 16);
+            for (m, s) in pts.chunks_exact_mut(16).enumerate() {
                 let (xyz, r) = if take.is_valid(f, m) { (take.position(f, m), 0.0f32) } else { ([0.0; 3], -1.0) };
                 for (k, v) in [xyz[0], xyz[1], xyz[2], r].iter().enumerate() {
                     s[k * 4..k * 4 + 4].copy_from_slice(&v.to_le_bytes());
                 }
+            }
+            for (s, v) in rest.chunks_exact_mut(4).zip(&analog[f * aw..(f + 1) * aw]) {
+                s.copy_from_slice(&v.to_le_bytes());
             }
         });
         out.write_all(&chunk).map_err(io)?;
