@@ -8,7 +8,7 @@ VENV := tests/venv
 BIN := target/release/orthoblend
 DEMO := target/demo
 
-.PHONY: all build demo images test test-deps blender lint bench sample clean
+.PHONY: all build demo images test test-deps blender lint bench fuzz sample clean
 
 all: build
 
@@ -61,6 +61,13 @@ lint:
 
 test: test-deps lint
 	$(CARGO) test --locked
+
+# Coverage-guided fuzzing of every parser and command entry point (libFuzzer on the stable
+# toolchain; FUZZ_SECONDS per target, ten targets): findings in target/fuzz/artifacts/, the
+# executions and coverage of the run in target/fuzz/stats.txt. See docs/reliability.md.
+FUZZ_SECONDS ?= 300
+fuzz:
+	fuzz/run $(FUZZ_SECONDS)
 
 # Speed and memory figures for docs/performance.md (paper-scale takes, written to target/bench).
 bench:

@@ -161,6 +161,11 @@ fn drop_unknown_channels(gltf: &mut gltf::Gltf) -> Vec<String> {
 pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json::Value, Vec<String>)> {
     let bad = |msg: String| Error::format(path, Location::File, msg);
     let json_bytes: &[u8] = if bytes.starts_with(b"glTF") {
+        // The gltf crate subtracts the header's 12 bytes from this length unchecked.
+        let total = bytes.get(8..12).map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if total < 12 {
+            return Err(bad(format!("the GLB header gives a length of {total} bytes, less than the header itself")));
+        }
         let len = bytes.get(12..16).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize).unwrap_or(0);
         bytes.get(20..20 + len).ok_or_else(|| bad("the GLB's JSON chunk is cut short".into()))?
     } else {
@@ -346,7 +351,7 @@ impl Source {
         if let Some((view, bytes)) = &view_bytes {
             let stride = view.stride().unwrap_or(size * n);
             let need = match count {
-                0 => Some(0),
+                0 => Some(a.offset()),
                 c => (c - 1).checked_mul(stride).and_then(|x| x.checked_add(a.offset() + size * n)),
             };
             if need.is_none_or(|need| need > bytes.len()) {

@@ -122,6 +122,28 @@ fn index(path: &Path, line: usize, s: &str, count: usize, what: &str) -> Result<
     Ok(resolved as u32)
 }
 
+/// Reads a material library with tobj, after checking the lines that tobj 4.0.5 panics on
+/// (a colour with fewer than three numbers; `newmtl` after leading whitespace that is not ASCII)
+/// and giving those as errors with their line.
+fn read_mtl(path: &Path) -> std::result::Result<Vec<tobj::Material>, String> {
+    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    let text = String::from_utf8_lossy(&bytes);
+    let mut clean = String::with_capacity(text.len());
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim_start();
+        let mut words = line.split_whitespace();
+        if let Some(key @ ("Ka" | "Kd" | "Ks" | "Ke")) = words.next() {
+            let numbers = words.take(3).filter(|w| w.parse::<f32>().is_ok()).count();
+            if numbers < 3 {
+                return Err(format!("line {}: {key} needs three numbers", i + 1));
+            }
+        }
+        clean.push_str(line);
+        clean.push('\n');
+    }
+    tobj::load_mtl_buf(&mut clean.as_bytes()).map(|(m, _)| m).map_err(|e| e.to_string())
+}
+
 /// Reads an OBJ file and its MTL library.
 pub fn read(path: &Path) -> Result<ObjRead> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
@@ -250,8 +272,8 @@ pub fn read(path: &Path) -> Result<ObjRead> {
     }
     let mut files = vec![path.to_path_buf()];
     for lib in libraries {
-        match tobj::load_mtl(&lib) {
-            Ok((mats, _)) => {
+        match read_mtl(&lib) {
+            Ok(mats) => {
                 files.push(lib.clone());
                 let dir = lib.parent().unwrap_or(Path::new(".")).to_path_buf();
                 for m in mats {

@@ -249,7 +249,10 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
         let quoted = crate::error::quote(&name);
         let next = p.i16(&region[off_at..]);
         let body = off_at + 2;
-        if gid < 0 {
+        if gid == i8::MIN {
+            // -128 names no parameter id (those are 1..=127).
+            warnings.push(format!("group '{quoted}' at byte {} has id -128; it is ignored", base + pos as u64));
+        } else if gid < 0 {
             let upper = name.trim().to_ascii_uppercase();
             if groups.insert(-gid, upper.clone()).is_none() {
                 order.push(Group { id: -gid, name: upper, stored: name.clone(), desc: desc(body) });

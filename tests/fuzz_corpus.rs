@@ -1,0 +1,44 @@
+//! Replays the committed fuzz corpus (`fuzz/regressions/<target>/`: minimised inputs that once
+//! crashed or hung a parser, and the cases issue 13 found) through the fuzz targets, and the
+//! seeds `make fuzz` starts from that need no download: the sample files.
+
+mod fuzz_targets;
+
+use std::path::Path;
+
+fn replay(target: &str, f: fn(&[u8]), file: &Path) {
+    let bytes = std::fs::read(file).unwrap();
+    let r = std::panic::catch_unwind(|| f(&bytes));
+    assert!(r.is_ok(), "fuzz target {target} panicked on {}", file.display());
+}
+
+#[test]
+fn every_committed_input_runs_through_its_target() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz/regressions");
+    let mut replayed = 0;
+    for &(name, f) in fuzz_targets::TARGETS {
+        let dir = root.join(name);
+        if !dir.is_dir() {
+            continue;
+        }
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_file() {
+                replay(name, f, &p);
+                replayed += 1;
+            }
+        }
+    }
+    assert!(replayed > 0);
+}
+
+#[test]
+fn the_sample_files_run_through_their_targets() {
+    let s = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples");
+    for (target, file) in [("c3d", "take.c3d"), ("trc", "take.trc"), ("obj", "face.obj"), ("layout", "layout.toml")] {
+        let f = fuzz_targets::TARGETS.iter().find(|t| t.0 == target).unwrap().1;
+        replay(target, f, &s.join(file));
+    }
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/build.glb");
+    replay("glb", fuzz_targets::TARGETS.iter().find(|t| t.0 == "glb").unwrap().1, &golden);
+}
