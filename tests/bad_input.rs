@@ -322,3 +322,41 @@ fn mutated_gltf_indices_and_counts_never_panic() {
         assert!(outcome.is_ok(), "a reader panicked with {at} = {}", j.pointer(at).unwrap());
     }
 }
+
+#[test]
+fn refusals_about_the_data_name_the_files() {
+    // "the mesh has no faces" came without a file name; every such refusal now says which
+    // files the step was working on.
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("points.obj");
+    std::fs::write(&mesh, "v 0 0 0\nv 1 0 0\nv 0 1 0\n").unwrap();
+    let out = dir.path().join("face.glb");
+    let samples = common::root().join("samples");
+    let run = assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .args(["-q", "build", "--mocap"])
+        .arg(samples.join("take.c3d"))
+        .arg("--mesh")
+        .arg(&mesh)
+        .arg("--layout")
+        .arg(samples.join("layout.toml"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+    assert!(err.contains("points.obj") && err.contains("face.glb"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let golden = common::root().join("tests/golden/build.glb");
+    let run = assert_cmd::Command::cargo_bin("orthoblend")
+        .unwrap()
+        .arg("edit")
+        .arg(&golden)
+        .arg("-o")
+        .arg(&out)
+        .args(["--set", "nose_*=1"])
+        .assert()
+        .code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+    assert!(err.contains("build.glb") && err.contains("no blendshape matches"), "{err}");
+}

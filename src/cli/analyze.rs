@@ -29,7 +29,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let opts = a.read.options(layout.mocap_units);
     let take = super::read_take(&a.mocap, &opts, ui, true)?.take;
     let bar = ui.progress(1, "analyzing");
-    let (_, r) = orthoblend::model::analyze(take, &layout)?;
+    let (_, r) = super::naming(orthoblend::model::analyze(take, &layout), || {
+        format!("{} with {}", a.mocap.display(), a.layout.display())
+    })?;
     bar.finish_and_clear();
     let mut out = std::io::stdout().lock();
     if a.json {

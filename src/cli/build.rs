@@ -1,7 +1,7 @@
 //! `orthoblend build`: mocap + face mesh + layout -> glTF with per-region morph targets and the
 //! capture as weight animation.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -137,7 +137,15 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         },
         ..Default::default()
     };
-    let asset = build(take, &mesh.mesh, &layout, &opts).context("building the asset")?;
+    let asset = super::naming(build(take, &mesh.mesh, &layout, &opts), || {
+        format!(
+            "building {} from {}, {} and {}",
+            a.output.display(),
+            a.mocap.display(),
+            a.mesh.display(),
+            a.layout.display()
+        )
+    })?;
     bar.inc(1);
     let written = orthoblend::gltf::write_to(&mut out, &asset, &a.output)?;
     if let Some(p) = &a.preview {

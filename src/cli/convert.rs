@@ -1,6 +1,6 @@
 //! `orthoblend convert`: C3D, TRC and CSV into one another, optionally without head motion.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -44,7 +44,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     if a.stabilize {
         let Some(layout) = &layout else { bail!("--stabilize needs --layout") };
         let resolved = layout.resolve(&take)?;
-        let motion = stabilize::stabilize(&mut take, &resolved.stabilize).context("removing head motion")?;
+        let motion = super::naming(stabilize::stabilize(&mut take, &resolved.stabilize), || {
+            format!("removing head motion from {}", a.input.display())
+        })?;
         if !ui.quiet {
             eprintln!(
                 "orthoblend: head motion removed with {} markers (rigidity residual {:.3} {}, {} frames interpolated)",

@@ -70,7 +70,7 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
         ui.note(&format!("{}: {w}", a.input.display()));
     }
     let opts = a.propagation.propagate.then(|| a.propagation.options());
-    let (track, report) = edit::edit(&imported, &ops, opts.as_ref())?;
+    let (track, report) = super::naming(edit::edit(&imported, &ops, opts.as_ref()), || a.input.display().to_string())?;
     let mut out = Outputs::protecting(imported.source.files.iter().map(|p| p.as_path()).chain(a.model.as_deref()));
     out.in_place_flag("--in-place");
     if a.in_place {

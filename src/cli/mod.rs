@@ -178,6 +178,15 @@ fn is_broken_pipe(err: &anyhow::Error) -> bool {
     err.chain().any(|e| e.downcast_ref::<std::io::Error>().is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe))
 }
 
+/// A library error that names no file itself (a request the data cannot satisfy) gets `what`,
+/// the files the step works on, in front: every refusal says which files it is about.
+pub fn naming<T>(r: orthoblend::Result<T>, what: impl FnOnce() -> String) -> anyhow::Result<T> {
+    r.map_err(|e| match e {
+        orthoblend::Error::Invalid(_) => anyhow::Error::new(e).context(what()),
+        other => other.into(),
+    })
+}
+
 /// Reads a take with a progress bar; prints the reader's warnings when `notes`.
 pub fn read_take(
     path: &std::path::Path,

@@ -41,7 +41,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         Some(c) => format!("{} (colour) over {} (grey): weights in \u{3c3}", name(&a.input), name(c)),
         None => format!("{}: weights in \u{3c3}", name(&a.input)),
     };
-    let picture = render::plot(&posed, other.as_ref(), &title, &PlotOptions { width, height, region: a.region })?;
+    let plotted = render::plot(&posed, other.as_ref(), &title, &PlotOptions { width, height, region: a.region });
+    let picture = super::naming(plotted, || a.input.display().to_string())?;
     let mut out =
         Outputs::protecting(posed.files.iter().chain(other.iter().flat_map(|o| &o.files)).map(|p| p.as_path()));
     picture.stage_png(&mut out, &a.output)?;

@@ -99,15 +99,17 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         };
         let reference = orthoblend::gltf::import_with_model(reference, None, model)?;
         reference.source.files.iter().for_each(|f| out.protect(f));
-        let (take, weights, report) =
-            reconstruct::reconstruct_propagated(&imported, &reference, a.rate, &a.propagation.options())?;
+        let (take, weights, report) = super::naming(
+            reconstruct::reconstruct_propagated(&imported, &reference, a.rate, &a.propagation.options()),
+            || a.input.display().to_string(),
+        )?;
         if let Some(glb) = &a.write_glb {
             let track = reconstruct::weights_track(&imported, &weights, report.rate);
             orthoblend::gltf::write_weights_to(&mut out, &imported, &track, glb)?;
         }
         (take, report)
     } else {
-        reconstruct::reconstruct(&imported, a.rate)?
+        super::naming(reconstruct::reconstruct(&imported, a.rate), || a.input.display().to_string())?
     };
     let format = Format::resolve(&a.output, a.output_format)?;
     match &a.capture {

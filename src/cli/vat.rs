@@ -48,7 +48,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         head_motion: a.head_motion,
         max_width: Some(a.max_width),
     };
-    let baked = vat::bake(&posed, &opts)?;
+    let baked = super::naming(vat::bake(&posed, &opts), || a.input.display().to_string())?;
     bar.inc(1);
     let mut out = Outputs::protecting(posed.files.iter().map(|p| p.as_path()));
     let files = vat::write_to(&mut out, &baked, &a.output)?;
