@@ -468,7 +468,7 @@ fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<S
     let used = int("ANALOG", "USED").filter(|&u| u > 0).map(|u| u as usize);
     if let (Some(used), Some(ar)) = (used, float("ANALOG", "RATE").filter(|r| r.is_finite() && *r > 0.0)) {
         let per = (ar as f64 / rate + 1e-6).floor() as usize;
-        analog_counts.push((used * per, "ANALOG:USED x ANALOG:RATE / POINT:RATE"));
+        analog_counts.push((used.saturating_mul(per), "ANALOG:USED x ANALOG:RATE / POINT:RATE"));
     }
     analog_counts.push((h_analog, "the header"));
     if let Some(used) = used.filter(|_| h_analog_per_frame > 0) {
