@@ -160,7 +160,9 @@ fn channels_of_properties_an_extension_animates_are_ignored_with_a_note() {
         let rec = bin().arg("reconstruct").arg(&file).arg("-o").arg(o("c3d")).assert().success();
         let said = String::from_utf8_lossy(&rec.get_output().stderr).to_string();
         assert!(said.contains("1 channel(s) animate a property other than"), "{name}: {said}");
-        bin().args(["-q", "preview"]).arg(&file).arg("-o").arg(o("png")).assert().success();
+        let pre = bin().arg("preview").arg(&file).arg("-o").arg(o("png")).assert().success();
+        let said = String::from_utf8_lossy(&pre.get_output().stderr).to_string();
+        assert!(said.contains("1 channel(s) animate a property other than"), "{name}: preview says {said}");
         bin()
             .args(["-q", "edit"])
             .arg(&file)

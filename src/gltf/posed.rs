@@ -53,6 +53,8 @@ pub struct Posed {
     weld: Vec<u32>,
     /// The files it was read from (the glTF and its external buffers).
     pub files: Vec<std::path::PathBuf>,
+    /// What the reader set aside (animation channels of properties it does not know).
+    pub notes: Vec<String>,
 }
 
 #[derive(Debug, Clone)]
@@ -290,6 +292,7 @@ impl Posed {
             rate: model.map(|m| m.model.rate),
             chain,
             files: src.files.clone(),
+            notes: src.notes.clone(),
         })
     }
 
