@@ -360,3 +360,36 @@ fn refusals_about_the_data_name_the_files() {
     let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
     assert!(err.contains("build.glb") && err.contains("no blendshape matches"), "{err}");
 }
+
+#[test]
+fn huge_counts_in_trc_and_gltf_are_checked_before_allocating() {
+    let dir = tempfile::tempdir().unwrap();
+    // TRC: a header claiming 4e9 frames of 2e9 markers over one row: the row is what is read.
+    let trc = "PathFileType\t4\t(X/Y/Z)\tx.trc\nDataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\t\
+               OrigDataStartFrame\tOrigNumFrames\n120\t120\t4000000000\t2000000000\tmm\t120\t1\t4000000000\n\
+               Frame#\tTime\tA\t\t\n\t\tX1\tY1\tZ1\n1\t0\t1\t2\t3\n";
+    let l = read_bytes(dir.path(), "huge.trc", trc.as_bytes()).unwrap();
+    assert_eq!((l.take.frames, l.take.markers()), (1, 1));
+    // glTF: accessors claiming 4e9 elements, without a view, over a 16-byte view, and as a
+    // sparse count: each is refused before anything is allocated.
+    std::fs::write(dir.path().join("h.bin"), [0u8; 16]).unwrap();
+    let doc = serde_json::json!({
+        "asset": { "version": "2.0" },
+        "buffers": [{ "uri": "h.bin", "byteLength": 16 }],
+        "bufferViews": [{ "buffer": 0, "byteLength": 16 }],
+        "accessors": [
+            { "componentType": 5126, "count": 4_000_000_000u64, "type": "VEC3" },
+            { "bufferView": 0, "componentType": 5126, "count": 4_000_000_000u64, "type": "VEC3" },
+            { "componentType": 5126, "count": 1000, "type": "VEC3",
+              "sparse": { "count": 4_000_000_000u64, "indices": { "bufferView": 0, "componentType": 5125 },
+                          "values": { "bufferView": 0 } } },
+        ],
+    });
+    let path = dir.path().join("h.gltf");
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let src = orthoblend::gltf::Source::open(&path).unwrap();
+    for a in src.doc.accessors() {
+        let e = src.read(&a).unwrap_err().to_string();
+        assert!(e.contains("h.gltf") && e.contains(&format!("accessor {}", a.index())), "{e}");
+    }
+}
