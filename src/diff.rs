@@ -409,6 +409,17 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
         (None, Some(_)) => d.push("model", "only in B", None),
         (None, None) => {}
     }
+    // Channels of properties glTF 2.0 does not name (KHR_animation_pointer's): the readers set
+    // them aside, so they are compared from the JSON, by animation, path and target, and by
+    // their keys' times and values.
+    let (ua, ub) = (unknown_channels(&sa.src), unknown_channels(&sb.src));
+    for key in d.names("other channel", &keys_of(&ua), &keys_of(&ub)) {
+        d.count("other channels");
+        let (Some(x), Some(y)) = (find(&ua, &key), find(&ub, &key)) else { continue };
+        for (what, p, q) in [("times", &x.0, &y.0), ("values", &x.1, &y.1)] {
+            d.values(format!("channel {key} {what}"), p, q);
+        }
+    }
     Ok(DiffReport { equal: d.out.is_empty(), tolerance, compared: d.compared, differences: d.out })
 }
 
@@ -499,6 +510,42 @@ fn nearest(a: &[f64], b: &[f64]) -> Vec<usize> {
             best.1
         })
         .collect()
+}
+
+/// A channel's key times and values.
+type Keys = (Vec<f64>, Vec<f64>);
+
+/// The channels of properties other than the four glTF 2.0 names, keyed by animation, path and
+/// target (node and extensions), with their sampler's input and output values (empty when
+/// unreadable).
+fn unknown_channels(src: &Source) -> Vec<(String, Keys)> {
+    let mut out = Vec::new();
+    let known = ["translation", "rotation", "scale", "weights"];
+    for (i, a) in src.json["animations"].as_array().into_iter().flatten().enumerate() {
+        let anim = a["name"].as_str().map_or_else(|| format!("#{i}"), |n| format!("'{}'", crate::error::quote(n)));
+        for c in a["channels"].as_array().into_iter().flatten() {
+            let t = &c["target"];
+            let path = t["path"].as_str().unwrap_or_default();
+            if known.contains(&path) {
+                continue;
+            }
+            let target =
+                serde_json::to_string(&serde_json::json!({ "node": t["node"], "extensions": t["extensions"] }))
+                    .unwrap_or_default();
+            let key = format!("{anim} '{}' {target}", crate::error::quote(path));
+            let sampler = &a["samplers"][c["sampler"].as_u64().unwrap_or(u64::MAX) as usize];
+            let read = |k: &str| -> Vec<f64> {
+                sampler[k]
+                    .as_u64()
+                    .and_then(|i| src.doc.accessors().nth(i as usize))
+                    .and_then(|acc| src.read(&acc).ok())
+                    .map(|v| v.into_iter().map(f64::from).collect())
+                    .unwrap_or_default()
+            };
+            out.push((key, (read("input"), read("output"))));
+        }
+    }
+    out
 }
 
 fn keys_of<T>(v: &[(String, T)]) -> Vec<String> {

@@ -172,7 +172,11 @@ fn channels_of_properties_an_extension_animates_are_ignored_with_a_note() {
             .assert()
             .success();
         bin().args(["-q", "vat"]).arg(&file).arg("-o").arg(o("exr")).assert().success();
-        bin().args(["-q", "diff"]).arg(&file).arg(&gltf).assert().code(0);
+        bin().args(["-q", "diff"]).arg(&file).arg(&file).assert().code(0);
+        // diff compares the channel itself: present on one side only is a difference.
+        let d = bin().args(["diff"]).arg(&file).arg(&gltf).assert().code(1);
+        let said = String::from_utf8_lossy(&d.get_output().stdout).to_string();
+        assert!(said.contains("other channel") && said.contains("only in A"), "{name}: {said}");
         // The edit keeps the channel it could not read: only the weights it changed differ.
         let edited: serde_json::Value = serde_json::from_slice(&std::fs::read(o("gltf")).unwrap()).unwrap();
         let channels = edited["animations"][0]["channels"].as_array().unwrap();
