@@ -69,7 +69,7 @@ fn main() {
             let sample = orthoblend::sample::generate(1).expect("sample");
             let layout = orthoblend::sample::rebind(&sample, &read.mesh, 0..6706);
             let path = dir.join("ict.toml");
-            std::fs::write(&path, layout.to_toml()).expect("layout");
+            orthoblend::output::atomically(|out| out.write(&path, layout.to_toml().as_bytes())).expect("layout");
             (ict, path)
         }
         Err(_) => {

@@ -57,6 +57,23 @@ fn bad_input_exits_2_with_one_line_naming_the_file() {
 }
 
 #[test]
+fn a_bad_option_value_is_one_line_and_other_usage_errors_keep_clap_usage() {
+    let take = sample("take.c3d");
+    for args in [
+        vec!["convert".into(), take.clone(), "".into()],
+        vec!["preview".into(), sample("face.glb"), "-o".into(), "".into()],
+        vec!["vat".into(), sample("face.glb"), "-o".into(), "x.exr".into(), "--rate".into(), "fast".into()],
+    ] {
+        let out = orthoblend().args(&args).assert().code(2).get_output().clone();
+        let err = String::from_utf8(out.stderr).unwrap();
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("orthoblend: "), "{err}");
+    }
+    let out = orthoblend().arg("bogus").assert().code(2).get_output().clone();
+    assert!(String::from_utf8(out.stderr).unwrap().contains("Usage:"));
+}
+
+#[test]
 fn convert_between_formats_and_stabilize() {
     let dir = tempfile::tempdir().unwrap();
     let trc = dir.path().join("t.trc");
