@@ -93,7 +93,13 @@ impl Outputs {
             Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let mut name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        // Room for the suffix under a 255-byte file name limit, whatever the destination's length.
+        let mut cut = name.len().min(96);
+        while !name.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        name.truncate(cut);
         let n = TEMPORARIES.fetch_add(1, Ordering::Relaxed);
         let temp = dir.join(format!(".{name}.{}-{n}.orthoblend-tmp", std::process::id()));
         let file =
@@ -285,6 +291,15 @@ mod tests {
         out.write(&input, b"edited").unwrap();
         out.commit().unwrap();
         assert_eq!(std::fs::read_to_string(&input).unwrap(), "edited");
+    }
+
+    #[test]
+    fn a_destination_name_at_the_length_limit_is_written() {
+        let d = scratch("long");
+        let name = format!("{}.glb", "\u{e9}".repeat(125));
+        assert_eq!(name.len(), 254);
+        atomically(|out| out.write(&d.join(&name), b"asset")).unwrap();
+        assert_eq!(entries(&d), [name]);
     }
 
     #[test]
