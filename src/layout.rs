@@ -743,6 +743,24 @@ components = 1
     }
 
     #[test]
+    fn deep_chains_and_long_cycles_are_validated_without_recursion() {
+        // 20,000 nested nodes: a recursive walk would overflow the stack, and counting lines from
+        // the start of the file for every entry made validation quadratic.
+        let nodes = |n: usize, child: &dyn Fn(usize) -> String| {
+            let mut s = String::from("[[region]]\nname = \"a\"\nmarkers = [\"M\"]\ncomponents = 1\n");
+            for i in 0..n {
+                s += &format!("[[node]]\nname = \"n{i}\"\nchildren = [\"{}\"]\ncomponents = 1\n", child(i));
+            }
+            s
+        };
+        let chain = parse(&nodes(20_000, &|i| if i == 0 { "a".into() } else { format!("n{}", i - 1) })).unwrap();
+        assert_eq!(chain.nodes.len(), 20_000);
+        assert_eq!(chain.nodes.last().unwrap().name, "n19999", "children come before parents");
+        let e = err(&nodes(16_000, &|i| format!("n{}", (i + 1) % 16_000)));
+        assert!(e.contains("is part of a cycle") && e.contains("line "), "{e}");
+    }
+
+    #[test]
     fn resolve_checks_labels_against_the_take() {
         let l = parse(GOOD).unwrap();
         let labels = ["H1", "H2", "H3", "U1", "U2", "L1", "L2", "X"].map(String::from).to_vec();

@@ -332,18 +332,7 @@ fn refusals_about_the_data_name_the_files() {
     std::fs::write(&mesh, "v 0 0 0\nv 1 0 0\nv 0 1 0\n").unwrap();
     let out = dir.path().join("face.glb");
     let samples = common::root().join("samples");
-    let run = assert_cmd::Command::cargo_bin("orthoblend")
-        .unwrap()
-        .args(["-q", "build", "--mocap"])
-        .arg(samples.join("take.c3d"))
-        .arg("--mesh")
-        .arg(&mesh)
-        .arg("--layout")
-        .arg(samples.join("layout.toml"))
-        .arg("-o")
-        .arg(&out)
-        .assert()
-        .code(2);
+    let run = common::build_command(&samples.join("take.c3d"), &mesh, &out).assert().code(2);
     let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
     assert!(err.contains("points.obj") && err.contains("face.glb"), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");

@@ -53,6 +53,18 @@ def add_analog(src, out):
     c.write(out)
 
 
+def compare_points(pa, pb, mismatches):
+    # Our reader takes a sample at exactly (0, 0, 0) for a gap, as most vendors mean it.
+    if pa.shape != pb.shape:
+        mismatches.append(f"points {pa.shape} became {pb.shape}")
+        return
+    gap = np.isnan(pa).any(axis=0) | (pa == 0).all(axis=0)
+    if not (np.isnan(pb).all(axis=0) == gap).all():
+        mismatches.append("gaps moved")
+    elif not np.allclose(pa[:, ~gap], pb[:, ~gap], rtol=1e-6, atol=1e-4):
+        mismatches.append("points differ")
+
+
 def main(src, out, points=True):
     a, b = ezc3d.c3d(src), ezc3d.c3d(out)
     mismatches = []
@@ -86,18 +98,8 @@ def main(src, out, points=True):
         mismatches.append("header events differ")
     elif not np.allclose(ea["events_time"], eb["events_time"], rtol=1e-6):
         mismatches.append("header event times differ")
-    # Points: our reader takes a sample at exactly (0, 0, 0) for a gap, as most vendors mean it.
-    pa, pb = a["data"]["points"][:3], b["data"]["points"][:3]
-    if not points:
-        pass
-    elif pa.shape != pb.shape:
-        mismatches.append(f"points {pa.shape} became {pb.shape}")
-    else:
-        gap = np.isnan(pa).any(axis=0) | (pa == 0).all(axis=0)
-        if not (np.isnan(pb).all(axis=0) == gap).all():
-            mismatches.append("gaps moved")
-        elif not np.allclose(pa[:, ~gap], pb[:, ~gap], rtol=1e-6, atol=1e-4):
-            mismatches.append("points differ")
+    if points:
+        compare_points(a["data"]["points"][:3], b["data"]["points"][:3], mismatches)
     print(json.dumps({"mismatches": mismatches, "parameters": params, "analog_samples": int(aa.size),
                       "events": int(ea["size"])}))
 

@@ -146,17 +146,7 @@ fn reconstruct_carries_the_original_captures_analog_data() {
     let samples = common::root().join("samples");
     let glb = dir.path().join("face.glb");
     let bin = || assert_cmd::Command::cargo_bin("orthoblend").unwrap();
-    bin()
-        .args(["-q", "build", "--mocap"])
-        .arg(&capture)
-        .arg("--mesh")
-        .arg(samples.join("face.obj"))
-        .arg("--layout")
-        .arg(samples.join("layout.toml"))
-        .arg("-o")
-        .arg(&glb)
-        .assert()
-        .success();
+    common::build_command(&capture, &samples.join("face.obj"), &glb).assert().success();
     let rec = dir.path().join("rec.c3d");
     bin().arg("reconstruct").arg(&glb).arg("-o").arg(&rec).arg("--capture").arg(&capture).assert().success();
     let cmp = Command::new(&python).arg(&script).arg(&capture).arg(&rec).arg("--no-points").output().unwrap();

@@ -287,18 +287,7 @@ fn build_with_a_still_part(dir: &Path) -> PathBuf {
     std::fs::write(&mesh, obj).unwrap();
     std::fs::copy(samples.join("face.mtl"), dir.join("face.mtl")).unwrap();
     let out = dir.join("still.glb");
-    assert_cmd::Command::cargo_bin("orthoblend")
-        .unwrap()
-        .args(["-q", "build", "--mocap"])
-        .arg(samples.join("take.c3d"))
-        .arg("--mesh")
-        .arg(&mesh)
-        .arg("--layout")
-        .arg(samples.join("layout.toml"))
-        .arg("-o")
-        .arg(&out)
-        .assert()
-        .success();
+    common::build_command(&samples.join("take.c3d"), &mesh, &out).assert().success();
     out
 }
 

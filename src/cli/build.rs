@@ -112,9 +112,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let layout = Layout::read(&a.layout)?;
     let take = super::read_take(&a.mocap, &a.read.options(layout.mocap_units), ui, true)?.take;
     let mesh = orthoblend::mesh::obj::read(&a.mesh)?;
-    for w in &mesh.warnings {
-        ui.note(&format!("{}: {w}", a.mesh.display()));
-    }
+    ui.notes(&a.mesh, &mesh.warnings);
     let mut out = Outputs::protecting(
         [a.mocap.as_path(), a.layout.as_path()].into_iter().chain(mesh.files.iter().map(|p| p.as_path())),
     );

@@ -66,9 +66,7 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
     }
     let model = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?;
     let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model)?;
-    for w in &imported.warnings {
-        ui.note(&format!("{}: {w}", a.input.display()));
-    }
+    ui.notes(&a.input, &imported.warnings);
     let opts = a.propagation.propagate.then(|| a.propagation.options());
     let (track, report) = super::naming(edit::edit(&imported, &ops, opts.as_ref()), || a.input.display().to_string())?;
     let mut out = Outputs::protecting(imported.source.files.iter().map(|p| p.as_path()).chain(a.model.as_deref()));

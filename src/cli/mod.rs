@@ -107,6 +107,13 @@ impl Ui {
             eprintln!("orthoblend: warning: {msg}");
         }
     }
+
+    /// The notes a reader returned about `path`, one line each.
+    pub fn notes(&self, path: &std::path::Path, notes: &[String]) {
+        for n in notes {
+            self.note(&format!("{}: {n}", path.display()));
+        }
+    }
 }
 
 /// A bad value (`-o ""`, `--rate x`) is one line naming the option; other usage errors keep
@@ -200,8 +207,8 @@ pub fn read_take(
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
-    for w in loaded.warnings.iter().filter(|_| notes) {
-        ui.note(&format!("{}: {w}", path.display()));
+    if notes {
+        ui.notes(path, &loaded.warnings);
     }
     Ok(loaded)
 }

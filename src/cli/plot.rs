@@ -35,9 +35,7 @@ pub struct Args {
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let (width, height) = a.size.as_deref().map(render::parse_size).transpose()?.unwrap_or((1400, 0));
     let posed = Posed::load(&a.input, a.animation.as_deref())?;
-    for n in &posed.notes {
-        ui.note(&format!("{}: {n}", a.input.display()));
-    }
+    ui.notes(&a.input, &posed.notes);
     let other = a.compare.as_deref().map(|p| Posed::load(p, a.animation.as_deref())).transpose()?;
     let name = |p: &std::path::Path| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let title = match &a.compare {

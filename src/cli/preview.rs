@@ -58,9 +58,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let (width, height) = a.size.as_deref().map(render::parse_size).transpose()?.unwrap_or(default);
     let opts = PreviewOptions { width, height, markers: !a.no_markers, labels: a.labels };
     let posed = Posed::load(&a.input, a.animation.as_deref())?;
-    for n in &posed.notes {
-        ui.note(&format!("{}: {n}", a.input.display()));
-    }
+    ui.notes(&a.input, &posed.notes);
     let picture = if a.blendshapes {
         render::blendshape_sheet(&posed, &render::sheet_title(&a.input), &opts)
     } else {

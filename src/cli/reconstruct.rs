@@ -79,9 +79,7 @@ impl PropagationArgs {
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let model = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?;
     let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model.clone())?;
-    for w in &imported.warnings {
-        ui.note(&format!("{}: {w}", a.input.display()));
-    }
+    ui.notes(&a.input, &imported.warnings);
     let m = &imported.matching;
     if !m.missing.is_empty() {
         ui.note(&format!("the asset has no targets for {} (their weights are 0)", m.missing.join(", ")));

@@ -40,9 +40,7 @@ pub struct Args {
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let posed = Posed::load(&a.input, a.animation.as_deref())?;
-    for n in &posed.notes {
-        ui.note(&format!("{}: {n}", a.input.display()));
-    }
+    ui.notes(&a.input, &posed.notes);
     let bar = ui.progress(2, "baking");
     let opts = VatOptions {
         rate: a.rate,

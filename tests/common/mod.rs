@@ -80,13 +80,18 @@ pub fn build_sample(out: &std::path::Path, extra: &[&str]) {
 /// The `orthoblend -q build` command over the sample, writing `out`, for more arguments.
 pub fn build_sample_command(out: &std::path::Path) -> assert_cmd::Command {
     let dir = root().join("samples");
+    build_command(&dir.join("take.c3d"), &dir.join("face.obj"), out)
+}
+
+/// The `orthoblend -q build` command of `mocap` on `mesh` with the sample's layout, writing `out`.
+pub fn build_command(mocap: &std::path::Path, mesh: &std::path::Path, out: &std::path::Path) -> assert_cmd::Command {
     let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
     c.args(["-q", "build", "--mocap"])
-        .arg(dir.join("take.c3d"))
+        .arg(mocap)
         .arg("--mesh")
-        .arg(dir.join("face.obj"))
+        .arg(mesh)
         .arg("--layout")
-        .arg(dir.join("layout.toml"))
+        .arg(root().join("samples/layout.toml"))
         .arg("-o")
         .arg(out);
     c

@@ -49,7 +49,7 @@ impl C3dExtras {
         frames: usize,
         rate: f64,
     ) -> C3dExtras {
-        let groups = params.order.clone();
+        let groups = params.groups.clone();
         let params = params.params.iter().map(|q| Param { data: q.intel(p), ..q.clone() }).collect();
         let mut events = header[298..512].to_vec();
         let u16_at = |e: &mut [u8], at: usize| {

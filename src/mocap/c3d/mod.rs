@@ -4,15 +4,16 @@
 //! big-endian), integer data scaled by `POINT:SCALE` and float data (negative scale), and frame
 //! counts past 65,535 (`TRIAL:ACTUAL_START_FIELD`/`ACTUAL_END_FIELD`, `POINT:FRAMES` stored as
 //! float, `POINT:LONG_FRAMES`). A sample is a gap when its residual word is negative, a coordinate
-//! is not finite, or all three coordinates are exactly zero. Analog data is skipped. The file is
-//! read in chunks straight into the take, so the peak memory is the take itself; the header's
-//! claimed data size is checked against the file size before anything is allocated.
+//! is not finite, or all three coordinates are exactly zero. The points are read in chunks
+//! straight into the take, so the peak memory is the take itself; the header's claimed data size
+//! is checked against the file size before anything is allocated. Analog samples, parameters and
+//! the header's events are kept beside the take ([`C3dExtras`]).
 //!
 //! The writer produces Intel float files, residual -1 for gaps, with `POINT:LABELS` (and
-//! `LABELS2`, ... beyond 255 markers), `UNITS`, `RATE` and frame counts past 65,535.
+//! `LABELS2`, ... beyond 255 markers), `UNITS`, `RATE` and frame counts past 65,535, and with a
+//! source file's extras carries everything else it had.
 
 use rayon::prelude::*;
-use std::collections::HashMap;
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::Path;
@@ -121,7 +122,7 @@ pub struct C3dInfo {
     pub processor: Processor,
     /// `POINT:SCALE` (negative: float data).
     pub scale: f32,
-    /// Analog samples stored per point frame (skipped by the reader).
+    /// Analog words stored per point frame.
     pub analog_words_per_frame: usize,
     /// Byte offset of the data section.
     pub data_offset: u64,
@@ -205,8 +206,8 @@ struct Group {
 
 /// The parsed parameter section.
 struct Params {
-    groups: HashMap<i8, String>,
-    order: Vec<Group>,
+    /// In file order; a group id defined twice keeps its last definition.
+    groups: Vec<Group>,
     params: Vec<Param>,
 }
 
@@ -214,15 +215,14 @@ impl Params {
     fn get(&self, group: &str, name: &str) -> Option<&Param> {
         self.params.iter().find(|p| {
             p.name.eq_ignore_ascii_case(name)
-                && self.groups.get(&p.group).is_some_and(|g| g.eq_ignore_ascii_case(group))
+                && self.groups.iter().any(|g| g.id == p.group && g.name.eq_ignore_ascii_case(group))
         })
     }
 }
 
 fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &mut Vec<String>) -> Result<Params> {
     let bad = |at: usize, msg: String| Error::format(path, Location::Byte(base + at as u64), msg);
-    let mut groups = HashMap::new();
-    let mut order = Vec::new();
+    let mut groups: Vec<Group> = Vec::new();
     let mut params = Vec::new();
     let mut pos = 4usize;
     // A description is a length byte and that many characters; one cut off is kept short.
@@ -253,9 +253,10 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
             // -128 names no parameter id (those are 1..=127).
             warnings.push(format!("group '{quoted}' at byte {} has id -128; it is ignored", base + pos as u64));
         } else if gid < 0 {
-            let upper = name.trim().to_ascii_uppercase();
-            if groups.insert(-gid, upper.clone()).is_none() {
-                order.push(Group { id: -gid, name: upper, stored: name.clone(), desc: desc(body) });
+            let g = Group { id: -gid, name: name.trim().to_ascii_uppercase(), stored: name.clone(), desc: desc(body) };
+            match groups.iter_mut().find(|o| o.id == g.id) {
+                Some(old) => *old = g,
+                None => groups.push(g),
             }
         } else {
             if body + 2 > region.len() {
@@ -305,7 +306,7 @@ fn parse_params(path: &Path, region: &[u8], base: u64, p: Processor, warnings: &
         }
         pos = to as usize;
     }
-    Ok(Params { groups, order, params })
+    Ok(Params { groups, params })
 }
 
 /// Header and parameters of a file, all that is needed to read its point data.
@@ -553,7 +554,7 @@ fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<S
     }
     labels.truncate(points);
 
-    let mut group_names: Vec<String> = params.groups.values().cloned().collect();
+    let mut group_names: Vec<String> = params.groups.iter().map(|g| g.name.clone()).collect();
     group_names.sort();
     Ok(Layout {
         info: C3dInfo { processor, scale, analog_words_per_frame: analog_words, data_offset, groups: group_names },
