@@ -1,6 +1,6 @@
 //! The paper's editing operations on weight curves, without a DCC tool: frame-level (`set`,
 //! `offset`, `scale` over a time range) and sequence-level (`key`: move or insert a control
-//! point), applied in order to an asset's weight track, optionally followed by propagation
+//! point; `delete`: take one out of a curve), applied in order to an asset's weight track, optionally followed by propagation
 //! through the hierarchy with locked regions.
 //!
 //! Operations act on the track's keys. On a LINEAR track written by `build` there is a key per
@@ -63,6 +63,15 @@ pub enum Op {
         /// Weight (sigmas).
         value: f64,
     },
+    /// `NAME@T`: the curve of one blendshape no longer passes through its key at `T`; the key's
+    /// value becomes what the neighbouring keys give there. The key time stays, as the track's
+    /// other curves share it.
+    Delete {
+        /// The blendshape.
+        name: String,
+        /// Time of the key (s).
+        time: f64,
+    },
 }
 
 fn number(s: &str, what: &str, spec: &str) -> Result<f64> {
@@ -74,8 +83,17 @@ fn number(s: &str, what: &str, spec: &str) -> Result<f64> {
 }
 
 impl Op {
-    /// Parses the argument of `--set`, `--offset` or `--scale` (`kind`), or of `--key`.
+    /// The command-line flags that give this operation to `orthoblend edit`.
+    pub const KINDS: [&'static str; 5] = ["set", "offset", "scale", "key", "delete"];
+
+    /// Parses the argument of `--set`, `--offset` or `--scale` (`kind`), of `--key` or of
+    /// `--delete`.
     pub fn parse(kind: &str, spec: &str) -> Result<Op> {
+        if kind == "delete" {
+            let (name, time) =
+                spec.split_once('@').ok_or_else(|| Error::Invalid(format!("'{spec}': expected NAME@TIME")))?;
+            return Ok(Op::Delete { name: name.trim().to_string(), time: number(time, "time", spec)? });
+        }
         if kind == "key" {
             let (lhs, value) =
                 spec.split_once('=').ok_or_else(|| Error::Invalid(format!("'{spec}': expected NAME@TIME=VALUE")))?;
@@ -116,10 +134,12 @@ impl Op {
     }
 }
 
-impl fmt::Display for Op {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+impl Op {
+    /// The flag (without `--`) and its argument, as [`Op::parse`] reads them back exactly.
+    pub fn spec(&self) -> (&'static str, String) {
         match self {
-            Op::Key { name, time, value } => write!(f, "key {name}@{time}={value}"),
+            Op::Key { name, time, value } => ("key", format!("{name}@{time}={value}")),
+            Op::Delete { name, time } => ("delete", format!("{name}@{time}")),
             Op::Range { pattern, action, range } => {
                 let (k, v) = match action {
                     Action::Set(v) => ("set", v),
@@ -127,9 +147,16 @@ impl fmt::Display for Op {
                     Action::Scale(v) => ("scale", v),
                 };
                 let end = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
-                write!(f, "{k} {pattern}={v}@{}..{}", end(range.start), end(range.end))
+                (k, format!("{pattern}={v}@{}..{}", end(range.start), end(range.end)))
             }
         }
+    }
+}
+
+impl fmt::Display for Op {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (kind, spec) = self.spec();
+        write!(f, "{kind} {spec}")
     }
 }
 
@@ -138,7 +165,7 @@ impl FromStr for TimeRange {
     fn from_str(s: &str) -> Result<TimeRange> {
         match Op::parse("set", &format!("x=0@{s}"))? {
             Op::Range { range, .. } => Ok(range),
-            Op::Key { .. } => Err(Error::Invalid(format!("'{s}' is not a time range"))),
+            _ => Err(Error::Invalid(format!("'{s}' is not a time range"))),
         }
     }
 }
@@ -229,17 +256,63 @@ fn retangent(t: &mut Track, c: usize, ks: impl Iterator<Item = usize>) {
     }
 }
 
+/// The value of channel `c` at key `k`'s time on the curve through the other keys: the
+/// neighbours' interpolation (on CUBICSPLINE the Catmull-Rom segment between them), or the one
+/// neighbour's value at either end.
+fn without_key(t: &Track, k: usize, c: usize) -> f64 {
+    let n = t.times.len();
+    let v = |k: usize| t.values[at(t, k, 1, c)] as f64;
+    if n < 2 {
+        return v(k);
+    }
+    if k == 0 || k == n - 1 {
+        return v(if k == 0 { 1 } else { n - 2 });
+    }
+    let (a, b) = (k - 1, k + 1);
+    let (ta, tb) = (t.times[a] as f64, t.times[b] as f64);
+    let s = (t.times[k] as f64 - ta) / (tb - ta);
+    match t.interpolation {
+        Interpolation::Step => v(a),
+        Interpolation::Linear => v(a) + s * (v(b) - v(a)),
+        Interpolation::CubicSpline => {
+            // The neighbours' Catmull-Rom tangents as if key k were not there.
+            let (pa, nb) = (a.saturating_sub(1), (b + 1).min(n - 1));
+            let slope = |i: usize, j: usize| (v(j) - v(i)) / (t.times[j] as f64 - t.times[i] as f64);
+            let h = tb - ta;
+            let (ma, mb) = (slope(pa, b) * h, slope(a, nb) * h);
+            let (s2, s3) = (s * s, s * s * s);
+            (2.0 * s3 - 3.0 * s2 + 1.0) * v(a)
+                + (s3 - 2.0 * s2 + s) * ma
+                + (-2.0 * s3 + 3.0 * s2) * v(b)
+                + (s3 - s2) * mb
+        }
+    }
+}
+
+fn channel(names: &[String], name: &str) -> Result<usize> {
+    names.iter().position(|n| n == name).ok_or_else(|| Error::Invalid(format!("no blendshape '{name}' in the asset")))
+}
+
 /// Applies one operation to a track over targets `names`. Returns how many key values changed.
 pub fn apply(t: &mut Track, names: &[String], op: &Op) -> Result<usize> {
     match op {
         Op::Key { name, time, value } => {
-            let c = names
-                .iter()
-                .position(|n| n == name)
-                .ok_or_else(|| Error::Invalid(format!("no blendshape '{name}' in the asset")))?;
+            let c = channel(names, name)?;
             let k = key_at(t, *time);
             let i = at(t, k, 1, c);
             t.values[i] = *value as f32;
+            retangent(t, c, k.saturating_sub(1)..k + 2);
+            Ok(1)
+        }
+        Op::Delete { name, time } => {
+            let c = channel(names, name)?;
+            let k = t.times.partition_point(|&x| (x as f64) < time - 1e-6);
+            if k >= t.times.len() || (t.times[k] as f64 - time).abs() > 1e-6 {
+                return Err(Error::Invalid(format!("'{name}' has no key at {time} s")));
+            }
+            let value = without_key(t, k, c);
+            let i = at(t, k, 1, c);
+            t.values[i] = value as f32;
             retangent(t, c, k.saturating_sub(1)..k + 2);
             Ok(1)
         }
@@ -387,6 +460,38 @@ mod tests {
         apply(&mut t, &names, &Op::parse("scale", "b_1=2").unwrap()).unwrap();
         assert_eq!(t.values, vec![0.0, 2.0, 11.0, 2.0, 12.0, 2.0, 3.0, 2.0]);
         assert!(apply(&mut t, &names, &Op::parse("set", "c_*=0").unwrap()).is_err());
+    }
+
+    #[test]
+    fn a_deleted_key_follows_its_neighbours_and_specs_read_back() {
+        let names = vec!["a_1".to_string(), "b_1".to_string()];
+        let mut t = linear();
+        apply(&mut t, &names, &Op::parse("set", "a_1=5@1..1").unwrap()).unwrap();
+        apply(&mut t, &names, &Op::parse("delete", "a_1@1").unwrap()).unwrap();
+        assert_eq!(t, linear());
+        assert!(apply(&mut t, &names, &Op::parse("delete", "a_1@1.5").unwrap()).is_err());
+        for (kind, spec) in [("set", "jaw_*=0.25@1.5.."), ("key", "jaw_1@0.125=-2"), ("delete", "jaw_2@0.3")] {
+            let op = Op::parse(kind, spec).unwrap();
+            let (k, s) = op.spec();
+            assert_eq!((k, Op::parse(k, &s).unwrap()), (kind, op));
+        }
+    }
+
+    #[test]
+    fn a_deleted_cubic_key_leaves_a_smooth_curve_through_its_neighbours() {
+        // A cubic track on y = t (tangent 1): raise the middle key, then delete it.
+        let mut t = Track {
+            times: vec![0.0, 1.0, 2.0],
+            interpolation: Interpolation::CubicSpline,
+            width: 1,
+            values: vec![1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 2.0, 1.0],
+        };
+        let names = vec!["a_1".to_string()];
+        apply(&mut t, &names, &Op::Key { name: "a_1".into(), time: 1.0, value: 4.0 }).unwrap();
+        apply(&mut t, &names, &Op::Delete { name: "a_1".into(), time: 1.0 }).unwrap();
+        let mut x = [0.0];
+        t.eval(1.0, &mut x);
+        assert!((x[0] - 1.0).abs() < 1e-6, "the curve through its neighbours' line: {}", x[0]);
     }
 
     #[test]

@@ -6,8 +6,8 @@
 //! the mesh into morph targets and [`gltf`] writes the asset. Back the other way, [`gltf`] reads
 //! an (edited) asset, [`edit`] changes weight curves, [`reconstruct`] propagates edits and
 //! rebuilds the mocap, and [`diff`] compares two assets by meaning. [`render`] draws previews,
-//! contact sheets and weight plots, and [`vat`] bakes vertex animation textures. See `docs/` for the method
-//! and the file formats.
+//! contact sheets and weight plots, and [`vat`] bakes vertex animation textures; [`studio`] serves the interactive editor. See
+//! `docs/` for the method and the file formats.
 #![deny(missing_docs)]
 
 pub mod build;
@@ -24,6 +24,7 @@ pub mod output;
 pub mod reconstruct;
 pub mod render;
 pub mod sample;
+pub mod studio;
 pub mod vat;
 
 pub use error::{Error, Location, Result};

@@ -85,6 +85,11 @@ pub fn frame_count(imported: &Imported, rate: f64) -> Result<usize> {
 /// The face's weights (sigmas, model order; 0 for blendshapes the asset lacks) at `frames`
 /// frame times of `rate`.
 pub fn sample(imported: &Imported, rate: f64, frames: usize) -> Weights {
+    sample_track(imported, &imported.weights, rate, frames)
+}
+
+/// As [`sample`], for a weight track over the asset's targets other than its own (an edit).
+pub fn sample_track(imported: &Imported, track: &Track, rate: f64, frames: usize) -> Weights {
     let names = imported.model.model.blendshape_names();
     let index: Vec<Option<usize>> = names.iter().map(|n| imported.names.iter().position(|x| x == n)).collect();
     let n = names.len();
@@ -92,7 +97,7 @@ pub fn sample(imported: &Imported, rate: f64, frames: usize) -> Weights {
     values.par_chunks_mut(n.max(1)).enumerate().for_each_init(
         || vec![0.0; imported.names.len()],
         |w_asset, (f, out)| {
-            imported.weights.eval(f as f64 / rate, w_asset);
+            track.eval(f as f64 / rate, w_asset);
             for (o, i) in out.iter_mut().zip(&index) {
                 *o = i.map_or(0.0, |i| w_asset[i] as f32);
             }

@@ -33,6 +33,10 @@ pub struct Args {
     /// Move or insert a control point: `NAME@TIME=VALUE`.
     #[arg(long, value_name = "SPEC")]
     key: Vec<String>,
+    /// Take a control point out of one curve: `NAME@TIME` (the curve then follows its
+    /// neighbours there).
+    #[arg(long, value_name = "SPEC")]
+    delete: Vec<String>,
     /// The animation to edit (default: the one that drives the face's weights).
     #[arg(long)]
     animation: Option<String>,
@@ -49,7 +53,9 @@ pub struct Args {
 /// The operations in command-line order, whatever flag each came from.
 fn ordered(a: &Args, matches: &clap::ArgMatches) -> Result<Vec<Op>> {
     let mut ops = Vec::new();
-    for (kind, specs) in [("set", &a.set), ("offset", &a.offset), ("scale", &a.scale), ("key", &a.key)] {
+    for (kind, specs) in
+        [("set", &a.set), ("offset", &a.offset), ("scale", &a.scale), ("key", &a.key), ("delete", &a.delete)]
+    {
         let at = matches.indices_of(kind).map(|i| i.collect::<Vec<_>>()).unwrap_or_default();
         for (i, spec) in specs.iter().enumerate() {
             ops.push((at.get(i).copied().unwrap_or(usize::MAX), Op::parse(kind, spec)?));
@@ -62,7 +68,10 @@ fn ordered(a: &Args, matches: &clap::ArgMatches) -> Result<Vec<Op>> {
 pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
     let ops = ordered(&a, matches)?;
     if ops.is_empty() && !a.propagation.propagate {
-        return Err(orthoblend::Error::Invalid("nothing to do: give --set, --offset, --scale or --key".into()).into());
+        return Err(orthoblend::Error::Invalid(
+            "nothing to do: give --set, --offset, --scale, --key or --delete".into(),
+        )
+        .into());
     }
     let model = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?;
     let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model)?;

@@ -10,6 +10,7 @@ mod plot;
 mod preview;
 mod reconstruct;
 mod sample;
+mod studio;
 mod vat;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -60,6 +61,9 @@ enum Command {
     Plot(plot::Args),
     /// Bake a vertex animation texture (float32 EXR) with a JSON sidecar for engine shaders.
     Vat(vat::Args),
+    /// Edit an asset interactively in a local web page: sliders, curves, locks and live
+    /// propagation; saves what `orthoblend edit` would write.
+    Studio(studio::Args),
 }
 
 /// How to read a mocap input when the file does not say everything itself.
@@ -164,6 +168,7 @@ pub fn main() -> ExitCode {
         Command::Preview(a) => preview::run(a, &ui),
         Command::Plot(a) => plot::run(a, &ui),
         Command::Vat(a) => vat::run(a, &ui),
+        Command::Studio(a) => studio::run(a, &ui),
     };
     match result {
         Ok(code) => code,

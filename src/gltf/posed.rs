@@ -375,6 +375,12 @@ impl Posed {
         Some(p)
     }
 
+    /// Each vertex's representative among the vertices that share its rest position (the
+    /// lowest index), for smooth normals across UV seams.
+    pub fn weld(&self) -> &[u32] {
+        &self.weld
+    }
+
     /// Applies a matrix to points.
     pub fn apply(m: &Matrix4<f64>, points: &[f32]) -> Vec<f32> {
         transform(m, points, 1.0)

@@ -1,0 +1,552 @@
+//! One editing session: the asset, the operations so far and the propagation settings, with
+//! undo and redo. The session's result is always `edit::edit` of its operations, so what the
+//! studio saves is what `orthoblend edit` writes given the same operations (the session's
+//! [`Session::command`]).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::edit::{self, EditReport, Op};
+use crate::error::{Error, Result};
+use crate::gltf::{Imported, Interpolation, Posed, Track};
+use crate::mocap::Format;
+use crate::model::Estimator;
+use crate::output::Outputs;
+use crate::reconstruct::{self, PropagateOptions};
+
+/// How edits propagate: the options of `edit --propagate`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Propagate the edits through the hierarchy.
+    pub propagate: bool,
+    /// How each node re-estimates the edit.
+    pub estimator: Estimator,
+    /// Regions locked in place while propagating (`--constrain`).
+    pub locked: Vec<String>,
+    /// A weight that moves by more than this (sigmas) is an edit (`--edit-tolerance`).
+    pub tolerance: f64,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { propagate: false, estimator: Estimator::Projection, locked: Vec::new(), tolerance: 1e-3 }
+    }
+}
+
+/// What undo and redo step through.
+#[derive(Debug, Clone, PartialEq)]
+struct State {
+    ops: Vec<Op>,
+    settings: Settings,
+}
+
+/// An operation as the page and the command line spell it: `kind` is the flag of
+/// `orthoblend edit` without `--`, `spec` its argument.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OpSpec {
+    /// `set`, `offset`, `scale`, `key` or `delete`.
+    pub kind: String,
+    /// The flag's argument, e.g. `jaw_1=2@1.5..2`.
+    pub spec: String,
+}
+
+/// A region of the model, for the page's list.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegionInfo {
+    /// Region name.
+    pub name: String,
+    /// Its blendshapes, `<region>_<k>`, as indices into the asset's targets (`None`: the asset
+    /// has no such target).
+    pub blendshapes: Vec<(String, Option<usize>)>,
+    /// Its markers.
+    pub markers: Vec<String>,
+}
+
+/// What the page needs to lay itself out, besides the binary arrays.
+#[derive(Debug, Clone, Serialize)]
+pub struct Info {
+    /// The asset edited.
+    pub input: PathBuf,
+    /// The reference the captured values come from, when given.
+    pub reference: Option<PathBuf>,
+    /// The asset's target names, in target order (the columns of the weight arrays).
+    pub names: Vec<String>,
+    /// The model's regions.
+    pub regions: Vec<RegionInfo>,
+    /// Hierarchy nodes: name and the regions under each.
+    pub nodes: Vec<(String, Vec<String>)>,
+    /// Frames of the timeline (the capture's rate over the animation).
+    pub frames: usize,
+    /// The capture's rate (Hz).
+    pub rate: f64,
+    /// Vertices, triangles and markers of the mesh arrays.
+    pub vertices: usize,
+    /// Triangles.
+    pub triangles: usize,
+    /// Marker points (0 when the asset has none).
+    pub markers: usize,
+    /// Whether the head node is animated.
+    pub head_motion: bool,
+    /// The animation edited.
+    pub animation: String,
+    /// What the reader noticed about the file.
+    pub notes: Vec<String>,
+}
+
+/// The session as the page shows it.
+#[derive(Debug, Clone, Serialize)]
+pub struct View {
+    /// Changes whenever the result does.
+    pub version: u64,
+    /// The operations, in order.
+    pub ops: Vec<OpSpec>,
+    /// Propagation settings.
+    pub settings: Settings,
+    /// Whether undo and redo have anything to do.
+    pub can_undo: bool,
+    /// See `can_undo`.
+    pub can_redo: bool,
+    /// The `orthoblend edit` arguments that write the same asset (after the input and `-o`).
+    pub command: Vec<String>,
+    /// What the last edit did.
+    pub report: EditReport,
+}
+
+/// An editing session over one asset.
+pub struct Session {
+    imported: Imported,
+    reference: Option<PathBuf>,
+    posed: Posed,
+    /// The captured weights, `frames x width` sigmas (from the reference when given).
+    original: Vec<f32>,
+    frames: usize,
+    rate: f64,
+    state: State,
+    undo: Vec<State>,
+    redo: Vec<State>,
+    gesture: Option<u64>,
+    result: Track,
+    report: EditReport,
+    version: u64,
+}
+
+impl Session {
+    /// Opens `input` (and `reference`, whose weights are the captured values shown beside the
+    /// edit; default the input's own).
+    pub fn open(input: &Path, reference: Option<&Path>, animation: Option<&str>) -> Result<Session> {
+        let imported = crate::gltf::import(input, animation)?;
+        let posed = Posed::from_source(&imported.source, Some(imported.animation.as_str()).filter(|a| !a.is_empty()))?;
+        let rate = imported.model.model.rate;
+        let frames = reconstruct::frame_count(&imported, rate)?;
+        let original = match reference {
+            None => sample(&imported.weights, frames, rate),
+            Some(r) => {
+                let reference = crate::gltf::import_with_model(r, None, Some(imported.model.clone()))?;
+                let index: Vec<Option<usize>> =
+                    imported.names.iter().map(|n| reference.names.iter().position(|x| x == n)).collect();
+                let theirs = sample(&reference.weights, frames, rate);
+                let (w, wr) = (imported.names.len(), reference.names.len());
+                (0..frames * w).map(|i| index[i % w].map_or(0.0, |j| theirs[(i / w) * wr + j])).collect()
+            }
+        };
+        let state = State { ops: Vec::new(), settings: Settings::default() };
+        let (result, report) = edit::edit(&imported, &[], None)?;
+        Ok(Session {
+            reference: reference.map(Path::to_path_buf),
+            imported,
+            posed,
+            original,
+            frames,
+            rate,
+            state,
+            undo: Vec::new(),
+            redo: Vec::new(),
+            gesture: None,
+            result,
+            report,
+            version: 0,
+        })
+    }
+
+    /// The asset edited.
+    pub fn input(&self) -> &Path {
+        &self.imported.source.path
+    }
+
+    /// The files the session read (the asset, its external buffers, the reference).
+    pub fn inputs(&self) -> Vec<PathBuf> {
+        let mut v = self.imported.source.files.clone();
+        v.extend(self.reference.clone());
+        v
+    }
+
+    /// The page's layout data.
+    pub fn info(&self) -> Info {
+        let m = &self.imported.model.model;
+        let offsets = &m.offsets;
+        let regions = m
+            .regions
+            .iter()
+            .enumerate()
+            .map(|(i, r)| RegionInfo {
+                name: r.name.clone(),
+                blendshapes: (1..=r.components())
+                    .map(|k| {
+                        let n = format!("{}_{k}", r.name);
+                        let at = self.imported.names.iter().position(|x| *x == n);
+                        (n, at)
+                    })
+                    .collect(),
+                markers: m.markers[offsets[i] / 3..offsets[i + 1] / 3].to_vec(),
+            })
+            .collect();
+        let nodes = m
+            .nodes
+            .iter()
+            .map(|n| (n.space.name.clone(), n.space.regions.iter().map(|&r| m.regions[r].name.clone()).collect()))
+            .collect();
+        Info {
+            input: self.input().to_path_buf(),
+            reference: self.reference.clone(),
+            names: self.imported.names.clone(),
+            regions,
+            nodes,
+            frames: self.frames,
+            rate: self.rate,
+            vertices: self.posed.vertices(),
+            triangles: self.posed.triangles.len(),
+            markers: self.posed.markers.as_ref().map_or(0, |p| p.base.len() / 3),
+            head_motion: self.imported.head_rotation.is_some() || self.imported.head_translation.is_some(),
+            animation: self.imported.animation.clone(),
+            notes: self.imported.warnings.clone(),
+        }
+    }
+
+    /// The session as the page shows it.
+    pub fn view(&self) -> View {
+        View {
+            version: self.version,
+            ops: self.state.ops.iter().map(spec).collect(),
+            settings: self.state.settings.clone(),
+            can_undo: !self.undo.is_empty(),
+            can_redo: !self.redo.is_empty(),
+            command: self.command(),
+            report: self.report.clone(),
+        }
+    }
+
+    /// The `orthoblend edit` arguments (after `INPUT -o OUTPUT`) that write what
+    /// [`Session::save`] writes.
+    pub fn command(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        for op in &self.state.ops {
+            let (kind, spec) = op.spec();
+            args.push(format!("--{kind}"));
+            args.push(spec);
+        }
+        let s = &self.state.settings;
+        if s.propagate {
+            args.push("--propagate".into());
+            if !s.locked.is_empty() {
+                args.push("--constrain".into());
+                args.push(s.locked.join(","));
+            }
+            if s.estimator != Estimator::Projection {
+                args.extend(["--estimator".into(), "conditional".into()]);
+            }
+            if s.tolerance != Settings::default().tolerance {
+                args.extend(["--edit-tolerance".into(), s.tolerance.to_string()]);
+            }
+        }
+        args
+    }
+
+    /// Adds an operation. Operations of one `gesture` (a slider drag, a key drag) replace each
+    /// other, so the gesture is one step of undo.
+    pub fn apply(&mut self, op: &OpSpec, gesture: Option<u64>) -> Result<()> {
+        if !Op::KINDS.contains(&op.kind.as_str()) {
+            return Err(Error::Invalid(format!(
+                "unknown operation '{}' (expected one of {})",
+                op.kind,
+                Op::KINDS.join(", ")
+            )));
+        }
+        let parsed = Op::parse(&op.kind, &op.spec)?;
+        let mut next = self.state.clone();
+        let same = gesture.is_some() && gesture == self.gesture && !next.ops.is_empty();
+        match next.ops.last_mut() {
+            Some(last) if same => *last = parsed,
+            _ => next.ops.push(parsed),
+        }
+        self.change(next, !same)?;
+        self.gesture = gesture;
+        Ok(())
+    }
+
+    /// Changes the propagation settings.
+    pub fn set(&mut self, settings: Settings) -> Result<()> {
+        let m = &self.imported.model.model;
+        for r in &settings.locked {
+            m.region(r)?;
+        }
+        if !(settings.tolerance.is_finite() && settings.tolerance >= 0.0) {
+            return Err(Error::Invalid(format!("edit tolerance {} is not a non-negative number", settings.tolerance)));
+        }
+        let mut next = self.state.clone();
+        next.settings = settings;
+        self.gesture = None;
+        if next == self.state {
+            return Ok(());
+        }
+        self.change(next, true)
+    }
+
+    /// Steps back one change; false when there is none.
+    pub fn undo(&mut self) -> Result<bool> {
+        self.step(true)
+    }
+
+    /// Steps forward one undone change; false when there is none.
+    pub fn redo(&mut self) -> Result<bool> {
+        self.step(false)
+    }
+
+    fn step(&mut self, back: bool) -> Result<bool> {
+        self.gesture = None;
+        let popped = if back { self.undo.pop() } else { self.redo.pop() };
+        let Some(target) = popped else { return Ok(false) };
+        let now = self.state.clone();
+        if let Err(e) = self.change(target.clone(), false) {
+            (if back { &mut self.undo } else { &mut self.redo }).push(target);
+            return Err(e);
+        }
+        (if back { &mut self.redo } else { &mut self.undo }).push(now);
+        Ok(true)
+    }
+
+    fn change(&mut self, next: State, record: bool) -> Result<()> {
+        let opts = next.settings.propagate.then(|| PropagateOptions {
+            constrain: next.settings.locked.clone(),
+            estimator: next.settings.estimator,
+            tolerance: next.settings.tolerance,
+        });
+        let (result, report) = edit::edit(&self.imported, &next.ops, opts.as_ref())?;
+        if record {
+            self.undo.push(std::mem::replace(&mut self.state, next));
+            self.redo.clear();
+        } else {
+            self.state = next;
+        }
+        self.result = result;
+        self.report = report;
+        self.version += 1;
+        Ok(())
+    }
+
+    /// The edited weights at every frame, `frames x targets` sigmas.
+    pub fn weights(&self) -> Vec<f32> {
+        sample(&self.result, self.frames, self.rate)
+    }
+
+    /// The captured weights at every frame, `frames x targets` sigmas.
+    pub fn original(&self) -> &[f32] {
+        &self.original
+    }
+
+    /// The edited track's keys for the targets `names`: key times and, per name, the values.
+    pub fn keys(&self, names: &[String]) -> Result<Keys> {
+        let t = &self.result;
+        let cubic = t.interpolation == Interpolation::CubicSpline;
+        let values = names
+            .iter()
+            .map(|n| {
+                let c = self
+                    .imported
+                    .names
+                    .iter()
+                    .position(|x| x == n)
+                    .ok_or_else(|| Error::Invalid(format!("no blendshape '{n}' in the asset")))?;
+                Ok((0..t.times.len())
+                    .map(|k| if cubic { t.values[(k * 3 + 1) * t.width + c] } else { t.values[k * t.width + c] })
+                    .collect())
+            })
+            .collect::<Result<Vec<Vec<f32>>>>()?;
+        Ok(Keys {
+            times: t.times.clone(),
+            interpolation: match t.interpolation {
+                Interpolation::Step => "STEP",
+                Interpolation::Linear => "LINEAR",
+                Interpolation::CubicSpline => "CUBICSPLINE",
+            },
+            values,
+        })
+    }
+
+    /// The mesh, its targets per sigma, the markers and the head motion, as one little-endian
+    /// array of 32-bit words (see [`Session::mesh_layout`] for the parts).
+    pub fn mesh(&self) -> Vec<u8> {
+        let p = &self.posed;
+        let (v, t) = (p.vertices(), p.names.len());
+        // Stored weight = stored(0) + sigma * slope: the mean face and per-sigma deltas.
+        let slope: Vec<f32> = (0..t).map(|i| p.stored(i, 1.0) - p.stored(i, 0.0)).collect();
+        let base = p.positions(&p.mean_weights());
+        let mut out: Vec<u8> = Vec::with_capacity(4 * (v * 3 * (t + 1) + v * 2 + p.triangles.len() * 3));
+        let f32s = |out: &mut Vec<u8>, x: &[f32]| out.extend(x.iter().flat_map(|x| x.to_le_bytes()));
+        let i32s = |out: &mut Vec<u8>, x: &mut dyn Iterator<Item = i32>| out.extend(x.flat_map(|x| x.to_le_bytes()));
+        f32s(&mut out, &base);
+        for (d, s) in p.targets.iter().zip(&slope) {
+            let scaled: Vec<f32> = d.iter().map(|x| x * s).collect();
+            f32s(&mut out, &scaled);
+        }
+        i32s(&mut out, &mut p.triangles.iter().flatten().map(|&i| i as i32));
+        i32s(&mut out, &mut p.weld().iter().map(|&i| i as i32));
+        let regions = self.vertex_regions(&slope);
+        i32s(&mut out, &mut regions.iter().copied());
+        if let Some(m) = &p.markers {
+            let mean = p.marker_positions(&p.mean_weights()).unwrap_or_default();
+            f32s(&mut out, &mean);
+            for (d, s) in m.targets.iter().zip(&slope) {
+                let scaled: Vec<f32> = d.iter().map(|x| x * s).collect();
+                f32s(&mut out, &scaled);
+            }
+            let model = &self.imported.model.model;
+            let region_of = |label: &str| -> i32 {
+                model
+                    .markers
+                    .iter()
+                    .position(|l| l == label)
+                    .and_then(|j| model.offsets.iter().rposition(|&o| o <= j * 3))
+                    .map_or(-1, |r| r as i32)
+            };
+            i32s(&mut out, &mut m.labels.iter().map(|l| region_of(l)));
+        }
+        let head: Vec<f32> = (0..self.frames)
+            .flat_map(|f| {
+                let m = p.head_matrix(Some(f as f64 / self.rate));
+                m.as_slice().iter().map(|&x| x as f32).collect::<Vec<_>>()
+            })
+            .collect();
+        f32s(&mut out, &head);
+        out
+    }
+
+    /// The parts of [`Session::mesh`], in order, with their lengths in words.
+    pub fn mesh_layout(&self) -> Vec<(&'static str, usize)> {
+        let p = &self.posed;
+        let (v, t) = (p.vertices(), p.names.len());
+        let m = p.markers.as_ref().map_or(0, |m| m.base.len() / 3);
+        let mut parts = vec![
+            ("base", v * 3),
+            ("targets", t * v * 3),
+            ("triangles", p.triangles.len() * 3),
+            ("weld", v),
+            ("vertex_regions", v),
+        ];
+        if m > 0 {
+            parts.extend([("marker_base", m * 3), ("marker_targets", t * m * 3), ("marker_regions", m)]);
+        }
+        parts.push(("head", self.frames * 16));
+        parts
+    }
+
+    /// Per vertex, the region whose blendshapes move it most (-1: none moves it noticeably):
+    /// what a click on the face selects.
+    fn vertex_regions(&self, slope: &[f32]) -> Vec<i32> {
+        let p = &self.posed;
+        let v = p.vertices();
+        let mut best = vec![(0f32, -1i32); v];
+        for (r, info) in self.info_regions().iter().enumerate() {
+            let mut score = vec![0f32; v];
+            for &t in info {
+                for (s, d) in score.iter_mut().zip(p.targets[t].chunks_exact(3)) {
+                    let k = slope[t];
+                    *s += (d[0] * k).powi(2) + (d[1] * k).powi(2) + (d[2] * k).powi(2);
+                }
+            }
+            for (b, s) in best.iter_mut().zip(score) {
+                if s > b.0 {
+                    *b = (s, r as i32);
+                }
+            }
+        }
+        let most = best.iter().map(|b| b.0).fold(0f32, f32::max);
+        // A vertex moved by less than 5% of the largest motion belongs to no region.
+        best.iter().map(|&(s, r)| if s > most * 0.05f32.powi(2) { r } else { -1 }).collect()
+    }
+
+    /// Per region, the asset's target indices of its blendshapes.
+    fn info_regions(&self) -> Vec<Vec<usize>> {
+        let m = &self.imported.model.model;
+        m.regions
+            .iter()
+            .map(|r| {
+                (1..=r.components())
+                    .filter_map(|k| {
+                        let n = format!("{}_{k}", r.name);
+                        self.posed.names.iter().position(|x| *x == n)
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// Writes the edited asset to `path` (refusing the inputs unless `in_place`).
+    pub fn save(&self, path: &Path, in_place: bool) -> Result<()> {
+        let mut out = self.outputs(in_place);
+        crate::gltf::write_weights_to(&mut out, &self.imported, &self.result, path)?;
+        out.commit()?;
+        Ok(())
+    }
+
+    /// Writes the edited take as mocap, as `orthoblend reconstruct` of the saved asset does.
+    pub fn export(&self, path: &Path, format: Option<Format>) -> Result<(usize, usize)> {
+        let format = Format::resolve(path, format)?;
+        let weights = reconstruct::sample_track(&self.imported, &self.result, self.rate, self.frames);
+        let take = reconstruct::markers(&self.imported, &weights, self.rate);
+        let mut out = self.outputs(false);
+        crate::mocap::write_to(&mut out, path, &take, Some(format))?;
+        out.commit()?;
+        Ok((take.frames, take.markers()))
+    }
+
+    fn outputs(&self, in_place: bool) -> Outputs {
+        let inputs = self.inputs();
+        let mut out = Outputs::protecting(inputs.iter().map(PathBuf::as_path));
+        out.in_place_flag("in_place");
+        if in_place {
+            out.allow_in_place();
+        }
+        out
+    }
+}
+
+/// Keys of some of the edited track's curves.
+#[derive(Debug, Clone, Serialize)]
+pub struct Keys {
+    /// Key times (s).
+    pub times: Vec<f32>,
+    /// `STEP`, `LINEAR` or `CUBICSPLINE`.
+    pub interpolation: &'static str,
+    /// Per requested name, the value at each key (sigmas).
+    pub values: Vec<Vec<f32>>,
+}
+
+fn spec(op: &Op) -> OpSpec {
+    let (kind, spec) = op.spec();
+    OpSpec { kind: kind.to_string(), spec }
+}
+
+/// A track at every frame of `rate`, `frames x width`.
+fn sample(track: &Track, frames: usize, rate: f64) -> Vec<f32> {
+    let w = track.width;
+    let mut out = vec![0f32; frames * w];
+    let mut v = vec![0.0; w];
+    for (f, row) in out.chunks_exact_mut(w.max(1)).enumerate() {
+        track.eval(f as f64 / rate, &mut v);
+        for (o, x) in row.iter_mut().zip(&v) {
+            *o = *x as f32;
+        }
+    }
+    out
+}

@@ -1,0 +1,370 @@
+//! `orthoblend studio` over real HTTP: the server listens on loopback only, refuses requests
+//! without its token or from another host or origin, answers bad requests with a 4xx and keeps
+//! serving, writes only where it is told, and saves exactly what `orthoblend edit` writes.
+
+mod common;
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+
+/// The sample asset, built once for every test here.
+fn sample() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap().keep();
+        common::build_sample(&dir.join("face.glb"), &[]);
+        dir.join("face.glb")
+    })
+}
+
+/// A running studio on a copy of the sample in its own folder.
+struct Studio {
+    child: Child,
+    port: u16,
+    token: String,
+    dir: tempfile::TempDir,
+}
+
+impl Studio {
+    fn start(extra: &[&str]) -> Studio {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::copy(sample(), dir.path().join("face.glb")).unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_orthoblend"))
+            .args(["-q", "studio", "face.glb", "--port", "0"])
+            .args(extra)
+            .current_dir(dir.path())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        let url = line.trim().to_string();
+        let rest = url.strip_prefix("http://127.0.0.1:").unwrap_or_else(|| panic!("not a loopback address: {url}"));
+        let (port, token) = rest.split_once("/?token=").unwrap();
+        Studio { child, port: port.parse().unwrap(), token: token.to_string(), dir }
+    }
+
+    fn path(&self, name: &str) -> PathBuf {
+        self.dir.path().join(name)
+    }
+
+    /// Sends raw request bytes and returns (status, body).
+    fn raw(&self, request: &[u8]) -> (u16, Vec<u8>) {
+        let mut s = TcpStream::connect(("127.0.0.1", self.port)).unwrap();
+        s.write_all(request).unwrap();
+        let mut reply = Vec::new();
+        s.read_to_end(&mut reply).unwrap();
+        let head_end = reply.windows(4).position(|w| w == b"\r\n\r\n").unwrap_or(reply.len());
+        let head = String::from_utf8_lossy(&reply[..head_end]).to_string();
+        let status = head.split_whitespace().nth(1).and_then(|s| s.parse().ok()).unwrap_or(0);
+        (status, reply[(head_end + 4).min(reply.len())..].to_vec())
+    }
+
+    /// A request with the given target and extra headers; Host is the server's unless given.
+    fn request(&self, method: &str, target: &str, headers: &[(&str, &str)], body: &[u8]) -> (u16, Vec<u8>) {
+        let mut r = format!("{method} {target} HTTP/1.1\r\nConnection: close\r\nContent-Length: {}\r\n", body.len());
+        if !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("host")) {
+            r.push_str(&format!("Host: 127.0.0.1:{}\r\n", self.port));
+        }
+        for (k, v) in headers {
+            r.push_str(&format!("{k}: {v}\r\n"));
+        }
+        r.push_str("\r\n");
+        let mut bytes = r.into_bytes();
+        bytes.extend_from_slice(body);
+        self.raw(&bytes)
+    }
+
+    fn get(&self, path: &str) -> (u16, Vec<u8>) {
+        self.request("GET", &format!("{path}?token={}", self.token), &[], b"")
+    }
+
+    fn post(&self, path: &str, json: &serde_json::Value) -> (u16, serde_json::Value) {
+        let (status, body) = self.request(
+            "POST",
+            &format!("{path}?token={}", self.token),
+            &[("Content-Type", "application/json")],
+            json.to_string().as_bytes(),
+        );
+        (status, serde_json::from_slice(&body).unwrap_or(serde_json::Value::Null))
+    }
+
+    fn alive(&self) -> bool {
+        self.get("/api/state").0 == 200
+    }
+}
+
+impl Drop for Studio {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn files(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> =
+        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn the_server_listens_on_loopback_only() {
+    let s = Studio::start(&[]);
+    assert!(s.alive());
+    // Bound to 127.0.0.1 itself, not to every address: another loopback address is refused.
+    #[cfg(target_os = "linux")]
+    {
+        assert!(TcpStream::connect(("127.0.0.2", s.port)).is_err(), "the server answers on 127.0.0.2");
+        let tcp = std::fs::read_to_string("/proc/net/tcp").unwrap();
+        let local = format!("0100007F:{:04X}", s.port);
+        assert!(tcp.lines().any(|l| l.split_whitespace().nth(1) == Some(local.as_str())), "no socket on {local}");
+    }
+    assert_eq!(s.token.len(), 32, "a 128-bit token");
+    assert_ne!(Studio::start(&[]).token, s.token, "every server has its own token");
+}
+
+#[test]
+fn every_request_needs_the_token() {
+    let s = Studio::start(&[]);
+    for target in ["/", "/studio.js", "/api/state", "/api/mesh", "/api/weights"] {
+        assert_eq!(s.request("GET", target, &[], b"").0, 403, "{target} without a token");
+        let wrong = format!("{target}?token={}", "0".repeat(32));
+        assert_eq!(s.request("GET", &wrong, &[], b"").0, 403, "{target} with a wrong token");
+        assert_eq!(s.get(target).0, 200, "{target} with the token");
+    }
+    let (status, _) =
+        s.request("POST", "/api/op", &[("Content-Type", "application/json")], br#"{"kind":"set","spec":"jaw_1=2"}"#);
+    assert_eq!(status, 403);
+    assert_eq!(s.post("/api/undo", &serde_json::json!({})).1["can_undo"], false, "the refused edit did nothing");
+    let (_, page) = s.get("/");
+    assert!(String::from_utf8_lossy(&page).contains(&s.token), "the page carries the token for its requests");
+}
+
+#[test]
+fn other_hosts_and_origins_are_refused() {
+    let s = Studio::start(&[]);
+    let t = format!("/api/state?token={}", s.token);
+    let port = s.port;
+    // DNS rebinding: a page of another name resolving to 127.0.0.1 sends its own Host.
+    let evil = format!("attacker.example:{port}");
+    assert_eq!(s.request("GET", &t, &[("Host", &evil)], b"").0, 403);
+    assert_eq!(s.request("GET", &t, &[("Host", "127.0.0.1:1")], b"").0, 403);
+    assert_eq!(s.request("GET", &t, &[("Host", &format!("localhost:{port}"))], b"").0, 200);
+    assert_eq!(s.request("GET", &t, &[("Origin", "http://attacker.example")], b"").0, 403);
+    assert_eq!(s.request("GET", &t, &[("Origin", "null")], b"").0, 403);
+    assert_eq!(s.request("GET", &t, &[("Origin", &format!("http://127.0.0.1:{port}"))], b"").0, 200);
+    assert_eq!(s.request("GET", &t, &[("Sec-Fetch-Site", "cross-site")], b"").0, 403);
+    // A request with no Host at all (HTTP/1.0).
+    let (status, _) = s.raw(format!("GET {t} HTTP/1.0\r\n\r\n").as_bytes());
+    assert!((400..500).contains(&status), "{status}");
+    assert!(s.alive());
+}
+
+#[test]
+fn bad_requests_get_a_4xx_with_a_message_and_the_server_goes_on() {
+    let s = Studio::start(&[]);
+    let t = |p: &str| format!("{p}?token={}", s.token);
+    let json = [("Content-Type", "application/json")];
+    // (method, target, headers, body, expected status)
+    type Case<'a> = (&'a str, String, Vec<(&'a str, &'a str)>, Vec<u8>, u16);
+    let cases: Vec<Case> = vec![
+        ("POST", t("/api/op"), json.to_vec(), b"{not json".to_vec(), 400),
+        ("POST", t("/api/op"), vec![("Content-Type", "text/plain")], br#"{"kind":"set","spec":"x=1"}"#.to_vec(), 415),
+        ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"rm -rf","spec":"x"}"#.to_vec(), 400),
+        ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"set","spec":"nobody_1=1"}"#.to_vec(), 400),
+        ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"set","spec":"jaw_1=NaN"}"#.to_vec(), 400),
+        ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"set","spec":"jaw_1=1@99..100"}"#.to_vec(), 400),
+        ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"delete","spec":"jaw_1@0.0001"}"#.to_vec(), 400),
+        ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"set","spec":"jaw_1=1","extra":1}"#.to_vec(), 400),
+        (
+            "POST",
+            t("/api/settings"),
+            json.to_vec(),
+            br#"{"propagate":true,"estimator":"guess","locked":[],"tolerance":0.001}"#.to_vec(),
+            400,
+        ),
+        (
+            "POST",
+            t("/api/settings"),
+            json.to_vec(),
+            br#"{"propagate":true,"estimator":"projection","locked":["elbow"],"tolerance":0.001}"#.to_vec(),
+            400,
+        ),
+        ("POST", t("/api/op"), json.to_vec(), vec![b' '; 2 << 20], 413),
+        ("GET", t("/api/keys") + "&names=nobody_1", vec![], vec![], 400),
+        ("GET", t("/../../etc/passwd"), vec![], vec![], 404),
+        ("GET", t("/api/op"), vec![], vec![], 405),
+        ("DELETE", t("/api/state"), vec![], vec![], 405),
+        ("POST", t("/api/save"), json.to_vec(), br#"{"path":""}"#.to_vec(), 400),
+        ("POST", t("/api/export"), json.to_vec(), br#"{"path":"take.xyz"}"#.to_vec(), 400),
+    ];
+    for (method, target, headers, body, want) in cases {
+        let (status, reply) = s.request(method, &target, &headers, &body);
+        assert_eq!(status, want, "{method} {target}: {}", String::from_utf8_lossy(&reply));
+        let v: serde_json::Value = serde_json::from_slice(&reply).unwrap();
+        assert!(v["error"].as_str().is_some_and(|m| !m.is_empty() && !m.contains('\n')), "{v}");
+    }
+    // Not HTTP at all, then a connection closed half way.
+    s.raw(b"\x00\xff garbage\r\n\r\n");
+    let mut half = TcpStream::connect(("127.0.0.1", s.port)).unwrap();
+    half.write_all(b"POST /api/op HTTP/1.1\r\nContent-Length: 100\r\n").unwrap();
+    drop(half);
+    assert!(s.alive(), "the server survived");
+    assert_eq!(
+        s.post("/api/undo", &serde_json::json!({})).1["can_undo"],
+        false,
+        "no refused request changed the session"
+    );
+}
+
+#[test]
+fn the_server_writes_only_where_it_is_told() {
+    let s = Studio::start(&[]);
+    let input = std::fs::read(s.path("face.glb")).unwrap();
+    let (status, _) = s.post("/api/op", &serde_json::json!({"kind": "offset", "spec": "jaw_1=1@1..2"}));
+    assert_eq!(status, 200);
+    // Over the input: refused, even when confirmed, unless in place is asked for.
+    let (status, v) = s.post("/api/save", &serde_json::json!({"path": "face.glb", "overwrite": true}));
+    assert_eq!(status, 400, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("input"), "{v}");
+    assert_eq!(std::fs::read(s.path("face.glb")).unwrap(), input);
+    // Over another file: confirm first.
+    std::fs::write(s.path("other.glb"), b"mine").unwrap();
+    let (status, _) = s.post("/api/save", &serde_json::json!({"path": "other.glb"}));
+    assert_eq!(status, 409);
+    assert_eq!(std::fs::read(s.path("other.glb")).unwrap(), b"mine");
+    assert_eq!(files(s.dir.path()), ["face.glb", "other.glb"], "no temporaries left");
+    let (status, v) = s.post("/api/save", &serde_json::json!({"path": "edited.glb"}));
+    assert_eq!(status, 200, "{v}");
+    let (status, v) = s.post("/api/export", &serde_json::json!({"path": "edited.trc"}));
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(files(s.dir.path()), ["edited.glb", "edited.trc", "face.glb", "other.glb"]);
+    // In place, when asked: the input is replaced atomically.
+    let (status, v) = s.post("/api/save", &serde_json::json!({"path": "face.glb", "in_place": true}));
+    assert_eq!(status, 200, "{v}");
+    assert_eq!(std::fs::read(s.path("face.glb")).unwrap(), std::fs::read(s.path("edited.glb")).unwrap());
+    assert_eq!(files(s.dir.path()), ["edited.glb", "edited.trc", "face.glb", "other.glb"]);
+}
+
+fn cli(dir: &Path, args: &[String]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_orthoblend")).arg("-q").args(args).current_dir(dir).output().unwrap()
+}
+
+#[test]
+fn a_studio_session_saves_what_orthoblend_edit_writes() {
+    let s = Studio::start(&[]);
+    let op = |kind: &str, spec: &str, gesture: Option<u64>| {
+        let (status, v) = s.post("/api/op", &serde_json::json!({"kind": kind, "spec": spec, "gesture": gesture}));
+        assert_eq!(status, 200, "{kind} {spec}: {v}");
+        v
+    };
+    // A slider drag is one gesture: its steps replace each other.
+    for v in [0.5, 1.0, 1.75] {
+        op("set", &format!("jaw_1={v}@2..2.5"), Some(7));
+    }
+    op("key", "upper_lip_2@3.5=1.25", Some(8));
+    op("scale", "left_cheek_*=1.5@4..", None);
+    let (_, v) = s.post(
+        "/api/settings",
+        &serde_json::json!({"propagate": true, "estimator": "projection", "locked": ["upper_lip"], "tolerance": 0.001}),
+    );
+    assert_eq!(v["ops"].as_array().unwrap().len(), 3, "{v}");
+    // Undo the settings and the scale, redo the settings' step only after the scale: a redo
+    // goes back to the same states.
+    let (_, v) = s.post("/api/undo", &serde_json::json!({}));
+    assert_eq!(v["settings"]["propagate"], false);
+    let (_, v) = s.post("/api/undo", &serde_json::json!({}));
+    assert_eq!(v["ops"].as_array().unwrap().len(), 2);
+    s.post("/api/redo", &serde_json::json!({}));
+    let (_, v) = s.post("/api/redo", &serde_json::json!({}));
+    assert_eq!(v["can_redo"], false);
+    op("delete", "jaw_1@2.5", None);
+    let (_, v) = s.post("/api/settings", &serde_json::json!({"propagate": true, "estimator": "conditional", "locked": ["upper_lip", "jaw"], "tolerance": 0.001}));
+    let command: Vec<String> =
+        v["command"].as_array().unwrap().iter().map(|x| x.as_str().unwrap().to_string()).collect();
+    assert_eq!(
+        command,
+        [
+            "--set",
+            "jaw_1=1.75@2..2.5",
+            "--key",
+            "upper_lip_2@3.5=1.25",
+            "--scale",
+            "left_cheek_*=1.5@4..",
+            "--delete",
+            "jaw_1@2.5",
+            "--propagate",
+            "--constrain",
+            "upper_lip,jaw",
+            "--estimator",
+            "conditional"
+        ]
+    );
+    let (status, v) = s.post("/api/save", &serde_json::json!({"path": "studio.glb"}));
+    assert_eq!(status, 200, "{v}");
+    let (status, v) = s.post("/api/export", &serde_json::json!({"path": "studio.c3d"}));
+    assert_eq!(status, 200, "{v}");
+    let mut args: Vec<String> = ["edit", "face.glb", "-o", "cli.glb"].map(String::from).to_vec();
+    args.extend(command);
+    let run = cli(s.dir.path(), &args);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert_eq!(
+        std::fs::read(s.path("studio.glb")).unwrap(),
+        std::fs::read(s.path("cli.glb")).unwrap(),
+        "the studio's save and orthoblend edit differ"
+    );
+    let diff = cli(s.dir.path(), &["diff".into(), "studio.glb".into(), "cli.glb".into()]);
+    assert!(diff.status.success(), "{}", String::from_utf8_lossy(&diff.stdout));
+    // The edit changed the asset, and the export is reconstruct's take of it.
+    assert!(!cli(s.dir.path(), &["diff".into(), "face.glb".into(), "cli.glb".into()]).status.success());
+    let run = cli(s.dir.path(), &["reconstruct".into(), "cli.glb".into(), "-o".into(), "cli.c3d".into()]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let read = |n: &str| orthoblend::mocap::read(&s.path(n), &Default::default()).unwrap().take;
+    let (a, b) = (read("studio.c3d"), read("cli.c3d"));
+    assert_eq!((a.frames, a.labels.clone()), (b.frames, b.labels.clone()));
+    let (worst, _) = common::take_error(&a, &b);
+    assert!(worst < 1e-3, "the export differs from reconstruct by {worst} (capture units)");
+}
+
+#[test]
+fn the_page_and_its_data_are_served_whole() {
+    let s = Studio::start(&[]);
+    let (status, body) = s.get("/api/info");
+    assert_eq!(status, 200);
+    let info: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    let words: u64 = info["mesh_layout"].as_array().unwrap().iter().map(|p| p[1].as_u64().unwrap()).sum();
+    let (_, mesh) = s.get("/api/mesh");
+    assert_eq!(mesh.len() as u64, words * 4, "the mesh arrays match their layout");
+    let frames = info["frames"].as_u64().unwrap();
+    let width = info["names"].as_array().unwrap().len() as u64;
+    assert_eq!(frames, 1200);
+    assert_eq!(s.get("/api/weights").1.len() as u64, frames * width * 4);
+    assert_eq!(s.get("/api/original").1, s.get("/api/weights").1, "no edit yet");
+    let regions = info["regions"].as_array().unwrap();
+    assert_eq!(regions.len(), 10);
+    assert!(regions.iter().all(|r| !r["markers"].as_array().unwrap().is_empty()));
+    // Every region can be picked on the face: some vertex belongs to each.
+    let v = info["vertices"].as_u64().unwrap() as usize;
+    let layout = info["mesh_layout"].as_array().unwrap();
+    let mut at = 0usize;
+    for p in layout {
+        let n = p[1].as_u64().unwrap() as usize;
+        if p[0] == "vertex_regions" {
+            let regs: Vec<i32> =
+                mesh[at * 4..(at + n) * 4].chunks_exact(4).map(|c| i32::from_le_bytes(c.try_into().unwrap())).collect();
+            assert_eq!(regs.len(), v);
+            for r in 0..regions.len() as i32 {
+                assert!(regs.contains(&r), "no vertex picks region {}", regions[r as usize]["name"]);
+            }
+        }
+        at += n;
+    }
+    let (_, page) = s.get("/");
+    let page = String::from_utf8(page).unwrap();
+    assert!(page.contains("/studio.js?token=") && page.contains("<canvas id=\"viewport\""));
+}
