@@ -8,7 +8,7 @@ VENV := tests/venv
 BIN := target/release/orthoblend
 DEMO := target/demo
 
-.PHONY: all build demo images test test-deps blender lint bench fuzz sample clean
+.PHONY: all build demo images test test-deps blender chromium lint bench bench-studio fuzz sample clean
 
 all: build
 
@@ -53,7 +53,16 @@ blender:
 		(apt-get update -qq || true) && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends blender python3-numpy >/dev/null; \
 	else echo "notice: blender is not installed and make is not root; the Blender round trip will be skipped"; fi
 
-test-deps: $(VENV)/.installed tests/clients/node_modules/.installed blender
+# Chromium for the studio's browser tests: Debian's package, installed when missing and make runs
+# as root (otherwise those tests print a notice and skip); playwright-core drives it.
+chromium:
+	@if [ -x /usr/bin/chromium ]; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+		echo "installing Chromium (Debian package) for the studio's browser tests"; \
+		(apt-get update -qq || true) && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium >/dev/null; \
+	else echo "notice: chromium is not installed and make is not root; the studio's browser tests will be skipped"; fi
+
+test-deps: $(VENV)/.installed tests/clients/node_modules/.installed blender chromium
 
 lint:
 	$(CARGO) fmt --check
@@ -78,6 +87,13 @@ bench:
 	$(CARGO) bench --locked --bench roundtrip
 	$(CARGO) bench --locked --bench render
 	$(CARGO) bench --locked --bench commands
+	$(MAKE) --no-print-directory bench-studio
+
+# The studio's slider-to-frame latency in headless Chromium (50 slider moves on the sample).
+bench-studio: build tests/clients/node_modules/.installed chromium
+	@mkdir -p target/bench/studio
+	$(BIN) -q build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o target/bench/studio/face.glb
+	node tests/clients/studio_browser.mjs --latency 50 $(BIN) target/bench/studio/face.glb
 	$(CARGO) run --release --locked --example memory
 
 # The pictures in docs/images (committed; README and docs/method.md show them): the sample's

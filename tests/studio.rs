@@ -181,6 +181,7 @@ fn bad_requests_get_a_4xx_with_a_message_and_the_server_goes_on() {
         ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"set","spec":"jaw_1=1@99..100"}"#.to_vec(), 400),
         ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"delete","spec":"jaw_1@0.0001"}"#.to_vec(), 400),
         ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"set","spec":"jaw_1=1","extra":1}"#.to_vec(), 400),
+        ("POST", t("/api/op"), json.to_vec(), br#"{"kind":"set","spec":"jaw_1=1","frame":1200}"#.to_vec(), 400),
         (
             "POST",
             t("/api/settings"),

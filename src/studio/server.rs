@@ -154,6 +154,9 @@ struct OpRequest {
     spec: String,
     #[serde(default)]
     gesture: Option<u64>,
+    /// The frame the page shows: its edited weights come back with the answer.
+    #[serde(default)]
+    frame: Option<usize>,
 }
 
 #[derive(Deserialize)]
@@ -227,9 +230,19 @@ pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
                 Ok(r) => r,
                 Err(e) => return e,
             };
-            match session.apply(&OpSpec { kind: r.kind, spec: r.spec }, r.gesture) {
-                Ok(()) => state(session),
-                Err(e) => Reply::error(400, e),
+            if let Some(f) = r.frame.filter(|&f| f >= session.frames()) {
+                return Reply::error(400, format!("frame {f} is past the take's {} frames", session.frames()));
+            }
+            if let Err(e) = session.apply(&OpSpec { kind: r.kind, spec: r.spec }, r.gesture) {
+                return Reply::error(400, e);
+            }
+            match (serde_json::to_value(session.view()), r.frame) {
+                (Ok(mut v), Some(f)) => {
+                    v["frame_weights"] = json!(session.weights_at(f));
+                    Reply::json(200, &v)
+                }
+                (Ok(v), None) => Reply::json(200, &v),
+                (Err(e), _) => Reply::error(500, e),
             }
         }
         ("/api/settings", _, true) => {
@@ -298,8 +311,13 @@ pub struct Server {
 impl Server {
     /// Binds 127.0.0.1:`port` (0: any free port) with a fresh token.
     pub fn bind(port: u16) -> Result<Server> {
-        let http = tiny_http::Server::http(SocketAddr::from((Ipv4Addr::LOCALHOST, port)))
-            .map_err(|e| Error::Invalid(format!("cannot listen on 127.0.0.1:{port}: {e}")))?;
+        let cannot = |e: &dyn std::fmt::Display| Error::Invalid(format!("cannot listen on 127.0.0.1:{port}: {e}"));
+        let listener =
+            std::net::TcpListener::bind(SocketAddr::from((Ipv4Addr::LOCALHOST, port))).map_err(|e| cannot(&e))?;
+        // Accepted connections inherit TCP_NODELAY: a small reply goes out at once instead of
+        // waiting for the browser's delayed acknowledgement of its headers (40 ms per edit).
+        socket2::SockRef::from(&listener).set_tcp_nodelay(true).map_err(|e| cannot(&e))?;
+        let http = tiny_http::Server::from_listener(listener, None).map_err(|e| cannot(&e))?;
         let port = http.server_addr().to_ip().map(|a| a.port()).unwrap_or(port);
         Ok(Server { http, guard: Guard { port, token: token()? } })
     }

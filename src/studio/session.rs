@@ -349,6 +349,18 @@ impl Session {
         sample(&self.result, self.frames, self.rate)
     }
 
+    /// Frames of the timeline.
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The edited weights at frame `f` (sigmas, one per target).
+    pub fn weights_at(&self, f: usize) -> Vec<f32> {
+        let mut v = vec![0.0; self.result.width];
+        self.result.eval(f as f64 / self.rate, &mut v);
+        v.into_iter().map(|x| x as f32).collect()
+    }
+
     /// The captured weights at every frame, `frames x targets` sigmas.
     pub fn original(&self) -> &[f32] {
         &self.original
@@ -543,6 +555,7 @@ fn sample(track: &Track, frames: usize, rate: f64) -> Vec<f32> {
     let mut out = vec![0f32; frames * w];
     let mut v = vec![0.0; w];
     for (f, row) in out.chunks_exact_mut(w.max(1)).enumerate() {
+        // As weights_at: the same times, so a frame's weights agree whichever way they came.
         track.eval(f as f64 / rate, &mut v);
         for (o, x) in row.iter_mut().zip(&v) {
             *o = *x as f32;

@@ -41,7 +41,8 @@ const S = {
   selected: -1, active: 0, // selected region, active curve within it
   range: null, // [t0, t1] seconds
   selKey: null, // { name, time }
-  latencies: [], dirty: true, ready: false,
+  latencies: [], shown: [], // edits (their start times) waiting for the frame that shows them
+  dirty: true, curvesDirty: true, ready: false, lockedKey: '', refreshing: 0,
 };
 
 function status(text, error = false) {
@@ -85,13 +86,14 @@ async function pump() {
   pending = null;
   inFlight = true;
   try {
-    const view = await post('/api/op', { kind: op.kind, spec: op.spec, gesture: op.gesture });
-    await refresh(view);
-    requestAnimationFrame(() => {
-      draw();
-      S.latencies.push(performance.now() - op.started);
-    });
+    const frame = S.frame;
+    const view = await post('/api/op', { kind: op.kind, spec: op.spec, gesture: op.gesture, frame });
+    // The edited frame is drawn at once; the whole take follows.
+    if (S.weights) S.weights.set(view.frame_weights, frame * width());
+    S.dirty = true;
+    S.shown.push(op.started);
     status(`${op.kind} ${op.spec}`);
+    refresh(view);
   } catch (e) {
     status(e.message, true);
   } finally {
@@ -109,10 +111,10 @@ async function change(path, body) {
 }
 
 // The session changed: fetch the new weights and the selected region's keys.
+// The session changed: show its state, then fetch its weights and the selected region's keys
+// (dropped if a newer change came meanwhile).
 async function refresh(view) {
   S.view = view;
-  S.weights = new Float32Array(await getBytes('/api/weights'));
-  await loadKeys();
   $('undo').disabled = !view.can_undo;
   $('redo').disabled = !view.can_redo;
   $('propagate').checked = view.settings.propagate;
@@ -123,17 +125,32 @@ async function refresh(view) {
     li.querySelector('input').checked = locked;
   }
   showCommand();
-  updateColors();
-  S.dirty = true;
-  updateSliders();
-  drawCurves();
+  const lockedKey = view.settings.locked.join(',');
+  if (lockedKey !== S.lockedKey) { S.lockedKey = lockedKey; updateColors(); }
+  S.refreshing++;
+  try {
+    const [weights, keys] = await Promise.all([getBytes('/api/weights'), fetchKeys()]);
+    if (S.view.version !== view.version) return;
+    S.weights = new Float32Array(weights);
+    S.keys = keys;
+    S.dirty = true;
+    S.curvesDirty = true;
+    updateSliders();
+  } finally {
+    S.refreshing--;
+  }
+}
+
+async function fetchKeys() {
+  if (S.selected < 0) return null;
+  const names = S.info.regions[S.selected].blendshapes.filter((b) => b[1] !== null).map((b) => b[0]);
+  const keys = await getJson('/api/keys', { names: names.join(',') });
+  keys.names = names;
+  return keys;
 }
 
 async function loadKeys() {
-  if (S.selected < 0) { S.keys = null; return; }
-  const names = S.info.regions[S.selected].blendshapes.filter((b) => b[1] !== null).map((b) => b[0]);
-  S.keys = await getJson('/api/keys', { names: names.join(',') });
-  S.keys.names = names;
+  S.keys = await fetchKeys();
 }
 
 // The key at frame `f`'s time, when the track has one (its exact stored time).
@@ -180,9 +197,10 @@ async function select(i) {
   for (const [j, li] of [...$('regions').children].entries()) li.classList.toggle('selected', j === i);
   await loadKeys();
   buildSliders();
+  buildLegend();
   updateColors();
   S.dirty = true;
-  drawCurves();
+  S.curvesDirty = true;
 }
 
 function buildSliders() {
@@ -250,7 +268,7 @@ function updateSliders() {
 
 // ---- The viewport (WebGL2) ----------------------------------------------------------------
 
-const gl = $('viewport').getContext('webgl2', { antialias: true, preserveDrawingBuffer: true });
+const gl = $('viewport').getContext('webgl2', { antialias: false, preserveDrawingBuffer: false });
 const V = { yaw: 0, pitch: 0.1, distance: 1, center: [0, 0, 0], radius: 1, headMotion: true };
 
 function shader(type, src) {
@@ -647,16 +665,51 @@ const ty = (v) => 8 + ((C.hi - v) / (C.hi - C.lo)) * (cv.height - 24);
 const xt = (x) => C.t0 + ((x - C.pad) / (cv.width - C.pad - 8)) * (C.t1 - C.t0);
 const yv = (y) => C.hi - ((y - 8) / (cv.height - 24)) * (C.hi - C.lo);
 
-function drawCurves() {
-  const dpr = window.devicePixelRatio || 1;
-  cv.width = Math.round(cv.clientWidth * dpr); cv.height = Math.round(cv.clientHeight * dpr);
-  cx.setTransform(1, 0, 0, 1, 0, 0);
-  cx.fillStyle = '#23262b'; cx.fillRect(0, 0, cv.width, cv.height);
+function buildLegend() {
   const legend = $('legend');
   legend.replaceChildren();
+  curveNames().forEach(([name], i) => {
+    const span = document.createElement('span');
+    span.textContent = name;
+    span.style.color = COLORS[i % COLORS.length];
+    span.addEventListener('click', () => { S.active = i; S.curvesDirty = true; });
+    legend.append(span);
+  });
+}
+
+// One curve over the visible frames: a polyline, or per pixel column its least and greatest
+// value when there are more frames than columns.
+function curvePath(ctx, arr, target) {
+  const f0 = Math.max(0, Math.floor(C.t0 * S.info.rate)), f1 = Math.min(S.info.frames - 1, Math.ceil(C.t1 * S.info.rate));
+  ctx.beginPath();
+  if (f1 - f0 <= cv.width) {
+    for (let f = f0; f <= f1; f++) {
+      const x = tx(frameTime(f)), y = ty(weightAt(arr, f, target));
+      if (f === f0) ctx.moveTo(x, y); else ctx.lineTo(x, y);
+    }
+    return;
+  }
+  let col = -1, lo = 0, hi = 0;
+  const flush = () => { if (col >= 0) { ctx.moveTo(col + 0.5, ty(hi)); ctx.lineTo(col + 0.5, ty(lo) + 1); } };
+  for (let f = f0; f <= f1; f++) {
+    const x = Math.floor(tx(frameTime(f))), v = weightAt(arr, f, target);
+    if (x !== col) { flush(); col = x; lo = hi = v; } else { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+  }
+  flush();
+}
+
+// The captured curves never change: drawn once per view into a layer of their own.
+const originalLayer = { canvas: document.createElement('canvas'), key: '' };
+
+function drawCurves() {
+  S.curvesDirty = false;
+  const dpr = window.devicePixelRatio || 1;
+  const w = Math.round(cv.clientWidth * dpr), h = Math.round(cv.clientHeight * dpr);
+  if (cv.width !== w || cv.height !== h) { cv.width = w; cv.height = h; }
+  cx.fillStyle = '#23262b'; cx.fillRect(0, 0, cv.width, cv.height);
   if (!S.info || !S.weights) return;
   const names = curveNames();
-  // Range, current frame, axes.
+  for (const [i, span] of [...$('legend').children].entries()) span.classList.toggle('active', i === S.active);
   if (S.range) { cx.fillStyle = 'rgba(224,160,80,0.15)'; cx.fillRect(tx(S.range[0]), 0, tx(S.range[1]) - tx(S.range[0]), cv.height); }
   cx.strokeStyle = '#3a3f47'; cx.lineWidth = 1;
   cx.fillStyle = '#8b929c'; cx.font = `${11 * dpr}px system-ui`;
@@ -664,26 +717,24 @@ function drawCurves() {
     cx.beginPath(); cx.moveTo(C.pad, ty(v)); cx.lineTo(cv.width, ty(v)); cx.stroke();
     cx.fillText(`${v}σ`, 4, ty(v) + 4);
   }
-  const f0 = Math.max(0, Math.floor(C.t0 * S.info.rate)), f1 = Math.min(S.info.frames - 1, Math.ceil(C.t1 * S.info.rate));
+  const key = [S.selected, C.t0, C.t1, cv.width, cv.height, C.lo, C.hi].join('|');
+  if (originalLayer.key !== key) {
+    const layer = originalLayer.canvas;
+    layer.width = cv.width; layer.height = cv.height;
+    const lx = layer.getContext('2d');
+    lx.clearRect(0, 0, layer.width, layer.height);
+    lx.globalAlpha = 0.35; lx.lineWidth = dpr;
+    names.forEach(([, target], i) => { lx.strokeStyle = COLORS[i % COLORS.length]; curvePath(lx, S.original, target); lx.stroke(); });
+    originalLayer.key = key;
+  }
+  cx.drawImage(originalLayer.canvas, 0, 0);
+  const showKeys = keysVisible();
   names.forEach(([name, target], i) => {
     const color = COLORS[i % COLORS.length];
-    const span = document.createElement('span');
-    span.textContent = name;
-    span.style.color = color;
-    span.classList.toggle('active', i === S.active);
-    span.addEventListener('click', () => { S.active = i; drawCurves(); });
-    legend.append(span);
-    const line = (arr, dash, w) => {
-      cx.setLineDash(dash); cx.strokeStyle = color; cx.lineWidth = w * dpr; cx.beginPath();
-      for (let f = f0; f <= f1; f++) {
-        const x = tx(frameTime(f)), y = ty(weightAt(arr, f, target));
-        if (f === f0) cx.moveTo(x, y); else cx.lineTo(x, y);
-      }
-      cx.stroke(); cx.setLineDash([]);
-    };
-    cx.globalAlpha = 0.45; line(S.original, [4 * dpr, 3 * dpr], 1); cx.globalAlpha = 1;
-    line(S.weights, [], i === S.active ? 2 : 1.2);
-    if (S.keys && keysVisible()) {
+    cx.strokeStyle = color; cx.lineWidth = (i === S.active ? 2 : 1.2) * dpr;
+    curvePath(cx, S.weights, target);
+    cx.stroke();
+    if (S.keys && showKeys) {
       const k = S.keys.names.indexOf(name);
       cx.fillStyle = color;
       S.keys.times.forEach((t, j) => {
@@ -757,7 +808,7 @@ function setupCurveInput() {
       drag = { kind: 'scrub' };
       setFrame(snapFrame(xt(x)));
     }
-    drawCurves();
+    S.curvesDirty = true;
   });
   cv.addEventListener('pointermove', (e) => {
     if (!drag) return;
@@ -768,7 +819,7 @@ function setupCurveInput() {
     } else if (drag.kind === 'range') {
       const t = frameTime(snapFrame(xt(x)));
       S.range = [Math.min(drag.start, t), Math.max(drag.start, t)];
-      drawCurves();
+      S.curvesDirty = true;
     } else {
       setFrame(snapFrame(xt(x)));
     }
@@ -776,7 +827,7 @@ function setupCurveInput() {
   cv.addEventListener('pointerup', () => {
     if (drag && drag.kind === 'range' && S.range[0] === S.range[1]) S.range = null;
     drag = null;
-    drawCurves();
+    S.curvesDirty = true;
   });
   cv.addEventListener('dblclick', (e) => {
     // Insert a key on the active curve where it is, at the nearest frame.
@@ -798,7 +849,7 @@ function setupCurveInput() {
       C.t0 = t - (t - C.t0) * k; C.t1 = t + (C.t1 - t) * k;
     }
     if (C.t1 - C.t0 > end) fitCurves();
-    drawCurves();
+    S.curvesDirty = true;
   }, { passive: false });
   const rangeOp = (kind, value) => {
     const names = curveNames();
@@ -826,7 +877,7 @@ function setFrame(f) {
   S.time = frameTime(S.frame);
   S.dirty = true;
   updateSliders();
-  drawCurves();
+  S.curvesDirty = true;
 }
 
 function loop(last) {
@@ -836,9 +887,12 @@ function loop(last) {
       const end = S.info.frames / S.info.rate;
       if (S.time >= end) S.time %= end;
       const f = Math.floor(S.time * S.info.rate);
-      if (f !== S.frame) { S.frame = f; S.dirty = true; updateSliders(); drawCurves(); }
+      if (f !== S.frame) { S.frame = f; S.dirty = true; updateSliders(); S.curvesDirty = true; }
     }
     if (S.dirty) draw();
+    if (S.curvesDirty) drawCurves();
+    // The frame just drawn shows every edit that arrived before it.
+    for (const started of S.shown.splice(0)) S.latencies.push(performance.now() - started);
     loop(now);
   });
 }
@@ -861,7 +915,7 @@ function setupControls() {
   $('save').addEventListener('click', () => write('/api/save', $('save-path').value));
   $('export').addEventListener('click', () => write('/api/export', $('export-path').value));
   $('save-path').addEventListener('input', showCommand);
-  window.addEventListener('resize', () => { S.dirty = true; drawCurves(); });
+  window.addEventListener('resize', () => { S.dirty = true; S.curvesDirty = true; });
   window.addEventListener('keydown', (e) => {
     if (e.target instanceof HTMLInputElement && e.target.type !== 'range' && e.target.type !== 'checkbox') return;
     const mod = e.ctrlKey || e.metaKey;
@@ -899,6 +953,7 @@ async function start() {
   S.mesh = parseMesh(await getBytes('/api/mesh'));
   S.original = new Float32Array(await getBytes('/api/original'));
   setupGl();
+  updateColors();
   buildRegions();
   setupControls();
   setupViewportInput();
@@ -916,7 +971,7 @@ window.studio = {
   get selected() { return S.selected >= 0 ? S.info.regions[S.selected].name : null; },
   get frame() { return S.frame; },
   get view() { return S.view; },
-  get idle() { return !inFlight && !pending; },
+  get idle() { return !inFlight && !pending && S.refreshing === 0; },
   latencies: S.latencies,
   weightsAt: (f) => Array.from(frameWeights(S.weights, f)),
   allWeights: () => Array.from(S.weights),
@@ -925,7 +980,7 @@ window.studio = {
   frameTime: (f) => frameTime(f),
   screenPointOf,
   keyPoint,
-  setRange: (t0, t1) => { S.range = [t0, t1]; drawCurves(); },
+  setRange: (t0, t1) => { S.range = [t0, t1]; S.curvesDirty = true; },
 };
 
 start().catch((e) => status(`could not start: ${e.message}`, true));

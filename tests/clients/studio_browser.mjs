@@ -1,0 +1,152 @@
+// Drives `orthoblend studio` in headless Debian Chromium (playwright-core) the way a user does,
+// and writes what it saw for tests/studio_browser.rs to check against the command line.
+//
+//   node studio_browser.mjs BIN FACE.glb OUT_DIR            the editing tour (OUT_DIR/tour.json)
+//   node studio_browser.mjs --latency N BIN FACE.glb        N slider moves, latency figures
+//
+// The studio runs in FACE.glb's folder; the tour saves there as studio.glb.
+import { spawn } from 'node:child_process';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { chromium } from 'playwright-core';
+
+const args = process.argv.slice(2);
+const latencyRuns = args[0] === '--latency' ? Number(args[1]) : 0;
+const [bin, glb, outDir] = latencyRuns ? args.slice(2) : args;
+
+function startStudio() {
+  const srv = spawn(bin, ['-q', 'studio', path.basename(glb), '--port', '0'], {
+    cwd: path.dirname(path.resolve(glb)), stdio: ['ignore', 'pipe', 'inherit'],
+  });
+  const url = new Promise((resolve, reject) => {
+    let text = '';
+    srv.stdout.on('data', (d) => { text += d; if (text.includes('\n')) resolve(text.split('\n')[0].trim()); });
+    srv.once('exit', (code) => reject(new Error(`orthoblend studio exited with ${code}`)));
+  });
+  return { srv, url };
+}
+
+const { srv, url } = startStudio();
+const udd = fs.mkdtempSync(path.join(os.tmpdir(), 'orthoblend-chromium-'));
+const ctx = await chromium.launchPersistentContext(udd, {
+  executablePath: process.env.CHROMIUM || '/usr/bin/chromium', headless: true,
+  viewport: { width: 1400, height: 900 },
+  args: ['--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader', '--disable-quic', '--no-first-run',
+    '--disable-background-networking', '--disable-component-update', '--disable-sync'],
+});
+const errors = [];
+const dialogs = [];
+try {
+  const page = ctx.pages()[0] || await ctx.newPage();
+  // The page asks before replacing a file: say yes, and remember the question.
+  page.on('dialog', (d) => { dialogs.push(d.message()); d.accept(); });
+  page.on('pageerror', (e) => errors.push(e.message));
+  // Console errors other than Chromium's own line for each HTTP error status (the page handles those).
+  page.on('console', (m) => { if (m.type() === 'error' && !m.text().startsWith('Failed to load resource')) errors.push(m.text()); });
+  await page.goto(await url);
+  await page.waitForFunction(() => window.studio && window.studio.ready, null, { timeout: 60000 });
+  const idle = () => page.waitForFunction(() => window.studio.idle, null, { timeout: 30000 });
+  const view = () => page.evaluate(() => window.studio.view);
+
+  // Pick the jaw by clicking the face where the jaw is drawn.
+  const jaw = await page.evaluate(() => window.studio.screenPointOf('jaw'));
+  if (!jaw) throw new Error('no point of the face picks the jaw');
+  await page.mouse.click(jaw.x, jaw.y);
+  await page.waitForFunction(() => window.studio.selected === 'jaw', null, { timeout: 10000 });
+  const slider = page.locator('.slider[data-name="jaw_1"] input');
+
+  if (latencyRuns) {
+    // Each move is one edit: event to the frame drawn with the server's answer.
+    const box = await slider.boundingBox();
+    await page.evaluate(() => window.studio.setFrame(300));
+    if (process.env.NOCURVES) await page.evaluate(() => { window.__nocurves = true; });
+    if (process.env.NOFACE) await page.evaluate(() => { document.getElementById('viewport').style.display = 'none'; });
+    for (let i = 0; i < latencyRuns; i++) {
+      const x = box.x + box.width * (0.3 + 0.4 * ((i * 7) % 10) / 10);
+      await page.mouse.click(x, box.y + box.height / 2);
+      await idle();
+      await page.waitForTimeout(50);
+    }
+    const l = (await page.evaluate(() => window.studio.latencies.slice())).sort((a, b) => a - b);
+    const q = (p) => l[Math.min(l.length - 1, Math.floor(p * l.length))];
+    console.log(JSON.stringify(await page.evaluate(() => window.__stages)));
+    console.log(JSON.stringify({ moves: l.length, median_ms: q(0.5), p90_ms: q(0.9), max_ms: l[l.length - 1] }));
+  } else {
+    // Transport: step three frames, play a moment, pause.
+    await page.evaluate(() => window.studio.setFrame(600));
+    for (let i = 0; i < 3; i++) await page.click('#next');
+    const stepped = await page.evaluate(() => window.studio.frame);
+    await page.click('#play');
+    await page.waitForTimeout(400);
+    await page.click('#play');
+    const played = await page.evaluate(() => window.studio.frame);
+    await page.evaluate((f) => window.studio.setFrame(f), stepped);
+    await page.waitForTimeout(100);
+    await page.locator('#viewport').screenshot({ path: path.join(outDir, 'before.png') });
+
+    // Drag the jaw_1 slider from its thumb to three quarters of its track.
+    const box = await slider.boundingBox();
+    const value0 = Number(await slider.inputValue());
+    const thumb = box.x + ((value0 + 4) / 8) * box.width;
+    await page.mouse.move(thumb, box.y + box.height / 2);
+    await page.mouse.down();
+    for (let s = 1; s <= 8; s++) await page.mouse.move(thumb + ((box.x + box.width * 0.75 - thumb) * s) / 8, box.y + box.height / 2);
+    await page.mouse.up();
+    await idle();
+    const sliderValue = Number(await slider.inputValue());
+    const afterSlider = await view();
+    await page.waitForTimeout(100);
+    await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
+
+    // Lock the upper lip, propagate.
+    await page.click('li[data-name="upper_lip"] input');
+    await idle();
+    await page.click('#propagate');
+    await idle();
+    await page.waitForFunction(() => window.studio.view.settings.propagate, null, { timeout: 10000 });
+    const propagated = await view();
+    const propagatedWeights = await page.evaluate(() => window.studio.allWeights());
+
+    // Zoom the curves around the current frame until keys show, then drag a jaw_2 key down.
+    const curves = await page.locator('#curves').boundingBox();
+    const now = await page.evaluate(() => window.studio.keyPoint('jaw_2', window.studio.frameTime(window.studio.frame)));
+    await page.mouse.move(now.x, curves.y + curves.height / 2);
+    await page.mouse.wheel(0, -800);
+    await page.waitForTimeout(200);
+    const keyTime = await page.evaluate(() => window.studio.keyPoint('jaw_2', window.studio.frameTime(window.studio.frame + 20)).time);
+    const key = await page.evaluate((t) => window.studio.keyPoint('jaw_2', t), keyTime);
+    await page.mouse.move(key.x, key.y);
+    await page.mouse.down();
+    for (let s = 1; s <= 5; s++) await page.mouse.move(key.x, key.y + 8 * s);
+    await page.mouse.up();
+    await idle();
+    const dragged = await view();
+
+    // Undo the drag.
+    await page.click('#undo');
+    await idle();
+    await page.waitForFunction((n) => window.studio.view.ops.length === n, propagated.ops.length, { timeout: 10000 });
+    const undone = await view();
+    const undoneWeights = await page.evaluate(() => window.studio.allWeights());
+
+    // Save.
+    await page.fill('#save-path', 'studio.glb');
+    await page.click('#save');
+    await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
+    await page.screenshot({ path: path.join(outDir, 'page.png') });
+
+    const tour = {
+      picked: await page.evaluate(() => window.studio.selected),
+      stepped, played, frame: stepped, sliderValue, afterSlider, propagated, propagatedWeights,
+      keyTime, dragged, undone, undoneWeights, names: await page.evaluate(() => window.studio.names()),
+      latencies: await page.evaluate(() => window.studio.latencies.slice()), errors, dialogs,
+    };
+    fs.writeFileSync(path.join(outDir, 'tour.json'), JSON.stringify(tour));
+  }
+} finally {
+  await ctx.close();
+  srv.kill();
+  fs.rmSync(udd, { recursive: true, force: true });
+}
+if (errors.length) { console.error(errors.join('\n')); process.exit(1); }

@@ -1,0 +1,143 @@
+//! The studio in a real browser: headless Debian Chromium driven by playwright-core
+//! (`tests/clients/studio_browser.mjs`) picks a region on the face, drags a slider, locks a
+//! region, propagates, drags a key, undoes and saves; here the results are checked against
+//! `orthoblend edit` with the same operations, and the screenshots against the background.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+/// Debian's Chromium (`make test` installs it as root), or `None` with a notice. With
+/// `ORTHOBLEND_REQUIRE_CLIENTS=1` a missing browser fails the test.
+fn chromium() -> Option<std::path::PathBuf> {
+    let p = std::env::var_os("CHROMIUM").map(Into::into).unwrap_or_else(|| "/usr/bin/chromium".into());
+    if Path::new(&p).is_file() {
+        return Some(p);
+    }
+    if std::env::var("ORTHOBLEND_REQUIRE_CLIENTS").as_deref() == Ok("1") {
+        panic!("ORTHOBLEND_REQUIRE_CLIENTS=1 but {} is missing (make test installs chromium as root)", p.display());
+    }
+    eprintln!("notice: skipping, {} is absent (make test installs Debian's chromium when run as root)", p.display());
+    None
+}
+
+/// Pixels of a viewport screenshot that are not the viewport's background.
+fn drawn(png: &Path) -> (Vec<[u8; 3]>, usize) {
+    let img = image::open(png).unwrap().to_rgb8();
+    let px: Vec<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+    // The background is the colour of the corners.
+    let bg = px[0];
+    let n = px.iter().filter(|p| p.iter().zip(bg).any(|(a, b)| a.abs_diff(b) > 8)).count();
+    (px, n)
+}
+
+fn strings(v: &serde_json::Value) -> Vec<String> {
+    v.as_array().unwrap().iter().map(|x| x.as_str().unwrap().to_string()).collect()
+}
+
+#[test]
+fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
+    let Some(clients) = common::clients() else { return };
+    let Some(browser) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let face = dir.path().join("face.glb");
+    common::build_sample(&face, &[]);
+    // A file where the tour saves: the page must ask before replacing it.
+    std::fs::write(dir.path().join("studio.glb"), b"an older save").unwrap();
+    let out = dir.path().join("tour");
+    std::fs::create_dir(&out).unwrap();
+    let run = Command::new("node")
+        .arg(clients.join("studio_browser.mjs"))
+        .arg(env!("CARGO_BIN_EXE_orthoblend"))
+        .arg(&face)
+        .arg(&out)
+        .env("CHROMIUM", &browser)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
+    let tour: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("tour.json")).unwrap()).unwrap();
+    assert_eq!(tour["errors"].as_array().unwrap().len(), 0, "{}", tour["errors"]);
+
+    // Clicking the face picked the jaw; the transport stepped and played.
+    assert_eq!(tour["picked"], "jaw");
+    assert_eq!(tour["stepped"], 603);
+    assert_ne!(tour["played"], 603, "playing moved the frame");
+
+    // The slider drag is one `set` at the frame's key, at the value the slider shows.
+    let ops = tour["afterSlider"]["ops"].as_array().unwrap();
+    assert_eq!(ops.len(), 1, "one drag, one operation: {ops:?}");
+    let t = (603.0f64 / 120.0) as f32 as f64;
+    let value = tour["sliderValue"].as_f64().unwrap();
+    assert!(value > 1.0, "dragged to three quarters of the track: {value}");
+    let spec = format!("jaw_1={value}@{t}..{t}");
+    assert_eq!((ops[0]["kind"].as_str().unwrap(), ops[0]["spec"].as_str().unwrap()), ("set", spec.as_str()));
+
+    // Locking and propagating are settings of the same operations.
+    let settings = &tour["propagated"]["settings"];
+    assert_eq!(settings["propagate"], true);
+    assert_eq!(strings(&settings["locked"]), ["upper_lip"]);
+
+    // The propagated weights are those of `orthoblend edit --propagate` with the same edit.
+    let cli = dir.path().join("cli.glb");
+    let edit = Command::new(env!("CARGO_BIN_EXE_orthoblend"))
+        .args(["-q", "edit"])
+        .arg(&face)
+        .arg("-o")
+        .arg(&cli)
+        .args(["--set", &spec, "--propagate", "--constrain", "upper_lip"])
+        .output()
+        .unwrap();
+    assert!(edit.status.success(), "{}", String::from_utf8_lossy(&edit.stderr));
+    let imported = orthoblend::gltf::import(&cli, None).unwrap();
+    let names = strings(&tour["names"]);
+    assert_eq!(names, imported.names);
+    let page: Vec<f64> = tour["propagatedWeights"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let rate = imported.model.model.rate;
+    let mut w = vec![0.0; names.len()];
+    let mut worst = 0f64;
+    for (f, row) in page.chunks_exact(names.len()).enumerate() {
+        imported.weights.eval(f as f64 / rate, &mut w);
+        for (a, b) in row.iter().zip(&w) {
+            worst = worst.max((a - b).abs());
+        }
+    }
+    assert!(worst < 1e-6, "the page's propagated weights differ from orthoblend edit by {worst} sigma");
+    // The propagation moved more than the jaw_1 the slider set, and never the locked lip.
+    let original = orthoblend::gltf::import(&face, None).unwrap();
+    let mut o = vec![0.0; names.len()];
+    original.weights.eval(t, &mut o);
+    imported.weights.eval(t, &mut w);
+    let moved: Vec<&String> =
+        names.iter().zip(o.iter().zip(&w)).filter(|(_, (a, b))| (*a - *b).abs() > 1e-4).map(|x| x.0).collect();
+    assert!(moved.len() > 1 && moved.iter().all(|n| !n.starts_with("upper_lip")), "{moved:?}");
+
+    // The key drag added one `key` operation on jaw_2 at an existing key, and undo took it back.
+    let dragged = tour["dragged"]["ops"].as_array().unwrap();
+    assert_eq!(dragged.len(), 2, "{dragged:?}");
+    assert_eq!(dragged[1]["kind"], "key");
+    let key_spec = dragged[1]["spec"].as_str().unwrap();
+    assert!(key_spec.starts_with(&format!("jaw_2@{}=", tour["keyTime"].as_f64().unwrap())), "{key_spec}");
+    assert_eq!(tour["undone"]["ops"], tour["propagated"]["ops"]);
+    assert_eq!(tour["undone"]["can_redo"], true);
+    assert_eq!(tour["undoneWeights"], tour["propagatedWeights"], "undo restored every weight");
+
+    // The saved asset is the command line's, by meaning and byte for byte, written after the page
+    // asked to replace the older file.
+    let dialogs = strings(&tour["dialogs"]);
+    assert!(dialogs.len() == 1 && dialogs[0].contains("studio.glb exists"), "{dialogs:?}");
+    let saved = dir.path().join("studio.glb");
+    let diff = Command::new(env!("CARGO_BIN_EXE_orthoblend")).arg("diff").arg(&saved).arg(&cli).output().unwrap();
+    assert_eq!(diff.status.code(), Some(0), "{}", String::from_utf8_lossy(&diff.stdout));
+    assert_eq!(std::fs::read(&saved).unwrap(), std::fs::read(&cli).unwrap());
+
+    // The face is drawn, and the slider changed the picture.
+    let (before, n) = drawn(&out.join("before.png"));
+    let (after, _) = drawn(&out.join("after.png"));
+    assert!(n > before.len() / 20, "only {n} of {} viewport pixels are not background", before.len());
+    let changed =
+        before.iter().zip(&after).filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 16)).count();
+    assert!(changed > 200, "the slider changed only {changed} pixels");
+    let latencies: Vec<f64> = tour["latencies"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    eprintln!("studio: {} edits, slider-to-frame latencies (ms): {latencies:.1?}", latencies.len());
+}
