@@ -87,6 +87,7 @@ bench:
 	$(CARGO) bench --locked --bench roundtrip
 	$(CARGO) bench --locked --bench render
 	$(CARGO) bench --locked --bench commands
+	$(CARGO) run --release --locked --example memory
 	$(MAKE) --no-print-directory bench-studio
 
 # The studio's slider-to-frame latency in headless Chromium (50 slider moves on the sample).
@@ -94,14 +95,13 @@ bench-studio: build tests/clients/node_modules/.installed chromium
 	@mkdir -p target/bench/studio
 	$(BIN) -q build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o target/bench/studio/face.glb
 	node tests/clients/studio_browser.mjs --latency 50 $(BIN) target/bench/studio/face.glb
-	$(CARGO) run --release --locked --example memory
 
 # The pictures in docs/images (committed; README and docs/method.md show them): the sample's
 # blendshapes, a frame, an edit with and without propagation (the paper's figures 6 to 9), and
 # the edited weight curves over the original.
 IMG := target/images
 ICT := ../shared/data/meshes/ict-facekit/generic_neutral_mesh.obj
-images: build
+images: build tests/clients/node_modules/.installed chromium
 	@mkdir -p $(IMG) docs/images
 	$(BIN) -q build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o $(IMG)/face.glb
 	$(BIN) -q preview $(IMG)/face.glb --blendshapes --size 1152x1440 -o docs/images/blendshapes.png
@@ -111,7 +111,10 @@ images: build
 	$(BIN) -q edit $(IMG)/face.glb -o $(IMG)/constrained.glb --set 'jaw_1=3@2.0..3.0' --propagate --estimator conditional --constrain lower_lip
 	$(BIN) -q preview $(IMG)/face.glb --compare $(IMG)/edited.glb --compare $(IMG)/propagated.glb --compare $(IMG)/constrained.glb --time 2.5 --size 1600x560 --captions 'original,edit: jaw_1 = 3,propagated,lower lip locked' -o docs/images/edit.png
 	$(BIN) -q plot $(IMG)/propagated.glb --compare $(IMG)/face.glb --region lower_lip -o docs/images/weights.png
-	@echo "images: wrote docs/images/blendshapes.png, frame.png, edit.png, weights.png"
+	@mkdir -p $(IMG)/studio
+	node tests/clients/studio_browser.mjs $(BIN) $(IMG)/face.glb $(IMG)/studio
+	cp $(IMG)/studio/page.png docs/images/studio.png
+	@echo "images: wrote docs/images/blendshapes.png, frame.png, edit.png, weights.png, studio.png"
 	@if [ -f $(ICT) ]; then \
 		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml --deform fpd -o $(IMG)/ict_fpd.glb && \
 		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml -o $(IMG)/ict.glb && \

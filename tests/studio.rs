@@ -29,11 +29,23 @@ struct Studio {
 }
 
 impl Studio {
+    /// A studio on a copy of the sample, as `face.glb` in a folder of its own.
     fn start(extra: &[&str]) -> Studio {
         let dir = tempfile::tempdir().unwrap();
         std::fs::copy(sample(), dir.path().join("face.glb")).unwrap();
+        Studio::spawn(dir, Path::new("face.glb"), extra)
+    }
+
+    /// A studio on `asset`, in a fresh folder.
+    fn start_on(asset: &Path, extra: &[&str]) -> Studio {
+        Studio::spawn(tempfile::tempdir().unwrap(), asset, extra)
+    }
+
+    fn spawn(dir: tempfile::TempDir, asset: &Path, extra: &[&str]) -> Studio {
         let mut child = Command::new(env!("CARGO_BIN_EXE_orthoblend"))
-            .args(["-q", "studio", "face.glb", "--port", "0"])
+            .args(["-q", "studio"])
+            .arg(asset)
+            .args(["--port", "0"])
             .args(extra)
             .current_dir(dir.path())
             .stdout(Stdio::piped())
@@ -368,4 +380,85 @@ fn the_page_and_its_data_are_served_whole() {
     let (_, page) = s.get("/");
     let page = String::from_utf8(page).unwrap();
     assert!(page.contains("/studio.js?token=") && page.contains("<canvas id=\"viewport\""));
+}
+
+#[test]
+fn the_reference_gives_the_captured_values() {
+    let s = Studio::start(&[]);
+    // An edited asset, opened with the original as its reference.
+    let run = cli(s.dir.path(), &["edit", "face.glb", "-o", "edited.glb", "--offset", "jaw_1=2"].map(String::from));
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let edited = Studio::start_on(&s.path("edited.glb"), &["--reference", s.path("face.glb").to_str().unwrap()]);
+    let (a, b) = (edited.get("/api/original").1, s.get("/api/weights").1);
+    assert_eq!(a, b, "the captured values are the reference's");
+    assert_ne!(edited.get("/api/weights").1, b, "the weights are the edited asset's");
+    let (_, info) = edited.get("/api/info");
+    let info: serde_json::Value = serde_json::from_slice(&info).unwrap();
+    assert!(info["reference"].as_str().unwrap().ends_with("face.glb"));
+    // The reference is an input too: never written over.
+    let (status, v) = edited.post("/api/save", &serde_json::json!({"path": s.path("face.glb"), "overwrite": true}));
+    assert_eq!(status, 400, "{v}");
+}
+
+#[test]
+fn catmull_rom_keys_are_inserted_moved_and_deleted_as_orthoblend_edit_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let face = dir.path().join("keys.glb");
+    common::build_sample(&face, &["--interpolation", "catmull-rom", "--tolerance", "1"]);
+    let s = Studio::start_on(&face, &[]);
+    let keys = |s: &Studio| -> serde_json::Value {
+        let (status, body) = s.request("GET", &format!("/api/keys?token={}&names=jaw_1,jaw_2", s.token), &[], b"");
+        assert_eq!(status, 200);
+        serde_json::from_slice(&body).unwrap()
+    };
+    let before = keys(&s);
+    assert_eq!(before["interpolation"], "CUBICSPLINE");
+    let times: Vec<f64> = before["times"].as_array().unwrap().iter().map(|t| t.as_f64().unwrap()).collect();
+    assert!(times.len() < 1200, "a key-reduced track: {} keys", times.len());
+    // A time between two keys: inserting there adds a key; moving and deleting act on it.
+    let mid = (times[3] + times[4]) / 2.0;
+    let ops = [
+        ("key", format!("jaw_1@{mid}=1.5")),
+        ("key", format!("jaw_2@{}=-1", times[5])),
+        ("delete", format!("jaw_2@{}", times[6])),
+    ];
+    for (kind, spec) in &ops {
+        let (status, v) = s.post("/api/op", &serde_json::json!({"kind": kind, "spec": spec}));
+        assert_eq!(status, 200, "{kind} {spec}: {v}");
+    }
+    let after = keys(&s);
+    assert_eq!(after["times"].as_array().unwrap().len(), times.len() + 1, "one key inserted");
+    let (status, _) = s.post("/api/save", &serde_json::json!({"path": dir.path().join("studio.glb")}));
+    assert_eq!(status, 200);
+    let mut args: Vec<String> = vec!["edit".into(), "keys.glb".into(), "-o".into(), "cli.glb".into()];
+    for (kind, spec) in &ops {
+        args.push(format!("--{kind}"));
+        args.push(spec.clone());
+    }
+    let run = cli(dir.path(), &args);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert_eq!(
+        std::fs::read(dir.path().join("studio.glb")).unwrap(),
+        std::fs::read(dir.path().join("cli.glb")).unwrap()
+    );
+}
+
+#[test]
+fn an_asset_a_tool_stripped_of_its_model_opens_with_the_original_as_model() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut json, bin) = common::glb_parts(&std::fs::read(sample()).unwrap());
+    json.as_object_mut().unwrap().remove("extras");
+    std::fs::write(dir.path().join("stripped.glb"), common::glb(&json, &bin)).unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_orthoblend"))
+        .args(["studio", "stripped.glb", "--port", "0"])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(stderr.contains("stripped.glb") && stderr.contains("--model"), "{stderr}");
+    let s = Studio::start_on(&dir.path().join("stripped.glb"), &["--model", sample().to_str().unwrap()]);
+    assert_eq!(s.get("/api/weights").1, Studio::start(&[]).get("/api/weights").1);
+    let (status, v) = s.post("/api/save", &serde_json::json!({"path": sample(), "overwrite": true}));
+    assert_eq!(status, 400, "the model's file is an input too: {v}");
 }

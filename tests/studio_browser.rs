@@ -122,6 +122,29 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     assert_eq!(tour["undone"]["can_redo"], true);
     assert_eq!(tour["undoneWeights"], tour["propagatedWeights"], "undo restored every weight");
 
+    // The range offset and the key deleted from the keyboard are the next two operations.
+    let ranged = tour["ranged"]["ops"].as_array().unwrap();
+    let range = tour["range"].as_array().unwrap();
+    let (r0, r1) = (range[0].as_f64().unwrap(), range[1].as_f64().unwrap());
+    assert!(r1 > r0, "a range was selected: {r0}..{r1}");
+    assert_eq!(ranged[1]["kind"], "offset");
+    // The range ends are the selected frames' times (the keys' f32 times within a microsecond).
+    let spec = ranged[1]["spec"].as_str().unwrap();
+    let ends = spec.strip_prefix("jaw_2=0.5@").and_then(|r| r.split_once("..")).unwrap_or_else(|| panic!("{spec}"));
+    let (a, b): (f64, f64) = (ends.0.parse().unwrap(), ends.1.parse().unwrap());
+    assert!((a - r0).abs() < 1e-6 && (b - r1).abs() < 1e-6, "{spec} is not {r0}..{r1}");
+    assert_eq!(ranged[2]["kind"], "delete");
+    assert_eq!(ranged[2]["spec"], format!("jaw_3@{}", tour["deletedTime"].as_f64().unwrap()));
+    let mut args: Vec<String> = vec!["-q".into(), "edit".into(), "face.glb".into(), "-o".into(), "cli_all.glb".into()];
+    for op in ranged {
+        args.push(format!("--{}", op["kind"].as_str().unwrap()));
+        args.push(op["spec"].as_str().unwrap().to_string());
+    }
+    args.extend(["--propagate", "--constrain", "upper_lip"].map(String::from));
+    let edit = Command::new(env!("CARGO_BIN_EXE_orthoblend")).args(&args).current_dir(dir.path()).output().unwrap();
+    assert!(edit.status.success(), "{}", String::from_utf8_lossy(&edit.stderr));
+    let cli = dir.path().join("cli_all.glb");
+
     // The saved asset is the command line's, by meaning and byte for byte, written after the page
     // asked to replace the older file.
     let dialogs = strings(&tour["dialogs"]);

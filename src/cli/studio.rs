@@ -5,7 +5,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use orthoblend::studio::{Server, Session};
+use orthoblend::studio::{Open, Server, Session};
 
 use super::Ui;
 
@@ -20,6 +20,9 @@ pub struct Args {
     /// The animation to edit (default: the one that drives the face's weights).
     #[arg(long)]
     animation: Option<String>,
+    /// Take the model from this asset (the original) when a tool dropped it from the input.
+    #[arg(long, value_name = "ORIGINAL.glb")]
+    model: Option<PathBuf>,
     /// Port on 127.0.0.1 (0: any free port).
     #[arg(long, default_value_t = 0)]
     port: u16,
@@ -44,7 +47,8 @@ fn open(url: &str) -> std::io::Result<()> {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
-    let mut session = Session::open(&a.input, a.reference.as_deref(), a.animation.as_deref())?;
+    let opts = Open { reference: a.reference.as_deref(), animation: a.animation.as_deref(), model: a.model.as_deref() };
+    let mut session = Session::open(&a.input, &opts)?;
     ui.notes(&a.input, &session.info().notes);
     let server = Server::bind(a.port)?;
     let url = server.url();

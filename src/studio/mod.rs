@@ -9,4 +9,4 @@ pub mod server;
 pub mod session;
 
 pub use server::{Guard, Reply, Request, Server};
-pub use session::{Info, OpSpec, Session, Settings, View};
+pub use session::{Info, OpSpec, Open, Session, Settings, View};

@@ -311,13 +311,8 @@ pub struct Server {
 impl Server {
     /// Binds 127.0.0.1:`port` (0: any free port) with a fresh token.
     pub fn bind(port: u16) -> Result<Server> {
-        let cannot = |e: &dyn std::fmt::Display| Error::Invalid(format!("cannot listen on 127.0.0.1:{port}: {e}"));
-        let listener =
-            std::net::TcpListener::bind(SocketAddr::from((Ipv4Addr::LOCALHOST, port))).map_err(|e| cannot(&e))?;
-        // Accepted connections inherit TCP_NODELAY: a small reply goes out at once instead of
-        // waiting for the browser's delayed acknowledgement of its headers (40 ms per edit).
-        socket2::SockRef::from(&listener).set_tcp_nodelay(true).map_err(|e| cannot(&e))?;
-        let http = tiny_http::Server::from_listener(listener, None).map_err(|e| cannot(&e))?;
+        let http = tiny_http::Server::http(SocketAddr::from((Ipv4Addr::LOCALHOST, port)))
+            .map_err(|e| Error::Invalid(format!("cannot listen on 127.0.0.1:{port}: {e}")))?;
         let port = http.server_addr().to_ip().map(|a| a.port()).unwrap_or(port);
         Ok(Server { http, guard: Guard { port, token: token()? } })
     }

@@ -113,10 +113,23 @@ pub struct View {
     pub report: EditReport,
 }
 
+/// How to open a session.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Open<'a> {
+    /// The asset whose weights are the captured values shown beside the edit (default: the
+    /// input's own).
+    pub reference: Option<&'a Path>,
+    /// The animation to edit (default: the one that drives the face's weights).
+    pub animation: Option<&'a str>,
+    /// Take the model from this asset, for inputs a tool dropped it from.
+    pub model: Option<&'a Path>,
+}
+
 /// An editing session over one asset.
 pub struct Session {
     imported: Imported,
     reference: Option<PathBuf>,
+    model: Option<PathBuf>,
     posed: Posed,
     /// The captured weights, `frames x width` sigmas (from the reference when given).
     original: Vec<f32>,
@@ -132,10 +145,11 @@ pub struct Session {
 }
 
 impl Session {
-    /// Opens `input` (and `reference`, whose weights are the captured values shown beside the
-    /// edit; default the input's own).
-    pub fn open(input: &Path, reference: Option<&Path>, animation: Option<&str>) -> Result<Session> {
-        let imported = crate::gltf::import(input, animation)?;
+    /// Opens `input` as `opts` say.
+    pub fn open(input: &Path, opts: &Open) -> Result<Session> {
+        let model = opts.model.map(crate::gltf::read_model).transpose()?;
+        let imported = crate::gltf::import_with_model(input, opts.animation, model)?;
+        let reference = opts.reference;
         let posed = Posed::from_source(&imported.source, Some(imported.animation.as_str()).filter(|a| !a.is_empty()))?;
         let rate = imported.model.model.rate;
         let frames = reconstruct::frame_count(&imported, rate)?;
@@ -154,6 +168,7 @@ impl Session {
         let (result, report) = edit::edit(&imported, &[], None)?;
         Ok(Session {
             reference: reference.map(Path::to_path_buf),
+            model: opts.model.map(Path::to_path_buf),
             imported,
             posed,
             original,
@@ -174,10 +189,11 @@ impl Session {
         &self.imported.source.path
     }
 
-    /// The files the session read (the asset, its external buffers, the reference).
+    /// The files the session read (the asset, its external buffers, the reference, the model).
     pub fn inputs(&self) -> Vec<PathBuf> {
         let mut v = self.imported.source.files.clone();
         v.extend(self.reference.clone());
+        v.extend(self.model.clone());
         v
     }
 

@@ -13,7 +13,9 @@ import { chromium } from 'playwright-core';
 
 const args = process.argv.slice(2);
 const latencyRuns = args[0] === '--latency' ? Number(args[1]) : 0;
-const [bin, glb, outDir] = latencyRuns ? args.slice(2) : args;
+const [binArg, glb, outDir] = latencyRuns ? args.slice(2) : args;
+// The studio runs in the asset's folder: a binary named by a path must not depend on ours.
+const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
 function startStudio() {
   const srv = spawn(bin, ['-q', 'studio', path.basename(glb), '--port', '0'], {
@@ -60,8 +62,6 @@ try {
     // Each move is one edit: event to the frame drawn with the server's answer.
     const box = await slider.boundingBox();
     await page.evaluate(() => window.studio.setFrame(300));
-    if (process.env.NOCURVES) await page.evaluate(() => { window.__nocurves = true; });
-    if (process.env.NOFACE) await page.evaluate(() => { document.getElementById('viewport').style.display = 'none'; });
     for (let i = 0; i < latencyRuns; i++) {
       const x = box.x + box.width * (0.3 + 0.4 * ((i * 7) % 10) / 10);
       await page.mouse.click(x, box.y + box.height / 2);
@@ -70,7 +70,6 @@ try {
     }
     const l = (await page.evaluate(() => window.studio.latencies.slice())).sort((a, b) => a - b);
     const q = (p) => l[Math.min(l.length - 1, Math.floor(p * l.length))];
-    console.log(JSON.stringify(await page.evaluate(() => window.__stages)));
     console.log(JSON.stringify({ moves: l.length, median_ms: q(0.5), p90_ms: q(0.9), max_ms: l[l.length - 1] }));
   } else {
     // Transport: step three frames, play a moment, pause.
@@ -105,6 +104,7 @@ try {
     await page.click('#propagate');
     await idle();
     await page.waitForFunction(() => window.studio.view.settings.propagate, null, { timeout: 10000 });
+    await idle();
     const propagated = await view();
     const propagatedWeights = await page.evaluate(() => window.studio.allWeights());
 
@@ -130,6 +130,27 @@ try {
     const undone = await view();
     const undoneWeights = await page.evaluate(() => window.studio.allWeights());
 
+    // Select a range by shift-dragging over the curves, offset the active curve (jaw_2) there;
+    // click a jaw_3 key and delete it with the keyboard.
+    const frameAt = (df) => page.evaluate((d) => window.studio.keyPoint('jaw_3', window.studio.frameTime(window.studio.frame + d)), df);
+    const [r0, r1] = [await frameAt(30), await frameAt(60)];
+    await page.keyboard.down('Shift');
+    await page.mouse.move(r0.x, curves.y + 20);
+    await page.mouse.down();
+    await page.mouse.move((r0.x + r1.x) / 2, curves.y + 20);
+    await page.mouse.move(r1.x, curves.y + 20);
+    await page.mouse.up();
+    await page.keyboard.up('Shift');
+    await page.click('#offset');
+    await idle();
+    const del = await frameAt(40);
+    await page.mouse.click(del.x, del.y);
+    await page.keyboard.press('Delete');
+    await idle();
+    await page.waitForFunction((n) => window.studio.view.ops.length === n, propagated.ops.length + 2, { timeout: 10000 });
+    const ranged = await view();
+    const deletedTime = del.time;
+
     // Save.
     await page.fill('#save-path', 'studio.glb');
     await page.click('#save');
@@ -139,7 +160,7 @@ try {
     const tour = {
       picked: await page.evaluate(() => window.studio.selected),
       stepped, played, frame: stepped, sliderValue, afterSlider, propagated, propagatedWeights,
-      keyTime, dragged, undone, undoneWeights, names: await page.evaluate(() => window.studio.names()),
+      keyTime, dragged, undone, undoneWeights, ranged, deletedTime, range: [r0.time, r1.time], names: await page.evaluate(() => window.studio.names()),
       latencies: await page.evaluate(() => window.studio.latencies.slice()), errors, dialogs,
     };
     fs.writeFileSync(path.join(outDir, 'tour.json'), JSON.stringify(tour));

@@ -103,10 +103,13 @@ async function pump() {
 }
 
 async function change(path, body) {
+  S.refreshing++;
   try {
     await refresh(await post(path, body));
   } catch (e) {
     status(e.message, true);
+  } finally {
+    S.refreshing--;
   }
 }
 
