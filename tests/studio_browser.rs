@@ -36,6 +36,47 @@ fn strings(v: &serde_json::Value) -> Vec<String> {
     v.as_array().unwrap().iter().map(|x| x.as_str().unwrap().to_string()).collect()
 }
 
+/// Runs the browser script with `args` after the script's path; fails with its output.
+fn tour(clients: &Path, browser: &Path, args: &[&std::ffi::OsStr]) {
+    let run = Command::new("node")
+        .arg(clients.join("studio_browser.mjs"))
+        .args(args)
+        .env("CHROMIUM", browser)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
+}
+
+#[test]
+fn the_ict_head_is_drawn_picked_and_edited_in_a_real_browser() {
+    let Some(clients) = common::clients() else { return };
+    let Some(browser) = chromium() else { return };
+    let Some(obj) = common::shared("data/meshes/ict-facekit/generic_neutral_mesh.obj") else { return };
+    let mesh = orthoblend::mesh::obj::read(&obj).unwrap().mesh;
+    let s = orthoblend::sample::generate(1).unwrap();
+    let layout = common::layout_for(&mesh, 0..6706);
+    let asset = orthoblend::build::build(s.take, &mesh, &layout, &Default::default()).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let face = dir.path().join("ict.glb");
+    orthoblend::gltf::write(&asset, &face).unwrap();
+    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
+    tour(&clients, &browser, &["--pick".as_ref(), "jaw".as_ref(), bin, face.as_os_str(), dir.path().as_os_str()]);
+    let pick: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("pick.json")).unwrap()).unwrap();
+    assert_eq!(pick["errors"].as_array().unwrap().len(), 0, "{}", pick["errors"]);
+    assert_eq!(pick["picked"], "jaw", "a click on the chin picks the jaw");
+    let ops = pick["view"]["ops"].as_array().unwrap();
+    // A click near the end of the slider's track sets jaw_1 at the shown frame to about 3.5 sigma.
+    let value = ops[0]["spec"].as_str().and_then(|s| s.strip_prefix("jaw_1=")).and_then(|s| s.split('@').next());
+    assert!(ops.len() == 1 && value.and_then(|v| v.parse::<f64>().ok()).is_some_and(|v| v > 2.5), "{ops:?}");
+    let (before, n) = drawn(&dir.path().join("before.png"));
+    let (after, _) = drawn(&dir.path().join("after.png"));
+    assert!(n > before.len() / 20, "only {n} of {} viewport pixels are not background", before.len());
+    let changed =
+        before.iter().zip(&after).filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 16)).count();
+    assert!(changed > 200, "the jaw slider changed only {changed} pixels");
+}
+
 #[test]
 fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     let Some(clients) = common::clients() else { return };
@@ -47,15 +88,7 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     std::fs::write(dir.path().join("studio.glb"), b"an older save").unwrap();
     let out = dir.path().join("tour");
     std::fs::create_dir(&out).unwrap();
-    let run = Command::new("node")
-        .arg(clients.join("studio_browser.mjs"))
-        .arg(env!("CARGO_BIN_EXE_orthoblend"))
-        .arg(&face)
-        .arg(&out)
-        .env("CHROMIUM", &browser)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
+    tour(&clients, &browser, &[env!("CARGO_BIN_EXE_orthoblend").as_ref(), face.as_os_str(), out.as_os_str()]);
     let tour: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("tour.json")).unwrap()).unwrap();
     assert_eq!(tour["errors"].as_array().unwrap().len(), 0, "{}", tour["errors"]);
 

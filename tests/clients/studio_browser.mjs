@@ -3,6 +3,8 @@
 //
 //   node studio_browser.mjs BIN FACE.glb OUT_DIR            the editing tour (OUT_DIR/tour.json)
 //   node studio_browser.mjs --latency N BIN FACE.glb        N slider moves, latency figures
+//   node studio_browser.mjs --pick REGION BIN FACE.glb OUT_DIR   pick REGION on the face, move
+//                                                            its first slider (OUT_DIR/pick.json)
 //
 // The studio runs in FACE.glb's folder; the tour saves there as studio.glb.
 import { spawn } from 'node:child_process';
@@ -13,7 +15,8 @@ import { chromium } from 'playwright-core';
 
 const args = process.argv.slice(2);
 const latencyRuns = args[0] === '--latency' ? Number(args[1]) : 0;
-const [binArg, glb, outDir] = latencyRuns ? args.slice(2) : args;
+const pickRegion = args[0] === '--pick' ? args[1] : null;
+const [binArg, glb, outDir] = latencyRuns || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
@@ -51,14 +54,24 @@ try {
   const idle = () => page.waitForFunction(() => window.studio.idle, null, { timeout: 30000 });
   const view = () => page.evaluate(() => window.studio.view);
 
-  // Pick the jaw by clicking the face where the jaw is drawn.
-  const jaw = await page.evaluate(() => window.studio.screenPointOf('jaw'));
-  if (!jaw) throw new Error('no point of the face picks the jaw');
-  await page.mouse.click(jaw.x, jaw.y);
-  await page.waitForFunction(() => window.studio.selected === 'jaw', null, { timeout: 10000 });
-  const slider = page.locator('.slider[data-name="jaw_1"] input');
+  // Pick a region (the jaw unless told) by clicking the face where it is drawn.
+  const region = pickRegion || 'jaw';
+  const at = await page.evaluate((r) => window.studio.screenPointOf(r), region);
+  if (!at) throw new Error(`no point of the face picks ${region}`);
+  await page.mouse.click(at.x, at.y);
+  await page.waitForFunction((r) => window.studio.selected === r, region, { timeout: 10000 });
+  const slider = page.locator(`.slider[data-name="${region}_1"] input`);
 
-  if (latencyRuns) {
+  if (pickRegion) {
+    await page.waitForTimeout(100);
+    await page.locator('#viewport').screenshot({ path: path.join(outDir, 'before.png') });
+    const box = await slider.boundingBox();
+    await page.mouse.click(box.x + box.width * 0.9, box.y + box.height / 2);
+    await idle();
+    await page.waitForTimeout(100);
+    await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
+    fs.writeFileSync(path.join(outDir, 'pick.json'), JSON.stringify({ picked: await page.evaluate(() => window.studio.selected), view: await view(), errors }));
+  } else if (latencyRuns) {
     // Each move is one edit: event to the frame drawn with the server's answer.
     const box = await slider.boundingBox();
     await page.evaluate(() => window.studio.setFrame(300));

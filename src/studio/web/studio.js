@@ -608,12 +608,13 @@ function screenPointOf(regionName) {
   const reg = S.mesh.vertex_regions, p = S.mesh.positions;
   const cam = camera(), m = mul(cam.viewproj, headMatrix()), c = gl.canvas, dpr = window.devicePixelRatio || 1;
   const rect = c.getBoundingClientRect();
+  // The region's vertices nearest the camera first: the front of the face, not the inside of
+  // the mouth.
+  const depth = (v) => m[3] * p[v * 3] + m[7] * p[v * 3 + 1] + m[11] * p[v * 3 + 2] + m[15];
   const candidates = [];
-  for (let v = 0; v < S.mesh.vertices; v++) if (reg[v] === r) candidates.push(v);
-  // Vertices nearest the region's middle first.
-  const mid = [0, 1, 2].map((k) => candidates.reduce((s, v) => s + p[v * 3 + k], 0) / Math.max(1, candidates.length));
-  candidates.sort((a, b) => Math.hypot(...[0, 1, 2].map((k) => p[a * 3 + k] - mid[k])) - Math.hypot(...[0, 1, 2].map((k) => p[b * 3 + k] - mid[k])));
-  for (const v of candidates.slice(0, 200)) {
+  for (let v = 0; v < S.mesh.vertices; v++) if (reg[v] === r) candidates.push([depth(v), v]);
+  candidates.sort((a, b) => a[0] - b[0]);
+  for (const [, v] of candidates.slice(0, 200)) {
     const q = [0, 1, 2, 3].map((row) => m[row] * p[v * 3] + m[4 + row] * p[v * 3 + 1] + m[8 + row] * p[v * 3 + 2] + m[12 + row]);
     const x = ((q[0] / q[3] + 1) / 2) * c.width / dpr, y = ((1 - q[1] / q[3]) / 2) * c.height / dpr;
     if (pick(x, y).region === r) return { x: rect.left + x, y: rect.top + y };
