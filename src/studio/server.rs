@@ -186,23 +186,47 @@ fn state(session: &Session) -> Reply {
     }
 }
 
+/// Every path the server answers, with its method.
+const ROUTES: [(&str, &str); 15] = [
+    ("/", "GET"),
+    ("/studio.js", "GET"),
+    ("/studio.css", "GET"),
+    ("/api/info", "GET"),
+    ("/api/mesh", "GET"),
+    ("/api/weights", "GET"),
+    ("/api/original", "GET"),
+    ("/api/keys", "GET"),
+    ("/api/state", "GET"),
+    ("/api/op", "POST"),
+    ("/api/settings", "POST"),
+    ("/api/undo", "POST"),
+    ("/api/redo", "POST"),
+    ("/api/save", "POST"),
+    ("/api/export", "POST"),
+];
+
 /// Answers one request that passed the [`Guard`].
 pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
-    let get = req.method == "GET";
-    let post = req.method == "POST";
-    match (req.path.as_str(), get, post) {
-        ("/", true, _) => Reply {
+    match ROUTES.iter().find(|r| r.0 == req.path) {
+        None => return Reply::error(404, format!("no such page: {}", crate::error::quote(&req.path))),
+        Some(r) if r.1 != req.method => {
+            return Reply::error(405, format!("{} is not allowed on {}", crate::error::quote(&req.method), req.path))
+        }
+        Some(_) => {}
+    }
+    match req.path.as_str() {
+        "/" => Reply {
             status: 200,
             content_type: "text/html; charset=utf-8",
             body: PAGE.replace("{{TOKEN}}", &guard.token).into_bytes(),
         },
-        ("/studio.js", true, _) => {
+        "/studio.js" => {
             Reply { status: 200, content_type: "text/javascript; charset=utf-8", body: SCRIPT.as_bytes().to_vec() }
         }
-        ("/studio.css", true, _) => {
+        "/studio.css" => {
             Reply { status: 200, content_type: "text/css; charset=utf-8", body: STYLE.as_bytes().to_vec() }
         }
-        ("/api/info", true, _) => {
+        "/api/info" => {
             let mut v = match serde_json::to_value(session.info()) {
                 Ok(v) => v,
                 Err(e) => return Reply::error(500, e),
@@ -210,10 +234,10 @@ pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
             v["mesh_layout"] = json!(session.mesh_layout());
             Reply::json(200, &v)
         }
-        ("/api/mesh", true, _) => Reply::bytes(session.mesh()),
-        ("/api/weights", true, _) => Reply::bytes(session.weights().iter().flat_map(|x| x.to_le_bytes()).collect()),
-        ("/api/original", true, _) => Reply::bytes(session.original().iter().flat_map(|x| x.to_le_bytes()).collect()),
-        ("/api/keys", true, _) => {
+        "/api/mesh" => Reply::bytes(session.mesh()),
+        "/api/weights" => Reply::bytes(session.weights().iter().flat_map(|x| x.to_le_bytes()).collect()),
+        "/api/original" => Reply::bytes(session.original().iter().flat_map(|x| x.to_le_bytes()).collect()),
+        "/api/keys" => {
             let names: Vec<String> = req
                 .query
                 .get("names")
@@ -224,8 +248,8 @@ pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
                 Err(e) => Reply::error(400, e),
             }
         }
-        ("/api/state", true, _) => state(session),
-        ("/api/op", _, true) => {
+        "/api/state" => state(session),
+        "/api/op" => {
             let r: OpRequest = match body(req) {
                 Ok(r) => r,
                 Err(e) => return e,
@@ -245,7 +269,7 @@ pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
                 (Err(e), _) => Reply::error(500, e),
             }
         }
-        ("/api/settings", _, true) => {
+        "/api/settings" => {
             let s: Settings = match body(req) {
                 Ok(s) => s,
                 Err(e) => return e,
@@ -255,14 +279,14 @@ pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
                 Err(e) => Reply::error(400, e),
             }
         }
-        ("/api/undo", _, true) | ("/api/redo", _, true) => {
+        "/api/undo" | "/api/redo" => {
             let r = if req.path == "/api/undo" { session.undo() } else { session.redo() };
             match r {
                 Ok(_) => state(session),
                 Err(e) => Reply::error(400, e),
             }
         }
-        ("/api/save", _, true) | ("/api/export", _, true) => {
+        "/api/save" | "/api/export" => {
             let r: SaveRequest = match body(req) {
                 Ok(r) => r,
                 Err(e) => return e,
@@ -291,13 +315,6 @@ pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
                 }
             }
         }
-        (
-            "/" | "/studio.js" | "/studio.css" | "/api/info" | "/api/mesh" | "/api/weights" | "/api/original"
-            | "/api/keys" | "/api/state" | "/api/op" | "/api/settings" | "/api/undo" | "/api/redo" | "/api/save"
-            | "/api/export",
-            _,
-            _,
-        ) => Reply::error(405, format!("{} is not allowed on {}", crate::error::quote(&req.method), req.path)),
         _ => Reply::error(404, format!("no such page: {}", crate::error::quote(&req.path))),
     }
 }
