@@ -198,7 +198,8 @@ struct LineStarts(Vec<usize>);
 
 impl LineStarts {
     fn new(src: &str) -> Self {
-        Self(std::iter::once(0).chain(src.bytes().enumerate().filter(|b| b.1 == b'\n').map(|b| b.0 + 1)).collect())
+        // match_indices finds the line ends with the standard library's memchr.
+        Self(std::iter::once(0).chain(src.match_indices('\n').map(|(i, _)| i + 1)).collect())
     }
 
     /// The 1-based line of `offset`.

@@ -42,3 +42,32 @@ fn the_sample_files_run_through_their_targets() {
     let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/build.glb");
     replay("glb", fuzz_targets::TARGETS.iter().find(|t| t.0 == "glb").unwrap().1, &golden);
 }
+
+#[test]
+fn the_fuzz_crate_lock_file_covers_the_library_dependencies() {
+    // `make fuzz` builds fuzz/ with --locked: a dependency added to the library must be in that
+    // lock file too (`cargo metadata --manifest-path fuzz/Cargo.toml` adds it).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let read = |p: &str| -> toml::Table { std::fs::read_to_string(root.join(p)).unwrap().parse().unwrap() };
+    let manifest = read("Cargo.toml");
+    let mut wanted: Vec<String> = manifest["dependencies"].as_table().unwrap().keys().cloned().collect();
+    for t in manifest.get("target").and_then(|t| t.as_table()).into_iter().flat_map(|t| t.values()) {
+        if let Some(deps) = t.get("dependencies").and_then(|d| d.as_table()) {
+            wanted.extend(deps.keys().cloned());
+        }
+    }
+    let lock = read("fuzz/Cargo.lock");
+    let ours = lock["package"].as_array().unwrap().iter().find(|p| p["name"].as_str() == Some("orthoblend")).unwrap();
+    let locked: Vec<&str> = ours
+        .get("dependencies")
+        .and_then(|d| d.as_array())
+        .into_iter()
+        .flatten()
+        .filter_map(|d| d.as_str()?.split(' ').next())
+        .collect();
+    let missing: Vec<&String> = wanted.iter().filter(|w| !locked.contains(&w.as_str())).collect();
+    assert!(
+        missing.is_empty(),
+        "fuzz/Cargo.lock lacks {missing:?}: run cargo metadata --manifest-path fuzz/Cargo.toml"
+    );
+}

@@ -110,10 +110,7 @@ pub fn read_with_progress(path: &Path, opts: &ReadOptions, progress: &mut dyn Fn
         }
     };
     if format != Format::C3d {
-        let dups = loaded.take.duplicate_labels();
-        if !dups.is_empty() {
-            loaded.warnings.push(format!("labels appear more than once: {}", dups.join(", ")));
-        }
+        loaded.warnings.extend(loaded.take.duplicate_labels_note());
         progress(loaded.take.frames, loaded.take.frames);
     }
     if let Some(u) = opts.units {

@@ -193,14 +193,36 @@ impl Take {
 
     /// Labels that appear more than once, each once, in order of first appearance.
     pub fn duplicate_labels(&self) -> Vec<&str> {
-        let mut seen = std::collections::HashSet::new();
+        // Per label, whether it was already reported: linear in the labels however many repeat.
+        let mut seen: std::collections::HashMap<&str, bool> =
+            std::collections::HashMap::with_capacity(self.labels.len());
         let mut dups = Vec::new();
         for l in &self.labels {
-            if !seen.insert(l.as_str()) && !dups.contains(&l.as_str()) {
-                dups.push(l.as_str());
+            match seen.entry(l.as_str()) {
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    e.insert(false);
+                }
+                std::collections::hash_map::Entry::Occupied(mut e) => {
+                    if !*e.get() {
+                        e.insert(true);
+                        dups.push(l.as_str());
+                    }
+                }
             }
         }
         dups
+    }
+
+    /// The reader's note about repeated labels, naming at most ten (each quoted and cut), or
+    /// `None` when every label is unique.
+    pub fn duplicate_labels_note(&self) -> Option<String> {
+        let dups = self.duplicate_labels();
+        if dups.is_empty() {
+            return None;
+        }
+        let shown: Vec<String> = dups.iter().take(10).map(|l| crate::error::quote(l)).collect();
+        let more = if dups.len() > 10 { format!(" and {} more", dups.len() - 10) } else { String::new() };
+        Some(format!("labels appear more than once: {}{more}", shown.join(", ")))
     }
 
     /// Total number of gap samples.
@@ -359,6 +381,18 @@ mod tests {
         let e = t.marker("A").unwrap_err().to_string();
         assert!(e.contains("more than one"), "{e}");
         assert_eq!(t.duplicate_labels(), vec!["A"]);
+    }
+
+    #[test]
+    fn many_repeated_labels_are_found_in_linear_time_and_noted_briefly() {
+        // 40,000 labels, each twice: a quadratic search took seconds here.
+        let labels: Vec<String> = (0..80_000).map(|i| format!("M{}\u{1b}", i % 40_000)).collect();
+        let t = Take::empty(labels, 100.0, Units::Millimeters, 1);
+        let dups = t.duplicate_labels();
+        assert_eq!((dups.len(), dups[0], dups[39_999]), (40_000, "M0\u{1b}", "M39999\u{1b}"));
+        let note = t.duplicate_labels_note().unwrap();
+        assert!(note.ends_with("and 39990 more") && note.len() < 200 && !note.contains('\u{1b}'), "{note}");
+        assert!(tiny().duplicate_labels_note().is_none());
     }
 
     #[test]

@@ -744,10 +744,7 @@ pub fn read_with_progress(path: &Path, progress: &mut dyn FnMut(usize, usize)) -
         positions,
         valid,
     };
-    let dups = take.duplicate_labels();
-    if !dups.is_empty() {
-        warnings.push(format!("labels appear more than once: {}", dups.join(", ")));
-    }
+    warnings.extend(take.duplicate_labels_note());
     Ok(C3dRead { take, info: l.info, warnings, extras })
 }
 
@@ -827,9 +824,9 @@ impl ParamWriter {
                     self.bytes.extend_from_slice(&[2, len as u8, v.len() as u8]);
                 }
                 for s in v {
-                    let mut b: Vec<u8> = s.bytes().take(len).collect();
-                    b.resize(len, b' ');
-                    self.bytes.extend_from_slice(&b);
+                    let b = &s.as_bytes()[..s.len().min(len)];
+                    self.bytes.extend_from_slice(b);
+                    self.bytes.resize(self.bytes.len() + len - b.len(), b' ');
                 }
             }
         }
