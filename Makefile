@@ -34,6 +34,7 @@ demo: build
 	@echo "demo:   (the face at 2.5 s with its markers), samples/face_weights.png (the weight curves)"
 	@echo "demo: a vertex animation texture at 30 Hz: $(DEMO)/face_vat.exr, $(DEMO)/face_vat_normals.exr, $(DEMO)/face_vat.json"
 	@echo "demo: the sample itself (face.obj, layout.toml, take.c3d, take.trc, truth.bin) is in samples/"
+	@echo "demo: edit the asset in a browser, with live propagation: $(BIN) studio samples/face.glb"
 
 $(VENV)/.installed: tests/requirements.txt
 	$(PYTHON) -m venv $(VENV)

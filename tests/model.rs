@@ -267,3 +267,42 @@ fn one_region_is_global_pca_and_its_gap_fits_solve_the_same_system() {
     }
     assert!(checked > 10, "{checked} partial frames compared");
 }
+
+#[test]
+fn nodes_over_the_same_regions_share_one_decomposition_and_keep_their_own_components() {
+    // A chain of single-child nodes: each covers every region, so all of them are the same PCA
+    // (decomposed once), truncated to their own component counts.
+    let (take, layout) = sample();
+    let top = layout.nodes.last().unwrap().name.clone();
+    let mut chain = layout.clone();
+    for (i, k) in [(0, 4), (1, 6), (2, 4)] {
+        chain.nodes.push(orthoblend::layout::Node {
+            name: format!("again_{i}"),
+            children: vec![if i == 0 { top.clone() } else { format!("again_{}", i - 1) }],
+            components: Components::Count(k),
+        });
+    }
+    // And a node over one region is that region's space.
+    chain.nodes.push(orthoblend::layout::Node {
+        name: "just_jaw".into(),
+        children: vec!["jaw".into()],
+        components: Components::Count(3),
+    });
+    let m = Model::fit(&take, &chain, None).unwrap();
+    let plain = Model::fit(&take, &layout, None).unwrap();
+    assert_eq!(m.regions, plain.regions, "extra nodes change no region");
+    let node = |name: &str| m.nodes.iter().find(|n| n.space.name == name).unwrap();
+    let full = &m.nodes[layout.nodes.len() - 1].space;
+    for (name, k) in [("again_0", 4), ("again_1", 6), ("again_2", 4)] {
+        let s = &node(name).space;
+        assert_eq!((s.components(), &s.eigenvalues, &s.regions), (k, &full.eigenvalues, &full.regions));
+        let d = s.mean.len();
+        assert_eq!(
+            s.basis[..],
+            plain.nodes[layout.nodes.len() - 1].space.basis[..d * s.components().min(full.components())]
+        );
+    }
+    let jaw = m.regions.iter().find(|r| r.name == "jaw").unwrap();
+    let just = &node("just_jaw").space;
+    assert_eq!((&just.eigenvalues, &just.basis, &just.mean), (&jaw.eigenvalues, &jaw.basis, &jaw.mean));
+}

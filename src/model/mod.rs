@@ -380,19 +380,19 @@ fn keep(c: Components, eigenvalues: &[f64]) -> usize {
     }
 }
 
-/// A truncated PCA space and the share of its covariance's variance that sat in negative
-/// eigenvalues and was set to zero.
+/// A truncated PCA space of a decomposition (eigenvalues, eigenvectors, clamped variance), and
+/// the share of its covariance's variance that sat in negative eigenvalues and was set to zero.
 fn subspace(
     name: &str,
     regions: Vec<usize>,
     mean: Vec<f64>,
-    cov: &[f64],
+    decomposition: &(Vec<f64>, Vec<f64>, f64),
     frames: usize,
     c: Components,
 ) -> (Subspace, f64) {
     let d = mean.len();
-    let (eigenvalues, vectors, clamped) = pca::eigen(cov, d);
-    let k = keep(c, &eigenvalues);
+    let (eigenvalues, vectors, clamped) = decomposition;
+    let k = keep(c, eigenvalues);
     let total: f64 = eigenvalues.iter().sum();
     let space = Subspace {
         name: name.to_string(),
@@ -400,7 +400,7 @@ fn subspace(
         mean,
         basis: vectors[..k * d].to_vec(),
         sigmas: eigenvalues[..k].iter().map(|e| e.sqrt()).collect(),
-        eigenvalues,
+        eigenvalues: eigenvalues.clone(),
         frames,
     };
     (space, if total > 0.0 { clamped / total } else { 0.0 })
@@ -473,26 +473,39 @@ impl Model {
             leaves.sort_unstable();
             structure.push((children, leaves));
         }
-        // Then every space's eigendecomposition, each on one core, in parallel.
+        // Then the eigendecomposition of every distinct set of regions, each on one core, in
+        // parallel: a node over the same regions as a region or another node (a chain of
+        // single-child nodes) has the same covariance, so it shares that decomposition.
+        let mut sets: Vec<Vec<usize>> = (0..layout.regions.len()).map(|i| vec![i]).collect();
+        let mut index: std::collections::HashMap<Vec<usize>, usize> =
+            sets.iter().cloned().enumerate().map(|(k, s)| (s, k)).collect();
+        let node_set: Vec<usize> = structure
+            .iter()
+            .map(|(_, leaves)| {
+                *index.entry(leaves.clone()).or_insert_with(|| {
+                    sets.push(leaves.clone());
+                    sets.len() - 1
+                })
+            })
+            .collect();
+        let decompositions: Vec<(Vec<f64>, Vec<f64>, f64)> = sets
+            .par_iter()
+            .map(|set| {
+                let d = set.iter().map(|&i| moments.mean(i).len()).sum();
+                pca::eigen(&moments.covariance(set), d)
+            })
+            .collect();
         let spaces: Vec<(Subspace, f64)> = (0..layout.regions.len() + layout.nodes.len())
-            .into_par_iter()
             .map(|s| match s.checked_sub(layout.regions.len()) {
                 None => {
                     let r = &layout.regions[s];
-                    subspace(
-                        &r.name,
-                        vec![s],
-                        moments.mean(s),
-                        &moments.covariance(&[s]),
-                        moments.frames(s),
-                        r.components,
-                    )
+                    subspace(&r.name, vec![s], moments.mean(s), &decompositions[s], moments.frames(s), r.components)
                 }
                 Some(j) => {
                     let (n, leaves) = (&layout.nodes[j], &structure[j].1);
                     let mean: Vec<f64> = leaves.iter().flat_map(|&i| moments.mean(i)).collect();
                     let frames = leaves.iter().map(|&i| moments.frames(i)).min().unwrap_or(0);
-                    subspace(&n.name, leaves.clone(), mean, &moments.covariance(leaves), frames, n.components)
+                    subspace(&n.name, leaves.clone(), mean, &decompositions[node_set[j]], frames, n.components)
                 }
             })
             .collect();

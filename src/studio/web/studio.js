@@ -930,6 +930,7 @@ function setupControls() {
     else if (e.key === 'ArrowLeft') setFrame(S.frame - 1);
     else if (e.key === 'ArrowRight') setFrame(S.frame + 1);
     else if ((e.key === 'Delete' || e.key === 'Backspace') && S.selKey) deleteKey();
+    else if (e.key === 'Escape') { S.range = null; S.selKey = null; S.curvesDirty = true; }
   });
 }
 
