@@ -418,11 +418,11 @@ impl Session {
         let (v, t) = (p.vertices(), p.names.len());
         // Stored weight = stored(0) + sigma * slope: the mean face and per-sigma deltas.
         let slope: Vec<f32> = (0..t).map(|i| p.stored(i, 1.0) - p.stored(i, 0.0)).collect();
-        let base = p.positions(&p.mean_weights());
+        let mean = p.positions(&p.mean_weights());
         let mut out: Vec<u8> = Vec::with_capacity(4 * (v * 3 * (t + 1) + v * 2 + p.triangles.len() * 3));
         let f32s = |out: &mut Vec<u8>, x: &[f32]| out.extend(x.iter().flat_map(|x| x.to_le_bytes()));
         let i32s = |out: &mut Vec<u8>, x: &mut dyn Iterator<Item = i32>| out.extend(x.flat_map(|x| x.to_le_bytes()));
-        f32s(&mut out, &base);
+        f32s(&mut out, &mean);
         for (d, s) in p.targets.iter().zip(&slope) {
             let scaled: Vec<f32> = d.iter().map(|x| x * s).collect();
             f32s(&mut out, &scaled);
@@ -465,14 +465,14 @@ impl Session {
         let (v, t) = (p.vertices(), p.names.len());
         let m = p.markers.as_ref().map_or(0, |m| m.base.len() / 3);
         let mut parts = vec![
-            ("base", v * 3),
+            ("mean", v * 3),
             ("targets", t * v * 3),
             ("triangles", p.triangles.len() * 3),
             ("weld", v),
             ("vertex_regions", v),
         ];
         if m > 0 {
-            parts.extend([("marker_base", m * 3), ("marker_targets", t * m * 3), ("marker_regions", m)]);
+            parts.extend([("marker_mean", m * 3), ("marker_targets", t * m * 3), ("marker_regions", m)]);
         }
         parts.push(("head", self.frames * 16));
         parts

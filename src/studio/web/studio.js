@@ -382,7 +382,7 @@ function parseMesh(buffer) {
   mesh.capturedPositions = new Float32Array(m * 3);
   // Bounds of the rest face, for the camera.
   const lo = [Infinity, Infinity, Infinity], hi = [-Infinity, -Infinity, -Infinity];
-  for (let i = 0; i < v * 3; i++) { lo[i % 3] = Math.min(lo[i % 3], parts.base[i]); hi[i % 3] = Math.max(hi[i % 3], parts.base[i]); }
+  for (let i = 0; i < v * 3; i++) { lo[i % 3] = Math.min(lo[i % 3], parts.mean[i]); hi[i % 3] = Math.max(hi[i % 3], parts.mean[i]); }
   V.center = lo.map((x, i) => (x + hi[i]) / 2);
   V.radius = Math.hypot(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]) / 2 || 1;
   V.distance = V.radius * 3.2;
@@ -405,7 +405,7 @@ function frameWeights(arr, f) {
 
 function pose() {
   const m = S.mesh;
-  morph(m.positions, m.base, m.targets, frameWeights(S.weights, S.frame));
+  morph(m.positions, m.mean, m.targets, frameWeights(S.weights, S.frame));
   // Smooth normals over vertices that share a rest position (UV seams).
   const n = m.normals, p = m.positions, tri = m.triangles, weld = m.weld;
   n.fill(0);
@@ -422,8 +422,8 @@ function pose() {
     n[v * 3] = n[r] / l; n[v * 3 + 1] = n[r + 1] / l; n[v * 3 + 2] = n[r + 2] / l;
   }
   if (m.markers > 0) {
-    morph(m.markerPositions, m.marker_base, m.markerTargets, frameWeights(S.weights, S.frame));
-    morph(m.capturedPositions, m.marker_base, m.markerTargets, frameWeights(S.original, S.frame));
+    morph(m.markerPositions, m.marker_mean, m.markerTargets, frameWeights(S.weights, S.frame));
+    morph(m.capturedPositions, m.marker_mean, m.markerTargets, frameWeights(S.original, S.frame));
   }
 }
 
