@@ -1,8 +1,10 @@
 """Compares what ezc3d reads from a C3D file and from our rewrite of it.
 
-Usage: c3d_carry.py INPUT OUTPUT [--no-points]
+Usage: c3d_carry.py INPUT OUTPUT [--no-points] [--scale F]
 Prints a JSON object: "mismatches" (everything that differs but for the parameters our point
-writer sets itself, and the points with --no-points), and counts of what was compared.
+writer sets itself, and the points with --no-points), and counts of what was compared. With
+--scale F the output's points and force plate corners and origins are the input's times F (a
+conversion of units).
 
        c3d_carry.py --add-analog INPUT OUTPUT
 Writes INPUT with three analog channels (4 samples per frame) and a SUBJECTS group added, as a
@@ -65,7 +67,11 @@ def compare_points(pa, pb, mismatches):
         mismatches.append("points differ")
 
 
-def main(src, out, points=True):
+# Lengths in the points' unit, scaled with them.
+LENGTHS = {("FORCE_PLATFORM", "CORNERS"), ("FORCE_PLATFORM", "ORIGIN")}
+
+
+def main(src, out, points=True, scale=1.0):
     a, b = ezc3d.c3d(src), ezc3d.c3d(out)
     mismatches = []
     params = 0
@@ -82,9 +88,12 @@ def main(src, out, points=True):
                 continue
             params += 1
             pb = gb.get(name)
+            va = pa["value"]
+            if (group, name) in LENGTHS:
+                va = np.asarray(va) * scale
             if pb is None:
                 mismatches.append(f"{group}:{name} is missing")
-            elif not same(pa["value"], pb["value"]):
+            elif not same(va, pb["value"]):
                 mismatches.append(f"{group}:{name} {pa['value']!r} became {pb['value']!r}")
             elif pa["description"].strip() != pb["description"].strip():
                 mismatches.append(f"{group}:{name} description changed")
@@ -99,7 +108,7 @@ def main(src, out, points=True):
     elif not np.allclose(ea["events_time"], eb["events_time"], rtol=1e-6):
         mismatches.append("header event times differ")
     if points:
-        compare_points(a["data"]["points"][:3], b["data"]["points"][:3], mismatches)
+        compare_points(a["data"]["points"][:3] * scale, b["data"]["points"][:3], mismatches)
     print(json.dumps({"mismatches": mismatches, "parameters": params, "analog_samples": int(aa.size),
                       "events": int(ea["size"])}))
 
@@ -108,4 +117,6 @@ if __name__ == "__main__":
     if sys.argv[1] == "--add-analog":
         add_analog(sys.argv[2], sys.argv[3])
     else:
-        main(sys.argv[1], sys.argv[2], points="--no-points" not in sys.argv[3:])
+        rest = sys.argv[3:]
+        scale = float(rest[rest.index("--scale") + 1]) if "--scale" in rest else 1.0
+        main(sys.argv[1], sys.argv[2], points="--no-points" not in rest, scale=scale)

@@ -127,6 +127,33 @@ fn c3d_rewrites_keep_analog_data_events_and_parameters() {
     }
 }
 
+/// `convert --units m` of a capture with force plates: the points and the plates' corners and
+/// origins (lengths in the points' unit) are rescaled together; everything else is carried.
+#[test]
+fn a_unit_conversion_rescales_the_force_plates_with_the_points() {
+    let Some(dir) = common::shared("data/c3d") else { return };
+    let Some(python) = common::reference_python() else { return };
+    let out = tempfile::tempdir().unwrap();
+    for file in ["c3d-org/sample_00/Motion Analysis Corporation/Walk1.c3d", "c3d-org/sample_23/Vicon_analysis.c3d"] {
+        let input = dir.join(file);
+        let metres = out.path().join("metres.c3d");
+        assert_cmd::Command::cargo_bin("orthoblend")
+            .unwrap()
+            .args(["-q", "convert"])
+            .arg(&input)
+            .arg(&metres)
+            .args(["--units", "m"])
+            .assert()
+            .success();
+        let script = common::root().join("tests/c3d_carry.py");
+        let cmp =
+            Command::new(&python).arg(script).arg(&input).arg(&metres).args(["--scale", "0.001"]).output().unwrap();
+        assert!(cmp.status.success(), "{file}: {}", String::from_utf8_lossy(&cmp.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&cmp.stdout).unwrap();
+        assert_eq!(report["mismatches"], serde_json::json!([]), "{file}");
+    }
+}
+
 /// `reconstruct --capture` writes the reconstruction with the original capture's analog
 /// samples, events and parameters; a capture of other frames is refused.
 #[test]

@@ -40,7 +40,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let layout = a.layout.as_deref().map(Layout::read).transpose()?;
     let opts = a.read.options(layout.as_ref().and_then(|l| l.mocap_units));
     let loaded = super::read_take(&a.input, &opts, ui, true)?;
-    let (mut take, extras) = (loaded.take, loaded.extras);
+    let (mut take, mut extras) = (loaded.take, loaded.extras);
     if a.stabilize {
         let Some(layout) = &layout else { bail!("--stabilize needs --layout") };
         let resolved = layout.resolve(&take)?;
@@ -58,6 +58,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         }
     }
     if let Some(u) = a.units {
+        // Force plate corners and origins carried into a C3D are in the points' unit too.
+        if let Some(e) = extras.as_mut() {
+            e.scale_lengths(take.units.factor_to(u));
+        }
         take.convert_units(u);
     }
     let mut out = Outputs::protecting([a.input.as_path()].into_iter().chain(a.layout.as_deref()));

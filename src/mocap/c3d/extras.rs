@@ -37,7 +37,33 @@ pub(super) fn owned(group: &str, name: &str) -> bool {
     }
 }
 
+/// Parameters measured in the points' length unit (the C3D specification: force plate corners
+/// and origins are in `POINT:UNITS`), rescaled with the points.
+const LENGTHS: [(&str, &str); 2] = [("FORCE_PLATFORM", "CORNERS"), ("FORCE_PLATFORM", "ORIGIN")];
+
 impl C3dExtras {
+    /// Rescales the parameters that are lengths in the points' unit by `factor`, for a take whose
+    /// points change units (`convert --units`).
+    pub fn scale_lengths(&mut self, factor: f64) {
+        for q in &mut self.params {
+            let group = self.groups.iter().find(|g| g.id == q.group).map(|g| g.name.as_str());
+            if !LENGTHS.iter().any(|&(g, n)| group == Some(g) && q.name == n) {
+                continue;
+            }
+            match q.kind {
+                4 => q.data.chunks_exact_mut(4).for_each(|c| {
+                    let v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64 * factor;
+                    c.copy_from_slice(&(v as f32).to_le_bytes());
+                }),
+                2 => q.data.chunks_exact_mut(2).for_each(|c| {
+                    let v = (i16::from_le_bytes([c[0], c[1]]) as f64 * factor).round();
+                    c.copy_from_slice(&(v.clamp(i16::MIN as f64, i16::MAX as f64) as i16).to_le_bytes());
+                }),
+                _ => {}
+            }
+        }
+    }
+
     /// Collects a file's extras: `params` and `header` as read (in `p`'s encoding), `analog`
     /// already decoded.
     pub(super) fn new(
