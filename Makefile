@@ -73,7 +73,8 @@ test: test-deps lint
 	$(CARGO) test --locked
 
 # Coverage-guided fuzzing of every parser and command entry point (libFuzzer on the stable
-# toolchain; FUZZ_SECONDS per target, ten targets): findings in target/fuzz/artifacts/, the
+# toolchain; FUZZ_SECONDS per target, ten targets, and on to FUZZ_RUNS executions within
+# FUZZ_MAX_SECONDS for the slow ones): findings in target/fuzz/artifacts/, the
 # executions and coverage of the run in target/fuzz/stats.txt. See docs/reliability.md.
 FUZZ_SECONDS ?= 300
 fuzz:

@@ -477,9 +477,11 @@ fn read_layout(path: &Path, file: &mut File, file_len: u64, warnings: &mut Vec<S
     }
     let bytes_of = |analog: usize| points.saturating_mul(4).saturating_add(analog).saturating_mul(word);
     let needed = |frames: u64, analog: usize| frames.checked_mul(bytes_of(analog) as u64);
+    // A file of no frames says nothing about its analog words: take the header's then (a count
+    // from the parameters could be anything, up to one no frame could ever hold).
     let chosen = analog_counts.iter().find_map(|&(a, afrom)| {
         frame_counts.iter().find_map(|&(n, s, from)| match needed(n, a) {
-            Some(b) if b <= available => Some((a, afrom, n, s, from)),
+            Some(b) if b <= available && (n > 0 || a == h_analog) => Some((a, afrom, n, s, from)),
             _ => None,
         })
     });
@@ -1000,9 +1002,13 @@ fn write_data(
 ) -> Result<()> {
     let io = |e| Error::io(path, e);
     let points = take.markers();
+    let frame_bytes = points
+        .checked_mul(16)
+        .and_then(|p| aw.checked_mul(4)?.checked_add(p))
+        .filter(|b| b.checked_mul(take.frames).is_some())
+        .ok_or_else(|| Error::Invalid(format!("a C3D frame of {points} points and {aw} analog words is too large")))?;
     out.write_all(header).map_err(io)?;
     out.write_all(params).map_err(io)?;
-    let frame_bytes = points * 16 + aw * 4;
     // Frames are encoded in parallel chunks and written in order.
     const FRAMES_PER_CHUNK: usize = 16384;
     let mut chunk = Vec::new();
