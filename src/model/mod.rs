@@ -682,8 +682,8 @@ impl Model {
                 let rows = chunk.len() / n.max(1);
                 // Deviations from the mean, rows x dims, zero at gaps: `x B^T` is then `B_K x_K`,
                 // what both complete and partial fits need.
-                let mut xc = vec![0.0f64; rows * d];
-                for (r, row) in xc.chunks_exact_mut(d.max(1)).enumerate() {
+                let mut deviations = vec![0.0f64; rows * d];
+                for (r, row) in deviations.chunks_exact_mut(d.max(1)).enumerate() {
                     let f = first + r;
                     let pos = &take.positions[f * m * 3..(f + 1) * m * 3];
                     let valid = &take.valid[f * m..(f + 1) * m];
@@ -694,8 +694,7 @@ impl Model {
                         }
                     }
                 }
-                let xc_rows = &xc;
-                let xc = faer::MatRef::from_row_major_slice(xc_rows, rows, d);
+                let xc = faer::MatRef::from_row_major_slice(&deviations, rows, d);
                 // One matrix product per region: rows x components.
                 let products: Vec<faer::Mat<f64>> = self
                     .regions
@@ -732,9 +731,15 @@ impl Model {
                         let hidden = markers.iter().filter(|&&k| !valid[k]).count();
                         let out = &mut out[wo[i]..wo[i + 1]];
                         let w = &products[i];
+                        if hidden == markers.len() {
+                            filled += hidden;
+                            missing += 1;
+                            out.fill(f32::NAN);
+                            continue;
+                        }
                         // The residual energy |x_K - c B_K|^2 = |x_K|^2 - 2 c.(B_K x_K) + c^T B_K B_K^T c,
                         // with B_K B_K^T = B B^T less the missing coordinates' parts.
-                        let xr = &xc_rows[row * d + self.offsets[i]..row * d + self.offsets[i + 1]];
+                        let xr = &deviations[row * d + self.offsets[i]..row * d + self.offsets[i + 1]];
                         let energy: f64 = xr.iter().map(|v| v * v).sum();
                         let g = &gram[i];
                         let k = out.len();
@@ -753,7 +758,7 @@ impl Model {
                             continue;
                         }
                         filled += hidden;
-                        let solved = hidden < markers.len() && {
+                        let solved = {
                             c.clear();
                             c.extend((0..k).map(|j| w[(row, j)]));
                             match &inverse[i] {
