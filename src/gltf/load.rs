@@ -490,8 +490,8 @@ impl Source {
     }
 }
 
-/// Decodes `%XX` escapes in a relative URI.
-fn percent_decode(uri: &str) -> String {
+/// Decodes `%XX` escapes in a relative URI (or in a query string, after `+` became a space).
+pub(crate) fn percent_decode(uri: &str) -> String {
     let b = uri.as_bytes();
     let mut out = Vec::with_capacity(b.len());
     let mut i = 0;

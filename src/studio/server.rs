@@ -45,7 +45,9 @@ impl Request {
             .filter(|p| !p.is_empty())
             .map(|p| {
                 let (k, v) = p.split_once('=').unwrap_or((p, ""));
-                (percent_decode(k), percent_decode(v))
+                // Form encoding: `+` is a space, `%2B` a plus.
+                let decode = |s: &str| crate::gltf::percent_decode(&s.replace('+', " "));
+                (decode(k), decode(v))
             })
             .collect();
         Request { method: method.to_string(), path: path.to_string(), query, ..Default::default() }
@@ -75,29 +77,6 @@ impl Reply {
     fn bytes(body: Vec<u8>) -> Reply {
         Reply { status: 200, content_type: "application/octet-stream", body }
     }
-}
-
-fn percent_decode(s: &str) -> String {
-    let b = s.as_bytes();
-    let mut out = Vec::with_capacity(b.len());
-    let mut i = 0;
-    while i < b.len() {
-        let hex = |c: u8| (c as char).to_digit(16);
-        match b[i] {
-            b'%' if i + 2 < b.len() => match (hex(b[i + 1]), hex(b[i + 2])) {
-                (Some(h), Some(l)) => {
-                    out.push((h * 16 + l) as u8);
-                    i += 3;
-                    continue;
-                }
-                _ => out.push(b'%'),
-            },
-            b'+' => out.push(b' '),
-            c => out.push(c),
-        }
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
 }
 
 /// A fresh random token (128 bits from the operating system, hex).
@@ -396,5 +375,20 @@ impl Server {
             // A client that went away is no reason to stop serving.
             let _ = raw.respond(response);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn query_strings_decode_as_forms_do() {
+        let r = Request::target("GET", "/api/keys?token=ab12&names=jaw_1%2Cjaw_2&x=a+b%2Bc&empty");
+        assert_eq!(r.path, "/api/keys");
+        assert_eq!(r.query["token"], "ab12");
+        assert_eq!(r.query["names"], "jaw_1,jaw_2");
+        assert_eq!(r.query["x"], "a b+c");
+        assert_eq!(r.query["empty"], "");
     }
 }

@@ -204,16 +204,11 @@ impl Session {
         let regions = m
             .regions
             .iter()
+            .zip(self.region_targets())
             .enumerate()
-            .map(|(i, r)| RegionInfo {
+            .map(|(i, (r, blendshapes))| RegionInfo {
                 name: r.name.clone(),
-                blendshapes: (1..=r.components())
-                    .map(|k| {
-                        let n = format!("{}_{k}", r.name);
-                        let at = self.imported.names.iter().position(|x| *x == n);
-                        (n, at)
-                    })
-                    .collect(),
+                blendshapes,
                 markers: m.markers[offsets[i] / 3..offsets[i + 1] / 3].to_vec(),
             })
             .collect();
@@ -415,29 +410,19 @@ impl Session {
     /// array of 32-bit words (see [`Session::mesh_layout`] for the parts).
     pub fn mesh(&self) -> Vec<u8> {
         let p = &self.posed;
-        let (v, t) = (p.vertices(), p.names.len());
-        // Stored weight = stored(0) + sigma * slope: the mean face and per-sigma deltas.
-        let slope: Vec<f32> = (0..t).map(|i| p.stored(i, 1.0) - p.stored(i, 0.0)).collect();
-        let mean = p.positions(&p.mean_weights());
-        let mut out: Vec<u8> = Vec::with_capacity(4 * (v * 3 * (t + 1) + v * 2 + p.triangles.len() * 3));
+        let v = p.vertices();
+        let mut out: Vec<u8> = Vec::new();
         let f32s = |out: &mut Vec<u8>, x: &[f32]| out.extend(x.iter().flat_map(|x| x.to_le_bytes()));
         let i32s = |out: &mut Vec<u8>, x: &mut dyn Iterator<Item = i32>| out.extend(x.flat_map(|x| x.to_le_bytes()));
-        f32s(&mut out, &mean);
-        for (d, s) in p.targets.iter().zip(&slope) {
-            let scaled: Vec<f32> = d.iter().map(|x| x * s).collect();
-            f32s(&mut out, &scaled);
-        }
+        f32s(&mut out, &p.positions(&p.mean_weights()));
+        let targets = self.per_sigma(&p.targets, v);
+        targets.iter().for_each(|d| f32s(&mut out, d));
         i32s(&mut out, &mut p.triangles.iter().flatten().map(|&i| i as i32));
         i32s(&mut out, &mut p.weld().iter().map(|&i| i as i32));
-        let regions = self.vertex_regions(&slope);
-        i32s(&mut out, &mut regions.iter().copied());
+        i32s(&mut out, &mut self.vertex_regions(&targets).into_iter());
         if let Some(m) = &p.markers {
-            let mean = p.marker_positions(&p.mean_weights()).unwrap_or_default();
-            f32s(&mut out, &mean);
-            for (d, s) in m.targets.iter().zip(&slope) {
-                let scaled: Vec<f32> = d.iter().map(|x| x * s).collect();
-                f32s(&mut out, &scaled);
-            }
+            f32s(&mut out, &p.marker_positions(&p.mean_weights()).unwrap_or_default());
+            self.per_sigma(&m.targets, m.base.len() / 3).iter().for_each(|d| f32s(&mut out, d));
             let model = &self.imported.model.model;
             let region_of = |label: &str| -> i32 {
                 model
@@ -459,10 +444,28 @@ impl Session {
         out
     }
 
+    /// Morph target deltas (the posed mesh's, for `points` points) for one sigma of each of the
+    /// asset's targets, in the order of the weight arrays; zero for a target the mesh lacks.
+    fn per_sigma(&self, deltas: &[Vec<f32>], points: usize) -> Vec<Vec<f32>> {
+        let p = &self.posed;
+        self.imported
+            .names
+            .iter()
+            .map(|n| match p.names.iter().position(|x| x == n) {
+                // Stored weight = stored(0) + sigma * slope.
+                Some(j) => {
+                    let slope = p.stored(j, 1.0) - p.stored(j, 0.0);
+                    deltas[j].iter().map(|x| x * slope).collect()
+                }
+                None => vec![0.0; points * 3],
+            })
+            .collect()
+    }
+
     /// The parts of [`Session::mesh`], in order, with their lengths in words.
     pub fn mesh_layout(&self) -> Vec<(&'static str, usize)> {
         let p = &self.posed;
-        let (v, t) = (p.vertices(), p.names.len());
+        let (v, t) = (p.vertices(), self.imported.names.len());
         let m = p.markers.as_ref().map_or(0, |m| m.base.len() / 3);
         let mut parts = vec![
             ("mean", v * 3),
@@ -478,18 +481,16 @@ impl Session {
         parts
     }
 
-    /// Per vertex, the region whose blendshapes move it most (-1: none moves it noticeably):
-    /// what a click on the face selects.
-    fn vertex_regions(&self, slope: &[f32]) -> Vec<i32> {
-        let p = &self.posed;
-        let v = p.vertices();
+    /// Per vertex, the region whose blendshapes move it most (`targets` per sigma; -1: none moves
+    /// it noticeably): what a click on the face selects.
+    fn vertex_regions(&self, targets: &[Vec<f32>]) -> Vec<i32> {
+        let v = self.posed.vertices();
         let mut best = vec![(0f32, -1i32); v];
-        for (r, info) in self.info_regions().iter().enumerate() {
+        for (r, blendshapes) in self.region_targets().iter().enumerate() {
             let mut score = vec![0f32; v];
-            for &t in info {
-                for (s, d) in score.iter_mut().zip(p.targets[t].chunks_exact(3)) {
-                    let k = slope[t];
-                    *s += (d[0] * k).powi(2) + (d[1] * k).powi(2) + (d[2] * k).powi(2);
+            for t in blendshapes.iter().filter_map(|b| b.1) {
+                for (s, d) in score.iter_mut().zip(targets[t].chunks_exact(3)) {
+                    *s += d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                 }
             }
             for (b, s) in best.iter_mut().zip(score) {
@@ -503,16 +504,20 @@ impl Session {
         best.iter().map(|&(s, r)| if s > most * 0.05f32.powi(2) { r } else { -1 }).collect()
     }
 
-    /// Per region, the asset's target indices of its blendshapes.
-    fn info_regions(&self) -> Vec<Vec<usize>> {
-        let m = &self.imported.model.model;
-        m.regions
+    /// Per region of the model, its blendshapes `<region>_<k>` with their index among the
+    /// asset's targets (`None`: the asset has no such target).
+    fn region_targets(&self) -> Vec<Vec<(String, Option<usize>)>> {
+        self.imported
+            .model
+            .model
+            .regions
             .iter()
             .map(|r| {
                 (1..=r.components())
-                    .filter_map(|k| {
+                    .map(|k| {
                         let n = format!("{}_{k}", r.name);
-                        self.posed.names.iter().position(|x| *x == n)
+                        let at = self.imported.names.iter().position(|x| *x == n);
+                        (n, at)
                     })
                     .collect()
             })
@@ -541,7 +546,7 @@ impl Session {
     fn outputs(&self, in_place: bool) -> Outputs {
         let inputs = self.inputs();
         let mut out = Outputs::protecting(inputs.iter().map(PathBuf::as_path));
-        out.in_place_flag("in_place");
+        out.in_place_flag("'over the input' (in_place)");
         if in_place {
             out.allow_in_place();
         }

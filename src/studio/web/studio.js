@@ -978,14 +978,12 @@ window.studio = {
   get view() { return S.view; },
   get idle() { return !inFlight && !pending && S.refreshing === 0; },
   latencies: S.latencies,
-  weightsAt: (f) => Array.from(frameWeights(S.weights, f)),
   allWeights: () => Array.from(S.weights),
   names: () => S.info.names.slice(),
   setFrame,
   frameTime: (f) => frameTime(f),
   screenPointOf,
   keyPoint,
-  setRange: (t0, t1) => { S.range = [t0, t1]; S.curvesDirty = true; },
 };
 
 start().catch((e) => status(`could not start: ${e.message}`, true));
