@@ -661,7 +661,9 @@ impl Model {
         let n = self.blendshape_names().len();
         let wo = self.weight_offsets();
         let m = take.markers();
-        let mut values = vec![f32::NAN; take.frames * n];
+        // Every entry is written below (a weight, or NaN where a region-frame has no valid marker);
+        // zeros come from the system untouched, and each task's first writes map its own pages.
+        let mut values = vec![0.0f32; take.frames * n];
         const FRAMES_PER_TASK: usize = 128;
         let d = self.dims();
         let mean = self.mean();

@@ -7,7 +7,8 @@
 //! centred coordinates with the columns of incomplete regions zeroed and `M` says which regions
 //! are complete (0 or 1); then `X^T X` has every pair's products over the frames where both are
 //! complete, `X^T M` every region's sums over the frames where another is complete, and
-//! `M^T M` their counts: one triangular matrix product (faer) per chunk, whatever the gaps.
+//! `M^T M` their counts: one triangular matrix product (faer) per block of a few hundred frames,
+//! small enough to stay in the core's cache, whatever the gaps.
 //! Sums are taken in f64 about a provisional centre (the first complete sample of each region)
 //! to keep the products well conditioned.
 
@@ -20,6 +21,8 @@ use crate::mocap::Take;
 
 /// Frames per matrix product.
 const CHUNK: usize = 8192;
+/// Frames filled and multiplied at once within a chunk (a few hundred kB of coordinates).
+const BLOCK: usize = 256;
 /// Chunks computed in parallel before their sums are merged.
 const BATCH: usize = 8;
 
@@ -134,37 +137,54 @@ pub fn moments(take: &Take, regions: &[Vec<usize>], ranges: &[Range<usize>]) -> 
         }
     }
     let process = |frames: Range<usize>| -> ChunkSums {
-        let rows = frames.len();
-        let mut x = vec![0.0f64; rows * d];
-        let mut mask = vec![0.0f64; rows * r];
-        for (row, f) in frames.enumerate() {
-            let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
-            for i in (0..r).filter(|&i| complete(f, i)) {
-                mask[row * r + i] = 1.0;
-                let out = &mut x[row * d + offsets[i]..row * d + offsets[i + 1]];
-                for ((o, &s), &c) in out.iter_mut().zip(&source[offsets[i]..]).zip(&centre[offsets[i]..]) {
-                    *o = frame[s] as f64 - c;
+        // Blocks of frames small enough for the core's cache, filled and multiplied in turn
+        // into the chunk's sums, so the product reads its operands from cache, not memory.
+        let block = BLOCK.min(frames.len().max(1));
+        let mut x = vec![0.0f64; block * d];
+        let mut mask = vec![0.0f64; block * r];
+        let mut products = Mat::<f64>::zeros(d, d);
+        let mut sums = Mat::<f64>::zeros(d, r);
+        let mut both = Mat::<f64>::zeros(r, r);
+        for start in frames.clone().step_by(block) {
+            let rows = block.min(frames.end - start);
+            for row in 0..rows {
+                let f = start + row;
+                let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
+                let valid = &take.valid[f * m..(f + 1) * m];
+                let out = &mut x[row * d..(row + 1) * d];
+                for (i, reg) in regions.iter().enumerate() {
+                    let out = &mut out[offsets[i]..offsets[i + 1]];
+                    if reg.iter().all(|&k| valid[k]) {
+                        mask[row * r + i] = 1.0;
+                        let centre = &centre[offsets[i]..offsets[i + 1]];
+                        for ((o, c), &k) in out.chunks_exact_mut(3).zip(centre.chunks_exact(3)).zip(reg) {
+                            let p = &frame[k * 3..k * 3 + 3];
+                            o[0] = p[0] as f64 - c[0];
+                            o[1] = p[1] as f64 - c[1];
+                            o[2] = p[2] as f64 - c[2];
+                        }
+                    } else {
+                        mask[row * r + i] = 0.0;
+                        out.fill(0.0);
+                    }
                 }
             }
+            let xm = MatRef::from_row_major_slice(&x[..rows * d], rows, d);
+            let mm = MatRef::from_row_major_slice(&mask[..rows * r], rows, r);
+            matmul(
+                products.as_mut(),
+                BlockStructure::TriangularLower,
+                Accum::Add,
+                xm.transpose(),
+                BlockStructure::Rectangular,
+                xm,
+                BlockStructure::Rectangular,
+                1.0,
+                Par::Seq,
+            );
+            faer::linalg::matmul::matmul(sums.as_mut(), Accum::Add, xm.transpose(), mm, 1.0, Par::Seq);
+            faer::linalg::matmul::matmul(both.as_mut(), Accum::Add, mm.transpose(), mm, 1.0, Par::Seq);
         }
-        let xm = MatRef::from_row_major_slice(&x, rows, d);
-        let mm = MatRef::from_row_major_slice(&mask, rows, r);
-        let mut products = Mat::<f64>::zeros(d, d);
-        matmul(
-            products.as_mut(),
-            BlockStructure::TriangularLower,
-            Accum::Replace,
-            xm.transpose(),
-            BlockStructure::Rectangular,
-            xm,
-            BlockStructure::Rectangular,
-            1.0,
-            Par::Seq,
-        );
-        let mut sums = Mat::<f64>::zeros(d, r);
-        faer::linalg::matmul::matmul(sums.as_mut(), Accum::Replace, xm.transpose(), mm, 1.0, Par::Seq);
-        let mut both = Mat::<f64>::zeros(r, r);
-        faer::linalg::matmul::matmul(both.as_mut(), Accum::Replace, mm.transpose(), mm, 1.0, Par::Seq);
         // Sums of zeros and ones below 2^53: exact.
         let counts = (0..r * r).map(|p| both[(p / r, p % r)] as usize).collect();
         let sums = (0..d * r).map(|p| sums[(p / r, p % r)]).collect();
