@@ -676,15 +676,21 @@ impl Model {
             .map(|(a, r)| (r.components() > LOW_RANK_FROM).then(|| inverse_spd(a, r.components())).flatten())
             .collect();
         let gram: Vec<Vec<f64>> = self.regions.iter().map(Subspace::gram).collect();
+        // Scratch reused by every task a worker runs: deviations, products and solver space.
+        let scratch = || {
+            let products: Vec<faer::Mat<f64>> =
+                self.regions.iter().map(|r| faer::Mat::zeros(FRAMES_PER_TASK, r.components())).collect();
+            (vec![0.0f64; FRAMES_PER_TASK * d], products, Vec::new(), Vec::new(), Vec::new())
+        };
         let tasks: Vec<TaskCounts> = values
             .par_chunks_mut((n * FRAMES_PER_TASK).max(1))
             .enumerate()
-            .map(|(task, chunk)| {
+            .map_init(scratch, |(deviations, products, a, c, cols), (task, chunk)| {
                 let first = task * FRAMES_PER_TASK;
                 let rows = chunk.len() / n.max(1);
                 // Deviations from the mean, rows x dims, zero at gaps: `x B^T` is then `B_K x_K`,
                 // what both complete and partial fits need.
-                let mut deviations = vec![0.0f64; rows * d];
+                let deviations = &mut deviations[..rows * d];
                 for (r, row) in deviations.chunks_exact_mut(d.max(1)).enumerate() {
                     let f = first + r;
                     let pos = &take.positions[f * m * 3..(f + 1) * m * 3];
@@ -693,37 +699,30 @@ impl Model {
                         if valid[k] {
                             let p = &pos[k * 3..k * 3 + 3];
                             x.iter_mut().zip(p).zip(mu).for_each(|((x, &p), mu)| *x = p as f64 - mu);
+                        } else {
+                            x.fill(0.0);
                         }
                     }
                 }
-                let xc = faer::MatRef::from_row_major_slice(&deviations, rows, d);
+                let deviations = &*deviations;
+                let xc = faer::MatRef::from_row_major_slice(deviations, rows, d);
                 // One matrix product per region: rows x components.
-                let products: Vec<faer::Mat<f64>> = self
-                    .regions
-                    .iter()
-                    .enumerate()
-                    .map(|(i, r)| {
-                        let (o, di, k) = (self.offsets[i], r.dims(), r.components());
-                        let basis = faer::MatRef::from_row_major_slice(&r.basis, k, di);
-                        let mut w = faer::Mat::<f64>::zeros(rows, k);
-                        faer::linalg::matmul::matmul(
-                            w.as_mut(),
-                            faer::Accum::Replace,
-                            xc.subcols(o, di),
-                            basis.transpose(),
-                            1.0,
-                            faer::Par::Seq,
-                        );
-                        w
-                    })
-                    .collect();
+                for (i, (r, w)) in self.regions.iter().zip(products.iter_mut()).enumerate() {
+                    let (o, di, k) = (self.offsets[i], r.dims(), r.components());
+                    let basis = faer::MatRef::from_row_major_slice(&r.basis, k, di);
+                    faer::linalg::matmul::matmul(
+                        w.as_mut().subrows_mut(0, rows),
+                        faer::Accum::Replace,
+                        xc.subcols(o, di),
+                        basis.transpose(),
+                        1.0,
+                        faer::Par::Seq,
+                    );
+                }
                 // Complete region-frames: w = B x / sigma. Incomplete ones: the most likely
                 // coefficients, one small solve each with the missing coordinates taken out of
                 // the normal matrix; none valid: NaN, interpolated below.
                 let (mut partial, mut missing, mut filled) = (0, 0, 0);
-                let mut a = Vec::new();
-                let mut c = Vec::new();
-                let mut cols = Vec::new();
                 let mut squared = vec![(0.0f64, 0usize); self.regions.len()];
                 for (row, out) in chunk.chunks_exact_mut(n.max(1)).enumerate() {
                     let f = first + row;
@@ -751,10 +750,10 @@ impl Model {
                         if hidden == 0 {
                             c.clear();
                             c.extend((0..k).map(|j| w[(row, j)]));
-                            for ((o, &cj), s) in out.iter_mut().zip(&c).zip(&r.sigmas) {
+                            for ((o, &cj), s) in out.iter_mut().zip(c.iter()).zip(&r.sigmas) {
                                 *o = (cj / s.max(f64::MIN_POSITIVE)) as f32;
                             }
-                            let e = energy - 2.0 * c.iter().map(|v| v * v).sum::<f64>() + quad(&c);
+                            let e = energy - 2.0 * c.iter().map(|v| v * v).sum::<f64>() + quad(c);
                             squared[i].0 += e.max(0.0);
                             squared[i].1 += markers.len();
                             continue;
@@ -769,21 +768,21 @@ impl Model {
                                     for (mi, _) in markers.iter().enumerate().filter(|(_, &k)| !valid[k]) {
                                         cols.extend(mi * 3..mi * 3 + 3);
                                     }
-                                    solve_low_rank(inv, &r.basis, r.dims(), &cols, &mut c, &mut a)
+                                    solve_low_rank(inv, &r.basis, r.dims(), cols, c, a)
                                 }
                                 _ => {
                                     a.clone_from(&normal[i]);
                                     for (mi, _) in markers.iter().enumerate().filter(|(_, &k)| !valid[k]) {
-                                        (mi * 3..mi * 3 + 3).for_each(|col| r.drop_coordinate(&mut a, col));
+                                        (mi * 3..mi * 3 + 3).for_each(|col| r.drop_coordinate(a, col));
                                     }
-                                    solve_spd(&mut a, &mut c)
+                                    solve_spd(a, c)
                                 }
                             }
                         };
                         if solved {
                             partial += 1;
-                            let mut e = energy + quad(&c);
-                            for ((o, &cj), (j, s)) in out.iter_mut().zip(&c).zip(r.sigmas.iter().enumerate()) {
+                            let mut e = energy + quad(c);
+                            for ((o, &cj), (j, s)) in out.iter_mut().zip(c.iter()).zip(r.sigmas.iter().enumerate()) {
                                 *o = (cj / s.max(f64::MIN_POSITIVE)) as f32;
                                 e -= 2.0 * cj * w[(row, j)];
                             }
