@@ -19,7 +19,7 @@ use std::ops::Range;
 
 use crate::mocap::Take;
 
-/// Frames per matrix product.
+/// Frames per parallel task; the tasks' sums are merged in task order.
 const CHUNK: usize = 8192;
 /// Frames filled and multiplied at once within a chunk (a few hundred kB of coordinates).
 const BLOCK: usize = 256;
