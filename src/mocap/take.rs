@@ -191,23 +191,13 @@ impl Take {
         }
     }
 
-    /// Labels that appear more than once, each once, in order of first appearance.
+    /// Labels that appear more than once, each once, in the order they first repeat.
     pub fn duplicate_labels(&self) -> Vec<&str> {
-        // Per label, whether it was already reported: linear in the labels however many repeat.
-        let mut seen: std::collections::HashMap<&str, bool> =
-            std::collections::HashMap::with_capacity(self.labels.len());
+        let (mut seen, mut reported) = (std::collections::HashSet::new(), std::collections::HashSet::new());
         let mut dups = Vec::new();
         for l in &self.labels {
-            match seen.entry(l.as_str()) {
-                std::collections::hash_map::Entry::Vacant(e) => {
-                    e.insert(false);
-                }
-                std::collections::hash_map::Entry::Occupied(mut e) => {
-                    if !*e.get() {
-                        e.insert(true);
-                        dups.push(l.as_str());
-                    }
-                }
+            if !seen.insert(l.as_str()) && reported.insert(l.as_str()) {
+                dups.push(l.as_str());
             }
         }
         dups

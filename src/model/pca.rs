@@ -150,11 +150,10 @@ pub fn moments(take: &Take, regions: &[Vec<usize>], ranges: &[Range<usize>]) -> 
             for row in 0..rows {
                 let f = start + row;
                 let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
-                let valid = &take.valid[f * m..(f + 1) * m];
                 let out = &mut x[row * d..(row + 1) * d];
                 for (i, reg) in regions.iter().enumerate() {
                     let out = &mut out[offsets[i]..offsets[i + 1]];
-                    if reg.iter().all(|&k| valid[k]) {
+                    if complete(f, i) {
                         mask[row * r + i] = 1.0;
                         let centre = &centre[offsets[i]..offsets[i + 1]];
                         for ((o, c), &k) in out.chunks_exact_mut(3).zip(centre.chunks_exact(3)).zip(reg) {
