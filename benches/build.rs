@@ -48,7 +48,7 @@ fn build_paper_scale_ict_fpd(bencher: Bencher) {
 #[divan::bench(sample_count = 5, sample_size = 1)]
 fn write_glb_paper_scale_ict(bencher: Bencher) {
     let Some((take, mesh, layout)) = ict() else { return };
-    let asset = build(take.clone(), mesh, layout, &BuildOptions::default()).expect("build");
+    let asset = build(take.clone(), mesh, layout, &BuildOptions::default()).expect("build").asset;
     let out = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/bench/ict.glb");
     let _ = std::fs::create_dir_all(out.parent().expect("folder"));
     bencher.bench(|| orthoblend::gltf::write(&asset, &out).expect("write"));

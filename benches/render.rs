@@ -23,7 +23,7 @@ fn ict_asset() -> Option<&'static PathBuf> {
         let sample = orthoblend::sample::generate(1).ok()?;
         let layout = orthoblend::sample::rebind(&sample, &mesh, 0..6706);
         let take = orthoblend::sample::long_take(240, 1).ok()?;
-        let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).ok()?;
+        let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).ok()?.asset;
         let out = root.join("target/bench/render_ict.glb");
         let _ = std::fs::create_dir_all(out.parent()?);
         orthoblend::gltf::write(&asset, &out).ok()?;
@@ -60,7 +60,7 @@ fn blendshape_sheet_sample(bencher: Bencher) {
     let layout = orthoblend::layout::Layout::read(&root.join("samples/layout.toml")).expect("layout");
     let mesh = orthoblend::mesh::obj::read(&root.join("samples/face.obj")).expect("mesh").mesh;
     let take = orthoblend::sample::long_take(240, 1).expect("take");
-    let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).expect("build");
+    let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).expect("build").asset;
     let _ = std::fs::create_dir_all(out.parent().expect("dir"));
     orthoblend::gltf::write(&asset, &out).expect("write");
     let posed = Posed::load(&out, None).expect("load");

@@ -36,7 +36,7 @@ fn asset(frames: usize, name: &str) -> PathBuf {
     let layout = orthoblend::layout::Layout::read(&root.join("layout.toml")).expect("layout");
     let mesh = orthoblend::mesh::obj::read(&root.join("face.obj")).expect("mesh").mesh;
     let take = orthoblend::sample::long_take(frames, 1).expect("take");
-    let built = build(take, &mesh, &layout, &BuildOptions::default()).expect("build");
+    let built = build(take, &mesh, &layout, &BuildOptions::default()).expect("build").asset;
     orthoblend::gltf::write(&built, &out).expect("write");
     out
 }

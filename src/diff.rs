@@ -99,7 +99,7 @@ impl Side {
     }
 
     /// The orthoblend model, when the file carries a readable one.
-    fn model(&self) -> Option<crate::build::AssetModel> {
+    fn model(&self) -> Option<crate::asset::AssetModel> {
         self.extras_model().and_then(|m| serde_json::from_value(m).ok())
     }
 }
@@ -348,7 +348,7 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
                 // Weights in sigmas; a file that lost its model (a tool dropped it) is read with
                 // the other file's, as `--model` would.
                 let (ma, mb) = (sa.model(), sb.model());
-                let ranges = |m: Option<&crate::build::AssetModel>, names: &[String]| {
+                let ranges = |m: Option<&crate::asset::AssetModel>, names: &[String]| {
                     m.map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(names))
                 };
                 decode_unit(&mut ta, &ranges(ma.as_ref().or(mb.as_ref()), &wa));

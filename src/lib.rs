@@ -10,6 +10,7 @@
 //! `docs/` for the method and the file formats.
 #![deny(missing_docs)]
 
+pub mod asset;
 pub mod build;
 pub mod diff;
 pub mod edit;

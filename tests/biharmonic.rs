@@ -191,8 +191,9 @@ fn attached_parts_follow_the_jaw_or_the_skin_and_other_parts_stay_still() {
         Attach { part: Some("teeth".into()), vertices: vec![], follow: Follow::Markers(jaw.clone()), line: 0 },
         Attach { part: Some("lashes".into()), vertices: vec![], follow: Follow::Skin, line: 0 },
     ];
-    let asset = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap();
-    assert_eq!(asset.report.deformation.attached, vec![("teeth".to_string(), 8), ("lashes".to_string(), 8)]);
+    let built = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap();
+    let asset = &built.asset;
+    assert_eq!(built.report.deformation.attached, vec![("teeth".to_string(), 8), ("lashes".to_string(), 8)]);
     let j = asset.names.iter().position(|n| n == "jaw_1").unwrap();
     let t = &asset.target_positions[j];
     let offset = |v: usize| [t[v * 3], t[v * 3 + 1], t[v * 3 + 2]];

@@ -8,7 +8,8 @@ mod common;
 use std::collections::BTreeSet;
 use std::process::Command;
 
-use orthoblend::build::{build, Asset, BuildOptions, Interpolation, Tolerance};
+use orthoblend::asset::Asset;
+use orthoblend::build::{build, BuildOptions, Interpolation, Tolerance};
 
 const TOLERANCE_MM: f64 = 0.3;
 
@@ -149,7 +150,7 @@ fn ours(s: &orthoblend::sample::Sample, mesh: &orthoblend::mesh::Mesh, smooth: b
         smooth,
         ..Default::default()
     };
-    let asset = build(s.take.clone(), mesh, &s.layout, &opts).unwrap();
+    let asset = build(s.take.clone(), mesh, &s.layout, &opts).unwrap().asset;
     let curve = asset.curve.as_ref().unwrap();
     let ranges = asset.model.unit_ranges.as_ref().unwrap();
     let mut at = vec![0.0; asset.names.len()];
@@ -175,7 +176,8 @@ fn fewer_keys_than_blenders_decimate_at_the_same_worst_error() {
     let dir = tempfile::tempdir().unwrap();
     let scales = [0.25, 0.35, 0.5, 0.7, 1.0, 1.4];
     for smooth in [false, true] {
-        let dense = build(s.take.clone(), &mesh, &s.layout, &BuildOptions { smooth, ..Default::default() }).unwrap();
+        let dense =
+            build(s.take.clone(), &mesh, &s.layout, &BuildOptions { smooth, ..Default::default() }).unwrap().asset;
         let glb = dir.path().join(format!("dense_{smooth}.glb"));
         orthoblend::gltf::write(&dense, &glb).unwrap();
         let us = ours(&s, &mesh, smooth, &dense);

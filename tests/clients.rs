@@ -39,12 +39,12 @@ fn the_khronos_validator_finds_no_errors_or_warnings() {
 }
 
 /// The sample's asset as the library builds it, for comparing with what a client reads.
-fn sample_asset(opts: &orthoblend::build::BuildOptions) -> orthoblend::build::Asset {
+fn sample_asset(opts: &orthoblend::build::BuildOptions) -> orthoblend::asset::Asset {
     let s = common::root().join("samples");
     let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
     let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
     let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
-    orthoblend::build::build(take, &mesh, &layout, opts).unwrap()
+    orthoblend::build::build(take, &mesh, &layout, opts).unwrap().asset
 }
 
 /// What three.js reads from `glb`: each morphed mesh's target names and influences at `times`.

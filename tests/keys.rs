@@ -14,9 +14,10 @@ fn a_millimetre_tolerance_holds_at_every_frame() {
     let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
     let opts =
         BuildOptions { interpolation: Interpolation::CatmullRom(Tolerance::Millimetres(1.0)), ..Default::default() };
-    let asset = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
+    let built = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
+    let asset = &built.asset;
     let curve = asset.curve.as_ref().unwrap();
-    let report = asset.report.keys.as_ref().unwrap();
+    let report = built.report.keys.as_ref().unwrap();
     assert!(curve.keys() < report.frames, "{} keys", curve.keys());
     let model = &asset.model.model;
     let w = asset.sigma_weights();
@@ -66,9 +67,9 @@ fn smoothing_and_reduction_keep_the_asset_on_the_truth() {
         smooth: true,
         ..Default::default()
     };
-    let asset = orthoblend::build::build(s.take.clone(), &mesh, &s.layout, &reduced).unwrap();
-    let keys = asset.report.keys.as_ref().unwrap();
-    let smoothing = asset.report.smoothing.as_ref().unwrap();
+    let built = orthoblend::build::build(s.take.clone(), &mesh, &s.layout, &reduced).unwrap();
+    let keys = built.report.keys.as_ref().unwrap();
+    let smoothing = built.report.smoothing.as_ref().unwrap();
     let smoothed = common::written_quality(&s, &mesh, &reduced, 4);
     println!(
         "dense asset {:.4} mm mean error; smoothed and reduced to {} of {} keys (worst marker {:.3} mm, smoothing \

@@ -163,7 +163,7 @@ fn build_works_on_the_ict_and_mediapipe_faces() {
     {
         let mesh = obj::read(&dir.join(file)).unwrap().mesh;
         let layout = common::layout_for(&mesh, range);
-        let asset = orthoblend::build::build(take.clone(), &mesh, &layout, &Default::default()).unwrap();
+        let asset = orthoblend::build::build(take.clone(), &mesh, &layout, &Default::default()).unwrap().asset;
         assert_eq!(asset.primitives.len(), groups, "{file}");
         assert_eq!(asset.names.len(), 30);
         let moved = |t: &[f32]| (0..mesh.vertices()).filter(|&v| t[v * 3..v * 3 + 3].iter().any(|x| *x != 0.0)).count();
@@ -189,9 +189,9 @@ fn unbound_markers_are_projected_onto_the_surface() {
     for m in &dropped {
         layout.bind.remove(m);
     }
-    let asset = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap();
+    let built = orthoblend::build::build(s.take.clone(), &mesh, &layout, &Default::default()).unwrap();
     for m in &dropped {
-        let b = asset.report.markers.iter().find(|x| &x.label == m).unwrap();
+        let b = built.report.markers.iter().find(|x| &x.label == m).unwrap();
         assert!(!b.bound, "{m}");
         // The sample's markers sit on the surface: the projection lands within a few millimetres
         // of the vertex the marker really sits on.
@@ -224,8 +224,8 @@ fn the_ict_worked_example_moves_the_lower_teeth_with_the_jaw_and_holds_the_rest_
     let take = orthoblend::mocap::read(&common::root().join("samples/take.c3d"), &Default::default()).unwrap().take;
     // Sigma weights: the stored weights times the targets are the displacements.
     let opts = orthoblend::build::BuildOptions { weights: orthoblend::build::WeightRange::Sigma, ..Default::default() };
-    let asset = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
-    let r = &asset.report;
+    let built = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
+    let (asset, r) = (&built.asset, &built.report);
     assert_eq!(r.deformation.attached, vec![("vertices 19247-21450".to_string(), 2204)]);
     assert_eq!(r.binding.source, "stillest", "the head markers are not bound in the example");
     // Upper teeth (17039-19246), eyeballs (21451-24590): still under every blendshape.

@@ -27,7 +27,7 @@ fn lossless_up_to_truncation(
     mesh: &orthoblend::mesh::Mesh,
     layout: &orthoblend::layout::Layout,
 ) {
-    let asset = orthoblend::build::build(s.take.clone(), mesh, layout, &Default::default()).unwrap();
+    let asset = orthoblend::build::build(s.take.clone(), mesh, layout, &Default::default()).unwrap().asset;
     let out = tempfile::tempdir().unwrap();
     for name in ["face.glb", "face.gltf"] {
         let path = out.path().join(name);

@@ -136,7 +136,7 @@ fn the_model_travels_in_binary_exactly_and_a_dropped_copy_is_named() {
     let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
     let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
     let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
-    let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).unwrap();
+    let asset = orthoblend::build::build(take, &mesh, &layout, &Default::default()).unwrap().asset;
     let read = orthoblend::gltf::read_model(&glb).unwrap();
     assert_eq!(serde_json::to_value(&read).unwrap(), serde_json::to_value(&asset.model).unwrap());
     // A file whose model arrays no longer match their checksum (a tool rewrote the data) is

@@ -55,7 +55,7 @@ fn the_ict_head_is_drawn_picked_and_edited_in_a_real_browser() {
     let mesh = orthoblend::mesh::obj::read(&obj).unwrap().mesh;
     let s = orthoblend::sample::generate(1).unwrap();
     let layout = common::layout_for(&mesh, 0..6706);
-    let asset = orthoblend::build::build(s.take, &mesh, &layout, &Default::default()).unwrap();
+    let asset = orthoblend::build::build(s.take, &mesh, &layout, &Default::default()).unwrap().asset;
     let dir = tempfile::tempdir().unwrap();
     let face = dir.path().join("ict.glb");
     orthoblend::gltf::write(&asset, &face).unwrap();

@@ -126,8 +126,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         smooth: a.smooth,
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
         weights: match a.weights {
-            WeightRange::Unit => orthoblend::build::WeightRange::Unit,
-            WeightRange::Sigma => orthoblend::build::WeightRange::Sigma,
+            WeightRange::Unit => orthoblend::asset::WeightRange::Unit,
+            WeightRange::Sigma => orthoblend::asset::WeightRange::Sigma,
         },
         deform: match a.deform {
             DeformMethod::Biharmonic => Deform::Biharmonic,
@@ -135,7 +135,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         },
         ..Default::default()
     };
-    let asset = super::naming(build(take, &mesh.mesh, &layout, &opts), || {
+    let built = super::naming(build(take, &mesh.mesh, &layout, &opts), || {
         format!(
             "building {} from {}, {} and {}",
             a.output.display(),
@@ -145,9 +145,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         )
     })?;
     bar.inc(1);
-    let written = orthoblend::gltf::write_to(&mut out, &asset, &a.output)?;
+    let (asset, report) = (&built.asset, &built.report);
+    let written = orthoblend::gltf::write_to(&mut out, asset, &a.output)?;
     if let Some(p) = &a.preview {
-        let posed = orthoblend::gltf::Posed::of_asset(&asset)?;
+        let posed = orthoblend::gltf::Posed::of_asset(asset)?;
         let sheet = orthoblend::render::blendshape_sheet(
             &posed,
             &orthoblend::render::sheet_title(&a.output),
@@ -156,15 +157,15 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         sheet.stage_png(&mut out, p)?;
     }
     if let Some(p) = &a.report {
-        let json = serde_json::json!({ "build": &asset.report, "written": &written });
+        let json = serde_json::json!({ "build": report, "written": &written });
         out.write(p, &serde_json::to_vec_pretty(&json)?)?;
     }
     out.commit()?;
     bar.finish_and_clear();
-    for w in asset.report.warnings.iter().chain(&written.warnings) {
+    for w in report.warnings.iter().chain(&written.warnings) {
         ui.note(w);
     }
-    let r = &asset.report;
+    let r = report;
     let bound = r.markers.iter().filter(|m| m.bound).count();
     let worst = r.markers.iter().map(|m| m.distance).fold(0.0, f64::max);
     if !ui.quiet {

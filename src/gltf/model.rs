@@ -13,7 +13,7 @@
 use serde_json::{json, Value};
 
 use super::load::Source;
-use crate::build::AssetModel;
+use crate::asset::AssetModel;
 use crate::error::{Error, Location, Result};
 
 /// The name of the accessor that holds the model's arrays.

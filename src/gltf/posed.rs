@@ -3,6 +3,7 @@
 //! animation and the node animations above the face, so that the face can be evaluated at any
 //! time or with any weights. What the pictures and vertex animation textures are made of.
 
+use crate::asset::UnitRange;
 use std::path::Path;
 
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
@@ -40,8 +41,8 @@ pub struct Posed {
     pub markers: Option<Points>,
     /// The weight track of the animation (stored values, as in the file).
     pub weights: Option<Track>,
-    /// Per target, the unit-range `R` when the asset stores weights in [0, 1] (from the model).
-    pub unit_ranges: Vec<Option<f64>>,
+    /// Per target, the unit range when the asset stores weights in [0, 1] (from the model).
+    pub unit_ranges: Vec<Option<UnitRange>>,
     /// The capture's rate when the asset carries an orthoblend model.
     pub rate: Option<f64>,
     /// The face node's chain from the root: (rest matrix, animated TRS tracks).
@@ -108,7 +109,7 @@ impl Posed {
     }
 
     /// The face of an asset built in memory, as [`Posed::load`] would read it once written.
-    pub fn of_asset(asset: &crate::build::Asset) -> Result<Posed> {
+    pub fn of_asset(asset: &crate::asset::Asset) -> Result<Posed> {
         let (text, bin, _) = super::write::encode(asset, None)?;
         Self::from_source(&Source::from_parts(Path::new("the built asset"), &text, bin)?, None)
     }
@@ -321,7 +322,7 @@ impl Posed {
     /// A weight in sigmas as the asset stores it (unit-range assets map it into [0, 1]).
     pub fn stored(&self, target: usize, sigma: f64) -> f32 {
         match self.unit_ranges[target] {
-            Some(r) => (0.5 + sigma / (2.0 * r)) as f32,
+            Some(r) => r.encode(sigma) as f32,
             None => sigma as f32,
         }
     }
@@ -329,7 +330,7 @@ impl Posed {
     /// A stored weight in sigmas.
     pub fn sigma(&self, target: usize, stored: f64) -> f64 {
         match self.unit_ranges[target] {
-            Some(r) => (stored - 0.5) * 2.0 * r,
+            Some(r) => r.decode(stored),
             None => stored,
         }
     }
@@ -359,7 +360,7 @@ impl Posed {
 
     /// Unit vertex normals of posed `positions`, smooth across seams.
     pub fn normals(&self, positions: &[f32]) -> Vec<f32> {
-        let n = crate::build::vertex_normals(positions, &self.welded);
+        let n = crate::mesh::vertex_normals(positions, &self.welded);
         self.weld.iter().flat_map(|&r| n[r as usize * 3..r as usize * 3 + 3].to_vec()).collect()
     }
 

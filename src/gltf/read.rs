@@ -5,10 +5,11 @@
 //! integers; STEP, LINEAR and CUBICSPLINE samplers; animations picked by name. Targets are
 //! matched to the model's blendshapes by name, never by index.
 
+use crate::asset::UnitRange;
 use std::path::Path;
 
 use super::load::Source;
-use crate::build::AssetModel;
+use crate::asset::AssetModel;
 use crate::error::{Error, Location, Result};
 
 /// A sampler's interpolation.
@@ -302,25 +303,30 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
     })
 }
 
-/// Unit-range weights `u = 0.5 + w / (2 R)` back to sigmas, per target (`None`: left as is).
-pub(crate) fn decode_unit(t: &mut Track, ranges: &[Option<f64>]) {
-    unit_map(t, ranges, |v, r| (v - 0.5) * 2.0 * r, |d, r| d * 2.0 * r);
+/// Unit-range weights back to sigmas, per target (`None`: left as is).
+pub(crate) fn decode_unit(t: &mut Track, ranges: &[Option<UnitRange>]) {
+    unit_map(t, ranges, UnitRange::decode, UnitRange::decode_slope);
 }
 
 /// Sigmas to unit-range weights, the inverse of [`decode_unit`].
-pub(crate) fn encode_unit(t: &mut Track, ranges: &[Option<f64>]) {
-    unit_map(t, ranges, |v, r| 0.5 + v / (2.0 * r), |d, r| d / (2.0 * r));
+pub(crate) fn encode_unit(t: &mut Track, ranges: &[Option<UnitRange>]) {
+    unit_map(t, ranges, UnitRange::encode, UnitRange::encode_slope);
 }
 
 /// Maps a track's values with `value` and its CUBICSPLINE tangents with `tangent`, per channel.
-fn unit_map(t: &mut Track, ranges: &[Option<f64>], value: fn(f64, f64) -> f64, tangent: fn(f64, f64) -> f64) {
+fn unit_map(
+    t: &mut Track,
+    ranges: &[Option<UnitRange>],
+    value: fn(UnitRange, f64) -> f64,
+    tangent: fn(UnitRange, f64) -> f64,
+) {
     let w = t.width;
     let cubic = t.interpolation == Interpolation::CubicSpline;
     for (i, v) in t.values.iter_mut().enumerate() {
         let (slot, c) = ((i / w) % 3, i % w);
         if let Some(r) = ranges[c] {
             let f = if !cubic || slot == 1 { value } else { tangent };
-            *v = f(*v as f64, r) as f32;
+            *v = f(r, *v as f64) as f32;
         }
     }
 }

@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-use crate::build::Asset;
+use crate::asset::Asset;
 use crate::error::{Error, Result};
 use crate::output::Outputs;
 

@@ -13,3 +13,4 @@ pub use biharmonic::{Biharmonic, BiharmonicOptions};
 pub use bind::{bind, BindFit, BindInput, Binding, BoundMarker, Similarity};
 pub use deform::Deformation;
 pub use obj::{Corner, Group, Material, Mesh, Named};
+pub use topology::vertex_normals;

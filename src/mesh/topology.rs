@@ -81,6 +81,36 @@ pub fn parts(vertices: usize, triangles: &[[u32; 3]]) -> (Vec<u32>, usize) {
     (out, count as usize)
 }
 
+/// Area-weighted vertex normals of a triangle mesh (`vertices x 3` positions).
+pub fn vertex_normals(positions: &[f32], triangles: &[[u32; 3]]) -> Vec<f32> {
+    let mut n = vec![0.0f64; positions.len()];
+    let p = |v: u32| {
+        nalgebra::Vector3::new(
+            positions[v as usize * 3] as f64,
+            positions[v as usize * 3 + 1] as f64,
+            positions[v as usize * 3 + 2] as f64,
+        )
+    };
+    for t in triangles {
+        let c = (p(t[1]) - p(t[0])).cross(&(p(t[2]) - p(t[0])));
+        for &v in t {
+            for a in 0..3 {
+                n[v as usize * 3 + a] += c[a];
+            }
+        }
+    }
+    n.chunks_exact(3)
+        .flat_map(|c| {
+            let l = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+            if l > 0.0 {
+                [(c[0] / l) as f32, (c[1] / l) as f32, (c[2] / l) as f32]
+            } else {
+                [0.0, 0.0, 1.0]
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

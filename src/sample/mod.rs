@@ -551,7 +551,7 @@ fn scene(sample: &Sample, dir: &Path) -> Result<Outputs> {
 /// (the head markers are left unbound).
 /// Both faces are taken to face +Z with +Y up.
 pub fn rebind(sample: &Sample, mesh: &crate::mesh::Mesh, candidates: std::ops::Range<usize>) -> Layout {
-    let normals = crate::build::vertex_normals(&mesh.positions, &mesh.triangles());
+    let normals = crate::mesh::vertex_normals(&mesh.positions, &mesh.triangles());
     let front: Vec<usize> = candidates.filter(|&v| v < mesh.vertices() && normals[v * 3 + 2] > 0.3).collect();
     let bbox = |pts: &mut dyn Iterator<Item = [f64; 2]>| {
         let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];

@@ -210,7 +210,7 @@ pub fn written_quality(
 ) -> Quality {
     let out = tempfile::tempdir().unwrap();
     let glb = out.path().join("face.glb");
-    let asset = orthoblend::build::build(s.take.clone(), mesh, &s.layout, opts).unwrap();
+    let asset = orthoblend::build::build(s.take.clone(), mesh, &s.layout, opts).unwrap().asset;
     orthoblend::gltf::write(&asset, &glb).unwrap();
 
     let bytes = std::fs::read(&glb).unwrap();

@@ -1,0 +1,207 @@
+//! The asset: the face, its morph targets, the marker points, the weight animation and head
+//! motion, in the mesh's own frame in metres, with the model that turns weights back into mocap.
+//!
+//! It belongs to no stage: `build` makes one, the glTF writer writes one, and the round trip
+//! (edit, reconstruct, studio, diff) reads the model it carries.
+
+mod unit;
+
+use serde::Serialize;
+
+use crate::mesh::{self, Material};
+use crate::mocap::Units;
+use crate::model::{CatmullRom, Model, Weights};
+
+pub use unit::{UnitRange, UNIT_HEADROOM};
+
+/// One glTF primitive: the triangles of one material, vertices split where UVs or normals differ.
+#[derive(Debug, Clone)]
+pub struct Primitive {
+    /// Material index into [`Asset::materials`].
+    pub material: Option<usize>,
+    /// `vertices x 3` positions of the base face (m).
+    pub positions: Vec<f32>,
+    /// `vertices x 3` unit normals of the base face.
+    pub normals: Vec<f32>,
+    /// `vertices x 2` UVs (glTF convention, V down), when the OBJ has them.
+    pub uvs: Option<Vec<f32>>,
+    /// The OBJ vertex of each vertex (exact as f32 below 2^24).
+    pub obj_vertex: Vec<u32>,
+    /// Triangle indices.
+    pub indices: Vec<u32>,
+}
+
+/// Per frame head rotation (quaternion x y z w) and translation (m), in the mesh frame.
+#[derive(Debug, Clone)]
+pub struct HeadTrack {
+    /// Rotations.
+    pub rotations: Vec<[f32; 4]>,
+    /// Translations.
+    pub translations: Vec<[f32; 3]>,
+}
+
+/// Everything the glTF writer needs.
+#[derive(Debug, Clone)]
+pub struct Asset {
+    /// Blendshape names.
+    pub names: Vec<String>,
+    /// Face primitives.
+    pub primitives: Vec<Primitive>,
+    /// Per target, per OBJ vertex position deltas (m), `obj vertices x 3`.
+    pub target_positions: Vec<Vec<f32>>,
+    /// Per target, per OBJ vertex normal deltas.
+    pub target_normals: Vec<Vec<f32>>,
+    /// Materials.
+    pub materials: Vec<Material>,
+    /// Marker labels (model order).
+    pub marker_labels: Vec<String>,
+    /// Mean marker positions in the mesh frame (m).
+    pub marker_positions: Vec<f32>,
+    /// Per target, marker deltas (m).
+    pub marker_targets: Vec<Vec<f32>>,
+    /// Per frame weights, as stored (sigmas, or unit range).
+    pub weights: Weights,
+    /// The meshes' default weights (the mean face).
+    pub default_weights: Vec<f32>,
+    /// The weight curves as reduced Catmull-Rom keys, when asked for.
+    pub curve: Option<CatmullRom>,
+    /// Frame rate (Hz).
+    pub rate: f64,
+    /// The head motion in the mesh frame, when exported.
+    pub head: Option<HeadTrack>,
+    /// The model and the maps that travel in the asset.
+    pub model: AssetModel,
+}
+
+/// The model data carried in the asset (`extras.orthoblend`).
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub struct AssetModel {
+    /// Format version of this block.
+    pub version: u32,
+    /// The blendshape model (stabilized capture frame, mocap units).
+    pub model: Model,
+    /// Capture (stabilized) to mesh (mesh units).
+    pub similarity: mesh::Similarity,
+    /// Units of the mesh.
+    pub mesh_units: Units,
+    /// Metres per mesh unit (glTF is in metres).
+    pub meters_per_mesh_unit: f64,
+    /// Per blendshape `R` (sigmas) when the weights are stored in the unit range
+    /// ([`UnitRange`]); absent: weights in sigmas.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unit_ranges: Option<Vec<f64>>,
+    /// Frames of the capture, so that reconstruction writes exactly its frame times.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frames: Option<usize>,
+}
+
+/// How an asset stores its weights; every command speaks sigmas either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WeightRange {
+    /// In [0, 1], 0.5 = the mean face (see [`UnitRange`]): what every client keeps (Blender's
+    /// sliders and gltfpack's 8-bit weights clamp to [0, 1]).
+    #[default]
+    Unit,
+    /// In standard deviations of the capture, 0 = the mean face.
+    Sigma,
+}
+
+impl Asset {
+    /// The per-frame weights in sigmas, whatever range the asset stores.
+    pub fn sigma_weights(&self) -> Weights {
+        let mut w = self.weights.clone();
+        if let Some(ranges) = &self.model.unit_ranges {
+            let n = w.names.len();
+            for frame in w.values.chunks_exact_mut(n) {
+                for (v, &r) in frame.iter_mut().zip(ranges) {
+                    *v = UnitRange(r).decode(*v as f64) as f32;
+                }
+            }
+        }
+        w
+    }
+
+    /// Re-expresses a sigma-range asset with weights in [0, 1]: target `j` scaled by `2 R_j` and
+    /// the base moved by `-R_j` of it, so `u = 0.5` everywhere is the mean face and every
+    /// captured weight lies inside the range ([`UnitRange::covering`]).
+    pub fn to_unit_range(&mut self) {
+        let n = self.names.len();
+        let mut peak = vec![0f64; n];
+        for frame in self.weights.values.chunks_exact(n) {
+            for (p, &w) in peak.iter_mut().zip(frame) {
+                *p = p.max((w as f64).abs());
+            }
+        }
+        if let Some(c) = &self.curve {
+            for key in c.values.chunks_exact(n) {
+                for (p, &w) in peak.iter_mut().zip(key) {
+                    *p = p.max(w.abs());
+                }
+            }
+        }
+        let ranges: Vec<UnitRange> = peak.iter().map(|&p| UnitRange::covering(p)).collect();
+        for (j, &UnitRange(r)) in ranges.iter().enumerate() {
+            self.scale_target(j, r as f32);
+        }
+        // glTF normals are unit vectors; viewers normalise after morphing anyway.
+        for prim in &mut self.primitives {
+            for nrm in prim.normals.chunks_exact_mut(3) {
+                let l = (nrm[0] * nrm[0] + nrm[1] * nrm[1] + nrm[2] * nrm[2]).sqrt().max(f32::MIN_POSITIVE);
+                nrm.iter_mut().for_each(|x| *x /= l);
+            }
+        }
+        for frame in self.weights.values.chunks_exact_mut(n) {
+            for (w, r) in frame.iter_mut().zip(&ranges) {
+                *w = r.encode(*w as f64) as f32;
+            }
+        }
+        if let Some(c) = &mut self.curve {
+            for key in c.values.chunks_exact_mut(n) {
+                for (w, r) in key.iter_mut().zip(&ranges) {
+                    *w = r.encode(*w);
+                }
+            }
+            for key in c.slopes.chunks_exact_mut(n) {
+                for (m, r) in key.iter_mut().zip(&ranges) {
+                    *m = r.encode_slope(*m);
+                }
+            }
+        }
+        self.default_weights = vec![0.5; n];
+        self.model.unit_ranges = Some(ranges.iter().map(|r| r.0).collect());
+    }
+
+    /// Moves the base by `-r` of target `j` and scales the target by `2 r`.
+    fn scale_target(&mut self, j: usize, r: f32) {
+        let r2 = 2.0 * r;
+        for prim in &mut self.primitives {
+            for (i, &v) in prim.obj_vertex.iter().enumerate() {
+                let v = v as usize;
+                for a in 0..3 {
+                    prim.positions[i * 3 + a] -= r * self.target_positions[j][v * 3 + a];
+                    prim.normals[i * 3 + a] -= r * self.target_normals[j][v * 3 + a];
+                }
+            }
+        }
+        for (p, d) in self.marker_positions.iter_mut().zip(&self.marker_targets[j]) {
+            *p -= r * d;
+        }
+        self.target_positions[j].iter_mut().for_each(|x| *x *= r2);
+        self.target_normals[j].iter_mut().for_each(|x| *x *= r2);
+        self.marker_targets[j].iter_mut().for_each(|x| *x *= r2);
+    }
+}
+
+impl AssetModel {
+    /// The unit range of each of `targets` (asset target names), matched by name; `None` for
+    /// targets the model does not know and for every target of a sigma-range asset.
+    pub fn unit_ranges_for(&self, targets: &[String]) -> Vec<Option<UnitRange>> {
+        let Some(ranges) = &self.unit_ranges else { return vec![None; targets.len()] };
+        let names = self.model.blendshape_names();
+        targets
+            .iter()
+            .map(|t| names.iter().position(|n| n == t).and_then(|j| ranges.get(j).map(|&r| UnitRange(r))))
+            .collect()
+    }
+}

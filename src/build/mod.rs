@@ -1,0 +1,216 @@
+//! The main job: a take, a static mesh and a layout become an [`Asset`]: the mesh deformed to the
+//! mean face, one morph target per blendshape (the deformation of `sigma_ij b_ij`), the marker
+//! points with the raw eigenvectors as targets, the capture as weight animation and the head
+//! motion, all in the mesh's own frame in metres, plus the model that turns weights back into
+//! mocap.
+//!
+//! The stages: [`binding`] puts the markers on the mesh, [`targets`] deforms the mesh into the
+//! base face and the targets, [`animation`] carries the head motion into the mesh frame, and
+//! [`curves`] smooths and reduces the weight curves.
+
+mod animation;
+mod binding;
+mod curves;
+mod targets;
+
+use serde::Serialize;
+
+use crate::asset::{Asset, AssetModel};
+use crate::error::Result;
+use crate::layout::Layout;
+use crate::mesh::{self, Mesh};
+use crate::mocap::{stabilize, Take, Units};
+use crate::model::Model;
+
+pub use crate::asset::WeightRange;
+pub use curves::{KeyReport, SmoothReport};
+pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
+
+/// A built asset and what the build did.
+#[derive(Debug, Clone)]
+pub struct Built {
+    /// The asset, ready for the glTF writer.
+    pub asset: Asset,
+    /// What the build did.
+    pub report: BuildReport,
+}
+
+/// What `build` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct BuildReport {
+    /// Markers and where they sit on the mesh.
+    pub markers: Vec<mesh::BoundMarker>,
+    /// What the capture-to-mesh similarity was fitted to, and its residual (mesh units).
+    pub binding: mesh::BindFit,
+    /// How the mesh follows the markers.
+    pub deformation: DeformReport,
+    /// Scale of the capture-to-mesh similarity (units and the fit together).
+    pub scale: f64,
+    /// Where the capture's x, y and z axes point in the mesh frame (nearest axis, e.g. "+Y").
+    pub axes: [String; 3],
+    /// Frames.
+    pub frames: usize,
+    /// Morph targets.
+    pub targets: usize,
+    /// Per region: name, fraction of its variance the kept components explain, and the RMSE of
+    /// the reconstruction against the capture (capture units).
+    pub regions: Vec<(String, f64, f64)>,
+    /// Marker samples filled from the model.
+    pub filled_samples: usize,
+    /// What `--smooth` removed.
+    pub smoothing: Option<SmoothReport>,
+    /// The key reduction, with `--interpolation catmull-rom`.
+    pub keys: Option<KeyReport>,
+    /// Head-motion rigidity residual (mocap units).
+    pub head_rms_residual: f64,
+    /// Warnings.
+    pub warnings: Vec<String>,
+}
+
+/// How the mesh follows the markers.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Deform {
+    /// Biharmonic interpolation of the marker displacements ([`mesh::Biharmonic`]).
+    #[default]
+    Biharmonic,
+    /// The paper's feature-point deformation: geodesic sine falloff ([`mesh::Deformation::new`]).
+    Fpd,
+}
+
+/// How the weight animation is keyed.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Interpolation {
+    /// A LINEAR key per captured frame.
+    #[default]
+    Linear,
+    /// Catmull-Rom keys reduced to a tolerance, written as glTF CUBICSPLINE.
+    CatmullRom(Tolerance),
+}
+
+/// How far reduced weight curves may stray from the captured frames.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Tolerance {
+    /// At most this many sigmas on every curve at every frame.
+    Sigma(f64),
+    /// Every reconstructed marker within this many millimetres of its unreduced position at every
+    /// frame: keys go where the reduced curves move a marker farthest from where the captured
+    /// weights put it, until no marker is farther than this anywhere.
+    Millimetres(f64),
+}
+
+/// Build settings.
+#[derive(Debug, Clone, Default)]
+pub struct BuildOptions {
+    /// Keys of the weight animation.
+    pub interpolation: Interpolation,
+    /// Leave head motion out of the asset.
+    pub remove_head_motion: bool,
+    /// Distance (mesh units) above which a marker's distance from the surface is warned about.
+    pub warn_distance: Option<f64>,
+    /// How weights are stored.
+    pub weights: WeightRange,
+    /// How the mesh follows the markers.
+    pub deform: Deform,
+    /// Remove frame-to-frame noise below the capture's noise level from the weight curves.
+    pub smooth: bool,
+}
+
+/// Builds the asset. Takes the take by value: head motion is removed in place, so a paper-scale
+/// capture is not copied.
+pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
+    if let Some(u) = layout.mocap_units {
+        take.relabel_units(u);
+    }
+    let mesh_units = layout.mesh_units.unwrap_or(Units::Centimeters);
+    let mut warnings = Vec::new();
+    if layout.mesh_units.is_none() {
+        warnings.push("the layout gives no mesh_units; assuming cm".into());
+    }
+    let resolved = layout.resolve(&take)?;
+    let motion = stabilize::stabilize(&mut take, &resolved.stabilize)?;
+    let mut model = Model::fit(&take, layout, None)?;
+    model.stabilization = Some((&motion).into());
+    let mut projection = model.project(&take)?;
+    let rmse = projection.region_rmse();
+    let smoothing = opts.smooth.then(|| curves::smooth_weights(&model, &mut projection.weights));
+    let started = std::time::Instant::now();
+    let mean_pts = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<[f64; 3]>>();
+    let context = binding::Context { mesh_units, warn_distance: opts.warn_distance };
+    let binding = binding::bind_markers(&model, &motion, mesh, layout, context, &mut warnings)?;
+    let s = binding.similarity;
+    let (deformation, mut deform) = targets::deformation(mesh, layout, &binding, opts.deform)?;
+    deform.seconds = started.elapsed().as_secs_f64();
+    let k = mesh_units.meters() as f32;
+    // The mean face: the static mesh deformed to the mean marker shape.
+    let dp: Vec<f32> = mean_pts
+        .iter()
+        .zip(&binding.markers)
+        .flat_map(|(m, b)| {
+            let (q, r) = (s.point(*m), mesh.position(b.vertex as usize).map(f64::from));
+            [(q[0] - r[0]) as f32, (q[1] - r[1]) as f32, (q[2] - r[2]) as f32]
+        })
+        .collect();
+    let (base, base_normals) = targets::base_face(mesh, &deformation, &dp);
+    let shapes = (model.blendshapes(), model.dims());
+    let (faces, dropped) = targets::targets(mesh, &deformation, (&base, &base_normals), (&shapes.0, shapes.1), &s, k)?;
+    deform.largest_dropped = dropped as f64;
+    let head = (!opts.remove_head_motion).then(|| animation::head_track(&motion, &s, k, take.frames));
+    let (curve, keys) = match opts.interpolation {
+        Interpolation::Linear => (None, None),
+        Interpolation::CatmullRom(tolerance) => {
+            let (c, r) = curves::reduce_keys(&model, &projection.weights, take.rate, tolerance)?;
+            (Some(c), Some(r))
+        }
+    };
+    let marker_positions: Vec<f32> = mean_pts.iter().flat_map(|p| s.point(*p).map(|x| x as f32 * k)).collect();
+    let names = model.blendshape_names();
+    let report = BuildReport {
+        markers: binding.markers.clone(),
+        binding: binding.fit.clone(),
+        deformation: deform,
+        scale: s.scale,
+        axes: animation::axes(&s),
+        frames: take.frames,
+        targets: names.len(),
+        regions: model
+            .regions
+            .iter()
+            .zip(&rmse)
+            .map(|(r, &e)| (r.name.clone(), r.explained(r.components()), e))
+            .collect(),
+        filled_samples: projection.filled_samples,
+        smoothing,
+        keys,
+        head_rms_residual: motion.rms_residual,
+        warnings,
+    };
+    let mut asset = Asset {
+        default_weights: vec![0.0; names.len()],
+        names,
+        primitives: faces.primitives,
+        target_positions: faces.positions,
+        target_normals: faces.normals,
+        materials: mesh.materials.clone(),
+        marker_labels: model.markers.clone(),
+        marker_positions,
+        marker_targets: faces.markers,
+        weights: projection.weights,
+        curve,
+        rate: take.rate,
+        head,
+        model: AssetModel {
+            version: 1,
+            model,
+            similarity: s,
+            mesh_units,
+            meters_per_mesh_unit: mesh_units.meters(),
+            unit_ranges: None,
+            frames: Some(take.frames),
+        },
+    };
+    if opts.weights == WeightRange::Unit {
+        asset.to_unit_range();
+    }
+    Ok(Built { asset, report })
+}
