@@ -227,7 +227,10 @@ fn the_ict_worked_example_moves_the_lower_teeth_with_the_jaw_and_holds_the_rest_
     let built = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
     let (asset, r) = (&built.asset, &built.report);
     assert_eq!(r.deformation.attached, vec![("vertices 19247-21450".to_string(), 2204)]);
-    assert_eq!(r.binding.source, "stillest", "the head markers are not bound in the example");
+    // The ICT head is not the sample's face: the layout names the take's neutral first frame, so the
+    // similarity is fitted to every bound marker there and the head keeps its own shape.
+    assert_eq!(r.binding.source, "neutral");
+    assert!(!r.transfer.actor_mesh && r.transfer.base == orthoblend::build::Base::Neutral, "{:?}", r.transfer);
     // Upper teeth (17039-19246), eyeballs (21451-24590): still under every blendshape.
     for t in &asset.target_positions {
         assert!(

@@ -17,18 +17,18 @@ pub(super) struct Context {
     pub warn_distance: Option<f64>,
 }
 
-/// Binds the model's markers to `mesh` ([`mesh::bind`]) and adds a warning for every marker far
-/// from the surface and for a capture-to-mesh fit that does not fit.
+/// Binds the model's markers, at `shape` (the mean shape, or the actor's neutral when
+/// `neutral`), to `mesh` ([`mesh::bind`]) and adds a warning for every marker far from the
+/// surface and for a capture-to-mesh fit that does not fit.
 pub(super) fn bind_markers(
     model: &Model,
     motion: &HeadMotion,
     mesh: &Mesh,
     layout: &Layout,
+    (shape, neutral): (&[[f64; 3]], bool),
     context: Context,
     warnings: &mut Vec<String>,
 ) -> Result<Binding> {
-    let mean = model.mean();
-    let mean_pts: Vec<[f64; 3]> = mean.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let names = model.blendshape_names();
     let shapes = model.blendshapes();
     let d = model.dims();
@@ -47,7 +47,7 @@ pub(super) fn bind_markers(
             .map(|(l, p)| (l.clone(), [p[0] as f64, p[1] as f64, p[2] as f64]))
             .collect()
     };
-    let input = mesh::BindInput { labels: &model.markers, mean: &mean_pts, motion: &stillness, rigid: &rigid };
+    let input = mesh::BindInput { labels: &model.markers, mean: shape, motion: &stillness, rigid: &rigid, neutral };
     let binding = mesh::bind(mesh, input, &layout.bind)?;
     let units = context.mesh_units;
     let limit = context.warn_distance.unwrap_or(0.5 / units.meters() * 0.01);

@@ -4,27 +4,32 @@
 //! motion, all in the mesh's own frame in metres, plus the model that turns weights back into
 //! mocap.
 //!
-//! The stages: [`binding`] puts the markers on the mesh, [`targets`] deforms the mesh into the
-//! base face and the targets, [`animation`] carries the head motion into the mesh frame, and
-//! [`curves`] smooths and reduces the weight curves.
+//! The stages: `binding` puts the markers on the mesh, `neutral` and `transfer` decide how the
+//! capture's motion is carried onto a mesh that may not be the actor's face, `targets` deforms
+//! the mesh into the base face and the targets, `animation` carries the head motion into the mesh
+//! frame, and `curves` smooths and reduces the weight curves.
 
 mod animation;
 mod binding;
 mod curves;
+mod neutral;
 mod targets;
+mod transfer;
 
 use serde::Serialize;
 
 use crate::asset::{Asset, AssetModel};
 use crate::error::Result;
-use crate::layout::Layout;
+use crate::layout::{Layout, Neutral, TransferScale};
 use crate::mesh::{self, Mesh};
 use crate::mocap::{stabilize, Take, Units};
 use crate::model::Model;
 
 pub use crate::asset::WeightRange;
 pub use curves::{KeyReport, SmoothReport};
+pub use neutral::NeutralReport;
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
+pub use transfer::{Base, TransferReport, ACTOR_RESIDUAL_MM};
 
 /// A built asset and what the build did.
 #[derive(Debug, Clone)]
@@ -44,6 +49,8 @@ pub struct BuildReport {
     pub binding: mesh::BindFit,
     /// How the mesh follows the markers.
     pub deformation: DeformReport,
+    /// How the capture was carried onto the mesh: the shape residual, the neutral, the base.
+    pub transfer: TransferReport,
     /// Scale of the capture-to-mesh similarity (units and the fit together).
     pub scale: f64,
     /// Where the capture's x, y and z axes point in the mesh frame (nearest axis, e.g. "+Y").
@@ -114,6 +121,10 @@ pub struct BuildOptions {
     pub deform: Deform,
     /// Remove frame-to-frame noise below the capture's noise level from the weight curves.
     pub smooth: bool,
+    /// Where the actor holds a neutral face (overrides the layout's `[neutral]`).
+    pub neutral: Option<Neutral>,
+    /// The face the targets move from; `None` lets the build choose from the shape residual.
+    pub base: Option<Base>,
 }
 
 /// Builds the asset. Takes the take by value: head motion is removed in place, so a paper-scale
@@ -136,24 +147,23 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     let smoothing = opts.smooth.then(|| curves::smooth_weights(&model, &mut projection.weights));
     let started = std::time::Instant::now();
     let mean_pts = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<[f64; 3]>>();
+    let neutral = match opts.neutral.or(layout.transfer.neutral) {
+        Some(n) => Some(neutral::neutral_shape(&take, &model, &projection.weights, n)?),
+        None => None,
+    };
+    let shape = neutral.as_ref().map_or(&mean_pts, |n| &n.0);
     let context = binding::Context { mesh_units, warn_distance: opts.warn_distance };
-    let binding = binding::bind_markers(&model, &motion, mesh, layout, context, &mut warnings)?;
+    let binding =
+        binding::bind_markers(&model, &motion, mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
     let s = binding.similarity;
+    let carried = carry(&model, &binding, mesh, layout, (&mean_pts, neutral), opts.base, &mut warnings);
     let (deformation, mut deform) = targets::deformation(mesh, layout, &binding, opts.deform)?;
     deform.seconds = started.elapsed().as_secs_f64();
     let k = mesh_units.meters() as f32;
-    // The mean face: the static mesh deformed to the mean marker shape.
-    let dp: Vec<f32> = mean_pts
-        .iter()
-        .zip(&binding.markers)
-        .flat_map(|(m, b)| {
-            let (q, r) = (s.point(*m), mesh.position(b.vertex as usize).map(f64::from));
-            [(q[0] - r[0]) as f32, (q[1] - r[1]) as f32, (q[2] - r[2]) as f32]
-        })
-        .collect();
-    let (base, base_normals) = targets::base_face(mesh, &deformation, &dp);
+    let (base, base_normals) = targets::base_face(mesh, &deformation, &carried.offsets);
     let shapes = (model.blendshapes(), model.dims());
-    let (faces, dropped) = targets::targets(mesh, &deformation, (&base, &base_normals), (&shapes.0, shapes.1), &s, k)?;
+    let (faces, dropped) =
+        targets::targets(mesh, &deformation, (&base, &base_normals), (&shapes.0, shapes.1), (&s, &carried.scales), k)?;
     deform.largest_dropped = dropped as f64;
     let head = (!opts.remove_head_motion).then(|| animation::head_track(&motion, &s, k, take.frames));
     let (curve, keys) = match opts.interpolation {
@@ -163,12 +173,13 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
             (Some(c), Some(r))
         }
     };
-    let marker_positions: Vec<f32> = mean_pts.iter().flat_map(|p| s.point(*p).map(|x| x as f32 * k)).collect();
+    let marker_positions = carried.marker_positions(&mean_pts, &binding, mesh, k);
     let names = model.blendshape_names();
     let report = BuildReport {
         markers: binding.markers.clone(),
         binding: binding.fit.clone(),
         deformation: deform,
+        transfer: carried.report,
         scale: s.scale,
         axes: animation::axes(&s),
         frames: take.frames,
@@ -213,4 +224,76 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         asset.to_unit_range();
     }
     Ok(Built { asset, report })
+}
+
+/// The actor's neutral marker shape (model order) and what the build used for it.
+type NeutralShape = (Vec<[f64; 3]>, NeutralReport);
+
+/// How the capture is carried onto the mesh: the base face's offset at each marker's vertex, each
+/// marker's factor on the similarity's scale, and the report.
+struct Carried {
+    offsets: Vec<f32>,
+    scales: Vec<f64>,
+    report: TransferReport,
+}
+
+impl Carried {
+    /// The asset's marker points (metres): where the base face puts each marker's vertex, or the
+    /// mean marker shape itself when the base is the mean markers.
+    fn marker_positions(&self, mean: &[[f64; 3]], binding: &mesh::Binding, mesh: &Mesh, k: f32) -> Vec<f32> {
+        let s = binding.similarity;
+        if self.report.base == Base::MeanMarkers {
+            return mean.iter().flat_map(|p| s.point(*p).map(|x| x as f32 * k)).collect();
+        }
+        let at = binding.markers.iter().map(|b| mesh.position(b.vertex as usize));
+        at.zip(self.offsets.chunks_exact(3)).flat_map(|(v, o)| [0, 1, 2].map(|a| (v[a] + o[a]) * k)).collect()
+    }
+}
+
+/// Decides the base face from the shape residual (and the neutral, when given) and the scale of
+/// each marker's displacement; warns when the mesh is not the actor's and no neutral was named.
+fn carry(
+    model: &Model,
+    binding: &mesh::Binding,
+    mesh: &Mesh,
+    layout: &Layout,
+    (mean, neutral): (&[[f64; 3]], Option<NeutralShape>),
+    base: Option<Base>,
+    warnings: &mut Vec<String>,
+) -> Carried {
+    let units = layout.mesh_units.unwrap_or(Units::Centimeters);
+    let shape = neutral.as_ref().map_or(mean, |n| &n.0);
+    let to_mm = transfer::mm(units);
+    let (rms, max) = (binding.fit.rms_residual * to_mm, binding.fit.max_residual * to_mm);
+    let actor = rms <= ACTOR_RESIDUAL_MM;
+    let base = base.unwrap_or(match (&neutral, actor) {
+        (_, true) => Base::MeanMarkers,
+        (Some(_), false) => Base::Neutral,
+        (None, false) => Base::Mesh,
+    });
+    if base == Base::Mesh && !actor && neutral.is_none() {
+        warnings.push(format!(
+            "the mesh is not the actor's face: the markers fitted to it sit {rms:.1} mm RMS from their vertices (more than \
+             {ACTOR_RESIDUAL_MM} mm), so the mesh is kept as it is and taken as the take's mean face; name a frame \
+             where the actor holds a neutral face (--neutral SECONDS, or [neutral] in the layout) to carry the mean \
+             expression over too"
+        ));
+    }
+    let scale = layout.transfer.scale;
+    let region_scales = match scale {
+        TransferScale::Similarity => vec![1.0; model.regions.len()],
+        TransferScale::Region => transfer::region_scales(model, binding, shape, mesh),
+    };
+    let scales = transfer::marker_scales(model, &region_scales);
+    let offsets = transfer::base_offsets(base, binding, mesh, mean, neutral.as_ref().map(|n| &n.0[..]), &scales);
+    let report = TransferReport {
+        shape_residual_mm: rms,
+        shape_residual_max_mm: max,
+        actor_mesh: actor,
+        base,
+        neutral: neutral.map(|n| n.1),
+        scale,
+        region_scales: model.regions.iter().map(|r| r.name.clone()).zip(region_scales).collect(),
+    };
+    Carried { offsets, scales, report }
 }

@@ -103,7 +103,8 @@ pub(super) fn base_face(mesh: &Mesh, deformation: &Deformation, base_offsets: &[
 }
 
 /// Every target: the deformation of each blendshape's marker displacement (`shapes`, rows of `d =
-/// markers x 3` in the capture frame) carried into the mesh by `s`, from the base face `base`
+/// markers x 3` in the capture frame) carried into the mesh by `s` with each marker's `scales`
+/// factor, from the base face `base`
 /// (mesh units, with `base_normals`); `k` metres per mesh unit. Returns the largest offset
 /// dropped as zero with the targets.
 pub(super) fn targets(
@@ -111,7 +112,7 @@ pub(super) fn targets(
     deformation: &Deformation,
     (base, base_normals): (&[f32], &[f32]),
     (shapes, d): (&[f64], usize),
-    s: &Similarity,
+    (s, scales): (&Similarity, &[f64]),
     k: f32,
 ) -> Result<(Targets, f32)> {
     let triangles = mesh.triangles();
@@ -124,7 +125,11 @@ pub(super) fn targets(
     };
     let mut largest_dropped = 0.0f32;
     for row in shapes.chunks_exact(d.max(1)).take(count) {
-        let mdp: Vec<f32> = row.chunks_exact(3).flat_map(|c| s.vector([c[0], c[1], c[2]]).map(|x| x as f32)).collect();
+        let mdp: Vec<f32> = row
+            .chunks_exact(3)
+            .enumerate()
+            .flat_map(|(m, c)| super::transfer::carry(s, scales, m, [c[0], c[1], c[2]]).map(|x| x as f32))
+            .collect();
         let delta = deformation.apply(&mdp);
         let mut offsets: Vec<f32> = delta.iter().map(|x| x * k).collect();
         largest_dropped = largest_dropped.max(drop_tiny(&mut offsets));

@@ -97,6 +97,11 @@ pub struct Args {
     /// How weights are stored.
     #[arg(long, value_enum, default_value = "unit")]
     weights: WeightRange,
+    /// Where the actor holds a neutral face: seconds into the capture (`T`), or a still span to
+    /// average (`T0..T1`). The mesh then keeps its own shape and takes the actor's motion from
+    /// the neutral; needed when the mesh is a character, not the actor (overrides [neutral]).
+    #[arg(long, value_name = "SECONDS")]
+    neutral: Option<orthoblend::layout::Neutral>,
     /// Also write the build report as JSON.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -133,6 +138,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             DeformMethod::Biharmonic => Deform::Biharmonic,
             DeformMethod::Fpd => Deform::Fpd,
         },
+        neutral: a.neutral,
         ..Default::default()
     };
     let built = super::naming(build(take, &mesh.mesh, &layout, &opts), || {
@@ -188,6 +194,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             r.binding.rms_residual,
             r.binding.max_residual,
         );
+        print_transfer(&r.transfer, units);
         let d = &r.deformation;
         match (d.radius, d.spacing, d.solved, d.held) {
             (Some(radius), Some(spacing), Some(solved), Some(held)) => eprintln!(
@@ -263,4 +270,28 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         eprintln!("orthoblend: wrote the blendshape contact sheet to {}", p.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// How the capture was carried onto the mesh, for the terminal.
+fn print_transfer(t: &orthoblend::build::TransferReport, units: orthoblend::mocap::Units) {
+    use orthoblend::build::Base;
+    let face = if t.actor_mesh { "the actor's face" } else { "another face than the actor's" };
+    eprintln!(
+        "orthoblend: shape residual {:.2} mm RMS ({:.2} mm at most): the mesh is taken for {face}",
+        t.shape_residual_mm, t.shape_residual_max_mm
+    );
+    if let Some(n) = &t.neutral {
+        let filled = if n.filled.is_empty() { String::new() } else { format!(", {} markers filled", n.filled.len()) };
+        eprintln!("orthoblend: neutral at {} (frames {}-{}{filled})", n.asked, n.frames[0], n.frames[1]);
+    }
+    let base = match t.base {
+        Base::MeanMarkers => "the mesh deformed to the mean marker shape".to_string(),
+        Base::Neutral => "the mesh plus the transferred mean expression (mean - neutral)".to_string(),
+        Base::Mesh => format!("the mesh as it is ({units}), taken as the mean face"),
+    };
+    eprintln!("orthoblend: base face: {base}");
+    if t.scale == orthoblend::layout::TransferScale::Region {
+        let scales: Vec<String> = t.region_scales.iter().map(|(r, x)| format!("{r} {x:.3}")).collect();
+        eprintln!("orthoblend: displacements scaled per region: {}", scales.join(", "));
+    }
 }

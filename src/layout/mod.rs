@@ -8,6 +8,7 @@
 
 mod parse;
 mod raw;
+mod transfer;
 
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -15,6 +16,8 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Location, Result};
 use crate::mocap::{Take, Units};
+
+pub use transfer::{Neutral, TransferScale, TransferSettings};
 
 /// How many principal components a region or node keeps.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -116,6 +119,9 @@ pub struct Layout {
     /// Mesh parts attached to the face (`[[attach]]`); other parts without markers stay still.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub attach: Vec<Attach>,
+    /// How the capture is carried onto the mesh (`[neutral]`, `[transfer]`).
+    #[serde(default, skip_serializing_if = "TransferSettings::is_default")]
+    pub transfer: TransferSettings,
     /// Where each entry was in the file, for error messages against a take or a mesh.
     #[serde(skip)]
     pub lines: Lines,
@@ -244,6 +250,18 @@ impl Layout {
         }
         if let Some(r) = self.deform.radius {
             let _ = writeln!(s, "\n[deform]\nradius = {r:?}");
+        }
+        match self.transfer.neutral {
+            Some(Neutral::At(t)) => {
+                let _ = writeln!(s, "\n[neutral]\ntime = {t:?}");
+            }
+            Some(Neutral::Span(a, b)) => {
+                let _ = writeln!(s, "\n[neutral]\nfrom = {a:?}\nto = {b:?}");
+            }
+            None => {}
+        }
+        if self.transfer.scale != TransferScale::default() {
+            let _ = writeln!(s, "\n[transfer]\nscale = \"region\"");
         }
         for a in &self.attach {
             s.push_str("\n[[attach]]\n");
@@ -421,5 +439,25 @@ components = 1
         let mut dup = take;
         dup.labels[7] = "U1".into();
         assert!(l.resolve(&dup).unwrap_err().to_string().contains("more than once"));
+    }
+
+    #[test]
+    fn the_neutral_and_the_transfer_parse_round_trip_and_name_their_lines() {
+        let l = parse(&format!("{GOOD}[neutral]\ntime = 0.5\n[transfer]\nscale = \"region\"\n")).unwrap();
+        assert_eq!(l.transfer.neutral, Some(Neutral::At(0.5)));
+        assert_eq!(l.transfer.scale, TransferScale::Region);
+        assert_eq!(parse(&l.to_toml()).unwrap().transfer, l.transfer);
+        let span = parse(&format!("{GOOD}[neutral]\nfrom = 0.2\nto = 0.8\n")).unwrap();
+        assert_eq!(span.transfer.neutral, Some(Neutral::Span(0.2, 0.8)));
+        assert_eq!(parse(&span.to_toml()).unwrap().transfer, span.transfer);
+        assert_eq!(parse(GOOD).unwrap().transfer, TransferSettings::default());
+        let e = err(&format!("{GOOD}[neutral]\nfrom = 0.8\nto = 0.2\n"));
+        assert!(e.contains("line 23") && e.contains("before from"), "{e}");
+        let e = err(&format!("{GOOD}[neutral]\ntime = 1\nto = 2\n"));
+        assert!(e.contains("line 21") && e.contains("needs time = T"), "{e}");
+        let e = err(&format!("{GOOD}[neutral]\ntime = -1.0\n"));
+        assert!(e.contains("line 22") && e.contains("not a time"), "{e}");
+        let e = err(&format!("{GOOD}[transfer]\nscale = \"affine\"\n"));
+        assert!(e.contains("line 22") && e.contains("expected \"similarity\" or \"region\""), "{e}");
     }
 }

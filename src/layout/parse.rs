@@ -4,8 +4,10 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::Path;
 use toml::Spanned;
 
-use super::raw::{components, LineStarts, RawAttach, RawDeform, RawGroup, RawLayout, RawNode, RawStabilize};
-use super::{Attach, DeformSettings, Follow, Layout, Lines, Node, Region};
+use super::raw::{
+    components, LineStarts, RawAttach, RawDeform, RawGroup, RawLayout, RawNeutral, RawNode, RawStabilize, RawTransfer,
+};
+use super::{Attach, DeformSettings, Follow, Layout, Lines, Neutral, Node, Region, TransferScale, TransferSettings};
 use crate::error::Result;
 use crate::mocap::Units;
 
@@ -28,7 +30,8 @@ pub(super) fn parse(src: &str, path: &Path) -> Result<Layout> {
     let bind = p.bind(raw.bind)?;
     let deform = p.deform(raw.deform)?;
     let attach = p.attach(raw.attach)?;
-    Ok(Layout { mocap_units, mesh_units, stabilize, regions, nodes, bind, deform, attach, lines: p.lines })
+    let transfer = TransferSettings { neutral: p.neutral(raw.neutral)?, scale: p.transfer_scale(raw.transfer)? };
+    Ok(Layout { mocap_units, mesh_units, stabilize, regions, nodes, bind, deform, attach, transfer, lines: p.lines })
 }
 
 /// The state of one parse: where lines start, the lines recorded for later errors, and the
@@ -259,6 +262,49 @@ impl Parser {
             deform.radius = Some(x);
         }
         Ok(deform)
+    }
+
+    /// `[neutral]`: `time = T`, or `from = T0` and `to = T1` for a still span (seconds).
+    fn neutral(&self, raw: Option<Spanned<RawNeutral>>) -> Result<Option<Neutral>> {
+        let Some(raw) = raw else { return Ok(None) };
+        let line = self.line(&raw);
+        let n = raw.into_inner();
+        let time = |t: &Spanned<f64>| -> Result<f64> {
+            let x = *t.get_ref();
+            if x.is_finite() && x >= 0.0 {
+                Ok(x)
+            } else {
+                Err(self.lines.error(Some(self.line(t)), format!("neutral: {x} is not a time in seconds")))
+            }
+        };
+        match (&n.time, &n.from, &n.to) {
+            (Some(t), None, None) => Ok(Some(Neutral::At(time(t)?))),
+            (None, Some(a), Some(b)) => {
+                let (x, y) = (time(a)?, time(b)?);
+                if y < x {
+                    let message = format!("neutral: to = {y} is before from = {x}");
+                    return Err(self.lines.error(Some(self.line(b)), message));
+                }
+                Ok(Some(Neutral::Span(x, y)))
+            }
+            _ => {
+                let message = "neutral: needs time = T, or from = T0 and to = T1 (seconds)".into();
+                Err(self.lines.error(Some(line), message))
+            }
+        }
+    }
+
+    /// `[transfer]`: `scale = "similarity"` or `"region"`.
+    fn transfer_scale(&self, raw: Option<Spanned<RawTransfer>>) -> Result<TransferScale> {
+        let Some(scale) = raw.and_then(|t| t.into_inner().scale) else { return Ok(TransferScale::default()) };
+        match scale.get_ref().as_str() {
+            "similarity" => Ok(TransferScale::Similarity),
+            "region" => Ok(TransferScale::Region),
+            other => Err(self.lines.error(
+                Some(self.line(&scale)),
+                format!("transfer: scale = \"{other}\", expected \"similarity\" or \"region\""),
+            )),
+        }
     }
 
     /// `[[attach]]`: a part by name and/or vertex ranges, following the skin or some markers.

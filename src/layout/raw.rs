@@ -21,6 +21,8 @@ pub(super) struct RawLayout {
     #[serde(default)]
     pub bind: BTreeMap<String, Spanned<i64>>,
     pub deform: Option<Spanned<RawDeform>>,
+    pub neutral: Option<Spanned<RawNeutral>>,
+    pub transfer: Option<Spanned<RawTransfer>>,
     #[serde(default)]
     pub attach: Vec<Spanned<RawAttach>>,
 }
@@ -29,6 +31,20 @@ pub(super) struct RawLayout {
 #[serde(deny_unknown_fields)]
 pub(super) struct RawDeform {
     pub radius: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawNeutral {
+    pub time: Option<Spanned<f64>>,
+    pub from: Option<Spanned<f64>>,
+    pub to: Option<Spanned<f64>>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawTransfer {
+    pub scale: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]

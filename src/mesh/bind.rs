@@ -96,7 +96,8 @@ pub struct BoundMarker {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct BindFit {
     /// `"rigid"`: the bound `[stabilize]` markers, which carry no expression; `"stillest"`: the
-    /// bound face markers that move least over the take (fewer than 3 rigid markers are bound).
+    /// bound face markers that move least over the take (fewer than 3 rigid markers are bound);
+    /// `"neutral"`: every bound face marker at the actor's neutral pose.
     pub source: String,
     /// The markers fitted.
     pub markers: Vec<String>,
@@ -132,6 +133,9 @@ pub struct BindInput<'a> {
     pub motion: &'a [f64],
     /// Rigid (`[stabilize]`) marker labels and positions; those not bound are ignored.
     pub rigid: &'a [(String, [f64; 3])],
+    /// `mean` is the actor's neutral pose, free of expression: the similarity is fitted to every
+    /// bound face marker.
+    pub neutral: bool,
 }
 
 /// Closest point to `p` on triangle `abc` (Ericson, Real-Time Collision Detection, 5.1.5).
@@ -181,12 +185,13 @@ pub fn list_labels(labels: &[String]) -> String {
 /// RMS spread on the mesh.
 const RIGID_TOLERANCE: f64 = 0.1;
 
-fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+/// Euclidean distance of two points.
+pub(crate) fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
 /// RMS distance of points from their centroid.
-fn rms_spread(points: &[[f64; 3]]) -> f64 {
+pub(crate) fn rms_spread(points: &[[f64; 3]]) -> f64 {
     let n = points.len().max(1) as f64;
     let c = points.iter().fold([0.0; 3], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n, a[2] + p[2] / n]);
     (points.iter().map(|p| distance(*p, c).powi(2)).sum::<f64>() / n).sqrt()
@@ -198,11 +203,12 @@ const STILLEST_MIN: usize = 8;
 /// Binds markers to `mesh` using the `[bind]` vertices; needs at least 4 bound face markers.
 ///
 /// The similarity from the capture to the mesh is fitted to markers that carry no expression, so
-/// the capture's mean expression (an open mouth, say) is not absorbed into it: the bound rigid
-/// head markers when there are 3 or more, else the stillest half of the bound face markers (at
-/// least [`STILLEST_MIN`], or all of them). Unbound markers are then projected to the surface.
+/// the capture's mean expression (an open mouth, say) is not absorbed into it: every bound face
+/// marker when `mean` is a neutral pose, else the bound rigid head markers when there are 3 or
+/// more, else the stillest half of the bound face markers (at least [`STILLEST_MIN`], or all of
+/// them). Unbound markers are then projected to the surface.
 pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -> Result<Binding> {
-    let BindInput { labels, mean, motion, rigid } = input;
+    let BindInput { labels, mean, motion, rigid, neutral } = input;
     let bound: Vec<(usize, usize)> =
         labels.iter().enumerate().filter_map(|(i, l)| vertices.get(l).map(|&v| (i, v))).collect();
     if bound.len() < 4 {
@@ -248,7 +254,9 @@ pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -
         still.sort_unstable();
         fit_to("stillest", &still.iter().map(|&(i, v)| (labels[i].as_str(), mean[i], v)).collect::<Vec<_>>())
     };
-    let (similarity, fit) = if rigid_bound.len() >= 3 {
+    let (similarity, fit) = if neutral {
+        fit_to("neutral", &bound.iter().map(|&(i, v)| (labels[i].as_str(), mean[i], v)).collect::<Vec<_>>())?
+    } else if rigid_bound.len() >= 3 {
         let (similarity, fit) = fit_to("rigid", &rigid_bound)?;
         // Rigid markers whose vertices disagree with their shape (a head band off the skin, a
         // careless binding) would tilt the whole face: fall back to the face markers.

@@ -19,7 +19,7 @@ use face::smoothstep;
 pub use face::FaceMesh;
 pub use long::{long_take, long_take_without_gaps};
 pub use rng::Rng;
-pub use truth::{Truth, TRUTH_FILE};
+pub use truth::{Truth, MESH_TO_MOCAP, TRUTH_FILE};
 
 use crate::error::{Error, Result};
 use crate::layout::{default_hierarchy, Components, Layout, Region};
@@ -428,6 +428,7 @@ pub fn generate(seed: u64) -> Result<Sample> {
         bind: labels.iter().cloned().zip(bound.iter().map(|&v| v as usize)).collect(),
         deform: Default::default(),
         attach: Vec::new(),
+        transfer: Default::default(),
         lines: Default::default(),
     };
 
