@@ -76,3 +76,20 @@ fn bind_and_biharmonic_ict_90_markers(bencher: Bencher) {
         Biharmonic::new(&d.mesh.positions, &d.mesh.triangles(), &points, &Default::default()).expect("weights")
     });
 }
+
+/// Binding with 8 landmarks bound: the other 82 markers placed by non-rigid registration (the
+/// surface index, the closest-point and refit loop, the nearest free vertices).
+#[divan::bench(sample_count = 10, sample_size = 1)]
+fn bind_8_landmarks_register_82_ict(bencher: Bencher) {
+    let Some(d) = ict() else { return skip() };
+    let mean: Vec<[f64; 3]> = d.model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let motion = vec![1.0; mean.len()];
+    let keep = ["FH1", "JAW6", "LCHK3", "RCHK3", "LBRW5", "RBRW5", "ULIP4", "JAW13"];
+    let mut bind = d.layout.bind.clone();
+    bind.retain(|l, _| keep.contains(&l.as_str()));
+    bencher.bench(|| {
+        let input =
+            mesh::BindInput { labels: &d.model.markers, mean: &mean, motion: &motion, rigid: &[], neutral: false };
+        mesh::bind(&d.mesh, input, &bind).expect("bind")
+    });
+}

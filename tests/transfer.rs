@@ -282,3 +282,62 @@ fn per_region_scale_against_the_similarity_on_faces_of_other_proportions() {
         assert!(ea <= 1.7 && eb <= 1.7, "{name}: both transfers stay on the character");
     }
 }
+
+/// The layout with only `count` of its face markers bound, spread over the face as a user would
+/// click landmarks: farthest-point picks on the actor's mesh, from the first marker.
+fn landmarks(layout: &Layout, actor: &orthoblend::mesh::Mesh, count: usize) -> Layout {
+    let labels: Vec<&str> = layout.modelled_markers();
+    let at = |l: &str| actor.position(layout.bind[l]).map(f64::from);
+    let distance = |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+    let mut chosen = vec![labels[0]];
+    while chosen.len() < count {
+        let far = labels
+            .iter()
+            .max_by(|a, b| {
+                let d = |l: &str| chosen.iter().map(|c| distance(at(c), at(l))).fold(f64::INFINITY, f64::min);
+                d(a).total_cmp(&d(b))
+            })
+            .copied();
+        chosen.extend(far);
+    }
+    let mut out = layout.clone();
+    out.bind.retain(|l, _| chosen.contains(&l.as_str()));
+    out
+}
+
+#[test]
+fn eight_landmarks_place_the_other_markers_by_registration() {
+    let Some(s) = scene() else { return };
+    let few = landmarks(&s.layout, &s.faces[0].1, 8);
+    assert_eq!(few.bind.len(), 8);
+    for (name, mesh) in &s.faces {
+        let all = build(&s.take, mesh, &s.layout, Some(NEUTRAL), None);
+        let started = std::time::Instant::now();
+        let placed = build(&s.take, mesh, &few, Some(NEUTRAL), None);
+        let seconds = started.elapsed().as_secs_f64();
+        let (ea, pa) = dense_error(&all.asset, &mesh.positions, &s.rig, &s.weights);
+        let (el, pl) = dense_error(&placed.asset, &mesh.positions, &s.rig, &s.weights);
+        // How far each placed marker's vertex is from the vertex it really sits on (mm).
+        let off: Vec<f64> = placed
+            .report
+            .markers
+            .iter()
+            .filter(|m| !m.bound)
+            .map(|m| {
+                let (p, q) = (mesh.position(m.vertex as usize), mesh.position(s.layout.bind[&m.label]));
+                10.0 * (0..3).map(|a| (p[a] - q[a]).powi(2) as f64).sum::<f64>().sqrt()
+            })
+            .collect();
+        let last_move = placed.report.markers.iter().filter_map(|m| m.placed).map(|p| p.last_move).fold(0.0, f64::max);
+        println!(
+            "{name}: all bound {ea:.3} mm mean, {pa:.3} p95; 8 landmarks {el:.3} mm mean, {pl:.3} p95 (bound {:.2}x); \
+             placed markers {:.2} mm from their true vertices on average, {:.2} at most; last move {:.4} cm; build {seconds:.2} s",
+            el / ea,
+            off.iter().sum::<f64>() / off.len() as f64,
+            off.iter().copied().fold(0.0, f64::max),
+            last_move
+        );
+        assert_eq!(placed.report.markers.iter().filter(|m| m.placed.is_some()).count(), 82);
+        assert!(el <= 1.25 * ea + 0.1, "{name}: {el} mm with 8 landmarks against {ea} mm all bound");
+    }
+}

@@ -176,11 +176,21 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let worst = r.markers.iter().map(|m| m.distance).fold(0.0, f64::max);
     if !ui.quiet {
         eprintln!(
-            "orthoblend: {} markers on the mesh ({bound} bound, {} projected; farthest {worst:.3} {} from the surface)",
+            "orthoblend: {} markers on the mesh ({bound} bound, {} placed by registration; farthest {worst:.3} {} from \
+             the surface)",
             r.markers.len(),
             r.markers.len() - bound,
             asset.model.mesh_units,
         );
+        let placed: Vec<_> = r.markers.iter().filter_map(|m| m.placed.map(|p| (m, p))).collect();
+        if let Some((far, p)) = placed.iter().max_by(|a, b| a.1.distance.total_cmp(&b.1.distance)) {
+            let moved = placed.iter().map(|(_, p)| p.last_move).fold(0.0, f64::max);
+            eprintln!(
+                "orthoblend:   placed markers: {} farthest from the surface after the warp ({:.3} {}); the last \
+                 iteration moved them {moved:.4} at most (per marker in the report)",
+                far.label, p.distance, asset.model.mesh_units
+            );
+        }
         eprintln!(
             "orthoblend: capture to mesh: scale {:.5} ({} to {}), capture x, y, z -> mesh {}, {}, {}",
             r.scale, asset.model.model.units, asset.model.mesh_units, r.axes[0], r.axes[1], r.axes[2]

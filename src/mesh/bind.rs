@@ -1,6 +1,6 @@
 //! Binding markers to the mesh: the similarity from the capture's (stabilized) marker shape to
-//! the mesh, from the markers bound to vertices (Umeyama 1991), then every unbound marker
-//! projected to its closest point on the surface.
+//! the mesh, from the markers bound to vertices (Umeyama 1991), then every unbound marker placed
+//! on the surface by non-rigid registration ([`super::register`]).
 //!
 //! The similarity (rotation, uniform scale, translation) absorbs different units (mocap mm, mesh
 //! cm) and axes (mocap Z up, mesh Y up).
@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use super::obj::Mesh;
+use super::register::{register, Placement, SurfaceIndex, STIFFNESS};
 use crate::error::{Error, Result};
 
 /// A similarity transform `q = scale * rotation * p + translation`.
@@ -88,8 +89,12 @@ pub struct BoundMarker {
     pub vertex: u32,
     /// Whether `[bind]` named the vertex (otherwise it was projected to the closest surface point).
     pub bound: bool,
-    /// Distance of the mapped mean marker from the surface (mesh units).
+    /// Distance of the marker's shape from the surface (mesh units): a bound marker's from its
+    /// vertex after the similarity, a placed one's after the registration's warp.
     pub distance: f64,
+    /// For a marker `[bind]` does not name: what the registration did.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub placed: Option<Placement>,
 }
 
 /// Which markers the capture-to-mesh similarity was fitted to, and how well it fits them.
@@ -136,39 +141,6 @@ pub struct BindInput<'a> {
     /// `mean` is the actor's neutral pose, free of expression: the similarity is fitted to every
     /// bound face marker.
     pub neutral: bool,
-}
-
-/// Closest point to `p` on triangle `abc` (Ericson, Real-Time Collision Detection, 5.1.5).
-fn closest_on_triangle(p: Vector3<f64>, a: Vector3<f64>, b: Vector3<f64>, c: Vector3<f64>) -> Vector3<f64> {
-    let (ab, ac, ap) = (b - a, c - a, p - a);
-    let (d1, d2) = (ab.dot(&ap), ac.dot(&ap));
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return a;
-    }
-    let bp = p - b;
-    let (d3, d4) = (ab.dot(&bp), ac.dot(&bp));
-    if d3 >= 0.0 && d4 <= d3 {
-        return b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        return a + ab * (d1 / (d1 - d3));
-    }
-    let cp = p - c;
-    let (d5, d6) = (ab.dot(&cp), ac.dot(&cp));
-    if d6 >= 0.0 && d5 <= d6 {
-        return c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        return a + ac * (d2 / (d2 - d6));
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
-    }
-    let denom = 1.0 / (va + vb + vc);
-    a + ab * (vb * denom) + ac * (vc * denom)
 }
 
 /// `labels` for a message: the first few, and how many more.
@@ -277,42 +249,53 @@ pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -
     } else {
         stillest()?
     };
-    let triangles = mesh.triangles();
-    // Vertices already taken as feature points: a projected marker takes the nearest free one.
-    let mut taken: std::collections::HashSet<u32> = bound.iter().map(|&(_, v)| v as u32).collect();
+    let markers = place(mesh, &similarity, labels, mean, vertices)?;
+    Ok(Binding { similarity, markers, fit })
+}
+
+/// Every marker on the mesh: the bound ones at their vertices; the others registered onto the
+/// surface ([`register`]), each given the free vertex nearest its surface point.
+fn place(
+    mesh: &Mesh,
+    similarity: &Similarity,
+    labels: &[String],
+    mean: &[[f64; 3]],
+    vertices: &BTreeMap<String, usize>,
+) -> Result<Vec<BoundMarker>> {
+    let at = |v: usize| Vector3::from(mesh.position(v).map(f64::from));
+    let points: Vec<Vector3<f64>> = mean.iter().map(|p| Vector3::from(similarity.point(*p))).collect();
+    let bound: Vec<Option<Vector3<f64>>> = labels.iter().map(|l| vertices.get(l).map(|&v| at(v))).collect();
+    let surface = if bound.iter().all(Option::is_some) {
+        bound.iter().zip(&points).map(|(b, p)| (b.unwrap_or(*p), None)).collect()
+    } else {
+        let index = SurfaceIndex::new(&mesh.positions, &mesh.triangles());
+        register(&index, &points, &bound, STIFFNESS)?
+    };
+    // Vertices already taken as feature points: a placed marker takes the nearest free one.
+    let mut taken: std::collections::HashSet<u32> =
+        labels.iter().filter_map(|l| vertices.get(l)).map(|&v| v as u32).collect();
     let mut markers = Vec::with_capacity(labels.len());
     for (i, label) in labels.iter().enumerate() {
-        let p = Vector3::from(similarity.point(mean[i]));
-        match vertices.get(label) {
-            Some(&v) => markers.push(BoundMarker {
-                label: label.clone(),
-                vertex: v as u32,
-                bound: true,
-                distance: (p - Vector3::from(at(v))).norm(),
-            }),
+        let (q, placed) = surface[i];
+        let marker = match vertices.get(label) {
+            Some(&v) => {
+                let distance = (points[i] - at(v)).norm();
+                BoundMarker { label: label.clone(), vertex: v as u32, bound: true, distance, placed: None }
+            }
             None => {
-                let mut best = (f64::INFINITY, Vector3::zeros());
-                for t in &triangles {
-                    let [a, b, c] = t.map(|v| Vector3::from(at(v as usize)));
-                    let q = closest_on_triangle(p, a, b, c);
-                    let d = (q - p).norm();
-                    if d < best.0 {
-                        best = (d, q);
-                    }
-                }
-                // The feature point is the free vertex nearest the surface point.
-                let q = best.1;
-                let dist = |v: u32| (Vector3::from(at(v as usize)) - q).norm();
+                let dist = |v: u32| (at(v as usize) - q).norm();
                 let vertex = (0..mesh.vertices() as u32)
                     .filter(|v| !taken.contains(v))
                     .min_by(|&x, &y| dist(x).total_cmp(&dist(y)))
                     .ok_or_else(|| Error::Invalid("the mesh has fewer vertices than markers".into()))?;
                 taken.insert(vertex);
-                markers.push(BoundMarker { label: label.clone(), vertex, bound: false, distance: best.0 });
+                let distance = placed.map_or(0.0, |p| p.distance);
+                BoundMarker { label: label.clone(), vertex, bound: false, distance, placed }
             }
-        }
+        };
+        markers.push(marker);
     }
-    Ok(Binding { similarity, markers, fit })
+    Ok(markers)
 }
 
 #[cfg(test)]
@@ -337,14 +320,5 @@ mod tests {
             assert!((fit.translation[i] - s.translation[i]).abs() < 1e-9);
         }
         assert!(Similarity::fit(&from[..2], &to[..2]).is_err());
-    }
-
-    #[test]
-    fn closest_point_is_on_the_triangle() {
-        let (a, b, c) = (Vector3::new(0.0, 0.0, 0.0), Vector3::new(1.0, 0.0, 0.0), Vector3::new(0.0, 1.0, 0.0));
-        let q = closest_on_triangle(Vector3::new(0.2, 0.2, 5.0), a, b, c);
-        assert!((q - Vector3::new(0.2, 0.2, 0.0)).norm() < 1e-12);
-        assert_eq!(closest_on_triangle(Vector3::new(-1.0, -1.0, 0.0), a, b, c), a);
-        assert_eq!(closest_on_triangle(Vector3::new(2.0, 2.0, 0.0), a, b, c), Vector3::new(0.5, 0.5, 0.0));
     }
 }

@@ -7,6 +7,7 @@ pub mod bind;
 pub mod deform;
 pub mod geodesic;
 pub mod obj;
+pub mod register;
 pub mod topology;
 
 pub use biharmonic::{Biharmonic, BiharmonicOptions};
