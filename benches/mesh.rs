@@ -69,8 +69,14 @@ fn bind_and_biharmonic_ict_90_markers(bencher: Bencher) {
     let mean: Vec<[f64; 3]> = d.model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let motion = vec![1.0; mean.len()];
     bencher.bench(|| {
-        let input =
-            mesh::BindInput { labels: &d.model.markers, mean: &mean, motion: &motion, rigid: &[], neutral: false };
+        let input = mesh::BindInput {
+            labels: &d.model.markers,
+            mean: &mean,
+            motion: &motion,
+            rigid: &[],
+            neutral: false,
+            offsets: &|_| 0.0,
+        };
         let binding = mesh::bind(&d.mesh, input, &d.layout.bind).expect("bind");
         let points: Vec<u32> = binding.markers.iter().map(|m| m.vertex).collect();
         Biharmonic::new(&d.mesh.positions, &d.mesh.triangles(), &points, &Default::default()).expect("weights")
@@ -88,8 +94,14 @@ fn bind_8_landmarks_register_82_ict(bencher: Bencher) {
     let mut bind = d.layout.bind.clone();
     bind.retain(|l, _| keep.contains(&l.as_str()));
     bencher.bench(|| {
-        let input =
-            mesh::BindInput { labels: &d.model.markers, mean: &mean, motion: &motion, rigid: &[], neutral: false };
+        let input = mesh::BindInput {
+            labels: &d.model.markers,
+            mean: &mean,
+            motion: &motion,
+            rigid: &[],
+            neutral: false,
+            offsets: &|_| 0.0,
+        };
         mesh::bind(&d.mesh, input, &bind).expect("bind")
     });
 }

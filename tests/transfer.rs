@@ -114,6 +114,19 @@ fn posed(face: &[f32], rig: &Rig, w: &[f32], vertices: impl Iterator<Item = usiz
 /// on their vertices and four rigid head markers, in millimetres with Z up, with head motion,
 /// 0.15 mm noise and a few gaps.
 fn capture(actor: &[f32], rig: &Rig, layout: &Layout, weights: &[f32], seed: u64) -> Take {
+    capture_off_the_skin(actor, rig, layout, weights, seed, None)
+}
+
+/// [`capture`] with every face marker `lift` cm off the skin along its vertex's neutral normal
+/// (`(normals, lift)`), as real markers sit.
+fn capture_off_the_skin(
+    actor: &[f32],
+    rig: &Rig,
+    layout: &Layout,
+    weights: &[f32],
+    seed: u64,
+    lift: Option<(&[f32], f64)>,
+) -> Take {
     let face: Vec<(String, usize)> =
         layout.modelled_markers().iter().map(|m| (m.to_string(), layout.bind[*m])).collect();
     let head = [[0.0, 14.0, -6.0], [7.0, 9.0, -9.0], [-7.0, 9.0, -9.0], [0.0, 11.0, -14.0]];
@@ -126,7 +139,12 @@ fn capture(actor: &[f32], rig: &Rig, layout: &Layout, weights: &[f32], seed: u64
     let to_mocap = orthoblend::sample::MESH_TO_MOCAP;
     for f in 0..FRAMES {
         let t = f as f64 / RATE;
-        let points = posed(actor, rig, &weights[f * n..(f + 1) * n], face.iter().map(|x| x.1));
+        let mut points = posed(actor, rig, &weights[f * n..(f + 1) * n], face.iter().map(|x| x.1));
+        if let Some((normals, h)) = lift {
+            for (p, (_, v)) in points.iter_mut().zip(&face) {
+                (0..3).for_each(|a| p[a] += h * normals[v * 3 + a] as f64);
+            }
+        }
         let (yaw, pitch) = (0.12 * (t * 0.7).sin(), 0.06 * (t * 1.1).sin());
         let r = nalgebra::Rotation3::from_euler_angles(pitch, yaw, 0.0);
         let shift = nalgebra::Vector3::new(8.0 * (t * 0.4).sin(), 5.0 * (t * 0.6).cos(), 3.0 * (t * 0.9).sin());
@@ -339,5 +357,60 @@ fn eight_landmarks_place_the_other_markers_by_registration() {
         );
         assert_eq!(placed.report.markers.iter().filter(|m| m.placed.is_some()).count(), 82);
         assert!(el <= 1.25 * ea + 0.1, "{name}: {el} mm with 8 landmarks against {ea} mm all bound");
+    }
+}
+
+#[test]
+fn markers_off_the_skin_are_bound_by_their_offset() {
+    let Some(s) = scene() else { return };
+    let actor = &s.faces[0].1;
+    let normals = orthoblend::mesh::vertex_normals(&actor.positions, &actor.triangles());
+    // Markers 4 mm off the skin, as on a real actor.
+    let take = capture_off_the_skin(&actor.positions, &s.rig, &s.layout, &s.weights, 8, Some((&normals, 0.4)));
+    let mut told = s.layout.clone();
+    told.offsets.default = 4.0;
+    let few = landmarks(&told, actor, 8);
+    for (name, mesh) in &s.faces[..2] {
+        let plain = build(&take, mesh, &s.layout, Some(NEUTRAL), None);
+        let lifted = build(&take, mesh, &told, Some(NEUTRAL), None);
+        let placed = build(&take, mesh, &few, Some(NEUTRAL), None);
+        let (ep, _) = dense_error(&plain.asset, &mesh.positions, &s.rig, &s.weights);
+        let (el, _) = dense_error(&lifted.asset, &mesh.positions, &s.rig, &s.weights);
+        let (ef, _) = dense_error(&placed.asset, &mesh.positions, &s.rig, &s.weights);
+        let (rp, rl) = (plain.report.transfer.shape_residual_mm, lifted.report.transfer.shape_residual_mm);
+        println!(
+            "{name}, markers 4 mm off the skin: without [offset] residual {rp:.2} mm, dense {ep:.3} mm; with it \
+             residual {rl:.2} mm, dense {el:.3} mm; 8 landmarks with it {ef:.3} mm"
+        );
+        // Told the offset, the actor's head is recognised again and the face lands as well as with
+        // markers on the skin.
+        if *name == "actor" {
+            assert!(rl < 0.5 && rl < 0.5 * rp, "{rl} mm against {rp} mm");
+            assert!(lifted.report.transfer.actor_mesh);
+        }
+        let off: Vec<f64> = placed
+            .report
+            .markers
+            .iter()
+            .filter(|m| !m.bound)
+            .map(|m| {
+                let (p, q) = (mesh.position(m.vertex as usize), mesh.position(s.layout.bind[&m.label]));
+                10.0 * (0..3).map(|a| (p[a] - q[a]).powi(2) as f64).sum::<f64>().sqrt()
+            })
+            .collect();
+        println!(
+            "  placed vertices {:.2} mm off on average, {:.2} at most",
+            off.iter().sum::<f64>() / off.len() as f64,
+            off.iter().copied().fold(0.0, f64::max)
+        );
+        assert!(el < ep + 0.02, "{name}: the offset must not hurt ({el} against {ep})");
+        // Measured 1.35x on the actor's head: one marker near the lips is placed 5.6 mm off
+        // (docs/method.md); on the skin the same landmarks come within 1.00x.
+        assert!(el <= 1.7 && ef <= 1.4 * el + 0.1, "{name}: {el} mm, {ef} mm with 8 landmarks");
+        assert!(lifted
+            .report
+            .markers
+            .iter()
+            .all(|m| (m.lift.iter().map(|x| x * x).sum::<f64>().sqrt() - 0.4).abs() < 1e-6));
     }
 }

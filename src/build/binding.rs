@@ -47,7 +47,16 @@ pub(super) fn bind_markers(
             .map(|(l, p)| (l.clone(), [p[0] as f64, p[1] as f64, p[2] as f64]))
             .collect()
     };
-    let input = mesh::BindInput { labels: &model.markers, mean: shape, motion: &stillness, rigid: &rigid, neutral };
+    let per_mm = 1.0 / context.mesh_units.factor_to(Units::Millimeters);
+    let offsets = |label: &str| layout.offsets.of(label) * per_mm;
+    let input = mesh::BindInput {
+        labels: &model.markers,
+        mean: shape,
+        motion: &stillness,
+        rigid: &rigid,
+        neutral,
+        offsets: &offsets,
+    };
     let binding = mesh::bind(mesh, input, &layout.bind)?;
     let units = context.mesh_units;
     let limit = context.warn_distance.unwrap_or(0.5 / units.meters() * 0.01);

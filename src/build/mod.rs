@@ -245,8 +245,10 @@ impl Carried {
         if self.report.base == Base::MeanMarkers {
             return mean.iter().flat_map(|p| s.point(*p).map(|x| x as f32 * k)).collect();
         }
-        let at = binding.markers.iter().map(|b| mesh.position(b.vertex as usize));
-        at.zip(self.offsets.chunks_exact(3)).flat_map(|(v, o)| [0, 1, 2].map(|a| (v[a] + o[a]) * k)).collect()
+        let at = binding.markers.iter().map(|b| (mesh.position(b.vertex as usize), b.lift));
+        at.zip(self.offsets.chunks_exact(3))
+            .flat_map(|((v, lift), o)| [0, 1, 2].map(|a| (v[a] + o[a] + lift[a] as f32) * k))
+            .collect()
     }
 }
 

@@ -111,8 +111,9 @@ pub(super) fn base_offsets(
     for (m, (b, p)) in binding.markers.iter().zip(mean).enumerate() {
         let offset = match (base, neutral) {
             (Base::MeanMarkers, _) => {
+                // The marker goes to its mean position; its vertex stays its offset below it.
                 let (q, r) = (s.point(*p), mesh.position(b.vertex as usize).map(f64::from));
-                [q[0] - r[0], q[1] - r[1], q[2] - r[2]]
+                [0, 1, 2].map(|a| q[a] - (r[a] + b.lift[a]))
             }
             (Base::Neutral, Some(n)) => carry(&s, scales, m, [p[0] - n[m][0], p[1] - n[m][1], p[2] - n[m][2]]),
             (Base::Neutral, None) | (Base::Mesh, _) => [0.0; 3],

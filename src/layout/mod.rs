@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Location, Result};
 use crate::mocap::{Take, Units};
 
-pub use transfer::{Neutral, TransferScale, TransferSettings};
+pub use transfer::{Neutral, Offsets, TransferScale, TransferSettings};
 
 /// How many principal components a region or node keeps.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -122,6 +122,9 @@ pub struct Layout {
     /// How the capture is carried onto the mesh (`[neutral]`, `[transfer]`).
     #[serde(default, skip_serializing_if = "TransferSettings::is_default")]
     pub transfer: TransferSettings,
+    /// How far markers sit off the skin (`[offset]`, mm).
+    #[serde(default, skip_serializing_if = "Offsets::is_zero")]
+    pub offsets: Offsets,
     /// Where each entry was in the file, for error messages against a take or a mesh.
     #[serde(skip)]
     pub lines: Lines,
@@ -202,6 +205,9 @@ impl Layout {
         for label in self.bind.keys() {
             find(label, self.lines.bind.get(label).copied())?;
         }
+        for label in self.offsets.markers.keys() {
+            find(label, self.lines.markers.get(label).copied())?;
+        }
         for a in &self.attach {
             if let Follow::Markers(m) = &a.follow {
                 for label in m {
@@ -262,6 +268,12 @@ impl Layout {
         }
         if self.transfer.scale != TransferScale::default() {
             let _ = writeln!(s, "\n[transfer]\nscale = \"region\"");
+        }
+        if !self.offsets.is_zero() {
+            let _ = writeln!(s, "\n[offset]\ndefault = {:?}", self.offsets.default);
+            for (k, v) in &self.offsets.markers {
+                let _ = writeln!(s, "{k} = {v:?}");
+            }
         }
         for a in &self.attach {
             s.push_str("\n[[attach]]\n");
@@ -459,5 +471,20 @@ components = 1
         assert!(e.contains("line 22") && e.contains("not a time"), "{e}");
         let e = err(&format!("{GOOD}[transfer]\nscale = \"affine\"\n"));
         assert!(e.contains("line 22") && e.contains("expected \"similarity\" or \"region\""), "{e}");
+    }
+
+    #[test]
+    fn offsets_name_their_markers_and_round_trip() {
+        let l = parse(&format!("{GOOD}[offset]\ndefault = 3.0\nU1 = 5.5\n")).unwrap();
+        assert_eq!((l.offsets.of("U1"), l.offsets.of("L1")), (5.5, 3.0));
+        assert_eq!(parse(&l.to_toml()).unwrap().offsets, l.offsets);
+        let e = err(&format!("{GOOD}[offset]\nU1 = 5000.0\n"));
+        assert!(e.contains("line 22") && e.contains("expected millimetres"), "{e}");
+        let labels = ["H1", "H2", "H3", "U1", "U2", "L1", "L2"].map(String::from).to_vec();
+        let take = Take::empty(labels, 100.0, Units::Millimeters, 1);
+        assert!(l.resolve(&take).is_ok());
+        let unknown = parse(&format!("{GOOD}[offset]\nNOPE = 1.0\n")).unwrap();
+        let e = unknown.resolve(&take).unwrap_err().to_string();
+        assert!(e.contains("'NOPE' is not in the take") && e.contains("line 22"), "{e}");
     }
 }

@@ -7,7 +7,9 @@ use toml::Spanned;
 use super::raw::{
     components, LineStarts, RawAttach, RawDeform, RawGroup, RawLayout, RawNeutral, RawNode, RawStabilize, RawTransfer,
 };
-use super::{Attach, DeformSettings, Follow, Layout, Lines, Neutral, Node, Region, TransferScale, TransferSettings};
+use super::{
+    Attach, DeformSettings, Follow, Layout, Lines, Neutral, Node, Offsets, Region, TransferScale, TransferSettings,
+};
 use crate::error::Result;
 use crate::mocap::Units;
 
@@ -31,7 +33,20 @@ pub(super) fn parse(src: &str, path: &Path) -> Result<Layout> {
     let deform = p.deform(raw.deform)?;
     let attach = p.attach(raw.attach)?;
     let transfer = TransferSettings { neutral: p.neutral(raw.neutral)?, scale: p.transfer_scale(raw.transfer)? };
-    Ok(Layout { mocap_units, mesh_units, stabilize, regions, nodes, bind, deform, attach, transfer, lines: p.lines })
+    let offsets = p.offsets(raw.offset)?;
+    Ok(Layout {
+        mocap_units,
+        mesh_units,
+        stabilize,
+        regions,
+        nodes,
+        bind,
+        deform,
+        attach,
+        transfer,
+        offsets,
+        lines: p.lines,
+    })
 }
 
 /// The state of one parse: where lines start, the lines recorded for later errors, and the
@@ -292,6 +307,24 @@ impl Parser {
                 Err(self.lines.error(Some(line), message))
             }
         }
+    }
+
+    /// `[offset]`: `default = MM` and `LABEL = MM`, each finite and at most a metre.
+    fn offsets(&mut self, raw: BTreeMap<String, Spanned<f64>>) -> Result<Offsets> {
+        let mut out = Offsets::default();
+        for (label, v) in raw {
+            let (line, x) = (self.line(&v), *v.get_ref());
+            if !(x.is_finite() && x.abs() <= 1000.0) {
+                return Err(self.lines.error(Some(line), format!("offset: {label} = {x}, expected millimetres")));
+            }
+            if label == "default" {
+                out.default = x;
+            } else {
+                self.lines.markers.entry(label.clone()).or_insert(line);
+                out.markers.insert(label, x);
+            }
+        }
+        Ok(out)
     }
 
     /// `[transfer]`: `scale = "similarity"` or `"region"`.

@@ -24,6 +24,8 @@ pub(super) struct RawLayout {
     pub neutral: Option<Spanned<RawNeutral>>,
     pub transfer: Option<Spanned<RawTransfer>>,
     #[serde(default)]
+    pub offset: BTreeMap<String, Spanned<f64>>,
+    #[serde(default)]
     pub attach: Vec<Spanned<RawAttach>>,
 }
 

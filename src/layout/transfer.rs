@@ -58,6 +58,28 @@ pub enum TransferScale {
     Region,
 }
 
+/// How far markers sit off the skin, along the surface normal (`[offset]`, millimetres): real
+/// markers sit a few millimetres above it, head bands more.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Offsets {
+    /// Every marker's offset unless named (`default`).
+    pub default: f64,
+    /// Per marker label.
+    pub markers: std::collections::BTreeMap<String, f64>,
+}
+
+impl Offsets {
+    /// The offset of `label` (mm).
+    pub fn of(&self, label: &str) -> f64 {
+        self.markers.get(label).copied().unwrap_or(self.default)
+    }
+
+    /// No marker is off the skin.
+    pub fn is_zero(&self) -> bool {
+        self.default == 0.0 && self.markers.values().all(|&x| x == 0.0)
+    }
+}
+
 /// The layout's `[neutral]` and `[transfer]` settings.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct TransferSettings {

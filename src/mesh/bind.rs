@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 use super::obj::Mesh;
-use super::register::{register, Placement, SurfaceIndex, STIFFNESS};
+use super::register::{register, Placement, Registered, SurfaceIndex, STIFFNESS};
 use crate::error::{Error, Result};
 
 /// A similarity transform `q = scale * rotation * p + translation`.
@@ -95,6 +95,10 @@ pub struct BoundMarker {
     /// For a marker `[bind]` does not name: what the registration did.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub placed: Option<Placement>,
+    /// Where the marker sits relative to its vertex (mesh units): its `[offset]` along the
+    /// surface normal, zero for a marker on the skin.
+    #[serde(skip)]
+    pub lift: [f64; 3],
 }
 
 /// Which markers the capture-to-mesh similarity was fitted to, and how well it fits them.
@@ -128,7 +132,7 @@ pub struct Binding {
 
 /// The capture as binding sees it: the modelled markers' mean shape and how much each moves,
 /// and the rigid head markers, all in the stabilized frame.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct BindInput<'a> {
     /// Modelled marker labels.
     pub labels: &'a [String],
@@ -141,6 +145,8 @@ pub struct BindInput<'a> {
     /// `mean` is the actor's neutral pose, free of expression: the similarity is fitted to every
     /// bound face marker.
     pub neutral: bool,
+    /// How far each marker sits off the skin along the surface normal (mesh units), by label.
+    pub offsets: &'a dyn Fn(&str) -> f64,
 }
 
 /// `labels` for a message: the first few, and how many more.
@@ -180,7 +186,7 @@ const STILLEST_MIN: usize = 8;
 /// more, else the stillest half of the bound face markers (at least [`STILLEST_MIN`], or all of
 /// them). Unbound markers are then projected to the surface.
 pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -> Result<Binding> {
-    let BindInput { labels, mean, motion, rigid, neutral } = input;
+    let BindInput { labels, mean, motion, rigid, neutral, offsets } = input;
     let bound: Vec<(usize, usize)> =
         labels.iter().enumerate().filter_map(|(i, l)| vertices.get(l).map(|&v| (i, v))).collect();
     if bound.len() < 4 {
@@ -198,7 +204,9 @@ pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -
     if let Some(&(i, v)) = bound.iter().find(|(_, v)| *v >= mesh.vertices()) {
         return Err(past(&labels[i], v));
     }
-    let at = |v: usize| mesh.position(v).map(f64::from);
+    // Where a marker bound to vertex `v` sits: off the skin along the normal by its offset.
+    let lifted = Lift::new(mesh, labels.iter().map(String::as_str).chain(rigid.iter().map(|r| r.0.as_str())), offsets);
+    let at = |label: &str, v: usize| lifted.at(label, v);
     let rigid_bound: Vec<(&str, [f64; 3], usize)> =
         rigid.iter().filter_map(|(l, p)| vertices.get(l).map(|&v| (l.as_str(), *p, v))).collect();
     if let Some(&(l, _, v)) = rigid_bound.iter().find(|r| r.2 >= mesh.vertices()) {
@@ -206,7 +214,7 @@ pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -
     }
     let fit_to = |source: &str, pairs: &[(&str, [f64; 3], usize)]| -> Result<(Similarity, BindFit)> {
         let from: Vec<[f64; 3]> = pairs.iter().map(|p| p.1).collect();
-        let to: Vec<[f64; 3]> = pairs.iter().map(|p| at(p.2)).collect();
+        let to: Vec<[f64; 3]> = pairs.iter().map(|p| at(p.0, p.2)).collect();
         let similarity = Similarity::fit(&from, &to)?;
         let residuals: Vec<f64> = from.iter().zip(&to).map(|(a, b)| distance(similarity.point(*a), *b)).collect();
         let fit = BindFit {
@@ -232,7 +240,7 @@ pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -
         let (similarity, fit) = fit_to("rigid", &rigid_bound)?;
         // Rigid markers whose vertices disagree with their shape (a head band off the skin, a
         // careless binding) would tilt the whole face: fall back to the face markers.
-        let spread = rms_spread(&rigid_bound.iter().map(|r| at(r.2)).collect::<Vec<_>>());
+        let spread = rms_spread(&rigid_bound.iter().map(|r| at(r.0, r.2)).collect::<Vec<_>>());
         if fit.rms_residual > RIGID_TOLERANCE * spread {
             let (similarity, mut still) = stillest()?;
             still.note = Some(format!(
@@ -249,7 +257,7 @@ pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -
     } else {
         stillest()?
     };
-    let markers = place(mesh, &similarity, labels, mean, vertices)?;
+    let markers = place(mesh, &similarity, (labels, mean), vertices, &lifted)?;
     Ok(Binding { similarity, markers, fit })
 }
 
@@ -258,29 +266,38 @@ pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -
 fn place(
     mesh: &Mesh,
     similarity: &Similarity,
-    labels: &[String],
-    mean: &[[f64; 3]],
+    (labels, mean): (&[String], &[[f64; 3]]),
     vertices: &BTreeMap<String, usize>,
+    lifted: &Lift,
 ) -> Result<Vec<BoundMarker>> {
     let at = |v: usize| Vector3::from(mesh.position(v).map(f64::from));
     let points: Vec<Vector3<f64>> = mean.iter().map(|p| Vector3::from(similarity.point(*p))).collect();
-    let bound: Vec<Option<Vector3<f64>>> = labels.iter().map(|l| vertices.get(l).map(|&v| at(v))).collect();
+    let bound: Vec<Option<Vector3<f64>>> =
+        labels.iter().map(|l| vertices.get(l).map(|&v| Vector3::from(lifted.at(l, v)))).collect();
     let surface = if bound.iter().all(Option::is_some) {
-        bound.iter().zip(&points).map(|(b, p)| (b.unwrap_or(*p), None)).collect()
+        let on = |(b, p): (&Option<Vector3<f64>>, &Vector3<f64>)| Registered {
+            surface: b.unwrap_or(*p),
+            lift: Vector3::zeros(),
+            placement: None,
+        };
+        bound.iter().zip(&points).map(on).collect()
     } else {
         let index = SurfaceIndex::new(&mesh.positions, &mesh.triangles());
-        register(&index, &points, &bound, STIFFNESS)?
+        let heights: Vec<f64> = labels.iter().map(|l| (lifted.offset)(l)).collect();
+        register(&index, &points, (&bound, &heights), STIFFNESS)?
     };
     // Vertices already taken as feature points: a placed marker takes the nearest free one.
     let mut taken: std::collections::HashSet<u32> =
         labels.iter().filter_map(|l| vertices.get(l)).map(|&v| v as u32).collect();
     let mut markers = Vec::with_capacity(labels.len());
     for (i, label) in labels.iter().enumerate() {
-        let (q, placed) = surface[i];
+        let Registered { surface: q, lift, placement: placed } = surface[i];
         let marker = match vertices.get(label) {
             Some(&v) => {
-                let distance = (points[i] - at(v)).norm();
-                BoundMarker { label: label.clone(), vertex: v as u32, bound: true, distance, placed: None }
+                let sits = lifted.at(label, v);
+                let distance = (points[i] - Vector3::from(sits)).norm();
+                let lift = [0, 1, 2].map(|a| sits[a] - at(v)[a]);
+                BoundMarker { label: label.clone(), vertex: v as u32, bound: true, distance, placed: None, lift }
             }
             None => {
                 let dist = |v: u32| (at(v as usize) - q).norm();
@@ -290,12 +307,40 @@ fn place(
                     .ok_or_else(|| Error::Invalid("the mesh has fewer vertices than markers".into()))?;
                 taken.insert(vertex);
                 let distance = placed.map_or(0.0, |p| p.distance);
-                BoundMarker { label: label.clone(), vertex, bound: false, distance, placed }
+                BoundMarker { label: label.clone(), vertex, bound: false, distance, placed, lift: lift.into() }
             }
         };
         markers.push(marker);
     }
     Ok(markers)
+}
+
+/// Marker positions off the skin: a bound vertex lifted along its normal by the marker's offset.
+struct Lift<'a> {
+    mesh: &'a Mesh,
+    offset: &'a dyn Fn(&str) -> f64,
+    /// Vertex normals, when any marker is off the skin.
+    normals: Option<Vec<f32>>,
+}
+
+impl<'a> Lift<'a> {
+    fn new<'l>(mesh: &'a Mesh, mut labels: impl Iterator<Item = &'l str>, offset: &'a dyn Fn(&str) -> f64) -> Lift<'a> {
+        let lifted = labels.any(|l| offset(l) != 0.0);
+        let normals = lifted.then(|| super::vertex_normals(&mesh.positions, &mesh.triangles()));
+        Lift { mesh, offset, normals }
+    }
+
+    /// Where marker `label` bound to vertex `v` sits.
+    fn at(&self, label: &str, v: usize) -> [f64; 3] {
+        let p = self.mesh.position(v).map(f64::from);
+        match &self.normals {
+            Some(n) => {
+                let h = (self.offset)(label);
+                [0, 1, 2].map(|a| p[a] + h * n[v * 3 + a] as f64)
+            }
+            None => p,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -95,6 +95,19 @@ impl SurfaceIndex {
 
     /// The closest surface point to `p` and its distance; `None` for an empty mesh.
     pub fn closest(&self, p: Vector3<f64>) -> Option<(Vector3<f64>, f64)> {
+        self.closest_on(p).map(|(q, d, _)| (q, d))
+    }
+
+    /// The closest surface point to `p`, its distance and the unit normal of its triangle (by the
+    /// triangle's winding).
+    pub fn closest_on(&self, p: Vector3<f64>) -> Option<(Vector3<f64>, f64, Vector3<f64>)> {
+        self.nearest(p).map(|(q, d, t)| {
+            let [a, b, c] = self.corners[t];
+            (q, d, (b - a).cross(&(c - a)).try_normalize(0.0).unwrap_or_else(Vector3::zeros))
+        })
+    }
+
+    fn nearest(&self, p: Vector3<f64>) -> Option<(Vector3<f64>, f64, usize)> {
         let home = [0, 1, 2].map(|a| ((p[a] - self.origin[a]) / self.cell).floor());
         let start = [0, 1, 2].map(|a| home[a].clamp(0.0, self.dims[a] as f64 - 1.0) as i64);
         // Outside the grid the rings start at the nearest cell; every cell is at least as far from
@@ -104,7 +117,7 @@ impl SurfaceIndex {
             .map(|a| (self.origin[a] - p[a]).max(p[a] - self.origin[a] - size[a]).max(0.0).powi(2))
             .sum::<f64>()
             .sqrt();
-        let mut best: Option<(Vector3<f64>, f64)> = None;
+        let mut best: Option<(Vector3<f64>, f64, usize)> = None;
         let rings = *self.dims.iter().max().unwrap_or(&1) as i64;
         for r in 0..=rings {
             for z in start[2] - r..=start[2] + r {
@@ -121,7 +134,7 @@ impl SurfaceIndex {
                             let q = closest_on_triangle(p, u, v, w);
                             let d = (q - p).norm();
                             if best.is_none_or(|b| d < b.1) {
-                                best = Some((q, d));
+                                best = Some((q, d, t as usize));
                             }
                         }
                     }
@@ -195,12 +208,26 @@ impl Warp {
 /// Where registration put one marker that no `[bind]` entry names.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Placement {
-    /// Distance of its warped position from the surface (mesh units): how well the warp alone
-    /// carries the actor's shape onto the mesh there.
+    /// Distance of its warped position from where it sits on the mesh, its offset off the surface
+    /// (mesh units): how well the warp alone carries the actor's shape onto the mesh there.
     pub distance: f64,
     /// How far the last iteration moved its surface point (mesh units).
     pub last_move: f64,
 }
+
+/// One marker after registration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Registered {
+    /// Its point on the surface (a bound marker's bound position).
+    pub surface: Vector3<f64>,
+    /// Where the marker sits relative to that point: its offset along the normal (zero when bound).
+    pub lift: Vector3<f64>,
+    /// What registration did, for a placed marker.
+    pub placement: Option<Placement>,
+}
+
+/// A placed marker during registration: its surface point, where it sits, and its distance.
+type Candidate = (Vector3<f64>, Vector3<f64>, f64);
 
 /// How stiff the warp is toward placed markers, as a fraction of the markers' RMS spread: their
 /// correspondences are relaxed by this, the bound markers' are exact. Measured on the ICT heads
@@ -210,15 +237,14 @@ pub const STIFFNESS: f64 = 0.02;
 pub const ITERATIONS: usize = 30;
 
 /// Registers the markers at `points` (already mapped onto the mesh by the similarity) to the
-/// surface: `vertex[i]` is the bound position of marker `i`, or `None` for a marker to place.
-/// Returns each marker's surface point (its bound position when bound) and, for placed ones,
-/// its [`Placement`].
+/// surface: `bound[i]` is the bound position of marker `i`, or `None` for a marker to place, which
+/// sits `heights[i]` off the surface along its normal.
 pub fn register(
     index: &SurfaceIndex,
     points: &[Vector3<f64>],
-    bound: &[Option<Vector3<f64>>],
+    (bound, heights): (&[Option<Vector3<f64>>], &[f64]),
     stiffness: f64,
-) -> Result<Vec<(Vector3<f64>, Option<Placement>)>> {
+) -> Result<Vec<Registered>> {
     let none = || Error::Invalid("the mesh has no faces to place markers on".into());
     let spread = {
         let n = points.len().max(1) as f64;
@@ -232,22 +258,24 @@ pub fn register(
     // The first warp carries the bound markers only; too few of them for a spline (or a
     // degenerate set) leave the similarity alone.
     let mut warp = if fixed.len() >= 5 { Warp::fit(&from, &to, &vec![0.0; fixed.len()]) } else { None };
-    let mut surface: Vec<Option<(Vector3<f64>, f64)>> = vec![None; points.len()];
+    // Per placed marker: its surface point, and where the marker sits (off the surface).
+    let mut surface: Vec<Option<Candidate>> = vec![None; points.len()];
     let mut moved = vec![0.0; points.len()];
     for _ in 0..ITERATIONS {
         let mut largest = 0.0f64;
         for i in (0..points.len()).filter(|&i| bound[i].is_none()) {
             let p = warp.as_ref().map_or(points[i], |w| w.apply(points[i]));
-            let (q, d) = index.closest(p).ok_or_else(none)?;
+            let (q, _, n) = index.closest_on(p).ok_or_else(none)?;
+            let lifted = q + n * heights[i];
             moved[i] = surface[i].map_or(0.0, |s| (s.0 - q).norm());
             largest = largest.max(moved[i]);
-            surface[i] = Some((q, d));
+            surface[i] = Some((q, lifted, (p - lifted).norm()));
         }
         if largest <= 1e-6 * spread.max(f64::MIN_POSITIVE) && warp.is_some() {
             break;
         }
         let to: Vec<Vector3<f64>> =
-            (0..points.len()).map(|i| bound[i].or(surface[i].map(|s| s.0)).unwrap_or(points[i])).collect();
+            (0..points.len()).map(|i| bound[i].or(surface[i].map(|s| s.1)).unwrap_or(points[i])).collect();
         match Warp::fit(points, &to, &smoothing) {
             Some(w) => warp = Some(w),
             None => break,
@@ -255,9 +283,13 @@ pub fn register(
     }
     Ok((0..points.len())
         .map(|i| match (bound[i], surface[i]) {
-            (Some(b), _) => (b, None),
-            (None, Some((q, d))) => (q, Some(Placement { distance: d, last_move: moved[i] })),
-            (None, None) => (points[i], None),
+            (Some(b), _) => Registered { surface: b, lift: Vector3::zeros(), placement: None },
+            (None, Some((q, lifted, d))) => Registered {
+                surface: q,
+                lift: lifted - q,
+                placement: Some(Placement { distance: d, last_move: moved[i] }),
+            },
+            (None, None) => Registered { surface: points[i], lift: Vector3::zeros(), placement: None },
         })
         .collect())
 }
@@ -325,18 +357,20 @@ mod tests {
         let points: Vec<Vector3<f64>> = vertices.iter().map(|&v| bend(at(v))).collect();
         let bound: Vec<Option<Vector3<f64>>> =
             vertices.iter().enumerate().map(|(k, &v)| (k % 4 == 0).then(|| at(v))).collect();
-        let placed = register(&index, &points, &bound, STIFFNESS).unwrap();
+        let placed = register(&index, &points, (&bound, &vec![0.0; points.len()]), STIFFNESS).unwrap();
         let projected: Vec<f64> = (0..points.len())
             .filter(|&k| bound[k].is_none())
             .map(|k| (index.closest(points[k]).unwrap().0 - at(vertices[k])).norm())
             .collect();
-        let registered: Vec<f64> =
-            (0..points.len()).filter(|&k| bound[k].is_none()).map(|k| (placed[k].0 - at(vertices[k])).norm()).collect();
+        let registered: Vec<f64> = (0..points.len())
+            .filter(|&k| bound[k].is_none())
+            .map(|k| (placed[k].surface - at(vertices[k])).norm())
+            .collect();
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         assert!(mean(&registered) < 0.25 * mean(&projected), "{} against {}", mean(&registered), mean(&projected));
-        for (k, (q, p)) in placed.iter().enumerate() {
-            assert_eq!(p.is_none(), bound[k].is_some());
-            assert!(index.closest(*q).unwrap().1 < 1e-9, "every marker ends on the surface");
+        for (k, r) in placed.iter().enumerate() {
+            assert_eq!(r.placement.is_none(), bound[k].is_some());
+            assert!(index.closest(r.surface).unwrap().1 < 1e-9, "every marker ends on the surface");
         }
     }
 }

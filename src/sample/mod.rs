@@ -429,6 +429,7 @@ pub fn generate(seed: u64) -> Result<Sample> {
         deform: Default::default(),
         attach: Vec::new(),
         transfer: Default::default(),
+        offsets: Default::default(),
         lines: Default::default(),
     };
 
