@@ -36,6 +36,21 @@ fn ict() -> Option<&'static Ict> {
     .as_ref()
 }
 
+/// Binding as `build` runs it for the mean shape, with the `[bind]` vertices given.
+fn bind(d: &Ict, vertices: &std::collections::BTreeMap<String, usize>) -> mesh::Binding {
+    let mean: Vec<[f64; 3]> = d.model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let motion = vec![1.0; mean.len()];
+    let input = mesh::BindInput {
+        labels: &d.model.markers,
+        mean: &mean,
+        motion: &motion,
+        rigid: &[],
+        neutral: false,
+        offsets: &|_| 0.0,
+    };
+    mesh::bind(&d.mesh, input, vertices).expect("bind")
+}
+
 fn skip() {
     eprintln!("notice: ../shared is absent, skipping the ICT benchmark");
 }
@@ -66,18 +81,8 @@ fn deformation_biharmonic_ict_90_markers(bencher: Bencher) {
 #[divan::bench(sample_count = 10, sample_size = 1)]
 fn bind_and_biharmonic_ict_90_markers(bencher: Bencher) {
     let Some(d) = ict() else { return skip() };
-    let mean: Vec<[f64; 3]> = d.model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let motion = vec![1.0; mean.len()];
     bencher.bench(|| {
-        let input = mesh::BindInput {
-            labels: &d.model.markers,
-            mean: &mean,
-            motion: &motion,
-            rigid: &[],
-            neutral: false,
-            offsets: &|_| 0.0,
-        };
-        let binding = mesh::bind(&d.mesh, input, &d.layout.bind).expect("bind");
+        let binding = bind(d, &d.layout.bind);
         let points: Vec<u32> = binding.markers.iter().map(|m| m.vertex).collect();
         Biharmonic::new(&d.mesh.positions, &d.mesh.triangles(), &points, &Default::default()).expect("weights")
     });
@@ -88,20 +93,8 @@ fn bind_and_biharmonic_ict_90_markers(bencher: Bencher) {
 #[divan::bench(sample_count = 10, sample_size = 1)]
 fn bind_8_landmarks_register_82_ict(bencher: Bencher) {
     let Some(d) = ict() else { return skip() };
-    let mean: Vec<[f64; 3]> = d.model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let motion = vec![1.0; mean.len()];
     let keep = ["FH1", "JAW6", "LCHK3", "RCHK3", "LBRW5", "RBRW5", "ULIP4", "JAW13"];
-    let mut bind = d.layout.bind.clone();
-    bind.retain(|l, _| keep.contains(&l.as_str()));
-    bencher.bench(|| {
-        let input = mesh::BindInput {
-            labels: &d.model.markers,
-            mean: &mean,
-            motion: &motion,
-            rigid: &[],
-            neutral: false,
-            offsets: &|_| 0.0,
-        };
-        mesh::bind(&d.mesh, input, &bind).expect("bind")
-    });
+    let mut landmarks = d.layout.bind.clone();
+    landmarks.retain(|l, _| keep.contains(&l.as_str()));
+    bencher.bench(|| bind(d, &landmarks));
 }

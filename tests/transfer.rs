@@ -301,6 +301,18 @@ fn per_region_scale_against_the_similarity_on_faces_of_other_proportions() {
     }
 }
 
+/// How far each placed marker's vertex is from the vertex it really sits on (mm; `truth` binds
+/// every marker).
+fn placement_errors(built: &Built, mesh: &orthoblend::mesh::Mesh, truth: &Layout) -> Vec<f64> {
+    let placed = built.report.markers.iter().filter(|m| !m.bound);
+    placed
+        .map(|m| {
+            let (p, q) = (mesh.position(m.vertex as usize), mesh.position(truth.bind[&m.label]));
+            10.0 * (0..3).map(|a| (p[a] - q[a]).powi(2) as f64).sum::<f64>().sqrt()
+        })
+        .collect()
+}
+
 /// The layout with only `count` of its face markers bound, spread over the face as a user would
 /// click landmarks: farthest-point picks on the actor's mesh, from the first marker.
 fn landmarks(layout: &Layout, actor: &orthoblend::mesh::Mesh, count: usize) -> Layout {
@@ -335,17 +347,7 @@ fn eight_landmarks_place_the_other_markers_by_registration() {
         let seconds = started.elapsed().as_secs_f64();
         let (ea, pa) = dense_error(&all.asset, &mesh.positions, &s.rig, &s.weights);
         let (el, pl) = dense_error(&placed.asset, &mesh.positions, &s.rig, &s.weights);
-        // How far each placed marker's vertex is from the vertex it really sits on (mm).
-        let off: Vec<f64> = placed
-            .report
-            .markers
-            .iter()
-            .filter(|m| !m.bound)
-            .map(|m| {
-                let (p, q) = (mesh.position(m.vertex as usize), mesh.position(s.layout.bind[&m.label]));
-                10.0 * (0..3).map(|a| (p[a] - q[a]).powi(2) as f64).sum::<f64>().sqrt()
-            })
-            .collect();
+        let off = placement_errors(&placed, mesh, &s.layout);
         let last_move = placed.report.markers.iter().filter_map(|m| m.placed).map(|p| p.last_move).fold(0.0, f64::max);
         println!(
             "{name}: all bound {ea:.3} mm mean, {pa:.3} p95; 8 landmarks {el:.3} mm mean, {pl:.3} p95 (bound {:.2}x); \
@@ -388,16 +390,7 @@ fn markers_off_the_skin_are_bound_by_their_offset() {
             assert!(rl < 0.5 && rl < 0.5 * rp, "{rl} mm against {rp} mm");
             assert!(lifted.report.transfer.actor_mesh);
         }
-        let off: Vec<f64> = placed
-            .report
-            .markers
-            .iter()
-            .filter(|m| !m.bound)
-            .map(|m| {
-                let (p, q) = (mesh.position(m.vertex as usize), mesh.position(s.layout.bind[&m.label]));
-                10.0 * (0..3).map(|a| (p[a] - q[a]).powi(2) as f64).sum::<f64>().sqrt()
-            })
-            .collect();
+        let off = placement_errors(&placed, mesh, &s.layout);
         println!(
             "  placed vertices {:.2} mm off on average, {:.2} at most",
             off.iter().sum::<f64>() / off.len() as f64,
