@@ -102,7 +102,8 @@ bench-studio: build tests/clients/node_modules/.installed chromium
 # blendshapes, a frame, an edit with and without propagation (the paper's figures 6 to 9), and
 # the edited weight curves over the original.
 IMG := target/images
-ICT := ../shared/data/meshes/ict-facekit/generic_neutral_mesh.obj
+ICT_DIR := ../shared/data/meshes/ict-facekit
+ICT := $(ICT_DIR)/generic_neutral_mesh.obj
 images: build tests/clients/node_modules/.installed chromium
 	@mkdir -p $(IMG) docs/images
 	$(BIN) -q build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o $(IMG)/face.glb
@@ -121,7 +122,9 @@ images: build tests/clients/node_modules/.installed chromium
 		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml --deform fpd -o $(IMG)/ict_fpd.glb && \
 		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml -o $(IMG)/ict.glb && \
 		$(BIN) -q preview $(IMG)/ict_fpd.glb --compare $(IMG)/ict.glb --time 1.0 --size 1400x820 --captions 'feature-point falloff,biharmonic' -o docs/images/deformation.png && \
-		echo "images: wrote docs/images/deformation.png (the ICT head, both deformations)"; \
+		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT_DIR)/identities/identity-seed11.obj --layout docs/ict-layout.toml -o $(IMG)/ict11.glb && \
+		$(BIN) -q preview $(IMG)/face.glb --compare $(IMG)/ict.glb --compare $(IMG)/ict11.glb --time 2.5 --size 1500x640 --captions 'the actor (the sample face),ICT generic head,ICT identity seed 11' -o docs/images/character.png && \
+		echo "images: wrote docs/images/deformation.png (the ICT head, both deformations) and character.png (the take on two characters)"; \
 	else echo "notice: $(ICT) is absent; docs/images/deformation.png is left as it is"; fi
 
 # Regenerate the committed sample (tests check that samples/ is what this writes).

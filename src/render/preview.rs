@@ -39,6 +39,15 @@ fn caption_scale(panel_width: f64) -> usize {
     ((panel_width / 260.0).round() as usize).clamp(1, 4)
 }
 
+/// One text scale for every caption of a row of panels: the largest, up to `scale`, at which the
+/// longest caption fits its panel, so the captions read alike.
+fn caption_fit<'a>(captions: impl Iterator<Item = &'a str>, panel_width: f64, scale: usize) -> usize {
+    captions
+        .map(|c| (1..=scale).rev().find(|&s| text_width(c, s) <= panel_width - 8.0).unwrap_or(1))
+        .min()
+        .unwrap_or(scale)
+}
+
 fn to_vec(m: &Matrix4<f64>, p: &[f32]) -> Vec<f32> {
     Posed::apply(m, p)
 }
@@ -107,6 +116,7 @@ pub fn compare(panels: &[(&Posed, Caption)], t: Option<f64>, opts: &PreviewOptio
     let pw = opts.width as f64 / n as f64;
     let scale = caption_scale(pw);
     let top = (8 * scale) as f64 + 16.0;
+    let fit = caption_fit(panels.iter().map(|p| p.1.as_str()), pw, scale);
     // One framing for every panel: the rest faces and the faces at `t`, head motion included.
     let all: Vec<&Posed> = panels.iter().map(|p| p.0).collect();
     let mut pts = framing_points(&all);
@@ -124,8 +134,6 @@ pub fn compare(panels: &[(&Posed, Caption)], t: Option<f64>, opts: &PreviewOptio
         };
         let head = posed.head_matrix(t);
         draw_face(&mut c, &view, posed, &weights, &head, None, opts, (pw / 220.0).clamp(1.5, 5.0));
-        // The largest scale at which the caption fits its panel.
-        let fit = (1..=scale).rev().find(|&s| text_width(caption, s) <= pw - 8.0).unwrap_or(1);
         let tw = text_width(caption, fit);
         c.text(rect.x + (pw - tw).max(0.0) / 2.0, 8.0 + ((scale - fit) * 4) as f64, caption, fit, INK);
         if i > 0 {
@@ -197,4 +205,16 @@ pub fn blendshape_sheet(posed: &Posed, title: &str, opts: &PreviewOptions) -> Ca
         }
     }
     c
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_captions_of_a_row_share_one_size_that_fits_the_longest() {
+        let (short, long) = ("biharmonic", "feature-point falloff with a long caption");
+        let fit = super::caption_fit([short, long].into_iter(), 700.0, 4);
+        assert!(super::text_width(long, fit) <= 692.0);
+        assert!(fit == 1 || super::text_width(long, fit + 1) > 692.0, "the largest that fits");
+        assert!(fit < super::caption_fit([short].into_iter(), 700.0, 4), "the short one alone would be larger");
+    }
 }
