@@ -199,3 +199,23 @@ fn inspect_summarises_gltf_files() {
     let r: serde_json::Value = serde_json::from_slice(&out).unwrap();
     assert_eq!(r["animations"].as_array().unwrap().len(), 3);
 }
+
+#[test]
+fn build_takes_a_neutral_and_refuses_one_past_the_take() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, report) = (dir.path().join("face.glb"), dir.path().join("build.json"));
+    common::build_sample_command(&out).args(["--neutral", "0..0.25", "--report"]).arg(&report).assert().success();
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let t = &json["build"]["transfer"];
+    assert_eq!(t["neutral"]["frames"], serde_json::json!([0, 30]));
+    assert_eq!(t["actor_mesh"], true, "the sample face is the actor's: {t}");
+    assert_eq!(t["base"], "mean_markers");
+    assert!(t["shape_residual_mm"].as_f64().unwrap() < 1.0, "{t}");
+    let late = dir.path().join("late.glb");
+    let run = common::build_sample_command(&late).args(["--neutral", "12"]).assert().code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+    assert!(err.contains("take.c3d") && err.contains("past the end of the take (10.000 s)"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(!late.exists(), "nothing written on failure");
+    common::build_sample_command(&late).args(["--neutral", "soon"]).assert().code(2);
+}
