@@ -407,3 +407,68 @@ fn markers_off_the_skin_are_bound_by_their_offset() {
             .all(|m| (m.lift.iter().map(|x| x * x).sum::<f64>().sqrt() - 0.4).abs() < 1e-6));
     }
 }
+
+/// Mean and 95th percentile (mm) of the asset's face against `truth` (the sample's format),
+/// every 6th frame over the vertices the truth moves.
+fn sample_error(asset: &Asset, truth: &orthoblend::sample::Truth) -> (f64, f64) {
+    let n = truth.vertices();
+    let mut base = vec![[0.0f64; 3]; n];
+    for p in &asset.primitives {
+        for (i, &v) in p.obj_vertex.iter().enumerate() {
+            base[v as usize] = std::array::from_fn(|a| p.positions[i * 3 + a] as f64);
+        }
+    }
+    let mut moving = vec![false; n];
+    truth.actions.iter().flat_map(|a| &a.vertices).for_each(|&v| moving[v as usize] = true);
+    truth.jaw_vertices.iter().for_each(|&v| moving[v as usize] = true);
+    let w = asset.sigma_weights();
+    let targets = asset.names.len();
+    let mut errors = Vec::new();
+    for f in (0..truth.frames).step_by(6) {
+        let t = truth.frame(f);
+        for v in (0..n).filter(|&v| moving[v]) {
+            let mut p = base[v];
+            for j in 0..targets {
+                let x = w.values[f * targets + j] as f64;
+                (0..3).for_each(|a| p[a] += x * asset.target_positions[j][v * 3 + a] as f64);
+            }
+            errors.push((0..3).map(|a| (p[a] * 1000.0 - t[v * 3 + a] as f64 * 10.0).powi(2)).sum::<f64>().sqrt());
+        }
+    }
+    errors.sort_by(f64::total_cmp);
+    (errors.iter().sum::<f64>() / errors.len() as f64, errors[errors.len() * 95 / 100])
+}
+
+#[test]
+fn the_samples_character_takes_the_take_with_a_neutral_all_bound_and_from_landmarks() {
+    let s = orthoblend::sample::generate(1).unwrap();
+    let dir = common::root().join("samples");
+    let read = |name: &str| orthoblend::mesh::obj::read(&dir.join(name)).unwrap().mesh;
+    let (actor, character) = (read("face.obj"), read(orthoblend::sample::CHARACTER_OBJ));
+    let few = landmarks(&s.layout, &actor, 8);
+    let mut region = s.layout.clone();
+    region.transfer.scale = orthoblend::layout::TransferScale::Region;
+    // The take starts at rest: its first frame is the neutral.
+    let neutral = Some(0.0);
+    for (name, mesh, truth) in [("actor", &actor, &s.truth), ("character", &character, &s.character_truth)] {
+        let plain = build(&s.take, mesh, &s.layout, None, None);
+        let all = build(&s.take, mesh, &s.layout, neutral, None);
+        let placed = build(&s.take, mesh, &few, neutral, None);
+        let scaled = build(&s.take, mesh, &region, neutral, None);
+        let e = |b: &Built| sample_error(&b.asset, truth);
+        let ((ep, _), (ea, pa), (el, _), (er, _)) = (e(&plain), e(&all), e(&placed), e(&scaled));
+        let t = &all.report.transfer;
+        println!(
+            "sample {name}: residual {:.2} mm at the neutral ({:.2} without); dense error without a neutral \
+             {ep:.3} mm, with it {ea:.3} mm mean {pa:.3} p95 (base {:?}), 8 landmarks {el:.3}, per-region scale \
+             {er:.3}",
+            t.shape_residual_mm, plain.report.transfer.shape_residual_mm, t.base
+        );
+        assert_eq!(t.actor_mesh, name == "actor", "{name}: {} mm", t.shape_residual_mm);
+        assert!(ea <= 1.7 && pa <= 5.0, "{name}: {ea} mm mean, {pa} mm p95");
+        assert!(el <= 1.25 * ea + 0.1, "{name}: {el} mm from 8 landmarks against {ea} mm");
+        if name == "character" {
+            assert!(ea < ep, "{name}: the neutral must help ({ea} against {ep})");
+        }
+    }
+}

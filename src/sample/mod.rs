@@ -8,6 +8,7 @@
 //! Markers sit on mesh vertices. The take is the face in the capture system's frame (millimetres,
 //! +Z up, facing -Y), moved by head motion, with 0.15 mm noise and occlusion gaps.
 
+mod character;
 mod face;
 mod long;
 mod rng;
@@ -15,6 +16,7 @@ mod truth;
 
 use std::path::Path;
 
+pub use character::{CHARACTER_OBJ, CHARACTER_TRUTH_FILE};
 use face::smoothstep;
 pub use face::FaceMesh;
 pub use long::{long_take, long_take_without_gaps};
@@ -55,6 +57,10 @@ pub struct Sample {
     pub take: Take,
     /// The dense ground truth.
     pub truth: Truth,
+    /// A face of other proportions with the same vertices (cm): a character, not the actor.
+    pub character: FaceMesh,
+    /// The dense truth of the take's expressions on the character.
+    pub character_truth: Truth,
 }
 
 fn bump(d2: f64, r: f64) -> f64 {
@@ -478,7 +484,8 @@ pub fn generate(seed: u64) -> Result<Sample> {
     }
     occlude(&mut take, &truth, &mut rng);
     take.normalize_gaps();
-    Ok(Sample { mesh, layout, take, truth })
+    let (character, character_truth) = character::character(&mesh, &truth);
+    Ok(Sample { mesh, layout, take, truth, character, character_truth })
 }
 
 /// Occlusion gaps: random dropouts, the far cheek when the head turns away, and a stretch where
@@ -513,12 +520,15 @@ fn occlude(take: &mut Take, truth: &Truth, rng: &mut Rng) {
 }
 
 /// Writes the sample to `dir`, all files or none: `face.obj` and `face.mtl`, `layout.toml`,
-/// `take.c3d`, `take.trc` and the ground truth.
+/// `take.c3d`, `take.trc`, the ground truth, and the character (`character.obj` and its truth).
 pub fn write(sample: &Sample, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
     let mut out = scene(sample, dir)?;
     mocap::c3d::write(&mut out, &dir.join("take.c3d"), &sample.take)?;
     mocap::trc::write(&mut out, &dir.join("take.trc"), &sample.take)?;
     out.write(&dir.join(TRUTH_FILE), &sample.truth.to_bytes())?;
+    let obj = sample.character.to_obj("face.mtl").replacen("sample face", "sample character", 1);
+    out.write(&dir.join(CHARACTER_OBJ), obj.as_bytes())?;
+    out.write(&dir.join(CHARACTER_TRUTH_FILE), &sample.character_truth.to_bytes())?;
     out.commit()
 }
 
