@@ -17,8 +17,8 @@ use crate::mocap::Units;
 use crate::model::Model;
 
 /// The shape residual (mm RMS) up to which the mesh is taken for the actor's own face. Measured
-/// (docs/method.md, "A character is not the actor"): the actor's own heads fit to 0.3-0.5 mm,
-/// other faces at 2 mm and more; a mesh wrongly taken for another face loses little (it keeps its
+/// (docs/method.md, "A character is not the actor"): the actor's own heads fit to 0.0-0.5 mm,
+/// other faces at 1.6 mm and more; a mesh wrongly taken for another face loses little (it keeps its
 /// own shape), one wrongly taken for the actor's takes the actor's shape, so the line sits low.
 pub const ACTOR_RESIDUAL_MM: f64 = 1.0;
 
