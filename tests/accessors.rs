@@ -99,9 +99,9 @@ fn an_accessor_past_its_view_is_an_error_not_a_panic() {
     });
     let path = dir.path().join("a.gltf");
     std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
-    let src = Source::open(&path).unwrap();
-    let err = src.read(&src.doc.accessors().next().unwrap()).unwrap_err();
-    assert!(err.to_string().contains("needs 12 bytes"), "{err}");
+    // Refused when the file is opened, before any command reads (or writes back) the accessor.
+    let err = Source::open(&path).err().unwrap();
+    assert!(err.to_string().contains("accessor 0 needs 12 bytes"), "{err}");
 }
 
 #[test]

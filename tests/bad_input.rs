@@ -360,25 +360,143 @@ fn huge_counts_in_trc_and_gltf_are_checked_before_allocating() {
     let l = read_bytes(dir.path(), "huge.trc", trc.as_bytes()).unwrap();
     assert_eq!((l.take.frames, l.take.markers()), (1, 1));
     // glTF: accessors claiming 4e9 elements, without a view, over a 16-byte view, and as a
-    // sparse count: each is refused before anything is allocated.
+    // sparse count: each is refused when the file is opened, before anything is allocated.
     std::fs::write(dir.path().join("h.bin"), [0u8; 16]).unwrap();
-    let doc = serde_json::json!({
-        "asset": { "version": "2.0" },
-        "buffers": [{ "uri": "h.bin", "byteLength": 16 }],
-        "bufferViews": [{ "buffer": 0, "byteLength": 16 }],
-        "accessors": [
-            { "componentType": 5126, "count": 4_000_000_000u64, "type": "VEC3" },
-            { "bufferView": 0, "componentType": 5126, "count": 4_000_000_000u64, "type": "VEC3" },
-            { "componentType": 5126, "count": 1000, "type": "VEC3",
-              "sparse": { "count": 4_000_000_000u64, "indices": { "bufferView": 0, "componentType": 5125 },
-                          "values": { "bufferView": 0 } } },
-        ],
-    });
-    let path = dir.path().join("h.gltf");
-    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
-    let src = orthoblend::gltf::Source::open(&path).unwrap();
-    for a in src.doc.accessors() {
-        let e = src.read(&a).unwrap_err().to_string();
-        assert!(e.contains("h.gltf") && e.contains(&format!("accessor {}", a.index())), "{e}");
+    let claims = [
+        serde_json::json!({ "componentType": 5126, "count": 4_000_000_000u64, "type": "VEC3" }),
+        serde_json::json!({ "bufferView": 0, "componentType": 5126, "count": 4_000_000_000u64, "type": "VEC3" }),
+        serde_json::json!({ "componentType": 5126, "count": 1000, "type": "VEC3",
+          "sparse": { "count": 4_000_000_000u64, "indices": { "bufferView": 0, "componentType": 5125 },
+                      "values": { "bufferView": 0 } } }),
+    ];
+    for (i, claim) in claims.into_iter().enumerate() {
+        let fine = serde_json::json!({ "bufferView": 0, "componentType": 5126, "count": 1, "type": "VEC3" });
+        let doc = serde_json::json!({
+            "asset": { "version": "2.0" },
+            "buffers": [{ "uri": "h.bin", "byteLength": 16 }],
+            "bufferViews": [{ "buffer": 0, "byteLength": 16 }],
+            "accessors": [fine, claim],
+        });
+        let path = dir.path().join(format!("h{i}.gltf"));
+        std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+        let e = orthoblend::gltf::Source::open(&path).err().unwrap().to_string();
+        assert!(e.contains(&format!("h{i}.gltf")) && e.contains("accessor 1"), "{e}");
     }
+}
+
+/// `orthoblend ARGS` with its address space limited to `limit_mb`: a command that tried to take
+/// more would abort instead of passing.
+fn limited(limit_mb: u64, args: &[std::ffi::OsString]) -> assert_cmd::assert::Assert {
+    let bin = assert_cmd::cargo::cargo_bin("orthoblend");
+    let mut c = assert_cmd::Command::new("sh");
+    c.arg("-c").arg(format!("ulimit -v {}; exec \"$0\" \"$@\"", limit_mb * 1024)).arg(bin).args(args);
+    c.assert()
+}
+
+fn os(args: &[&Path]) -> Vec<std::ffi::OsString> {
+    args.iter().map(|a| a.as_os_str().to_owned()).collect()
+}
+
+/// The sample face with `extra` faces appended (OBJ text, 1-based indices).
+fn sample_face_with(dir: &Path, name: &str, extra: &str) -> PathBuf {
+    let mut text = std::fs::read_to_string(common::root().join("samples/face.obj")).unwrap();
+    text.push('\n');
+    text.push_str(extra);
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    std::fs::copy(common::root().join("samples/face.mtl"), dir.join("face.mtl")).unwrap();
+    p
+}
+
+#[test]
+fn a_vertex_on_a_hundred_thousand_triangles_is_refused_before_the_deformation_allocates() {
+    // A fan of 100,000 triangles around one vertex, or one face of 100,000 corners, once took
+    // 13 GB in the biharmonic system (A = Lᵀ M⁻¹ L fills in quadratically around the vertex) and
+    // the registration's grid: refused now in a fraction of a second, within 1.5 GB of address
+    // space, naming the vertex and its triangles; the falloff deformation builds the same mesh.
+    let dir = tempfile::tempdir().unwrap();
+    let n = 15966;
+    let mut rng = Rng::new(23);
+    let fan: String = (0..100_000).map(|_| format!("f 5000 {} {}\n", 1 + rng.below(n), 1 + rng.below(n))).collect();
+    let corners: Vec<String> = (0..100_000).map(|_| (1 + rng.below(n)).to_string()).collect();
+    let fan = sample_face_with(dir.path(), "fan.obj", &fan);
+    let ngon = sample_face_with(dir.path(), "ngon.obj", &format!("f {}\n", corners.join(" ")));
+    // Eight landmarks: the other markers are placed by registration over the same triangles.
+    let layout = std::fs::read_to_string(common::root().join("samples/layout.toml")).unwrap();
+    let (head, bind) = layout.split_once("[bind]\n").unwrap();
+    let mut few = format!("{head}[bind]\n");
+    for (i, line) in bind.lines().enumerate() {
+        if !line.contains(" = ") || line.starts_with('[') || i % 11 == 0 {
+            few.push_str(line);
+            few.push('\n');
+        }
+    }
+    let few_path = dir.path().join("few.toml");
+    std::fs::write(&few_path, few).unwrap();
+    let take = common::root().join("samples/take.c3d");
+    let out = dir.path().join("out.glb");
+    for (mesh, layout) in [(&fan, common::root().join("samples/layout.toml")), (&ngon, few_path.clone())] {
+        let all = os(&[
+            "-q".as_ref(),
+            "build".as_ref(),
+            "--mocap".as_ref(),
+            take.as_ref(),
+            "--mesh".as_ref(),
+            mesh.as_ref(),
+            "--layout".as_ref(),
+            layout.as_ref(),
+            "-o".as_ref(),
+            out.as_ref(),
+        ]);
+        let run = limited(1536, &all).code(2);
+        let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+        let name = mesh.file_name().unwrap().to_str().unwrap();
+        assert!(err.contains(name) && err.contains("vertex ") && err.contains("triangles"), "{err}");
+        assert!(err.contains("--deform fpd"), "the error says what builds it: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+        assert!(!out.exists());
+        let mut fpd = all.clone();
+        fpd.extend(["--deform".into(), "fpd".into()]);
+        limited(1536, &fpd).success();
+        assert!(out.exists());
+        std::fs::remove_file(&out).unwrap();
+    }
+}
+
+#[test]
+fn a_glb_of_a_hundred_thousand_views_is_read_and_edited_within_a_small_multiple_of_its_size() {
+    // The golden asset's buffer views repeated a thousand times (160,000 views over its 240 kB of
+    // data): the edit once wrote every repeat out again and took 250 times the file. Now each
+    // byte of the source is carried once; and a count of 2^32 - 1 on an accessor nothing reads
+    // is refused at once, naming it, rather than written out again.
+    let dir = tempfile::tempdir().unwrap();
+    let (mut json, bin) = common::glb_parts(&std::fs::read(common::root().join("tests/golden/build.glb")).unwrap());
+    let views = json["bufferViews"].as_array().unwrap().clone();
+    json["bufferViews"] = serde_json::Value::Array(views.iter().cycle().take(views.len() * 1000).cloned().collect());
+    let many = dir.path().join("many.glb");
+    std::fs::write(&many, common::glb(&json, &bin)).unwrap();
+    json["accessors"][3]["count"] = 4_294_967_295u64.into();
+    let huge = dir.path().join("huge.glb");
+    std::fs::write(&huge, common::glb(&json, &bin)).unwrap();
+    let out = dir.path().join("out.glb");
+    let edit = |input: &Path| {
+        os(&["-q".as_ref(), "edit".as_ref(), input, "-o".as_ref(), &out, "--set".as_ref(), "jaw_1=1@0.2..0.5".as_ref()])
+    };
+    limited(1024, &edit(&many)).success();
+    // The binary chunk holds the source's bytes once (the views nothing refers to too: they are
+    // the file's own) and the new weights and model, which are smaller than the source: it once
+    // held every repeat, a thousand times the source.
+    let (_, bin_out) = common::glb_parts(&std::fs::read(&out).unwrap());
+    assert!(bin_out.len() <= 2 * bin.len(), "{} bytes of data in, {} out", bin.len(), bin_out.len());
+    let run = limited(1024, &edit(&huge)).code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+    assert!(err.contains("huge.glb") && err.contains("accessor 3 needs"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    // A JSON of millions of empty objects (a hundred times its size once parsed) is refused.
+    let nodes = dir.path().join("nodes.gltf");
+    let empty = vec!["{}"; 1_100_000].join(",");
+    std::fs::write(&nodes, format!("{{\"asset\":{{\"version\":\"2.0\"}},\"nodes\":[{empty}]}}")).unwrap();
+    let run = limited(1024, &os(&["-q".as_ref(), "inspect".as_ref(), &nodes])).code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+    assert!(err.contains("nodes.gltf") && err.contains("objects and arrays"), "{err}");
 }

@@ -44,7 +44,9 @@ fn run_gltf(a: &Args) -> Result<ExitCode> {
     if let Some(g) = &r.generator {
         writeln!(out, "  generator   {g}")?;
     }
-    writeln!(out, "  nodes       {}", r.nodes.join(", "))?;
+    let shown = r.nodes.len().min(24);
+    let more = if r.nodes.len() > shown { format!(" and {} more", r.nodes.len() - shown) } else { String::new() };
+    writeln!(out, "  nodes       {}{more}", r.nodes[..shown].join(", "))?;
     for m in &r.meshes {
         writeln!(
             out,

@@ -28,7 +28,7 @@ fn bad_indices(root: &serde_json::Value) -> Vec<String> {
             out.push(format!("{at} is not an index"));
         }
     };
-    let each = |key: &str| root[key].as_array().cloned().unwrap_or_default().into_iter().enumerate();
+    let each = |key: &str| root[key].as_array().into_iter().flatten().enumerate();
     let (accessors, views, buffers, nodes, meshes) =
         (len("accessors"), len("bufferViews"), len("buffers"), len("nodes"), len("meshes"));
     let (materials, textures, images, samplers, skins, cameras, scenes) = (
@@ -171,6 +171,12 @@ pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_js
     } else {
         bytes
     };
+    let objects = json_objects(json_bytes);
+    if objects > MAX_JSON_OBJECTS {
+        return Err(bad(format!(
+            "the glTF JSON holds {objects} objects and arrays, more than the {MAX_JSON_OBJECTS} that orthoblend reads"
+        )));
+    }
     let json: serde_json::Value =
         serde_json::from_slice(json_bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
     if let Some(first) = bad_indices(&json).first() {
@@ -202,6 +208,34 @@ pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_js
         return Err(bad(format!("invalid glTF: {first}{more}")));
     }
     Ok((gltf, json, notes))
+}
+
+/// Most objects and arrays a glTF JSON may hold. Each costs a few hundred bytes once parsed (twice:
+/// as the document and as the JSON kept for rewriting), so a small file of many empty objects
+/// would otherwise take a hundred times its size; a face rig with a thousand morph targets holds
+/// under 100,000.
+pub const MAX_JSON_OBJECTS: usize = 1 << 20;
+
+/// The objects and arrays of JSON text (`{` and `[` outside strings), counted without parsing.
+fn json_objects(text: &[u8]) -> usize {
+    let (mut count, mut in_string, mut escaped) = (0, false, false);
+    for &b in text {
+        if in_string {
+            match b {
+                _ if escaped => escaped = false,
+                b'\\' => escaped = true,
+                b'"' => in_string = false,
+                _ => {}
+            }
+        } else {
+            match b {
+                b'"' => in_string = true,
+                b'{' | b'[' => count += 1,
+                _ => {}
+            }
+        }
+    }
+    count
 }
 
 /// Most values an accessor without a buffer view (zeros, or sparse values over zeros) may claim.
@@ -259,7 +293,7 @@ impl Source {
         let bad = |msg: String| Error::format(path, Location::File, msg);
         let (gltf, json, notes) = checked(path, bytes)?;
         let glb = bytes.starts_with(b"glTF");
-        let doc = gltf.document;
+        let (doc, mut blob) = (gltf.document, gltf.blob);
         let required: Vec<&str> = doc.extensions_required().collect();
         if let Some(ext) = COMPRESSION.iter().find(|e| required.contains(e)) {
             return Err(bad(format!(
@@ -271,7 +305,7 @@ impl Source {
         let mut files = vec![path.to_path_buf()];
         for b in doc.buffers() {
             buffers.push(match b.source() {
-                gltf::buffer::Source::Bin if b.index() == 0 => gltf.blob.clone().unwrap_or_default(),
+                gltf::buffer::Source::Bin if b.index() == 0 => blob.take().unwrap_or_default(),
                 gltf::buffer::Source::Bin => Vec::new(),
                 gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
                     let data = uri
@@ -287,7 +321,11 @@ impl Source {
                 }
             });
         }
-        Ok(Source { path: path.to_path_buf(), doc, json, buffers, glb, notes, files })
+        let src = Source { path: path.to_path_buf(), doc, json, buffers, glb, notes, files };
+        for a in src.doc.accessors() {
+            src.check_accessor(&a)?;
+        }
+        Ok(src)
     }
 
     fn bad(&self, msg: String) -> Error {
@@ -314,6 +352,68 @@ impl Source {
                 buf.len()
             ))
         })
+    }
+
+    /// Checks, before anything is allocated, that accessor `a`'s count fits its buffer view (or,
+    /// without a view, [`MAX_VIEWLESS`]) and that its sparse data fits theirs: a count can claim
+    /// anything. Views whose bytes the file does not hold are checked when they are read.
+    fn check_accessor(&self, a: &gltf::Accessor) -> Result<()> {
+        use gltf::accessor::Dimensions;
+        let n = match a.dimensions() {
+            Dimensions::Scalar => 1,
+            Dimensions::Vec2 => 2,
+            Dimensions::Vec3 => 3,
+            Dimensions::Vec4 | Dimensions::Mat2 => 4,
+            Dimensions::Mat3 => 9,
+            Dimensions::Mat4 => 16,
+        };
+        let (count, size) = (a.count(), a.data_type().size());
+        if let Some(view) = a.view() {
+            let Ok(bytes) = self.view_bytes(&view) else { return Ok(()) };
+            let stride = view.stride().unwrap_or(size * n);
+            let need = match count {
+                0 => Some(a.offset()),
+                c => (c - 1).checked_mul(stride).and_then(|x| x.checked_add(a.offset() + size * n)),
+            };
+            if need.is_none_or(|need| need > bytes.len()) {
+                return Err(self.bad(format!(
+                    "accessor {} needs {} bytes of buffer view {}, which has {}",
+                    a.index(),
+                    need.map_or("more than 2^64".to_string(), |n| n.to_string()),
+                    view.index(),
+                    bytes.len()
+                )));
+            }
+        } else if count.saturating_mul(n) > MAX_VIEWLESS {
+            return Err(self.bad(format!(
+                "accessor {} claims {count} elements without a buffer view (at most {} values are read)",
+                a.index(),
+                MAX_VIEWLESS
+            )));
+        }
+        if let Some(sparse) = a.sparse() {
+            let k = sparse.count();
+            let isize = match sparse.indices().index_type() {
+                gltf::accessor::sparse::IndexType::U8 => 1,
+                gltf::accessor::sparse::IndexType::U16 => 2,
+                gltf::accessor::sparse::IndexType::U32 => 4,
+            };
+            let fits = |view: &gltf::buffer::View, offset: usize, each: usize| {
+                self.view_bytes(view).map_or(true, |b| {
+                    k.checked_mul(each).and_then(|x| x.checked_add(offset)).is_some_and(|x| x <= b.len())
+                })
+            };
+            if k > count
+                || !fits(&sparse.indices().view(), sparse.indices().offset(), isize)
+                || !fits(&sparse.values().view(), sparse.values().offset(), size * n)
+            {
+                return Err(self.bad(format!(
+                    "accessor {}: its {k} sparse values do not fit its {count} elements or their buffer views",
+                    a.index()
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// An accessor's elements as f32, `count x components` (normalized integers mapped to
@@ -346,30 +446,8 @@ impl Source {
             }
         };
         let count = a.count();
-        // Checked before allocating: a count can claim anything.
+        self.check_accessor(a)?;
         let view_bytes = a.view().map(|v| self.view_bytes(&v).map(|b| (v, b))).transpose()?;
-        if let Some((view, bytes)) = &view_bytes {
-            let stride = view.stride().unwrap_or(size * n);
-            let need = match count {
-                0 => Some(a.offset()),
-                c => (c - 1).checked_mul(stride).and_then(|x| x.checked_add(a.offset() + size * n)),
-            };
-            if need.is_none_or(|need| need > bytes.len()) {
-                return Err(self.bad(format!(
-                    "accessor {} needs {} bytes of buffer view {}, which has {}",
-                    a.index(),
-                    need.map_or("more than 2^64".to_string(), |n| n.to_string()),
-                    view.index(),
-                    bytes.len()
-                )));
-            }
-        } else if count.saturating_mul(n) > MAX_VIEWLESS {
-            return Err(self.bad(format!(
-                "accessor {} claims {count} elements without a buffer view (at most {} values are read)",
-                a.index(),
-                MAX_VIEWLESS
-            )));
-        }
         let mut out = vec![0f32; count * n];
         if let Some((view, bytes)) = view_bytes {
             let stride = view.stride().unwrap_or(size * n);

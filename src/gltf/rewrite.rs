@@ -76,6 +76,66 @@ fn accessor_uses(root: &Value) -> BTreeMap<usize, usize> {
     uses
 }
 
+/// A buffer view's buffer, byte offset and byte length (0 where absent).
+fn view_range(view: &Value) -> (usize, usize, usize) {
+    let at = |k: &str| index(&view[k]).unwrap_or(0);
+    (at("buffer"), at("byteOffset"), at("byteLength"))
+}
+
+/// The byte spans of the source buffers that the kept views cover, each the union of the views
+/// that overlap it: the bytes are copied once however many views repeat or overlap them, so the
+/// written binary is never larger than the source's buffers plus the new data.
+struct Spans {
+    /// Per span, its buffer, start and end (sorted, disjoint within a buffer).
+    spans: Vec<(usize, usize, usize)>,
+}
+
+impl Spans {
+    fn of(root: &Value, src: &super::load::Source, keep: &[bool]) -> Result<Spans> {
+        let mut ranges = Vec::new();
+        for (v, view) in root["bufferViews"].as_array().into_iter().flatten().enumerate() {
+            if !keep.get(v).copied().unwrap_or(false) {
+                continue;
+            }
+            let (b, off, len) = view_range(view);
+            let fits = src.buffers.get(b).is_some_and(|d| off.checked_add(len).is_some_and(|end| end <= d.len()));
+            if !fits {
+                return Err(Error::Invalid(format!("{}: buffer view {v} is outside its buffer", src.path.display())));
+            }
+            ranges.push((b, off, off + len));
+        }
+        ranges.sort_unstable();
+        let mut spans: Vec<(usize, usize, usize)> = Vec::new();
+        for (b, start, end) in ranges {
+            match spans.last_mut() {
+                Some(last) if last.0 == b && start <= last.2 => last.2 = last.2.max(end),
+                _ => spans.push((b, start, end)),
+            }
+        }
+        Ok(Spans { spans })
+    }
+
+    /// Appends every span's bytes to `bin`, each at a position congruent to its source offset
+    /// modulo 8 (so every accessor keeps its alignment); returns where each span went.
+    fn copy_into(&self, src: &super::load::Source, bin: &mut Vec<u8>) -> Vec<usize> {
+        let mut placed = Vec::with_capacity(self.spans.len());
+        for &(b, start, end) in &self.spans {
+            while bin.len() % 8 != start % 8 {
+                bin.push(0);
+            }
+            placed.push(bin.len());
+            bin.extend_from_slice(&src.buffers[b][start..end]);
+        }
+        placed
+    }
+
+    /// Where the byte at `offset` of buffer `buffer` went, for a byte some kept view covers.
+    fn moved(&self, placed: &[usize], buffer: usize, offset: usize) -> usize {
+        let i = self.spans.partition_point(|s| (s.0, s.1) <= (buffer, offset)).saturating_sub(1);
+        placed[i] + offset - self.spans[i].1
+    }
+}
+
 fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
@@ -200,31 +260,33 @@ pub fn write_weights_to(
     let total_views = n_views + new_views.len();
     let keep: Vec<bool> = (0..total_views).map(|v| used.contains(&v) || !views_before.contains(&v)).collect();
     let mut renumber = vec![usize::MAX; total_views];
+    let spans = Spans::of(&root, src, &keep[..n_views])?;
     let mut bin: Vec<u8> = Vec::new();
+    let placed = spans.copy_into(src, &mut bin);
     let mut views_out = Vec::new();
+    let mut views_in = match root["bufferViews"].take() {
+        Value::Array(views) => views,
+        _ => Vec::new(),
+    };
     for v in 0..total_views {
         if !keep[v] {
             continue;
         }
-        let (bytes, mut view): (&[u8], Value) = if v < n_views {
-            let view = root["bufferViews"][v].clone();
-            let b = index(&view["buffer"]).unwrap_or(0);
-            let off = index(&view["byteOffset"]).unwrap_or(0);
-            let len = index(&view["byteLength"]).unwrap_or(0);
-            let data = src.buffers.get(b).and_then(|d| d.get(off..off + len)).ok_or_else(|| {
-                Error::Invalid(format!("{}: buffer view {v} is outside its buffer", src.path.display()))
-            })?;
-            (data, view)
+        let mut view = if v < n_views {
+            let mut view = views_in[v].take();
+            let (b, off, _) = view_range(&view);
+            view["byteOffset"] = json!(spans.moved(&placed, b, off));
+            view
         } else {
-            (&new_views[v - n_views], json!({}))
+            while bin.len() % 8 != 0 {
+                bin.push(0);
+            }
+            let bytes = &new_views[v - n_views];
+            let view = json!({ "byteOffset": bin.len(), "byteLength": bytes.len() });
+            bin.extend_from_slice(bytes);
+            view
         };
-        while bin.len() % 8 != 0 {
-            bin.push(0);
-        }
         view["buffer"] = json!(0);
-        view["byteOffset"] = json!(bin.len());
-        view["byteLength"] = json!(bytes.len());
-        bin.extend_from_slice(bytes);
         renumber[v] = views_out.len();
         views_out.push(view);
     }

@@ -132,9 +132,14 @@ impl Grid {
             return Grid { min: [0.0; 3], cell: 1.0, dims: [1; 3], starts: vec![0, 0], points: Vec::new() };
         }
         let extent = (0..3).map(|a| max[a] - min[a]).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
-        // About 2 points per cell on a surface.
-        let cell = (extent / (points.len() as f64 / 2.0).sqrt().max(1.0)).max(extent / 1000.0);
-        let dims = std::array::from_fn(|a| ((max[a] - min[a]) / cell) as usize + 1);
+        // About 2 points per cell on a surface, and at most 8 cells per point (a surface fills
+        // few of a box's cells, so a large mesh must not get a cube of them).
+        let mut cell = (extent / (points.len() as f64 / 2.0).sqrt().max(1.0)).max(extent / 1000.0);
+        let dims_of = |cell: f64| -> [usize; 3] { std::array::from_fn(|a| ((max[a] - min[a]) / cell) as usize + 1) };
+        while dims_of(cell).iter().product::<usize>() > 8 * points.len() + 64 {
+            cell *= 1.25;
+        }
+        let dims = dims_of(cell);
         let mut grid = Grid { min, cell, dims, starts: Vec::new(), points: Vec::new() };
         let cells = dims[0] * dims[1] * dims[2];
         let mut count = vec![0u32; cells + 1];
@@ -183,9 +188,13 @@ impl Grid {
             let hi = |a: usize| (c[a] + ring).min(self.dims[a] - 1);
             for z in lo(2)..=hi(2) {
                 for y in lo(1)..=hi(1) {
-                    for xx in lo(0)..=hi(0) {
-                        let on_ring = [xx.abs_diff(c[0]), y.abs_diff(c[1]), z.abs_diff(c[2])].contains(&ring);
-                        if !on_ring {
+                    // Only ring `ring`'s cells: whole rows on its z and y faces, the two ends
+                    // of the rows between.
+                    let face = z.abs_diff(c[2]) == ring || y.abs_diff(c[1]) == ring;
+                    let step = if face || ring == 0 { 1 } else { (2 * ring).max(1) };
+                    let first = if face { lo(0) } else { c[0].checked_sub(ring).unwrap_or(c[0] + ring) };
+                    for xx in (first..=hi(0)).step_by(step) {
+                        if !face && xx.abs_diff(c[0]) != ring {
                             continue;
                         }
                         let k = self.key([xx, y, z]);

@@ -146,55 +146,51 @@ enum Role {
 /// Columns solved together: fixed, so the result does not depend on the thread count.
 const BLOCK: usize = 8;
 
+/// The most entries the assembled `A_uu` may have: this many per unknown, plus
+/// [`ENTRIES_FLOOR`]. Row `m` of `L` adds an entry for every pair of unknowns on it, so a vertex
+/// on `t` triangles adds about `t² / 2`: a mesh whose vertices each sit on a few dozen triangles
+/// needs about 28 per unknown (on the ICT-FaceKit head and the sample face), while a vertex on tens of thousands of
+/// triangles (a fan, a face of that many corners) would need gigabytes. Such a mesh is refused
+/// before anything is allocated.
+pub const ENTRIES_PER_UNKNOWN: f64 = 64.0;
+
+/// Entries allowed on any mesh, whatever its size: a pole on 2,800 triangles.
+pub const ENTRIES_FLOOR: f64 = 4_194_304.0;
+
+/// The most values the Cholesky factor may have: this many per unknown, plus [`FACTOR_FLOOR`].
+/// A surface's factor grows as `n log n` (91 per unknown on the sample face, 101 on the ICT-FaceKit head);
+/// triangles that tie distant skin together make it dense, `n² / 2`, and it is refused before the
+/// values are allocated.
+pub const FACTOR_PER_UNKNOWN: f64 = 400.0;
+
+/// Factor values allowed on any mesh, whatever its size (a dense block of 5,800 unknowns).
+pub const FACTOR_FLOOR: f64 = 16_777_216.0;
+
+/// Bytes per assembled entry of `A_uu`: the triplet, then its place in the compressed matrix.
+const ENTRY_BYTES: f64 = 48.0;
+
+/// Bytes per value of the Cholesky factor: the value, its row index and the numeric scratch.
+const FACTOR_BYTES: f64 = 16.0;
+
 impl Biharmonic {
     /// Solves for the deformation of markers at `vertices` (OBJ vertices, one per marker) over
     /// `positions` (`vertices x 3`) and `triangles`.
     pub fn new(positions: &[f32], triangles: &[[u32; 3]], vertices: &[u32], opts: &BiharmonicOptions) -> Result<Self> {
-        let n = positions.len() / 3;
         let welded = Welded::new(positions, triangles);
         let wn = welded.vertices();
-        let mut role = vec![Role::Held; wn];
-        let mut owner = vec![u32::MAX; wn];
-        for (k, &v) in vertices.iter().enumerate() {
-            let w = *welded
-                .of
-                .get(v as usize)
-                .ok_or_else(|| Error::Invalid(format!("feature point {k} is at vertex {v}, past the {n} vertices")))?;
-            if owner[w as usize] != u32::MAX {
-                return Err(Error::Invalid(format!(
-                    "markers {} and {k} are bound to the same point of the mesh (vertex {v} and vertex {})",
-                    owner[w as usize], vertices[owner[w as usize] as usize]
-                )));
-            }
-            owner[w as usize] = k as u32;
-            role[w as usize] = Role::Marker(k as u32);
-        }
+        let mut role = marker_roles(&welded, vertices)?;
         let (part, part_count) = parts(wn, &welded.triangles);
         let mut marked = vec![false; part_count];
-        for (w, &o) in owner.iter().enumerate() {
-            if o != u32::MAX {
+        for (w, r) in role.iter().enumerate() {
+            if matches!(r, Role::Marker(_)) {
                 marked[part[w] as usize] = true;
             }
         }
         let still_parts = marked.iter().filter(|&&m| !m).count();
 
-        // Geodesic distance to the nearest marker, and which marker that is (one multi-source
-        // search); neighbouring markers meet across the edges between their territories.
         let graph = Graph::new(&welded.positions, &welded.triangles);
         let seeds: Vec<u32> = vertices.iter().map(|&v| welded.of[v as usize]).collect();
-        let (nearest, territory) = graph.nearest_seed(&seeds);
-        let mut spacing_of = vec![f32::INFINITY; vertices.len()];
-        graph.for_each_edge(|a, b, len| {
-            let (ta, tb) = (territory[a as usize], territory[b as usize]);
-            if ta != tb && ta != u32::MAX && tb != u32::MAX {
-                let d = nearest[a as usize] + len + nearest[b as usize];
-                spacing_of[ta as usize] = spacing_of[ta as usize].min(d);
-                spacing_of[tb as usize] = spacing_of[tb as usize].min(d);
-            }
-        });
-        let mut finite: Vec<f32> = spacing_of.iter().copied().filter(|s| s.is_finite()).collect();
-        finite.sort_by(f32::total_cmp);
-        let spacing = finite.get(finite.len() / 2).copied().unwrap_or(f32::INFINITY);
+        let (nearest, spacing) = nearest_and_spacing(&graph, &seeds);
         let radius = match opts.radius {
             Some(r) if r > 0.0 && r.is_finite() => r,
             Some(r) => return Err(Error::Invalid(format!("the deformation radius must be positive, got {r}"))),
@@ -210,61 +206,155 @@ impl Biharmonic {
             }
         }
         let nu = solved as usize;
-        let nk = vertices.len();
         let held = (0..wn).filter(|&w| role[w] == Role::Held && marked[part[w] as usize]).count();
-        // Vertices of zero area keep a tiny mass, so M⁻¹ stays finite.
-        let mean_mass = lap.mass.iter().sum::<f64>() / wn.max(1) as f64;
-        let floor = (mean_mass * 1e-9).max(f64::MIN_POSITIVE);
+        check_entries(&lap, &role, &welded)?;
+        let (triplets, rhs) = assemble(&lap, &role, nu, vertices.len());
+        let weights = if nu == 0 { Vec::new() } else { solve(nu, triplets, rhs)? };
 
-        // A_uu (lower triangle) and -A_uk, from A = sum_m L[:, m] L[m, :] / M_m.
-        let mut triplets: Vec<Triplet<usize, usize, f64>> = Vec::new();
-        let mut rhs = vec![0.0f64; nu * nk];
-        for m in 0..wn {
-            let inv = 1.0 / lap.mass[m].max(floor);
-            for (i, li) in lap.row(m) {
-                let Role::Solved(r) = role[i as usize] else { continue };
-                for (j, lj) in lap.row(m) {
-                    match role[j as usize] {
-                        Role::Solved(c) if c <= r => triplets.push(Triplet::new(r as usize, c as usize, li * lj * inv)),
-                        Role::Marker(k) => rhs[k as usize * nu + r as usize] -= li * lj * inv,
-                        _ => {}
-                    }
-                }
-            }
-        }
-        let weights = if nu == 0 { Vec::new() } else { solve(nu, &triplets, rhs)? };
-
-        // Rows per OBJ vertex: its welded vertex's row.
-        let mut offsets = Vec::with_capacity(n + 1);
-        let mut entries = Vec::new();
-        offsets.push(0u32);
-        for &w in &welded.of {
-            match role[w as usize] {
-                Role::Marker(k) => entries.push((k, 1.0)),
-                Role::Solved(r) => {
-                    for k in 0..nk {
-                        let x = weights[k * nu + r as usize] as f32;
-                        if x != 0.0 {
-                            entries.push((k as u32, x));
-                        }
-                    }
-                }
-                Role::Held => {}
-            }
-            offsets.push(entries.len() as u32);
-        }
-        let deformation = Deformation { markers: nk, offsets, entries, radii: vec![radius; nk] };
+        let deformation = rows(&welded.of, &role, &weights, nu, vertices.len(), radius);
         Ok(Biharmonic { deformation, radius, spacing, solved: nu, held, still_parts })
     }
 }
 
+/// Each welded vertex's role with the markers placed (the rest held until chosen as unknowns);
+/// two markers on one welded vertex are refused.
+fn marker_roles(welded: &Welded, vertices: &[u32]) -> Result<Vec<Role>> {
+    let n = welded.of.len();
+    let mut role = vec![Role::Held; welded.vertices()];
+    let mut owner = vec![u32::MAX; welded.vertices()];
+    for (k, &v) in vertices.iter().enumerate() {
+        let w = *welded
+            .of
+            .get(v as usize)
+            .ok_or_else(|| Error::Invalid(format!("feature point {k} is at vertex {v}, past the {n} vertices")))?;
+        if owner[w as usize] != u32::MAX {
+            return Err(Error::Invalid(format!(
+                "markers {} and {k} are bound to the same point of the mesh (vertex {v} and vertex {})",
+                owner[w as usize], vertices[owner[w as usize] as usize]
+            )));
+        }
+        owner[w as usize] = k as u32;
+        role[w as usize] = Role::Marker(k as u32);
+    }
+    Ok(role)
+}
+
+/// The geodesic distance from each vertex to its nearest marker (one multi-source search), and
+/// the median distance from a marker to its nearest neighbouring marker: neighbouring markers
+/// meet across the edges between their territories.
+fn nearest_and_spacing(graph: &Graph, seeds: &[u32]) -> (Vec<f32>, f32) {
+    let (nearest, territory) = graph.nearest_seed(seeds);
+    let mut spacing_of = vec![f32::INFINITY; seeds.len()];
+    graph.for_each_edge(|a, b, len| {
+        let (ta, tb) = (territory[a as usize], territory[b as usize]);
+        if ta != tb && ta != u32::MAX && tb != u32::MAX {
+            let d = nearest[a as usize] + len + nearest[b as usize];
+            spacing_of[ta as usize] = spacing_of[ta as usize].min(d);
+            spacing_of[tb as usize] = spacing_of[tb as usize].min(d);
+        }
+    });
+    let mut finite: Vec<f32> = spacing_of.iter().copied().filter(|s| s.is_finite()).collect();
+    finite.sort_by(f32::total_cmp);
+    let spacing = finite.get(finite.len() / 2).copied().unwrap_or(f32::INFINITY);
+    (nearest, spacing)
+}
+
+/// Refuses a system with more entries than [`ENTRIES_PER_UNKNOWN`] allows, before any is
+/// allocated: row `m` of `L` adds one for every pair of unknowns on it, so a vertex with `s`
+/// unknown neighbours adds `s (s + 1) / 2`. The message names the vertex that adds most (its
+/// first vertex of the caller's numbering) and how many triangles it is on.
+fn check_entries(lap: &Laplacian, role: &[Role], welded: &Welded) -> Result<()> {
+    let mut total = 0.0f64;
+    let (mut worst, mut worst_entries) = (0usize, 0.0f64);
+    for m in 0..role.len() {
+        let s = lap.row(m).filter(|&(i, _)| matches!(role[i as usize], Role::Solved(_))).count() as f64;
+        let entries = s * (s + 1.0) / 2.0;
+        total += entries;
+        if entries > worst_entries {
+            (worst, worst_entries) = (m, entries);
+        }
+    }
+    let unknowns = role.iter().filter(|r| matches!(r, Role::Solved(_))).count() as f64;
+    let most = ENTRIES_PER_UNKNOWN * unknowns + ENTRIES_FLOOR;
+    if total <= most {
+        return Ok(());
+    }
+    let triangles = welded.triangles.iter().filter(|t| t.contains(&(worst as u32))).count();
+    let vertex = welded.of.iter().position(|&w| w as usize == worst).unwrap_or(worst);
+    Err(Error::Invalid(format!(
+        "vertex {vertex} of the mesh is on {triangles} triangles: the biharmonic deformation would \
+         need {} for its system, {} at most on a mesh of this size; mend the mesh there, or build \
+         with --deform fpd",
+        crate::limits::human(total * ENTRY_BYTES),
+        crate::limits::human(most * ENTRY_BYTES)
+    )))
+}
+
+/// `A_uu`'s lower triangle and `-A_uk` (column-major, `unknowns x markers`), from
+/// `A = sum_m L[:, m] L[m, :] / M_m`.
+fn assemble(lap: &Laplacian, role: &[Role], nu: usize, nk: usize) -> (Vec<Triplet<usize, usize, f64>>, Vec<f64>) {
+    // Vertices of zero area keep a tiny mass, so M⁻¹ stays finite.
+    let mean_mass = lap.mass.iter().sum::<f64>() / role.len().max(1) as f64;
+    let floor = (mean_mass * 1e-9).max(f64::MIN_POSITIVE);
+    let mut triplets: Vec<Triplet<usize, usize, f64>> = Vec::new();
+    let mut rhs = vec![0.0f64; nu * nk];
+    for m in 0..role.len() {
+        let inv = 1.0 / lap.mass[m].max(floor);
+        for (i, li) in lap.row(m) {
+            let Role::Solved(r) = role[i as usize] else { continue };
+            for (j, lj) in lap.row(m) {
+                match role[j as usize] {
+                    Role::Solved(c) if c <= r => triplets.push(Triplet::new(r as usize, c as usize, li * lj * inv)),
+                    Role::Marker(k) => rhs[k as usize * nu + r as usize] -= li * lj * inv,
+                    _ => {}
+                }
+            }
+        }
+    }
+    (triplets, rhs)
+}
+
+/// The deformation's rows per OBJ vertex (`of`: its welded vertex): a marker's vertex follows its
+/// marker, an unknown its solved weights (`weights`: column-major, `nu x nk`), a held one nothing.
+fn rows(of: &[u32], role: &[Role], weights: &[f64], nu: usize, nk: usize, radius: f32) -> Deformation {
+    let mut offsets = Vec::with_capacity(of.len() + 1);
+    let mut entries = Vec::new();
+    offsets.push(0u32);
+    for &w in of {
+        match role[w as usize] {
+            Role::Marker(k) => entries.push((k, 1.0)),
+            Role::Solved(r) => {
+                for k in 0..nk {
+                    let x = weights[k * nu + r as usize] as f32;
+                    if x != 0.0 {
+                        entries.push((k as u32, x));
+                    }
+                }
+            }
+            Role::Held => {}
+        }
+        offsets.push(entries.len() as u32);
+    }
+    Deformation { markers: nk, offsets, entries, radii: vec![radius; nk] }
+}
+
 /// Solves `A X = B` for `B` given column-major (`n x k`), `A` symmetric positive definite given by
 /// its lower triangle.
-fn solve(n: usize, lower: &[Triplet<usize, usize, f64>], mut b: Vec<f64>) -> Result<Vec<f64>> {
+fn solve(n: usize, lower: Vec<Triplet<usize, usize, f64>>, mut b: Vec<f64>) -> Result<Vec<f64>> {
     let singular = |what: String| Error::Invalid(format!("the biharmonic system cannot be solved: {what}"));
-    let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, lower).map_err(|e| singular(format!("{e:?}")))?;
+    let a = SparseColMat::<usize, f64>::try_new_from_triplets(n, n, &lower).map_err(|e| singular(format!("{e:?}")))?;
+    drop(lower);
     let symbolic = factorize_symbolic_cholesky(a.symbolic(), Side::Lower, Default::default(), Default::default())
         .map_err(|e| singular(format!("{e:?}")))?;
+    let (values, most) = (symbolic.len_val() as f64, FACTOR_PER_UNKNOWN * n as f64 + FACTOR_FLOOR);
+    if values > most {
+        return Err(Error::Invalid(format!(
+            "the biharmonic deformation's factor would need {}, {} at most on a mesh of this size: the \
+             mesh's triangles tie distant vertices together; mend the mesh, or build with --deform fpd",
+            crate::limits::human(values * FACTOR_BYTES),
+            crate::limits::human(most * FACTOR_BYTES)
+        )));
+    }
     let mut values = vec![0.0f64; symbolic.len_val()];
     let mut buffer = MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(Par::Seq, Default::default()))
         .map_err(|_| singular("out of memory".into()))?;

@@ -69,12 +69,26 @@ impl SurfaceIndex {
         }
         let size = (hi - lo).map(|x| x.max(f64::MIN_POSITIVE));
         let cells = (corners.len() / 4).clamp(1, 1 << 21) as f64;
-        let cell = (size.x * size.y * size.z / cells).cbrt().max(size.max() / 256.0);
-        let dims = [0, 1, 2].map(|a| ((size[a] / cell).ceil() as usize).clamp(1, 256));
-        let index = |p: &Vector3<f64>| [0, 1, 2].map(|a| (((p[a] - lo[a]) / cell) as usize).min(dims[a] - 1));
+        let mut cell = (size.x * size.y * size.z / cells).cbrt().max(size.max() / 256.0);
+        // A triangle is listed in every cell its box touches: triangles that span the mesh (a
+        // fan, a face of many corners) would be listed millions of times, so the grid coarsens
+        // until the lists hold at most a few entries per triangle.
+        let most = 8 * corners.len() + (1 << 20);
+        let (dims, boxes) = loop {
+            let dims = [0, 1, 2].map(|a| ((size[a] / cell).ceil() as usize).clamp(1, 256));
+            let index = |p: &Vector3<f64>| [0, 1, 2].map(|a| (((p[a] - lo[a]) / cell) as usize).min(dims[a] - 1));
+            let boxes: Vec<[[usize; 3]; 2]> = corners
+                .iter()
+                .map(|c| [index(&c[0].inf(&c[1]).inf(&c[2])), index(&c[0].sup(&c[1]).sup(&c[2]))])
+                .collect();
+            let listed: usize = boxes.iter().map(|[a, b]| (0..3).map(|k| b[k] - a[k] + 1).product::<usize>()).sum();
+            if listed <= most || dims == [1, 1, 1] {
+                break (dims, boxes);
+            }
+            cell *= 2.0;
+        };
         let mut lists: Vec<Vec<u32>> = vec![Vec::new(); dims[0] * dims[1] * dims[2]];
-        for (t, c) in corners.iter().enumerate() {
-            let (a, b) = (index(&c[0].inf(&c[1]).inf(&c[2])), index(&c[0].sup(&c[1]).sup(&c[2])));
+        for (t, [a, b]) in boxes.iter().enumerate() {
             for z in a[2]..=b[2] {
                 for y in a[1]..=b[1] {
                     for x in a[0]..=b[0] {
@@ -117,16 +131,27 @@ impl SurfaceIndex {
             .map(|a| (self.origin[a] - p[a]).max(p[a] - self.origin[a] - size[a]).max(0.0).powi(2))
             .sum::<f64>()
             .sqrt();
+        if self.items.is_empty() {
+            return None;
+        }
         let mut best: Option<(Vector3<f64>, f64, usize)> = None;
-        let rings = *self.dims.iter().max().unwrap_or(&1) as i64;
+        let dims = self.dims.map(|d| d as i64);
+        // Rings past every side of the grid hold no cells.
+        let rings = (0..3).map(|a| start[a].max(dims[a] - 1 - start[a])).max().unwrap_or(0);
         for r in 0..=rings {
-            for z in start[2] - r..=start[2] + r {
-                for y in start[1] - r..=start[1] + r {
-                    for x in start[0] - r..=start[0] + r {
-                        let ring = (x - start[0]).abs().max((y - start[1]).abs()).max((z - start[2]).abs());
-                        if ring != r {
-                            continue;
-                        }
+            // Only the cells of ring `r` inside the grid: its whole faces at z or y = ±r, and
+            // the two cells at x = ±r of the rows between.
+            let lo = [0, 1, 2].map(|a| (start[a] - r).max(0));
+            let hi = [0, 1, 2].map(|a| (start[a] + r).min(dims[a] - 1));
+            for z in lo[2]..=hi[2] {
+                for y in lo[1]..=hi[1] {
+                    let face = (z - start[2]).abs() == r || (y - start[1]).abs() == r;
+                    let xs: &mut dyn Iterator<Item = i64> = if face {
+                        &mut (lo[0]..=hi[0])
+                    } else {
+                        &mut [start[0] - r, start[0] + r].into_iter().take(if r == 0 { 1 } else { 2 })
+                    };
+                    for x in xs {
                         let Some(cell) = self.cell_index(x, y, z) else { continue };
                         let (a, b) = (self.starts[cell] as usize, self.starts[cell + 1] as usize);
                         for &t in &self.items[a..b] {
@@ -297,6 +322,44 @@ pub fn register(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn triangles_across_the_mesh_coarsen_the_grid_instead_of_filling_it() {
+        // A 200 x 200 sheet and 20,000 triangles that span it: the sheet alone lists each
+        // triangle in a few cells; the spanning triangles would be listed in every cell.
+        let n = 200;
+        let positions: Vec<f32> = (0..n * n).flat_map(|i| [(i % n) as f32, (i / n) as f32, 0.0]).collect();
+        let at = |x: usize, y: usize| (y * n + x) as u32;
+        let mut triangles: Vec<[u32; 3]> = Vec::new();
+        for y in 0..n - 1 {
+            for x in 0..n - 1 {
+                triangles.push([at(x, y), at(x + 1, y), at(x + 1, y + 1)]);
+                triangles.push([at(x, y), at(x + 1, y + 1), at(x, y + 1)]);
+            }
+        }
+        let sheet = SurfaceIndex::new(&positions, &triangles);
+        assert!(sheet.items.len() < 8 * triangles.len(), "{} listed", sheet.items.len());
+        let cells = sheet.dims.iter().product::<usize>();
+        let spanning: Vec<[u32; 3]> = (0..20_000u32).map(|i| [i % 7, at(n - 1, n - 1) - i % 5, at(0, n - 1)]).collect();
+        triangles.extend(spanning);
+        let index = SurfaceIndex::new(&positions, &triangles);
+        assert!(index.items.len() <= 8 * triangles.len() + (1 << 20), "{} listed", index.items.len());
+        assert!(index.dims.iter().product::<usize>() < cells, "the grid coarsened");
+        // Queries stay exact on the coarser grid.
+        let p = Vector3::new(57.3, 102.6, 4.0);
+        let (q, d) = index.closest(p).unwrap();
+        assert!((d - 4.0).abs() < 1e-9 && (q - Vector3::new(57.3, 102.6, 0.0)).norm() < 1e-9, "{q} {d}");
+    }
+
+    #[test]
+    fn a_far_query_and_an_empty_mesh_end_at_once() {
+        // A query far outside a fine grid once walked every ring of the whole cube around it.
+        let index = SurfaceIndex::new(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0], &[[0, 1, 2]]);
+        let (q, d) = index.closest(Vector3::new(1e6, -1e6, 3e5)).unwrap();
+        assert!((q - Vector3::new(1.0, 0.0, 0.0)).norm() < 1e-9, "{q}");
+        assert!((d - (1e12f64 - 2e6 + 1.0 + 1e12 + 9e10).sqrt()).abs() < 1e-3, "{d}");
+        assert!(SurfaceIndex::new(&[], &[]).closest(Vector3::zeros()).is_none());
+    }
 
     #[test]
     fn closest_point_is_on_the_triangle() {
