@@ -98,9 +98,10 @@ impl Side {
         crate::gltf::model::model_json(&self.src).ok().flatten()
     }
 
-    /// The orthoblend model, when the file carries a readable one.
+    /// The orthoblend model, when the file carries a readable and consistent one.
     fn model(&self) -> Option<crate::asset::AssetModel> {
-        self.extras_model().and_then(|m| serde_json::from_value(m).ok())
+        let model: crate::asset::AssetModel = self.extras_model().and_then(|m| serde_json::from_value(m).ok())?;
+        model.check().is_ok().then_some(model)
     }
 }
 

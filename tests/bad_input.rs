@@ -500,3 +500,32 @@ fn a_glb_of_a_hundred_thousand_views_is_read_and_edited_within_a_small_multiple_
     let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
     assert!(err.contains("nodes.gltf") && err.contains("objects and arrays"), "{err}");
 }
+
+#[test]
+fn an_inconsistent_model_in_the_extras_is_refused_on_import() {
+    // The model travels in the asset's JSON, where a tool or a hand can change one size and not
+    // the others: propagation once indexed past a region's basis (a fuzz finding). Each such
+    // change is refused when the asset is read, naming the part.
+    let (json, bin) = common::glb_parts(&std::fs::read(common::root().join("tests/golden/build.glb")).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    let changes: [(&str, serde_json::Value); 7] = [
+        ("/extras/orthoblend/model/offsets/1", 31.into()),
+        ("/extras/orthoblend/model/regions/0/regions", serde_json::json!([1])),
+        ("/extras/orthoblend/model/regions/0/sigmas", serde_json::json!([1.0, 2.0])),
+        ("/extras/orthoblend/model/regions/0/basis/f64/1", 89.into()),
+        ("/extras/orthoblend/model/nodes/0/children/0", serde_json::json!({ "Node": 0 })),
+        ("/extras/orthoblend/model/nodes/0/space/regions", serde_json::json!([0, 1, 2, 3])),
+        ("/extras/orthoblend/unit_ranges", serde_json::json!([1.0])),
+    ];
+    for (i, (pointer, value)) in changes.into_iter().enumerate() {
+        let mut j = json.clone();
+        *j.pointer_mut(pointer).unwrap_or_else(|| panic!("{pointer}")) = value;
+        let p = dir.path().join(format!("m{i}.glb"));
+        std::fs::write(&p, common::glb(&j, &bin)).unwrap();
+        let e = match orthoblend::gltf::import(&p, None) {
+            Ok(_) => panic!("{pointer}: imported"),
+            Err(e) => e.to_string(),
+        };
+        assert!(e.contains(&format!("m{i}.glb")) && e.contains("extras.orthoblend"), "{pointer}: {e}");
+    }
+}

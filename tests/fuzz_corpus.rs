@@ -44,6 +44,30 @@ fn the_sample_files_run_through_their_targets() {
 }
 
 #[test]
+fn the_mesh_and_edit_targets_reach_a_whole_build_and_edit_from_their_seeds() {
+    // A seed that stopped early would leave the fuzzer outside the deformation it is for: every
+    // flag byte (binding or registration, attached teeth, a neutral, biharmonic or falloff)
+    // builds the small mesh, and the asset built on it edits and writes back.
+    let obj = fuzz_targets::tiny_mesh_obj();
+    for flags in 0u8..16 {
+        let mut data = vec![flags];
+        data.extend_from_slice(obj.as_bytes());
+        let built = fuzz_targets::build_mesh_result(&data).expect("the tiny mesh and layout read");
+        let built = built.unwrap_or_else(|e| panic!("flags {flags}: {e}"));
+        assert!(built.asset.names.len() >= 2, "flags {flags}: {} targets", built.asset.names.len());
+    }
+    let asset = fuzz_targets::tiny_asset();
+    assert!(asset.len() < 65536, "the edit seed is {} bytes", asset.len());
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tiny.glb");
+    std::fs::write(&path, &asset).unwrap();
+    let imported = orthoblend::gltf::import(&path, None).unwrap();
+    let op = orthoblend::edit::Op::parse("set", "jaw_1=1.5@0.2..0.8").unwrap();
+    let (track, _) = orthoblend::edit::edit(&imported, &[op], None).unwrap();
+    assert_ne!(track.values, imported.weights.values);
+}
+
+#[test]
 fn the_fuzz_crate_lock_file_covers_the_library_dependencies() {
     // `make fuzz` builds fuzz/ with --locked: a dependency added to the library must be in that
     // lock file too (`cargo metadata --manifest-path fuzz/Cargo.toml` adds it).

@@ -194,6 +194,25 @@ impl Asset {
 }
 
 impl AssetModel {
+    /// Checks that the model and what goes with it agree (see [`Model::check`]): a unit range per
+    /// blendshape, a finite similarity and mesh scale.
+    pub fn check(&self) -> Result<(), String> {
+        self.model.check()?;
+        let count = self.model.blendshape_names().len();
+        if let Some(r) = &self.unit_ranges {
+            if r.len() != count || r.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
+                return Err(format!("{} unit ranges for {count} blendshapes, or one not positive", r.len()));
+            }
+        }
+        let s = &self.similarity;
+        let finite = s.scale.is_finite() && s.rotation.iter().flatten().chain(&s.translation).all(|x| x.is_finite());
+        let unit = self.meters_per_mesh_unit.is_finite() && self.meters_per_mesh_unit > 0.0;
+        if !(finite && unit) {
+            return Err("the capture-to-mesh similarity or the mesh's unit is not a finite number".into());
+        }
+        Ok(())
+    }
+
     /// The unit range of each of `targets` (asset target names), matched by name; `None` for
     /// targets the model does not know and for every target of a sigma-range asset.
     pub fn unit_ranges_for(&self, targets: &[String]) -> Vec<Option<UnitRange>> {

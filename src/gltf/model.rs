@@ -178,7 +178,9 @@ pub(crate) fn read(src: &Source) -> Result<AssetModel> {
     let json = model_json(src)?.ok_or_else(|| {
         bad("no extras.orthoblend: not an orthoblend asset, or a tool dropped it (give --model ORIGINAL.glb)".into())
     })?;
-    serde_json::from_value(json).map_err(|e| bad(format!("extras.orthoblend: {e}")))
+    let model: AssetModel = serde_json::from_value(json).map_err(|e| bad(format!("extras.orthoblend: {e}")))?;
+    model.check().map_err(|e| bad(format!("extras.orthoblend: {e}")))?;
+    Ok(model)
 }
 
 #[cfg(test)]

@@ -70,6 +70,12 @@ impl SurfaceIndex {
         let size = (hi - lo).map(|x| x.max(f64::MIN_POSITIVE));
         let cells = (corners.len() / 4).clamp(1, 1 << 21) as f64;
         let mut cell = (size.x * size.y * size.z / cells).cbrt().max(size.max() / 256.0);
+        // A flat mesh has no volume: its cells come from the longest side alone, and would be
+        // 256 x 256 for a handful of triangles.
+        let count = |cell: f64| (0..3).map(|a| ((size[a] / cell).ceil()).clamp(1.0, 256.0)).product::<f64>();
+        while count(cell) > 2.0 * cells + 8.0 {
+            cell *= 1.25;
+        }
         // A triangle is listed in every cell its box touches: triangles that span the mesh (a
         // fan, a face of many corners) would be listed millions of times, so the grid coarsens
         // until the lists hold at most a few entries per triangle.

@@ -14,6 +14,7 @@
 //! markers and each region's eigenvectors are orthonormal, so all blendshapes are orthogonal.
 
 mod analyze;
+mod check;
 mod curves;
 mod pca;
 mod propagate;

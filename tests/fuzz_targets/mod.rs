@@ -25,6 +25,8 @@ pub const TARGETS: &[(&str, Target)] = &[
     ("glb", glb),
     ("accessor", accessor),
     ("edit_ops", edit_ops),
+    ("build_mesh", build_mesh),
+    ("edit", edit),
 ];
 
 /// This process's scratch folder (in /dev/shm where there is one: inputs are files).
@@ -183,4 +185,137 @@ pub fn edit_ops(data: &[u8]) {
     if let Ok(op) = orthoblend::edit::Op::parse(kind, spec) {
         let _ = orthoblend::edit::edit(golden(), &[op], None);
     }
+}
+
+/// The small take of the mesh targets: 4 rigid head markers and 8 face markers in two regions,
+/// 40 frames at 30 Hz in mm, over a spherical cap of radius 100 mm (the shape of
+/// [`tiny_mesh_obj`]).
+fn tiny_take() -> &'static mocap::Take {
+    static TAKE: OnceLock<mocap::Take> = OnceLock::new();
+    TAKE.get_or_init(|| {
+        let labels: Vec<String> = (1..=4).map(|i| format!("HEAD{i}")).chain((1..=8).map(|i| format!("F{i}"))).collect();
+        let mut text = String::from("PathFileType\t4\t(X/Y/Z)\ttiny.trc\n");
+        text += "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames\n";
+        text += "30\t30\t40\t12\tmm\t30\t1\t40\nFrame#\tTime";
+        labels.iter().for_each(|l| text += &format!("\t{l}\t\t"));
+        text += "\n\t";
+        (1..=12).for_each(|i| text += &format!("\tX{i}\tY{i}\tZ{i}"));
+        text += "\n";
+        for f in 0..40 {
+            let t = f as f64 / 30.0;
+            text += &format!("{}\t{t}", f + 1);
+            for k in 0..12 {
+                // Head markers high on the cap, face markers around it, each moving its own way.
+                let (a, b): (f64, f64) = if k < 4 { (0.3, k as f64 * 1.57) } else { (0.8, k as f64 * 0.785) };
+                let open = if k < 4 { 0.0 } else { 4.0 * (t * (2.0 + k as f64)).sin() };
+                let (x, y, z) = (100.0 * a.sin() * b.cos(), 100.0 * a.sin() * b.sin() + open, 100.0 * a.cos());
+                text += &format!("\t{x:.3}\t{y:.3}\t{z:.3}");
+            }
+            text += "\n";
+        }
+        let p = scratch("tiny.trc", text.as_bytes());
+        mocap::read(&p, &ReadOptions::default()).expect("the tiny take").take
+    })
+}
+
+/// A spherical cap of radius 10 cm in a 9 x 9 grid, with a small separate part `teeth`: the seed
+/// of the mesh target and the face of [`tiny_asset`].
+pub fn tiny_mesh_obj() -> String {
+    let mut text = String::from("o face\n");
+    for i in 0..9 {
+        for j in 0..9 {
+            let (a, b) = (i as f64 * 0.11, j as f64 * 0.785);
+            text +=
+                &format!("v {:.4} {:.4} {:.4}\n", 10.0 * a.sin() * b.cos(), 10.0 * a.sin() * b.sin(), 10.0 * a.cos());
+        }
+    }
+    for i in 0..8 {
+        for j in 0..8 {
+            let v = |i: usize, j: usize| i * 9 + j + 1;
+            text += &format!(
+                "f {} {} {}\nf {} {} {}\n",
+                v(i, j),
+                v(i + 1, j),
+                v(i + 1, j + 1),
+                v(i, j),
+                v(i + 1, j + 1),
+                v(i, j + 1)
+            );
+        }
+    }
+    text += "o teeth\nv 0 -5 8\nv 1 -5 8\nv 0 -4 8\nf 82 83 84\n";
+    text
+}
+
+/// The layout of the mesh target over a mesh of `vertices`: every marker bound (`flags` bit 0
+/// clear) or six landmarks and the rest placed by registration, the teeth attached to the
+/// markers (bit 1), a neutral at the first frame (bit 2).
+fn tiny_layout(flags: u8, vertices: usize) -> String {
+    let mut text = String::from(
+        "mocap_units = \"mm\"\nmesh_units = \"cm\"\n[stabilize]\nmarkers = [\"HEAD1\", \"HEAD2\", \"HEAD3\", \"HEAD4\"]\n\
+         [[region]]\nname = \"jaw\"\nmarkers = [\"F1\", \"F2\", \"F3\", \"F4\"]\ncomponents = 2\n\
+         [[region]]\nname = \"mouth\"\nmarkers = [\"F5\", \"F6\", \"F7\", \"F8\"]\ncomponents = 2\n",
+    );
+    if flags & 2 != 0 {
+        text += "[[attach]]\npart = \"teeth\"\nfollow = \"markers\"\nmarkers = [\"F1\", \"F2\", \"F3\"]\n";
+    }
+    if flags & 4 != 0 {
+        text += "[neutral]\ntime = 0.0\n";
+    }
+    text += "[bind]\n";
+    let labels = ["HEAD1", "HEAD2", "HEAD3", "HEAD4", "F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8"];
+    let landmark = |k: usize| [0, 4, 6, 8, 10, 11].contains(&k);
+    for (k, l) in labels.iter().enumerate().filter(|&(k, _)| flags & 1 == 0 || landmark(k)) {
+        text += &format!("{l} = {}\n", k * vertices.max(1) / 12);
+    }
+    text
+}
+
+/// The mesh path of `build` on a small mesh: the first byte picks the binding, the attached
+/// part, the neutral and the deformation; the rest is the OBJ (parse, weld, bind, register,
+/// deform, attach, targets).
+pub fn build_mesh(data: &[u8]) {
+    let _ = build_mesh_result(data);
+}
+
+/// [`build_mesh`]'s build, `None` where the OBJ or the layout is refused before it.
+pub fn build_mesh_result(data: &[u8]) -> Option<orthoblend::Result<orthoblend::build::Built>> {
+    let (&flags, obj) = data.split_first()?;
+    let p = scratch("mesh.obj", obj);
+    let mesh = orthoblend::mesh::obj::read(&p).ok()?.mesh;
+    let layout =
+        orthoblend::layout::Layout::parse(&tiny_layout(flags, mesh.vertices()), Path::new("tiny.toml")).ok()?;
+    let deform = if flags & 8 != 0 { orthoblend::build::Deform::Fpd } else { orthoblend::build::Deform::Biharmonic };
+    let opts = orthoblend::build::BuildOptions { deform, ..Default::default() };
+    Some(orthoblend::build::build(tiny_take().clone(), &mesh, &layout, &opts))
+}
+
+/// A small asset: the tiny take built on [`tiny_mesh_obj`], as GLB bytes (the seed of the
+/// `edit` target).
+pub fn tiny_asset() -> Vec<u8> {
+    let p = scratch("tiny.obj", tiny_mesh_obj().as_bytes());
+    let mesh = orthoblend::mesh::obj::read(&p).expect("the tiny mesh").mesh;
+    let layout = orthoblend::layout::Layout::parse(&tiny_layout(2, mesh.vertices()), Path::new("tiny.toml"))
+        .expect("the tiny layout");
+    let built =
+        orthoblend::build::build(tiny_take().clone(), &mesh, &layout, &Default::default()).expect("the tiny asset");
+    let out = scratch_dir().join("tiny.glb");
+    gltf::write(&built.asset, &out).expect("the tiny asset written");
+    std::fs::read(&out).expect("the tiny asset read")
+}
+
+/// `edit` on a glTF file: import, a set, a key and a scale with propagation, the edited file
+/// written, and the mocap reconstructed from it.
+pub fn edit(data: &[u8]) {
+    let p = scratch("edit.glb", data);
+    let Ok(imported) = gltf::import(&p, None) else { return };
+    let ops: Vec<_> = [("set", "*_1=1.5@0.2..0.8"), ("key", "jaw_1@0.5=2"), ("scale", "mouth_*=0.5@..")]
+        .iter()
+        .filter_map(|(k, s)| orthoblend::edit::Op::parse(k, s).ok())
+        .collect();
+    let propagate = orthoblend::reconstruct::PropagateOptions::default();
+    if let Ok((track, _)) = orthoblend::edit::edit(&imported, &ops, Some(&propagate)) {
+        let _ = gltf::write_weights(&imported, &track, &scratch_dir().join("edited.glb"));
+    }
+    let _ = orthoblend::reconstruct::reconstruct(&imported, None);
 }
