@@ -191,10 +191,16 @@ fn mutated_text_files_never_panic() {
     let mut rng = Rng::new(11);
     let csv = "frame,time,A_x,A_y,A_z,B_x,B_y,B_z\n1,0,1,2,3,4,5,6\n2,0.01,1,2,3,4,5,6\n3,0.02,,,,4,5,6\n";
     for (name, text) in [("m.trc", TRC), ("m.csv", csv)] {
+        let (mut read, mut refused) = (0, 0);
         for _ in 0..500 {
             let b = mutate(&mut rng, text.as_bytes(), text.len());
-            let _ = read_bytes(dir.path(), name, &b);
+            match read_bytes(dir.path(), name, &b) {
+                Ok(_) => read += 1,
+                Err(_) => refused += 1,
+            }
         }
+        // A reader that refused every mutation (or took every one) would not be reading.
+        assert!(read >= 25 && refused >= 25, "{name}: {read} read, {refused} refused of 500");
     }
 }
 

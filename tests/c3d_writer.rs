@@ -21,12 +21,14 @@ fn take(frames: usize, markers: usize, units: Units) -> Take {
     t
 }
 
+/// Writes `t` and reads it back with our reader (always), then with the reference readers when
+/// the test environment has them.
 fn check_with_reference_readers(t: &Take, name: &str) {
-    let Some(python) = common::reference_python() else { return };
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join(name);
     orthoblend::mocap::write(&path, t, Some(orthoblend::mocap::Format::C3d)).unwrap();
     assert_eq!(c3d::read(&path).unwrap().take, *t, "our reader gives back what we wrote");
+    let Some(python) = common::reference_python() else { return };
     let out = Command::new(python)
         .arg(common::root().join("tests/c3d_readers.py"))
         .arg(&path)

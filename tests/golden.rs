@@ -53,6 +53,8 @@ fn orthoblend(args: &[&std::ffi::OsStr]) -> assert_cmd::assert::Assert {
 fn check(asset: &Path, name: &str) {
     let golden = common::root().join("tests/golden").join(name);
     if std::env::var("ORTHOBLEND_BLESS").as_deref() == Ok("1") {
+        // Blessing passes every golden: never where a pass is what is being checked.
+        assert!(std::env::var_os("CI").is_none(), "ORTHOBLEND_BLESS=1 is refused under CI");
         std::fs::copy(asset, &golden).unwrap();
         return;
     }
