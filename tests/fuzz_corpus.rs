@@ -1,5 +1,5 @@
 //! Replays the committed fuzz corpus (`fuzz/regressions/<target>/`: minimised inputs that once
-//! crashed or hung a parser, and the cases issue 13 found) through the fuzz targets, and the
+//! crashed or hung a parser, and the cases a mutation probe found) through the fuzz targets, and the
 //! seeds `make fuzz` starts from that need no download: the sample files.
 
 mod fuzz_targets;

@@ -1,4 +1,5 @@
-//! The embedded sample: deterministic, what the issue asks of it, and faithful to its ground truth.
+//! The embedded sample: deterministic, what `make demo` and the tests need of it, and faithful to
+//! its ground truth.
 
 mod common;
 

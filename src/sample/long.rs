@@ -4,7 +4,7 @@
 //! per marker and over time, so missing-marker patterns do not repeat either.
 //!
 //! Occlusions come in three kinds, at rates that leave about one frame in six with a face region
-//! missing a marker (as in the real captures the issue measured):
+//! missing a marker (as in real facial captures):
 //! - short gaps of single markers (a lip rolls in, a marker catches the light wrong);
 //! - long dropouts of single markers (a marker falls off or leaves the capture volume);
 //! - a patch of neighbours together (a hand in front of a cheek, the head turned away).
