@@ -68,12 +68,13 @@ test-deps: $(VENV)/.installed tests/clients/node_modules/.installed blender chro
 lint:
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets --locked -- -D warnings
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --locked --quiet
 
 test: test-deps lint
 	$(CARGO) test --locked
 
 # Coverage-guided fuzzing of every parser and command entry point (libFuzzer on the stable
-# toolchain; FUZZ_SECONDS per target, ten targets, and on to FUZZ_RUNS executions within
+# toolchain; FUZZ_SECONDS per target, twelve targets, and on to FUZZ_RUNS executions within
 # FUZZ_MAX_SECONDS for the slow ones): findings in target/fuzz/artifacts/, the
 # executions and coverage of the run in target/fuzz/stats.txt. See docs/reliability.md.
 FUZZ_SECONDS ?= 300

@@ -203,7 +203,7 @@ pub fn write(baked: &Baked, path: &Path) -> Result<Vec<PathBuf>> {
     crate::output::atomically(|out| write_to(out, baked, path))
 }
 
-/// [`write`], staged among a command's [`Outputs`].
+/// [`write()`], staged among a command's [`Outputs`].
 pub fn write_to(out: &mut Outputs, baked: &Baked, path: &Path) -> Result<Vec<PathBuf>> {
     let l = &baked.layout;
     write_exr(out, path, l.width, l.height, &baked.values)?;
@@ -221,7 +221,7 @@ pub fn write_to(out: &mut Outputs, baked: &Baked, path: &Path) -> Result<Vec<Pat
     Ok(written)
 }
 
-/// Reads a texture written by [`write`] back: `height x width x 3` floats.
+/// Reads a texture written by [`write()`] back: `height x width x 3` floats.
 pub fn read_exr(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
     let image = exr::prelude::read_first_rgba_layer_from_file(
         path,

@@ -278,7 +278,7 @@ pub fn write_weights_to(
             view["byteOffset"] = json!(spans.moved(&placed, b, off));
             view
         } else {
-            while bin.len() % 8 != 0 {
+            while !bin.len().is_multiple_of(8) {
                 bin.push(0);
             }
             let bytes = &new_views[v - n_views];
@@ -290,7 +290,7 @@ pub fn write_weights_to(
         renumber[v] = views_out.len();
         views_out.push(view);
     }
-    while bin.len() % 4 != 0 {
+    while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
     for (ptr, v) in refs {
@@ -310,7 +310,7 @@ pub fn write_weights_to(
             let p = dir.join(&uri);
             let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
             let mime = if uri.to_ascii_lowercase().ends_with(".png") { "image/png" } else { "image/jpeg" };
-            while bin.len() % 8 != 0 {
+            while !bin.len().is_multiple_of(8) {
                 bin.push(0);
             }
             extra_views.push(json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }));
@@ -331,7 +331,7 @@ pub fn write_weights_to(
         if let Some(views) = root.get_mut("bufferViews").and_then(|v| v.as_array_mut()) {
             views.extend(extra_views);
         }
-        while bin.len() % 4 != 0 {
+        while !bin.len().is_multiple_of(4) {
             bin.push(0);
         }
     }

@@ -81,7 +81,7 @@ struct Bin {
 
 impl Bin {
     fn view(&mut self, bytes: &[u8], target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
-        while self.data.len() % 4 != 0 {
+        while !self.data.len().is_multiple_of(4) {
             self.data.push(0);
         }
         let offset = self.data.len();
@@ -489,7 +489,7 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
     // The model: metadata in the JSON, its arrays as exact f64 in a named buffer view (8-aligned).
     let packed = super::model::pack(&asset.model)?;
     if !packed.bytes.is_empty() {
-        while b.data.len() % 8 != 0 {
+        while !b.data.len().is_multiple_of(8) {
             b.data.push(0);
         }
         let view = b.view(&packed.bytes, None);
@@ -500,7 +500,7 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
     let model_binary_bytes = packed.bytes.len() as u64;
     b.root.extras = Some(raw(&serde_json::json!({ "orthoblend": extras }))?);
 
-    while b.data.len() % 4 != 0 {
+    while !b.data.len().is_multiple_of(4) {
         b.data.push(0);
     }
     b.root.push(json::Buffer {
@@ -530,7 +530,7 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
 pub(crate) fn write_container(out: &mut Outputs, path: &Path, mut text: Vec<u8>, bin: &[u8]) -> Result<u64> {
     let glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     if glb {
-        while text.len() % 4 != 0 {
+        while !text.len().is_multiple_of(4) {
             text.push(b' ');
         }
         let total = 12 + 8 + text.len() + 8 + bin.len();

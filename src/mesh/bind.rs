@@ -183,7 +183,7 @@ const STILLEST_MIN: usize = 8;
 /// The similarity from the capture to the mesh is fitted to markers that carry no expression, so
 /// the capture's mean expression (an open mouth, say) is not absorbed into it: every bound face
 /// marker when `mean` is a neutral pose, else the bound rigid head markers when there are 3 or
-/// more, else the stillest half of the bound face markers (at least [`STILLEST_MIN`], or all of
+/// more, else the stillest half of the bound face markers (at least 8, or all of
 /// them). Unbound markers are then projected to the surface.
 pub fn bind(mesh: &Mesh, input: BindInput, vertices: &BTreeMap<String, usize>) -> Result<Binding> {
     let BindInput { labels, mean, motion, rigid, neutral, offsets } = input;

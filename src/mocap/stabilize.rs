@@ -176,7 +176,7 @@ fn cofactor(m: &nalgebra::Matrix4<f64>, row: usize, col: usize) -> f64 {
     let a = |i: usize, j: usize| m[(r[i], c[j])];
     let det = a(0, 0) * (a(1, 1) * a(2, 2) - a(1, 2) * a(2, 1)) - a(0, 1) * (a(1, 0) * a(2, 2) - a(1, 2) * a(2, 0))
         + a(0, 2) * (a(1, 0) * a(2, 1) - a(1, 1) * a(2, 0));
-    if (row + col) % 2 == 0 {
+    if (row + col).is_multiple_of(2) {
         det
     } else {
         -det

@@ -141,7 +141,7 @@ pub fn reconstruct(path: &std::path::Path, model: Option<&std::path::Path>) -> o
 /// A GLB of `json` and binary chunk `bin`.
 pub fn glb(json: &serde_json::Value, bin: &[u8]) -> Vec<u8> {
     let mut text = serde_json::to_vec(json).unwrap();
-    while text.len() % 4 != 0 {
+    while !text.len().is_multiple_of(4) {
         text.push(b' ');
     }
     let mut out = b"glTF".to_vec();

@@ -867,7 +867,7 @@ pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
 /// A parameter the point writer sets: group, name, description, value.
 type Own<'a> = (&'static str, String, &'static str, Value<'a>);
 
-/// [`write`], carrying `extras` from the file the take was read from: its analog samples, its
+/// [`write()`], carrying `extras` from the file the take was read from: its analog samples, its
 /// events and every parameter the point data does not decide. The take must still have the
 /// frames and rate they belong to.
 pub fn write_with_extras(out: &mut Outputs, path: &Path, take: &Take, extras: Option<&C3dExtras>) -> Result<()> {
