@@ -69,6 +69,9 @@ lint:
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets --locked -- -D warnings
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --locked --quiet
+	$(CARGO) clippy --lib --no-default-features --locked -- -D warnings
+	@if $(CARGO) tree -p orthoblend --no-default-features -e normal --locked | grep -qE ' (clap|indicatif|tiny_http) v'; then \
+		echo "the library without its default features pulls in the command line's dependencies"; exit 1; fi
 
 test: test-deps lint
 	$(CARGO) test --locked

@@ -10,6 +10,7 @@ mod rewrite;
 mod write;
 
 pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshReport, ModelSummary};
+#[cfg(feature = "server")]
 pub(crate) use load::percent_decode;
 pub use load::Source;
 pub use posed::{Points, Posed};
