@@ -140,6 +140,195 @@ fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
+/// Refuses a file that uses a compression extension: its views hold what only a decoder reads.
+fn refuse_compressed(root: &Value, src: &super::load::Source) -> Result<()> {
+    let used = root["extensionsUsed"].as_array().into_iter().flatten().filter_map(|e| e.as_str());
+    match used.into_iter().find(|e| super::load::COMPRESSION.contains(e)) {
+        Some(ext) => Err(Error::Invalid(format!(
+            "{}: uses {ext}; orthoblend cannot rewrite compressed files (export without compression)",
+            src.path.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// What the rewrite adds to the file: new buffer views' bytes (numbered after the file's own
+/// `views`) and new accessors (after its own `accessors`).
+struct Added {
+    views: usize,
+    accessors_before: usize,
+    bytes: Vec<Vec<u8>>,
+    accessors: Vec<Value>,
+}
+
+impl Added {
+    fn new(root: &Value) -> Added {
+        let len = |k: &str| root[k].as_array().map_or(0, |a| a.len());
+        Added {
+            views: len("bufferViews"),
+            accessors_before: len("accessors"),
+            bytes: Vec::new(),
+            accessors: Vec::new(),
+        }
+    }
+
+    /// A new view of `bytes`: its index.
+    fn view(&mut self, bytes: Vec<u8>) -> usize {
+        self.bytes.push(bytes);
+        self.views + self.bytes.len() - 1
+    }
+
+    /// A new accessor `acc` over a new view of `bytes`: the accessor's index.
+    fn accessor(&mut self, mut acc: Value, bytes: Vec<u8>) -> usize {
+        acc["bufferView"] = json!(self.view(bytes));
+        self.accessors.push(acc);
+        self.accessors_before + self.accessors.len() - 1
+    }
+}
+
+/// Points every weights sampler of the face at the `stored` track: its output accessor replaced
+/// in place when only weight samplers use it (else a new one), its input kept when the times are
+/// unchanged (it is often shared with the head's samplers). Samplers sharing accessors are
+/// rewritten once.
+fn replace_weight_samplers(root: &mut Value, imported: &Imported, stored: &Track, added: &mut Added) {
+    let src = &imported.source;
+    let uses = accessor_uses(root);
+    let mut done: BTreeMap<usize, usize> = BTreeMap::new();
+    let times_min = stored.times.first().copied().unwrap_or(0.0);
+    let times_max = stored.times.last().copied().unwrap_or(0.0);
+    let input_accessor = json!({
+        "componentType": 5126, "type": "SCALAR", "count": stored.times.len(),
+        "min": [times_min], "max": [times_max],
+    });
+    let output_accessor = json!({ "componentType": 5126, "type": "SCALAR", "count": stored.values.len() });
+    let (mut input_index, mut output_index) = (None, None);
+    let interp = match stored.interpolation {
+        Interpolation::Step => "STEP",
+        Interpolation::Linear => "LINEAR",
+        Interpolation::CubicSpline => "CUBICSPLINE",
+    };
+    for &(a, s) in &imported.weight_samplers {
+        let sampler = &root["animations"][a]["samplers"][s];
+        let (old_in, old_out) = (index(&sampler["input"]), index(&sampler["output"]));
+        let out_idx = match old_out {
+            Some(o) if done.contains_key(&o) => done[&o],
+            Some(o) if uses.get(&o).copied().unwrap_or(0) <= imported.weight_samplers.len() => {
+                let mut acc = output_accessor.clone();
+                acc["bufferView"] = json!(added.view(f32_bytes(&stored.values)));
+                root["accessors"][o] = acc;
+                done.insert(o, o);
+                o
+            }
+            _ => {
+                *output_index.get_or_insert_with(|| added.accessor(output_accessor.clone(), f32_bytes(&stored.values)))
+            }
+        };
+        let same_times = old_in
+            .and_then(|i| src.doc.accessors().nth(i))
+            .and_then(|acc| src.read(&acc).ok())
+            .is_some_and(|t| t == stored.times);
+        let in_idx = match old_in {
+            Some(i) if same_times => i,
+            _ => *input_index.get_or_insert_with(|| added.accessor(input_accessor.clone(), f32_bytes(&stored.times))),
+        };
+        let sampler = &mut root["animations"][a]["samplers"][s];
+        sampler["input"] = json!(in_idx);
+        sampler["output"] = json!(out_idx);
+        sampler["interpolation"] = json!(interp);
+    }
+}
+
+/// The one binary buffer: the byte spans of the views still referred to (and of those nothing
+/// ever referred to), then the added views; views that only the replaced accessors used are
+/// dropped and the rest renumbered in `root`.
+fn rebuild_binary(
+    root: &mut Value,
+    src: &super::load::Source,
+    added: &Added,
+    views_before: &BTreeSet<usize>,
+) -> Result<Vec<u8>> {
+    let n_views = added.views;
+    let refs = view_refs(root);
+    let used: BTreeSet<usize> = refs.iter().map(|r| r.1).collect();
+    let total_views = n_views + added.bytes.len();
+    let keep: Vec<bool> = (0..total_views).map(|v| used.contains(&v) || !views_before.contains(&v)).collect();
+    let mut renumber = vec![usize::MAX; total_views];
+    let spans = Spans::of(root, src, &keep[..n_views])?;
+    let mut bin: Vec<u8> = Vec::new();
+    let placed = spans.copy_into(src, &mut bin);
+    let mut views_out = Vec::new();
+    let mut views_in = match root["bufferViews"].take() {
+        Value::Array(views) => views,
+        _ => Vec::new(),
+    };
+    for v in (0..total_views).filter(|&v| keep[v]) {
+        let mut view = if v < n_views {
+            let mut view = views_in[v].take();
+            let (b, off, _) = view_range(&view);
+            view["byteOffset"] = json!(spans.moved(&placed, b, off));
+            view
+        } else {
+            pad(&mut bin, 8);
+            let bytes = &added.bytes[v - n_views];
+            let view = json!({ "byteOffset": bin.len(), "byteLength": bytes.len() });
+            bin.extend_from_slice(bytes);
+            view
+        };
+        view["buffer"] = json!(0);
+        renumber[v] = views_out.len();
+        views_out.push(view);
+    }
+    pad(&mut bin, 4);
+    for (ptr, v) in refs {
+        if let Some(slot) = root.pointer_mut(&ptr) {
+            *slot = json!(renumber[v]);
+        }
+    }
+    root["bufferViews"] = Value::Array(views_out);
+    Ok(bin)
+}
+
+/// Zeros until `bin`'s length is a multiple of `n`.
+fn pad(bin: &mut Vec<u8>, n: usize) {
+    while !bin.len().is_multiple_of(n) {
+        bin.push(0);
+    }
+}
+
+/// Embeds the images that relative URIs (in `dir`) refer to into `bin`, so the output stands
+/// alone.
+fn embed_images(root: &mut Value, dir: &Path, bin: &mut Vec<u8>) -> Result<()> {
+    let Some(images) = root.get_mut("images").and_then(|v| v.as_array_mut()) else { return Ok(()) };
+    let mut extra_views = Vec::new();
+    for im in images.iter_mut() {
+        let Some(uri) = im["uri"].as_str().filter(|u| !u.starts_with("data:")).map(String::from) else {
+            continue;
+        };
+        let p = dir.join(&uri);
+        let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
+        let mime = if uri.to_ascii_lowercase().ends_with(".png") { "image/png" } else { "image/jpeg" };
+        pad(bin, 8);
+        extra_views.push(json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }));
+        bin.extend_from_slice(&bytes);
+        let obj = im.as_object_mut().ok_or_else(|| Error::Invalid("an image is not an object".into()))?;
+        obj.remove("uri");
+        obj.insert("mimeType".into(), json!(mime));
+        obj.insert("bufferView".into(), json!(usize::MAX));
+    }
+    let mut next = root["bufferViews"].as_array().map_or(0, |a| a.len());
+    if let Some(images) = root.get_mut("images").and_then(|v| v.as_array_mut()) {
+        for im in images.iter_mut().filter(|im| im["bufferView"] == json!(usize::MAX)) {
+            im["bufferView"] = json!(next);
+            next += 1;
+        }
+    }
+    if let Some(views) = root.get_mut("bufferViews").and_then(|v| v.as_array_mut()) {
+        views.extend(extra_views);
+    }
+    pad(bin, 4);
+    Ok(())
+}
+
 /// Writes `imported`'s file to `out` (`.glb` or `.gltf`) with `weights` (sigmas, the face's
 /// target order) as the face's weight animation, stored in the asset's weight range. The model
 /// goes into `extras.orthoblend`, so a file that had lost it carries it again. Returns the bytes
@@ -157,184 +346,31 @@ pub fn write_weights_to(
 ) -> Result<u64> {
     let src = &imported.source;
     let mut root = src.json.clone();
-    if let Some(ext) = root["extensionsUsed"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|e| e.as_str())
-        .find(|e| super::load::COMPRESSION.contains(e))
-    {
-        return Err(Error::Invalid(format!(
-            "{}: uses {ext}; orthoblend cannot rewrite compressed files (export without compression)",
-            src.path.display()
-        )));
-    }
+    refuse_compressed(&root, src)?;
     let glb = out.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let mut stored = weights.clone();
     if imported.model.unit_ranges.is_some() {
         encode_unit(&mut stored, &imported.model.unit_ranges_for(&imported.names));
     }
     let views_before: BTreeSet<usize> = view_refs(&root).into_iter().map(|r| r.1).collect();
-    let uses = accessor_uses(&root);
-    let mut new_views: Vec<Vec<u8>> = Vec::new();
-    let n_views = root["bufferViews"].as_array().map_or(0, |a| a.len());
-    let accessors_len = root["accessors"].as_array().map_or(0, |a| a.len());
-    let mut new_accessors: Vec<Value> = Vec::new();
-    // Samplers sharing accessors are rewritten once.
-    let mut done: BTreeMap<usize, usize> = BTreeMap::new();
-    let times_min = stored.times.first().copied().unwrap_or(0.0);
-    let times_max = stored.times.last().copied().unwrap_or(0.0);
-    let input_accessor = json!({
-        "componentType": 5126, "type": "SCALAR", "count": stored.times.len(),
-        "min": [times_min], "max": [times_max],
-    });
-    let output_accessor = json!({ "componentType": 5126, "type": "SCALAR", "count": stored.values.len() });
-    let mut input_index = None;
-    let mut output_index = None;
-    let interp = match stored.interpolation {
-        Interpolation::Step => "STEP",
-        Interpolation::Linear => "LINEAR",
-        Interpolation::CubicSpline => "CUBICSPLINE",
-    };
-    for &(a, s) in &imported.weight_samplers {
-        let sampler = &root["animations"][a]["samplers"][s];
-        let (old_in, old_out) = (index(&sampler["input"]), index(&sampler["output"]));
-        // The output is replaced in place when only weight samplers use it, else appended.
-        let out_idx = match old_out {
-            Some(o) if done.contains_key(&o) => done[&o],
-            Some(o) if uses.get(&o).copied().unwrap_or(0) <= imported.weight_samplers.len() => {
-                new_views.push(f32_bytes(&stored.values));
-                let mut acc = output_accessor.clone();
-                acc["bufferView"] = json!(n_views + new_views.len() - 1);
-                root["accessors"][o] = acc;
-                done.insert(o, o);
-                o
-            }
-            _ => *output_index.get_or_insert_with(|| {
-                new_views.push(f32_bytes(&stored.values));
-                let mut acc = output_accessor.clone();
-                acc["bufferView"] = json!(n_views + new_views.len() - 1);
-                new_accessors.push(acc);
-                accessors_len + new_accessors.len() - 1
-            }),
-        };
-        // The input (often shared with the head's samplers) is kept when the times are unchanged.
-        let same_times = old_in
-            .and_then(|i| src.doc.accessors().nth(i))
-            .and_then(|acc| src.read(&acc).ok())
-            .is_some_and(|t| t == stored.times);
-        let in_idx = match old_in {
-            Some(i) if same_times => i,
-            _ => *input_index.get_or_insert_with(|| {
-                new_views.push(f32_bytes(&stored.times));
-                let mut acc = input_accessor.clone();
-                acc["bufferView"] = json!(n_views + new_views.len() - 1);
-                new_accessors.push(acc);
-                accessors_len + new_accessors.len() - 1
-            }),
-        };
-        let sampler = &mut root["animations"][a]["samplers"][s];
-        sampler["input"] = json!(in_idx);
-        sampler["output"] = json!(out_idx);
-        sampler["interpolation"] = json!(interp);
-    }
+    let mut added = Added::new(&root);
+    replace_weight_samplers(&mut root, imported, &stored, &mut added);
     // The model's arrays, written again: into the accessor that held them (its old view then goes
     // with the other unreferenced ones), or a new one for a file that had lost them.
     let packed = super::model::pack(&imported.model)?;
     if !packed.bytes.is_empty() {
-        new_views.push(packed.bytes.clone());
-        let acc = packed.accessor(n_views + new_views.len() - 1);
+        let acc = packed.accessor(added.view(packed.bytes.clone()));
         let name = json!(super::model::ACCESSOR_NAME);
         match root["accessors"].as_array().and_then(|a| a.iter().position(|x| x["name"] == name)) {
             Some(i) => root["accessors"][i] = acc,
-            None => new_accessors.push(acc),
+            None => added.accessors.push(acc),
         }
     }
     if let Some(acc) = root.get_mut("accessors").and_then(|v| v.as_array_mut()) {
-        acc.extend(new_accessors);
+        acc.append(&mut added.accessors);
     }
-    // Rebuild the binary: each referenced view's bytes, then the new ones; views that only the
-    // replaced accessors used are dropped and the rest renumbered.
-    let refs = view_refs(&root);
-    let used: BTreeSet<usize> = refs.iter().map(|r| r.1).collect();
-    let total_views = n_views + new_views.len();
-    let keep: Vec<bool> = (0..total_views).map(|v| used.contains(&v) || !views_before.contains(&v)).collect();
-    let mut renumber = vec![usize::MAX; total_views];
-    let spans = Spans::of(&root, src, &keep[..n_views])?;
-    let mut bin: Vec<u8> = Vec::new();
-    let placed = spans.copy_into(src, &mut bin);
-    let mut views_out = Vec::new();
-    let mut views_in = match root["bufferViews"].take() {
-        Value::Array(views) => views,
-        _ => Vec::new(),
-    };
-    for v in 0..total_views {
-        if !keep[v] {
-            continue;
-        }
-        let mut view = if v < n_views {
-            let mut view = views_in[v].take();
-            let (b, off, _) = view_range(&view);
-            view["byteOffset"] = json!(spans.moved(&placed, b, off));
-            view
-        } else {
-            while !bin.len().is_multiple_of(8) {
-                bin.push(0);
-            }
-            let bytes = &new_views[v - n_views];
-            let view = json!({ "byteOffset": bin.len(), "byteLength": bytes.len() });
-            bin.extend_from_slice(bytes);
-            view
-        };
-        view["buffer"] = json!(0);
-        renumber[v] = views_out.len();
-        views_out.push(view);
-    }
-    while !bin.len().is_multiple_of(4) {
-        bin.push(0);
-    }
-    for (ptr, v) in refs {
-        if let Some(slot) = root.pointer_mut(&ptr) {
-            *slot = json!(renumber[v]);
-        }
-    }
-    root["bufferViews"] = Value::Array(views_out);
-    // Images referred to by relative URIs are embedded, so the output stands alone.
-    let dir = src.path.parent().unwrap_or(Path::new("."));
-    if let Some(images) = root.get_mut("images").and_then(|v| v.as_array_mut()) {
-        let mut extra_views = Vec::new();
-        for im in images.iter_mut() {
-            let Some(uri) = im["uri"].as_str().filter(|u| !u.starts_with("data:")).map(String::from) else {
-                continue;
-            };
-            let p = dir.join(&uri);
-            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-            let mime = if uri.to_ascii_lowercase().ends_with(".png") { "image/png" } else { "image/jpeg" };
-            while !bin.len().is_multiple_of(8) {
-                bin.push(0);
-            }
-            extra_views.push(json!({ "buffer": 0, "byteOffset": bin.len(), "byteLength": bytes.len() }));
-            bin.extend_from_slice(&bytes);
-            let obj = im.as_object_mut().ok_or_else(|| Error::Invalid("an image is not an object".into()))?;
-            obj.remove("uri");
-            obj.insert("mimeType".into(), json!(mime));
-            obj.insert("bufferView".into(), json!(usize::MAX));
-        }
-        let base = root["bufferViews"].as_array().map_or(0, |a| a.len());
-        let mut next = base;
-        if let Some(images) = root.get_mut("images").and_then(|v| v.as_array_mut()) {
-            for im in images.iter_mut().filter(|im| im["bufferView"] == json!(usize::MAX)) {
-                im["bufferView"] = json!(next);
-                next += 1;
-            }
-        }
-        if let Some(views) = root.get_mut("bufferViews").and_then(|v| v.as_array_mut()) {
-            views.extend(extra_views);
-        }
-        while !bin.len().is_multiple_of(4) {
-            bin.push(0);
-        }
-    }
+    let mut bin = rebuild_binary(&mut root, src, &added, &views_before)?;
+    embed_images(&mut root, src.path.parent().unwrap_or(Path::new(".")), &mut bin)?;
     let bin_path = out.with_extension("bin");
     let mut buffer = json!({ "byteLength": bin.len() });
     if !glb {

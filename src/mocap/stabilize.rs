@@ -218,6 +218,24 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
             "no frame has all {k} stabilization markers; head motion cannot be estimated"
         )));
     };
+    let reference = reference_shape(take, markers, &complete, start)?;
+    let FrameFits { mut rotations, mut translations, interpolated, err, count } = fit_frames(take, markers, &reference);
+    fill_unsolved(&mut rotations, &mut translations, &interpolated);
+    Ok(HeadMotion {
+        labels: markers.iter().map(|&m| take.labels[m].clone()).collect(),
+        reference: reference.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect(),
+        units: take.units,
+        rotations,
+        translations,
+        interpolated,
+        rms_residual: if count > 0 { (err / count as f64).sqrt() } else { 0.0 },
+    })
+}
+
+/// The head's reference shape: generalized Procrustes over an even subsample of the `complete`
+/// frames, started from frame `start` and kept where it began (the mean aligned back onto it).
+fn reference_shape(take: &Take, markers: &[usize], complete: &[usize], start: usize) -> Result<Vec<Vector3<f64>>> {
+    let k = markers.len();
     let step = complete.len().div_ceil(REFERENCE_FRAMES).max(1);
     let sample: Vec<usize> = complete.iter().step_by(step).copied().collect();
     let mut pos = vec![Vector3::zeros(); k];
@@ -265,8 +283,25 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
             break;
         }
     }
+    Ok(reference)
+}
 
-    // One pass over the whole take, straight into the output arrays.
+/// The head's pose at every frame, as fitted.
+struct FrameFits {
+    /// Quaternions `[x, y, z, w]`, in one hemisphere from frame to frame.
+    rotations: Vec<[f32; 4]>,
+    translations: Vec<[f32; 3]>,
+    /// Frames too few markers could fit, left for [`fill_unsolved`].
+    interpolated: Vec<bool>,
+    /// The fits' summed squared error, and the count of markers it is over.
+    err: f64,
+    count: usize,
+}
+
+/// The head's pose onto `reference` at every frame: one pass over the take, straight into the
+/// output arrays.
+fn fit_frames(take: &Take, markers: &[usize], reference: &[Vector3<f64>]) -> FrameFits {
+    let k = markers.len();
     let mut rotations = vec![[0.0f32, 0.0, 0.0, 1.0]; take.frames];
     let mut translations = vec![[0.0f32; 3]; take.frames];
     let mut interpolated = vec![true; take.frames];
@@ -281,7 +316,7 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
             let (mut err, mut count) = (0.0, 0usize);
             for (i, ((r, t), unsolved)) in rot.iter_mut().zip(tr.iter_mut()).zip(interp.iter_mut()).enumerate() {
                 gather(take, markers, c * CHUNK + i, &mut pos, &mut valid);
-                if let Some((q, tv, e)) = fit(&reference, &pos, &valid) {
+                if let Some((q, tv, e)) = fit(reference, &pos, &valid) {
                     *r = [q.i as f32, q.j as f32, q.k as f32, q.w as f32];
                     *t = [tv.x as f32, tv.y as f32, tv.z as f32];
                     *unsolved = false;
@@ -304,11 +339,17 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
         }
         last = Some(*r);
     }
-    let solved: Vec<usize> = (0..take.frames).filter(|&f| !interpolated[f]).collect();
-    // Fill unsolved frames from the nearest solved neighbours.
+    FrameFits { rotations, translations, interpolated, err, count }
+}
+
+/// Fills the frames left unsolved (`interpolated`) from their nearest solved neighbours: slerp
+/// and a straight line between two, the one neighbour's pose past either end.
+fn fill_unsolved(rotations: &mut [[f32; 4]], translations: &mut [[f32; 3]], interpolated: &[bool]) {
+    let frames = interpolated.len();
+    let solved: Vec<usize> = (0..frames).filter(|&f| !interpolated[f]).collect();
     let mut next_solved = solved.iter().peekable();
     let mut prev: Option<usize> = None;
-    for f in 0..take.frames {
+    for f in 0..frames {
         if !interpolated[f] {
             prev = Some(f);
             next_solved.next();
@@ -326,20 +367,12 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
             }
             (Some(a), None) => (rotations[a], translations[a]),
             (None, Some(b)) => (rotations[b], translations[b]),
-            (None, None) => unreachable!("a complete frame exists"),
+            // Only when no frame is solved, which the caller rules out: left as they are.
+            (None, None) => continue,
         };
         rotations[f] = q;
         translations[f] = t;
     }
-    Ok(HeadMotion {
-        labels: markers.iter().map(|&m| take.labels[m].clone()).collect(),
-        reference: reference.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect(),
-        units: take.units,
-        rotations,
-        translations,
-        interpolated,
-        rms_residual: if count > 0 { (err / count as f64).sqrt() } else { 0.0 },
-    })
 }
 
 fn to_unit(q: [f32; 4]) -> UnitQuaternion<f64> {
