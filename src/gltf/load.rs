@@ -474,10 +474,8 @@ impl Source {
                 gltf::accessor::sparse::IndexType::U32 => 4,
             };
             let vv = self.view_bytes(&sparse.values().view())?;
+            // check_accessor has made sure both views hold the k indices and values.
             let (io, vo) = (sparse.indices().offset(), sparse.values().offset());
-            if io + k * isize > iv.len() || vo + k * size * n > vv.len() {
-                return Err(self.bad(format!("accessor {}: its sparse data is cut short", a.index())));
-            }
             for s in 0..k {
                 let b = &iv[io + s * isize..];
                 let i = match isize {
