@@ -6,7 +6,7 @@
 use divan::Bencher;
 use orthoblend::build::{build, BuildOptions};
 use orthoblend::gltf::{import, Imported};
-use orthoblend::reconstruct::{self, PropagateOptions};
+use orthoblend::roundtrip::reconstruct::{self, PropagateOptions};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -85,8 +85,8 @@ fn edit_pair() -> &'static (Imported, Imported) {
     P.get_or_init(|| {
         let original = asset(12_000, "roundtrip_12k.glb");
         let imported = import(&original, None).expect("import");
-        let op = orthoblend::edit::Op::parse("offset", "jaw_1=1").expect("op");
-        let (track, _) = orthoblend::edit::edit(&imported, &[op], None).expect("edit");
+        let op = orthoblend::roundtrip::edit::Op::parse("offset", "jaw_1=1").expect("op");
+        let (track, _) = orthoblend::roundtrip::edit::edit(&imported, &[op], None).expect("edit");
         let edited = bench_dir().join("roundtrip_12k_edited.glb");
         orthoblend::gltf::write_weights(&imported, &track, &edited).expect("write");
         (import(&edited, None).expect("import"), imported)

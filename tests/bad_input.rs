@@ -320,9 +320,10 @@ fn mutated_gltf_indices_and_counts_never_panic() {
         *j.pointer_mut(at).unwrap() = serde_json::json!([old + 1, 1u64 << 31, 0, old.saturating_sub(1)][k % 4]);
         std::fs::write(&path, common::glb(&j, &bin)).unwrap();
         let outcome = std::panic::catch_unwind(|| {
-            let _ = orthoblend::gltf::import(&path, None).map(|i| orthoblend::reconstruct::reconstruct(&i, None));
+            let _ = orthoblend::gltf::import(&path, None)
+                .map(|i| orthoblend::roundtrip::reconstruct::reconstruct(&i, None));
             let _ = orthoblend::gltf::Posed::load(&path, None);
-            let _ = orthoblend::diff::diff(&path, &path, 0.0);
+            let _ = orthoblend::roundtrip::diff::diff(&path, &path, 0.0);
             let _ = orthoblend::gltf::inspect(&path);
         });
         assert!(outcome.is_ok(), "a reader panicked with {at} = {}", j.pointer(at).unwrap());

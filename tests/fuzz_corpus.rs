@@ -62,8 +62,8 @@ fn the_mesh_and_edit_targets_reach_a_whole_build_and_edit_from_their_seeds() {
     let path = dir.path().join("tiny.glb");
     std::fs::write(&path, &asset).unwrap();
     let imported = orthoblend::gltf::import(&path, None).unwrap();
-    let op = orthoblend::edit::Op::parse("set", "jaw_1=1.5@0.2..0.8").unwrap();
-    let (track, _) = orthoblend::edit::edit(&imported, &[op], None).unwrap();
+    let op = orthoblend::roundtrip::edit::Op::parse("set", "jaw_1=1.5@0.2..0.8").unwrap();
+    let (track, _) = orthoblend::roundtrip::edit::edit(&imported, &[op], None).unwrap();
     assert_ne!(track.values, imported.weights.values);
 }
 

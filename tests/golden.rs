@@ -281,7 +281,7 @@ fn unit_range_assets_edit_and_reconstruct_in_sigmas() {
         let mut w = vec![0.0; imported.names.len()];
         imported.weights.eval(0.75, &mut w);
         assert!((w[jaw] - 2.0).abs() < 1e-5, "{range}: {}", w[jaw]);
-        takes.push(orthoblend::reconstruct::reconstruct(&imported, None).unwrap().0);
+        takes.push(orthoblend::roundtrip::reconstruct::reconstruct(&imported, None).unwrap().0);
     }
     // Both ranges give the same mocap back, to float precision.
     let (_, max) = common::take_error(&takes[0], &takes[1]);

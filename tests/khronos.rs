@@ -3,7 +3,7 @@
 
 mod common;
 
-use orthoblend::diff::diff;
+use orthoblend::roundtrip::diff::diff;
 
 #[test]
 fn embedded_and_external_buffers_mean_the_same() {

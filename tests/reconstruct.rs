@@ -34,7 +34,7 @@ fn lossless_up_to_truncation(
         orthoblend::gltf::write(&asset, &path).unwrap();
         let imported = orthoblend::gltf::import(&path, None).unwrap();
         assert_eq!(imported.animation, "take");
-        let (rec, report) = orthoblend::reconstruct::reconstruct(&imported, None).unwrap();
+        let (rec, report) = orthoblend::roundtrip::reconstruct::reconstruct(&imported, None).unwrap();
         assert!(report.matching.missing.is_empty() && report.matching.extra.is_empty() && report.head_motion);
         assert_eq!((rec.frames, rec.rate, rec.units), (s.take.frames, s.take.rate, s.take.units));
 
@@ -151,9 +151,9 @@ fn reconstruct_reads_embedded_buffers_and_takes_the_model_from_the_original() {
 fn another_rate_samples_the_same_curves() {
     let golden = common::root().join("tests/golden/build.glb");
     let imported = orthoblend::gltf::import(&golden, None).unwrap();
-    let (full, r) = orthoblend::reconstruct::reconstruct(&imported, None).unwrap();
+    let (full, r) = orthoblend::roundtrip::reconstruct::reconstruct(&imported, None).unwrap();
     assert_eq!((r.frames, r.rate), (240, 120.0));
-    let (half, r) = orthoblend::reconstruct::reconstruct(&imported, Some(60.0)).unwrap();
+    let (half, r) = orthoblend::roundtrip::reconstruct::reconstruct(&imported, Some(60.0)).unwrap();
     // 239 frame intervals at 120 Hz are 119.5 at 60 Hz: 120 frames, each on a key of the asset.
     assert_eq!((r.frames, r.rate, half.rate), (120, 60.0, 60.0));
     let m = full.markers();
@@ -204,9 +204,9 @@ fn the_animation_is_picked_by_name_and_by_default_the_one_that_drives_the_face()
     let default = orthoblend::gltf::import(&path, None).unwrap();
     assert_eq!(default.animation, "take");
     assert_eq!(default.animations, ["idle", "take", "slow"]);
-    let (take, _) = orthoblend::reconstruct::reconstruct(&default, None).unwrap();
+    let (take, _) = orthoblend::roundtrip::reconstruct::reconstruct(&default, None).unwrap();
     let slow = orthoblend::gltf::import(&path, Some("slow")).unwrap();
-    let (slow, _) = orthoblend::reconstruct::reconstruct(&slow, None).unwrap();
+    let (slow, _) = orthoblend::roundtrip::reconstruct::reconstruct(&slow, None).unwrap();
     // At half speed, frame 2f of `slow` is frame f of `take`.
     for f in 0..take.frames / 2 {
         assert_eq!(slow.frame(2 * f), take.frame(f), "frame {f}");

@@ -180,19 +180,23 @@ fn a_vertex_animation_texture_reads_back_as_the_assets_own_positions() {
     let posed = Posed::load(&golden(), None).unwrap();
     for (offsets, max_width) in [(false, 4096), (true, 100)] {
         let out = dir.path().join(format!("vat_{offsets}.exr"));
-        let opts =
-            orthoblend::vat::VatOptions { offsets, normals: true, max_width: Some(max_width), ..Default::default() };
-        let baked = orthoblend::vat::bake(&posed, &opts).unwrap();
-        let files = orthoblend::vat::write(&baked, &out).unwrap();
+        let opts = orthoblend::render::vat::VatOptions {
+            offsets,
+            normals: true,
+            max_width: Some(max_width),
+            ..Default::default()
+        };
+        let baked = orthoblend::render::vat::bake(&posed, &opts).unwrap();
+        let files = orthoblend::render::vat::write(&baked, &out).unwrap();
         assert_eq!(files.len(), 3);
-        let layout: orthoblend::vat::VatLayout =
+        let layout: orthoblend::render::vat::VatLayout =
             serde_json::from_slice(&std::fs::read(dir.path().join(format!("vat_{offsets}.json"))).unwrap()).unwrap();
         assert_eq!(layout.frames, 240);
         assert_eq!(layout.rate, 120.0);
         assert_eq!(layout.vertices, posed.vertices());
         assert_eq!(layout.width, posed.vertices().min(max_width));
         assert_eq!(layout.rows_per_frame, posed.vertices().div_ceil(layout.width));
-        let (w, h, data) = orthoblend::vat::read_exr(&out).unwrap();
+        let (w, h, data) = orthoblend::render::vat::read_exr(&out).unwrap();
         assert_eq!((w, h), (layout.width, layout.height));
         let rest = posed.positions(&posed.default_weights);
         for f in 0..layout.frames {
@@ -206,7 +210,7 @@ fn a_vertex_animation_texture_reads_back_as_the_assets_own_positions() {
             }
         }
         let (_, _, normals) =
-            orthoblend::vat::read_exr(&dir.path().join(format!("vat_{offsets}_normals.exr"))).unwrap();
+            orthoblend::render::vat::read_exr(&dir.path().join(format!("vat_{offsets}_normals.exr"))).unwrap();
         let n = &normals[..3];
         assert!(((n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt() - 1.0).abs() < 1e-5);
     }

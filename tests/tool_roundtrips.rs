@@ -55,7 +55,7 @@ fn gltf_transform_outputs_reconstruct_the_take() {
         let (rms, max) = common::take_error(&reference, &take);
         assert!(max <= max_mm, "{transform}: max {max} mm (rms {rms})");
         // Quantized positions are within 0.1 mm of the originals, so the assets mean the same.
-        let report = orthoblend::diff::diff(&original, &out, 1e-4).unwrap();
+        let report = orthoblend::roundtrip::diff::diff(&original, &out, 1e-4).unwrap();
         let real: Vec<_> = report.differences.iter().filter(|d| !(dropped && d.what == "model")).collect();
         assert_eq!(real.is_empty(), same, "{transform}: {real:#?}");
     }
@@ -96,7 +96,7 @@ fn gltfpack_clamping_of_sigma_weights_is_reported() {
     let imported = orthoblend::gltf::import_with_model(&out, None, Some(model)).unwrap();
     assert!(imported.warnings.iter().any(|w| w.contains("--weights unit")), "{:?}", imported.warnings);
     // And diff says what changed: the weights, not the geometry.
-    let report = orthoblend::diff::diff(&original, &out, 1e-3).unwrap();
+    let report = orthoblend::roundtrip::diff::diff(&original, &out, 1e-3).unwrap();
     assert!(!report.equal);
     assert!(report.differences.iter().any(|d| d.what.contains("face.weights")), "{:#?}", report.differences);
 }
@@ -244,7 +244,7 @@ fn edited_files_stay_valid_whatever_tool_wrote_them() {
             assert_eq!(report["issues"]["numErrors"], 0, "{}: {:#}", out.display(), report["issues"]);
             assert_eq!(report["issues"]["numWarnings"], 0, "{}: {:#}", out.display(), report["issues"]);
             // The edit is there, and only the edit.
-            let d = orthoblend::diff::diff(input, &out, 1e-4).unwrap();
+            let d = orthoblend::roundtrip::diff::diff(input, &out, 1e-4).unwrap();
             let mut what: Vec<&str> = d.differences.iter().map(|x| x.what.as_str()).collect();
             what.sort();
             // glTF-Transform's quantize prunes the model's unreferenced arrays; the edit, given

@@ -27,7 +27,7 @@ pub fn run(a: Args, _ui: &Ui) -> Result<ExitCode> {
             orthoblend::Error::Invalid(format!("tolerance {} is not a non-negative number", a.tolerance)).into()
         );
     }
-    let report = orthoblend::diff::diff(&a.a, &a.b, a.tolerance)?;
+    let report = orthoblend::roundtrip::diff::diff(&a.a, &a.b, a.tolerance)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

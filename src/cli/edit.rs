@@ -4,8 +4,8 @@ use anyhow::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use orthoblend::edit::{self, Op};
 use orthoblend::output::Outputs;
+use orthoblend::roundtrip::edit::{self, Op};
 
 use super::reconstruct::PropagationArgs;
 use super::Ui;

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use orthoblend::mocap::{self, Format};
 use orthoblend::model::Estimator;
-use orthoblend::reconstruct::{self, PropagateOptions};
+use orthoblend::roundtrip::reconstruct::{self, PropagateOptions};
 
 use orthoblend::output::Outputs;
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use orthoblend::gltf::Posed;
-use orthoblend::vat::{self, VatOptions};
+use orthoblend::render::vat::{self, VatOptions};
 
 use orthoblend::output::Outputs;
 

@@ -1,10 +1,12 @@
 //! A small software renderer for the pictures: an RGB canvas with a z-buffer, Gouraud-shaded
 //! Lambert triangles seen from the front (orthographic, +Y up, looking down -Z: the glTF
 //! convention the assets follow), dots, lines and an 8x8 bitmap font (font8x8, public domain)
-//! scaled to legible sizes. No GPU; PNG through the image crate.
+//! scaled to legible sizes. No GPU; PNG through the image crate. [`vat`] bakes the posed
+//! vertices into textures for engines that do not play morph targets.
 
 mod plot;
 mod preview;
+pub mod vat;
 
 pub use plot::{plot, PlotOptions};
 pub use preview::{blendshape_sheet, compare, frame_picture, Caption, PreviewOptions};

@@ -7,13 +7,13 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::edit::{self, EditReport, Op};
 use crate::error::{Error, Result};
 use crate::gltf::{Imported, Interpolation, Posed, Track};
 use crate::mocap::Format;
 use crate::model::Estimator;
 use crate::output::Outputs;
-use crate::reconstruct::{self, PropagateOptions};
+use crate::roundtrip::edit::{self, EditReport, Op};
+use crate::roundtrip::reconstruct::{self, PropagateOptions};
 
 /// How edits propagate: the options of `edit --propagate`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -135,7 +135,7 @@ pub fn take_error(a: &orthoblend::mocap::Take, b: &orthoblend::mocap::Take) -> (
 pub fn reconstruct(path: &std::path::Path, model: Option<&std::path::Path>) -> orthoblend::mocap::Take {
     let model = model.map(|m| orthoblend::gltf::read_model(m).unwrap());
     let imported = orthoblend::gltf::import_with_model(path, None, model).unwrap();
-    orthoblend::reconstruct::reconstruct(&imported, None).unwrap().0
+    orthoblend::roundtrip::reconstruct::reconstruct(&imported, None).unwrap().0
 }
 
 /// A GLB of `json` and binary chunk `bin`.

@@ -113,13 +113,13 @@ pub fn layout(data: &[u8]) {
 fn gltf_entry_points(p: &Path) {
     let _ = gltf::inspect(p);
     if let Ok(imported) = gltf::import(p, None) {
-        let _ = orthoblend::reconstruct::frame_count(&imported, imported.model.model.rate.max(1e-3));
+        let _ = orthoblend::roundtrip::reconstruct::frame_count(&imported, imported.model.model.rate.max(1e-3));
     }
     if let Ok(posed) = Posed::load(p, None) {
         let w = posed.weights_at(0.5);
         let _ = posed.positions(&w);
     }
-    let _ = orthoblend::diff::diff(p, p, 1e-6);
+    let _ = orthoblend::roundtrip::diff::diff(p, p, 1e-6);
 }
 
 pub fn gltf_json(data: &[u8]) {
@@ -182,8 +182,8 @@ pub fn edit_ops(data: &[u8]) {
     let Some((&k, spec)) = data.split_first() else { return };
     let Ok(spec) = std::str::from_utf8(spec) else { return };
     let kind = ["set", "offset", "scale", "key"][k as usize % 4];
-    if let Ok(op) = orthoblend::edit::Op::parse(kind, spec) {
-        let _ = orthoblend::edit::edit(golden(), &[op], None);
+    if let Ok(op) = orthoblend::roundtrip::edit::Op::parse(kind, spec) {
+        let _ = orthoblend::roundtrip::edit::edit(golden(), &[op], None);
     }
 }
 
@@ -311,11 +311,11 @@ pub fn edit(data: &[u8]) {
     let Ok(imported) = gltf::import(&p, None) else { return };
     let ops: Vec<_> = [("set", "*_1=1.5@0.2..0.8"), ("key", "jaw_1@0.5=2"), ("scale", "mouth_*=0.5@..")]
         .iter()
-        .filter_map(|(k, s)| orthoblend::edit::Op::parse(k, s).ok())
+        .filter_map(|(k, s)| orthoblend::roundtrip::edit::Op::parse(k, s).ok())
         .collect();
-    let propagate = orthoblend::reconstruct::PropagateOptions::default();
-    if let Ok((track, _)) = orthoblend::edit::edit(&imported, &ops, Some(&propagate)) {
+    let propagate = orthoblend::roundtrip::reconstruct::PropagateOptions::default();
+    if let Ok((track, _)) = orthoblend::roundtrip::edit::edit(&imported, &ops, Some(&propagate)) {
         let _ = gltf::write_weights(&imported, &track, &scratch_dir().join("edited.glb"));
     }
-    let _ = orthoblend::reconstruct::reconstruct(&imported, None);
+    let _ = orthoblend::roundtrip::reconstruct::reconstruct(&imported, None);
 }

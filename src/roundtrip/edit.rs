@@ -13,7 +13,7 @@ use std::str::FromStr;
 
 use crate::error::{Error, Result};
 use crate::gltf::{Imported, Interpolation, Track};
-use crate::reconstruct::PropagateOptions;
+use crate::roundtrip::reconstruct::PropagateOptions;
 
 /// A time range in seconds; an open end reaches the end of the curve.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
