@@ -1,7 +1,8 @@
 //! What a C3D file holds besides its points: every parameter, the analog samples and the
 //! header's events, kept so that rewriting the file loses nothing the rewrite does not change.
 
-use super::{Group, Param, Params, Processor};
+use super::header::Processor;
+use super::params::{Group, Param, Params};
 
 /// Everything of a C3D file besides its point data, re-encoded for an Intel file.
 #[derive(Debug, Clone)]
