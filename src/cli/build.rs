@@ -5,7 +5,9 @@ use anyhow::Result;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use orthoblend::build::{build, BuildOptions, Deform, Interpolation, Tolerance};
+use orthoblend::asset::Asset;
+use orthoblend::build::{build, BuildOptions, BuildReport, Deform, Interpolation, Tolerance};
+use orthoblend::gltf::WriteReport;
 use orthoblend::layout::Layout;
 use orthoblend::output::Outputs;
 
@@ -122,25 +124,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         [a.mocap.as_path(), a.layout.as_path()].into_iter().chain(mesh.files.iter().map(|p| p.as_path())),
     );
     let bar = ui.progress(2, "building");
-    let interpolation = match a.interpolation {
-        Keys::Linear => Interpolation::Linear,
-        Keys::CatmullRom => Interpolation::CatmullRom(a.tolerance),
-    };
-    let opts = BuildOptions {
-        interpolation,
-        smooth: a.smooth,
-        remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
-        weights: match a.weights {
-            WeightRange::Unit => orthoblend::asset::WeightRange::Unit,
-            WeightRange::Sigma => orthoblend::asset::WeightRange::Sigma,
-        },
-        deform: match a.deform {
-            DeformMethod::Biharmonic => Deform::Biharmonic,
-            DeformMethod::Fpd => Deform::Fpd,
-        },
-        neutral: a.neutral,
-        ..Default::default()
-    };
+    let opts = options(&a);
     let built = super::naming(build(take, &mesh.mesh, &layout, &opts), || {
         format!(
             "building {} from {}, {} and {}",
@@ -171,115 +155,147 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     for w in report.warnings.iter().chain(&written.warnings) {
         ui.note(w);
     }
-    let r = report;
-    let bound = r.markers.iter().filter(|m| m.bound).count();
-    let worst = r.markers.iter().map(|m| m.distance).fold(0.0, f64::max);
     if !ui.quiet {
-        eprintln!(
-            "orthoblend: {} markers on the mesh ({bound} bound, {} placed by registration; farthest {worst:.3} {} from \
-             the surface)",
-            r.markers.len(),
-            r.markers.len() - bound,
-            asset.model.mesh_units,
-        );
-        let placed: Vec<_> = r.markers.iter().filter_map(|m| m.placed.map(|p| (m, p))).collect();
-        if let Some((far, p)) = placed.iter().max_by(|a, b| a.1.distance.total_cmp(&b.1.distance)) {
-            let moved = placed.iter().map(|(_, p)| p.last_move).fold(0.0, f64::max);
-            eprintln!(
-                "orthoblend:   placed markers: {} farthest from the surface after the warp ({:.3} {}); the last \
-                 iteration moved them {moved:.4} at most (per marker in the report)",
-                far.label, p.distance, asset.model.mesh_units
-            );
-        }
-        eprintln!(
-            "orthoblend: capture to mesh: scale {:.5} ({} to {}), capture x, y, z -> mesh {}, {}, {}",
-            r.scale, asset.model.model.units, asset.model.mesh_units, r.axes[0], r.axes[1], r.axes[2]
-        );
-        let units = asset.model.mesh_units;
-        eprintln!(
-            "orthoblend: fitted to the {} {} markers ({}), residual {:.4} {units} RMS, {:.4} at most",
-            r.binding.markers.len(),
-            r.binding.source,
-            orthoblend::mesh::bind::list_labels(&r.binding.markers),
-            r.binding.rms_residual,
-            r.binding.max_residual,
-        );
-        print_transfer(&r.transfer, units);
-        let d = &r.deformation;
-        match (d.radius, d.spacing, d.solved, d.held) {
-            (Some(radius), Some(spacing), Some(solved), Some(held)) => eprintln!(
-                "orthoblend: biharmonic deformation: {solved} vertices solved, {held} held still (farther than \
-                 {radius:.3} {units} from every marker; marker spacing {spacing:.3}), {} parts without markers, \
-                 {:.2} s",
-                d.still_parts.unwrap_or(0),
-                d.seconds
-            ),
-            _ => eprintln!("orthoblend: feature-point deformation (geodesic falloff), {:.2} s", d.seconds),
-        }
-        if d.largest_dropped > 0.0 {
-            eprintln!(
-                "orthoblend: target offsets up to {} um stored as zero (the largest dropped: {:.3} um)",
-                orthoblend::build::ZERO_OFFSET * 1e6,
-                d.largest_dropped * 1e6
-            );
-        }
-        for (part, n) in &d.attached {
-            eprintln!("orthoblend:   part '{part}' ({n} vertices) attached as the layout says");
-        }
-        for (name, explained, rmse) in &r.regions {
-            eprintln!(
-                "orthoblend:   {name:<16} {:>5.1}% of its variance, reconstruction RMSE {rmse:.3} {}",
-                100.0 * explained,
-                asset.model.model.units
-            );
-        }
-        eprintln!(
-            "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {}",
-            r.targets,
-            r.frames,
-            asset.rate,
-            r.filled_samples,
-            if asset.head.is_some() { "animated on node 'head'" } else { "removed" }
-        );
-        if let Some(sm) = &r.smoothing {
-            eprintln!(
-                "orthoblend: smoothing moved the markers {:.3} mm RMS, {:.3} mm at most (noise below the capture's \
-                 own level)",
-                sm.removed_rms_mm, sm.removed_max_mm
-            );
-        }
-        if let Some(k) = &r.keys {
-            let tolerance = match a.tolerance {
-                Tolerance::Millimetres(mm) => format!("{mm} mm"),
-                Tolerance::Sigma(x) => format!("{x} sigma"),
-            };
-            let mut busiest: Vec<&(String, usize)> = k.limited_by.iter().filter(|(_, n)| *n > 0).collect();
-            busiest.sort_by_key(|b| std::cmp::Reverse(b.1));
-            let busiest: Vec<String> = busiest.iter().take(3).map(|(name, n)| format!("{name} {n}")).collect();
-            eprintln!(
-                "orthoblend: {} keys for {} frames (tolerance {tolerance}); the worst marker is {:.3} mm from its \
-                 unreduced position; the curves that need the most keys: {}",
-                k.keys,
-                k.frames,
-                k.worst_marker_mm,
-                busiest.join(", ")
-            );
-        }
-        eprintln!(
-            "orthoblend: wrote {} ({} bytes; morph-target accessors: {} sparse, {} dense, {} zero without data; \
-             {} bytes saved against dense)",
-            a.output.display(),
-            written.bytes,
-            written.sparse_accessors,
-            written.dense_accessors,
-            written.zero_accessors,
-            written.sparse_saved_bytes
-        );
+        print_mesh(report, asset);
+        print_animation(&a, report, asset, &written);
     }
     if let Some(p) = a.preview.as_ref().filter(|_| !ui.quiet) {
         eprintln!("orthoblend: wrote the blendshape contact sheet to {}", p.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The library's build options from the command line's.
+fn options(a: &Args) -> BuildOptions {
+    let interpolation = match a.interpolation {
+        Keys::Linear => Interpolation::Linear,
+        Keys::CatmullRom => Interpolation::CatmullRom(a.tolerance),
+    };
+    BuildOptions {
+        interpolation,
+        smooth: a.smooth,
+        remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
+        weights: match a.weights {
+            WeightRange::Unit => orthoblend::asset::WeightRange::Unit,
+            WeightRange::Sigma => orthoblend::asset::WeightRange::Sigma,
+        },
+        deform: match a.deform {
+            DeformMethod::Biharmonic => Deform::Biharmonic,
+            DeformMethod::Fpd => Deform::Fpd,
+        },
+        neutral: a.neutral,
+        ..Default::default()
+    }
+}
+
+/// How the markers sit on the mesh, how the capture was carried onto it and how it deforms.
+fn print_mesh(r: &BuildReport, asset: &Asset) {
+    let bound = r.markers.iter().filter(|m| m.bound).count();
+    let worst = r.markers.iter().map(|m| m.distance).fold(0.0, f64::max);
+    eprintln!(
+        "orthoblend: {} markers on the mesh ({bound} bound, {} placed by registration; farthest {worst:.3} {} from \
+         the surface)",
+        r.markers.len(),
+        r.markers.len() - bound,
+        asset.model.mesh_units,
+    );
+    let placed: Vec<_> = r.markers.iter().filter_map(|m| m.placed.map(|p| (m, p))).collect();
+    if let Some((far, p)) = placed.iter().max_by(|a, b| a.1.distance.total_cmp(&b.1.distance)) {
+        let moved = placed.iter().map(|(_, p)| p.last_move).fold(0.0, f64::max);
+        eprintln!(
+            "orthoblend:   placed markers: {} farthest from the surface after the warp ({:.3} {}); the last \
+             iteration moved them {moved:.4} at most (per marker in the report)",
+            far.label, p.distance, asset.model.mesh_units
+        );
+    }
+    eprintln!(
+        "orthoblend: capture to mesh: scale {:.5} ({} to {}), capture x, y, z -> mesh {}, {}, {}",
+        r.scale, asset.model.model.units, asset.model.mesh_units, r.axes[0], r.axes[1], r.axes[2]
+    );
+    let units = asset.model.mesh_units;
+    eprintln!(
+        "orthoblend: fitted to the {} {} markers ({}), residual {:.4} {units} RMS, {:.4} at most",
+        r.binding.markers.len(),
+        r.binding.source,
+        orthoblend::mesh::bind::list_labels(&r.binding.markers),
+        r.binding.rms_residual,
+        r.binding.max_residual,
+    );
+    print_transfer(&r.transfer, units);
+    let d = &r.deformation;
+    match (d.radius, d.spacing, d.solved, d.held) {
+        (Some(radius), Some(spacing), Some(solved), Some(held)) => eprintln!(
+            "orthoblend: biharmonic deformation: {solved} vertices solved, {held} held still (farther than \
+             {radius:.3} {units} from every marker; marker spacing {spacing:.3}), {} parts without markers, \
+             {:.2} s",
+            d.still_parts.unwrap_or(0),
+            d.seconds
+        ),
+        _ => eprintln!("orthoblend: feature-point deformation (geodesic falloff), {:.2} s", d.seconds),
+    }
+    if d.largest_dropped > 0.0 {
+        eprintln!(
+            "orthoblend: target offsets up to {} um stored as zero (the largest dropped: {:.3} um)",
+            orthoblend::build::ZERO_OFFSET * 1e6,
+            d.largest_dropped * 1e6
+        );
+    }
+    for (part, n) in &d.attached {
+        eprintln!("orthoblend:   part '{part}' ({n} vertices) attached as the layout says");
+    }
+}
+
+/// The model, the animation and what was written.
+fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteReport) {
+    for (name, explained, rmse) in &r.regions {
+        eprintln!(
+            "orthoblend:   {name:<16} {:>5.1}% of its variance, reconstruction RMSE {rmse:.3} {}",
+            100.0 * explained,
+            asset.model.model.units
+        );
+    }
+    eprintln!(
+        "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {}",
+        r.targets,
+        r.frames,
+        asset.rate,
+        r.filled_samples,
+        if asset.head.is_some() { "animated on node 'head'" } else { "removed" }
+    );
+    if let Some(sm) = &r.smoothing {
+        eprintln!(
+            "orthoblend: smoothing moved the markers {:.3} mm RMS, {:.3} mm at most (noise below the capture's \
+             own level)",
+            sm.removed_rms_mm, sm.removed_max_mm
+        );
+    }
+    if let Some(k) = &r.keys {
+        let tolerance = match a.tolerance {
+            Tolerance::Millimetres(mm) => format!("{mm} mm"),
+            Tolerance::Sigma(x) => format!("{x} sigma"),
+        };
+        let mut busiest: Vec<&(String, usize)> = k.limited_by.iter().filter(|(_, n)| *n > 0).collect();
+        busiest.sort_by_key(|b| std::cmp::Reverse(b.1));
+        let busiest: Vec<String> = busiest.iter().take(3).map(|(name, n)| format!("{name} {n}")).collect();
+        eprintln!(
+            "orthoblend: {} keys for {} frames (tolerance {tolerance}); the worst marker is {:.3} mm from its \
+             unreduced position; the curves that need the most keys: {}",
+            k.keys,
+            k.frames,
+            k.worst_marker_mm,
+            busiest.join(", ")
+        );
+    }
+    eprintln!(
+        "orthoblend: wrote {} ({} bytes; morph-target accessors: {} sparse, {} dense, {} zero without data; \
+         {} bytes saved against dense)",
+        a.output.display(),
+        written.bytes,
+        written.sparse_accessors,
+        written.dense_accessors,
+        written.zero_accessors,
+        written.sparse_saved_bytes
+    );
 }
 
 /// How the capture was carried onto the mesh, for the terminal.

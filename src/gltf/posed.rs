@@ -101,6 +101,150 @@ fn transform(m: &Matrix4<f64>, v: &[f32], w: f64) -> Vec<f32> {
         .collect()
 }
 
+/// Whether every primitive of a mesh is points (the markers), not triangles.
+fn is_points(m: &gltf::Mesh) -> bool {
+    m.primitives().all(|p| p.mode() == gltf::mesh::Mode::Points)
+}
+
+/// The track of `anim`'s channel animating `prop` of node `node`, if it has one.
+fn channel_track(
+    src: &Source,
+    anim: Option<&gltf::Animation>,
+    node: usize,
+    prop: gltf::animation::Property,
+    width: usize,
+) -> Result<Option<Track>> {
+    let Some(a) = anim else { return Ok(None) };
+    let Some(c) = a.channels().find(|c| c.target().node().index() == node && c.target().property() == prop) else {
+        return Ok(None);
+    };
+    super::read::track(src, &c, width).map(Some)
+}
+
+/// The chain of nodes from the root down to the face node's parent, each with its rest
+/// transform and animation; the face node's own transform is applied to the geometry at rest
+/// (a quantizer's dequantization lives there).
+fn chain(src: &Source, node: &gltf::Node, anim: Option<&gltf::Animation>) -> Result<Vec<NodeMotion>> {
+    use gltf::animation::Property as P;
+    let doc = &src.doc;
+    let mut parent = vec![None; doc.nodes().len()];
+    for n in doc.nodes() {
+        for c in n.children() {
+            parent[c.index()] = Some(n.index());
+        }
+    }
+    let mut chain_nodes = Vec::new();
+    let mut p = parent[node.index()];
+    while let Some(i) = p {
+        chain_nodes.push(i);
+        p = parent[i];
+        if chain_nodes.len() > parent.len() {
+            break;
+        }
+    }
+    chain_nodes.reverse();
+    let nodes: Vec<gltf::Node> = doc.nodes().collect();
+    let mut chain = Vec::new();
+    for &i in &chain_nodes {
+        let (t, r, s) = nodes[i].transform().decomposed();
+        chain.push(NodeMotion {
+            translation: Vector3::from(t.map(f64::from)),
+            rotation: UnitQuaternion::from_quaternion(Quaternion::new(
+                r[3] as f64,
+                r[0] as f64,
+                r[1] as f64,
+                r[2] as f64,
+            )),
+            scale: Vector3::from(s.map(f64::from)),
+            t: channel_track(src, anim, i, P::Translation, 3)?,
+            r: channel_track(src, anim, i, P::Rotation, 4)?,
+            s: channel_track(src, anim, i, P::Scale, 3)?,
+        });
+    }
+    Ok(chain)
+}
+
+/// Every triangle primitive of the face, vertices concatenated, in the face node's parent frame.
+struct Geometry {
+    base: Vec<f32>,
+    /// Per target, position deltas.
+    targets: Vec<Vec<f32>>,
+    triangles: Vec<[u32; 3]>,
+}
+
+/// The face's [`Geometry`], with its node's own transform `own` applied.
+fn geometry(src: &Source, face: &gltf::Mesh, own: &Matrix4<f64>, targets: usize) -> Result<Geometry> {
+    let mut base = Vec::new();
+    let mut deltas = vec![Vec::new(); targets];
+    let mut triangles = Vec::new();
+    for prim in face.primitives() {
+        let Some(pos) = prim.get(&gltf::Semantic::Positions) else { continue };
+        let first = (base.len() / 3) as u32;
+        let count = pos.count();
+        base.extend(transform(own, &src.read(&pos)?, 1.0));
+        let mut morphs = prim.morph_targets();
+        for t in deltas.iter_mut() {
+            match morphs.next().and_then(|m| m.positions()) {
+                Some(a) => t.extend(transform(own, &src.read(&a)?, 0.0)),
+                None => t.extend(std::iter::repeat_n(0.0, count * 3)),
+            }
+        }
+        let idx: Vec<u32> = match prim.indices() {
+            Some(a) => src.read(&a)?.into_iter().map(|x| x as u32).collect(),
+            None => (0..count as u32).collect(),
+        };
+        match prim.mode() {
+            gltf::mesh::Mode::Triangles => {
+                for t in idx.chunks_exact(3) {
+                    triangles.push([t[0] + first, t[1] + first, t[2] + first]);
+                }
+            }
+            gltf::mesh::Mode::TriangleStrip => {
+                for k in 2..idx.len() {
+                    let (a, b, c) = (idx[k - 2], idx[k - 1], idx[k]);
+                    let t = if k % 2 == 0 { [a, b, c] } else { [b, a, c] };
+                    triangles.push(t.map(|x| x + first));
+                }
+            }
+            gltf::mesh::Mode::TriangleFan => {
+                for k in 2..idx.len() {
+                    triangles.push([idx[0] + first, idx[k - 1] + first, idx[k] + first]);
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(Geometry { base, targets: deltas, triangles })
+}
+
+/// The markers: a points mesh with the face's target names, in the face node's parent frame.
+fn markers(src: &Source, node: &gltf::Node, own: &Matrix4<f64>, names: &[String]) -> Option<Points> {
+    let doc = &src.doc;
+    doc.meshes().filter(|m| is_points(m) && src.target_names(m) == names).find_map(|m| {
+        let n = doc.nodes().find(|n| n.mesh().is_some_and(|x| x.index() == m.index()))?;
+        let world = src.world_matrices()[n.index()];
+        let face_world = src.world_matrices()[node.index()];
+        let to_face = face_world * own.try_inverse()?;
+        let m_local = to_face.try_inverse()? * world;
+        let prim = m.primitives().next()?;
+        let pos = prim.get(&gltf::Semantic::Positions)?;
+        let base = transform(&m_local, &src.read(&pos).ok()?, 1.0);
+        let targets = prim
+            .morph_targets()
+            .map(|t| t.positions().and_then(|a| src.read(&a).ok()).map(|d| transform(&m_local, &d, 0.0)))
+            .collect::<Option<Vec<_>>>()?;
+        let labels = m
+            .extras()
+            .as_ref()
+            .and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok())
+            .and_then(|v| {
+                v["markerLabels"].as_array().map(|a| a.iter().filter_map(|s| s.as_str().map(String::from)).collect())
+            })
+            .unwrap_or_else(|| (0..pos.count()).map(|i| i.to_string()).collect());
+        Some(Points { labels, base, targets })
+    })
+}
+
 impl Posed {
     /// Loads the face of `path`: the mesh with the most targets (named `face` on a tie), the
     /// animation `animation` (default: the first that drives its weights).
@@ -118,7 +262,6 @@ impl Posed {
     pub fn from_source(src: &Source, animation: Option<&str>) -> Result<Posed> {
         let bad = |msg: String| Error::format(&src.path, Location::File, msg);
         let doc = &src.doc;
-        let is_points = |m: &gltf::Mesh| m.primitives().all(|p| p.mode() == gltf::mesh::Mode::Points);
         let face = doc
             .meshes()
             .filter(|m| !is_points(m))
@@ -129,12 +272,6 @@ impl Posed {
             .nodes()
             .find(|n| n.mesh().is_some_and(|m| m.index() == face.index()))
             .ok_or_else(|| bad("no node shows the face mesh".into()))?;
-        let mut parent = vec![None; doc.nodes().len()];
-        for n in doc.nodes() {
-            for c in n.children() {
-                parent[c.index()] = Some(n.index());
-            }
-        }
         let anim = match animation {
             Some(name) => Some(
                 doc.animations()
@@ -151,90 +288,12 @@ impl Posed {
                 })
                 .or_else(|| doc.animations().next()),
         };
-        let channel_track = |node: usize, prop: gltf::animation::Property, width: usize| -> Result<Option<Track>> {
-            let Some(a) = &anim else { return Ok(None) };
-            let Some(c) = a.channels().find(|c| c.target().node().index() == node && c.target().property() == prop)
-            else {
-                return Ok(None);
-            };
-            super::read::track(src, &c, width).map(Some)
-        };
-        use gltf::animation::Property as P;
-        // The chain from the root down to the face node; the face node's own transform is
-        // applied to the geometry at rest (a quantizer's dequantization lives there).
-        let mut chain_nodes = Vec::new();
-        let mut p = parent[node.index()];
-        while let Some(i) = p {
-            chain_nodes.push(i);
-            p = parent[i];
-            if chain_nodes.len() > parent.len() {
-                break;
-            }
-        }
-        chain_nodes.reverse();
-        let nodes: Vec<gltf::Node> = doc.nodes().collect();
-        let mut chain = Vec::new();
-        for &i in &chain_nodes {
-            let (t, r, s) = nodes[i].transform().decomposed();
-            chain.push(NodeMotion {
-                translation: Vector3::from(t.map(f64::from)),
-                rotation: UnitQuaternion::from_quaternion(Quaternion::new(
-                    r[3] as f64,
-                    r[0] as f64,
-                    r[1] as f64,
-                    r[2] as f64,
-                )),
-                scale: Vector3::from(s.map(f64::from)),
-                t: channel_track(i, P::Translation, 3)?,
-                r: channel_track(i, P::Rotation, 4)?,
-                s: channel_track(i, P::Scale, 3)?,
-            });
-        }
+        let chain = chain(src, &node, anim.as_ref())?;
         let own = {
             let m = node.transform().matrix();
             Matrix4::from_fn(|r, c| m[c][r] as f64)
         };
-        // Geometry: every triangle primitive, vertices concatenated.
-        let mut base = Vec::new();
-        let mut targets = vec![Vec::new(); names.len()];
-        let mut triangles = Vec::new();
-        for prim in face.primitives() {
-            let Some(pos) = prim.get(&gltf::Semantic::Positions) else { continue };
-            let first = (base.len() / 3) as u32;
-            let count = pos.count();
-            base.extend(transform(&own, &src.read(&pos)?, 1.0));
-            let mut morphs = prim.morph_targets();
-            for t in targets.iter_mut() {
-                match morphs.next().and_then(|m| m.positions()) {
-                    Some(a) => t.extend(transform(&own, &src.read(&a)?, 0.0)),
-                    None => t.extend(std::iter::repeat_n(0.0, count * 3)),
-                }
-            }
-            let idx: Vec<u32> = match prim.indices() {
-                Some(a) => src.read(&a)?.into_iter().map(|x| x as u32).collect(),
-                None => (0..count as u32).collect(),
-            };
-            match prim.mode() {
-                gltf::mesh::Mode::Triangles => {
-                    for t in idx.chunks_exact(3) {
-                        triangles.push([t[0] + first, t[1] + first, t[2] + first]);
-                    }
-                }
-                gltf::mesh::Mode::TriangleStrip => {
-                    for k in 2..idx.len() {
-                        let (a, b, c) = (idx[k - 2], idx[k - 1], idx[k]);
-                        let t = if k % 2 == 0 { [a, b, c] } else { [b, a, c] };
-                        triangles.push(t.map(|x| x + first));
-                    }
-                }
-                gltf::mesh::Mode::TriangleFan => {
-                    for k in 2..idx.len() {
-                        triangles.push([idx[0] + first, idx[k - 1] + first, idx[k] + first]);
-                    }
-                }
-                _ => {}
-            }
-        }
+        let Geometry { base, targets, triangles } = geometry(src, &face, &own, names.len())?;
         if triangles.iter().flatten().any(|&i| i as usize >= base.len() / 3) {
             return Err(bad("a triangle index is past the face's vertices".into()));
         }
@@ -242,34 +301,14 @@ impl Posed {
             let w: Vec<f32> = face.weights().map(|w| w.to_vec()).unwrap_or_default();
             (0..names.len()).map(|i| w.get(i).copied().unwrap_or(0.0)).collect()
         };
-        // Markers: a points mesh with the same target names.
-        let markers = doc.meshes().filter(|m| is_points(m) && src.target_names(m) == names).find_map(|m| {
-            let n = doc.nodes().find(|n| n.mesh().is_some_and(|x| x.index() == m.index()))?;
-            let world = src.world_matrices()[n.index()];
-            let face_world = src.world_matrices()[node.index()];
-            // Into the face node's parent frame, like the face.
-            let to_face = face_world * own.try_inverse()?;
-            let m_local = to_face.try_inverse()? * world;
-            let prim = m.primitives().next()?;
-            let pos = prim.get(&gltf::Semantic::Positions)?;
-            let base = transform(&m_local, &src.read(&pos).ok()?, 1.0);
-            let targets = prim
-                .morph_targets()
-                .map(|t| t.positions().and_then(|a| src.read(&a).ok()).map(|d| transform(&m_local, &d, 0.0)))
-                .collect::<Option<Vec<_>>>()?;
-            let labels = m
-                .extras()
-                .as_ref()
-                .and_then(|x| serde_json::from_str::<serde_json::Value>(x.get()).ok())
-                .and_then(|v| {
-                    v["markerLabels"]
-                        .as_array()
-                        .map(|a| a.iter().filter_map(|s| s.as_str().map(String::from)).collect())
-                })
-                .unwrap_or_else(|| (0..pos.count()).map(|i| i.to_string()).collect());
-            Some(Points { labels, base, targets })
-        });
-        let weights = channel_track(node.index(), P::MorphTargetWeights, names.len())?;
+        let markers = markers(src, &node, &own, &names);
+        let weights = channel_track(
+            src,
+            anim.as_ref(),
+            node.index(),
+            gltf::animation::Property::MorphTargetWeights,
+            names.len(),
+        )?;
         let model = super::model::read(src).ok();
         let unit_ranges = model.as_ref().map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&names));
         let mut first: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();

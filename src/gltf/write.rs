@@ -280,145 +280,10 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
     let mut b = Bin { data: Vec::new(), root: json::Root::default(), saved: 0 };
     b.root.asset =
         json::Asset { generator: Some(format!("orthoblend {}", env!("CARGO_PKG_VERSION"))), ..Default::default() };
-    let targets = asset.names.len();
-
-    // Materials, with their base colour textures embedded (a texture that cannot be read is left
-    // out, with a warning).
     let mut warnings = Vec::new();
-    let mut sampler = None;
-    for m in &asset.materials {
-        let texture = m.texture.as_ref().and_then(|t| {
-            let mime = match t.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
-                Some("png") => "image/png",
-                Some("jpg" | "jpeg") => "image/jpeg",
-                _ => {
-                    warnings.push(format!("texture {} is not PNG or JPEG; left out", t.display()));
-                    return None;
-                }
-            };
-            let bytes = match std::fs::read(t) {
-                Ok(b) => b,
-                Err(e) => {
-                    warnings.push(format!("texture {}: {e}; left out", t.display()));
-                    return None;
-                }
-            };
-            let view = b.view(&bytes, None);
-            let image = b.root.push(json::Image {
-                buffer_view: Some(view),
-                mime_type: Some(json::image::MimeType(mime.into())),
-                name: t.file_name().map(|n| n.to_string_lossy().into_owned()),
-                uri: None,
-                extensions: None,
-                extras: None,
-            });
-            let s = *sampler.get_or_insert_with(|| {
-                b.root.push(json::texture::Sampler {
-                    mag_filter: Some(Valid(json::texture::MagFilter::Linear)),
-                    min_filter: Some(Valid(json::texture::MinFilter::LinearMipmapLinear)),
-                    name: None,
-                    wrap_s: Valid(json::texture::WrappingMode::Repeat),
-                    wrap_t: Valid(json::texture::WrappingMode::Repeat),
-                    extensions: None,
-                    extras: None,
-                })
-            });
-            let tex = b.root.push(json::Texture {
-                name: None,
-                sampler: Some(s),
-                source: image,
-                extensions: None,
-                extras: None,
-            });
-            Some(json::texture::Info { index: tex, tex_coord: 0, extensions: None, extras: None })
-        });
-        b.root.push(json::Material {
-            name: Some(m.name.clone()),
-            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
-                base_color_factor: json::material::PbrBaseColorFactor(m.base_color),
-                base_color_texture: texture,
-                metallic_factor: json::material::StrengthFactor(0.0),
-                roughness_factor: json::material::StrengthFactor(0.8),
-                ..Default::default()
-            },
-            ..Default::default()
-        });
-    }
-
-    // Face primitives; every primitive carries every target.
-    let mut prims = Vec::new();
-    let (mut sparse, mut dense, mut zero) = (0usize, 0usize, 0usize);
-    for p in &asset.primitives {
-        let mut attributes = BTreeMap::new();
-        attributes.insert(
-            Valid(json::mesh::Semantic::Positions),
-            b.floats(&p.positions, 3, true, Some(json::buffer::Target::ArrayBuffer)),
-        );
-        attributes.insert(
-            Valid(json::mesh::Semantic::Normals),
-            b.floats(&p.normals, 3, false, Some(json::buffer::Target::ArrayBuffer)),
-        );
-        if let Some(uv) = &p.uvs {
-            attributes.insert(
-                Valid(json::mesh::Semantic::TexCoords(0)),
-                b.floats(uv, 2, false, Some(json::buffer::Target::ArrayBuffer)),
-            );
-        }
-        let obj: Vec<f32> = p.obj_vertex.iter().map(|&v| v as f32).collect();
-        attributes.insert(
-            Valid(json::mesh::Semantic::Extras("OBJ_VERTEX".into())),
-            b.floats(&obj, 1, false, Some(json::buffer::Target::ArrayBuffer)),
-        );
-        let indices = b.indices(&p.indices);
-        let mut morphs = Vec::with_capacity(targets);
-        for t in 0..targets {
-            let gather = |src: &[f32]| -> Vec<f32> {
-                p.obj_vertex.iter().flat_map(|&v| src[v as usize * 3..v as usize * 3 + 3].iter().copied()).collect()
-            };
-            let (pos, sp) = b.deltas(&gather(&asset.target_positions[t]), true);
-            let (nrm, sn) = b.deltas(&gather(&asset.target_normals[t]), false);
-            for d in [sp, sn] {
-                match d {
-                    Delta::Zero => zero += 1,
-                    Delta::Sparse => sparse += 1,
-                    Delta::Dense => dense += 1,
-                }
-            }
-            morphs.push(json::mesh::MorphTarget { positions: Some(pos), normals: Some(nrm), tangents: None });
-        }
-        let material = p.material.map(|m| json::Index::new(m as u32));
-        prims.push(primitive(attributes, Some(indices), material, json::mesh::Mode::Triangles, morphs));
-    }
-    let names_extra = raw(&serde_json::json!({ "targetNames": asset.names }))?;
-    let face_mesh = b.root.push(json::Mesh {
-        extensions: None,
-        extras: Some(names_extra.clone()),
-        name: Some("face".into()),
-        primitives: prims,
-        weights: Some(asset.default_weights.clone()),
-    });
-
-    // Marker points with the raw eigenvectors as targets.
-    let mut attributes = BTreeMap::new();
-    attributes.insert(
-        Valid(json::mesh::Semantic::Positions),
-        b.floats(&asset.marker_positions, 3, true, Some(json::buffer::Target::ArrayBuffer)),
-    );
-    let morphs = (0..targets)
-        .map(|t| json::mesh::MorphTarget {
-            positions: Some(b.floats(&asset.marker_targets[t], 3, true, Some(json::buffer::Target::ArrayBuffer))),
-            normals: None,
-            tangents: None,
-        })
-        .collect();
-    let marker_mesh = b.root.push(json::Mesh {
-        extensions: None,
-        extras: Some(raw(&serde_json::json!({ "targetNames": asset.names, "markerLabels": asset.marker_labels }))?),
-        name: Some("markers".into()),
-        primitives: vec![primitive(attributes, None, None, json::mesh::Mode::Points, morphs)],
-        weights: Some(asset.default_weights.clone()),
-    });
-
+    b.materials(asset, &mut warnings);
+    let (face_mesh, [sparse, dense, zero]) = b.face_mesh(asset)?;
+    let marker_mesh = b.marker_mesh(asset)?;
     let face = b.root.push(json::Node { name: Some("face".into()), mesh: Some(face_mesh), ..Default::default() });
     let markers =
         b.root.push(json::Node { name: Some("markers".into()), mesh: Some(marker_mesh), ..Default::default() });
@@ -430,76 +295,8 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
     let scene =
         b.root.push(json::Scene { extensions: None, extras: None, name: Some("scene".into()), nodes: vec![head] });
     b.root.scene = Some(scene);
-
-    // Animation: weights of both meshes on one LINEAR sampler at the capture rate; head TRS.
-    let frames = asset.weights.frames;
-    if frames > 0 {
-        let times: Vec<f32> = (0..frames).map(|f| (f as f64 / asset.rate) as f32).collect();
-        let input = b.floats(&times, 1, true, None);
-        let weights_sampler = match &asset.curve {
-            None => json::animation::Sampler {
-                extensions: None,
-                extras: None,
-                input,
-                interpolation: Valid(json::animation::Interpolation::Linear),
-                output: b.floats(&asset.weights.values, 1, false, None),
-            },
-            Some(curve) => {
-                let keys = curve.to_cubic_spline();
-                json::animation::Sampler {
-                    extensions: None,
-                    extras: None,
-                    input: b.floats(&keys.times, 1, true, None),
-                    interpolation: Valid(json::animation::Interpolation::CubicSpline),
-                    output: b.floats(&keys.data, 1, false, None),
-                }
-            }
-        };
-        let mut samplers = vec![weights_sampler];
-        let channel =
-            |sampler: u32, node: json::Index<json::Node>, path: json::animation::Property| json::animation::Channel {
-                sampler: json::Index::new(sampler),
-                target: json::animation::Target { extensions: None, extras: None, node, path: Valid(path) },
-                extensions: None,
-                extras: None,
-            };
-        let mut channels = vec![
-            channel(0, face, json::animation::Property::MorphTargetWeights),
-            channel(0, markers, json::animation::Property::MorphTargetWeights),
-        ];
-        if let Some(h) = &asset.head {
-            let r: Vec<f32> = h.rotations.iter().flatten().copied().collect();
-            let t: Vec<f32> = h.translations.iter().flatten().copied().collect();
-            for (data, n, path) in
-                [(&r, 4, json::animation::Property::Rotation), (&t, 3, json::animation::Property::Translation)]
-            {
-                let output = b.floats(data, n, false, None);
-                samplers.push(json::animation::Sampler {
-                    extensions: None,
-                    extras: None,
-                    input,
-                    interpolation: Valid(json::animation::Interpolation::Linear),
-                    output,
-                });
-                channels.push(channel(samplers.len() as u32 - 1, head, path));
-            }
-        }
-        b.root.push(json::Animation { extensions: None, extras: None, channels, name: Some("take".into()), samplers });
-    }
-    // The model: metadata in the JSON, its arrays as exact f64 in a named buffer view (8-aligned).
-    let packed = super::model::pack(&asset.model)?;
-    if !packed.bytes.is_empty() {
-        while !b.data.len().is_multiple_of(8) {
-            b.data.push(0);
-        }
-        let view = b.view(&packed.bytes, None);
-        b.u32_scalars(view, packed.bytes.len() / 4, Some(super::model::ACCESSOR_NAME.into()));
-    }
-    let extras = packed.extras();
-    let model_json_bytes = serde_json::to_vec(&extras).map_or(0, |v| v.len()) as u64;
-    let model_binary_bytes = packed.bytes.len() as u64;
-    b.root.extras = Some(raw(&serde_json::json!({ "orthoblend": extras }))?);
-
+    b.animation(asset, face, markers, head);
+    let (model_json_bytes, model_binary_bytes) = b.model(asset)?;
     while !b.data.len().is_multiple_of(4) {
         b.data.push(0);
     }
@@ -523,6 +320,260 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
         warnings,
     };
     Ok((text, b.data, report))
+}
+
+/// The parts of the asset, each added to the document and its buffer.
+impl Bin {
+    /// Materials, with their base colour textures embedded (a texture that cannot be read is
+    /// left out, with a warning).
+    fn materials(&mut self, asset: &Asset, warnings: &mut Vec<String>) {
+        let mut sampler = None;
+        for m in &asset.materials {
+            let texture = m.texture.as_ref().and_then(|t| self.texture(t, &mut sampler, warnings));
+            self.root.push(json::Material {
+                name: Some(m.name.clone()),
+                pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                    base_color_factor: json::material::PbrBaseColorFactor(m.base_color),
+                    base_color_texture: texture,
+                    metallic_factor: json::material::StrengthFactor(0.0),
+                    roughness_factor: json::material::StrengthFactor(0.8),
+                    ..Default::default()
+                },
+                ..Default::default()
+            });
+        }
+    }
+
+    /// One embedded PNG or JPEG texture, with the sampler every texture shares.
+    fn texture(
+        &mut self,
+        t: &Path,
+        sampler: &mut Option<json::Index<json::texture::Sampler>>,
+        warnings: &mut Vec<String>,
+    ) -> Option<json::texture::Info> {
+        let mime = match t.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
+            Some("png") => "image/png",
+            Some("jpg" | "jpeg") => "image/jpeg",
+            _ => {
+                warnings.push(format!("texture {} is not PNG or JPEG; left out", t.display()));
+                return None;
+            }
+        };
+        let bytes = match std::fs::read(t) {
+            Ok(b) => b,
+            Err(e) => {
+                warnings.push(format!("texture {}: {e}; left out", t.display()));
+                return None;
+            }
+        };
+        let view = self.view(&bytes, None);
+        let image = self.root.push(json::Image {
+            buffer_view: Some(view),
+            mime_type: Some(json::image::MimeType(mime.into())),
+            name: t.file_name().map(|n| n.to_string_lossy().into_owned()),
+            uri: None,
+            extensions: None,
+            extras: None,
+        });
+        let s = match *sampler {
+            Some(s) => s,
+            None => *sampler.insert(self.root.push(json::texture::Sampler {
+                mag_filter: Some(Valid(json::texture::MagFilter::Linear)),
+                min_filter: Some(Valid(json::texture::MinFilter::LinearMipmapLinear)),
+                name: None,
+                wrap_s: Valid(json::texture::WrappingMode::Repeat),
+                wrap_t: Valid(json::texture::WrappingMode::Repeat),
+                extensions: None,
+                extras: None,
+            })),
+        };
+        let tex = self.root.push(json::Texture {
+            name: None,
+            sampler: Some(s),
+            source: image,
+            extensions: None,
+            extras: None,
+        });
+        Some(json::texture::Info { index: tex, tex_coord: 0, extensions: None, extras: None })
+    }
+
+    /// The face: its primitives, every one carrying every target. Returns the mesh and how many
+    /// target accessors are sparse, dense and all zero.
+    fn face_mesh(&mut self, asset: &Asset) -> Result<(json::Index<json::Mesh>, [usize; 3])> {
+        let targets = asset.names.len();
+        let mut prims = Vec::new();
+        let (mut sparse, mut dense, mut zero) = (0usize, 0usize, 0usize);
+        for p in &asset.primitives {
+            let mut attributes = BTreeMap::new();
+            attributes.insert(
+                Valid(json::mesh::Semantic::Positions),
+                self.floats(&p.positions, 3, true, Some(json::buffer::Target::ArrayBuffer)),
+            );
+            attributes.insert(
+                Valid(json::mesh::Semantic::Normals),
+                self.floats(&p.normals, 3, false, Some(json::buffer::Target::ArrayBuffer)),
+            );
+            if let Some(uv) = &p.uvs {
+                attributes.insert(
+                    Valid(json::mesh::Semantic::TexCoords(0)),
+                    self.floats(uv, 2, false, Some(json::buffer::Target::ArrayBuffer)),
+                );
+            }
+            let obj: Vec<f32> = p.obj_vertex.iter().map(|&v| v as f32).collect();
+            attributes.insert(
+                Valid(json::mesh::Semantic::Extras("OBJ_VERTEX".into())),
+                self.floats(&obj, 1, false, Some(json::buffer::Target::ArrayBuffer)),
+            );
+            let indices = self.indices(&p.indices);
+            let mut morphs = Vec::with_capacity(targets);
+            for t in 0..targets {
+                let gather = |src: &[f32]| -> Vec<f32> {
+                    p.obj_vertex.iter().flat_map(|&v| src[v as usize * 3..v as usize * 3 + 3].iter().copied()).collect()
+                };
+                let (pos, sp) = self.deltas(&gather(&asset.target_positions[t]), true);
+                let (nrm, sn) = self.deltas(&gather(&asset.target_normals[t]), false);
+                for d in [sp, sn] {
+                    match d {
+                        Delta::Zero => zero += 1,
+                        Delta::Sparse => sparse += 1,
+                        Delta::Dense => dense += 1,
+                    }
+                }
+                morphs.push(json::mesh::MorphTarget { positions: Some(pos), normals: Some(nrm), tangents: None });
+            }
+            let material = p.material.map(|m| json::Index::new(m as u32));
+            prims.push(primitive(attributes, Some(indices), material, json::mesh::Mode::Triangles, morphs));
+        }
+        let names_extra = raw(&serde_json::json!({ "targetNames": asset.names }))?;
+        let face_mesh = self.root.push(json::Mesh {
+            extensions: None,
+            extras: Some(names_extra),
+            name: Some("face".into()),
+            primitives: prims,
+            weights: Some(asset.default_weights.clone()),
+        });
+        Ok((face_mesh, [sparse, dense, zero]))
+    }
+
+    /// The marker points, with the raw eigenvectors as targets.
+    fn marker_mesh(&mut self, asset: &Asset) -> Result<json::Index<json::Mesh>> {
+        let targets = asset.names.len();
+        let mut attributes = BTreeMap::new();
+        attributes.insert(
+            Valid(json::mesh::Semantic::Positions),
+            self.floats(&asset.marker_positions, 3, true, Some(json::buffer::Target::ArrayBuffer)),
+        );
+        let morphs = (0..targets)
+            .map(|t| json::mesh::MorphTarget {
+                positions: Some(self.floats(
+                    &asset.marker_targets[t],
+                    3,
+                    true,
+                    Some(json::buffer::Target::ArrayBuffer),
+                )),
+                normals: None,
+                tangents: None,
+            })
+            .collect();
+        let marker_mesh = self.root.push(json::Mesh {
+            extensions: None,
+            extras: Some(raw(&serde_json::json!({ "targetNames": asset.names, "markerLabels": asset.marker_labels }))?),
+            name: Some("markers".into()),
+            primitives: vec![primitive(attributes, None, None, json::mesh::Mode::Points, morphs)],
+            weights: Some(asset.default_weights.clone()),
+        });
+        Ok(marker_mesh)
+    }
+
+    /// The take: weights of both meshes on one sampler (LINEAR at the capture rate, or the
+    /// asset's cubic-spline keys); head rotation and translation on the `head` node.
+    fn animation(
+        &mut self,
+        asset: &Asset,
+        face: json::Index<json::Node>,
+        markers: json::Index<json::Node>,
+        head: json::Index<json::Node>,
+    ) {
+        let frames = asset.weights.frames;
+        if frames > 0 {
+            let times: Vec<f32> = (0..frames).map(|f| (f as f64 / asset.rate) as f32).collect();
+            let input = self.floats(&times, 1, true, None);
+            let weights_sampler = match &asset.curve {
+                None => json::animation::Sampler {
+                    extensions: None,
+                    extras: None,
+                    input,
+                    interpolation: Valid(json::animation::Interpolation::Linear),
+                    output: self.floats(&asset.weights.values, 1, false, None),
+                },
+                Some(curve) => {
+                    let keys = curve.to_cubic_spline();
+                    json::animation::Sampler {
+                        extensions: None,
+                        extras: None,
+                        input: self.floats(&keys.times, 1, true, None),
+                        interpolation: Valid(json::animation::Interpolation::CubicSpline),
+                        output: self.floats(&keys.data, 1, false, None),
+                    }
+                }
+            };
+            let mut samplers = vec![weights_sampler];
+            let channel = |sampler: u32, node: json::Index<json::Node>, path: json::animation::Property| {
+                json::animation::Channel {
+                    sampler: json::Index::new(sampler),
+                    target: json::animation::Target { extensions: None, extras: None, node, path: Valid(path) },
+                    extensions: None,
+                    extras: None,
+                }
+            };
+            let mut channels = vec![
+                channel(0, face, json::animation::Property::MorphTargetWeights),
+                channel(0, markers, json::animation::Property::MorphTargetWeights),
+            ];
+            if let Some(h) = &asset.head {
+                let r: Vec<f32> = h.rotations.iter().flatten().copied().collect();
+                let t: Vec<f32> = h.translations.iter().flatten().copied().collect();
+                for (data, n, path) in
+                    [(&r, 4, json::animation::Property::Rotation), (&t, 3, json::animation::Property::Translation)]
+                {
+                    let output = self.floats(data, n, false, None);
+                    samplers.push(json::animation::Sampler {
+                        extensions: None,
+                        extras: None,
+                        input,
+                        interpolation: Valid(json::animation::Interpolation::Linear),
+                        output,
+                    });
+                    channels.push(channel(samplers.len() as u32 - 1, head, path));
+                }
+            }
+            self.root.push(json::Animation {
+                extensions: None,
+                extras: None,
+                channels,
+                name: Some("take".into()),
+                samplers,
+            });
+        }
+    }
+
+    /// The model: metadata in the JSON, its arrays as exact f64 in a named buffer view
+    /// (8-aligned). Returns the bytes of each.
+    fn model(&mut self, asset: &Asset) -> Result<(u64, u64)> {
+        let packed = super::model::pack(&asset.model)?;
+        if !packed.bytes.is_empty() {
+            while !self.data.len().is_multiple_of(8) {
+                self.data.push(0);
+            }
+            let view = self.view(&packed.bytes, None);
+            self.u32_scalars(view, packed.bytes.len() / 4, Some(super::model::ACCESSOR_NAME.into()));
+        }
+        let extras = packed.extras();
+        let model_json_bytes = serde_json::to_vec(&extras).map_or(0, |v| v.len()) as u64;
+        let model_binary_bytes = packed.bytes.len() as u64;
+        self.root.extras = Some(raw(&serde_json::json!({ "orthoblend": extras }))?);
+        Ok((model_json_bytes, model_binary_bytes))
+    }
 }
 
 /// Writes glTF JSON and its one binary buffer: a GLB when `path` ends in `.glb`, else the JSON

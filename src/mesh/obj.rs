@@ -151,117 +151,12 @@ pub fn read(path: &Path) -> Result<ObjRead> {
         return Err(Error::format(path, Location::File, "file is empty"));
     }
     let text = String::from_utf8_lossy(&bytes);
-    let mut mesh = Mesh::default();
-    let mut warnings = Vec::new();
-    let mut current: Option<usize> = None;
-    // Indices into `mesh.names` of the current object and groups.
-    let (mut object, mut groups): (Option<usize>, Vec<usize>) = (None, Vec::new());
-    fn name_index(mesh: &mut Mesh, name: &str) -> usize {
-        match mesh.names.iter().position(|n| n.name == name) {
-            Some(i) => i,
-            None => {
-                mesh.names.push(Named { name: name.to_string(), vertices: Vec::new() });
-                mesh.names.len() - 1
-            }
-        }
-    }
-    let mut libraries: Vec<PathBuf> = Vec::new();
+    let mut r =
+        Reader { path, mesh: Mesh::default(), current: None, object: None, groups: Vec::new(), libraries: Vec::new() };
     for (i, raw) in text.lines().enumerate() {
-        let ln = i + 1;
-        let line = raw.split('#').next().unwrap_or("").trim();
-        let mut parts = line.split_whitespace();
-        let Some(tag) = parts.next() else { continue };
-        let nums = |parts: std::str::SplitWhitespace, n: usize| -> Result<Vec<f32>> {
-            let v: Vec<f32> =
-                parts.take(n).map(|p| p.parse::<f32>()).collect::<std::result::Result<_, _>>().map_err(|_| {
-                    Error::format(path, Location::Line(ln), format!("expected {n} numbers after '{tag}'"))
-                })?;
-            if v.len() < n.min(2) || v.iter().any(|x| !x.is_finite()) {
-                return Err(Error::format(
-                    path,
-                    Location::Line(ln),
-                    format!("expected {n} finite numbers after '{tag}'"),
-                ));
-            }
-            Ok(v)
-        };
-        match tag {
-            "v" => {
-                let v = nums(parts, 3)?;
-                if v.len() < 3 {
-                    return Err(Error::format(path, Location::Line(ln), "a vertex needs x, y and z"));
-                }
-                mesh.positions.extend_from_slice(&v[..3]);
-            }
-            "vt" => {
-                let v = nums(parts, 2)?;
-                mesh.uvs.extend_from_slice(&[v[0], *v.get(1).unwrap_or(&0.0)]);
-            }
-            "vn" => {
-                let v = nums(parts, 3)?;
-                if v.len() < 3 {
-                    return Err(Error::format(path, Location::Line(ln), "a normal needs x, y and z"));
-                }
-                mesh.normals.extend_from_slice(&v[..3]);
-            }
-            "f" => {
-                let (nv, nt, nn) = (mesh.positions.len() / 3, mesh.uvs.len() / 2, mesh.normals.len() / 3);
-                let mut poly = Vec::new();
-                for c in parts {
-                    let mut f = c.split('/');
-                    let v = index(path, ln, f.next().unwrap_or(""), nv, "vertex")?;
-                    let vt = match f.next() {
-                        Some(s) if !s.is_empty() => index(path, ln, s, nt, "texture coordinate")?,
-                        _ => u32::MAX,
-                    };
-                    let vn = match f.next() {
-                        Some(s) if !s.is_empty() => index(path, ln, s, nn, "normal")?,
-                        _ => u32::MAX,
-                    };
-                    poly.push(Corner { v, vt, vn });
-                }
-                if poly.len() < 3 {
-                    return Err(Error::format(
-                        path,
-                        Location::Line(ln),
-                        format!("a face needs at least 3 corners, this one has {}", poly.len()),
-                    ));
-                }
-                let g = *current.get_or_insert_with(|| {
-                    mesh.groups.push(Group { material: None, corners: Vec::new() });
-                    mesh.groups.len() - 1
-                });
-                for k in 1..poly.len() - 1 {
-                    mesh.groups[g].corners.extend_from_slice(&[poly[0], poly[k], poly[k + 1]]);
-                }
-                for &n in object.iter().chain(&groups) {
-                    mesh.names[n].vertices.extend(poly.iter().map(|c| c.v));
-                }
-            }
-            "usemtl" => {
-                let name = line["usemtl".len()..].trim().to_string();
-                current = Some(match mesh.groups.iter().position(|g| g.material.as_deref() == Some(&name)) {
-                    Some(g) => g,
-                    None => {
-                        mesh.groups.push(Group { material: Some(name), corners: Vec::new() });
-                        mesh.groups.len() - 1
-                    }
-                });
-            }
-            "o" => {
-                let name = line[1..].trim();
-                object = (!name.is_empty()).then(|| name_index(&mut mesh, name));
-            }
-            "g" => {
-                groups = line[1..].split_whitespace().map(|n| name_index(&mut mesh, n)).collect();
-            }
-            "mtllib" => {
-                let dir = path.parent().unwrap_or(Path::new("."));
-                libraries.extend(line["mtllib".len()..].split_whitespace().map(|f| dir.join(f)));
-            }
-            _ => {}
-        }
+        r.line(i + 1, raw.split('#').next().unwrap_or("").trim())?;
     }
+    let Reader { mut mesh, libraries, .. } = r;
     if mesh.positions.is_empty() {
         return Err(Error::format(path, Location::File, "no vertices ('v' lines): not an OBJ mesh"));
     }
@@ -270,6 +165,7 @@ pub fn read(path: &Path) -> Result<ObjRead> {
         n.vertices.sort_unstable();
         n.vertices.dedup();
     }
+    let mut warnings = Vec::new();
     let mut files = vec![path.to_path_buf()];
     for lib in libraries {
         match read_mtl(&lib) {
@@ -290,4 +186,134 @@ pub fn read(path: &Path) -> Result<ObjRead> {
     }
     files.extend(mesh.materials.iter().filter_map(|m| m.texture.clone()));
     Ok(ObjRead { mesh, warnings, files })
+}
+
+/// The state of reading an OBJ file line by line.
+struct Reader<'a> {
+    path: &'a Path,
+    mesh: Mesh,
+    /// The group of the current material.
+    current: Option<usize>,
+    /// Indices into `mesh.names` of the current object and groups.
+    object: Option<usize>,
+    groups: Vec<usize>,
+    /// Material libraries named by `mtllib`.
+    libraries: Vec<PathBuf>,
+}
+
+impl Reader<'_> {
+    /// Reads line `ln`, its comment removed.
+    fn line(&mut self, ln: usize, line: &str) -> Result<()> {
+        let mut parts = line.split_whitespace();
+        let Some(tag) = parts.next() else { return Ok(()) };
+        let bad = |msg: &str| Error::format(self.path, Location::Line(ln), msg);
+        match tag {
+            "v" => {
+                let v = numbers(self.path, ln, tag, parts, 3)?;
+                if v.len() < 3 {
+                    return Err(bad("a vertex needs x, y and z"));
+                }
+                self.mesh.positions.extend_from_slice(&v[..3]);
+            }
+            "vt" => {
+                let v = numbers(self.path, ln, tag, parts, 2)?;
+                self.mesh.uvs.extend_from_slice(&[v[0], *v.get(1).unwrap_or(&0.0)]);
+            }
+            "vn" => {
+                let v = numbers(self.path, ln, tag, parts, 3)?;
+                if v.len() < 3 {
+                    return Err(bad("a normal needs x, y and z"));
+                }
+                self.mesh.normals.extend_from_slice(&v[..3]);
+            }
+            "f" => self.face(ln, parts)?,
+            "usemtl" => {
+                let name = line["usemtl".len()..].trim().to_string();
+                let groups = &mut self.mesh.groups;
+                self.current = Some(match groups.iter().position(|g| g.material.as_deref() == Some(&name)) {
+                    Some(g) => g,
+                    None => {
+                        groups.push(Group { material: Some(name), corners: Vec::new() });
+                        groups.len() - 1
+                    }
+                });
+            }
+            "o" => {
+                let name = line[1..].trim();
+                self.object = (!name.is_empty()).then(|| self.name_index(name));
+            }
+            "g" => {
+                self.groups = line[1..].split_whitespace().map(|n| self.name_index(n)).collect();
+            }
+            "mtllib" => {
+                let dir = self.path.parent().unwrap_or(Path::new("."));
+                self.libraries.extend(line["mtllib".len()..].split_whitespace().map(|f| dir.join(f)));
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// A face: its corners, fanned into triangles of the current material's group.
+    fn face(&mut self, ln: usize, parts: std::str::SplitWhitespace) -> Result<()> {
+        let (path, mesh) = (self.path, &mut self.mesh);
+        let (nv, nt, nn) = (mesh.positions.len() / 3, mesh.uvs.len() / 2, mesh.normals.len() / 3);
+        let mut poly = Vec::new();
+        for c in parts {
+            let mut f = c.split('/');
+            let v = index(path, ln, f.next().unwrap_or(""), nv, "vertex")?;
+            let vt = match f.next() {
+                Some(s) if !s.is_empty() => index(path, ln, s, nt, "texture coordinate")?,
+                _ => u32::MAX,
+            };
+            let vn = match f.next() {
+                Some(s) if !s.is_empty() => index(path, ln, s, nn, "normal")?,
+                _ => u32::MAX,
+            };
+            poly.push(Corner { v, vt, vn });
+        }
+        if poly.len() < 3 {
+            return Err(Error::format(
+                path,
+                Location::Line(ln),
+                format!("a face needs at least 3 corners, this one has {}", poly.len()),
+            ));
+        }
+        let g = *self.current.get_or_insert_with(|| {
+            mesh.groups.push(Group { material: None, corners: Vec::new() });
+            mesh.groups.len() - 1
+        });
+        for k in 1..poly.len() - 1 {
+            mesh.groups[g].corners.extend_from_slice(&[poly[0], poly[k], poly[k + 1]]);
+        }
+        for &n in self.object.iter().chain(&self.groups) {
+            mesh.names[n].vertices.extend(poly.iter().map(|c| c.v));
+        }
+        Ok(())
+    }
+
+    /// The index into `mesh.names` of an object or group name, added when new.
+    fn name_index(&mut self, name: &str) -> usize {
+        let names = &mut self.mesh.names;
+        match names.iter().position(|n| n.name == name) {
+            Some(i) => i,
+            None => {
+                names.push(Named { name: name.to_string(), vertices: Vec::new() });
+                names.len() - 1
+            }
+        }
+    }
+}
+
+/// Up to `n` finite numbers after `tag` on line `ln` (at least two, or `n` when it is less).
+fn numbers(path: &Path, ln: usize, tag: &str, parts: std::str::SplitWhitespace, n: usize) -> Result<Vec<f32>> {
+    let v: Vec<f32> = parts
+        .take(n)
+        .map(|p| p.parse::<f32>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| Error::format(path, Location::Line(ln), format!("expected {n} numbers after '{tag}'")))?;
+    if v.len() < n.min(2) || v.iter().any(|x| !x.is_finite()) {
+        return Err(Error::format(path, Location::Line(ln), format!("expected {n} finite numbers after '{tag}'")));
+    }
+    Ok(v)
 }

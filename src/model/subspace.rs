@@ -10,7 +10,7 @@ use crate::layout::Components;
 pub struct Subspace {
     /// Region or node name.
     pub name: String,
-    /// The leaf regions it covers (indices into [`Model::regions`]), in model order.
+    /// The leaf regions it covers (indices into [`Model::regions`](super::Model::regions)), in model order.
     pub regions: Vec<usize>,
     /// Mean of its coordinates.
     pub mean: Vec<f64>,

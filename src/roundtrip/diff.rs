@@ -234,8 +234,17 @@ fn json_diff(path: &str, a: &serde_json::Value, b: &serde_json::Value, max: &mut
 pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
     let (sa, sb) = (Side::open(a)?, Side::open(b)?);
     let mut d = Diff { tol: tolerance, out: Vec::new(), compared: BTreeMap::new() };
+    nodes(&mut d, &sa, &sb);
+    meshes(&mut d, &sa, &sb)?;
+    materials(&mut d, &sa, &sb);
+    animations(&mut d, &sa, &sb);
+    models(&mut d, &sa, &sb);
+    other_channels(&mut d, &sa, &sb);
+    Ok(DiffReport { equal: d.out.is_empty(), tolerance, compared: d.compared, differences: d.out })
+}
 
-    // Nodes by name: scene-space rest transforms and what they show.
+/// Nodes by name: scene-space rest transforms and what they show.
+fn nodes(d: &mut Diff, sa: &Side, sb: &Side) {
     let na = named(sa.src.doc.nodes(), |n| n.name());
     let nb = named(sb.src.doc.nodes(), |n| n.name());
     for name in d.names("node", &keys_of(&na), &keys_of(&nb)) {
@@ -250,8 +259,8 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
                     .map(|c| c.mesh().map(|m| s.mesh_keys[m.index()].clone()).unwrap_or_default())
             })
         };
-        if shown(&sa, x) != shown(&sb, y) {
-            d.push(format!("node '{name}'"), format!("shows {:?} in A, {:?} in B", shown(&sa, x), shown(&sb, y)), None);
+        if shown(sa, x) != shown(sb, y) {
+            d.push(format!("node '{name}'"), format!("shows {:?} in A, {:?} in B", shown(sa, x), shown(sb, y)), None);
         }
         // A node showing a mesh is compared through the mesh's scene-space geometry, since
         // quantizers put their dequantization transform on it.
@@ -260,15 +269,17 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
             d.values(format!("node '{name}' transform"), &p, &q);
         }
     }
+}
 
-    // Meshes by key: vertex counts, base positions, targets by name.
+/// Meshes by key: vertex counts, base positions, targets by name.
+fn meshes(d: &mut Diff, sa: &Side, sb: &Side) -> Result<()> {
     let ma: Vec<(String, gltf::Mesh)> = sa.src.doc.meshes().map(|m| (sa.mesh_keys[m.index()].clone(), m)).collect();
     let mb: Vec<(String, gltf::Mesh)> = sb.src.doc.meshes().map(|m| (sb.mesh_keys[m.index()].clone(), m)).collect();
     for name in d.names("mesh", &keys_of(&ma), &keys_of(&mb)) {
         d.count("meshes");
         let (Some(x), Some(y)) = (find(&ma, &name), find(&mb, &name)) else { continue };
-        let (va, pa, ta) = mesh_data(&sa, x)?;
-        let (vb, pb, tb) = mesh_data(&sb, y)?;
+        let (va, pa, ta) = mesh_data(sa, x)?;
+        let (vb, pb, tb) = mesh_data(sb, y)?;
         if x.primitives().len() != y.primitives().len() {
             d.push(
                 format!("mesh '{name}'"),
@@ -282,7 +293,7 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
             d.push(format!("mesh '{name}'"), format!("{va} vertices in A, {vb} in B"), None);
         }
         // Vertices correspond by index, or (reordered, split or merged by a tool) by position.
-        let same_order = va == vb && pa.iter().zip(&pb).all(|(x, y)| (x - y).abs() <= tolerance);
+        let same_order = va == vb && pa.iter().zip(&pb).all(|(x, y)| (x - y).abs() <= d.tol);
         let map: Vec<usize> = if same_order { (0..vb).collect() } else { nearest(&pa, &pb) };
         let gather = |v: &[f64]| -> Vec<f64> { map.iter().flat_map(|&i| v[i * 3..i * 3 + 3].to_vec()).collect() };
         if map.len() * 3 == pb.len() && !pa.is_empty() {
@@ -299,8 +310,11 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
             }
         }
     }
+    Ok(())
+}
 
-    // Materials by name.
+/// Materials by name: their factors and whether they have a base colour texture.
+fn materials(d: &mut Diff, sa: &Side, sb: &Side) {
     let mat_a = named(sa.src.doc.materials(), |m| m.name());
     let mat_b = named(sb.src.doc.materials(), |m| m.name());
     for name in d.names("material", &keys_of(&mat_a), &keys_of(&mat_b)) {
@@ -317,83 +331,101 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
             d.push(format!("material '{name}'"), "base colour texture in only one file", None);
         }
     }
+}
 
-    // Animations by name; channels by target node and property; curves on the union of times.
+/// Animations by name; channels by target node and property.
+fn animations(d: &mut Diff, sa: &Side, sb: &Side) {
     let aa = named(sa.src.doc.animations(), |a| a.name());
     let ab = named(sb.src.doc.animations(), |a| a.name());
     for name in d.names("animation", &keys_of(&aa), &keys_of(&ab)) {
         d.count("animations");
         let (Some(x), Some(y)) = (find(&aa, &name), find(&ab, &name)) else { continue };
-        let (ca, cb) = (channels(&sa, x), channels(&sb, y));
+        let (ca, cb) = (channels(sa, x), channels(sb, y));
         for ch in d.names(&format!("animation '{name}' channel"), &keys_of(&ca), &keys_of(&cb)) {
             d.count("channels");
             let (Some(p), Some(q)) = (find(&ca, &ch), find(&cb, &ch)) else { continue };
-            let prop = p.target().property();
-            let names = |s: &Side, c: &gltf::animation::Channel| -> Vec<String> {
-                c.target().node().mesh().map(|m| s.src.target_names(&m)).unwrap_or_default()
-            };
-            let (wa, wb): (Vec<String>, Vec<String>) = match prop {
-                gltf::animation::Property::MorphTargetWeights => (names(&sa, p), names(&sb, q)),
-                gltf::animation::Property::Rotation => (["x", "y", "z", "w"].map(String::from).to_vec(), vec![]),
-                _ => (["x", "y", "z"].map(String::from).to_vec(), vec![]),
-            };
-            let wb = if wb.is_empty() { wa.clone() } else { wb };
-            let (mut ta, mut tb) = match (track(&sa.src, p, wa.len()), track(&sb.src, q, wb.len())) {
-                (Ok(a), Ok(b)) => (a, b),
-                (Err(e), _) | (_, Err(e)) => {
-                    d.push(format!("animation '{name}' {ch}"), e.to_string(), None);
-                    continue;
-                }
-            };
-            if prop == gltf::animation::Property::MorphTargetWeights {
-                // Weights in sigmas; a file that lost its model (a tool dropped it) is read with
-                // the other file's, as `--model` would.
-                let (ma, mb) = (sa.model(), sb.model());
-                let ranges = |m: Option<&crate::asset::AssetModel>, names: &[String]| {
-                    m.map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(names))
-                };
-                decode_unit(&mut ta, &ranges(ma.as_ref().or(mb.as_ref()), &wa));
-                decode_unit(&mut tb, &ranges(mb.as_ref().or(ma.as_ref()), &wb));
+            channel(d, sa, sb, &format!("animation '{name}' {ch}"), p, q);
+        }
+    }
+}
+
+/// One channel's curves, compared on the union of both files' key times: weights in sigmas,
+/// rotations up to sign, each curve by its worst difference.
+fn channel(
+    d: &mut Diff,
+    sa: &Side,
+    sb: &Side,
+    label: &str,
+    p: &gltf::animation::Channel,
+    q: &gltf::animation::Channel,
+) {
+    let prop = p.target().property();
+    let names = |s: &Side, c: &gltf::animation::Channel| -> Vec<String> {
+        c.target().node().mesh().map(|m| s.src.target_names(&m)).unwrap_or_default()
+    };
+    let (wa, wb): (Vec<String>, Vec<String>) = match prop {
+        gltf::animation::Property::MorphTargetWeights => (names(sa, p), names(sb, q)),
+        gltf::animation::Property::Rotation => (["x", "y", "z", "w"].map(String::from).to_vec(), vec![]),
+        _ => (["x", "y", "z"].map(String::from).to_vec(), vec![]),
+    };
+    let wb = if wb.is_empty() { wa.clone() } else { wb };
+    let (mut ta, mut tb) = match (track(&sa.src, p, wa.len()), track(&sb.src, q, wb.len())) {
+        (Ok(a), Ok(b)) => (a, b),
+        (Err(e), _) | (_, Err(e)) => {
+            d.push(label.to_string(), e.to_string(), None);
+            return;
+        }
+    };
+    if prop == gltf::animation::Property::MorphTargetWeights {
+        // Weights in sigmas; a file that lost its model (a tool dropped it) is read with
+        // the other file's, as `--model` would.
+        let (ma, mb) = (sa.model(), sb.model());
+        let ranges = |m: Option<&crate::asset::AssetModel>, names: &[String]| {
+            m.map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(names))
+        };
+        decode_unit(&mut ta, &ranges(ma.as_ref().or(mb.as_ref()), &wa));
+        decode_unit(&mut tb, &ranges(mb.as_ref().or(ma.as_ref()), &wb));
+    }
+    let mut times: Vec<f64> = ta.times.iter().chain(&tb.times).map(|&t| t as f64).collect();
+    times.sort_by(f64::total_cmp);
+    times.dedup();
+    let (mut u, mut v) = (vec![0.0; ta.width], vec![0.0; tb.width]);
+    let mut worst: BTreeMap<String, (f64, f64)> = BTreeMap::new();
+    for &t in &times {
+        let rotation = prop == gltf::animation::Property::Rotation;
+        if rotation {
+            u.copy_from_slice(&ta.eval_rotation(t));
+            v.copy_from_slice(&tb.eval_rotation(t));
+            if u.iter().zip(&v).map(|(a, b)| a * b).sum::<f64>() < 0.0 {
+                v.iter_mut().for_each(|x| *x = -*x);
             }
-            let mut times: Vec<f64> = ta.times.iter().chain(&tb.times).map(|&t| t as f64).collect();
-            times.sort_by(f64::total_cmp);
-            times.dedup();
-            let (mut u, mut v) = (vec![0.0; ta.width], vec![0.0; tb.width]);
-            let mut worst: BTreeMap<String, (f64, f64)> = BTreeMap::new();
-            for &t in &times {
-                let rotation = prop == gltf::animation::Property::Rotation;
-                if rotation {
-                    u.copy_from_slice(&ta.eval_rotation(t));
-                    v.copy_from_slice(&tb.eval_rotation(t));
-                    if u.iter().zip(&v).map(|(a, b)| a * b).sum::<f64>() < 0.0 {
-                        v.iter_mut().for_each(|x| *x = -*x);
-                    }
-                } else {
-                    ta.eval(t, &mut u);
-                    tb.eval(t, &mut v);
-                }
-                for (i, n) in wa.iter().enumerate() {
-                    let Some(j) = wb.iter().position(|m| m == n) else { continue };
-                    let e = (u[i] - v[j]).abs();
-                    let w = worst.entry(n.clone()).or_insert((0.0, t));
-                    if e > w.0 || e.is_nan() {
-                        *w = (if e.is_nan() { f64::INFINITY } else { e }, t);
-                    }
-                }
-            }
-            for n in wa.iter().filter(|n| !wb.contains(n)) {
-                d.push(format!("animation '{name}' {ch} '{n}'"), "only in A", None);
-            }
-            for n in wb.iter().filter(|n| !wa.contains(n)) {
-                d.push(format!("animation '{name}' {ch} '{n}'"), "only in B", None);
-            }
-            for (n, (e, t)) in worst.into_iter().filter(|w| w.1 .0 > tolerance) {
-                d.push(format!("animation '{name}' {ch} '{n}'"), format!("differs by {e:.6} at {t:.4} s"), Some(e));
+        } else {
+            ta.eval(t, &mut u);
+            tb.eval(t, &mut v);
+        }
+        for (i, n) in wa.iter().enumerate() {
+            let Some(j) = wb.iter().position(|m| m == n) else { continue };
+            let e = (u[i] - v[j]).abs();
+            let w = worst.entry(n.clone()).or_insert((0.0, t));
+            if e > w.0 || e.is_nan() {
+                *w = (if e.is_nan() { f64::INFINITY } else { e }, t);
             }
         }
     }
+    for n in wa.iter().filter(|n| !wb.contains(n)) {
+        d.push(format!("{label} '{n}'"), "only in A", None);
+    }
+    for n in wb.iter().filter(|n| !wa.contains(n)) {
+        d.push(format!("{label} '{n}'"), "only in B", None);
+    }
+    let tol = d.tol;
+    for (n, (e, t)) in worst.into_iter().filter(|w| w.1 .0 > tol) {
+        d.push(format!("{label} '{n}'"), format!("differs by {e:.6} at {t:.4} s"), Some(e));
+    }
+}
 
-    // The model data.
+/// The orthoblend model data, as JSON.
+fn models(d: &mut Diff, sa: &Side, sb: &Side) {
     match (sa.extras_model(), sb.extras_model()) {
         (Some(x), Some(y)) => {
             d.count("models");
@@ -402,7 +434,7 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
             for s in shape.into_iter().take(20) {
                 d.push("model", s, None);
             }
-            if max > tolerance {
+            if max > d.tol {
                 d.push("model", format!("numbers differ by up to {max:.6}"), Some(max));
             }
         }
@@ -410,9 +442,12 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
         (None, Some(_)) => d.push("model", "only in B", None),
         (None, None) => {}
     }
-    // Channels of properties glTF 2.0 does not name (KHR_animation_pointer's): the readers set
-    // them aside, so they are compared from the JSON, by animation, path and target, and by
-    // their keys' times and values.
+}
+
+/// Channels of properties glTF 2.0 does not name (KHR_animation_pointer's): the readers set
+/// them aside, so they are compared from the JSON, by animation, path and target, and by their
+/// keys' times and values.
+fn other_channels(d: &mut Diff, sa: &Side, sb: &Side) {
     let (ua, ub) = (unknown_channels(&sa.src), unknown_channels(&sb.src));
     for key in d.names("other channel", &keys_of(&ua), &keys_of(&ub)) {
         d.count("other channels");
@@ -421,7 +456,6 @@ pub fn diff(a: &Path, b: &Path, tolerance: f64) -> Result<DiffReport> {
             d.values(format!("channel {key} {what}"), p, q);
         }
     }
-    Ok(DiffReport { equal: d.out.is_empty(), tolerance, compared: d.compared, differences: d.out })
 }
 
 /// An animation's channels keyed `node.property` (a node by name, else by the mesh it shows).
