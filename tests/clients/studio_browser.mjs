@@ -1,5 +1,5 @@
 // Drives `orthoblend studio` in headless Debian Chromium (playwright-core) the way a user does,
-// and writes what it saw for tests/studio_browser.rs to check against the command line.
+// and writes what it saw for tests/clients/studio_browser.rs to check against the command line.
 //
 //   node studio_browser.mjs BIN FACE.glb OUT_DIR            the editing tour (OUT_DIR/tour.json)
 //   node studio_browser.mjs --latency N BIN FACE.glb        N slider moves, latency figures

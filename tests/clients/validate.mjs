@@ -1,5 +1,5 @@
 // node validate.mjs FILE: runs the Khronos glTF-Validator on FILE and prints its report as JSON
-// (issue counts and messages) for tests/clients.rs to judge.
+// (issue counts and messages) for tests/clients/clients.rs to judge.
 import fs from 'node:fs';
 import path from 'node:path';
 import { createRequire } from 'node:module';

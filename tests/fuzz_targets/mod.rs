@@ -1,6 +1,6 @@
 //! The fuzz targets: one function per parser and command entry point, each taking arbitrary
 //! bytes. An error is a fine answer to any input; a panic, a hang or an abort is a bug.
-//! `fuzz/` runs them under libFuzzer (`make fuzz`), and `tests/fuzz_corpus.rs` replays the
+//! `fuzz/` runs them under libFuzzer (`make fuzz`), and `tests/io/fuzz_corpus.rs` replays the
 //! committed corpus through the same functions in `make test`.
 #![allow(dead_code)]
 

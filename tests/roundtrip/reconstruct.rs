@@ -1,6 +1,6 @@
 //! Build then reconstruct: the asset gives back the capture up to the model's truncation error.
 
-mod common;
+use crate::common;
 
 use orthoblend::mocap::{self, stabilize};
 

@@ -1,7 +1,7 @@
 //! The pictures and vertex animation textures: a known mesh rendered and measured, the
 //! commands on the golden asset, a VAT read back against the asset's own evaluated positions.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

@@ -2,7 +2,7 @@
 //! stays within a millimetre of its unreduced position at every frame, checked here independently
 //! of the build's own measure.
 
-mod common;
+use crate::common;
 
 use orthoblend::build::{BuildOptions, Interpolation, Tolerance};
 

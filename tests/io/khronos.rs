@@ -1,7 +1,7 @@
 //! `diff` and our accessor reader on the Khronos morph-target samples and a Blender re-export
 //! (`../shared/data/gltf`), files we did not write.
 
-mod common;
+use crate::common;
 
 use orthoblend::roundtrip::diff::diff;
 

@@ -7,7 +7,7 @@
 //! millimetres with Z up, head motion, noise and gaps; the face error is measured on the written
 //! asset's own surface (base + weights x targets) over the ICT face area.
 
-mod common;
+use crate::common;
 
 use orthoblend::asset::Asset;
 use orthoblend::build::{Base, BuildOptions, Built};

@@ -1,6 +1,6 @@
 //! Files our C3D writer produces are read the same by ezc3d, py-c3d and our own reader.
 
-mod common;
+use crate::common;
 
 use orthoblend::mocap::{c3d, Take, Units};
 use std::process::Command;

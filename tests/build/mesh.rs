@@ -1,7 +1,7 @@
 //! Mesh input and feature-point deformation: OBJ reading on the sample and real meshes, and the
 //! properties the deformation must have.
 
-mod common;
+use crate::common;
 
 use orthoblend::mesh::{obj, Deformation};
 use orthoblend::sample::{self, Rng};

@@ -3,7 +3,7 @@
 //! region, propagates, drags a key, undoes and saves; here the results are checked against
 //! `orthoblend edit` with the same operations, and the screenshots against the background.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;

@@ -3,7 +3,7 @@
 //! deformations: biharmonic interpolation (the default) must beat the feature-point falloff on the
 //! error and on the crease measure, and both keep their numbers (docs/performance.md).
 
-mod common;
+use crate::common;
 
 use orthoblend::build::{BuildOptions, Deform};
 

@@ -1,7 +1,7 @@
 //! The same input gives the same asset byte for byte on any thread count: every parallel
 //! reduction combines fixed chunks in index order.
 
-mod common;
+use crate::common;
 
 #[test]
 fn the_asset_is_the_same_bytes_on_any_thread_count() {

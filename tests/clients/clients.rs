@@ -1,6 +1,6 @@
 //! Real glTF clients judge the assets we write: the Khronos glTF-Validator.
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

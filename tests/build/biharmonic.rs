@@ -3,7 +3,7 @@
 //! holds far skin and marker-less parts still, does not tear at OBJ seams, and attached parts
 //! follow what the layout says.
 
-mod common;
+use crate::common;
 
 use orthoblend::mesh::{obj, Biharmonic, BiharmonicOptions, Deformation};
 use orthoblend::sample::{self, Rng};

@@ -3,7 +3,7 @@
 //! catmull-rom --tolerance 0.3mm` on the same curves, compared at the same worst marker error
 //! (docs/performance.md has the figures).
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeSet;
 use std::process::Command;

@@ -3,7 +3,7 @@
 //! within the error the tool's own resampling or quantization causes, measured here and stated
 //! in docs/roundtrip.md.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;

@@ -2,7 +2,7 @@
 //! without its token or from another host or origin, answers bad requests with a 4xx and keeps
 //! serving, writes only where it is told, and saves exactly what `orthoblend edit` writes.
 
-mod common;
+use crate::common;
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;

@@ -1,7 +1,7 @@
 //! Every writer round-trips through its reader: write then read gives the same take, gaps
 //! included; and the real TRC and CSV exports of `../shared` read as their headers say.
 
-mod common;
+use crate::common;
 
 use orthoblend::mocap::{self, Format, ReadOptions, Take, Units};
 use proptest::prelude::*;

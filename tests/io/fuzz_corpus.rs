@@ -2,7 +2,7 @@
 //! crashed or hung a parser, and the cases a mutation probe found) through the fuzz targets, and the
 //! seeds `make fuzz` starts from that need no download: the sample files.
 
-mod fuzz_targets;
+use crate::fuzz_targets;
 
 use std::path::Path;
 

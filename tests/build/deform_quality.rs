@@ -4,7 +4,7 @@
 //! on the crease measure (the Laplacian of the error field). The numbers are in
 //! docs/performance.md.
 
-mod common;
+use crate::common;
 
 use common::Quality;
 use orthoblend::mesh::{obj, Biharmonic, Deformation};

@@ -1,7 +1,7 @@
 //! Every real C3D file of `../shared/data/c3d` (102 files, 20 vendors, Intel, DEC and MIPS)
 //! against what two independent readers (py-c3d 0.6.0 and ezc3d 1.7.2) saw in it.
 
-mod common;
+use crate::common;
 
 use orthoblend::mocap::{c3d, Take};
 use serde_json::Value;

@@ -1,6 +1,6 @@
 //! The command line: exit codes, one-line errors, inspect and convert on the sample.
 
-mod common;
+use crate::common;
 
 use assert_cmd::Command;
 

@@ -1,7 +1,7 @@
 //! Bad input of every kind gives a clear error and never a panic: truncated, mutated and
 //! corrupted real files, wrong magic, huge counts, NaN, duplicate labels, empty files, a folder.
 
-mod common;
+use crate::common;
 
 use orthoblend::mocap::{self, ReadOptions};
 use orthoblend::sample::Rng;

@@ -1,7 +1,7 @@
 //! Outputs never replace an input, a command with several outputs writes all or none, and a
 //! write that fails part way leaves the destination as it was, with no temporary behind.
 
-mod common;
+use crate::common;
 
 use assert_cmd::Command;
 use std::path::{Path, PathBuf};

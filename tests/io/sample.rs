@@ -1,7 +1,7 @@
 //! The embedded sample: deterministic, what `make demo` and the tests need of it, and faithful to
 //! its ground truth.
 
-mod common;
+use crate::common;
 
 use nalgebra::{DMatrix, Matrix3, SymmetricEigen, Vector3};
 use orthoblend::layout::Layout;

@@ -1,7 +1,7 @@
 //! The orthogonal blendshape model on the sample: orthogonality, exact reconstruction, truncation
 //! error, gaps, propagation with constraints, and the model as data.
 
-mod common;
+use crate::common;
 
 use orthoblend::layout::{Components, Layout};
 use orthoblend::mocap::{self, stabilize, Take};

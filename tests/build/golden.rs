@@ -1,10 +1,10 @@
 //! Golden assets: a small face (a coarse head generated here) built from the first two seconds
 //! of the sample take, then edited and propagated. Each result is compared with the asset
 //! committed in `tests/golden/` by `orthoblend diff`, so a change in what we export shows up as
-//! a named difference. `ORTHOBLEND_BLESS=1 cargo test --test golden` rewrites the goldens after
+//! a named difference. `ORTHOBLEND_BLESS=1 cargo test --test build golden` rewrites the goldens after
 //! an intended change (say why in the commit).
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 

@@ -2,7 +2,7 @@
 //! (`KHR_mesh_quantization`, quantized animation), sparse accessors with and without a base
 //! bufferView, strided views.
 
-mod common;
+use crate::common;
 
 use orthoblend::gltf::Source;
 

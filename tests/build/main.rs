@@ -1,0 +1,13 @@
+//! The build: binding, deformation, transfer to other faces, the assets against their truth, goldens, determinism, pictures.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod biharmonic;
+mod build_quality;
+mod deform_quality;
+mod determinism;
+mod golden;
+mod mesh;
+mod render;
+mod transfer;

@@ -1,0 +1,9 @@
+//! Other tools on our files: the Khronos validator, three.js, glTF-Transform, gltfpack, Blender and Chromium (the slow tests, in one binary).
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod blender_decimate;
+mod clients;
+mod studio_browser;
+mod tool_roundtrips;

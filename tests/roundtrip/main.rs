@@ -1,0 +1,8 @@
+//! The way back: edits, propagation, reconstruction, the studio's server and session.
+
+#[path = "../common/mod.rs"]
+mod common;
+
+mod reconstruct;
+mod roundtrip;
+mod studio;
