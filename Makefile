@@ -65,13 +65,16 @@ chromium:
 
 test-deps: $(VENV)/.installed tests/clients/node_modules/.installed blender chromium
 
-lint:
+ESLINT := tests/clients/node_modules/.bin/eslint --config tests/clients/eslint.config.mjs
+
+lint: tests/clients/node_modules/.installed
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets --locked -- -D warnings
 	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --locked --quiet
 	$(CARGO) clippy --lib --no-default-features --locked -- -D warnings
-	@if $(CARGO) tree -p orthoblend --no-default-features -e normal --locked | grep -qE ' (clap|indicatif|tiny_http) v'; then \
+	@if $(CARGO) tree -p orthoblend --no-default-features -e normal --locked | grep -qE ' (clap|indicatif|anyhow) v'; then \
 		echo "the library without its default features pulls in the command line's dependencies"; exit 1; fi
+	$(ESLINT) src/studio/web tests/clients/*.mjs
 
 test: test-deps lint
 	$(CARGO) test --locked

@@ -68,6 +68,6 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         if !quiet {
             eprintln!("orthoblend: studio: {line}");
         }
-    });
+    })?;
     Ok(ExitCode::SUCCESS)
 }

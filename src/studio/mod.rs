@@ -6,6 +6,8 @@
 //! code as `orthoblend edit`.
 
 #[cfg(feature = "server")]
+mod http;
+#[cfg(feature = "server")]
 pub mod server;
 pub mod session;
 

@@ -1,22 +1,24 @@
-//! The studio's HTTP side: a loopback-only server (tiny_http) whose every request must carry the
+//! The studio's HTTP side: a loopback-only server whose every request must carry the
 //! session's random token and come from the server's own origin, routing a small JSON API onto
 //! one [`Session`]. Requests are handled one at a time, in order, so the session needs no lock.
 
 use std::collections::HashMap;
-use std::io::Read;
-use std::net::{Ipv4Addr, SocketAddr};
+use std::net::{Ipv4Addr, SocketAddr, TcpListener};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc};
 
 use serde::Deserialize;
 use serde_json::json;
 
+use super::http::{self, Event};
 use super::session::{OpSpec, Session, Settings};
 use crate::error::{Error, Result};
 use crate::mocap::Format;
 
-const PAGE: &str = include_str!("web/index.html");
-const SCRIPT: &str = include_str!("web/studio.js");
-const STYLE: &str = include_str!("web/studio.css");
+const HTML: &str = "text/html; charset=utf-8";
+const JS: &str = "text/javascript; charset=utf-8";
+const CSS: &str = "text/css; charset=utf-8";
 
 /// Largest request body accepted (bytes).
 pub const MAX_BODY: usize = 1 << 20;
@@ -66,11 +68,11 @@ pub struct Reply {
 }
 
 impl Reply {
-    fn json(status: u16, value: &serde_json::Value) -> Reply {
+    pub(super) fn json(status: u16, value: &serde_json::Value) -> Reply {
         Reply { status, content_type: "application/json", body: value.to_string().into_bytes() }
     }
 
-    fn error(status: u16, message: impl std::fmt::Display) -> Reply {
+    pub(super) fn error(status: u16, message: impl std::fmt::Display) -> Reply {
         Reply::json(status, &json!({ "error": message.to_string() }))
     }
 
@@ -165,152 +167,209 @@ fn state(session: &Session) -> Reply {
     }
 }
 
-/// Every path the server answers, with its method.
-const ROUTES: [(&str, &str); 15] = [
-    ("/", "GET"),
-    ("/studio.js", "GET"),
-    ("/studio.css", "GET"),
-    ("/api/info", "GET"),
-    ("/api/mesh", "GET"),
-    ("/api/weights", "GET"),
-    ("/api/original", "GET"),
-    ("/api/keys", "GET"),
-    ("/api/state", "GET"),
-    ("/api/op", "POST"),
-    ("/api/settings", "POST"),
-    ("/api/undo", "POST"),
-    ("/api/redo", "POST"),
-    ("/api/save", "POST"),
-    ("/api/export", "POST"),
+/// What a route answers with.
+enum Answer {
+    /// A file of the page (content type, text), `{{TOKEN}}` replaced by the session's token so
+    /// that its links and module imports carry it.
+    File(&'static str, &'static str),
+    /// A call on the session.
+    Api(fn(&mut Session, &Request) -> Reply),
+}
+
+/// One path the server answers, with its method.
+struct Route {
+    path: &'static str,
+    method: &'static str,
+    answer: Answer,
+}
+
+/// A file of the page, served at `/NAME`.
+macro_rules! page_file {
+    ($name:literal, $type:expr) => {
+        Route {
+            path: concat!("/", $name),
+            method: "GET",
+            answer: Answer::File($type, include_str!(concat!("web/", $name))),
+        }
+    };
+}
+
+/// Every path the server answers: the page, its style and script modules, and the API.
+const ROUTES: &[Route] = &[
+    Route { path: "/", method: "GET", answer: Answer::File(HTML, include_str!("web/index.html")) },
+    page_file!("studio.css", CSS),
+    page_file!("studio.js", JS),
+    page_file!("api.js", JS),
+    page_file!("state.js", JS),
+    page_file!("edits.js", JS),
+    page_file!("panels.js", JS),
+    page_file!("matrix.js", JS),
+    page_file!("view.js", JS),
+    page_file!("picking.js", JS),
+    page_file!("curves.js", JS),
+    page_file!("transport.js", JS),
+    Route { path: "/api/info", method: "GET", answer: Answer::Api(info) },
+    Route { path: "/api/mesh", method: "GET", answer: Answer::Api(|s, _| Reply::bytes(s.mesh())) },
+    Route { path: "/api/weights", method: "GET", answer: Answer::Api(|s, _| Reply::bytes(words(&s.weights()))) },
+    Route { path: "/api/original", method: "GET", answer: Answer::Api(|s, _| Reply::bytes(words(s.original()))) },
+    Route { path: "/api/keys", method: "GET", answer: Answer::Api(keys) },
+    Route { path: "/api/state", method: "GET", answer: Answer::Api(|s, _| state(s)) },
+    Route { path: "/api/op", method: "POST", answer: Answer::Api(op) },
+    Route { path: "/api/settings", method: "POST", answer: Answer::Api(settings) },
+    Route { path: "/api/undo", method: "POST", answer: Answer::Api(|s, _| step(s, Session::undo)) },
+    Route { path: "/api/redo", method: "POST", answer: Answer::Api(|s, _| step(s, Session::redo)) },
+    Route { path: "/api/save", method: "POST", answer: Answer::Api(save) },
+    Route { path: "/api/export", method: "POST", answer: Answer::Api(export) },
 ];
 
 /// Answers one request that passed the [`Guard`].
 pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
-    match ROUTES.iter().find(|r| r.0 == req.path) {
-        None => return Reply::error(404, format!("no such page: {}", crate::error::quote(&req.path))),
-        Some(r) if r.1 != req.method => {
-            return Reply::error(405, format!("{} is not allowed on {}", crate::error::quote(&req.method), req.path))
-        }
-        Some(_) => {}
+    let Some(route) = ROUTES.iter().find(|r| r.path == req.path) else {
+        return Reply::error(404, format!("no such page: {}", crate::error::quote(&req.path)));
+    };
+    if route.method != req.method {
+        return Reply::error(405, format!("{} is not allowed on {}", crate::error::quote(&req.method), req.path));
     }
-    match req.path.as_str() {
-        "/" => Reply {
-            status: 200,
-            content_type: "text/html; charset=utf-8",
-            body: PAGE.replace("{{TOKEN}}", &guard.token).into_bytes(),
-        },
-        "/studio.js" => {
-            Reply { status: 200, content_type: "text/javascript; charset=utf-8", body: SCRIPT.as_bytes().to_vec() }
+    match route.answer {
+        Answer::File(content_type, text) => {
+            Reply { status: 200, content_type, body: text.replace("{{TOKEN}}", &guard.token).into_bytes() }
         }
-        "/studio.css" => {
-            Reply { status: 200, content_type: "text/css; charset=utf-8", body: STYLE.as_bytes().to_vec() }
-        }
-        "/api/info" => {
-            let mut v = match serde_json::to_value(session.info()) {
-                Ok(v) => v,
-                Err(e) => return Reply::error(500, e),
-            };
-            v["mesh_layout"] = json!(session.mesh_layout());
-            Reply::json(200, &v)
-        }
-        "/api/mesh" => Reply::bytes(session.mesh()),
-        "/api/weights" => Reply::bytes(session.weights().iter().flat_map(|x| x.to_le_bytes()).collect()),
-        "/api/original" => Reply::bytes(session.original().iter().flat_map(|x| x.to_le_bytes()).collect()),
-        "/api/keys" => {
-            let names: Vec<String> = req
-                .query
-                .get("names")
-                .map(|n| n.split(',').filter(|s| !s.is_empty()).map(String::from).collect())
-                .unwrap_or_default();
-            match session.keys(&names) {
-                Ok(k) => Reply::json(200, &json!(k)),
-                Err(e) => Reply::error(400, e),
-            }
-        }
-        "/api/state" => state(session),
-        "/api/op" => {
-            let r: OpRequest = match body(req) {
-                Ok(r) => r,
-                Err(e) => return e,
-            };
-            if let Some(f) = r.frame.filter(|&f| f >= session.frames()) {
-                return Reply::error(400, format!("frame {f} is past the take's {} frames", session.frames()));
-            }
-            if let Err(e) = session.apply(&OpSpec { kind: r.kind, spec: r.spec }, r.gesture) {
-                return Reply::error(400, e);
-            }
-            match (serde_json::to_value(session.view()), r.frame) {
-                (Ok(mut v), Some(f)) => {
-                    v["frame_weights"] = json!(session.weights_at(f));
-                    Reply::json(200, &v)
-                }
-                (Ok(v), None) => Reply::json(200, &v),
-                (Err(e), _) => Reply::error(500, e),
-            }
-        }
-        "/api/settings" => {
-            let s: Settings = match body(req) {
-                Ok(s) => s,
-                Err(e) => return e,
-            };
-            match session.set(s) {
-                Ok(()) => state(session),
-                Err(e) => Reply::error(400, e),
-            }
-        }
-        "/api/undo" | "/api/redo" => {
-            let r = if req.path == "/api/undo" { session.undo() } else { session.redo() };
-            match r {
-                Ok(_) => state(session),
-                Err(e) => Reply::error(400, e),
-            }
-        }
-        "/api/save" | "/api/export" => {
-            let r: SaveRequest = match body(req) {
-                Ok(r) => r,
-                Err(e) => return e,
-            };
-            if r.path.as_os_str().is_empty() {
-                return Reply::error(400, "give a file name to write");
-            }
-            if r.path.exists() && !r.overwrite && !r.in_place {
-                return Reply::error(409, format!("{} exists: confirm to replace it", r.path.display()));
-            }
-            if req.path == "/api/save" {
-                match session.save(&r.path, r.in_place) {
-                    Ok(()) => Reply::json(200, &json!({ "path": r.path, "command": session.command() })),
-                    Err(e) => Reply::error(400, e),
-                }
-            } else {
-                let format = match r.format.as_deref().map(str::parse::<Format>).transpose() {
-                    Ok(f) => f,
-                    Err(e) => return Reply::error(400, e),
-                };
-                match session.export(&r.path, format) {
-                    Ok((frames, markers)) => {
-                        Reply::json(200, &json!({ "path": r.path, "frames": frames, "markers": markers }))
-                    }
-                    Err(e) => Reply::error(400, e),
-                }
-            }
-        }
-        _ => Reply::error(404, format!("no such page: {}", crate::error::quote(&req.path))),
+        Answer::Api(call) => call(session, req),
     }
 }
 
+/// Little-endian f32 words.
+fn words(values: &[f32]) -> Vec<u8> {
+    values.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// `GET /api/info`: the session's description and the layout of `/api/mesh`.
+fn info(session: &mut Session, _: &Request) -> Reply {
+    let mut v = match serde_json::to_value(session.info()) {
+        Ok(v) => v,
+        Err(e) => return Reply::error(500, e),
+    };
+    v["mesh_layout"] = json!(session.mesh_layout());
+    Reply::json(200, &v)
+}
+
+/// `GET /api/keys?names=a,b`: the keys of the named curves.
+fn keys(session: &mut Session, req: &Request) -> Reply {
+    let names: Vec<String> = req
+        .query
+        .get("names")
+        .map(|n| n.split(',').filter(|s| !s.is_empty()).map(String::from).collect())
+        .unwrap_or_default();
+    match session.keys(&names) {
+        Ok(k) => Reply::json(200, &json!(k)),
+        Err(e) => Reply::error(400, e),
+    }
+}
+
+/// `POST /api/op`: adds an operation; with `frame`, that frame's weights come back too.
+fn op(session: &mut Session, req: &Request) -> Reply {
+    let r: OpRequest = match body(req) {
+        Ok(r) => r,
+        Err(e) => return e,
+    };
+    if let Some(f) = r.frame.filter(|&f| f >= session.frames()) {
+        return Reply::error(400, format!("frame {f} is past the take's {} frames", session.frames()));
+    }
+    if let Err(e) = session.apply(&OpSpec { kind: r.kind, spec: r.spec }, r.gesture) {
+        return Reply::error(400, e);
+    }
+    match (serde_json::to_value(session.view()), r.frame) {
+        (Ok(mut v), Some(f)) => {
+            v["frame_weights"] = json!(session.weights_at(f));
+            Reply::json(200, &v)
+        }
+        (Ok(v), None) => Reply::json(200, &v),
+        (Err(e), _) => Reply::error(500, e),
+    }
+}
+
+/// `POST /api/settings`: the propagation settings.
+fn settings(session: &mut Session, req: &Request) -> Reply {
+    let s: Settings = match body(req) {
+        Ok(s) => s,
+        Err(e) => return e,
+    };
+    match session.set(s) {
+        Ok(()) => state(session),
+        Err(e) => Reply::error(400, e),
+    }
+}
+
+/// `POST /api/undo` and `/api/redo`: one step.
+fn step<T>(session: &mut Session, step: fn(&mut Session) -> Result<T>) -> Reply {
+    match step(session) {
+        Ok(_) => state(session),
+        Err(e) => Reply::error(400, e),
+    }
+}
+
+/// The body of a save or export, refused when it names no file or one that exists unconfirmed.
+fn destination(req: &Request) -> std::result::Result<SaveRequest, Reply> {
+    let r: SaveRequest = body(req)?;
+    if r.path.as_os_str().is_empty() {
+        return Err(Reply::error(400, "give a file name to write"));
+    }
+    if r.path.exists() && !r.overwrite && !r.in_place {
+        return Err(Reply::error(409, format!("{} exists: confirm to replace it", r.path.display())));
+    }
+    Ok(r)
+}
+
+/// `POST /api/save`: writes the edited asset.
+fn save(session: &mut Session, req: &Request) -> Reply {
+    let r = match destination(req) {
+        Ok(r) => r,
+        Err(e) => return e,
+    };
+    match session.save(&r.path, r.in_place) {
+        Ok(()) => Reply::json(200, &json!({ "path": r.path, "command": session.command() })),
+        Err(e) => Reply::error(400, e),
+    }
+}
+
+/// `POST /api/export`: writes the edited take as mocap.
+fn export(session: &mut Session, req: &Request) -> Reply {
+    let r = match destination(req) {
+        Ok(r) => r,
+        Err(e) => return e,
+    };
+    let format = match r.format.as_deref().map(str::parse::<Format>).transpose() {
+        Ok(f) => f,
+        Err(e) => return Reply::error(400, e),
+    };
+    match session.export(&r.path, format) {
+        Ok((frames, markers)) => Reply::json(200, &json!({ "path": r.path, "frames": frames, "markers": markers })),
+        Err(e) => Reply::error(400, e),
+    }
+}
+
+/// Headers on every answer: nothing is cached, sniffed, framed, or sent on as a referrer.
+const HEADERS: [(&str, &str); 5] = [
+    ("Cache-Control", "no-store"),
+    ("X-Content-Type-Options", "nosniff"),
+    ("Referrer-Policy", "no-referrer"),
+    ("X-Frame-Options", "DENY"),
+    ("Cross-Origin-Resource-Policy", "same-origin"),
+];
+
 /// The studio's server, bound to 127.0.0.1.
 pub struct Server {
-    http: tiny_http::Server,
+    listener: TcpListener,
     guard: Guard,
 }
 
 impl Server {
     /// Binds 127.0.0.1:`port` (0: any free port) with a fresh token.
     pub fn bind(port: u16) -> Result<Server> {
-        let http = tiny_http::Server::http(SocketAddr::from((Ipv4Addr::LOCALHOST, port)))
+        let listener = TcpListener::bind(SocketAddr::from((Ipv4Addr::LOCALHOST, port)))
             .map_err(|e| Error::Invalid(format!("cannot listen on 127.0.0.1:{port}: {e}")))?;
-        let port = http.server_addr().to_ip().map(|a| a.port()).unwrap_or(port);
-        Ok(Server { http, guard: Guard { port, token: token()? } })
+        let port = listener.local_addr().map(|a| a.port()).unwrap_or(port);
+        Ok(Server { listener, guard: Guard { port, token: token()? } })
     }
 
     /// The address to open, with the token.
@@ -319,25 +378,18 @@ impl Server {
     }
 
     /// Serves `session` until the process ends; `log` hears of each refused or failed request.
-    pub fn run(&self, session: &mut Session, log: &mut dyn FnMut(&str)) {
-        for mut raw in self.http.incoming_requests() {
-            let mut req = Request::target(raw.method().as_str(), raw.url());
-            for h in raw.headers() {
-                req.headers.insert(h.field.as_str().as_str().to_ascii_lowercase(), h.value.as_str().to_string());
-            }
-            let reply = match self.guard.refuse(&req) {
-                Some(r) => r,
-                None => {
-                    let mut body = Vec::new();
-                    let read = raw.as_reader().take(MAX_BODY as u64 + 1).read_to_end(&mut body);
-                    if read.is_err() {
-                        Reply::error(400, "the request body could not be read")
-                    } else if body.len() > MAX_BODY {
-                        Reply::error(413, format!("the request body is over {MAX_BODY} bytes"))
-                    } else {
-                        req.body = body;
-                        handle(session, &self.guard, &req)
-                    }
+    /// Connections are read on threads of their own; their requests are answered here, one at
+    /// a time, in the order they arrive, so the session needs no lock.
+    pub fn run(&self, session: &mut Session, log: &mut dyn FnMut(&str)) -> Result<()> {
+        let listener = self.listener.try_clone().map_err(|e| Error::Invalid(format!("cannot serve: {e}")))?;
+        let (events, incoming) = mpsc::channel();
+        std::thread::spawn(move || accept(listener, events));
+        for event in incoming {
+            let (req, reply, to) = match event {
+                Event::Refused(reply) => (Request::default(), reply, None),
+                Event::Request(req, to) => {
+                    let reply = self.guard.refuse(&req).unwrap_or_else(|| handle(session, &self.guard, &req));
+                    (req, reply, Some(to))
                 }
             };
             if reply.status >= 400 {
@@ -348,32 +400,31 @@ impl Server {
                     String::from_utf8_lossy(&reply.body)
                 ));
             }
-            // Whole bodies with a Content-Length, never chunked: every reply is in memory anyway.
-            let mut response = tiny_http::Response::from_data(reply.body)
-                .with_status_code(reply.status)
-                .with_chunked_threshold(usize::MAX);
-            let mut headers = vec![
-                ("Content-Type", reply.content_type),
-                ("Cache-Control", "no-store"),
-                ("X-Content-Type-Options", "nosniff"),
-                ("Referrer-Policy", "no-referrer"),
-                ("X-Frame-Options", "DENY"),
-                ("Cross-Origin-Resource-Policy", "same-origin"),
-            ];
-            if reply.content_type.starts_with("text/html") {
-                headers.push((
-                    "Content-Security-Policy",
-                    "default-src 'none'; script-src 'self'; style-src 'self'; connect-src 'self'; img-src 'self' data:; \
-                     frame-ancestors 'none'; base-uri 'none'; form-action 'none'",
-                ));
-            }
-            for (k, v) in headers {
-                if let Ok(h) = tiny_http::Header::from_bytes(k.as_bytes(), v.as_bytes()) {
-                    response.add_header(h);
-                }
-            }
             // A client that went away is no reason to stop serving.
-            let _ = raw.respond(response);
+            if let Some(to) = to {
+                let _ = to.send(reply);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Accepts connections and reads each on a thread of its own, at most
+/// [`http::MAX_CONNECTIONS`] at once.
+fn accept(listener: TcpListener, events: mpsc::Sender<Event>) {
+    let open = Arc::new(AtomicUsize::new(0));
+    for stream in listener.incoming().flatten() {
+        if open.fetch_add(1, Ordering::AcqRel) >= http::MAX_CONNECTIONS {
+            open.fetch_sub(1, Ordering::AcqRel);
+            continue;
+        }
+        let (events, open) = (events.clone(), open.clone());
+        let spawned = std::thread::Builder::new()
+            .name("studio connection".into())
+            .spawn(move || http::serve(stream, events, open, &HEADERS));
+        if spawned.is_err() {
+            // The thread's closure, counter included, is gone with the error.
+            std::thread::sleep(std::time::Duration::from_millis(10));
         }
     }
 }

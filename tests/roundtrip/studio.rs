@@ -158,6 +158,21 @@ fn every_request_needs_the_token() {
 }
 
 #[test]
+fn idle_connections_do_not_hold_up_the_page() {
+    // A browser opens several connections at once and keeps some idle (preconnects, keep-alive):
+    // a request on a new connection is still answered while they stay open.
+    let s = Studio::start(&[]);
+    let idle: Vec<TcpStream> = (0..12).map(|_| TcpStream::connect(("127.0.0.1", s.port)).unwrap()).collect();
+    let mut half = TcpStream::connect(("127.0.0.1", s.port)).unwrap();
+    half.write_all(b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\n").unwrap();
+    for path in ["/", "/studio.js", "/api/state", "/api/info"] {
+        assert_eq!(s.get(path).0, 200, "{path} with {} idle connections open", idle.len());
+    }
+    drop((idle, half));
+    assert!(s.alive());
+}
+
+#[test]
 fn other_hosts_and_origins_are_refused() {
     let s = Studio::start(&[]);
     let t = format!("/api/state?token={}", s.token);
@@ -380,6 +395,26 @@ fn the_page_and_its_data_are_served_whole() {
     let (_, page) = s.get("/");
     let page = String::from_utf8(page).unwrap();
     assert!(page.contains("/studio.js?token=") && page.contains("<canvas id=\"viewport\""));
+    // The page's script modules, followed from the entry through every import as a browser
+    // would: each is served, and each import carries the session's token.
+    let mut seen = vec!["studio.js".to_string()];
+    let mut at = 0;
+    while at < seen.len() {
+        let (status, text) = s.get(&format!("/{}", seen[at]));
+        assert_eq!(status, 200, "{} is not served", seen[at]);
+        let text = String::from_utf8(text).unwrap();
+        assert!(!text.contains("{{TOKEN}}"), "{} keeps its token placeholder", seen[at]);
+        for line in text.lines().filter(|l| l.starts_with("import ")) {
+            let spec = line.split('\'').nth(1).unwrap_or("");
+            let (file, query) = spec.trim_start_matches("./").split_once('?').unwrap_or((spec, ""));
+            assert_eq!(query, format!("token={}", s.token), "{}: {line}", seen[at]);
+            if !seen.iter().any(|f| f == file) {
+                seen.push(file.to_string());
+            }
+        }
+        at += 1;
+    }
+    assert!(seen.len() >= 8, "the page's modules: {seen:?}");
 }
 
 #[test]

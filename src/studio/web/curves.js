@@ -1,0 +1,226 @@
+// The weight curves of the selected region: drawn on a 2D canvas with the captured curves
+// behind, their keys dragged, ranges selected, keys inserted and deleted.
+
+import { $, S, fmt, frameTime, newGesture, status, weightAt } from './state.js?token={{TOKEN}}';
+import { sendOp } from './edits.js?token={{TOKEN}}';
+import { setFrame } from './transport.js?token={{TOKEN}}';
+
+const COLORS = ['#e0a050', '#60b0e0', '#a0d070', '#d070b0', '#e06060', '#70d0c0', '#c0a0f0', '#f0e070'];
+const C = { t0: 0, t1: 1, lo: -3, hi: 3, pad: 36 };
+const cv = $('curves');
+const cx = cv.getContext('2d');
+
+function curveNames() {
+  if (S.selected < 0) return [];
+  return S.info.regions[S.selected].blendshapes.filter((b) => b[1] !== null);
+}
+
+const tx = (t) => C.pad + ((t - C.t0) / (C.t1 - C.t0)) * (cv.width - C.pad - 8);
+const ty = (v) => 8 + ((C.hi - v) / (C.hi - C.lo)) * (cv.height - 24);
+const xt = (x) => C.t0 + ((x - C.pad) / (cv.width - C.pad - 8)) * (C.t1 - C.t0);
+const yv = (y) => C.hi - ((y - 8) / (cv.height - 24)) * (C.hi - C.lo);
+
+export function buildLegend() {
+  const legend = $('legend');
+  legend.replaceChildren();
+  curveNames().forEach(([name], i) => {
+    const span = document.createElement('span');
+    span.textContent = name;
+    span.style.color = COLORS[i % COLORS.length];
+    span.addEventListener('click', () => { S.active = i; S.curvesDirty = true; });
+    legend.append(span);
+  });
+}
+
+// One curve over the visible frames: a polyline, or per pixel column its least and greatest
+// value when there are more frames than columns.
+function curvePath(ctx, arr, target) {
+  const f0 = Math.max(0, Math.floor(C.t0 * S.info.rate)), f1 = Math.min(S.info.frames - 1, Math.ceil(C.t1 * S.info.rate));
+  ctx.beginPath();
+  if (f1 - f0 <= cv.width) {
+    for (let f = f0; f <= f1; f++) {
+      const x = tx(frameTime(f)), y = ty(weightAt(arr, f, target));
+      if (f === f0) ctx.moveTo(x, y); else ctx.lineTo(x, y);
+    }
+    return;
+  }
+  let col = -1, lo = 0, hi = 0;
+  const flush = () => { if (col >= 0) { ctx.moveTo(col + 0.5, ty(hi)); ctx.lineTo(col + 0.5, ty(lo) + 1); } };
+  for (let f = f0; f <= f1; f++) {
+    const x = Math.floor(tx(frameTime(f))), v = weightAt(arr, f, target);
+    if (x !== col) { flush(); col = x; lo = hi = v; } else { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+  }
+  flush();
+}
+
+// The captured curves never change: drawn once per view into a layer of their own.
+const originalLayer = { canvas: document.createElement('canvas'), key: '' };
+
+export function drawCurves() {
+  S.curvesDirty = false;
+  const dpr = window.devicePixelRatio || 1;
+  const w = Math.round(cv.clientWidth * dpr), h = Math.round(cv.clientHeight * dpr);
+  if (cv.width !== w || cv.height !== h) { cv.width = w; cv.height = h; }
+  cx.fillStyle = '#23262b'; cx.fillRect(0, 0, cv.width, cv.height);
+  if (!S.info || !S.weights) return;
+  const names = curveNames();
+  for (const [i, span] of [...$('legend').children].entries()) span.classList.toggle('active', i === S.active);
+  if (S.range) { cx.fillStyle = 'rgba(224,160,80,0.15)'; cx.fillRect(tx(S.range[0]), 0, tx(S.range[1]) - tx(S.range[0]), cv.height); }
+  cx.strokeStyle = '#3a3f47'; cx.lineWidth = 1;
+  cx.fillStyle = '#8b929c'; cx.font = `${11 * dpr}px system-ui`;
+  for (let v = Math.ceil(C.lo); v <= Math.floor(C.hi); v++) {
+    cx.beginPath(); cx.moveTo(C.pad, ty(v)); cx.lineTo(cv.width, ty(v)); cx.stroke();
+    cx.fillText(`${v}σ`, 4, ty(v) + 4);
+  }
+  const key = [S.selected, C.t0, C.t1, cv.width, cv.height, C.lo, C.hi].join('|');
+  if (originalLayer.key !== key) {
+    const layer = originalLayer.canvas;
+    layer.width = cv.width; layer.height = cv.height;
+    const lx = layer.getContext('2d');
+    lx.clearRect(0, 0, layer.width, layer.height);
+    lx.globalAlpha = 0.35; lx.lineWidth = dpr;
+    names.forEach(([, target], i) => { lx.strokeStyle = COLORS[i % COLORS.length]; curvePath(lx, S.original, target); lx.stroke(); });
+    originalLayer.key = key;
+  }
+  cx.drawImage(originalLayer.canvas, 0, 0);
+  const showKeys = keysVisible();
+  names.forEach(([name, target], i) => {
+    const color = COLORS[i % COLORS.length];
+    cx.strokeStyle = color; cx.lineWidth = (i === S.active ? 2 : 1.2) * dpr;
+    curvePath(cx, S.weights, target);
+    cx.stroke();
+    if (S.keys && showKeys) {
+      const k = S.keys.names.indexOf(name);
+      cx.fillStyle = color;
+      S.keys.times.forEach((t, j) => {
+        if (t < C.t0 || t > C.t1) return;
+        const sel = S.selKey && S.selKey.name === name && S.selKey.time === t;
+        cx.beginPath(); cx.arc(tx(t), ty(S.keys.values[k][j]), (sel ? 5 : 3) * dpr, 0, 7); cx.fill();
+      });
+    }
+  });
+  cx.strokeStyle = '#f0f0f0'; cx.lineWidth = dpr;
+  cx.beginPath(); cx.moveTo(tx(frameTime(S.frame)), 0); cx.lineTo(tx(frameTime(S.frame)), cv.height); cx.stroke();
+  $('range-label').textContent = S.range ? `range ${S.range[0].toFixed(3)}..${S.range[1].toFixed(3)} s` : 'no range (shift-drag on the curves to select one)';
+  $('delete-key').disabled = !S.selKey;
+}
+
+// Key dots are drawn (and draggable) when they are at least 4 pixels apart.
+function keysVisible() {
+  if (!S.keys) return false;
+  const n = S.keys.times.filter((t) => t >= C.t0 && t <= C.t1).length;
+  return n > 0 && (cv.width - C.pad) / n >= 4 * (window.devicePixelRatio || 1);
+}
+
+export function fitCurves() {
+  C.t0 = 0; C.t1 = Math.max(frameTime(S.info.frames - 1), 1e-3);
+}
+
+// The key dot under canvas pixel (x, y): { name, time, index }.
+function keyUnder(x, y) {
+  if (!S.keys || !keysVisible()) return null;
+  const dpr = window.devicePixelRatio || 1;
+  let best = null, dist = 7 * dpr;
+  curveNames().forEach(([name]) => {
+    const k = S.keys.names.indexOf(name);
+    S.keys.times.forEach((t, j) => {
+      const d = Math.hypot(tx(t) - x, ty(S.keys.values[k][j]) - y);
+      if (d < dist) { dist = d; best = { name, time: t, index: j }; }
+    });
+  });
+  return best;
+}
+
+// Canvas pixel position of a key (for tests).
+export function keyPoint(name, time) {
+  const k = S.keys.names.indexOf(name);
+  const j = S.keys.times.findIndex((t) => Math.abs(t - time) < 1e-6);
+  const rect = cv.getBoundingClientRect(), dpr = window.devicePixelRatio || 1;
+  return { x: rect.left + tx(S.keys.times[j]) / dpr, y: rect.top + ty(S.keys.values[k][j]) / dpr, time: S.keys.times[j] };
+}
+
+function snapFrame(t) {
+  return Math.max(0, Math.min(S.info.frames - 1, Math.round(t * S.info.rate)));
+}
+
+export function setupCurveInput() {
+  let drag = null;
+  const pos = (e) => { const r = cv.getBoundingClientRect(), dpr = window.devicePixelRatio || 1; return [(e.clientX - r.left) * dpr, (e.clientY - r.top) * dpr]; };
+  cv.addEventListener('pointerdown', (e) => {
+    const [x, y] = pos(e);
+    cv.setPointerCapture(e.pointerId);
+    const key = keyUnder(x, y);
+    if (key && !e.shiftKey) {
+      S.selKey = { name: key.name, time: key.time };
+      S.active = Math.max(0, curveNames().findIndex((b) => b[0] === key.name));
+      drag = { kind: 'key', key, gesture: newGesture(), moved: false };
+    } else if (e.shiftKey) {
+      const t = frameTime(snapFrame(xt(x)));
+      drag = { kind: 'range', start: t };
+      S.range = [t, t];
+    } else {
+      S.selKey = null;
+      drag = { kind: 'scrub' };
+      setFrame(snapFrame(xt(x)));
+    }
+    S.curvesDirty = true;
+  });
+  cv.addEventListener('pointermove', (e) => {
+    if (!drag) return;
+    const [x, y] = pos(e);
+    if (drag.kind === 'key') {
+      drag.moved = true;
+      sendOp('key', `${drag.key.name}@${drag.key.time}=${fmt(yv(y))}`, drag.gesture);
+    } else if (drag.kind === 'range') {
+      const t = frameTime(snapFrame(xt(x)));
+      S.range = [Math.min(drag.start, t), Math.max(drag.start, t)];
+      S.curvesDirty = true;
+    } else {
+      setFrame(snapFrame(xt(x)));
+    }
+  });
+  cv.addEventListener('pointerup', () => {
+    if (drag && drag.kind === 'range' && S.range[0] === S.range[1]) S.range = null;
+    drag = null;
+    S.curvesDirty = true;
+  });
+  cv.addEventListener('dblclick', (e) => {
+    // Insert a key on the active curve where it is, at the nearest frame.
+    const names = curveNames();
+    if (!names.length) return;
+    const [x] = pos(e);
+    const f = snapFrame(xt(x));
+    const [name, target] = names[S.active] ?? names[0];
+    sendOp('key', `${name}@${frameTime(f)}=${fmt(weightAt(S.weights, f, target))}`);
+  });
+  cv.addEventListener('wheel', (e) => {
+    e.preventDefault();
+    const [x] = pos(e);
+    const t = xt(x), k = Math.exp(e.deltaY * 0.002), end = frameTime(S.info.frames - 1);
+    if (e.shiftKey) {
+      const d = (C.t1 - C.t0) * (e.deltaY > 0 ? 0.1 : -0.1);
+      C.t0 += d; C.t1 += d;
+    } else {
+      C.t0 = t - (t - C.t0) * k; C.t1 = t + (C.t1 - t) * k;
+    }
+    if (C.t1 - C.t0 > end) fitCurves();
+    S.curvesDirty = true;
+  }, { passive: false });
+  const rangeOp = (kind, value) => {
+    const names = curveNames();
+    if (!names.length) return status('pick a region first', true);
+    const r = S.info.regions[S.selected];
+    const pattern = $('whole-region').checked ? `${r.name}_*` : (names[S.active] ?? names[0])[0];
+    const range = S.range ? `${S.range[0]}..${S.range[1]}` : '..';
+    sendOp(kind, `${pattern}=${value}@${range}`);
+  };
+  $('offset').addEventListener('click', () => rangeOp('offset', Number($('offset-value').value)));
+  $('scale').addEventListener('click', () => rangeOp('scale', Number($('scale-value').value)));
+  $('delete-key').addEventListener('click', deleteKey);
+}
+
+export function deleteKey() {
+  if (!S.selKey) return;
+  sendOp('delete', `${S.selKey.name}@${S.selKey.time}`);
+  S.selKey = null;
+}

@@ -1,0 +1,108 @@
+// Edits: each is an `orthoblend edit` operation sent to the server, which applies it (and the
+// propagation) and answers with the session; one request in flight at a time.
+
+import { getBytes, getJson, post } from './api.js?token={{TOKEN}}';
+import { $, S, showCommand, status, width, frameTime } from './state.js?token={{TOKEN}}';
+import { updateSliders } from './panels.js?token={{TOKEN}}';
+import { updateColors } from './view.js?token={{TOKEN}}';
+
+// One request in flight; the newest pending operation waits for it (older ones are dropped,
+// which is right for the steps of one gesture).
+let inFlight = false;
+let pending = null;
+
+export function sendOp(kind, spec, gesture = null, started = performance.now()) {
+  pending = { kind, spec, gesture, started };
+  if (!inFlight) pump();
+}
+
+async function pump() {
+  if (!pending) return;
+  const op = pending;
+  pending = null;
+  inFlight = true;
+  try {
+    const frame = S.frame;
+    const view = await post('/api/op', { kind: op.kind, spec: op.spec, gesture: op.gesture, frame });
+    // The edited frame is drawn at once; the whole take follows.
+    if (S.weights) S.weights.set(view.frame_weights, frame * width());
+    S.dirty = true;
+    S.shown.push(op.started);
+    status(`${op.kind} ${op.spec}`);
+    refresh(view);
+  } catch (e) {
+    status(e.message, true);
+  } finally {
+    inFlight = false;
+    if (pending) pump();
+  }
+}
+
+export async function change(path, body) {
+  S.refreshing++;
+  try {
+    await refresh(await post(path, body));
+  } catch (e) {
+    status(e.message, true);
+  } finally {
+    S.refreshing--;
+  }
+}
+
+// The session changed: fetch the new weights and the selected region's keys.
+// The session changed: show its state, then fetch its weights and the selected region's keys
+// (dropped if a newer change came meanwhile).
+export async function refresh(view) {
+  S.view = view;
+  $('undo').disabled = !view.can_undo;
+  $('redo').disabled = !view.can_redo;
+  $('propagate').checked = view.settings.propagate;
+  $('estimator').value = view.settings.estimator;
+  for (const li of $('regions').children) {
+    const locked = view.settings.locked.includes(li.dataset.name);
+    li.classList.toggle('locked', locked);
+    li.querySelector('input').checked = locked;
+  }
+  showCommand();
+  const lockedKey = view.settings.locked.join(',');
+  if (lockedKey !== S.lockedKey) { S.lockedKey = lockedKey; updateColors(); }
+  S.refreshing++;
+  try {
+    const [weights, keys] = await Promise.all([getBytes('/api/weights'), fetchKeys()]);
+    if (S.view.version !== view.version) return;
+    S.weights = new Float32Array(weights);
+    S.keys = keys;
+    S.dirty = true;
+    S.curvesDirty = true;
+    updateSliders();
+  } finally {
+    S.refreshing--;
+  }
+}
+
+async function fetchKeys() {
+  if (S.selected < 0) return null;
+  const names = S.info.regions[S.selected].blendshapes.filter((b) => b[1] !== null).map((b) => b[0]);
+  const keys = await getJson('/api/keys', { names: names.join(',') });
+  keys.names = names;
+  return keys;
+}
+
+export async function loadKeys() {
+  S.keys = await fetchKeys();
+}
+
+// The key at frame `f`'s time, when the track has one (its exact stored time).
+export function keyAtFrame(f) {
+  if (!S.keys) return null;
+  const t = frameTime(f);
+  const times = S.keys.times;
+  let lo = 0, hi = times.length;
+  while (lo < hi) { const m = (lo + hi) >> 1; if (times[m] < t - 1e-6) lo = m + 1; else hi = m; }
+  return lo < times.length && Math.abs(times[lo] - t) <= 1e-6 ? times[lo] : null;
+}
+
+/** Whether no edit is in flight or waiting. */
+export function idle() {
+  return !inFlight && !pending && S.refreshing === 0;
+}

@@ -1,0 +1,107 @@
+// The regions list (select, lock) and the selected region's sliders.
+
+import { change, keyAtFrame, loadKeys, sendOp } from './edits.js?token={{TOKEN}}';
+import { $, S, fmt, frameTime, newGesture, weightAt } from './state.js?token={{TOKEN}}';
+import { buildLegend } from './curves.js?token={{TOKEN}}';
+import { updateColors } from './view.js?token={{TOKEN}}';
+
+export function buildRegions() {
+  const ul = $('regions');
+  S.info.regions.forEach((r, i) => {
+    const li = document.createElement('li');
+    li.dataset.name = r.name;
+    const lock = document.createElement('input');
+    lock.type = 'checkbox';
+    lock.title = `lock ${r.name}`;
+    lock.setAttribute('aria-label', `lock ${r.name}`);
+    lock.addEventListener('click', (e) => e.stopPropagation());
+    lock.addEventListener('change', () => {
+      const locked = new Set(S.view.settings.locked);
+      if (lock.checked) locked.add(r.name); else locked.delete(r.name);
+      const order = S.info.regions.map((x) => x.name).filter((n) => locked.has(n));
+      change('/api/settings', { ...S.view.settings, locked: order });
+    });
+    const name = document.createElement('span');
+    name.className = 'name';
+    name.textContent = r.name;
+    li.append(lock, name);
+    li.addEventListener('click', () => select(i));
+    ul.append(li);
+  });
+}
+
+export async function select(i) {
+  S.selected = i;
+  S.active = 0;
+  S.selKey = null;
+  for (const [j, li] of [...$('regions').children].entries()) li.classList.toggle('selected', j === i);
+  await loadKeys();
+  buildSliders();
+  buildLegend();
+  updateColors();
+  S.dirty = true;
+  S.curvesDirty = true;
+}
+
+function buildSliders() {
+  const box = $('sliders');
+  box.replaceChildren();
+  if (S.selected < 0) return;
+  const r = S.info.regions[S.selected];
+  $('sliders-title').textContent = r.name;
+  $('sliders-hint').textContent = 'Drag to edit this frame (or offset the selected range); the blue tick is the captured value.';
+  for (const [name, target] of r.blendshapes) {
+    const div = document.createElement('div');
+    div.className = 'slider';
+    div.dataset.name = name;
+    const top = document.createElement('div');
+    top.className = 'top';
+    const label = document.createElement('span');
+    label.textContent = name;
+    const value = document.createElement('span');
+    value.className = 'value';
+    top.append(label, value);
+    const track = document.createElement('div');
+    track.className = 'track';
+    const input = document.createElement('input');
+    input.type = 'range';
+    input.min = -4; input.max = 4; input.step = 0.01;
+    input.setAttribute('aria-label', name);
+    const tick = document.createElement('div');
+    tick.className = 'captured';
+    track.append(input, tick);
+    div.append(top, track);
+    box.append(div);
+    if (target === null) { div.classList.add('disabled'); input.disabled = true; continue; }
+    let gesture = null, start = 0;
+    input.addEventListener('input', () => {
+      const t0 = performance.now();
+      if (gesture === null) { gesture = newGesture(); start = weightAt(S.weights, S.frame, target); input.dataset.active = '1'; }
+      const v = Number(input.value);
+      value.textContent = fmt(v);
+      if (S.range) {
+        sendOp('offset', `${name}=${fmt(v - start)}@${S.range[0]}..${S.range[1]}`, gesture, t0);
+      } else {
+        const kt = keyAtFrame(S.frame);
+        if (kt !== null) sendOp('set', `${name}=${fmt(v)}@${kt}..${kt}`, gesture, t0);
+        else sendOp('key', `${name}@${frameTime(S.frame)}=${fmt(v)}`, gesture, t0);
+      }
+    });
+    input.addEventListener('change', () => { gesture = null; delete input.dataset.active; });
+  }
+  updateSliders();
+}
+
+export function updateSliders() {
+  if (S.selected < 0 || !S.weights) return;
+  for (const div of $('sliders').children) {
+    const target = S.info.names.indexOf(div.dataset.name);
+    if (target < 0) continue;
+    const v = weightAt(S.weights, S.frame, target);
+    const input = div.querySelector('input');
+    if (!input.dataset.active) input.value = v;
+    div.querySelector('.value').textContent = fmt(v);
+    const c = Math.max(-4, Math.min(4, weightAt(S.original, S.frame, target)));
+    div.querySelector('.captured').style.left = `calc(${((c + 4) / 8) * 100}% - 1px)`;
+  }
+}

@@ -1,0 +1,40 @@
+// The page's state: the session as the server last described it, what is shown and selected,
+// and the small helpers every part of the page shares.
+
+export const $ = (id) => document.getElementById(id);
+
+export const S = {
+  info: null, view: null, mesh: null,
+  weights: null, original: null, // frames x targets, sigmas
+  keys: null, // keys of the selected region's curves
+  frame: 0, time: 0, playing: false, speed: 1,
+  selected: -1, active: 0, // selected region, active curve within it
+  range: null, // [t0, t1] seconds
+  selKey: null, // { name, time }
+  latencies: [], shown: [], // edits (their start times) waiting for the frame that shows them
+  dirty: true, curvesDirty: true, ready: false, lockedKey: '', refreshing: 0,
+};
+
+export function status(text, error = false) {
+  $('status').textContent = text;
+  $('status').classList.toggle('error', error);
+}
+
+export const fmt = (x) => String(Math.round(x * 1e4) / 1e4);
+export const frameTime = (f) => f / S.info.rate;
+export const width = () => S.info.names.length;
+export const weightAt = (arr, f, c) => arr[f * width() + c];
+
+function quote(a) {
+  return /^[\w@.,=:/+-]+$/.test(a) ? a : `'${a.replace(/'/g, `'\\''`)}'`;
+}
+
+export function showCommand() {
+  const out = $('save-path').value || 'EDITED.glb';
+  const args = ['orthoblend', 'edit', S.info.input, '-o', out, ...S.view.command];
+  $('command').textContent = args.map(quote).join(' ');
+}
+
+let gestureCounter = Date.now();
+/** A new gesture id: the operations of one drag replace each other on the server. */
+export const newGesture = () => ++gestureCounter;

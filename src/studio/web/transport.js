@@ -1,0 +1,78 @@
+// The transport (play, step, scrub, speed), the display toggles and the keyboard.
+
+import { $, S, frameTime, showCommand, status } from './state.js?token={{TOKEN}}';
+import { change } from './edits.js?token={{TOKEN}}';
+import { updateSliders } from './panels.js?token={{TOKEN}}';
+import { V, draw } from './view.js?token={{TOKEN}}';
+import { deleteKey, drawCurves } from './curves.js?token={{TOKEN}}';
+import { post } from './api.js?token={{TOKEN}}';
+
+export function setFrame(f) {
+  S.frame = Math.max(0, Math.min(S.info.frames - 1, f));
+  S.time = frameTime(S.frame);
+  S.dirty = true;
+  updateSliders();
+  S.curvesDirty = true;
+}
+
+export function loop(last) {
+  requestAnimationFrame((now) => {
+    if (S.playing) {
+      S.time += ((now - last) / 1000) * S.speed;
+      const end = S.info.frames / S.info.rate;
+      if (S.time >= end) S.time %= end;
+      const f = Math.floor(S.time * S.info.rate);
+      if (f !== S.frame) { S.frame = f; S.dirty = true; updateSliders(); S.curvesDirty = true; }
+    }
+    if (S.dirty) draw();
+    if (S.curvesDirty) drawCurves();
+    // The frame just drawn shows every edit that arrived before it.
+    for (const started of S.shown.splice(0)) S.latencies.push(performance.now() - started);
+    loop(now);
+  });
+}
+
+export function setupControls() {
+  $('play').addEventListener('click', () => { S.playing = !S.playing; $('play').textContent = S.playing ? 'Pause' : 'Play'; });
+  $('prev').addEventListener('click', () => setFrame(S.frame - 1));
+  $('next').addEventListener('click', () => setFrame(S.frame + 1));
+  $('scrub').max = S.info.frames - 1;
+  $('scrub').addEventListener('input', () => setFrame(Number($('scrub').value)));
+  $('speed').addEventListener('change', () => { S.speed = Number($('speed').value); });
+  $('head').addEventListener('change', () => { V.headMotion = $('head').checked; S.dirty = true; });
+  $('head').disabled = !S.info.head_motion;
+  $('markers').addEventListener('change', () => { S.dirty = true; });
+  $('captured').addEventListener('change', () => { S.dirty = true; });
+  $('undo').addEventListener('click', () => change('/api/undo'));
+  $('redo').addEventListener('click', () => change('/api/redo'));
+  $('propagate').addEventListener('change', () => change('/api/settings', { ...S.view.settings, propagate: $('propagate').checked }));
+  $('estimator').addEventListener('change', () => change('/api/settings', { ...S.view.settings, estimator: $('estimator').value }));
+  $('save').addEventListener('click', () => write('/api/save', $('save-path').value));
+  $('export').addEventListener('click', () => write('/api/export', $('export-path').value));
+  $('save-path').addEventListener('input', showCommand);
+  window.addEventListener('resize', () => { S.dirty = true; S.curvesDirty = true; });
+  window.addEventListener('keydown', (e) => {
+    if (e.target instanceof HTMLInputElement && e.target.type !== 'range' && e.target.type !== 'checkbox') return;
+    const mod = e.ctrlKey || e.metaKey;
+    if (mod && e.key.toLowerCase() === 'z') { e.preventDefault(); change(e.shiftKey ? '/api/redo' : '/api/undo'); }
+    else if (mod && e.key.toLowerCase() === 'y') { e.preventDefault(); change('/api/redo'); }
+    else if (e.target.type === 'range') return;
+    else if (e.key === ' ') { e.preventDefault(); $('play').click(); }
+    else if (e.key === 'ArrowLeft') setFrame(S.frame - 1);
+    else if (e.key === 'ArrowRight') setFrame(S.frame + 1);
+    else if ((e.key === 'Delete' || e.key === 'Backspace') && S.selKey) deleteKey();
+    else if (e.key === 'Escape') { S.range = null; S.selKey = null; S.curvesDirty = true; }
+  });
+}
+
+async function write(path, file, overwrite = false) {
+  if (!file) return status('give a file name', true);
+  const inPlace = path === '/api/save' && $('in-place').checked;
+  try {
+    const r = await post(path, { path: inPlace ? S.info.input : file, overwrite, in_place: inPlace });
+    status(path === '/api/save' ? `wrote ${r.path}` : `wrote ${r.path} (${r.frames} frames, ${r.markers} markers)`);
+  } catch (e) {
+    if (e.status === 409 && window.confirm(`${e.message}?`)) return write(path, file, true);
+    status(e.message, true);
+  }
+}
