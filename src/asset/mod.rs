@@ -4,6 +4,7 @@
 //! It belongs to no stage: `build` makes one, the glTF writer writes one, and the round trip
 //! (edit, reconstruct, studio, diff) reads the model it carries.
 
+mod targets;
 mod unit;
 
 use serde::Serialize;
@@ -12,6 +13,7 @@ use crate::mesh::{self, Material};
 use crate::mocap::Units;
 use crate::model::{CatmullRom, Model, Weights};
 
+pub use targets::TargetMap;
 pub use unit::{UnitRange, UNIT_HEADROOM};
 
 /// One glTF primitive: the triangles of one material, vertices split where UVs or normals differ.

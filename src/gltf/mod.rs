@@ -14,6 +14,6 @@ pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshRepor
 pub(crate) use load::percent_decode;
 pub use load::Source;
 pub use posed::{Points, Posed};
-pub use read::{import, import_with_model, read_model, Imported, Interpolation, Matching, Track};
+pub use read::{import, import_with_model, read_model, Imported, Matching};
 pub use rewrite::{write_weights, write_weights_to};
 pub use write::{write, write_to, WriteReport};

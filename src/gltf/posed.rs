@@ -9,8 +9,8 @@ use std::path::Path;
 use nalgebra::{Matrix4, Quaternion, UnitQuaternion, Vector3, Vector4};
 
 use super::load::Source;
-use super::read::Track;
 use crate::error::{Error, Location, Result};
+use crate::model::Track;
 
 /// A point set with targets (the asset's markers).
 #[derive(Debug, Clone)]

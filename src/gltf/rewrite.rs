@@ -8,8 +8,9 @@ use std::path::Path;
 
 use serde_json::{json, Value};
 
-use super::read::{encode_unit, Imported, Interpolation, Track};
+use super::read::{encode_unit, Imported};
 use crate::error::{Error, Result};
+use crate::model::{Interpolation, Track};
 
 fn index(v: &Value) -> Option<usize> {
     v.as_u64().map(|x| x as usize)

@@ -513,7 +513,7 @@ impl Bin {
                         extras: None,
                         input: self.floats(&keys.times, 1, true, None),
                         interpolation: Valid(json::animation::Interpolation::CubicSpline),
-                        output: self.floats(&keys.data, 1, false, None),
+                        output: self.floats(&keys.values, 1, false, None),
                     }
                 }
             };

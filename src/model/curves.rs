@@ -15,6 +15,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::track::{hermite, Interpolation, Track};
 use crate::error::{Error, Result};
 
 /// A Catmull-Rom spline of several channels through shared key times (keys may carry their own
@@ -33,17 +34,6 @@ pub struct CatmullRom {
     pub slopes: Vec<f64>,
 }
 
-/// glTF `CUBICSPLINE` keyframes: per key, `channels` in-tangents, values and out-tangents.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CubicSpline {
-    /// Key times (seconds).
-    pub times: Vec<f32>,
-    /// Channels per key.
-    pub channels: usize,
-    /// `keys x 3 x channels`: in-tangents, values, out-tangents.
-    pub data: Vec<f32>,
-}
-
 /// Refuses times that are not finite and strictly increasing.
 fn increasing(times: &[f64]) -> Result<()> {
     if times.windows(2).any(|w| w[1].partial_cmp(&w[0]) != Some(std::cmp::Ordering::Greater))
@@ -52,11 +42,6 @@ fn increasing(times: &[f64]) -> Result<()> {
         return Err(Error::Invalid("key times must be finite and strictly increasing".into()));
     }
     Ok(())
-}
-
-fn hermite(s: f64, td: f64, v0: f64, b0: f64, v1: f64, a1: f64) -> f64 {
-    let (s2, s3) = (s * s, s * s * s);
-    (2.0 * s3 - 3.0 * s2 + 1.0) * v0 + td * (s3 - 2.0 * s2 + s) * b0 + (-2.0 * s3 + 3.0 * s2) * v1 + td * (s3 - s2) * a1
 }
 
 impl CatmullRom {
@@ -273,7 +258,7 @@ impl CatmullRom {
     }
 
     /// The glTF `CUBICSPLINE` keyframes that reproduce this spline exactly.
-    pub fn to_cubic_spline(&self) -> CubicSpline {
+    pub fn to_cubic_spline(&self) -> Track {
         let c = self.channels;
         let mut data = Vec::with_capacity(self.keys() * 3 * c);
         for k in 0..self.keys() {
@@ -282,31 +267,11 @@ impl CatmullRom {
             data.extend((0..c).map(|ch| self.value(k, ch) as f32));
             data.extend_from_slice(&m);
         }
-        CubicSpline { times: self.times.iter().map(|&t| t as f32).collect(), channels: c, data }
-    }
-}
-
-impl CubicSpline {
-    /// Evaluates every channel at `t` as the glTF specification defines `CUBICSPLINE` (key times
-    /// as stored, f32; the time itself in f64, as players evaluate it).
-    pub fn eval(&self, t: f64, out: &mut [f64]) {
-        let c = self.channels;
-        let n = self.times.len();
-        let at = |k: usize, part: usize, ch: usize| self.data[(k * 3 + part) * c + ch] as f64;
-        let key = |k: usize| self.times[k] as f64;
-        if n == 1 || t <= key(0) {
-            (0..c).for_each(|ch| out[ch] = at(0, 1, ch));
-            return;
-        }
-        if t >= key(n - 1) {
-            (0..c).for_each(|ch| out[ch] = at(n - 1, 1, ch));
-            return;
-        }
-        let k = self.times.partition_point(|&x| x as f64 <= t) - 1;
-        let td = key(k + 1) - key(k);
-        let s = (t - key(k)) / td;
-        for (ch, o) in out.iter_mut().enumerate() {
-            *o = hermite(s, td, at(k, 1, ch), at(k, 2, ch), at(k + 1, 1, ch), at(k + 1, 0, ch));
+        Track {
+            times: self.times.iter().map(|&t| t as f32).collect(),
+            interpolation: Interpolation::CubicSpline,
+            width: c,
+            values: data,
         }
     }
 }

@@ -22,17 +22,19 @@ mod projection;
 mod propagate;
 pub mod smooth;
 mod subspace;
+mod track;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 pub use analyze::{analyze, Analysis, SpaceReport, StabilizationReport};
 pub(crate) use curves::worst_ratio;
-pub use curves::{CatmullRom, CubicSpline};
+pub use curves::CatmullRom;
 pub use projection::{Projection, TruncationError};
 pub use propagate::{held_out_check, holdout_split, propagation_check, Estimator, PropagationCheck, RegionCheck};
 use subspace::subspace;
 pub use subspace::Subspace;
+pub use track::{Interpolation, Track};
 
 use crate::error::{Error, Result};
 use crate::layout::Layout;

@@ -15,6 +15,7 @@
 //!   constrained), regularised by the eigenvalues, predicting the free ones: the most likely
 //!   completion under the node's Gaussian model. Nodes without fixed markers keep `dV` as is.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::{Child, Model, Subspace};
@@ -117,6 +118,46 @@ impl Model {
             w[wo[i]..wo[i + 1]].copy_from_slice(&after[wo[i]..wo[i + 1]]);
         }
         Ok(w)
+    }
+
+    /// Per region, whether it is one of `names` (the regions an edit leaves locked); an unknown
+    /// name is refused.
+    pub fn constrained_regions(&self, names: &[String]) -> Result<Vec<bool>> {
+        let mut constrained = vec![false; self.regions.len()];
+        for c in names {
+            constrained[self.region(c)?] = true;
+        }
+        Ok(constrained)
+    }
+
+    /// [`Model::propagate`] over many frames: rows of `before` and `after` are frames of weights
+    /// (model order). Each frame with an edited region gets its propagated weights in `after`;
+    /// the others are left as they are. Returns per frame the edited regions. Frames are
+    /// independent, so they run in parallel with the same result on any thread count.
+    pub fn propagate_frames(
+        &self,
+        before: &[f64],
+        after: &mut [f64],
+        constrained: &[bool],
+        estimator: Estimator,
+        tolerance: f64,
+    ) -> Result<Vec<Vec<bool>>> {
+        let n = self.weight_offsets()[self.regions.len()];
+        if before.len() != after.len() || (n == 0 && !before.is_empty()) || !before.len().is_multiple_of(n.max(1)) {
+            return Err(Error::Invalid(format!("propagation needs frames of {n} weights")));
+        }
+        after
+            .par_chunks_mut(n.max(1))
+            .zip(before.par_chunks(n.max(1)))
+            .map(|(after, before)| {
+                let edited = self.edited_regions(before, after, tolerance);
+                if edited.iter().any(|e| *e) {
+                    let w = self.propagate(before, after, constrained, estimator, tolerance)?;
+                    after.copy_from_slice(&w);
+                }
+                Ok(edited)
+            })
+            .collect()
     }
 
     /// The visiting order: the ancestors of the edited leaves bottom-up, then every other node

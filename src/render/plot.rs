@@ -4,7 +4,8 @@
 
 use super::{text_width, Canvas, Rect, Rgb};
 use crate::error::{Error, Result};
-use crate::gltf::{Interpolation, Posed};
+use crate::gltf::Posed;
+use crate::model::Interpolation;
 
 const BACKGROUND: Rgb = [255, 255, 255];
 const INK: Rgb = [30, 30, 34];

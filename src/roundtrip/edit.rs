@@ -12,7 +12,8 @@ use std::fmt;
 use std::str::FromStr;
 
 use crate::error::{Error, Result};
-use crate::gltf::{Imported, Interpolation, Track};
+use crate::gltf::Imported;
+use crate::model::{Interpolation, Track};
 use crate::roundtrip::reconstruct::PropagateOptions;
 
 /// A time range in seconds; an open end reaches the end of the curve.
@@ -373,35 +374,31 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
     let mut propagated_keys = None;
     if let Some(opts) = propagate {
         let m = &imported.model.model;
-        let mut constrained = vec![false; m.regions.len()];
-        for c in &opts.constrain {
-            constrained[m.region(c)?] = true;
-        }
-        let names = m.blendshape_names();
-        let index: Vec<Option<usize>> = names.iter().map(|n| imported.names.iter().position(|x| x == n)).collect();
-        let mut count = 0;
-        let mut changed = vec![false; t.width];
-        let (mut orig, mut now) = (vec![0.0; t.width], vec![0.0; t.width]);
-        for k in 0..t.times.len() {
+        let constrained = m.constrained_regions(&opts.constrain)?;
+        // Per key, the asset's original weights and the edited ones, in model order.
+        let (index, n, keys) = (&imported.targets.of_blendshape, m.blendshape_names().len(), t.times.len());
+        let (mut before, mut after) = (vec![0.0; keys * n], vec![0.0; keys * n]);
+        let mut orig = vec![0.0; t.width];
+        for k in 0..keys {
             imported.weights.eval(t.times[k] as f64, &mut orig);
-            (0..t.width).for_each(|c| now[c] = t.values[at(&t, k, 1, c)] as f64);
-            let pick = |v: &[f64]| -> Vec<f64> { index.iter().map(|i| i.map_or(0.0, |i| v[i])).collect() };
-            let (before, after) = (pick(&orig), pick(&now));
-            if !m.edited_regions(&before, &after, opts.tolerance).iter().any(|e| *e) {
-                continue;
-            }
-            count += 1;
-            let w = m.propagate(&before, &after, &constrained, opts.estimator, opts.tolerance)?;
+            let now: Vec<f64> = (0..t.width).map(|c| t.values[at(&t, k, 1, c)] as f64).collect();
+            imported.targets.to_model(&orig, &mut before[k * n..(k + 1) * n]);
+            imported.targets.to_model(&now, &mut after[k * n..(k + 1) * n]);
+        }
+        let flags = m.propagate_frames(&before, &mut after, &constrained, opts.estimator, opts.tolerance)?;
+        let mut changed = vec![false; t.width];
+        for (k, _) in flags.iter().enumerate().filter(|(_, f)| f.iter().any(|e| *e)) {
             for (j, i) in index.iter().enumerate() {
                 if let Some(c) = *i {
-                    let slot = at(&t, k, 1, c);
-                    if (t.values[slot] as f64 - w[j]).abs() > 1e-7 {
+                    let (slot, w) = (at(&t, k, 1, c), after[k * n + j]);
+                    if (t.values[slot] as f64 - w).abs() > 1e-7 {
                         changed[c] = true;
                     }
-                    t.values[slot] = w[j] as f32;
+                    t.values[slot] = w as f32;
                 }
             }
         }
+        let count = flags.iter().filter(|f| f.iter().any(|e| *e)).count();
         let keys = t.times.len();
         for (c, _) in changed.iter().enumerate().filter(|(_, ch)| **ch) {
             retangent(&mut t, c, 0..keys);

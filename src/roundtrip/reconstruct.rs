@@ -7,10 +7,12 @@ use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use serde::Serialize;
 
+use crate::asset::TargetMap;
 use crate::error::{Error, Result};
-use crate::gltf::{Imported, Interpolation, Matching, Track};
+use crate::gltf::{Imported, Matching};
 use crate::mocap::Take;
 use crate::model::{Estimator, Weights};
+use crate::model::{Interpolation, Track};
 
 /// What reconstruction matched and filled in.
 #[derive(Debug, Clone, Serialize)]
@@ -91,14 +93,13 @@ pub fn sample(imported: &Imported, rate: f64, frames: usize) -> Weights {
 /// As [`sample`], for a weight track over the asset's targets other than its own (an edit).
 pub fn sample_track(imported: &Imported, track: &Track, rate: f64, frames: usize) -> Weights {
     let names = imported.model.model.blendshape_names();
-    let index: Vec<Option<usize>> = names.iter().map(|n| imported.names.iter().position(|x| x == n)).collect();
     let n = names.len();
     let mut values = vec![0f32; frames * n];
     values.par_chunks_mut(n.max(1)).enumerate().for_each_init(
         || vec![0.0; imported.names.len()],
         |w_asset, (f, out)| {
             track.eval(f as f64 / rate, w_asset);
-            for (o, i) in out.iter_mut().zip(&index) {
+            for (o, i) in out.iter_mut().zip(&imported.targets.of_blendshape) {
                 *o = i.map_or(0.0, |i| w_asset[i] as f32);
             }
         },
@@ -144,28 +145,11 @@ pub fn propagate(
     opts: &PropagateOptions,
 ) -> Result<(Weights, PropagationReport)> {
     let m = &imported.model.model;
-    let mut constrained = vec![false; m.regions.len()];
-    for c in &opts.constrain {
-        constrained[m.region(c)?] = true;
-    }
-    let n = edited.names.len();
-    let mut values = edited.values.clone();
-    let flags: Vec<Vec<bool>> = values
-        .par_chunks_mut(n.max(1))
-        .enumerate()
-        .map(|(f, out)| -> Result<Vec<bool>> {
-            let before: Vec<f64> = original.frame(f).iter().map(|&x| x as f64).collect();
-            let after: Vec<f64> = edited.frame(f).iter().map(|&x| x as f64).collect();
-            let edited_regions = m.edited_regions(&before, &after, opts.tolerance);
-            if edited_regions.iter().any(|e| *e) {
-                let w = m.propagate(&before, &after, &constrained, opts.estimator, opts.tolerance)?;
-                for (o, x) in out.iter_mut().zip(w) {
-                    *o = x as f32;
-                }
-            }
-            Ok(edited_regions)
-        })
-        .collect::<Result<_>>()?;
+    let constrained = m.constrained_regions(&opts.constrain)?;
+    let before: Vec<f64> = original.values.iter().map(|&x| x as f64).collect();
+    let mut after: Vec<f64> = edited.values.iter().map(|&x| x as f64).collect();
+    let flags = m.propagate_frames(&before, &mut after, &constrained, opts.estimator, opts.tolerance)?;
+    let values: Vec<f32> = after.iter().map(|&x| x as f32).collect();
     let edited_frames = flags.iter().filter(|f| f.iter().any(|e| *e)).count();
     let edited_regions = m
         .regions
@@ -183,7 +167,7 @@ pub fn propagate(
 /// The per-frame weights as a LINEAR track over the face's targets (for writing them back).
 pub fn weights_track(imported: &Imported, weights: &Weights, rate: f64) -> Track {
     let width = imported.names.len();
-    let index: Vec<Option<usize>> = imported.names.iter().map(|n| weights.names.iter().position(|x| x == n)).collect();
+    let index = TargetMap::new(&weights.names, &imported.names).of_target;
     let mut values = vec![0f32; weights.frames * width];
     for (f, out) in values.chunks_exact_mut(width.max(1)).enumerate() {
         let w = weights.frame(f);

@@ -8,9 +8,10 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::gltf::{Imported, Interpolation, Posed, Track};
+use crate::gltf::{Imported, Posed};
 use crate::mocap::Format;
 use crate::model::Estimator;
+use crate::model::{Interpolation, Track};
 use crate::output::Outputs;
 use crate::roundtrip::edit::{self, EditReport, Op};
 use crate::roundtrip::reconstruct::{self, PropagateOptions};
@@ -157,8 +158,7 @@ impl Session {
             None => sample(&imported.weights, frames, rate),
             Some(r) => {
                 let reference = crate::gltf::import_with_model(r, None, Some(imported.model.clone()))?;
-                let index: Vec<Option<usize>> =
-                    imported.names.iter().map(|n| reference.names.iter().position(|x| x == n)).collect();
+                let index = crate::asset::TargetMap::new(&imported.names, &reference.names).of_blendshape;
                 let theirs = sample(&reference.weights, frames, rate);
                 let (w, wr) = (imported.names.len(), reference.names.len());
                 (0..frames * w).map(|i| index[i % w].map_or(0.0, |j| theirs[(i / w) * wr + j])).collect()
@@ -507,21 +507,9 @@ impl Session {
     /// Per region of the model, its blendshapes `<region>_<k>` with their index among the
     /// asset's targets (`None`: the asset has no such target).
     fn region_targets(&self) -> Vec<Vec<(String, Option<usize>)>> {
-        self.imported
-            .model
-            .model
-            .regions
-            .iter()
-            .map(|r| {
-                (1..=r.components())
-                    .map(|k| {
-                        let n = format!("{}_{k}", r.name);
-                        let at = self.imported.names.iter().position(|x| *x == n);
-                        (n, at)
-                    })
-                    .collect()
-            })
-            .collect()
+        let model = &self.imported.model.model;
+        let (names, at) = (model.blendshape_names(), &self.imported.targets.of_blendshape);
+        model.weight_offsets().windows(2).map(|w| (w[0]..w[1]).map(|j| (names[j].clone(), at[j])).collect()).collect()
     }
 
     /// Writes the edited asset to `path` (refusing the inputs unless `in_place`).

@@ -114,7 +114,7 @@ fn three_js_plays_our_catmull_rom_keys() {
     let times: Vec<f64> = [0.0, 0.123, 1.0, 2.5042, 7.77, 9.98].to_vec();
     let r = three_weights(&clients, &out, &times);
     let inf = r["meshes"]["face"]["influences"].as_array().unwrap();
-    let mut ours = vec![0.0; spline.channels];
+    let mut ours = vec![0.0; spline.width];
     for (i, &t) in times.iter().enumerate() {
         spline.eval(t, &mut ours);
         for (j, got) in inf[i].as_array().unwrap().iter().enumerate() {
