@@ -74,6 +74,7 @@ lint: tests/clients/node_modules/.installed
 	$(CARGO) clippy --lib --no-default-features --locked -- -D warnings
 	@if $(CARGO) tree -p orthoblend --no-default-features -e normal --locked | grep -qE ' (clap|indicatif|anyhow) v'; then \
 		echo "the library without its default features pulls in the command line's dependencies"; exit 1; fi
+	$(CARGO) clippy --manifest-path fuzz/Cargo.toml --target-dir target --all-targets --locked -- -D warnings
 	$(ESLINT) src/studio/web tests/clients/*.mjs
 
 test: test-deps lint
