@@ -1,5 +1,11 @@
 //! Small dense solves of the projection's inner loop: one region-frame at a time, a system of
 //! a region's component count (3 to about 30).
+//!
+//! Written here rather than taken from faer, whose dense Cholesky the rest of the crate uses
+//! for large systems: with faer's `llt` and its in-place solve in [`solve_spd`], `analyze` on a
+//! 300,000-frame take with gaps that do not repeat took 1.39 s against 1.31 s (medians of 5,
+//! alternated in one run), and the weights changed in their last bits, which would move every
+//! asset built. At these sizes a plain unblocked factorisation is as fast and keeps the bits.
 
 /// Components above which [`Model::project`] solves partial frames as low-rank updates.
 pub(super) const LOW_RANK_FROM: usize = 12;
