@@ -114,3 +114,100 @@ impl Track {
 fn quat(v: &[f32]) -> nalgebra::Quaternion<f64> {
     nalgebra::Quaternion::new(v[3] as f64, v[0] as f64, v[1] as f64, v[2] as f64)
 }
+
+/// Editing a track's keys in place: what `edit` and the studio do to a curve.
+impl Track {
+    /// Whether the track is CUBICSPLINE (tangents beside each value).
+    pub fn is_cubic(&self) -> bool {
+        self.interpolation == Interpolation::CubicSpline
+    }
+
+    /// Index of value `c` of key `k` in [`Track::values`]; on CUBICSPLINE `part` picks the
+    /// in-tangent (0), the value (1) or the out-tangent (2).
+    pub fn slot(&self, k: usize, part: usize, c: usize) -> usize {
+        if self.is_cubic() {
+            (k * 3 + part) * self.width + c
+        } else {
+            k * self.width + c
+        }
+    }
+
+    /// The derivative (per second) of every channel at `time`.
+    fn derivative(&self, time: f64) -> Vec<f64> {
+        let h = 1e-4;
+        let (mut a, mut b) = (vec![0.0; self.width], vec![0.0; self.width]);
+        self.eval(time - h, &mut a);
+        self.eval(time + h, &mut b);
+        a.iter().zip(&b).map(|(a, b)| (b - a) / (2.0 * h)).collect()
+    }
+
+    /// The key at `time` (within a microsecond), inserting one that leaves every curve unchanged
+    /// (its value, and for CUBICSPLINE its derivative, taken from the curve).
+    pub fn key_at(&mut self, time: f64) -> usize {
+        let k = self.times.partition_point(|&x| (x as f64) < time - 1e-6);
+        if k < self.times.len() && (self.times[k] as f64 - time).abs() <= 1e-6 {
+            return k;
+        }
+        let mut v = vec![0.0; self.width];
+        self.eval(time, &mut v);
+        let w = self.width;
+        if self.is_cubic() {
+            let d = self.derivative(time);
+            // The neighbours' tangents are per second, so they stay valid across the split.
+            let mut block: Vec<f32> = d.iter().map(|&x| x as f32).collect();
+            block.extend(v.iter().map(|&x| x as f32));
+            block.extend(d.iter().map(|&x| x as f32));
+            let at = k * 3 * w;
+            self.values.splice(at..at, block);
+        } else {
+            let at = k * w;
+            self.values.splice(at..at, v.iter().map(|&x| x as f32));
+        }
+        self.times.insert(k, time as f32);
+        k
+    }
+
+    /// Catmull-Rom tangents for channel `c` at keys `ks` from the current key values (CUBICSPLINE
+    /// only; other tracks have none).
+    pub fn retangent(&mut self, c: usize, ks: impl Iterator<Item = usize>) {
+        let n = self.times.len();
+        if !self.is_cubic() || n < 2 {
+            return;
+        }
+        for k in ks.filter(|&k| k < n) {
+            let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
+            let m =
+                (self.values[self.slot(b, 1, c)] - self.values[self.slot(a, 1, c)]) / (self.times[b] - self.times[a]);
+            let (i, o) = (self.slot(k, 0, c), self.slot(k, 2, c));
+            self.values[i] = m;
+            self.values[o] = m;
+        }
+    }
+
+    /// The value of channel `c` at key `k`'s time on the curve through the other keys: the
+    /// neighbours' interpolation (on CUBICSPLINE the Catmull-Rom segment between them), or the
+    /// one neighbour's value at either end.
+    pub fn without_key(&self, k: usize, c: usize) -> f64 {
+        let n = self.times.len();
+        let v = |k: usize| self.values[self.slot(k, 1, c)] as f64;
+        if n < 2 {
+            return v(k);
+        }
+        if k == 0 || k == n - 1 {
+            return v(if k == 0 { 1 } else { n - 2 });
+        }
+        let (a, b) = (k - 1, k + 1);
+        let (ta, tb) = (self.times[a] as f64, self.times[b] as f64);
+        let s = (self.times[k] as f64 - ta) / (tb - ta);
+        match self.interpolation {
+            Interpolation::Step => v(a),
+            Interpolation::Linear => v(a) + s * (v(b) - v(a)),
+            Interpolation::CubicSpline => {
+                // The neighbours' Catmull-Rom tangents as if key k were not there.
+                let (pa, nb) = (a.saturating_sub(1), (b + 1).min(n - 1));
+                let slope = |i: usize, j: usize| (v(j) - v(i)) / (self.times[j] as f64 - self.times[i] as f64);
+                hermite(s, tb - ta, v(a), slope(pa, b), v(b), slope(a, nb))
+            }
+        }
+    }
+}

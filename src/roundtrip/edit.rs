@@ -13,7 +13,7 @@ use std::str::FromStr;
 
 use crate::error::{Error, Result};
 use crate::gltf::Imported;
-use crate::model::{Interpolation, Track};
+use crate::model::Track;
 use crate::roundtrip::reconstruct::PropagateOptions;
 
 /// A time range in seconds; an open end reaches the end of the curve.
@@ -194,102 +194,6 @@ pub fn glob(pattern: &str, name: &str) -> bool {
     p[i..].iter().all(|&c| c == '*')
 }
 
-fn cubic(t: &Track) -> bool {
-    t.interpolation == Interpolation::CubicSpline
-}
-
-/// Index of value `c` of key `k` (and of its tangents) in the track's values.
-fn at(t: &Track, k: usize, part: usize, c: usize) -> usize {
-    if cubic(t) {
-        (k * 3 + part) * t.width + c
-    } else {
-        k * t.width + c
-    }
-}
-
-/// The derivative (per second) of every channel at `time`.
-fn derivative(t: &Track, time: f64) -> Vec<f64> {
-    let h = 1e-4;
-    let (mut a, mut b) = (vec![0.0; t.width], vec![0.0; t.width]);
-    t.eval(time - h, &mut a);
-    t.eval(time + h, &mut b);
-    a.iter().zip(&b).map(|(a, b)| (b - a) / (2.0 * h)).collect()
-}
-
-/// The key at `time` (within a microsecond), inserting one that leaves every curve unchanged
-/// (its value, and for CUBICSPLINE its derivative, taken from the curve).
-fn key_at(t: &mut Track, time: f64) -> usize {
-    let k = t.times.partition_point(|&x| (x as f64) < time - 1e-6);
-    if k < t.times.len() && (t.times[k] as f64 - time).abs() <= 1e-6 {
-        return k;
-    }
-    let mut v = vec![0.0; t.width];
-    t.eval(time, &mut v);
-    let w = t.width;
-    if cubic(t) {
-        let d = derivative(t, time);
-        // The neighbours' tangents are per second, so they stay valid across the split.
-        let mut block: Vec<f32> = d.iter().map(|&x| x as f32).collect();
-        block.extend(v.iter().map(|&x| x as f32));
-        block.extend(d.iter().map(|&x| x as f32));
-        let at = k * 3 * w;
-        t.values.splice(at..at, block);
-    } else {
-        let at = k * w;
-        t.values.splice(at..at, v.iter().map(|&x| x as f32));
-    }
-    t.times.insert(k, time as f32);
-    k
-}
-
-/// Catmull-Rom tangents for channel `c` at keys `ks` from the current key values.
-fn retangent(t: &mut Track, c: usize, ks: impl Iterator<Item = usize>) {
-    let n = t.times.len();
-    if !cubic(t) || n < 2 {
-        return;
-    }
-    for k in ks.filter(|&k| k < n) {
-        let (a, b) = (k.saturating_sub(1), (k + 1).min(n - 1));
-        let m = (t.values[at(t, b, 1, c)] - t.values[at(t, a, 1, c)]) / (t.times[b] - t.times[a]);
-        let (i, o) = (at(t, k, 0, c), at(t, k, 2, c));
-        t.values[i] = m;
-        t.values[o] = m;
-    }
-}
-
-/// The value of channel `c` at key `k`'s time on the curve through the other keys: the
-/// neighbours' interpolation (on CUBICSPLINE the Catmull-Rom segment between them), or the one
-/// neighbour's value at either end.
-fn without_key(t: &Track, k: usize, c: usize) -> f64 {
-    let n = t.times.len();
-    let v = |k: usize| t.values[at(t, k, 1, c)] as f64;
-    if n < 2 {
-        return v(k);
-    }
-    if k == 0 || k == n - 1 {
-        return v(if k == 0 { 1 } else { n - 2 });
-    }
-    let (a, b) = (k - 1, k + 1);
-    let (ta, tb) = (t.times[a] as f64, t.times[b] as f64);
-    let s = (t.times[k] as f64 - ta) / (tb - ta);
-    match t.interpolation {
-        Interpolation::Step => v(a),
-        Interpolation::Linear => v(a) + s * (v(b) - v(a)),
-        Interpolation::CubicSpline => {
-            // The neighbours' Catmull-Rom tangents as if key k were not there.
-            let (pa, nb) = (a.saturating_sub(1), (b + 1).min(n - 1));
-            let slope = |i: usize, j: usize| (v(j) - v(i)) / (t.times[j] as f64 - t.times[i] as f64);
-            let h = tb - ta;
-            let (ma, mb) = (slope(pa, b) * h, slope(a, nb) * h);
-            let (s2, s3) = (s * s, s * s * s);
-            (2.0 * s3 - 3.0 * s2 + 1.0) * v(a)
-                + (s3 - 2.0 * s2 + s) * ma
-                + (-2.0 * s3 + 3.0 * s2) * v(b)
-                + (s3 - s2) * mb
-        }
-    }
-}
-
 fn channel(names: &[String], name: &str) -> Result<usize> {
     names.iter().position(|n| n == name).ok_or_else(|| Error::Invalid(format!("no blendshape '{name}' in the asset")))
 }
@@ -299,10 +203,10 @@ pub fn apply(t: &mut Track, names: &[String], op: &Op) -> Result<usize> {
     match op {
         Op::Key { name, time, value } => {
             let c = channel(names, name)?;
-            let k = key_at(t, *time);
-            let i = at(t, k, 1, c);
+            let k = t.key_at(*time);
+            let i = t.slot(k, 1, c);
             t.values[i] = *value as f32;
-            retangent(t, c, k.saturating_sub(1)..k + 2);
+            t.retangent(c, k.saturating_sub(1)..k + 2);
             Ok(1)
         }
         Op::Delete { name, time } => {
@@ -311,10 +215,10 @@ pub fn apply(t: &mut Track, names: &[String], op: &Op) -> Result<usize> {
             if k >= t.times.len() || (t.times[k] as f64 - time).abs() > 1e-6 {
                 return Err(Error::Invalid(format!("'{name}' has no key at {time} s")));
             }
-            let value = without_key(t, k, c);
-            let i = at(t, k, 1, c);
+            let value = t.without_key(k, c);
+            let i = t.slot(k, 1, c);
             t.values[i] = value as f32;
-            retangent(t, c, k.saturating_sub(1)..k + 2);
+            t.retangent(c, k.saturating_sub(1)..k + 2);
             Ok(1)
         }
         Op::Range { pattern, action, range } => {
@@ -328,16 +232,16 @@ pub fn apply(t: &mut Track, names: &[String], op: &Op) -> Result<usize> {
             }
             for &k in &keys {
                 for &c in &chans {
-                    let i = at(t, k, 1, c);
+                    let i = t.slot(k, 1, c);
                     let v = t.values[i] as f64;
                     t.values[i] = match action {
                         Action::Set(x) => *x,
                         Action::Offset(x) => v + x,
                         Action::Scale(x) => v * x,
                     } as f32;
-                    if cubic(t) {
+                    if t.is_cubic() {
                         for part in [0, 2] {
-                            let j = at(t, k, part, c);
+                            let j = t.slot(k, part, c);
                             t.values[j] = match action {
                                 Action::Set(_) => 0.0,
                                 Action::Offset(_) => t.values[j],
@@ -381,7 +285,7 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
         let mut orig = vec![0.0; t.width];
         for k in 0..keys {
             imported.weights.eval(t.times[k] as f64, &mut orig);
-            let now: Vec<f64> = (0..t.width).map(|c| t.values[at(&t, k, 1, c)] as f64).collect();
+            let now: Vec<f64> = (0..t.width).map(|c| t.values[t.slot(k, 1, c)] as f64).collect();
             imported.targets.to_model(&orig, &mut before[k * n..(k + 1) * n]);
             imported.targets.to_model(&now, &mut after[k * n..(k + 1) * n]);
         }
@@ -390,7 +294,7 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
         for (k, _) in flags.iter().enumerate().filter(|(_, f)| f.iter().any(|e| *e)) {
             for (j, i) in index.iter().enumerate() {
                 if let Some(c) = *i {
-                    let (slot, w) = (at(&t, k, 1, c), after[k * n + j]);
+                    let (slot, w) = (t.slot(k, 1, c), after[k * n + j]);
                     if (t.values[slot] as f64 - w).abs() > 1e-7 {
                         changed[c] = true;
                     }
@@ -401,7 +305,7 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
         let count = flags.iter().filter(|f| f.iter().any(|e| *e)).count();
         let keys = t.times.len();
         for (c, _) in changed.iter().enumerate().filter(|(_, ch)| **ch) {
-            retangent(&mut t, c, 0..keys);
+            t.retangent(c, 0..keys);
         }
         propagated_keys = Some(count);
     }
@@ -412,6 +316,7 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::Interpolation;
 
     fn linear() -> Track {
         Track {
