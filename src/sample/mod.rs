@@ -360,6 +360,21 @@ fn head_motion(t: f64) -> ([f64; 3], [f64; 3]) {
     ([pitch, roll, yaw], d)
 }
 
+/// The head's rotation (x y z w) and translation per frame: [`head_motion`] about the head
+/// centre (the mesh origin, in capture coordinates).
+#[allow(clippy::type_complexity)]
+fn head_tracks(frames: usize) -> (Vec<[f32; 4]>, Vec<[f32; 3]>) {
+    let centre = nalgebra::Vector3::from(truth::MESH_TO_MOCAP.point([0.0; 3]));
+    (0..frames)
+        .map(|f| {
+            let ([rx, ry, rz], d) = head_motion(f as f64 / RATE);
+            let q = nalgebra::UnitQuaternion::from_euler_angles(rx.to_radians(), ry.to_radians(), rz.to_radians());
+            let t = centre + nalgebra::Vector3::from(d) - q * centre;
+            ([q.i as f32, q.j as f32, q.k as f32, q.w as f32], [t.x as f32, t.y as f32, t.z as f32])
+        })
+        .unzip()
+}
+
 /// Generates the sample from `seed`.
 pub fn generate(seed: u64) -> Result<Sample> {
     let mut rng = Rng::new(seed);
@@ -439,8 +454,7 @@ pub fn generate(seed: u64) -> Result<Sample> {
         lines: Default::default(),
     };
 
-    let mut head_rotations = Vec::with_capacity(frames);
-    let mut head_translations = Vec::with_capacity(frames);
+    let (head_rotations, head_translations) = head_tracks(frames);
     let truth_base = Truth {
         neutral: mesh.positions.clone(),
         actions,
@@ -456,16 +470,6 @@ pub fn generate(seed: u64) -> Result<Sample> {
         head_rotations: Vec::new(),
         head_translations: Vec::new(),
     };
-    // Head motion about the head centre (the mesh origin, in capture coordinates).
-    let centre = truth::MESH_TO_MOCAP.point([0.0; 3]);
-    for f in 0..frames {
-        let ([rx, ry, rz], d) = head_motion(f as f64 / RATE);
-        let q = nalgebra::UnitQuaternion::from_euler_angles(rx.to_radians(), ry.to_radians(), rz.to_radians());
-        let c = nalgebra::Vector3::from(centre);
-        let t = c + nalgebra::Vector3::from(d) - q * c;
-        head_rotations.push([q.i as f32, q.j as f32, q.k as f32, q.w as f32]);
-        head_translations.push([t.x as f32, t.y as f32, t.z as f32]);
-    }
     let truth = Truth { head_rotations, head_translations, ..truth_base };
 
     // The take: bound vertices through the mesh-to-capture map and the head motion, with noise

@@ -235,24 +235,44 @@ pub fn write_with_extras(out: &mut Outputs, path: &Path, take: &Take, extras: Op
         return Err(Error::Invalid("C3D parameter section over 255 blocks".into()));
     }
 
+    let analog_per_frame = carried_analog.map_or(0, |e| e.analog_per_frame);
+    let counts = HeaderCounts { points, analog_words, first, last, data_start: data_start16, analog_per_frame, rate };
+    let header = header(&counts, extras.map(|e| &e.events[..]));
+    let analog = carried_analog.map_or(&[][..], |e| &e.analog[..]);
+    out.write_with(path, |out| write_data(out, path, take, &header, &params, (analog_words, analog)))
+}
+
+/// What the header block says of the point data.
+struct HeaderCounts {
+    points: usize,
+    analog_words: usize,
+    first: u32,
+    last: u64,
+    data_start: u16,
+    analog_per_frame: u16,
+    rate: f32,
+}
+
+/// The header block (Intel, float data), with a source file's events (its words 150 on) when
+/// there is one.
+fn header(c: &HeaderCounts, events: Option<&[u8]>) -> [u8; BLOCK as usize] {
     let mut header = [0u8; BLOCK as usize];
     header[0] = 2;
     header[1] = KEY;
-    header[2..4].copy_from_slice(&(points as u16).to_le_bytes());
-    header[4..6].copy_from_slice(&(analog_words.min(u16::MAX as usize) as u16).to_le_bytes());
-    header[6..8].copy_from_slice(&(first.min(u16::MAX as u32) as u16).to_le_bytes());
-    header[8..10].copy_from_slice(&(last.min(u16::MAX as u64) as u16).to_le_bytes());
+    header[2..4].copy_from_slice(&(c.points as u16).to_le_bytes());
+    header[4..6].copy_from_slice(&(c.analog_words.min(u16::MAX as usize) as u16).to_le_bytes());
+    header[6..8].copy_from_slice(&(c.first.min(u16::MAX as u32) as u16).to_le_bytes());
+    header[8..10].copy_from_slice(&(c.last.min(u16::MAX as u64) as u16).to_le_bytes());
     header[12..16].copy_from_slice(&(-1.0f32).to_le_bytes());
-    header[16..18].copy_from_slice(&data_start16.to_le_bytes());
-    header[18..20].copy_from_slice(&carried_analog.map_or(0, |e| e.analog_per_frame).to_le_bytes());
-    header[20..24].copy_from_slice(&rate.to_le_bytes());
-    match extras {
-        Some(e) => header[298..512].copy_from_slice(&e.events),
+    header[16..18].copy_from_slice(&c.data_start.to_le_bytes());
+    header[18..20].copy_from_slice(&c.analog_per_frame.to_le_bytes());
+    header[20..24].copy_from_slice(&c.rate.to_le_bytes());
+    match events {
+        Some(e) => header[298..512].copy_from_slice(e),
         // Word 150: this file supports 4-character event labels (none are written).
         None => header[298..300].copy_from_slice(&12345u16.to_le_bytes()),
     }
-    let analog = carried_analog.map_or(&[][..], |e| &e.analog[..]);
-    out.write_with(path, |out| write_data(out, path, take, &header, &params, (analog_words, analog)))
+    header
 }
 
 fn write_data(
