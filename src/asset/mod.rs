@@ -215,14 +215,15 @@ impl AssetModel {
         Ok(())
     }
 
-    /// The unit range of each of `targets` (asset target names), matched by name; `None` for
-    /// targets the model does not know and for every target of a sigma-range asset.
-    pub fn unit_ranges_for(&self, targets: &[String]) -> Vec<Option<UnitRange>> {
-        let Some(ranges) = &self.unit_ranges else { return vec![None; targets.len()] };
-        let names = self.model.blendshape_names();
-        targets
-            .iter()
-            .map(|t| names.iter().position(|n| n == t).and_then(|j| ranges.get(j).map(|&r| UnitRange(r))))
-            .collect()
+    /// The unit range of each asset target, through `targets` (asset target to blendshape);
+    /// `None` for a target the model does not know and for every target of a sigma-range asset.
+    pub fn unit_ranges_for(&self, targets: &TargetMap) -> Vec<Option<UnitRange>> {
+        let Some(ranges) = &self.unit_ranges else { return vec![None; targets.of_target.len()] };
+        targets.of_target.iter().map(|j| j.and_then(|j| ranges.get(j).map(|&r| UnitRange(r)))).collect()
+    }
+
+    /// The matching of the model's blendshapes with an asset's `targets` (by name).
+    pub fn target_map(&self, targets: &[String]) -> TargetMap {
+        TargetMap::new(&self.model.blendshape_names(), targets)
     }
 }

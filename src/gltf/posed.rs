@@ -310,7 +310,8 @@ impl Posed {
             names.len(),
         )?;
         let model = super::model::read(src).ok();
-        let unit_ranges = model.as_ref().map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&names));
+        let unit_ranges =
+            model.as_ref().map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&m.target_map(&names)));
         let mut first: std::collections::HashMap<[u32; 3], u32> = std::collections::HashMap::new();
         let weld: Vec<u32> = base
             .chunks_exact(3)

@@ -160,8 +160,9 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
         })
         .map(|c| (anim.index(), c.sampler().index()))
         .collect();
+    let targets = TargetMap::new(&wanted, &names);
     if model.unit_ranges.is_some() {
-        decode_unit(&mut weights, &model.unit_ranges_for(&names));
+        decode_unit(&mut weights, &model.unit_ranges_for(&targets));
     }
     let mut matching = Matching {
         missing: wanted.iter().filter(|n| !names.contains(n)).cloned().collect(),
@@ -173,7 +174,6 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
             matching.renamed.push((w.clone(), n.clone()));
         }
     }
-    let targets = TargetMap::new(&wanted, &names);
     let head = doc.nodes().find(|n| n.name() == Some("head")).map(|n| n.index());
     let head_track = |p: gltf::animation::Property, width: usize| -> Result<Option<Track>> {
         anim.channels()

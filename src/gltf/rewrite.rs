@@ -351,7 +351,7 @@ pub fn write_weights_to(
     let glb = out.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let mut stored = weights.clone();
     if imported.model.unit_ranges.is_some() {
-        encode_unit(&mut stored, &imported.model.unit_ranges_for(&imported.names));
+        encode_unit(&mut stored, &imported.model.unit_ranges_for(&imported.targets));
     }
     let views_before: BTreeSet<usize> = view_refs(&root).into_iter().map(|r| r.1).collect();
     let mut added = Added::new(&root);

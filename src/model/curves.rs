@@ -11,7 +11,10 @@
 //!
 //! Keyframe reduction ([`CatmullRom::fit_with`]) keeps keys on captured frames and gives each the
 //! capture's own slope there, so every span depends on its two keys alone and keys can be placed
-//! by farthest reach. Keys added later (by an edit) take Catmull-Rom tangents.
+//! by farthest reach. The spline is the reduction's exact result in double precision, kept so
+//! until the weights are encoded for the file; the glTF writer writes it as a [`Track`]
+//! ([`CatmullRom::to_cubic_spline`]), the one keyframe curve that the glTF reader, edit and the
+//! studio evaluate and edit.
 
 use serde::{Deserialize, Serialize};
 
@@ -99,61 +102,6 @@ impl CatmullRom {
         for (c, o) in out.iter_mut().enumerate() {
             *o = hermite(s, td, self.value(k, c), self.tangent(k, c), self.value(k + 1, c), self.tangent(k + 1, c));
         }
-    }
-
-    /// Inserts a key at time `t` (or replaces the key there) with `values`.
-    pub fn insert(&mut self, t: f64, values: &[f64]) -> Result<usize> {
-        if values.len() != self.channels || !t.is_finite() {
-            return Err(Error::Invalid(format!("a key needs {} finite values", self.channels)));
-        }
-        let k = self.times.partition_point(|&x| x < t);
-        if k < self.keys() && self.times[k] == t {
-            self.values[k * self.channels..(k + 1) * self.channels].copy_from_slice(values);
-        } else {
-            self.times.insert(k, t);
-            let at = k * self.channels;
-            self.values.splice(at..at, values.iter().copied());
-            if !self.slopes.is_empty() {
-                self.slopes.splice(at..at, std::iter::repeat_n(0.0, self.channels));
-            }
-        }
-        if !self.slopes.is_empty() {
-            // The new key's own tangent is Catmull-Rom's, from its neighbours.
-            let (a, b) = (k.saturating_sub(1), (k + 1).min(self.keys() - 1));
-            for c in 0..self.channels {
-                self.slopes[k * self.channels + c] =
-                    if a == b { 0.0 } else { (self.value(b, c) - self.value(a, c)) / (self.times[b] - self.times[a]) };
-            }
-        }
-        Ok(k)
-    }
-
-    /// Removes key `k` (the last key cannot be removed).
-    pub fn remove(&mut self, k: usize) -> Result<()> {
-        if k >= self.keys() || self.keys() == 1 {
-            return Err(Error::Invalid(format!("cannot remove key {k} of {}", self.keys())));
-        }
-        self.times.remove(k);
-        self.values.drain(k * self.channels..(k + 1) * self.channels);
-        if !self.slopes.is_empty() {
-            self.slopes.drain(k * self.channels..(k + 1) * self.channels);
-        }
-        Ok(())
-    }
-
-    /// Moves key `k` to time `t` with `values`, keeping the keys ordered.
-    pub fn move_key(&mut self, k: usize, t: f64, values: &[f64]) -> Result<usize> {
-        if k >= self.keys() {
-            return Err(Error::Invalid(format!("no key {k} of {}", self.keys())));
-        }
-        if self.keys() == 1 {
-            self.times[0] = t;
-            self.values.copy_from_slice(values);
-            self.slopes.iter_mut().for_each(|m| *m = 0.0);
-            return Ok(0);
-        }
-        self.remove(k)?;
-        self.insert(t, values)
     }
 
     /// Fits keys to samples (`times.len() x channels`) so that every sample is within `tolerance`
@@ -346,20 +294,5 @@ mod tests {
                 assert!((a[c] - b[c]).abs() < 1e-5, "{t}: {} vs {}", a[c], b[c]);
             }
         }
-    }
-
-    #[test]
-    fn control_points_move_insert_and_delete() {
-        let mut s = CatmullRom::new(vec![0.0, 1.0, 2.0], 1, vec![0.0, 1.0, 0.0]).unwrap();
-        let k = s.insert(1.5, &[3.0]).unwrap();
-        assert_eq!((k, s.keys()), (2, 4));
-        let mut out = [0.0];
-        s.eval(1.5, &mut out);
-        assert_eq!(out[0], 3.0);
-        let k = s.move_key(2, 0.5, &[-1.0]).unwrap();
-        assert_eq!((k, s.times.clone()), (1, vec![0.0, 0.5, 1.0, 2.0]));
-        s.remove(1).unwrap();
-        assert_eq!(s.times, vec![0.0, 1.0, 2.0]);
-        assert!(CatmullRom::new(vec![0.0, 0.0], 1, vec![1.0, 2.0]).is_err());
     }
 }

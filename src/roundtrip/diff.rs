@@ -12,6 +12,7 @@ use std::path::Path;
 use nalgebra::{Matrix4, Vector4};
 use serde::Serialize;
 
+use crate::asset::TargetMap;
 use crate::error::Result;
 use crate::gltf::read::{decode_unit, track};
 use crate::gltf::Source;
@@ -381,7 +382,7 @@ fn channel(
         // the other file's, as `--model` would.
         let (ma, mb) = (sa.model(), sb.model());
         let ranges = |m: Option<&crate::asset::AssetModel>, names: &[String]| {
-            m.map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(names))
+            m.map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&m.target_map(names)))
         };
         decode_unit(&mut ta, &ranges(ma.as_ref().or(mb.as_ref()), &wa));
         decode_unit(&mut tb, &ranges(mb.as_ref().or(ma.as_ref()), &wb));
@@ -391,6 +392,7 @@ fn channel(
     times.dedup();
     let (mut u, mut v) = (vec![0.0; ta.width], vec![0.0; tb.width]);
     let mut worst: BTreeMap<String, (f64, f64)> = BTreeMap::new();
+    let in_b = TargetMap::new(&wa, &wb).of_blendshape;
     for &t in &times {
         let rotation = prop == gltf::animation::Property::Rotation;
         if rotation {
@@ -403,9 +405,9 @@ fn channel(
             ta.eval(t, &mut u);
             tb.eval(t, &mut v);
         }
-        for (i, n) in wa.iter().enumerate() {
-            let Some(j) = wb.iter().position(|m| m == n) else { continue };
-            let e = (u[i] - v[j]).abs();
+        for ((n, &a), j) in wa.iter().zip(&u).zip(&in_b) {
+            let Some(j) = *j else { continue };
+            let e = (a - v[j]).abs();
             let w = worst.entry(n.clone()).or_insert((0.0, t));
             if e > w.0 || e.is_nan() {
                 *w = (if e.is_nan() { f64::INFINITY } else { e }, t);

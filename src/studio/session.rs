@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::asset::TargetMap;
 use crate::error::{Error, Result};
 use crate::gltf::{Imported, Posed};
 use crate::mocap::Format;
@@ -158,7 +159,7 @@ impl Session {
             None => sample(&imported.weights, frames, rate),
             Some(r) => {
                 let reference = crate::gltf::import_with_model(r, None, Some(imported.model.clone()))?;
-                let index = crate::asset::TargetMap::new(&imported.names, &reference.names).of_blendshape;
+                let index = TargetMap::new(&imported.names, &reference.names).of_blendshape;
                 let theirs = sample(&reference.weights, frames, rate);
                 let (w, wr) = (imported.names.len(), reference.names.len());
                 (0..frames * w).map(|i| index[i % w].map_or(0.0, |j| theirs[(i / w) * wr + j])).collect()
@@ -380,7 +381,6 @@ impl Session {
     /// The edited track's keys for the targets `names`: key times and, per name, the values.
     pub fn keys(&self, names: &[String]) -> Result<Keys> {
         let t = &self.result;
-        let cubic = t.interpolation == Interpolation::CubicSpline;
         let values = names
             .iter()
             .map(|n| {
@@ -390,9 +390,7 @@ impl Session {
                     .iter()
                     .position(|x| x == n)
                     .ok_or_else(|| Error::Invalid(format!("no blendshape '{n}' in the asset")))?;
-                Ok((0..t.times.len())
-                    .map(|k| if cubic { t.values[(k * 3 + 1) * t.width + c] } else { t.values[k * t.width + c] })
-                    .collect())
+                Ok((0..t.times.len()).map(|k| t.values[t.slot(k, 1, c)]).collect())
             })
             .collect::<Result<Vec<Vec<f32>>>>()?;
         Ok(Keys {
@@ -448,10 +446,10 @@ impl Session {
     /// asset's targets, in the order of the weight arrays; zero for a target the mesh lacks.
     fn per_sigma(&self, deltas: &[Vec<f32>], points: usize) -> Vec<Vec<f32>> {
         let p = &self.posed;
-        self.imported
-            .names
+        TargetMap::new(&p.names, &self.imported.names)
+            .of_target
             .iter()
-            .map(|n| match p.names.iter().position(|x| x == n) {
+            .map(|j| match *j {
                 // Stored weight = stored(0) + sigma * slope.
                 Some(j) => {
                     let slope = p.stored(j, 1.0) - p.stored(j, 0.0);
