@@ -35,14 +35,20 @@ demo: build
 	@echo "demo: a vertex animation texture at 30 Hz: $(DEMO)/face_vat.exr, $(DEMO)/face_vat_normals.exr, $(DEMO)/face_vat.json"
 	@echo "demo: the sample itself (face.obj, layout.toml, take.c3d, take.trc, truth.bin) is in samples/"
 	@echo "demo: edit the asset in a browser, with live propagation: $(BIN) studio samples/face.glb"
+	@echo
+	@echo "demo: the binary is $(BIN); to run it as plain 'orthoblend' (as the README writes it):"
+	@echo "demo:   cargo install --locked --path .     (into ~/.cargo/bin), or"
+	@echo "demo:   export PATH=\"$$PWD/target/release:\$$PATH\""
 
 $(VENV)/.installed: tests/requirements.txt
 	$(PYTHON) -m venv $(VENV)
-	$(VENV)/bin/pip install --quiet --disable-pip-version-check -r tests/requirements.txt
+	@echo "installing the reference C3D readers into $(VENV) (pip)"
+	$(VENV)/bin/pip install --disable-pip-version-check --progress-bar off -r tests/requirements.txt
 	touch $@
 
 tests/clients/node_modules/.installed: tests/clients/package.json tests/clients/package-lock.json
-	cd tests/clients && npm ci --no-audit --no-fund --loglevel=error
+	@echo "installing the glTF clients, playwright-core and ESLint into tests/clients (npm ci, pinned)"
+	cd tests/clients && npm ci --no-audit --no-fund --loglevel=http
 	touch $@
 
 # Blender for the import-edit-export round trip: Debian's package, installed when missing and
@@ -51,7 +57,7 @@ blender:
 	@if command -v blender >/dev/null 2>&1; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 		echo "installing Blender and python3-numpy (Debian packages) for the round-trip tests"; \
-		(apt-get update -qq || true) && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends blender python3-numpy >/dev/null; \
+		(apt-get update -q || true) && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends blender python3-numpy; \
 	else echo "notice: blender is not installed and make is not root; the Blender round trip will be skipped"; fi
 
 # Chromium for the studio's browser tests: Debian's package, installed when missing and make runs
@@ -60,7 +66,7 @@ chromium:
 	@if [ -x /usr/bin/chromium ]; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 		echo "installing Chromium (Debian package) for the studio's browser tests"; \
-		(apt-get update -qq || true) && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium >/dev/null; \
+		(apt-get update -q || true) && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends chromium; \
 	else echo "notice: chromium is not installed and make is not root; the studio's browser tests will be skipped"; fi
 
 test-deps: $(VENV)/.installed tests/clients/node_modules/.installed blender chromium
@@ -77,8 +83,10 @@ lint: tests/clients/node_modules/.installed
 	$(CARGO) clippy --manifest-path fuzz/Cargo.toml --target-dir target --all-targets --locked -- -D warnings
 	$(ESLINT) src/studio/web tests/clients/*.mjs
 
+# Every test, then a summary of what passed and what was skipped for want of ../shared, a client
+# or a browser (the list in target/skipped-tests.txt).
 test: test-deps lint
-	$(CARGO) test --locked
+	CARGO=$(CARGO) tests/run
 
 # Coverage-guided fuzzing of every parser and command entry point (libFuzzer on the stable
 # toolchain; FUZZ_SECONDS per target, twelve targets, and on to FUZZ_RUNS executions within

@@ -103,6 +103,11 @@ fn blender_decimate(bl: &std::path::Path, dense: &Asset, glb: &std::path::Path, 
     let spec = serde_json::json!({ "rate": dense.rate, "frames": frames, "trials": trials });
     let margins = glb.with_extension("json");
     std::fs::write(&margins, spec.to_string()).unwrap();
+    common::progress(&format!(
+        "Blender's Decimate on {} at {} margins (about 25 s)",
+        glb.file_name().unwrap_or_default().to_string_lossy(),
+        scales.len()
+    ));
     let out = Command::new(bl)
         .args(["-b", "--factory-startup", "--python"])
         .arg(common::root().join("tests/clients/blender_decimate.py"))

@@ -15,10 +15,7 @@ fn chromium() -> Option<std::path::PathBuf> {
     if Path::new(&p).is_file() {
         return Some(p);
     }
-    if std::env::var("ORTHOBLEND_REQUIRE_CLIENTS").as_deref() == Ok("1") {
-        panic!("ORTHOBLEND_REQUIRE_CLIENTS=1 but {} is missing (make test installs chromium as root)", p.display());
-    }
-    eprintln!("notice: skipping, {} is absent (make test installs Debian's chromium when run as root)", p.display());
+    common::skip(common::Missing::Chromium, &p.display().to_string());
     None
 }
 
@@ -38,6 +35,7 @@ fn strings(v: &serde_json::Value) -> Vec<String> {
 
 /// Runs the browser script with `args` after the script's path; fails with its output.
 fn tour(clients: &Path, browser: &Path, args: &[&std::ffi::OsStr]) {
+    common::progress("headless Chromium tours the studio (a few seconds)");
     let run = Command::new("node")
         .arg(clients.join("studio_browser.mjs"))
         .args(args)

@@ -124,6 +124,16 @@ fn meshopt_compressed_files_are_refused_naming_the_extension() {
 /// Runs our Blender script; returns what it reported.
 fn blender(blender: &Path, input: &Path, output: &Path, sampling: &str, edit: &[&str]) -> serde_json::Value {
     let script = common::root().join("tests/clients/blender_edit.py");
+    let what = if edit.is_empty() {
+        "no edit".to_string()
+    } else {
+        format!("{} set to {} from {} s to {} s", edit[0], edit[3], edit[1], edit[2])
+    };
+    common::progress(&format!(
+        "Blender imports {}, {what}, exports with {sampling} ({} s or so)",
+        input.file_name().unwrap_or_default().to_string_lossy(),
+        if sampling == "keys" { 5 } else { 10 }
+    ));
     let out = Command::new(blender)
         .args(["-b", "--factory-startup", "--python"])
         .arg(&script)

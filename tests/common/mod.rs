@@ -1,7 +1,73 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+use std::io::Write;
 use std::path::PathBuf;
+
+/// Why a test could not run, as the summary at the end of `make test` groups them.
+#[derive(Clone, Copy)]
+pub enum Missing {
+    /// `../shared`, the real data.
+    Shared,
+    /// The Python venv with the reference C3D readers.
+    Venv,
+    /// The npm glTF clients.
+    Clients,
+    /// Debian's Blender.
+    Blender,
+    /// Debian's Chromium.
+    Chromium,
+}
+
+impl Missing {
+    /// The line the summary prints for this reason.
+    fn reason(self) -> &'static str {
+        match self {
+            Missing::Shared => "../shared not found (see README, Real data)",
+            Missing::Venv => "the Python venv tests/venv is missing (make test creates it)",
+            Missing::Clients => "the npm clients in tests/clients are not installed (make test installs them)",
+            Missing::Blender => "blender is not installed (make test installs it when run as root)",
+            Missing::Chromium => "chromium is not installed (make test installs it when run as root)",
+        }
+    }
+
+    /// The variable that turns this skip into a failure.
+    fn required_by(self) -> &'static str {
+        match self {
+            Missing::Shared => "ORTHOBLEND_REQUIRE_SHARED",
+            _ => "ORTHOBLEND_REQUIRE_CLIENTS",
+        }
+    }
+}
+
+/// The list of skipped tests that `make test` summarises at its end: `target/skipped-tests.txt`,
+/// a line per skip (`test name`, a tab, the reason).
+pub fn skip_list() -> PathBuf {
+    let tmp = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    tmp.parent().map_or(tmp.clone(), |t| t.to_path_buf()).join("skipped-tests.txt")
+}
+
+/// Gives up on the running test (or the part of it that needs `what`): fails under the
+/// variable that requires it, else prints a notice and records the skip in [`skip_list`], so
+/// that a test which passed by skipping is not counted as passed.
+pub fn skip(missing: Missing, what: &str) {
+    let var = missing.required_by();
+    if std::env::var(var).as_deref() == Ok("1") {
+        panic!("{var}=1 but {what} is missing");
+    }
+    eprintln!("notice: skipping, {what} is absent: {}", missing.reason());
+    let test = std::thread::current().name().unwrap_or("an unnamed test").to_string();
+    let binary = std::env::args().next().and_then(|a| {
+        let stem = std::path::Path::new(&a).file_stem()?.to_string_lossy().into_owned();
+        Some(stem.rsplit_once('-').map_or(stem.clone(), |(s, _)| s.to_string()))
+    });
+    let line = format!("{}::{test}\t{}\n", binary.unwrap_or_default(), missing.reason());
+    let file = std::fs::OpenOptions::new().create(true).append(true).open(skip_list());
+    // One write of one short line: appends from parallel tests do not interleave.
+    if let Err(e) = file.and_then(|mut f| f.write_all(line.as_bytes())) {
+        eprintln!("notice: could not record the skip in {}: {e}", skip_list().display());
+    }
+}
 
 /// The project's `../shared` folder of third-party test data, or `None` (with a printed notice)
 /// when it is absent. With `ORTHOBLEND_REQUIRE_SHARED=1` an absent folder fails the test.
@@ -11,10 +77,7 @@ pub fn shared(what: &str) -> Option<PathBuf> {
     if p.exists() {
         return Some(p);
     }
-    if std::env::var("ORTHOBLEND_REQUIRE_SHARED").as_deref() == Ok("1") {
-        panic!("ORTHOBLEND_REQUIRE_SHARED=1 but {} is missing", p.display());
-    }
-    eprintln!("notice: skipping, {} is absent", p.display());
+    skip(Missing::Shared, &p.display().to_string());
     None
 }
 
@@ -30,10 +93,7 @@ pub fn reference_python() -> Option<PathBuf> {
     if p.exists() {
         return Some(p);
     }
-    if std::env::var("ORTHOBLEND_REQUIRE_CLIENTS").as_deref() == Ok("1") {
-        panic!("ORTHOBLEND_REQUIRE_CLIENTS=1 but {} is missing (run make test)", p.display());
-    }
-    eprintln!("notice: skipping, {} is absent (make test creates it)", p.display());
+    skip(Missing::Venv, &p.display().to_string());
     None
 }
 
@@ -44,10 +104,7 @@ pub fn clients() -> Option<PathBuf> {
     if dir.join("node_modules/gltf-validator").exists() {
         return Some(dir);
     }
-    if std::env::var("ORTHOBLEND_REQUIRE_CLIENTS").as_deref() == Ok("1") {
-        panic!("ORTHOBLEND_REQUIRE_CLIENTS=1 but {} has no node_modules (run make test)", dir.display());
-    }
-    eprintln!("notice: skipping, the glTF clients in {} are not installed (make test installs them)", dir.display());
+    skip(Missing::Clients, &dir.join("node_modules").display().to_string());
     None
 }
 
@@ -65,10 +122,7 @@ pub fn blender() -> Option<PathBuf> {
     if found.is_some() {
         return found;
     }
-    if std::env::var("ORTHOBLEND_REQUIRE_CLIENTS").as_deref() == Ok("1") {
-        panic!("ORTHOBLEND_REQUIRE_CLIENTS=1 but blender is not installed (make test installs it as root)");
-    }
-    eprintln!("notice: skipping, blender is not installed (make test installs it when run as root)");
+    skip(Missing::Blender, "blender");
     None
 }
 
@@ -272,4 +326,12 @@ pub fn written_quality(
         field
     });
     quality(mesh, &face_vertices, fields)
+}
+
+/// Prints a line of progress from a slow test where the user sees it, past the test harness's
+/// capture (which holds a passing test's output back), so that no phase of `make test` is
+/// silent for long: `test name: what`.
+pub fn progress(what: &str) {
+    let test = std::thread::current().name().unwrap_or("a test").to_string();
+    let _ = writeln!(std::io::stderr(), "  {test}: {what}");
 }

@@ -13,4 +13,5 @@ mod cli;
 mod fuzz_corpus;
 mod khronos;
 mod outputs;
+mod readme;
 mod sample;
