@@ -12,8 +12,9 @@ pub struct Args {
     a: PathBuf,
     /// The second file (B).
     b: PathBuf,
-    /// Largest difference that still counts as equal, in each quantity's own units (metres for
-    /// geometry, the file's weights, seconds).
+    /// Largest difference that still counts as equal, in each quantity's own unit, which every
+    /// line names (metres for geometry, sigmas for the weights of an asset with its model,
+    /// seconds for times).
     #[arg(long, default_value_t = 1e-6)]
     tolerance: f64,
     /// Print the report as JSON on stdout.
@@ -32,7 +33,7 @@ pub fn run(a: Args, _ui: &Ui) -> Result<ExitCode> {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         let compared: Vec<String> = report.compared.iter().map(|(k, v)| format!("{v} {k}")).collect();
-        println!("compared {} (tolerance {})", compared.join(", "), report.tolerance);
+        println!("compared {} (tolerance {} in each line's unit)", compared.join(", "), report.tolerance);
         for d in &report.differences {
             println!("  {}: {}", d.what, d.detail);
         }

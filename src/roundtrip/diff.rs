@@ -26,6 +26,9 @@ pub struct Difference {
     pub detail: String,
     /// The largest numeric difference, when the difference is numeric.
     pub amount: Option<f64>,
+    /// The unit of `amount` (`m`, `sigma`, `s`, ...), when the difference is numeric.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unit: Option<String>,
 }
 
 /// The outcome of a comparison.
@@ -113,8 +116,14 @@ struct Diff {
 }
 
 impl Diff {
-    fn push(&mut self, what: impl Into<String>, detail: impl Into<String>, amount: Option<f64>) {
-        self.out.push(Difference { what: what.into(), detail: detail.into(), amount });
+    fn push(&mut self, what: impl Into<String>, detail: impl Into<String>) {
+        self.out.push(Difference { what: what.into(), detail: detail.into(), amount: None, unit: None });
+    }
+
+    /// A numeric difference: `amount` in `unit`, which the detail names too.
+    fn push_amount(&mut self, what: impl Into<String>, detail: impl Into<String>, amount: f64, unit: &str) {
+        let (what, detail, unit) = (what.into(), detail.into(), Some(unit.to_string()));
+        self.out.push(Difference { what, detail, amount: Some(amount), unit });
     }
 
     fn count(&mut self, what: &str) {
@@ -125,18 +134,18 @@ impl Diff {
     fn names(&mut self, kind: &str, a: &[String], b: &[String]) -> Vec<String> {
         let (sa, sb): (BTreeSet<&String>, BTreeSet<&String>) = (a.iter().collect(), b.iter().collect());
         for n in a.iter().filter(|n| !sb.contains(n)) {
-            self.push(format!("{kind} '{n}'"), "only in A", None);
+            self.push(format!("{kind} '{n}'"), "only in A");
         }
         for n in b.iter().filter(|n| !sa.contains(n)) {
-            self.push(format!("{kind} '{n}'"), "only in B", None);
+            self.push(format!("{kind} '{n}'"), "only in B");
         }
         a.iter().filter(|n| sb.contains(n)).cloned().collect()
     }
 
-    /// Compares two equally long arrays: max and RMS of the difference.
-    fn values(&mut self, what: String, a: &[f64], b: &[f64]) {
+    /// Compares two equally long arrays of quantities in `unit`: max and RMS of the difference.
+    fn values(&mut self, what: String, a: &[f64], b: &[f64], unit: &str) {
         if a.len() != b.len() {
-            self.push(what, format!("{} values in A, {} in B", a.len(), b.len()), None);
+            self.push(what, format!("{} values in A, {} in B", a.len(), b.len()));
             return;
         }
         let (mut max, mut sum) = (0f64, 0f64);
@@ -147,7 +156,7 @@ impl Diff {
         }
         if max > self.tol {
             let rms = (sum / a.len().max(1) as f64).sqrt();
-            self.push(what, format!("max {max:.6}, rms {rms:.6}"), Some(max));
+            self.push_amount(what, format!("max {max:.6} {unit}, rms {rms:.6} {unit}"), max, unit);
         }
     }
 }
@@ -261,13 +270,13 @@ fn nodes(d: &mut Diff, sa: &Side, sb: &Side) {
             })
         };
         if shown(sa, x) != shown(sb, y) {
-            d.push(format!("node '{name}'"), format!("shows {:?} in A, {:?} in B", shown(sa, x), shown(sb, y)), None);
+            d.push(format!("node '{name}'"), format!("shows {:?} in A, {:?} in B", shown(sa, x), shown(sb, y)));
         }
         // A node showing a mesh is compared through the mesh's scene-space geometry, since
         // quantizers put their dequantization transform on it.
         if x.mesh().is_none() && y.mesh().is_none() {
             let (p, q): (Vec<f64>, Vec<f64>) = (mx.iter().copied().collect(), my.iter().copied().collect());
-            d.values(format!("node '{name}' transform"), &p, &q);
+            d.values(format!("node '{name}' transform"), &p, &q, "matrix entry (translation in m)");
         }
     }
 }
@@ -285,20 +294,19 @@ fn meshes(d: &mut Diff, sa: &Side, sb: &Side) -> Result<()> {
             d.push(
                 format!("mesh '{name}'"),
                 format!("{} primitives in A, {} in B", x.primitives().len(), y.primitives().len()),
-                None,
             );
         }
         let (names_a, names_b) = (sa.src.target_names(x), sb.src.target_names(y));
         let common = d.names(&format!("mesh '{name}' target"), &names_a, &names_b);
         if va != vb {
-            d.push(format!("mesh '{name}'"), format!("{va} vertices in A, {vb} in B"), None);
+            d.push(format!("mesh '{name}'"), format!("{va} vertices in A, {vb} in B"));
         }
         // Vertices correspond by index, or (reordered, split or merged by a tool) by position.
         let same_order = va == vb && pa.iter().zip(&pb).all(|(x, y)| (x - y).abs() <= d.tol);
         let map: Vec<usize> = if same_order { (0..vb).collect() } else { nearest(&pa, &pb) };
         let gather = |v: &[f64]| -> Vec<f64> { map.iter().flat_map(|&i| v[i * 3..i * 3 + 3].to_vec()).collect() };
         if map.len() * 3 == pb.len() && !pa.is_empty() {
-            d.values(format!("mesh '{name}' POSITION"), &gather(&pa), &pb);
+            d.values(format!("mesh '{name}' POSITION"), &gather(&pa), &pb, "m");
             for t in common {
                 d.count("morph targets");
                 let (i, j) = (
@@ -306,7 +314,7 @@ fn meshes(d: &mut Diff, sa: &Side, sb: &Side) -> Result<()> {
                     names_b.iter().position(|n| *n == t).unwrap_or(0),
                 );
                 if ta[i].len() == pa.len() && tb[j].len() == pb.len() {
-                    d.values(format!("mesh '{name}' target '{t}' POSITION"), &gather(&ta[i]), &tb[j]);
+                    d.values(format!("mesh '{name}' target '{t}' POSITION"), &gather(&ta[i]), &tb[j], "m");
                 }
             }
         }
@@ -327,9 +335,9 @@ fn materials(d: &mut Diff, sa: &Side, sb: &Side) {
             v.extend([p.metallic_factor() as f64, p.roughness_factor() as f64]);
             v
         };
-        d.values(format!("material '{name}' factors"), &f(&px), &f(&py));
+        d.values(format!("material '{name}' factors"), &f(&px), &f(&py), "factor");
         if px.base_color_texture().is_some() != py.base_color_texture().is_some() {
-            d.push(format!("material '{name}'"), "base colour texture in only one file", None);
+            d.push(format!("material '{name}'"), "base colour texture in only one file");
         }
     }
 }
@@ -373,14 +381,31 @@ fn channel(
     let (mut ta, mut tb) = match (track(&sa.src, p, wa.len()), track(&sb.src, q, wb.len())) {
         (Ok(a), Ok(b)) => (a, b),
         (Err(e), _) | (_, Err(e)) => {
-            d.push(label.to_string(), e.to_string(), None);
+            d.push(label.to_string(), e.to_string());
             return;
         }
     };
+    // Per curve of A, its unit: weights of the model's blendshapes are compared in sigmas.
+    let mut units: Vec<&str> = vec![
+        match prop {
+            gltf::animation::Property::MorphTargetWeights => "weight (as stored)",
+            gltf::animation::Property::Rotation => "quaternion component",
+            gltf::animation::Property::Translation => "m",
+            gltf::animation::Property::Scale => "scale factor",
+        };
+        wa.len()
+    ];
     if prop == gltf::animation::Property::MorphTargetWeights {
         // Weights in sigmas; a file that lost its model (a tool dropped it) is read with
         // the other file's, as `--model` would.
         let (ma, mb) = (sa.model(), sb.model());
+        if let Some(m) = ma.as_ref().or(mb.as_ref()) {
+            for (u, j) in units.iter_mut().zip(&m.target_map(&wa).of_target) {
+                if j.is_some() {
+                    *u = "sigma";
+                }
+            }
+        }
         let ranges = |m: Option<&crate::asset::AssetModel>, names: &[String]| {
             m.map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&m.target_map(names)))
         };
@@ -391,7 +416,7 @@ fn channel(
     times.sort_by(f64::total_cmp);
     times.dedup();
     let (mut u, mut v) = (vec![0.0; ta.width], vec![0.0; tb.width]);
-    let mut worst: BTreeMap<String, (f64, f64)> = BTreeMap::new();
+    let mut worst: BTreeMap<String, (f64, f64, &str)> = BTreeMap::new();
     let in_b = TargetMap::new(&wa, &wb).of_blendshape;
     for &t in &times {
         let rotation = prop == gltf::animation::Property::Rotation;
@@ -405,24 +430,24 @@ fn channel(
             ta.eval(t, &mut u);
             tb.eval(t, &mut v);
         }
-        for ((n, &a), j) in wa.iter().zip(&u).zip(&in_b) {
+        for (((n, &a), j), &unit) in wa.iter().zip(&u).zip(&in_b).zip(&units) {
             let Some(j) = *j else { continue };
             let e = (a - v[j]).abs();
-            let w = worst.entry(n.clone()).or_insert((0.0, t));
+            let w = worst.entry(n.clone()).or_insert((0.0, t, unit));
             if e > w.0 || e.is_nan() {
-                *w = (if e.is_nan() { f64::INFINITY } else { e }, t);
+                *w = (if e.is_nan() { f64::INFINITY } else { e }, t, unit);
             }
         }
     }
     for n in wa.iter().filter(|n| !wb.contains(n)) {
-        d.push(format!("{label} '{n}'"), "only in A", None);
+        d.push(format!("{label} '{n}'"), "only in A");
     }
     for n in wb.iter().filter(|n| !wa.contains(n)) {
-        d.push(format!("{label} '{n}'"), "only in B", None);
+        d.push(format!("{label} '{n}'"), "only in B");
     }
     let tol = d.tol;
-    for (n, (e, t)) in worst.into_iter().filter(|w| w.1 .0 > tol) {
-        d.push(format!("{label} '{n}'"), format!("differs by {e:.6} at {t:.4} s"), Some(e));
+    for (n, (e, t, unit)) in worst.into_iter().filter(|w| w.1 .0 > tol) {
+        d.push_amount(format!("{label} '{n}'"), format!("differs by {e:.6} {unit} at {t:.4} s"), e, unit);
     }
 }
 
@@ -434,14 +459,15 @@ fn models(d: &mut Diff, sa: &Side, sb: &Side) {
             let (mut max, mut shape) = (0.0, Vec::new());
             json_diff("extras.orthoblend", &x, &y, &mut max, &mut shape);
             for s in shape.into_iter().take(20) {
-                d.push("model", s, None);
+                d.push("model", s);
             }
             if max > d.tol {
-                d.push("model", format!("numbers differ by up to {max:.6}"), Some(max));
+                let unit = "the model's own (mm, sigmas)";
+                d.push_amount("model", format!("numbers differ by up to {max:.6} ({unit})"), max, unit);
             }
         }
-        (Some(_), None) => d.push("model", "only in A", None),
-        (None, Some(_)) => d.push("model", "only in B", None),
+        (Some(_), None) => d.push("model", "only in A"),
+        (None, Some(_)) => d.push("model", "only in B"),
         (None, None) => {}
     }
 }
@@ -454,8 +480,8 @@ fn other_channels(d: &mut Diff, sa: &Side, sb: &Side) {
     for key in d.names("other channel", &keys_of(&ua), &keys_of(&ub)) {
         d.count("other channels");
         let (Some(x), Some(y)) = (find(&ua, &key), find(&ub, &key)) else { continue };
-        for (what, p, q) in [("times", &x.0, &y.0), ("values", &x.1, &y.1)] {
-            d.values(format!("channel {key} {what}"), p, q);
+        for (what, p, q, unit) in [("times", &x.0, &y.0, "s"), ("values", &x.1, &y.1, "as stored")] {
+            d.values(format!("channel {key} {what}"), p, q, unit);
         }
     }
 }

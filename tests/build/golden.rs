@@ -249,6 +249,19 @@ fn diff_reports_what_changed_and_exits_by_it() {
     let diff = orthoblend(&["diff".as_ref(), golden.as_os_str(), edited.as_os_str()]).code(1);
     let text = String::from_utf8_lossy(&diff.get_output().stdout).into_owned();
     assert!(text.contains("'jaw_2': differs by 0.01") && text.contains("different"), "{text}");
+    // Every numeric line names its unit, as does the JSON: the edit is in sigmas, not the unit
+    // range the file stores.
+    assert!(text.contains("'jaw_2': differs by 0.010000 sigma at"), "{text}");
+    let json = orthoblend(&["diff".as_ref(), "--json".as_ref(), golden.as_os_str(), edited.as_os_str()]).code(1);
+    let report: serde_json::Value = serde_json::from_slice(&json.get_output().stdout).unwrap();
+    let differences = report["differences"].as_array().unwrap();
+    let jaw = differences.iter().find(|d| d["what"].as_str().unwrap().ends_with("'jaw_2'")).unwrap();
+    assert_eq!(jaw["unit"], "sigma", "{jaw}");
+    assert!((jaw["amount"].as_f64().unwrap() - 0.01).abs() < 1e-5, "{jaw}");
+    for d in differences.iter().filter(|d| !d["amount"].is_null()) {
+        let unit = d["unit"].as_str().unwrap_or_default();
+        assert!(!unit.is_empty() && d["detail"].as_str().unwrap().contains(unit), "{d}");
+    }
     // Within a looser tolerance the offset no longer counts.
     orthoblend(&["diff".as_ref(), "--tolerance".as_ref(), "0.02".as_ref(), golden.as_os_str(), edited.as_os_str()])
         .code(0);
