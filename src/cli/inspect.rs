@@ -61,7 +61,13 @@ fn run_gltf(a: &Args) -> Result<ExitCode> {
         }
     }
     for an in &r.animations {
-        writeln!(out, "  animation   {}: {:.3} s", an.name.as_deref().unwrap_or("(unnamed)"), an.duration)?;
+        let name = an.name.as_deref().unwrap_or("(unnamed)");
+        match an.frames {
+            Some(f) => {
+                writeln!(out, "  animation   {name}: {:.3} s, {f} frames (keys to {:.3} s)", an.duration, an.last_key)?
+            }
+            None => writeln!(out, "  animation   {name}: {:.3} s (to the last key)", an.duration)?,
+        }
         for c in &an.channels {
             writeln!(out, "              {} {} {} ({} keys)", c.node, c.path, c.interpolation, c.keys)?;
         }

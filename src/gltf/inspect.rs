@@ -42,8 +42,14 @@ pub struct ChannelReport {
 pub struct AnimationReport {
     /// Name.
     pub name: Option<String>,
-    /// Duration (seconds): the largest key time.
+    /// Duration (seconds), as a mocap file's: frames / rate, from the first frame to one frame
+    /// past the last, for the take an orthoblend asset's model describes; for any other
+    /// animation, its last key time (all that glTF states).
     pub duration: f64,
+    /// The largest key time (seconds).
+    pub last_key: f64,
+    /// The take's frames, when the asset's model describes this animation.
+    pub frames: Option<u64>,
     /// Channels.
     pub channels: Vec<ChannelReport>,
 }
@@ -134,7 +140,7 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
             }
         })
         .collect();
-    let animations = doc
+    let animations: Vec<AnimationReport> = doc
         .animations()
         .map(|a| {
             let mut duration = 0.0f64;
@@ -153,7 +159,7 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
                     }
                 })
                 .collect();
-            AnimationReport { name: a.name().map(String::from), duration, channels }
+            AnimationReport { name: a.name().map(String::from), duration, last_key: duration, frames: None, channels }
         })
         .collect();
     let (unpacked, model_problem) = match super::model::model_json(&src) {
@@ -194,6 +200,10 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
             binary_bytes,
         }
     });
+    let mut animations = animations;
+    if let Some(m) = &model {
+        take_durations(&mut animations, m);
+    }
     Ok(GltfReport {
         file: path.display().to_string(),
         generator: doc.as_json().asset.generator.clone(),
@@ -206,4 +216,15 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
         model_problem,
         notes: src.notes.clone(),
     })
+}
+
+/// Gives the take that `model` describes its duration as the capture had it, frames / rate: the
+/// animation whose last key is the capture's last frame (within half a frame).
+fn take_durations(animations: &mut [AnimationReport], model: &ModelSummary) {
+    let Some(frames) = model.frames.filter(|&f| f > 0 && model.rate > 0.0) else { return };
+    let last_frame = (frames - 1) as f64 / model.rate;
+    for a in animations.iter_mut().filter(|a| (a.last_key - last_frame).abs() <= 0.5 / model.rate) {
+        a.duration = frames as f64 / model.rate;
+        a.frames = Some(frames);
+    }
 }

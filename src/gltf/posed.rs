@@ -342,8 +342,9 @@ impl Posed {
         self.base.len() / 3
     }
 
-    /// The animation's end (s), 0 without animation.
-    pub fn duration(&self) -> f64 {
+    /// The time of the weight animation's last key (s), 0 without animation: where playing
+    /// and sampling stop (a take's duration, frames / rate, is one frame more).
+    pub fn last_key(&self) -> f64 {
         self.weights.as_ref().and_then(|w| w.times.last()).map_or(0.0, |&t| t as f64)
     }
 

@@ -115,7 +115,7 @@ pub fn plot(posed: &Posed, other: Option<&Posed>, title: &str, opts: &PlotOption
     let mut c = Canvas::new(opts.width, height, BACKGROUND);
     c.text(12.0, 12.0, title, 2, INK);
     let (left, right) = (86.0, 150.0);
-    let end = posed.duration().max(other.map_or(0.0, |o| o.duration())).max(1e-3);
+    let end = posed.last_key().max(other.map_or(0.0, |o| o.last_key())).max(1e-3);
     for (g, (region, members)) in groups.iter().enumerate() {
         let ours = curves(posed, members);
         let theirs: Option<Vec<Curve>> = other.map(|o| {

@@ -94,10 +94,10 @@ pub fn bake(posed: &Posed, opts: &VatOptions) -> Result<Baked> {
     let frame_len = width * rows * 3;
     let textures = if opts.normals { 2.0 } else { 1.0 };
     let frames = crate::limits::fit(
-        (posed.duration() * rate + 1e-6).floor() + 1.0,
+        (posed.last_key() * rate + 1e-6).floor() + 1.0,
         textures * 4.0 * frame_len as f64,
         "frames",
-        || format!("a texture of {v} vertices over {:.3} s at {rate} Hz", posed.duration()),
+        || format!("a texture of {v} vertices over {:.3} s at {rate} Hz", posed.last_key()),
         " (lower --rate)",
     )?;
     // EXR sizes are 32-bit signed.

@@ -177,7 +177,10 @@ fn inspect_summarises_gltf_files() {
     assert_eq!(r["meshes"][0]["target_names"][29], "jaw_3");
     let take = &r["animations"][0];
     assert_eq!(take["name"], "take");
-    assert!((take["duration"].as_f64().unwrap() - 1199.0 / 120.0).abs() < 1e-4);
+    // A take's duration is frames / rate in every view: the C3D's and the asset's agree.
+    assert!((take["duration"].as_f64().unwrap() - 10.0).abs() < 1e-9, "{take}");
+    assert!((take["last_key"].as_f64().unwrap() - 1199.0 / 120.0).abs() < 1e-4);
+    assert_eq!(take["frames"], 1200);
     assert_eq!(take["channels"][0]["keys"], 1200);
     assert_eq!(r["model"]["regions"].as_array().unwrap().len(), 10);
     assert_eq!(r["model"]["mesh_units"], "cm");
@@ -186,6 +189,9 @@ fn inspect_summarises_gltf_files() {
     let text = String::from_utf8(orthoblend().arg("inspect").arg(&glb).assert().success().get_output().stdout.clone())
         .unwrap();
     assert!(text.contains("30 morph targets") && text.contains("hierarchy: upper_face (10)"), "{text}");
+    assert!(text.contains("take: 10.000 s, 1200 frames"), "{text}");
+    let c3d = orthoblend().arg("inspect").arg(common::root().join("samples/take.c3d")).assert().success();
+    assert!(String::from_utf8_lossy(&c3d.get_output().stdout).contains("at 120 Hz, 10.000 s"));
 
     // Others' files, as their tools wrote them.
     let Some(gltf) = common::shared("data/gltf") else { return };
