@@ -96,6 +96,9 @@ fn curves(posed: &Posed, members: &[usize]) -> Vec<Curve> {
         .collect()
 }
 
+/// The narrowest panel a plot draws (pixels).
+const MIN_PANEL_WIDTH: f64 = 200.0;
+
 /// Plots the weight curves of `posed` (and of `other`, drawn grey underneath, when comparing).
 pub fn plot(posed: &Posed, other: Option<&Posed>, title: &str, opts: &PlotOptions) -> Result<Canvas> {
     if posed.weights.is_none() {
@@ -114,7 +117,16 @@ pub fn plot(posed: &Posed, other: Option<&Posed>, title: &str, opts: &PlotOption
     let ph = (height as f64 - header - 40.0) / groups.len() as f64;
     let mut c = Canvas::new(opts.width, height, BACKGROUND);
     c.text(12.0, 12.0, title, 2, INK);
-    let (left, right) = (86.0, 150.0);
+    // The legend beside the panels is as wide as its longest name: never cut at the edge.
+    let widest = groups.iter().flat_map(|g| &g.1).map(|&m| text_width(&posed.names[m], 1)).fold(0.0, f64::max);
+    let (left, right) = (86.0, (54.0 + widest.max(text_width("compared", 1))).max(150.0));
+    if (opts.width as f64) < left + right + MIN_PANEL_WIDTH {
+        return Err(Error::Invalid(format!(
+            "a plot of these weights needs at least {} pixels of width for its panels and legend, got {}",
+            (left + right + MIN_PANEL_WIDTH).ceil(),
+            opts.width
+        )));
+    }
     let end = posed.last_key().max(other.map_or(0.0, |o| o.last_key())).max(1e-3);
     for (g, (region, members)) in groups.iter().enumerate() {
         let ours = curves(posed, members);

@@ -227,3 +227,45 @@ fn build_writes_the_contact_sheet_when_asked() {
     let tinted = img.pixels().filter(|p| p[0] > 150 && (p[0] as i32 - p[1] as i32) > 60).count();
     assert!(tinted > 2000, "{tinted} tinted pixels");
 }
+
+#[test]
+fn the_plot_legend_is_never_cut_at_the_edge() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut json, bin) = common::glb_parts(&std::fs::read(golden()).unwrap());
+    // The longest region names a layout might use, and the sample's own (right_eyebrow_3 was cut).
+    let long = |n: &str| n.replace("right_eyebrow", "right_eyebrow_outer_corner_and_brow_ridge");
+    for mesh in json["meshes"].as_array_mut().unwrap() {
+        for name in mesh["extras"]["targetNames"].as_array_mut().unwrap() {
+            *name = long(name.as_str().unwrap()).into();
+        }
+    }
+    let renamed = dir.path().join("long.glb");
+    std::fs::write(&renamed, common::glb(&json, &bin)).unwrap();
+    let run =
+        |args: &[&std::ffi::OsStr]| assert_cmd::Command::cargo_bin("orthoblend").unwrap().arg("-q").args(args).assert();
+    for (asset, region) in [(golden(), "right_eyebrow"), (renamed.clone(), "right_eyebrow_outer_corner_and_brow_ridge")]
+    {
+        let png = dir.path().join("plot.png");
+        run(&[
+            "plot".as_ref(),
+            asset.as_os_str(),
+            "-o".as_ref(),
+            png.as_os_str(),
+            "--region".as_ref(),
+            region.as_ref(),
+            "--compare".as_ref(),
+            asset.as_os_str(),
+        ])
+        .success();
+        let img = image::open(&png).unwrap().to_rgb8();
+        let background = *img.get_pixel(img.width() - 1, 0);
+        // The legend is drawn (ink right of the panel) and ends before the last 8 columns.
+        let inked = |x: u32| (0..img.height()).any(|y| *img.get_pixel(x, y) != background);
+        assert!((img.width() - 8..img.width()).all(|x| !inked(x)), "{region}: the legend reaches the edge");
+        assert!((img.width() - 60..img.width() - 8).any(inked), "{region}: no legend");
+    }
+    // A width that cannot hold the legend is refused, not cut.
+    let png = dir.path().join("narrow.png");
+    run(&["plot".as_ref(), renamed.as_os_str(), "-o".as_ref(), png.as_os_str(), "--size".as_ref(), "500x300".as_ref()])
+        .code(2);
+}
