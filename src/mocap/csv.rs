@@ -1,7 +1,8 @@
 //! CSV reader and writer.
 //!
 //! The plain layout, which the writer produces: a header `frame,time,LABEL_x,LABEL_y,LABEL_z,...`
-//! and one row per frame, coordinates in millimetres (CSV has no unit field, so the writer
+//! (a field in double quotes per RFC 4180 when a label holds a comma, a quote, a line break or
+//! an edge space) and one row per frame, coordinates in millimetres (CSV has no unit field, so the writer
 //! converts and the reader assumes mm unless told otherwise), empty cells for gaps; the frame rate
 //! comes from the time column. The reader also takes Vicon Nexus 'Trajectories' exports: a
 //! `Trajectories` line, the rate, `subject:marker` labels, a `Frame,Sub Frame,X,Y,Z` row and a
@@ -57,9 +58,26 @@ pub fn read(path: &Path, rate: Option<f64>) -> Result<(Take, Vec<String>)> {
     ))
 }
 
+/// The header record from line `header` on, with the lines it takes: a quoted comma-separated
+/// field may hold line breaks (RFC 4180), so the record runs until its quotes balance.
+fn header_record(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(Vec<String>, usize)> {
+    if sep != Sep::Comma || !lines[header].contains('"') {
+        return Ok((sep.split(lines[header]).into_iter().map(String::from).collect(), 1));
+    }
+    let mut record = lines[header].to_string();
+    let mut taken = 1;
+    while record.matches('"').count() % 2 == 1 && header + taken < lines.len() {
+        record.push('\n');
+        record.push_str(lines[header + taken]);
+        taken += 1;
+    }
+    let cells = text::split_quoted(&record).map_err(|e| Error::format(path, Location::Line(header + 1), e))?;
+    Ok((cells, taken))
+}
+
 fn read_plain(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(Take, Vec<String>)> {
     let at = |msg: String| Error::format(path, Location::Line(header + 1), msg);
-    let cells = sep.split(lines[header]);
+    let (cells, taken) = header_record(path, lines, header, sep)?;
     if cells.len() < 2 || !cells[1].eq_ignore_ascii_case("time") {
         return Err(at("expected 'time' as the second column".into()));
     }
@@ -77,7 +95,7 @@ fn read_plain(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(T
     let mut labels = Vec::new();
     for (k, triple) in coords.chunks(3).enumerate() {
         let label = triple[0].strip_suffix("_x").or_else(|| triple[0].strip_suffix("_X")).ok_or_else(|| {
-            at(format!("column {} is '{}', expected LABEL_x", 3 + 3 * k, crate::error::quote(triple[0])))
+            at(format!("column {} is '{}', expected LABEL_x", 3 + 3 * k, crate::error::quote(&triple[0])))
         })?;
         for (a, axis) in ["y", "z"].iter().enumerate() {
             let want = format!("{label}_{axis}");
@@ -85,7 +103,7 @@ fn read_plain(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(T
                 return Err(at(format!(
                     "column {} is '{}', expected '{}'",
                     4 + 3 * k + a,
-                    crate::error::quote(triple[a + 1]),
+                    crate::error::quote(&triple[a + 1]),
                     crate::error::quote(&want)
                 )));
             }
@@ -96,7 +114,7 @@ fn read_plain(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(T
     let data: Vec<(usize, Vec<&str>)> = lines
         .iter()
         .enumerate()
-        .skip(header + 1)
+        .skip(header + taken)
         .filter(|(_, l)| !l.trim().is_empty())
         .map(|(i, l)| (i, sep.split(l)))
         .collect();
@@ -113,7 +131,7 @@ fn read_plain(path: &Path, lines: &[&str], header: usize, sep: Sep) -> Result<(T
     } else {
         return Err(Error::format(path, Location::Line(header + 1), "a CSV take needs two frames to give its rate"));
     };
-    Ok((read_rows(path, lines, header + 1, sep, labels, rate, Units::Millimeters)?, Vec::new()))
+    Ok((read_rows(path, lines, header + taken, sep, labels, rate, Units::Millimeters)?, Vec::new()))
 }
 
 /// A rate computed from printed times, snapped to the value with four decimals when that value
@@ -194,15 +212,14 @@ fn read_rows(
 /// Writes a take in the plain CSV layout, coordinates in millimetres.
 pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
     take.check()?;
-    if let Some(l) = take.labels.iter().find(|l| l.contains([',', '"', '\n', '\r'])) {
-        return Err(Error::Invalid(format!("CSV labels cannot hold commas, quotes or line breaks: {l:?}")));
-    }
     let k = take.units.factor_to(Units::Millimeters) as f32;
     let m = take.markers();
     let mut s = String::with_capacity(64 + take.frames * m * 30);
     s.push_str("frame,time");
     for l in &take.labels {
-        let _ = write!(s, ",{l}_x,{l}_y,{l}_z");
+        for axis in ["x", "y", "z"] {
+            let _ = write!(s, ",{}", text::quote_field(&format!("{l}_{axis}")));
+        }
     }
     s.push('\n');
     for f in 0..take.frames {
@@ -217,4 +234,50 @@ pub fn write(out: &mut Outputs, path: &Path, take: &Take) -> Result<()> {
         s.push('\n');
     }
     out.write(path, s.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_with_commas_quotes_line_breaks_and_edge_spaces_are_quoted_and_read_back() {
+        let labels: Vec<String> =
+            ["JAW12 ,x", "say \"hi\"", "two\nlines", " padded ", "plain"].iter().map(|s| s.to_string()).collect();
+        let mut take = Take::empty(labels.clone(), 120.0, Units::Millimeters, 3);
+        for (i, p) in take.positions.iter_mut().enumerate() {
+            *p = i as f32 * 0.5;
+        }
+        take.valid.iter_mut().for_each(|v| *v = true);
+        take.valid[4] = false;
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.csv");
+        crate::mocap::write(&path, &take, None).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.starts_with("frame,time,\"JAW12 ,x_x\",\"JAW12 ,x_y\",\"JAW12 ,x_z\",\"say \"\"hi\"\"_x\""),
+            "{text}"
+        );
+        let (back, warnings) = read(&path, None).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(back.labels, labels);
+        assert_eq!((back.frames, back.rate), (3, 120.0));
+        assert_eq!(
+            back.positions,
+            take.positions
+                .iter()
+                .zip(take.valid.iter().flat_map(|&v| [v; 3]))
+                .map(|(&p, v)| if v { p } else { 0.0 })
+                .collect::<Vec<_>>()
+        );
+        assert_eq!(back.valid, take.valid);
+    }
+
+    #[test]
+    fn quoted_fields_split_as_rfc_4180_says() {
+        let split = |s: &str| text::split_quoted(s);
+        assert_eq!(split("a, \"b,c\" ,\"d\"\"e\",").unwrap(), ["a", "b,c", "d\"e", ""]);
+        assert!(split("\"open").is_err());
+        assert!(split("\"a\"b,c").is_err());
+    }
 }

@@ -50,6 +50,57 @@ impl Sep {
     }
 }
 
+/// Splits one CSV record per RFC 4180: a field in double quotes may hold commas, line breaks and
+/// quotes (doubled), and keeps its spaces; an unquoted field is trimmed.
+pub(crate) fn split_quoted(record: &str) -> std::result::Result<Vec<String>, &'static str> {
+    let mut fields = Vec::new();
+    let mut rest = record.trim_end_matches(['\r', '\n']);
+    loop {
+        let Some(quoted) = rest.trim_start_matches([' ', '\t']).strip_prefix('"') else {
+            let (field, next) = rest.split_once(',').map_or((rest, None), |(f, n)| (f, Some(n)));
+            fields.push(field.trim().to_string());
+            match next {
+                Some(n) => rest = n,
+                None => return Ok(fields),
+            }
+            continue;
+        };
+        let mut field = String::new();
+        let mut chars = quoted.char_indices().peekable();
+        let mut end = None;
+        while let Some((i, c)) = chars.next() {
+            match c {
+                '"' if chars.peek().is_some_and(|&(_, n)| n == '"') => {
+                    field.push('"');
+                    chars.next();
+                }
+                '"' => {
+                    end = Some(i + 1);
+                    break;
+                }
+                _ => field.push(c),
+            }
+        }
+        let after = quoted[end.ok_or("a quoted field is not closed")?..].trim_start_matches([' ', '\t']);
+        fields.push(field);
+        match after.strip_prefix(',') {
+            Some(n) => rest = n,
+            None if after.is_empty() => return Ok(fields),
+            None => return Err("text between a quoted field's closing quote and the next comma"),
+        }
+    }
+}
+
+/// A CSV field as RFC 4180 writes it: in double quotes (quotes doubled) when it holds a comma, a
+/// quote or a line break, or starts or ends with a space that reading would trim.
+pub(crate) fn quote_field(field: &str) -> std::borrow::Cow<'_, str> {
+    if field.contains([',', '"', '\n', '\r']) || field.trim() != field {
+        format!("\"{}\"", field.replace('"', "\"\"")).into()
+    } else {
+        field.into()
+    }
+}
+
 /// A coordinate cell: empty or NaN is a gap (`None`), anything else must be a number.
 pub(crate) fn cell(path: &Path, line: usize, column: usize, s: &str) -> Result<Option<f32>> {
     if s.is_empty() {
