@@ -127,11 +127,22 @@ pub fn write(path: &Path, take: &Take, format: Option<Format>) -> Result<()> {
 /// Stages a take among a command's [`Outputs`](crate::output::Outputs); `format` overrides the
 /// extension.
 pub fn write_to(out: &mut crate::output::Outputs, path: &Path, take: &Take, format: Option<Format>) -> Result<()> {
-    match Format::resolve(path, format)? {
+    let format = Format::resolve(path, format)?;
+    let written = match format {
         Format::C3d => c3d::write(out, path, take),
         Format::Trc => trc::write(out, path, take),
         Format::Csv => csv::write(out, path, take),
-    }
+    };
+    // What the format cannot hold is said of the file it was to go into, with the way out.
+    let (name, way_out) = match format {
+        Format::C3d => ("C3D", " (TRC and CSV have no such limits)"),
+        Format::Trc => ("TRC", " (CSV quotes any label)"),
+        Format::Csv => ("CSV", ""),
+    };
+    written.map_err(|e| match e {
+        Error::Invalid(m) => Error::format(path, Location::File, format!("cannot be written as {name}: {m}{way_out}")),
+        e => e,
+    })
 }
 
 /// What `inspect` reports about a mocap file.

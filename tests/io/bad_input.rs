@@ -7,6 +7,27 @@ use orthoblend::mocap::{self, ReadOptions};
 use orthoblend::sample::Rng;
 use std::path::{Path, PathBuf};
 
+/// Writes `take` as C3D, TRC and CSV beside `dir`: each either writes or refuses in one line that
+/// names the file it would have written.
+fn write_each_format(dir: &Path, take: &mocap::Take) -> usize {
+    let mut refused = 0;
+    for ext in ["c3d", "trc", "csv"] {
+        let out = dir.join(format!("written.{ext}"));
+        let result = std::panic::catch_unwind(|| mocap::write(&out, take, None));
+        match result {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => {
+                let msg = e.to_string();
+                assert!(msg.contains(&format!("written.{ext}")), "a refusal to write names no file: {msg}");
+                assert!(!msg.chars().any(char::is_control), "error carries control characters: {msg:?}");
+                refused += 1;
+            }
+            Err(_) => panic!("the {ext} writer panicked on a take read from a mutated file"),
+        }
+    }
+    refused
+}
+
 /// Reads `bytes` as `name` (the extension picks the format); panics only if the reader did.
 fn read_bytes(dir: &Path, name: &str, bytes: &[u8]) -> Result<mocap::Loaded, String> {
     let path = dir.join(name);
@@ -82,7 +103,14 @@ fn mutated_real_c3d_files_never_panic() {
         let focus = 512 * 12;
         for _ in 0..300 {
             match read_bytes(dir.path(), "mutant.c3d", &mutate(&mut rng, &bytes, focus)) {
-                Ok(_) => read += 1,
+                Ok(loaded) => {
+                    // What was read is written back too (a mutated label or count may be one
+                    // a format cannot hold), on a sample of the mutants to keep the test short.
+                    if read % 10 == 0 {
+                        write_each_format(dir.path(), &loaded.take);
+                    }
+                    read += 1;
+                }
                 Err(_) => refused += 1,
             }
         }
@@ -190,18 +218,24 @@ fn mutated_text_files_never_panic() {
     let dir = tempfile::tempdir().unwrap();
     let mut rng = Rng::new(11);
     let csv = "frame,time,A_x,A_y,A_z,B_x,B_y,B_z\n1,0,1,2,3,4,5,6\n2,0.01,1,2,3,4,5,6\n3,0.02,,,,4,5,6\n";
+    let mut unwritable = 0;
     for (name, text) in [("m.trc", TRC), ("m.csv", csv)] {
         let (mut read, mut refused) = (0, 0);
         for _ in 0..500 {
             let b = mutate(&mut rng, text.as_bytes(), text.len());
             match read_bytes(dir.path(), name, &b) {
-                Ok(_) => read += 1,
+                Ok(loaded) => {
+                    unwritable += write_each_format(dir.path(), &loaded.take);
+                    read += 1;
+                }
                 Err(_) => refused += 1,
             }
         }
         // A reader that refused every mutation (or took every one) would not be reading.
         assert!(read >= 25 && refused >= 25, "{name}: {read} read, {refused} refused of 500");
     }
+    // Mutated labels that C3D (ASCII) or TRC (no tabs) cannot hold were refused by name.
+    assert!(unwritable > 0, "no take read from a mutant was refused by a writer");
 }
 
 /// The way back refuses what it cannot do, by name, with exit code 2 (never a panic).
