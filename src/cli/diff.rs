@@ -1,6 +1,7 @@
 //! `orthoblend diff`: two glTF files compared by meaning.
 
 use anyhow::Result;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -30,14 +31,19 @@ pub fn run(a: Args, _ui: &Ui) -> Result<ExitCode> {
     }
     let report = orthoblend::roundtrip::diff::diff(&a.a, &a.b, a.tolerance)?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&report)?)?;
     } else {
         let compared: Vec<String> = report.compared.iter().map(|(k, v)| format!("{v} {k}")).collect();
-        println!("compared {} (tolerance {} in each line's unit)", compared.join(", "), report.tolerance);
+        writeln!(
+            std::io::stdout(),
+            "compared {} (tolerance {} in each line's unit)",
+            compared.join(", "),
+            report.tolerance
+        )?;
         for d in &report.differences {
-            println!("  {}: {}", d.what, d.detail);
+            writeln!(std::io::stdout(), "  {}: {}", d.what, d.detail)?;
         }
-        println!("{}", if report.equal { "equal" } else { "different" });
+        writeln!(std::io::stdout(), "{}", if report.equal { "equal" } else { "different" })?;
     }
     Ok(if report.equal { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

@@ -1,6 +1,7 @@
 //! `orthoblend edit`: the paper's frame- and sequence-level edits on an asset's weight curves.
 
 use anyhow::Result;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -87,7 +88,7 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
     orthoblend::gltf::write_weights_to(&mut out, &imported, &track, output)?;
     out.commit()?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&report)?)?;
     }
     if !ui.quiet {
         for (op, n) in &report.operations {

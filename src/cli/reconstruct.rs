@@ -2,6 +2,7 @@
 //! edit through the model's hierarchy.
 
 use anyhow::{bail, Result};
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -131,7 +132,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         eprintln!("orthoblend: wrote the propagated weights to {}", glb.display());
     }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&report)?)?;
     }
     if !ui.quiet {
         eprintln!(

@@ -1,6 +1,7 @@
 //! `orthoblend sample`: write the embedded sample.
 
 use anyhow::Result;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -35,7 +36,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     bar.finish_and_clear();
     for f in files {
         let size = std::fs::metadata(&f).map(|m| m.len()).unwrap_or(0);
-        println!("{:>10}  {}", size, f.display());
+        writeln!(std::io::stdout(), "{:>10}  {}", size, f.display())?;
     }
     Ok(ExitCode::SUCCESS)
 }

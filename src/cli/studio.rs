@@ -53,7 +53,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let server = Server::bind(a.port)?;
     let url = server.url();
     // The address is the one line on stdout, for scripts; the rest goes to stderr.
-    println!("{url}");
+    writeln!(std::io::stdout(), "{url}")?;
     std::io::stdout().flush()?;
     if !ui.quiet {
         eprintln!("orthoblend: studio for {} at the address above (Ctrl+C to stop)", a.input.display());

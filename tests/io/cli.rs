@@ -225,3 +225,35 @@ fn build_takes_a_neutral_and_refuses_one_past_the_take() {
     assert!(!late.exists(), "nothing written on failure");
     common::build_sample_command(&late).args(["--neutral", "soon"]).assert().code(2);
 }
+
+#[test]
+fn a_closed_pipe_ends_the_output_quietly() {
+    // `orthoblend diff a b | head -1`: the reader goes away before the report is printed.
+    let golden = common::root().join("tests/golden/build.glb");
+    let dir = tempfile::tempdir().unwrap();
+    let edited = dir.path().join("edited.glb");
+    orthoblend()
+        .arg("-q")
+        .arg("edit")
+        .arg(&golden)
+        .arg("-o")
+        .arg(&edited)
+        .args(["--offset", "jaw_2=0.5"])
+        .assert()
+        .success();
+    for args in [vec!["diff"], vec!["diff", "--json"]] {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_orthoblend"))
+            .args(&args)
+            .arg(&golden)
+            .arg(&edited)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert_eq!(out.status.code(), Some(0), "{args:?}: {err}");
+    }
+}
