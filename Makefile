@@ -48,7 +48,7 @@ $(VENV)/.installed: tests/requirements.txt
 
 tests/clients/node_modules/.installed: tests/clients/package.json tests/clients/package-lock.json
 	@echo "installing the glTF clients, playwright-core and ESLint into tests/clients (npm ci, pinned)"
-	cd tests/clients && npm ci --no-audit --no-fund --loglevel=http
+	cd tests/clients && npm ci --no-audit --no-fund
 	touch $@
 
 # Blender for the import-edit-export round trip: Debian's package, installed when missing and
