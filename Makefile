@@ -76,7 +76,7 @@ ESLINT := tests/clients/node_modules/.bin/eslint --config tests/clients/eslint.c
 lint: tests/clients/node_modules/.installed
 	$(CARGO) fmt --check
 	$(CARGO) clippy --all-targets --locked -- -D warnings
-	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --locked --quiet
+	RUSTDOCFLAGS="-D warnings" $(CARGO) doc --no-deps --locked
 	$(CARGO) clippy --lib --no-default-features --locked -- -D warnings
 	@if $(CARGO) tree -p orthoblend --no-default-features -e normal --locked | grep -qE ' (clap|indicatif|anyhow) v'; then \
 		echo "the library without its default features pulls in the command line's dependencies"; exit 1; fi
