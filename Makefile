@@ -104,6 +104,7 @@ bench:
 	$(CARGO) bench --locked --bench build
 	$(CARGO) bench --locked --bench roundtrip
 	$(CARGO) bench --locked --bench render
+	$(CARGO) bench --locked --bench rig
 	$(CARGO) bench --locked --bench commands
 	$(CARGO) run --release --locked --example memory
 	$(MAKE) --no-print-directory bench-studio

@@ -22,6 +22,7 @@ pub mod mocap;
 pub mod model;
 pub mod output;
 pub mod render;
+pub mod rig;
 pub mod roundtrip;
 pub mod sample;
 pub mod studio;

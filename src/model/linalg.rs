@@ -73,7 +73,7 @@ pub(super) fn solve_low_rank(
 
 /// Solves `a x = b` in place (`b` becomes `x`) for a symmetric positive definite `a`
 /// (`n x n` row-major, overwritten by its Cholesky factor): false when `a` is not.
-pub(super) fn solve_spd(a: &mut [f64], b: &mut [f64]) -> bool {
+pub(crate) fn solve_spd(a: &mut [f64], b: &mut [f64]) -> bool {
     cholesky(a, b.len()) && {
         solve_factored(a, b);
         b.iter().all(|v| v.is_finite())

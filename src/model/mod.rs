@@ -16,7 +16,7 @@
 mod analyze;
 mod check;
 mod curves;
-mod linalg;
+pub(crate) mod linalg;
 mod pca;
 mod projection;
 mod propagate;

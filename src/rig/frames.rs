@@ -1,0 +1,260 @@
+//! Every frame of a take solved for the rig's weights: the rows of the markers a frame lacks are
+//! dropped, and each frame starts from the one before it.
+
+use rayon::prelude::*;
+
+use super::solve::{BoxQp, Held, Solver};
+use crate::error::{Error, Result};
+
+/// Frames solved in sequence, each warm-started from the one before; the chunks are solved in
+/// parallel, and since their bounds do not depend on the thread count neither do the weights.
+const CHUNK: usize = 256;
+
+/// The rig's shapes at the bound markers and what the solve may do with them.
+#[derive(Debug, Clone)]
+pub struct RigBasis {
+    /// Shape names, one per column.
+    pub names: Vec<String>,
+    /// Bound markers; `B` has three rows (x, y, z) per marker.
+    pub markers: usize,
+    /// `B`, `(markers x 3) x shapes` row-major: each shape's displacement at each marker (at
+    /// weight 1), in the units of the marker displacements.
+    pub b: Vec<f64>,
+    /// Lower bound per shape (the rig's range, 0 by default).
+    pub lo: Vec<f64>,
+    /// Upper bound per shape (1 by default).
+    pub hi: Vec<f64>,
+    /// Ridge weight `lambda` on `|w|^2`, in squared displacement units.
+    pub lambda: f64,
+}
+
+/// Solved weights, `frames x shapes`, and how hard the solve was.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solved {
+    /// Weights, frame-major.
+    pub weights: Vec<f64>,
+    /// Per frame, the marker residual RMS (displacement units; NaN for a frame with no marker).
+    pub residual: Vec<f64>,
+    /// Frames where the iteration limit stopped the solve (their weights are feasible).
+    pub unconverged: usize,
+}
+
+impl RigBasis {
+    /// Shapes.
+    pub fn shapes(&self) -> usize {
+        self.names.len()
+    }
+
+    fn check(&self) -> Result<()> {
+        let n = self.shapes();
+        let ok = self.b.len() == self.markers * 3 * n
+            && self.lo.len() == n
+            && self.hi.len() == n
+            && self.lo.iter().zip(&self.hi).all(|(l, h)| l.is_finite() && h.is_finite() && l <= h)
+            && self.b.iter().all(|x| x.is_finite())
+            && self.lambda.is_finite()
+            && self.lambda > 0.0;
+        if !ok {
+            return Err(Error::Invalid(format!(
+                "a rig basis of {n} shapes and {} markers needs {} finite displacements, bounds with lo <= hi \
+                 and a positive ridge",
+                self.markers,
+                self.markers * 3 * n
+            )));
+        }
+        Ok(())
+    }
+
+    /// `H = B^T B + lambda I` over every marker.
+    fn normal_matrix(&self) -> Vec<f64> {
+        let n = self.shapes();
+        let mut h = vec![0.0; n * n];
+        for row in self.b.chunks_exact(n) {
+            for i in 0..n {
+                for j in 0..n {
+                    h[i * n + j] += row[i] * row[j];
+                }
+            }
+        }
+        (0..n).for_each(|i| h[i * n + i] += self.lambda);
+        h
+    }
+
+    /// Solves `frames` frames of marker displacements `d` (`frames x markers x 3`, from the
+    /// neutral) where `valid` (`frames x markers`) says which markers each frame has.
+    pub fn solve(&self, d: &[f32], valid: &[bool], frames: usize) -> Result<Solved> {
+        self.check()?;
+        let (m, n) = (self.markers, self.shapes());
+        if d.len() != frames * m * 3 || valid.len() != frames * m {
+            return Err(Error::Invalid(format!(
+                "{frames} frames of {m} markers need {} displacements and {} validity flags, got {} and {}",
+                frames * m * 3,
+                frames * m,
+                d.len(),
+                valid.len()
+            )));
+        }
+        let full = self.normal_matrix();
+        let chunks: Vec<Result<Solved>> = (0..frames.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let range = c * CHUNK..((c + 1) * CHUNK).min(frames);
+                self.solve_chunk(
+                    &full,
+                    &d[range.start * m * 3..range.end * m * 3],
+                    &valid[range.start * m..range.end * m],
+                )
+            })
+            .collect();
+        let mut out =
+            Solved { weights: Vec::with_capacity(frames * n), residual: Vec::with_capacity(frames), unconverged: 0 };
+        for c in chunks {
+            let c = c?;
+            out.weights.extend(c.weights);
+            out.residual.extend(c.residual);
+            out.unconverged += c.unconverged;
+        }
+        Ok(out)
+    }
+
+    /// A run of frames in order, each from the previous one's weights (the first from all
+    /// shapes at their lower bounds).
+    fn solve_chunk(&self, full: &[f64], d: &[f32], valid: &[bool]) -> Result<Solved> {
+        let (m, n) = (self.markers, self.shapes());
+        let frames = valid.len() / m.max(1);
+        let mut out =
+            Solved { weights: Vec::with_capacity(frames * n), residual: Vec::with_capacity(frames), unconverged: 0 };
+        let (mut w, mut held) = (self.lo.clone(), vec![Held::Low; n]);
+        let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
+        let mut solver = Solver::default();
+        for f in 0..frames {
+            let (df, vf) = (&d[f * m * 3..(f + 1) * m * 3], &valid[f * m..(f + 1) * m]);
+            h.copy_from_slice(full);
+            g.iter_mut().for_each(|x| *x = 0.0);
+            for (k, &ok) in vf.iter().enumerate() {
+                let rows = &self.b[k * 3 * n..(k + 1) * 3 * n];
+                for (a, row) in rows.chunks_exact(n).enumerate() {
+                    if ok {
+                        let target = df[k * 3 + a] as f64;
+                        g.iter_mut().zip(row).for_each(|(g, b)| *g += b * target);
+                    } else {
+                        // A missing marker's rows leave the normal equations.
+                        for i in 0..n {
+                            for j in 0..n {
+                                h[i * n + j] -= row[i] * row[j];
+                            }
+                        }
+                    }
+                }
+            }
+            let qp = BoxQp { h: &h, g: &g, lo: &self.lo, hi: &self.hi };
+            let outcome = solver
+                .solve(&qp, &mut w, &mut held)
+                .ok_or_else(|| Error::Invalid("the rig's shapes at the markers are not independent".into()))?;
+            out.unconverged += usize::from(!outcome.converged);
+            out.weights.extend_from_slice(&w);
+            out.residual.push(self.residual(df, vf, &w));
+        }
+        Ok(out)
+    }
+
+    /// RMS over the frame's markers of `|B_k w - d_k|`.
+    fn residual(&self, d: &[f32], valid: &[bool], w: &[f64]) -> f64 {
+        let n = self.shapes();
+        let (mut sum, mut count) = (0.0, 0usize);
+        for (k, _) in valid.iter().enumerate().filter(|(_, &ok)| ok) {
+            let rows = &self.b[k * 3 * n..(k + 1) * 3 * n];
+            let e2: f64 = rows
+                .chunks_exact(n)
+                .enumerate()
+                .map(|(a, row)| row.iter().zip(w).map(|(b, w)| b * w).sum::<f64>() - d[k * 3 + a] as f64)
+                .map(|e| e * e)
+                .sum();
+            sum += e2;
+            count += 1;
+        }
+        if count == 0 {
+            f64::NAN
+        } else {
+            (sum / count as f64).sqrt()
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::Rng;
+
+    /// A rig of `n` shapes seen by `m` markers, and a performance of known weights in [0, 1]
+    /// (many at 0, as a face's expressions are) with noise and gaps.
+    fn performance(rng: &mut Rng, m: usize, n: usize, frames: usize) -> (RigBasis, Vec<f64>, Vec<f32>, Vec<bool>) {
+        let b: Vec<f64> = (0..m * 3 * n).map(|_| rng.normal()).collect();
+        let basis = RigBasis {
+            names: (0..n).map(|j| format!("shape{j}")).collect(),
+            markers: m,
+            b,
+            lo: vec![0.0; n],
+            hi: vec![1.0; n],
+            lambda: 1e-6,
+        };
+        let truth: Vec<f64> = (0..frames * n)
+            .map(|i| {
+                let (f, j) = (i / n, i % n);
+                (((f as f64 / 40.0) + j as f64).sin() * 0.8).max(0.0)
+            })
+            .collect();
+        let mut d = vec![0f32; frames * m * 3];
+        let mut valid = vec![true; frames * m];
+        for f in 0..frames {
+            for r in 0..m * 3 {
+                let row = &basis.b[r * n..(r + 1) * n];
+                let x: f64 = row.iter().zip(&truth[f * n..(f + 1) * n]).map(|(b, w)| b * w).sum();
+                d[f * m * 3 + r] = (x + 1e-4 * rng.normal()) as f32;
+            }
+            if f % 7 == 3 {
+                valid[f * m + rng.below(m)] = false;
+            }
+        }
+        (basis, truth, d, valid)
+    }
+
+    #[test]
+    fn known_weights_come_back_within_the_noise_and_the_bounds() {
+        let mut rng = Rng::new(21);
+        let (m, n, frames) = (30, 12, 700);
+        let (basis, truth, d, valid) = performance(&mut rng, m, n, frames);
+        let solved = basis.solve(&d, &valid, frames).unwrap();
+        assert_eq!(solved.unconverged, 0);
+        let worst = solved.weights.iter().zip(&truth).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-3, "worst weight error {worst}");
+        assert!(solved.weights.iter().all(|w| (0.0..=1.0).contains(w)));
+        assert!(solved.residual.iter().all(|r| *r < 1e-3), "residual");
+    }
+
+    #[test]
+    fn the_weights_are_the_same_bits_on_any_thread_count() {
+        let mut rng = Rng::new(22);
+        let (m, n, frames) = (20, 9, 3 * CHUNK + 17);
+        let (basis, _, d, valid) = performance(&mut rng, m, n, frames);
+        let on = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| basis.solve(&d, &valid, frames).unwrap())
+        };
+        assert_eq!(on(1), on(2));
+    }
+
+    #[test]
+    fn a_frame_without_markers_holds_the_ridge_minimum_and_bad_bases_are_refused() {
+        let mut rng = Rng::new(23);
+        let (basis, _, d, mut valid) = performance(&mut rng, 6, 4, 3);
+        valid[6..12].iter_mut().for_each(|v| *v = false);
+        let solved = basis.solve(&d, &valid, 3).unwrap();
+        assert_eq!(&solved.weights[4..8], &[0.0; 4]);
+        assert!(solved.residual[1].is_nan());
+        let mut bad = basis.clone();
+        bad.lo[0] = 2.0;
+        assert!(bad.solve(&d, &valid, 3).is_err());
+        assert!(basis.solve(&d[1..], &valid, 3).is_err());
+    }
+}

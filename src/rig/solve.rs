@@ -1,0 +1,290 @@
+//! Bounded least squares for a rig's weights: minimise `|B w - d|^2 + lambda |w|^2` with
+//! `lo <= w <= hi`, written as the box-constrained convex quadratic
+//! `1/2 w^T H w - g^T w` (`H = B^T B + lambda I`, `g = B^T d`).
+//!
+//! A primal active-set method (Stark and Parker's bounded-variable least squares, on the normal
+//! equations): each weight is free or held at one of its bounds; the free ones solve their
+//! subsystem exactly; a step that would cross a bound stops on it and holds that weight there;
+//! at a feasible minimum of the free subsystem the held weight whose gradient most wants to
+//! leave its bound is freed, until none does (the Karush-Kuhn-Tucker conditions). Every
+//! iterate is feasible, and the objective never rises. Started from the previous frame's
+//! weights and bounds, a frame of a smooth performance usually needs one or two subsystem
+//! solves.
+
+use crate::model::linalg;
+
+/// Where a weight is at the end of a solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Held {
+    /// Strictly between its bounds, or at one without being held there.
+    #[default]
+    Free,
+    /// Held at its lower bound.
+    Low,
+    /// Held at its upper bound.
+    High,
+}
+
+/// A box-constrained convex quadratic `1/2 w^T H w - g^T w`, `lo <= w <= hi`, with `H`
+/// symmetric positive definite (`n x n`, row-major).
+#[derive(Debug, Clone, Copy)]
+pub struct BoxQp<'a> {
+    /// `H`, `n x n` row-major.
+    pub h: &'a [f64],
+    /// `g`, `n`.
+    pub g: &'a [f64],
+    /// Lower bounds, `n`.
+    pub lo: &'a [f64],
+    /// Upper bounds, `n` (each at least its lower bound).
+    pub hi: &'a [f64],
+}
+
+impl BoxQp<'_> {
+    /// Unknowns.
+    pub fn len(&self) -> usize {
+        self.g.len()
+    }
+
+    /// True when there are no unknowns.
+    pub fn is_empty(&self) -> bool {
+        self.g.is_empty()
+    }
+
+    /// The objective at `w`.
+    pub fn objective(&self, w: &[f64]) -> f64 {
+        let n = self.len();
+        let quad: f64 = (0..n).map(|i| w[i] * (0..n).map(|j| self.h[i * n + j] * w[j]).sum::<f64>()).sum();
+        0.5 * quad - self.g.iter().zip(w).map(|(g, w)| g * w).sum::<f64>()
+    }
+}
+
+/// How a solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Outcome {
+    /// Subsystem solves it took.
+    pub iterations: usize,
+    /// False when the iteration limit stopped it before the optimality conditions held (the
+    /// weights are then feasible and no worse than where it started).
+    pub converged: bool,
+}
+
+/// Reusable scratch for solves of one size.
+#[derive(Debug, Clone, Default)]
+pub struct Solver {
+    free: Vec<usize>,
+    sub: Vec<f64>,
+    z: Vec<f64>,
+    grad: Vec<f64>,
+}
+
+impl Solver {
+    /// Solves `qp` in place: `w` and `held` come in as the start (the previous frame's, or
+    /// anything: they are first made consistent with the bounds) and leave as the minimum.
+    /// `None` when a free subsystem is not positive definite (`H` was not).
+    pub fn solve(&mut self, qp: &BoxQp, w: &mut [f64], held: &mut [Held]) -> Option<Outcome> {
+        let n = qp.len();
+        debug_assert!(w.len() == n && held.len() == n && qp.h.len() == n * n);
+        for i in 0..n {
+            match held[i] {
+                Held::Low => w[i] = qp.lo[i],
+                Held::High => w[i] = qp.hi[i],
+                Held::Free => w[i] = w[i].clamp(qp.lo[i], qp.hi[i]),
+            }
+            if !w[i].is_finite() {
+                (w[i], held[i]) = (qp.lo[i], Held::Low);
+            }
+        }
+        // Multipliers below this are rounding, not a reason to free a weight.
+        let scale = qp.g.iter().fold(1.0f64, |m, g| m.max(g.abs()));
+        let tolerance = 1e-11 * scale;
+        let limit = 4 * n + 8;
+        for iteration in 1..=limit {
+            self.free_minimum(qp, w, held)?;
+            if self.step_to_free_minimum(qp, w, held) {
+                continue;
+            }
+            // A feasible minimum of the free weights: free the held weight that most wants out.
+            self.grad.clear();
+            self.grad.extend((0..n).map(|i| (0..n).map(|j| qp.h[i * n + j] * w[j]).sum::<f64>() - qp.g[i]));
+            let pull = |i: usize| match held[i] {
+                Held::Free => 0.0,
+                Held::Low => -self.grad[i],
+                Held::High => self.grad[i],
+            };
+            let best = (0..n).filter(|&i| qp.lo[i] < qp.hi[i]).max_by(|&a, &b| pull(a).total_cmp(&pull(b)));
+            match best {
+                Some(i) if pull(i) > tolerance => held[i] = Held::Free,
+                _ => return Some(Outcome { iterations: iteration, converged: true }),
+            }
+        }
+        Some(Outcome { iterations: limit, converged: false })
+    }
+
+    /// The minimum of the free weights with the held ones fixed, into `self.z` (by position in
+    /// `self.free`).
+    fn free_minimum(&mut self, qp: &BoxQp, w: &[f64], held: &[Held]) -> Option<()> {
+        let n = qp.len();
+        self.free.clear();
+        self.free.extend((0..n).filter(|&i| held[i] == Held::Free));
+        let k = self.free.len();
+        self.sub.clear();
+        self.z.clear();
+        for &i in &self.free {
+            self.sub.extend(self.free.iter().map(|&j| qp.h[i * n + j]));
+            let fixed: f64 = (0..n).filter(|&j| held[j] != Held::Free).map(|j| qp.h[i * n + j] * w[j]).sum();
+            self.z.push(qp.g[i] - fixed);
+        }
+        (k == 0 || linalg::solve_spd(&mut self.sub, &mut self.z)).then_some(())
+    }
+
+    /// Moves the free weights toward `self.z`: all the way when it is within bounds (false), or
+    /// to the first bound on the way, holding the weights that reach one (true).
+    fn step_to_free_minimum(&mut self, qp: &BoxQp, w: &mut [f64], held: &mut [Held]) -> bool {
+        let mut alpha = 1.0f64;
+        for (&i, &z) in self.free.iter().zip(&self.z) {
+            let d = z - w[i];
+            if z < qp.lo[i] {
+                alpha = alpha.min((qp.lo[i] - w[i]) / d);
+            } else if z > qp.hi[i] {
+                alpha = alpha.min((qp.hi[i] - w[i]) / d);
+            }
+        }
+        let alpha = alpha.clamp(0.0, 1.0);
+        if alpha >= 1.0 {
+            for (&i, &z) in self.free.iter().zip(&self.z) {
+                w[i] = z;
+            }
+            return false;
+        }
+        for (&i, &z) in self.free.iter().zip(&self.z) {
+            let v = w[i] + alpha * (z - w[i]);
+            // The weights that reach a bound on this step are held there (at least the first).
+            let reach = |bound: f64| (v - bound).abs() <= 1e-12 * (1.0 + bound.abs());
+            if z < qp.lo[i] && (v <= qp.lo[i] || reach(qp.lo[i])) {
+                (w[i], held[i]) = (qp.lo[i], Held::Low);
+            } else if z > qp.hi[i] && (v >= qp.hi[i] || reach(qp.hi[i])) {
+                (w[i], held[i]) = (qp.hi[i], Held::High);
+            } else {
+                w[i] = v.clamp(qp.lo[i], qp.hi[i]);
+            }
+        }
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::Rng;
+
+    /// A random symmetric positive definite `H = A^T A + 0.01 I` and `g`.
+    fn problem(rng: &mut Rng, n: usize) -> (Vec<f64>, Vec<f64>) {
+        let rows = n + 3;
+        let a: Vec<f64> = (0..rows * n).map(|_| rng.normal()).collect();
+        let mut h = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                h[i * n + j] =
+                    (0..rows).map(|r| a[r * n + i] * a[r * n + j]).sum::<f64>() + if i == j { 0.01 } else { 0.0 };
+            }
+        }
+        let g = (0..n).map(|_| 3.0 * rng.normal()).collect();
+        (h, g)
+    }
+
+    /// The exact minimum by trying every assignment of free and held weights (3^n of them).
+    fn brute_force(qp: &BoxQp) -> Vec<f64> {
+        let n = qp.len();
+        let mut best: Option<(f64, Vec<f64>)> = None;
+        for code in 0..3usize.pow(n as u32) {
+            let held: Vec<Held> =
+                (0..n).map(|i| [Held::Free, Held::Low, Held::High][code / 3usize.pow(i as u32) % 3]).collect();
+            let mut w: Vec<f64> = (0..n)
+                .map(|i| match held[i] {
+                    Held::Low => qp.lo[i],
+                    Held::High => qp.hi[i],
+                    Held::Free => 0.0,
+                })
+                .collect();
+            let mut s = Solver::default();
+            if s.free_minimum(qp, &w, &held).is_none() {
+                continue;
+            }
+            for (&i, &z) in s.free.iter().zip(&s.z) {
+                w[i] = z;
+            }
+            if (0..n).all(|i| w[i] >= qp.lo[i] - 1e-12 && w[i] <= qp.hi[i] + 1e-12) {
+                let f = qp.objective(&w);
+                if best.as_ref().is_none_or(|b| f < b.0) {
+                    best = Some((f, w));
+                }
+            }
+        }
+        best.map(|b| b.1).unwrap_or_default()
+    }
+
+    #[test]
+    fn the_minimum_is_the_exhaustive_one_from_any_start() {
+        let mut rng = Rng::new(3);
+        for trial in 0..300 {
+            let n = 1 + trial % 6;
+            let (h, g) = problem(&mut rng, n);
+            let lo: Vec<f64> = (0..n).map(|i| if i % 3 == 2 { -1.0 } else { 0.0 }).collect();
+            let hi = vec![1.0; n];
+            let qp = BoxQp { h: &h, g: &g, lo: &lo, hi: &hi };
+            let exact = brute_force(&qp);
+            for start in 0..3 {
+                let mut w: Vec<f64> = (0..n).map(|_| rng.normal()).collect();
+                let mut held: Vec<Held> =
+                    (0..n).map(|i| [Held::Free, Held::Low, Held::High][(i + start) % 3]).collect();
+                let out = Solver::default().solve(&qp, &mut w, &mut held).unwrap();
+                assert!(out.converged, "trial {trial}: {out:?}");
+                for i in 0..n {
+                    assert!((w[i] - exact[i]).abs() < 1e-8, "trial {trial} start {start}: {w:?} against {exact:?}");
+                    assert!(w[i] >= lo[i] && w[i] <= hi[i]);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_interior_minimum_is_the_unconstrained_one_in_one_solve() {
+        let mut rng = Rng::new(5);
+        let n = 8;
+        let (h, _) = problem(&mut rng, n);
+        let inside: Vec<f64> = (0..n).map(|i| 0.1 + 0.1 * i as f64).collect();
+        let g: Vec<f64> = (0..n).map(|i| (0..n).map(|j| h[i * n + j] * inside[j]).sum()).collect();
+        let (lo, hi) = (vec![0.0; n], vec![1.0; n]);
+        let mut w = vec![0.5; n];
+        let mut held = vec![Held::Free; n];
+        let out = Solver::default().solve(&BoxQp { h: &h, g: &g, lo: &lo, hi: &hi }, &mut w, &mut held).unwrap();
+        assert_eq!(out, Outcome { iterations: 1, converged: true });
+        assert!(w.iter().zip(&inside).all(|(a, b)| (a - b).abs() < 1e-9), "{w:?}");
+    }
+
+    #[test]
+    fn a_warm_start_from_the_answer_takes_one_solve_at_rig_size() {
+        let mut rng = Rng::new(9);
+        let n = 53;
+        let (h, g) = problem(&mut rng, n);
+        let (lo, hi) = (vec![0.0; n], vec![1.0; n]);
+        let qp = BoxQp { h: &h, g: &g, lo: &lo, hi: &hi };
+        let (mut w, mut held) = (vec![0.0; n], vec![Held::Low; n]);
+        let mut solver = Solver::default();
+        let cold = solver.solve(&qp, &mut w, &mut held).unwrap();
+        assert!(cold.converged && held.iter().any(|h| *h != Held::Free), "{cold:?}");
+        let first = w.clone();
+        let warm = solver.solve(&qp, &mut w, &mut held).unwrap();
+        assert_eq!(warm, Outcome { iterations: 1, converged: true });
+        assert_eq!(w, first);
+        // The optimality conditions: no held weight's gradient points inward.
+        for i in 0..n {
+            let grad: f64 = (0..n).map(|j| h[i * n + j] * w[j]).sum::<f64>() - g[i];
+            match held[i] {
+                Held::Free => assert!(grad.abs() < 1e-8, "free {i}: {grad}"),
+                Held::Low => assert!(grad >= -1e-8, "low {i}: {grad}"),
+                Held::High => assert!(grad <= 1e-8, "high {i}: {grad}"),
+            }
+        }
+    }
+}
