@@ -82,7 +82,7 @@ pub(crate) fn solve_spd(a: &mut [f64], b: &mut [f64]) -> bool {
 
 /// Overwrites the lower triangle of `a` (`n x n` row-major) with its Cholesky factor: false when
 /// `a` is not positive definite.
-pub(super) fn cholesky(a: &mut [f64], n: usize) -> bool {
+pub(crate) fn cholesky(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let mut diag = a[j * n + j];
         for p in 0..j {
@@ -105,7 +105,7 @@ pub(super) fn cholesky(a: &mut [f64], n: usize) -> bool {
 }
 
 /// Solves `L L^T x = b` in place with `L` from [`cholesky`].
-pub(super) fn solve_factored(a: &[f64], b: &mut [f64]) {
+pub(crate) fn solve_factored(a: &[f64], b: &mut [f64]) {
     let n = b.len();
     for i in 0..n {
         let v = b[i] - (0..i).map(|p| a[i * n + p] * b[p]).sum::<f64>();

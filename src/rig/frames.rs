@@ -37,6 +37,8 @@ pub struct Solved {
     pub residual: Vec<f64>,
     /// Frames where the iteration limit stopped the solve (their weights are feasible).
     pub unconverged: usize,
+    /// Subsystem solves over all frames.
+    pub iterations: usize,
 }
 
 impl RigBasis {
@@ -106,13 +108,18 @@ impl RigBasis {
                 )
             })
             .collect();
-        let mut out =
-            Solved { weights: Vec::with_capacity(frames * n), residual: Vec::with_capacity(frames), unconverged: 0 };
+        let mut out = Solved {
+            weights: Vec::with_capacity(frames * n),
+            residual: Vec::with_capacity(frames),
+            unconverged: 0,
+            iterations: 0,
+        };
         for c in chunks {
             let c = c?;
             out.weights.extend(c.weights);
             out.residual.extend(c.residual);
             out.unconverged += c.unconverged;
+            out.iterations += c.iterations;
         }
         Ok(out)
     }
@@ -122,23 +129,24 @@ impl RigBasis {
     fn solve_chunk(&self, full: &[f64], d: &[f32], valid: &[bool]) -> Result<Solved> {
         let (m, n) = (self.markers, self.shapes());
         let frames = valid.len() / m.max(1);
-        let mut out =
-            Solved { weights: Vec::with_capacity(frames * n), residual: Vec::with_capacity(frames), unconverged: 0 };
+        let mut out = Solved {
+            weights: Vec::with_capacity(frames * n),
+            residual: Vec::with_capacity(frames),
+            unconverged: 0,
+            iterations: 0,
+        };
         let (mut w, mut held) = (self.lo.clone(), vec![Held::Low; n]);
         let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
         let mut solver = Solver::default();
+        let mut markers_of_h: Option<&[bool]> = None;
         for f in 0..frames {
             let (df, vf) = (&d[f * m * 3..(f + 1) * m * 3], &valid[f * m..(f + 1) * m]);
-            h.copy_from_slice(full);
-            g.iter_mut().for_each(|x| *x = 0.0);
-            for (k, &ok) in vf.iter().enumerate() {
-                let rows = &self.b[k * 3 * n..(k + 1) * 3 * n];
-                for (a, row) in rows.chunks_exact(n).enumerate() {
-                    if ok {
-                        let target = df[k * 3 + a] as f64;
-                        g.iter_mut().zip(row).for_each(|(g, b)| *g += b * target);
-                    } else {
-                        // A missing marker's rows leave the normal equations.
+            if markers_of_h != Some(vf) {
+                // A missing marker's rows leave the normal equations; the same markers as the
+                // frame before keep its `H` (and the solver its factor).
+                h.copy_from_slice(full);
+                for (k, _) in vf.iter().enumerate().filter(|(_, &ok)| !ok) {
+                    for row in self.b[k * 3 * n..(k + 1) * 3 * n].chunks_exact(n) {
                         for i in 0..n {
                             for j in 0..n {
                                 h[i * n + j] -= row[i] * row[j];
@@ -146,12 +154,21 @@ impl RigBasis {
                         }
                     }
                 }
+                markers_of_h = Some(vf);
+            }
+            g.iter_mut().for_each(|x| *x = 0.0);
+            for (k, _) in vf.iter().enumerate().filter(|(_, &ok)| ok) {
+                for (a, row) in self.b[k * 3 * n..(k + 1) * 3 * n].chunks_exact(n).enumerate() {
+                    let target = df[k * 3 + a] as f64;
+                    g.iter_mut().zip(row).for_each(|(g, b)| *g += b * target);
+                }
             }
             let qp = BoxQp { h: &h, g: &g, lo: &self.lo, hi: &self.hi };
             let outcome = solver
                 .solve(&qp, &mut w, &mut held)
                 .ok_or_else(|| Error::Invalid("the rig's shapes at the markers are not independent".into()))?;
             out.unconverged += usize::from(!outcome.converged);
+            out.iterations += outcome.iterations;
             out.weights.extend_from_slice(&w);
             out.residual.push(self.residual(df, vf, &w));
         }

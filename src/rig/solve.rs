@@ -2,14 +2,16 @@
 //! `lo <= w <= hi`, written as the box-constrained convex quadratic
 //! `1/2 w^T H w - g^T w` (`H = B^T B + lambda I`, `g = B^T d`).
 //!
-//! A primal active-set method (Stark and Parker's bounded-variable least squares, on the normal
-//! equations): each weight is free or held at one of its bounds; the free ones solve their
-//! subsystem exactly; a step that would cross a bound stops on it and holds that weight there;
-//! at a feasible minimum of the free subsystem the held weight whose gradient most wants to
-//! leave its bound is freed, until none does (the Karush-Kuhn-Tucker conditions). Every
-//! iterate is feasible, and the objective never rises. Started from the previous frame's
-//! weights and bounds, a frame of a smooth performance usually needs one or two subsystem
-//! solves.
+//! Block principal pivoting (Judice and Pires's method for bounded quadratics, as Kim and Park
+//! use it for non-negative least squares): each weight is free or held at one of its bounds;
+//! the free ones solve their subsystem exactly; then every weight on the wrong side of its
+//! condition (a free one outside its bounds, a held one whose gradient points inward) changes
+//! side at once, until none is (the Karush-Kuhn-Tucker conditions hold). Where exchanging them
+//! all stops lowering their number, only the last changes (Murty's rule), so the method cannot
+//! cycle. Started from the previous frame's partition, a frame of a smooth performance needs a
+//! few subsystem solves even when noise moves many weights on and off their bounds, where a
+//! method that frees one weight per step (Stark and Parker's bounded-variable least squares)
+//! needed twenty.
 
 use crate::model::linalg;
 
@@ -68,13 +70,20 @@ pub struct Outcome {
     pub converged: bool,
 }
 
-/// Reusable scratch for solves of one size.
+/// Reusable scratch for solves of one size. It keeps the Cholesky factor of the last free
+/// subsystem it factorised, with the `H` it came from: a later step or solve on the same `H`
+/// with the same free weights reuses it, as a frame of a smooth performance mostly does.
 #[derive(Debug, Clone, Default)]
 pub struct Solver {
     free: Vec<usize>,
     sub: Vec<f64>,
     z: Vec<f64>,
     grad: Vec<f64>,
+    /// The free weights whose subsystem `factor` holds, when it holds one.
+    factored: Option<Vec<usize>>,
+    factor: Vec<f64>,
+    /// The `H` of `factor`.
+    factored_h: Vec<f64>,
 }
 
 impl Solver {
@@ -84,39 +93,78 @@ impl Solver {
     pub fn solve(&mut self, qp: &BoxQp, w: &mut [f64], held: &mut [Held]) -> Option<Outcome> {
         let n = qp.len();
         debug_assert!(w.len() == n && held.len() == n && qp.h.len() == n * n);
+        if self.factored_h != qp.h {
+            self.factored = None;
+            self.factored_h.clear();
+            self.factored_h.extend_from_slice(qp.h);
+        }
         for i in 0..n {
             match held[i] {
                 Held::Low => w[i] = qp.lo[i],
                 Held::High => w[i] = qp.hi[i],
                 Held::Free => w[i] = w[i].clamp(qp.lo[i], qp.hi[i]),
             }
-            if !w[i].is_finite() {
+            // A weight whose bounds meet is held there; so is one that came in not a number.
+            if !w[i].is_finite() || qp.lo[i] == qp.hi[i] {
                 (w[i], held[i]) = (qp.lo[i], Held::Low);
             }
         }
         // Multipliers below this are rounding, not a reason to free a weight.
         let scale = qp.g.iter().fold(1.0f64, |m, g| m.max(g.abs()));
         let tolerance = 1e-11 * scale;
-        let limit = 4 * n + 8;
+        let limit = 10 * n + 20;
+        // Block principal pivoting: every weight on the wrong side of its condition changes
+        // side at once while that lowers their count (or did within the last three tries);
+        // otherwise only the last of them (Murty's rule, which cannot cycle).
+        let (mut fewest, mut tries) = (usize::MAX, 0);
         for iteration in 1..=limit {
             self.free_minimum(qp, w, held)?;
-            if self.step_to_free_minimum(qp, w, held) {
-                continue;
+            for (&i, &z) in self.free.iter().zip(&self.z) {
+                w[i] = z;
             }
-            // A feasible minimum of the free weights: free the held weight that most wants out.
             self.grad.clear();
             self.grad.extend((0..n).map(|i| (0..n).map(|j| qp.h[i * n + j] * w[j]).sum::<f64>() - qp.g[i]));
-            let pull = |i: usize| match held[i] {
-                Held::Free => 0.0,
-                Held::Low => -self.grad[i],
-                Held::High => self.grad[i],
+            let slack = |i: usize| 1e-12 * (1.0 + qp.lo[i].abs().max(qp.hi[i].abs()));
+            let wrong = |i: usize| match held[i] {
+                _ if qp.lo[i] == qp.hi[i] => false,
+                Held::Free => w[i] < qp.lo[i] - slack(i) || w[i] > qp.hi[i] + slack(i),
+                Held::Low => self.grad[i] < -tolerance,
+                Held::High => self.grad[i] > tolerance,
             };
-            let best = (0..n).filter(|&i| qp.lo[i] < qp.hi[i]).max_by(|&a, &b| pull(a).total_cmp(&pull(b)));
-            match best {
-                Some(i) if pull(i) > tolerance => held[i] = Held::Free,
-                _ => return Some(Outcome { iterations: iteration, converged: true }),
+            let count = (0..n).filter(|&i| wrong(i)).count();
+            if count == 0 {
+                clamp(qp, w);
+                return Some(Outcome { iterations: iteration, converged: true });
+            }
+            let every = if count < fewest {
+                (fewest, tries) = (count, 3);
+                true
+            } else if tries > 0 {
+                tries -= 1;
+                true
+            } else {
+                false
+            };
+            let change: Vec<usize> = if every {
+                (0..n).filter(|&i| wrong(i)).collect()
+            } else {
+                (0..n).rfind(|&i| wrong(i)).into_iter().collect()
+            };
+            for i in change {
+                held[i] = match held[i] {
+                    Held::Free if w[i] < qp.lo[i] => Held::Low,
+                    Held::Free => Held::High,
+                    Held::Low | Held::High => Held::Free,
+                };
+                match held[i] {
+                    Held::Low => w[i] = qp.lo[i],
+                    Held::High => w[i] = qp.hi[i],
+                    Held::Free => {}
+                }
             }
         }
+        // Out of steps: the nearest feasible weights to the last iterate.
+        clamp(qp, w);
         Some(Outcome { iterations: limit, converged: false })
     }
 
@@ -126,49 +174,35 @@ impl Solver {
         let n = qp.len();
         self.free.clear();
         self.free.extend((0..n).filter(|&i| held[i] == Held::Free));
-        let k = self.free.len();
-        self.sub.clear();
         self.z.clear();
         for &i in &self.free {
-            self.sub.extend(self.free.iter().map(|&j| qp.h[i * n + j]));
             let fixed: f64 = (0..n).filter(|&j| held[j] != Held::Free).map(|j| qp.h[i * n + j] * w[j]).sum();
             self.z.push(qp.g[i] - fixed);
         }
-        (k == 0 || linalg::solve_spd(&mut self.sub, &mut self.z)).then_some(())
+        if self.free.is_empty() {
+            return Some(());
+        }
+        if self.factored.as_ref() != Some(&self.free) {
+            self.sub.clear();
+            for &i in &self.free {
+                self.sub.extend(self.free.iter().map(|&j| qp.h[i * n + j]));
+            }
+            if !linalg::cholesky(&mut self.sub, self.free.len()) {
+                self.factored = None;
+                return None;
+            }
+            std::mem::swap(&mut self.sub, &mut self.factor);
+            self.factored = Some(self.free.clone());
+        }
+        linalg::solve_factored(&self.factor, &mut self.z);
+        self.z.iter().all(|v| v.is_finite()).then_some(())
     }
+}
 
-    /// Moves the free weights toward `self.z`: all the way when it is within bounds (false), or
-    /// to the first bound on the way, holding the weights that reach one (true).
-    fn step_to_free_minimum(&mut self, qp: &BoxQp, w: &mut [f64], held: &mut [Held]) -> bool {
-        let mut alpha = 1.0f64;
-        for (&i, &z) in self.free.iter().zip(&self.z) {
-            let d = z - w[i];
-            if z < qp.lo[i] {
-                alpha = alpha.min((qp.lo[i] - w[i]) / d);
-            } else if z > qp.hi[i] {
-                alpha = alpha.min((qp.hi[i] - w[i]) / d);
-            }
-        }
-        let alpha = alpha.clamp(0.0, 1.0);
-        if alpha >= 1.0 {
-            for (&i, &z) in self.free.iter().zip(&self.z) {
-                w[i] = z;
-            }
-            return false;
-        }
-        for (&i, &z) in self.free.iter().zip(&self.z) {
-            let v = w[i] + alpha * (z - w[i]);
-            // The weights that reach a bound on this step are held there (at least the first).
-            let reach = |bound: f64| (v - bound).abs() <= 1e-12 * (1.0 + bound.abs());
-            if z < qp.lo[i] && (v <= qp.lo[i] || reach(qp.lo[i])) {
-                (w[i], held[i]) = (qp.lo[i], Held::Low);
-            } else if z > qp.hi[i] && (v >= qp.hi[i] || reach(qp.hi[i])) {
-                (w[i], held[i]) = (qp.hi[i], Held::High);
-            } else {
-                w[i] = v.clamp(qp.lo[i], qp.hi[i]);
-            }
-        }
-        true
+/// Puts every weight within its bounds (the last iterate's rounding, or an unfinished solve).
+fn clamp(qp: &BoxQp, w: &mut [f64]) {
+    for ((w, &lo), &hi) in w.iter_mut().zip(qp.lo).zip(qp.hi) {
+        *w = w.clamp(lo, hi);
     }
 }
 
@@ -244,6 +278,24 @@ mod tests {
                     assert!(w[i] >= lo[i] && w[i] <= hi[i]);
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_solver_kept_across_problems_answers_as_a_fresh_one() {
+        // The kept factor must never serve an `H` it was not made from.
+        let mut rng = Rng::new(4);
+        let mut kept = Solver::default();
+        for trial in 0..60 {
+            let n = 2 + trial % 5;
+            let (h, g) = problem(&mut rng, n);
+            let (lo, hi) = (vec![0.0; n], vec![1.0; n]);
+            let qp = BoxQp { h: &h, g: &g, lo: &lo, hi: &hi };
+            let (mut a, mut held_a) = (vec![0.0; n], vec![Held::Free; n]);
+            let (mut b, mut held_b) = (vec![0.0; n], vec![Held::Free; n]);
+            kept.solve(&qp, &mut a, &mut held_a).unwrap();
+            Solver::default().solve(&qp, &mut b, &mut held_b).unwrap();
+            assert_eq!(a, b, "trial {trial}");
         }
     }
 
