@@ -11,7 +11,7 @@
 pub(super) const LOW_RANK_FROM: usize = 12;
 
 /// The inverse of a symmetric positive definite `n x n` matrix, or `None` when it is not.
-pub(super) fn inverse_spd(a: &[f64], n: usize) -> Option<Vec<f64>> {
+pub(crate) fn inverse_spd(a: &[f64], n: usize) -> Option<Vec<f64>> {
     let mut f = a.to_vec();
     if !cholesky(&mut f, n) {
         return None;

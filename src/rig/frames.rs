@@ -170,31 +170,31 @@ impl RigBasis {
             out.unconverged += usize::from(!outcome.converged);
             out.iterations += outcome.iterations;
             out.weights.extend_from_slice(&w);
-            out.residual.push(self.residual(df, vf, &w));
+            out.residual.push(self.residual(&h, &g, df, vf, &w));
         }
         Ok(out)
     }
 
-    /// RMS over the frame's markers of `|B_k w - d_k|`.
-    fn residual(&self, d: &[f32], valid: &[bool], w: &[f64]) -> f64 {
+    /// RMS over the frame's markers of `|B_k w - d_k|`, from the normal equations already
+    /// formed: `|B w - d|^2 = w^T (H - lambda I) w - 2 w^T g + |d|^2` over the markers present.
+    fn residual(&self, h: &[f64], g: &[f64], d: &[f32], valid: &[bool], w: &[f64]) -> f64 {
         let n = self.shapes();
-        let (mut sum, mut count) = (0.0, 0usize);
-        for (k, _) in valid.iter().enumerate().filter(|(_, &ok)| ok) {
-            let rows = &self.b[k * 3 * n..(k + 1) * 3 * n];
-            let e2: f64 = rows
-                .chunks_exact(n)
-                .enumerate()
-                .map(|(a, row)| row.iter().zip(w).map(|(b, w)| b * w).sum::<f64>() - d[k * 3 + a] as f64)
-                .map(|e| e * e)
-                .sum();
-            sum += e2;
-            count += 1;
-        }
+        let count = valid.iter().filter(|&&ok| ok).count();
         if count == 0 {
-            f64::NAN
-        } else {
-            (sum / count as f64).sqrt()
+            return f64::NAN;
         }
+        let quad: f64 =
+            (0..n).map(|i| w[i] * h[i * n..(i + 1) * n].iter().zip(w).map(|(h, w)| h * w).sum::<f64>()).sum();
+        let ridge = self.lambda * w.iter().map(|w| w * w).sum::<f64>();
+        let cross: f64 = w.iter().zip(g).map(|(w, g)| w * g).sum();
+        let dd: f64 = valid
+            .iter()
+            .enumerate()
+            .filter(|(_, &ok)| ok)
+            .flat_map(|(k, _)| &d[k * 3..k * 3 + 3])
+            .map(|&x| x as f64 * x as f64)
+            .sum();
+        ((quad - ridge - 2.0 * cross + dd).max(0.0) / count as f64).sqrt()
     }
 }
 
@@ -247,6 +247,20 @@ mod tests {
         assert!(worst < 1e-3, "worst weight error {worst}");
         assert!(solved.weights.iter().all(|w| (0.0..=1.0).contains(w)));
         assert!(solved.residual.iter().all(|r| *r < 1e-3), "residual");
+        // The residual from the normal equations is the one measured at the markers.
+        for f in [0, 3, 350, frames - 1] {
+            let (mut sum, mut count) = (0.0, 0);
+            for k in (0..m).filter(|&k| valid[f * m + k]) {
+                for a in 0..3 {
+                    let row = &basis.b[(k * 3 + a) * n..(k * 3 + a + 1) * n];
+                    let x: f64 = row.iter().zip(&solved.weights[f * n..(f + 1) * n]).map(|(b, w)| b * w).sum();
+                    sum += (x - d[(f * m + k) * 3 + a] as f64).powi(2);
+                }
+                count += 1;
+            }
+            let direct = (sum / count as f64).sqrt();
+            assert!((solved.residual[f] - direct).abs() < 1e-7, "frame {f}: {} against {direct}", solved.residual[f]);
+        }
     }
 
     #[test]

@@ -11,7 +11,8 @@
 //! cycle. Started from the previous frame's partition, a frame of a smooth performance needs a
 //! few subsystem solves even when noise moves many weights on and off their bounds, where a
 //! method that frees one weight per step (Stark and Parker's bounded-variable least squares)
-//! needed twenty.
+//! needed twenty. When fewer weights are held than free, the free subsystem is solved through
+//! the held weights' block of `H^-1`, the smaller factorisation.
 
 use crate::model::linalg;
 
@@ -79,11 +80,15 @@ pub struct Solver {
     sub: Vec<f64>,
     z: Vec<f64>,
     grad: Vec<f64>,
-    /// The free weights whose subsystem `factor` holds, when it holds one.
-    factored: Option<Vec<usize>>,
+    /// The free weights whose solve `factor` serves, and whether it is the factor of their own
+    /// block of `H` (false: of the held weights' block of `H^-1`).
+    factored: Option<(Vec<usize>, bool)>,
     factor: Vec<f64>,
-    /// The `H` of `factor`.
+    /// The `H` of `factor` and `inverse`.
     factored_h: Vec<f64>,
+    /// `H^-1`, once a solve on this `H` has needed it.
+    inverse: Option<Vec<f64>>,
+    t: Vec<f64>,
 }
 
 impl Solver {
@@ -94,7 +99,7 @@ impl Solver {
         let n = qp.len();
         debug_assert!(w.len() == n && held.len() == n && qp.h.len() == n * n);
         if self.factored_h != qp.h {
-            self.factored = None;
+            (self.factored, self.inverse) = (None, None);
             self.factored_h.clear();
             self.factored_h.extend_from_slice(qp.h);
         }
@@ -182,7 +187,10 @@ impl Solver {
         if self.free.is_empty() {
             return Some(());
         }
-        if self.factored.as_ref() != Some(&self.free) {
+        if n - self.free.len() < self.free.len() {
+            return self.through_inverse(qp, held);
+        }
+        if self.factored.as_ref().is_none_or(|(f, own)| !own || *f != self.free) {
             self.sub.clear();
             for &i in &self.free {
                 self.sub.extend(self.free.iter().map(|&j| qp.h[i * n + j]));
@@ -192,9 +200,52 @@ impl Solver {
                 return None;
             }
             std::mem::swap(&mut self.sub, &mut self.factor);
-            self.factored = Some(self.free.clone());
+            self.factored = Some((self.free.clone(), true));
         }
         linalg::solve_factored(&self.factor, &mut self.z);
+        self.z.iter().all(|v| v.is_finite()).then_some(())
+    }
+
+    /// The free minimum when fewer weights are held than free: with `P = H^-1`,
+    /// `H_FF^-1 = P_FF - P_FA P_AA^-1 P_AF`, so one factor of the held block `P_AA` (and one
+    /// inverse per `H`) stands in for a factor of the larger free block.
+    fn through_inverse(&mut self, qp: &BoxQp, held: &[Held]) -> Option<()> {
+        let n = qp.len();
+        if self.inverse.is_none() {
+            self.inverse = Some(linalg::inverse_spd(qp.h, n)?);
+        }
+        let p = self.inverse.as_deref()?;
+        let held_at: Vec<usize> = (0..n).filter(|&i| held[i] != Held::Free).collect();
+        // t = P_AF r_F, then s = P_AA^-1 t.
+        self.t.clear();
+        self.t.extend(
+            held_at.iter().map(|&a| self.free.iter().zip(&self.z).map(|(&f, r)| p[a * n + f] * r).sum::<f64>()),
+        );
+        if !held_at.is_empty() {
+            if self.factored.as_ref().is_none_or(|(f, own)| *own || *f != self.free) {
+                self.sub.clear();
+                for &a in &held_at {
+                    self.sub.extend(held_at.iter().map(|&b| p[a * n + b]));
+                }
+                if !linalg::cholesky(&mut self.sub, held_at.len()) {
+                    self.factored = None;
+                    return None;
+                }
+                std::mem::swap(&mut self.sub, &mut self.factor);
+                self.factored = Some((self.free.clone(), false));
+            }
+            linalg::solve_factored(&self.factor, &mut self.t);
+        }
+        // x_F = P_FF r_F - P_FA s.
+        let x: Vec<f64> = self
+            .free
+            .iter()
+            .map(|&i| {
+                let direct: f64 = self.free.iter().zip(&self.z).map(|(&f, r)| p[i * n + f] * r).sum();
+                direct - held_at.iter().zip(&self.t).map(|(&a, s)| p[i * n + a] * s).sum::<f64>()
+            })
+            .collect();
+        self.z = x;
         self.z.iter().all(|v| v.is_finite()).then_some(())
     }
 }
