@@ -140,7 +140,7 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
             }
         })
         .collect();
-    let animations: Vec<AnimationReport> = doc
+    let mut animations: Vec<AnimationReport> = doc
         .animations()
         .map(|a| {
             let mut duration = 0.0f64;
@@ -200,7 +200,6 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
             binary_bytes,
         }
     });
-    let mut animations = animations;
     if let Some(m) = &model {
         take_durations(&mut animations, m);
     }

@@ -67,13 +67,14 @@ pub struct Outcome {
     /// Subsystem solves it took.
     pub iterations: usize,
     /// False when the iteration limit stopped it before the optimality conditions held (the
-    /// weights are then feasible and no worse than where it started).
+    /// weights are then the last iterate put within the bounds).
     pub converged: bool,
 }
 
-/// Reusable scratch for solves of one size. It keeps the Cholesky factor of the last free
-/// subsystem it factorised, with the `H` it came from: a later step or solve on the same `H`
-/// with the same free weights reuses it, as a frame of a smooth performance mostly does.
+/// Reusable scratch for solves of one size. It keeps the last Cholesky factor it made (of the
+/// free block of `H`, or of the held block of `H^-1`) with the `H` it came from: a later step or
+/// solve on the same `H` with the same free weights reuses it, as a frame of a smooth
+/// performance mostly does.
 #[derive(Debug, Clone, Default)]
 pub struct Solver {
     free: Vec<usize>,
@@ -88,7 +89,9 @@ pub struct Solver {
     factored_h: Vec<f64>,
     /// `H^-1`, once a solve on this `H` has needed it.
     inverse: Option<Vec<f64>>,
+    held_at: Vec<usize>,
     t: Vec<f64>,
+    x: Vec<f64>,
 }
 
 impl Solver {
@@ -215,7 +218,9 @@ impl Solver {
             self.inverse = Some(linalg::inverse_spd(qp.h, n)?);
         }
         let p = self.inverse.as_deref()?;
-        let held_at: Vec<usize> = (0..n).filter(|&i| held[i] != Held::Free).collect();
+        let held_at = &mut self.held_at;
+        held_at.clear();
+        held_at.extend((0..n).filter(|&i| held[i] != Held::Free));
         // t = P_AF r_F, then s = P_AA^-1 t.
         self.t.clear();
         self.t.extend(
@@ -224,7 +229,7 @@ impl Solver {
         if !held_at.is_empty() {
             if self.factored.as_ref().is_none_or(|(f, own)| *own || *f != self.free) {
                 self.sub.clear();
-                for &a in &held_at {
+                for &a in held_at.iter() {
                     self.sub.extend(held_at.iter().map(|&b| p[a * n + b]));
                 }
                 if !linalg::cholesky(&mut self.sub, held_at.len()) {
@@ -237,15 +242,12 @@ impl Solver {
             linalg::solve_factored(&self.factor, &mut self.t);
         }
         // x_F = P_FF r_F - P_FA s.
-        let x: Vec<f64> = self
-            .free
-            .iter()
-            .map(|&i| {
-                let direct: f64 = self.free.iter().zip(&self.z).map(|(&f, r)| p[i * n + f] * r).sum();
-                direct - held_at.iter().zip(&self.t).map(|(&a, s)| p[i * n + a] * s).sum::<f64>()
-            })
-            .collect();
-        self.z = x;
+        self.x.clear();
+        self.x.extend(self.free.iter().map(|&i| {
+            let direct: f64 = self.free.iter().zip(&self.z).map(|(&f, r)| p[i * n + f] * r).sum();
+            direct - held_at.iter().zip(&self.t).map(|(&a, s)| p[i * n + a] * s).sum::<f64>()
+        }));
+        std::mem::swap(&mut self.z, &mut self.x);
         self.z.iter().all(|v| v.is_finite()).then_some(())
     }
 }

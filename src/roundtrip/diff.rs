@@ -400,17 +400,17 @@ fn channel(
         // the other file's, as `--model` would.
         let (ma, mb) = (sa.model(), sb.model());
         if let Some(m) = ma.as_ref().or(mb.as_ref()) {
-            for (u, j) in units.iter_mut().zip(&m.target_map(&wa).of_target) {
+            let map = m.target_map(&wa);
+            for (u, j) in units.iter_mut().zip(&map.of_target) {
                 if j.is_some() {
                     *u = "sigma";
                 }
             }
+            decode_unit(&mut ta, &m.unit_ranges_for(&map));
         }
-        let ranges = |m: Option<&crate::asset::AssetModel>, names: &[String]| {
-            m.map_or_else(|| vec![None; names.len()], |m| m.unit_ranges_for(&m.target_map(names)))
-        };
-        decode_unit(&mut ta, &ranges(ma.as_ref().or(mb.as_ref()), &wa));
-        decode_unit(&mut tb, &ranges(mb.as_ref().or(ma.as_ref()), &wb));
+        if let Some(m) = mb.as_ref().or(ma.as_ref()) {
+            decode_unit(&mut tb, &m.unit_ranges_for(&m.target_map(&wb)));
+        }
     }
     let mut times: Vec<f64> = ta.times.iter().chain(&tb.times).map(|&t| t as f64).collect();
     times.sort_by(f64::total_cmp);
