@@ -25,6 +25,7 @@ demo: build
 	$(BIN) preview samples/face.glb --time 2.5 -o samples/face_preview.png
 	$(BIN) plot samples/face.glb -o samples/face_weights.png
 	$(BIN) vat samples/face.glb -o $(DEMO)/face_vat.exr --rate 30 --normals
+	$(BIN) build --mocap samples/take.c3d --rig samples/rig.glb --layout samples/layout.toml -o $(DEMO)/rigged.glb --smooth --report $(DEMO)/rig.json
 	@echo
 	@echo "demo: the sample take with head motion removed is in $(DEMO)/take_stabilized.trc and .csv"
 	@echo "demo: the blendshape model of the sample is reported above (orthoblend analyze)"
@@ -33,7 +34,8 @@ demo: build
 	@echo "demo: pictures: samples/face_blendshapes.png (every blendshape at -2, 0, +2 sigma), samples/face_preview.png"
 	@echo "demo:   (the face at 2.5 s with its markers), samples/face_weights.png (the weight curves)"
 	@echo "demo: a vertex animation texture at 30 Hz: $(DEMO)/face_vat.exr, $(DEMO)/face_vat_normals.exr, $(DEMO)/face_vat.json"
-	@echo "demo: the sample itself (face.obj, layout.toml, take.c3d, take.trc, truth.bin) is in samples/"
+	@echo "demo: the sample's own rig (samples/rig.glb, 15 named shapes) driven by the take: $(DEMO)/rigged.glb (docs/rig.md)"
+	@echo "demo: the sample itself (face.obj, rig.glb, layout.toml, take.c3d, take.trc, truth.bin) is in samples/"
 	@echo "demo: edit the asset in a browser, with live propagation: $(BIN) studio samples/face.glb"
 	@echo
 	@echo "demo: the binary is $(BIN); to run it as plain 'orthoblend' (as the README writes it):"
@@ -141,7 +143,11 @@ images: build tests/clients/node_modules/.installed chromium
 		$(BIN) -q preview $(IMG)/ict_fpd.glb --compare $(IMG)/ict.glb --time 1.0 --size 1400x820 --captions 'feature-point falloff,biharmonic' -o docs/images/deformation.png && \
 		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT_DIR)/identities/identity-seed11.obj --layout docs/ict-layout.toml -o $(IMG)/ict11.glb && \
 		$(BIN) -q preview $(IMG)/face.glb --compare $(IMG)/ict.glb --compare $(IMG)/ict11.glb --time 2.5 --size 1500x640 --captions 'the actor (the sample face),ICT generic head,ICT identity seed 11' -o docs/images/character.png && \
-		echo "images: wrote docs/images/deformation.png (the ICT head, both deformations) and character.png (the take on two characters)"; \
+		echo "images: wrote docs/images/deformation.png (the ICT head, both deformations) and character.png (the take on two characters)" && \
+		$(BIN) -q build --mocap samples/take.c3d --rig ../shared/data/rigs/ict-facekit-arkit.glb --layout docs/ict-layout.toml --smooth -o $(IMG)/ict_rig.glb && \
+		$(BIN) -q preview $(IMG)/ict.glb --compare $(IMG)/ict_rig.glb --time 7.7 --size 1400x820 --captions 'orthoblend region PCA (30 targets),the ICT ARKit rig (53 shapes)' -o docs/images/rig.png && \
+		$(BIN) -q plot $(IMG)/ict_rig.glb --region mouth -o docs/images/rig_weights.png && \
+		echo "images: wrote docs/images/rig.png (the take on the ICT head as PCA targets and on its ARKit rig) and rig_weights.png"; \
 	else echo "notice: $(ICT) is absent; docs/images/deformation.png is left as it is"; fi
 
 # Regenerate the committed sample (tests check that samples/ is what this writes).

@@ -4,6 +4,7 @@
 //! It belongs to no stage: `build` makes one, the glTF writer writes one, and the round trip
 //! (edit, reconstruct, studio, diff) reads the model it carries.
 
+mod rig;
 mod targets;
 mod unit;
 
@@ -13,6 +14,7 @@ use crate::mesh::{self, Material};
 use crate::mocap::Units;
 use crate::model::{CatmullRom, Model, Weights};
 
+pub use rig::{RigClip, RigModel};
 pub use targets::TargetMap;
 pub use unit::{UnitRange, UNIT_HEADROOM};
 
@@ -95,6 +97,11 @@ pub struct AssetModel {
     /// Frames of the capture, so that reconstruction writes exactly its frame times.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frames: Option<usize>,
+    /// For the user's own rig driven by the capture: its shapes at the markers. The rig's
+    /// weights are then the asset's, and the region model only names the markers and the head
+    /// motion's reference.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rig: Option<RigModel>,
 }
 
 /// How an asset stores its weights; every command speaks sigmas either way.
@@ -200,7 +207,10 @@ impl AssetModel {
     /// blendshape, a finite similarity and mesh scale.
     pub fn check(&self) -> Result<(), String> {
         self.model.check()?;
-        let count = self.model.blendshape_names().len();
+        if let Some(r) = &self.rig {
+            r.check(self.model.markers.len())?;
+        }
+        let count = self.blendshape_names().len();
         if let Some(r) = &self.unit_ranges {
             if r.len() != count || r.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
                 return Err(format!("{} unit ranges for {count} blendshapes, or one not positive", r.len()));
@@ -224,6 +234,14 @@ impl AssetModel {
 
     /// The matching of the model's blendshapes with an asset's `targets` (by name).
     pub fn target_map(&self, targets: &[String]) -> TargetMap {
-        TargetMap::new(&self.model.blendshape_names(), targets)
+        TargetMap::new(&self.blendshape_names(), targets)
+    }
+
+    /// What the asset's weights drive: the rig's shapes, or the model's blendshapes.
+    pub fn blendshape_names(&self) -> Vec<String> {
+        match &self.rig {
+            Some(r) => r.names.clone(),
+            None => self.model.blendshape_names(),
+        }
     }
 }

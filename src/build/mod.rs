@@ -13,6 +13,7 @@ mod animation;
 mod binding;
 mod curves;
 mod neutral;
+mod rig;
 mod targets;
 mod transfer;
 
@@ -28,6 +29,7 @@ use crate::model::Model;
 pub use crate::asset::WeightRange;
 pub use curves::{KeyReport, SmoothReport};
 pub use neutral::NeutralReport;
+pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport};
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
 pub use transfer::{Base, TransferReport, ACTOR_RESIDUAL_MM};
 
@@ -218,6 +220,7 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
             meters_per_mesh_unit: mesh_units.meters(),
             unit_ranges: None,
             frames: Some(take.frames),
+            rig: None,
         },
     };
     if opts.weights == WeightRange::Unit {

@@ -14,7 +14,7 @@ use orthoblend::output::Outputs;
 use super::Ui;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
-enum HeadMotion {
+pub(super) enum HeadMotion {
     /// Animate node `head` with the captured head motion.
     Keep,
     /// Leave head motion out (the face stays still, only expressions play).
@@ -22,7 +22,7 @@ enum HeadMotion {
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
-enum Keys {
+pub(super) enum Keys {
     /// A LINEAR key per captured frame.
     Linear,
     /// Reduced Catmull-Rom keys (CUBICSPLINE).
@@ -67,20 +67,29 @@ enum DeformMethod {
 pub struct Args {
     /// The capture (.c3d, .trc, .csv).
     #[arg(long)]
-    mocap: PathBuf,
+    pub(super) mocap: PathBuf,
     /// The static face mesh (.obj).
+    #[arg(long, required_unless_present = "rig", conflicts_with = "rig")]
+    mesh: Option<PathBuf>,
+    /// Drive your own blendshape rig instead (.glb or .gltf with morph targets): the output is
+    /// the rig with the capture solved for its shapes' weights, as one more animation. The
+    /// layout's [bind] names vertices of the rig's face; [rig] sets ranges, held shapes and
+    /// exclusive pairs.
     #[arg(long)]
-    mesh: PathBuf,
+    pub(super) rig: Option<PathBuf>,
+    /// With --rig: the rig's face mesh by name (default: the mesh with the most targets).
+    #[arg(long, requires = "rig", value_name = "NAME")]
+    pub(super) rig_mesh: Option<String>,
     /// The marker layout (TOML) with the [bind] table.
     #[arg(long)]
-    layout: PathBuf,
+    pub(super) layout: PathBuf,
     /// Output: .glb, or .gltf with a .bin beside it.
     #[arg(short, long)]
-    output: PathBuf,
+    pub(super) output: PathBuf,
     /// Keys of the weight animation: one per frame (linear), or reduced Catmull-Rom keys written
     /// as glTF CUBICSPLINE.
     #[arg(long, value_enum, default_value = "linear")]
-    interpolation: Keys,
+    pub(super) interpolation: Keys,
     /// With catmull-rom: how far the reduced curves may stray from the captured frames, at every
     /// frame: `0.3mm` bounds every reconstructed marker (and so the face) in millimetres; a plain
     /// number (or `0.01sigma`) bounds every weight curve in sigmas.
@@ -89,37 +98,42 @@ pub struct Args {
     /// Remove frame-to-frame noise below the capture's noise level from the weight curves before
     /// they are keyed; the report says how much it moved the markers.
     #[arg(long)]
-    smooth: bool,
+    pub(super) smooth: bool,
     /// Head motion in the asset.
     #[arg(long, value_enum, default_value = "keep")]
-    head_motion: HeadMotion,
+    pub(super) head_motion: HeadMotion,
     /// How the mesh follows the markers.
-    #[arg(long, value_enum, default_value = "biharmonic")]
-    deform: DeformMethod,
-    /// How weights are stored.
-    #[arg(long, value_enum, default_value = "unit")]
-    weights: WeightRange,
+    #[arg(long, value_enum, conflicts_with = "rig")]
+    deform: Option<DeformMethod>,
+    /// How weights are stored (a rig keeps its own range).
+    #[arg(long, value_enum, conflicts_with = "rig")]
+    weights: Option<WeightRange>,
     /// Where the actor holds a neutral face: seconds into the capture (`T`), or a still span to
     /// average (`T0..T1`). The mesh then keeps its own shape and takes the actor's motion from
     /// the neutral; needed when the mesh is a character, not the actor (overrides [neutral]).
     #[arg(long, value_name = "SECONDS")]
-    neutral: Option<orthoblend::layout::Neutral>,
+    pub(super) neutral: Option<orthoblend::layout::Neutral>,
     /// Also write the build report as JSON.
     #[arg(long)]
-    report: Option<PathBuf>,
+    pub(super) report: Option<PathBuf>,
     /// Also write the blendshape contact sheet (PNG): every region's components at -2, 0 and
     /// +2 sigma.
     #[arg(long)]
-    preview: Option<PathBuf>,
+    pub(super) preview: Option<PathBuf>,
     #[command(flatten)]
-    read: super::MocapArgs,
+    pub(super) read: super::MocapArgs,
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
+    let mesh_path = match (&a.mesh, &a.rig) {
+        (_, Some(_)) => return super::build_rig::run(&a, ui),
+        (Some(m), None) => m.clone(),
+        (None, None) => anyhow::bail!("build needs --mesh FACE.obj or --rig RIG.glb"),
+    };
     let layout = Layout::read(&a.layout)?;
     let take = super::read_take(&a.mocap, &a.read.options(layout.mocap_units), ui, true)?.take;
-    let mesh = orthoblend::mesh::obj::read(&a.mesh)?;
-    ui.notes(&a.mesh, &mesh.warnings);
+    let mesh = orthoblend::mesh::obj::read(&mesh_path)?;
+    ui.notes(&mesh_path, &mesh.warnings);
     let mut out = Outputs::protecting(
         [a.mocap.as_path(), a.layout.as_path()].into_iter().chain(mesh.files.iter().map(|p| p.as_path())),
     );
@@ -130,7 +144,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             "building {} from {}, {} and {}",
             a.output.display(),
             a.mocap.display(),
-            a.mesh.display(),
+            mesh_path.display(),
             a.layout.display()
         )
     })?;
@@ -175,11 +189,11 @@ fn options(a: &Args) -> BuildOptions {
         interpolation,
         smooth: a.smooth,
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
-        weights: match a.weights {
+        weights: match a.weights.unwrap_or(WeightRange::Unit) {
             WeightRange::Unit => orthoblend::asset::WeightRange::Unit,
             WeightRange::Sigma => orthoblend::asset::WeightRange::Sigma,
         },
-        deform: match a.deform {
+        deform: match a.deform.unwrap_or(DeformMethod::Biharmonic) {
             DeformMethod::Biharmonic => Deform::Biharmonic,
             DeformMethod::Fpd => Deform::Fpd,
         },

@@ -85,16 +85,25 @@ fn run_gltf(a: &Args) -> Result<ExitCode> {
         let nodes: Vec<String> = m.nodes.iter().map(|(n, k)| format!("{n} ({k})")).collect();
         writeln!(
             out,
-            "  orthoblend  {} markers, {}{} Hz, capture in {}, mesh in {}, weights in the {} range",
+            "  orthoblend  {} markers, {}{} Hz, capture in {}, mesh in {}, weights {}",
             m.markers,
             m.frames.map(|f| format!("{f} frames at ")).unwrap_or_default(),
             m.rate,
             m.units,
             m.mesh_units,
-            m.weights
+            match m.weights.as_str() {
+                "rig" => "the rig's own".to_string(),
+                w => format!("in the {w} range"),
+            }
         )?;
-        writeln!(out, "              regions: {}", regions.join(", "))?;
-        writeln!(out, "              hierarchy: {}", nodes.join(", "))?;
+        if let Some(rig) = &m.rig {
+            let held = if rig.held.is_empty() { "none".to_string() } else { rig.held.join(", ") };
+            writeln!(out, "              rig: {} shapes solved from the markers; held: {held}", rig.shapes)?;
+            writeln!(out, "              the capture's regions: {}", regions.join(", "))?;
+        } else {
+            writeln!(out, "              regions: {}", regions.join(", "))?;
+            writeln!(out, "              hierarchy: {}", nodes.join(", "))?;
+        }
         writeln!(
             out,
             "              model: {} bytes of JSON, {} bytes of arrays in accessor 'orthoblend.model'",

@@ -18,7 +18,7 @@ pub struct Args {
     /// The plot to write (.png).
     #[arg(short, long)]
     output: PathBuf,
-    /// Only this region.
+    /// Only this region (for a rig: the shapes whose names start with this, such as `mouth`).
     #[arg(long)]
     region: Option<String>,
     /// Another asset whose curves are drawn underneath (the original of an edit).
@@ -38,9 +38,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     ui.notes(&a.input, &posed.notes);
     let other = a.compare.as_deref().map(|p| Posed::load(p, a.animation.as_deref())).transpose()?;
     let name = |p: &std::path::Path| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let unit = if posed.rig { "the rig's weights" } else { "weights in \u{3c3}" };
     let title = match &a.compare {
-        Some(c) => format!("{} (colour) over {} (grey): weights in \u{3c3}", name(&a.input), name(c)),
-        None => format!("{}: weights in \u{3c3}", name(&a.input)),
+        Some(c) => format!("{} (colour) over {} (grey): {unit}", name(&a.input), name(c)),
+        None => format!("{}: {unit}", name(&a.input)),
     };
     let plotted = render::plot(&posed, other.as_ref(), &title, &PlotOptions { width, height, region: a.region });
     let picture = super::naming(plotted, || a.input.display().to_string())?;

@@ -54,6 +54,15 @@ pub struct AnimationReport {
     pub channels: Vec<ChannelReport>,
 }
 
+/// The rig block of a `build --rig` asset.
+#[derive(Debug, Clone, Serialize)]
+pub struct RigSummary {
+    /// The rig's shapes.
+    pub shapes: usize,
+    /// The shapes held, by name.
+    pub held: Vec<String>,
+}
+
 /// What an orthoblend asset carries in `extras.orthoblend`.
 #[derive(Debug, Clone, Serialize)]
 pub struct ModelSummary {
@@ -69,8 +78,12 @@ pub struct ModelSummary {
     pub units: String,
     /// Mesh units.
     pub mesh_units: String,
-    /// How weights are stored: `sigma`, or `unit` (in [0, 1], see `build --weights`).
+    /// How weights are stored: `sigma`, `unit` (in [0, 1], see `build --weights`), or `rig`
+    /// (a user's rig's own weights, `build --rig`).
     pub weights: String,
+    /// For a rig asset: its shapes and those the solve held.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rig: Option<RigSummary>,
     /// Frames of the capture, when recorded.
     pub frames: Option<u64>,
     /// Bytes of the model's metadata in `extras.orthoblend`.
@@ -169,37 +182,7 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
     let packed = src.json.get("extras").and_then(|e| e.get("orthoblend"));
     let json_bytes = packed.and_then(|p| serde_json::to_vec(p).ok()).map_or(0, |v| v.len() as u64);
     let binary_bytes = packed.and_then(|p| p["data"]["byteLength"].as_u64()).unwrap_or(0);
-    let model = unpacked.as_ref().map(|o| {
-        let m = &o["model"];
-        let list = |key: &str, comps: &dyn Fn(&serde_json::Value) -> usize| -> Vec<(String, usize)> {
-            m[key].as_array().map_or(Vec::new(), |a| {
-                a.iter()
-                    .map(|r| {
-                        (
-                            r.pointer("/space/name")
-                                .or(r.get("name"))
-                                .and_then(|n| n.as_str())
-                                .unwrap_or("")
-                                .to_string(),
-                            comps(r),
-                        )
-                    })
-                    .collect()
-            })
-        };
-        ModelSummary {
-            regions: list("regions", &|r| r["sigmas"].as_array().map_or(0, |s| s.len())),
-            nodes: list("nodes", &|r| r["space"]["sigmas"].as_array().map_or(0, |s| s.len())),
-            markers: m["markers"].as_array().map_or(0, |a| a.len()),
-            rate: m["rate"].as_f64().unwrap_or(0.0),
-            units: m["units"].as_str().unwrap_or("").to_string(),
-            mesh_units: o["mesh_units"].as_str().unwrap_or("").to_string(),
-            weights: if o.get("unit_ranges").is_some_and(|r| r.is_array()) { "unit" } else { "sigma" }.into(),
-            frames: o["frames"].as_u64(),
-            json_bytes,
-            binary_bytes,
-        }
-    });
+    let model = unpacked.as_ref().map(|o| summary(o, json_bytes, binary_bytes));
     if let Some(m) = &model {
         take_durations(&mut animations, m);
     }
@@ -215,6 +198,45 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
         model_problem,
         notes: src.notes.clone(),
     })
+}
+
+/// The summary of `extras.orthoblend` (`o`, its arrays unpacked).
+fn summary(o: &serde_json::Value, json_bytes: u64, binary_bytes: u64) -> ModelSummary {
+    let m = &o["model"];
+    let list = |key: &str, comps: &dyn Fn(&serde_json::Value) -> usize| -> Vec<(String, usize)> {
+        m[key].as_array().map_or(Vec::new(), |a| {
+            a.iter()
+                .map(|r| {
+                    (
+                        r.pointer("/space/name").or(r.get("name")).and_then(|n| n.as_str()).unwrap_or("").to_string(),
+                        comps(r),
+                    )
+                })
+                .collect()
+        })
+    };
+    ModelSummary {
+        regions: list("regions", &|r| r["sigmas"].as_array().map_or(0, |s| s.len())),
+        nodes: list("nodes", &|r| r["space"]["sigmas"].as_array().map_or(0, |s| s.len())),
+        markers: m["markers"].as_array().map_or(0, |a| a.len()),
+        rate: m["rate"].as_f64().unwrap_or(0.0),
+        units: m["units"].as_str().unwrap_or("").to_string(),
+        mesh_units: o["mesh_units"].as_str().unwrap_or("").to_string(),
+        weights:
+            match (o.get("rig").is_some_and(|r| r.is_object()), o.get("unit_ranges").is_some_and(|r| r.is_array())) {
+                (true, _) => "rig",
+                (false, true) => "unit",
+                (false, false) => "sigma",
+            }
+            .into(),
+        rig: o.get("rig").filter(|r| r.is_object()).map(|r| RigSummary {
+            shapes: r["names"].as_array().map_or(0, |a| a.len()),
+            held: r["held"].as_array().into_iter().flatten().filter_map(|h| h[0].as_str().map(String::from)).collect(),
+        }),
+        frames: o["frames"].as_u64(),
+        json_bytes,
+        binary_bytes,
+    }
 }
 
 /// Gives the take that `model` describes its duration as the capture had it, frames / rate: the

@@ -1,5 +1,6 @@
 //! glTF 2.0 in and out: the asset written (gltf-json), any glTF file read back through our own
-//! accessor decoding, and an edited file rewritten with new weights.
+//! accessor decoding, an edited file rewritten with new weights, and a user's rig read and
+//! written back with the capture as a clip.
 
 mod inspect;
 mod load;
@@ -7,13 +8,15 @@ pub mod model;
 mod posed;
 pub(crate) mod read;
 mod rewrite;
+mod rig;
 mod write;
 
-pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshReport, ModelSummary};
+pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshReport, ModelSummary, RigSummary};
 #[cfg(feature = "server")]
 pub(crate) use load::percent_decode;
 pub use load::Source;
 pub use posed::{Points, Posed};
 pub use read::{import, import_with_model, read_model, Imported, Matching};
 pub use rewrite::{write_weights, write_weights_to};
+pub use rig::{load_rig, write_rig, write_rig_mesh_to, write_rig_to, Rig, RigMesh};
 pub use write::{write, write_to, WriteReport};

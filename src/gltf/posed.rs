@@ -28,6 +28,10 @@ pub struct Points {
 pub struct Posed {
     /// Target names, in target order.
     pub names: Vec<String>,
+    /// The face's mesh index in the file.
+    pub mesh: usize,
+    /// The first node that shows the face mesh.
+    pub node: usize,
     /// `vertices x 3` rest positions, every primitive's vertices one after another, in the face
     /// node's frame (metres).
     pub base: Vec<f32>,
@@ -45,6 +49,9 @@ pub struct Posed {
     pub unit_ranges: Vec<Option<UnitRange>>,
     /// The capture's rate when the asset carries an orthoblend model.
     pub rate: Option<f64>,
+    /// Whether the face is a user's rig driven by the capture (`build --rig`): its weights are
+    /// the rig's own, not sigmas.
+    pub rig: bool,
     /// The face node's chain from the root: (rest matrix, animated TRS tracks).
     chain: Vec<NodeMotion>,
     /// Triangles with vertices that share a rest position (split at UV seams) merged, for
@@ -260,13 +267,25 @@ impl Posed {
 
     /// The face of a loaded file.
     pub fn from_source(src: &Source, animation: Option<&str>) -> Result<Posed> {
+        Self::from_source_mesh(src, animation, None)
+    }
+
+    /// The face of a loaded file: the mesh named `mesh`, or by default the triangle mesh with the
+    /// most targets (named `face` on a tie).
+    pub fn from_source_mesh(src: &Source, animation: Option<&str>, mesh: Option<&str>) -> Result<Posed> {
         let bad = |msg: String| Error::format(&src.path, Location::File, msg);
         let doc = &src.doc;
-        let face = doc
-            .meshes()
-            .filter(|m| !is_points(m))
-            .max_by_key(|m| (src.target_names(m).len(), m.name() == Some("face")))
-            .ok_or_else(|| bad("the file has no triangle mesh".into()))?;
+        let face = match mesh {
+            Some(name) => doc.meshes().find(|m| m.name() == Some(name)).ok_or_else(|| {
+                let names: Vec<String> = doc.meshes().map(|m| format!("'{}'", m.name().unwrap_or(""))).collect();
+                bad(format!("no mesh named '{name}' (the file has {})", names.join(", ")))
+            })?,
+            None => doc
+                .meshes()
+                .filter(|m| !is_points(m))
+                .max_by_key(|m| (src.target_names(m).len(), m.name() == Some("face")))
+                .ok_or_else(|| bad("the file has no triangle mesh".into()))?,
+        };
         let names = src.target_names(&face);
         let node = doc
             .nodes()
@@ -320,6 +339,8 @@ impl Posed {
             .collect();
         let welded = triangles.iter().map(|t| t.map(|i| weld[i as usize])).collect();
         Ok(Posed {
+            mesh: face.index(),
+            node: node.index(),
             welded,
             weld,
             names,
@@ -330,6 +351,7 @@ impl Posed {
             markers,
             weights,
             unit_ranges,
+            rig: model.as_ref().is_some_and(|m| m.rig.is_some()),
             rate: model.map(|m| m.model.rate),
             chain,
             files: src.files.clone(),

@@ -99,7 +99,7 @@ pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<Ass
         Some(m) => m,
         None => super::model::read(&source)?,
     };
-    let wanted = model.model.blendshape_names();
+    let wanted = model.blendshape_names();
     // The face: the mesh whose target names cover the most blendshapes.
     let face = doc
         .meshes()

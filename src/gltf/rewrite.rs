@@ -137,12 +137,12 @@ impl Spans {
     }
 }
 
-fn f32_bytes(v: &[f32]) -> Vec<u8> {
+pub(super) fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 /// Refuses a file that uses a compression extension: its views hold what only a decoder reads.
-fn refuse_compressed(root: &Value, src: &super::load::Source) -> Result<()> {
+pub(super) fn refuse_compressed(root: &Value, src: &super::load::Source) -> Result<()> {
     let used = root["extensionsUsed"].as_array().into_iter().flatten().filter_map(|e| e.as_str());
     match used.into_iter().find(|e| super::load::COMPRESSION.contains(e)) {
         Some(ext) => Err(Error::Invalid(format!(
@@ -155,7 +155,7 @@ fn refuse_compressed(root: &Value, src: &super::load::Source) -> Result<()> {
 
 /// What the rewrite adds to the file: new buffer views' bytes (numbered after the file's own
 /// `views`) and new accessors (after its own `accessors`).
-struct Added {
+pub(super) struct Added {
     views: usize,
     accessors_before: usize,
     bytes: Vec<Vec<u8>>,
@@ -163,7 +163,7 @@ struct Added {
 }
 
 impl Added {
-    fn new(root: &Value) -> Added {
+    pub(super) fn new(root: &Value) -> Added {
         let len = |k: &str| root[k].as_array().map_or(0, |a| a.len());
         Added {
             views: len("bufferViews"),
@@ -174,13 +174,13 @@ impl Added {
     }
 
     /// A new view of `bytes`: its index.
-    fn view(&mut self, bytes: Vec<u8>) -> usize {
+    pub(super) fn view(&mut self, bytes: Vec<u8>) -> usize {
         self.bytes.push(bytes);
         self.views + self.bytes.len() - 1
     }
 
     /// A new accessor `acc` over a new view of `bytes`: the accessor's index.
-    fn accessor(&mut self, mut acc: Value, bytes: Vec<u8>) -> usize {
+    pub(super) fn accessor(&mut self, mut acc: Value, bytes: Vec<u8>) -> usize {
         acc["bufferView"] = json!(self.view(bytes));
         self.accessors.push(acc);
         self.accessors_before + self.accessors.len() - 1
@@ -348,17 +348,36 @@ pub fn write_weights_to(
     let src = &imported.source;
     let mut root = src.json.clone();
     refuse_compressed(&root, src)?;
-    let glb = out.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let mut stored = weights.clone();
     if imported.model.unit_ranges.is_some() {
         encode_unit(&mut stored, &imported.model.unit_ranges_for(&imported.targets));
     }
-    let views_before: BTreeSet<usize> = view_refs(&root).into_iter().map(|r| r.1).collect();
+    let views_before = views_of(&root);
     let mut added = Added::new(&root);
     replace_weight_samplers(&mut root, imported, &stored, &mut added);
+    finish(outputs, (root, src), added, &views_before, &imported.model, out)
+}
+
+/// Every buffer view the document refers to now, before anything is added or replaced.
+pub(super) fn views_of(root: &Value) -> BTreeSet<usize> {
+    view_refs(root).into_iter().map(|r| r.1).collect()
+}
+
+/// Writes `root` (the source's document with `added`) to `out`: the model in
+/// `extras.orthoblend` and its accessor (replacing the one that held it), one binary buffer
+/// with the views still referred to and the added ones, the images embedded.
+pub(super) fn finish(
+    outputs: &mut crate::output::Outputs,
+    (mut root, src): (Value, &super::load::Source),
+    mut added: Added,
+    views_before: &BTreeSet<usize>,
+    model: &crate::asset::AssetModel,
+    out: &Path,
+) -> Result<u64> {
+    let glb = out.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     // The model's arrays, written again: into the accessor that held them (its old view then goes
     // with the other unreferenced ones), or a new one for a file that had lost them.
-    let packed = super::model::pack(&imported.model)?;
+    let packed = super::model::pack(model)?;
     if !packed.bytes.is_empty() {
         let acc = packed.accessor(added.view(packed.bytes.clone()));
         let name = json!(super::model::ACCESSOR_NAME);
@@ -369,8 +388,10 @@ pub fn write_weights_to(
     }
     if let Some(acc) = root.get_mut("accessors").and_then(|v| v.as_array_mut()) {
         acc.append(&mut added.accessors);
+    } else if !added.accessors.is_empty() {
+        root["accessors"] = Value::Array(std::mem::take(&mut added.accessors));
     }
-    let mut bin = rebuild_binary(&mut root, src, &added, &views_before)?;
+    let mut bin = rebuild_binary(&mut root, src, &added, views_before)?;
     embed_images(&mut root, src.path.parent().unwrap_or(Path::new(".")), &mut bin)?;
     let bin_path = out.with_extension("bin");
     let mut buffer = json!({ "byteLength": bin.len() });

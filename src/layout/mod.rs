@@ -8,6 +8,7 @@
 
 mod parse;
 mod raw;
+mod rig;
 mod transfer;
 
 use serde::{Deserialize, Serialize};
@@ -17,6 +18,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Location, Result};
 use crate::mocap::{Take, Units};
 
+pub use rig::RigSettings;
 pub use transfer::{Neutral, Offsets, TransferScale, TransferSettings};
 
 /// How many principal components a region or node keeps.
@@ -125,6 +127,9 @@ pub struct Layout {
     /// How far markers sit off the skin (`[offset]`, mm).
     #[serde(default, skip_serializing_if = "Offsets::is_zero")]
     pub offsets: Offsets,
+    /// How the capture drives a blendshape rig (`[rig]`, for `build --rig`).
+    #[serde(default, skip_serializing_if = "RigSettings::is_default")]
+    pub rig: RigSettings,
     /// Where each entry was in the file, for error messages against a take or a mesh.
     #[serde(skip)]
     pub lines: Lines,
@@ -291,6 +296,7 @@ impl Layout {
                 }
             }
         }
+        self.rig.to_toml(&mut s);
         if !self.bind.is_empty() {
             s.push_str("\n[bind]\n");
             for (k, v) in &self.bind {

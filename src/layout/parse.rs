@@ -34,6 +34,7 @@ pub(super) fn parse(src: &str, path: &Path) -> Result<Layout> {
     let attach = p.attach(raw.attach)?;
     let transfer = TransferSettings { neutral: p.neutral(raw.neutral)?, scale: p.transfer_scale(raw.transfer)? };
     let offsets = p.offsets(raw.offset)?;
+    let rig = super::rig::parse(raw.rig, &p.starts, &p.lines)?;
     Ok(Layout {
         mocap_units,
         mesh_units,
@@ -45,6 +46,7 @@ pub(super) fn parse(src: &str, path: &Path) -> Result<Layout> {
         attach,
         transfer,
         offsets,
+        rig,
         lines: p.lines,
     })
 }

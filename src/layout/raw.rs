@@ -27,6 +27,7 @@ pub(super) struct RawLayout {
     pub offset: BTreeMap<String, Spanned<f64>>,
     #[serde(default)]
     pub attach: Vec<Spanned<RawAttach>>,
+    pub rig: Option<super::rig::RawRig>,
 }
 
 #[derive(Deserialize)]

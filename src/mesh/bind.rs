@@ -32,6 +32,12 @@ impl Similarity {
         })
     }
 
+    /// The inverse of [`Similarity::point`]: `R^T (q - t) / s`.
+    pub fn inverse_point(&self, q: [f64; 3]) -> [f64; 3] {
+        let d: [f64; 3] = std::array::from_fn(|i| q[i] - self.translation[i]);
+        std::array::from_fn(|j| (0..3).map(|i| self.rotation[i][j] * d[i]).sum::<f64>() / self.scale)
+    }
+
     /// Applies the linear part (rotation and scale) to a displacement.
     pub fn vector(&self, v: [f64; 3]) -> [f64; 3] {
         std::array::from_fn(|i| self.scale * (0..3).map(|j| self.rotation[i][j] * v[j]).sum::<f64>())

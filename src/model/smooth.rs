@@ -13,10 +13,27 @@
 /// A curve's noise level: the standard deviation of white noise that explains its fourth
 /// differences (robustly, by their median absolute deviation).
 pub fn noise_level(y: &[f64]) -> f64 {
+    noise_level_inside(y, f64::NEG_INFINITY, f64::INFINITY)
+}
+
+/// [`noise_level`] over the stretches of five samples strictly inside `(lo, hi)` only: a
+/// bounded curve (a rig's weight) rests exactly on its bounds for long stretches, where it has
+/// no noise to measure. 0 when fewer than 16 such stretches exist.
+pub fn noise_level_inside(y: &[f64], lo: f64, hi: f64) -> f64 {
     if y.len() < 5 {
         return 0.0;
     }
-    let mut d: Vec<f64> = y.windows(5).map(|w| (w[0] - 4.0 * w[1] + 6.0 * w[2] - 4.0 * w[3] + w[4]).abs()).collect();
+    let slack = |b: f64| if b.is_finite() { 1e-9 * (1.0 + b.abs()) } else { 0.0 };
+    let (lo, hi) = (lo + slack(lo), hi - slack(hi));
+    let inside = |w: &[f64]| w.iter().all(|&x| x > lo && x < hi);
+    let mut d: Vec<f64> = y
+        .windows(5)
+        .filter(|w| inside(w))
+        .map(|w| (w[0] - 4.0 * w[1] + 6.0 * w[2] - 4.0 * w[3] + w[4]).abs())
+        .collect();
+    if d.len() < 16 {
+        return 0.0;
+    }
     let mid = d.len() / 2;
     let median = *d.select_nth_unstable_by(mid, f64::total_cmp).1;
     // MAD of a normal variable is 0.6745 of its deviation; the fourth difference's is sqrt(70).
@@ -125,10 +142,17 @@ fn best_log_lambda(y: &[f64], noise: f64) -> f64 {
 /// windows of 4,096 samples), and is lowered if need be so that the removed part's RMS stays
 /// within the noise level.
 pub fn smooth(y: &mut [f64]) -> f64 {
-    let n = y.len();
     let noise = noise_level(y);
+    smooth_at(y, noise);
+    noise
+}
+
+/// [`smooth`] with the noise level given (for a curve whose level is measured otherwise, as
+/// [`noise_level_inside`] does for a bounded one).
+pub fn smooth_at(y: &mut [f64], noise: f64) {
+    let n = y.len();
     if noise <= 0.0 || n < 5 {
-        return noise;
+        return;
     }
     let mut log_lambda = if n <= 2 * WINDOW {
         best_log_lambda(y, noise)
@@ -159,7 +183,6 @@ pub fn smooth(y: &mut [f64]) -> f64 {
         removed(log_lambda, &mut z);
     }
     y.copy_from_slice(&z);
-    noise
 }
 
 #[cfg(test)]

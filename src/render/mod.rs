@@ -296,6 +296,31 @@ pub(crate) fn regions(names: &[String]) -> Vec<(String, Vec<usize>)> {
     out
 }
 
+/// A rig's shapes grouped by the part of the face their names start with (`brow`, `eye`, `jaw`,
+/// `mouth`, `cheek`, `nose`, ...: the lowercase letters before the first capital or `_`), in
+/// order of first appearance, each group cut into panels of at most `per_panel` shapes.
+pub(crate) fn name_groups(names: &[String], per_panel: usize) -> Vec<(String, Vec<usize>)> {
+    let mut groups: Vec<(String, Vec<usize>)> = Vec::new();
+    for (i, n) in names.iter().enumerate() {
+        let prefix: String = n.chars().take_while(|c| c.is_lowercase() || c.is_ascii_digit()).collect();
+        let prefix = if prefix.is_empty() { n.clone() } else { prefix };
+        match groups.iter_mut().find(|(p, _)| *p == prefix) {
+            Some((_, v)) => v.push(i),
+            None => groups.push((prefix, vec![i])),
+        }
+    }
+    let per_panel = per_panel.max(1);
+    let mut out = Vec::new();
+    for (prefix, members) in groups {
+        let parts = members.len().div_ceil(per_panel);
+        for (k, chunk) in members.chunks(per_panel).enumerate() {
+            let name = if parts > 1 { format!("{prefix} ({}/{parts})", k + 1) } else { prefix.clone() };
+            out.push((name, chunk.to_vec()));
+        }
+    }
+    out
+}
+
 /// The contact sheet's title for an asset file.
 pub fn sheet_title(asset: &Path) -> String {
     let name = asset.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -346,6 +371,25 @@ mod tests {
         let names: Vec<String> = ["jaw_1", "jaw_2", "left_eye_1", "jaw_3"].map(String::from).to_vec();
         let g = super::regions(&names);
         assert_eq!(g, vec![("jaw".to_string(), vec![0, 1, 3]), ("left_eye".to_string(), vec![2])]);
+    }
+
+    #[test]
+    fn rig_shapes_group_by_the_part_of_the_face_they_name() {
+        let names: Vec<String> =
+            ["browDown_L", "eyeBlink_L", "jawOpen", "mouthA", "mouthB", "mouthC", "eyeWide_R", "smile_left", "X"]
+                .map(String::from)
+                .to_vec();
+        let g = super::name_groups(&names, 2);
+        let expect = [
+            ("brow", vec![0]),
+            ("eye", vec![1, 6]),
+            ("jaw", vec![2]),
+            ("mouth (1/2)", vec![3, 4]),
+            ("mouth (2/2)", vec![5]),
+            ("smile", vec![7]),
+            ("X", vec![8]),
+        ];
+        assert_eq!(g, expect.map(|(n, v)| (n.to_string(), v)).to_vec());
     }
 
     #[test]

@@ -1,4 +1,5 @@
-//! Weight curves as plots: one panel per region, time in seconds across, weight in sigmas up,
+//! Weight curves as plots: one panel per region (for a user's rig, per part of the face its
+//! shape names start with), time in seconds across, weight in sigmas (a rig's own weights) up,
 //! ticks and labels on both axes, a colour per component with a legend, the Catmull-Rom keys
 //! marked when the asset uses them, and another asset's curves underneath for comparison.
 
@@ -104,9 +105,11 @@ pub fn plot(posed: &Posed, other: Option<&Posed>, title: &str, opts: &PlotOption
     if posed.weights.is_none() {
         return Err(Error::Invalid("the asset has no weight animation to plot".into()));
     }
-    let mut groups = super::regions(&posed.names);
+    let mut groups =
+        if posed.rig { super::name_groups(&posed.names, COLORS.len()) } else { super::regions(&posed.names) };
     if let Some(r) = &opts.region {
-        groups.retain(|g| &g.0 == r);
+        // A rig's group is asked for by its prefix, all of its panels.
+        groups.retain(|g| &g.0 == r || (posed.rig && g.0.split(" (").next() == Some(r.as_str())));
         if groups.is_empty() {
             return Err(Error::Invalid(format!("the asset has no region '{r}'")));
         }
@@ -137,12 +140,15 @@ pub fn plot(posed: &Posed, other: Option<&Posed>, title: &str, opts: &PlotOption
         });
         let all = ours.iter().chain(theirs.iter().flatten());
         let peak = all.flat_map(|cv| cv.points.iter().map(|p| p[1].abs())).fold(0.5, f64::max);
-        let ystep = tick_step(2.0 * peak, 5.0);
+        let ystep = tick_step(if posed.rig { peak } else { 2.0 * peak }, 5.0);
         let ymax = (peak / ystep).ceil() * ystep;
+        // Sigmas go both ways from the mean face; a rig's weights mostly from 0 up.
+        let lowest = ours.iter().flat_map(|cv| cv.points.iter().map(|p| p[1])).fold(0.0, f64::min);
+        let ymin = if posed.rig { (lowest / ystep).floor() * ystep } else { -ymax };
         let area =
             Rect { x: left, y: header + g as f64 * ph + 22.0, w: opts.width as f64 - left - right, h: ph - 52.0 };
         let px = |t: f64| area.x + t / end * area.w;
-        let py = |v: f64| area.y + area.h / 2.0 - v / ymax * area.h / 2.0;
+        let py = |v: f64| area.y + area.h - (v - ymin) / (ymax - ymin) * area.h;
         // Grid, axes and ticks.
         let xstep = tick_step(end, 8.0);
         let mut t = 0.0;
@@ -152,7 +158,7 @@ pub fn plot(posed: &Posed, other: Option<&Posed>, title: &str, opts: &PlotOption
             c.text(px(t) - text_width(&s, 1) / 2.0, area.y + area.h + 6.0, &s, 1, INK);
             t += xstep;
         }
-        let mut v = -ymax;
+        let mut v = ymin;
         while v <= ymax + 1e-9 {
             c.line([area.x, py(v)], [area.x + area.w, py(v)], 1.0, if v.abs() < 1e-9 { [190, 190, 190] } else { GRID });
             let s = fmt_tick(v, ystep);
@@ -163,7 +169,7 @@ pub fn plot(posed: &Posed, other: Option<&Posed>, title: &str, opts: &PlotOption
         c.line([area.x, area.y + area.h], [area.x + area.w, area.y + area.h], 1.5, INK);
         c.text(area.x, area.y - 18.0, region, 2, INK);
         c.text(area.x + area.w - text_width("time (s)", 1), area.y + area.h + 18.0, "time (s)", 1, INK);
-        c.text(8.0, area.y + area.h / 2.0 - 4.0, "\u{3c3}", 2, INK);
+        c.text(8.0, area.y + area.h / 2.0 - 4.0, if posed.rig { "w" } else { "\u{3c3}" }, 2, INK);
         if let Some(theirs) = &theirs {
             for cv in theirs {
                 for s in cv.points.windows(2) {

@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::solve::{BoxQp, Held, Solver};
+use super::solve::{BoxQp, Held, Outcome, Solver};
 use crate::error::{Error, Result};
 
 /// Frames solved in sequence, each warm-started from the one before; the chunks are solved in
@@ -26,7 +26,13 @@ pub struct RigBasis {
     pub hi: Vec<f64>,
     /// Ridge weight `lambda` on `|w|^2`, in squared displacement units.
     pub lambda: f64,
+    /// Pairs of shapes that never act together: when a frame solves both above their lower
+    /// bounds, the weaker is held at 0 (or the bound nearest it) and the frame solved again.
+    pub exclusive: Vec<(usize, usize)>,
 }
+
+/// A weight this far above its lower bound is active, for exclusive pairs.
+const ACTIVE: f64 = 1e-6;
 
 /// Solved weights, `frames x shapes`, and how hard the solve was.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,6 +45,12 @@ pub struct Solved {
     pub unconverged: usize,
     /// Subsystem solves over all frames.
     pub iterations: usize,
+    /// Frames solved again because an exclusive pair came out active together.
+    pub exclusive_frames: usize,
+}
+
+fn dependent() -> Error {
+    Error::Invalid("the rig's shapes at the markers are not independent".into())
 }
 
 impl RigBasis {
@@ -55,11 +67,12 @@ impl RigBasis {
             && self.lo.iter().zip(&self.hi).all(|(l, h)| l.is_finite() && h.is_finite() && l <= h)
             && self.b.iter().all(|x| x.is_finite())
             && self.lambda.is_finite()
-            && self.lambda > 0.0;
+            && self.lambda > 0.0
+            && self.exclusive.iter().all(|&(a, b)| a < n && b < n && a != b);
         if !ok {
             return Err(Error::Invalid(format!(
-                "a rig basis of {n} shapes and {} markers needs {} finite displacements, bounds with lo <= hi \
-                 and a positive ridge",
+                "a rig basis of {n} shapes and {} markers needs {} finite displacements, bounds with lo <= hi, \
+                 a positive ridge and exclusive pairs of two of its shapes",
                 self.markers,
                 self.markers * 3 * n
             )));
@@ -113,6 +126,7 @@ impl RigBasis {
             residual: Vec::with_capacity(frames),
             unconverged: 0,
             iterations: 0,
+            exclusive_frames: 0,
         };
         for c in chunks {
             let c = c?;
@@ -120,6 +134,7 @@ impl RigBasis {
             out.residual.extend(c.residual);
             out.unconverged += c.unconverged;
             out.iterations += c.iterations;
+            out.exclusive_frames += c.exclusive_frames;
         }
         Ok(out)
     }
@@ -134,6 +149,7 @@ impl RigBasis {
             residual: Vec::with_capacity(frames),
             unconverged: 0,
             iterations: 0,
+            exclusive_frames: 0,
         };
         let (mut w, mut held) = (self.lo.clone(), vec![Held::Low; n]);
         let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
@@ -164,15 +180,46 @@ impl RigBasis {
                 }
             }
             let qp = BoxQp { h: &h, g: &g, lo: &self.lo, hi: &self.hi };
-            let outcome = solver
-                .solve(&qp, &mut w, &mut held)
-                .ok_or_else(|| Error::Invalid("the rig's shapes at the markers are not independent".into()))?;
+            let mut outcome = solver.solve(&qp, &mut w, &mut held).ok_or_else(dependent)?;
+            if self.clash(&w, &self.lo).is_some() {
+                outcome = self.exclusive_solve(&mut solver, (&h, &g), &mut w, &mut held, outcome)?;
+                out.exclusive_frames += 1;
+            }
             out.unconverged += usize::from(!outcome.converged);
             out.iterations += outcome.iterations;
             out.weights.extend_from_slice(&w);
             out.residual.push(self.residual(&h, &g, df, vf, &w));
         }
         Ok(out)
+    }
+
+    /// The first exclusive pair that `w` has active together.
+    fn clash(&self, w: &[f64], lo: &[f64]) -> Option<(usize, usize)> {
+        self.exclusive.iter().copied().find(|&(a, b)| w[a] > lo[a] + ACTIVE && w[b] > lo[b] + ACTIVE)
+    }
+
+    /// Solves a frame again with the weaker of each clashing exclusive pair held at 0 (within
+    /// its bounds), until no pair clashes; returns the last solve's outcome with the
+    /// iterations of all of them.
+    fn exclusive_solve(
+        &self,
+        solver: &mut Solver,
+        (h, g): (&[f64], &[f64]),
+        w: &mut [f64],
+        held: &mut [Held],
+        first: Outcome,
+    ) -> Result<Outcome> {
+        let (mut lo, mut hi) = (self.lo.clone(), self.hi.clone());
+        let mut outcome = first;
+        let mut iterations = first.iterations;
+        while let Some((a, b)) = self.clash(w, &lo) {
+            let weaker = if w[a] < w[b] { a } else { b };
+            let zero = 0f64.clamp(self.lo[weaker], self.hi[weaker]);
+            (lo[weaker], hi[weaker]) = (zero, zero);
+            outcome = solver.solve(&BoxQp { h, g, lo: &lo, hi: &hi }, w, held).ok_or_else(dependent)?;
+            iterations += outcome.iterations;
+        }
+        Ok(Outcome { iterations, ..outcome })
     }
 
     /// RMS over the frame's markers of `|B_k w - d_k|`, from the normal equations already
@@ -214,6 +261,7 @@ mod tests {
             lo: vec![0.0; n],
             hi: vec![1.0; n],
             lambda: 1e-6,
+            exclusive: Vec::new(),
         };
         let truth: Vec<f64> = (0..frames * n)
             .map(|i| {

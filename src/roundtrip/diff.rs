@@ -385,7 +385,8 @@ fn channel(
             return;
         }
     };
-    // Per curve of A, its unit: weights of the model's blendshapes are compared in sigmas.
+    // Per curve of A, its unit: weights of the model's blendshapes are compared in sigmas (a
+    // rig's shapes in their own weights).
     let mut units: Vec<&str> = vec![
         match prop {
             gltf::animation::Property::MorphTargetWeights => "weight (as stored)",
@@ -401,9 +402,10 @@ fn channel(
         let (ma, mb) = (sa.model(), sb.model());
         if let Some(m) = ma.as_ref().or(mb.as_ref()) {
             let map = m.target_map(&wa);
+            let unit = if m.rig.is_some() { "rig weight" } else { "sigma" };
             for (u, j) in units.iter_mut().zip(&map.of_target) {
                 if j.is_some() {
-                    *u = "sigma";
+                    *u = unit;
                 }
             }
             decode_unit(&mut ta, &m.unit_ranges_for(&map));

@@ -1,6 +1,6 @@
 //! Back from an asset to mocap: the weight curves evaluated at the capture's frame times, an edit
 //! optionally propagated through the model's hierarchy, the markers rebuilt with the model
-//! carried in the file, head motion re-applied from the `head` node's animation, in the
+//! carried in the file (or, for a user's rig, with its shapes at the markers), head motion re-applied from the `head` node's animation, in the
 //! capture's own frame, units, labels and rate.
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
@@ -92,7 +92,7 @@ pub fn sample(imported: &Imported, rate: f64, frames: usize) -> Weights {
 
 /// As [`sample`], for a weight track over the asset's targets other than its own (an edit).
 pub fn sample_track(imported: &Imported, track: &Track, rate: f64, frames: usize) -> Weights {
-    let names = imported.model.model.blendshape_names();
+    let names = imported.model.blendshape_names();
     let n = names.len();
     let mut values = vec![0f32; frames * n];
     values.par_chunks_mut(n.max(1)).enumerate().for_each_init(
@@ -124,6 +124,13 @@ pub fn reconstruct_propagated(
     rate: Option<f64>,
     opts: &PropagateOptions,
 ) -> Result<(Take, Weights, ReconstructReport)> {
+    if imported.model.rig.is_some() {
+        return Err(Error::Invalid(format!(
+            "{}: propagation applies to orthoblend's own blendshapes; a rig's shapes have no hierarchy to propagate \
+             through (reconstruct without --propagate)",
+            imported.source.path.display()
+        )));
+    }
     let rate = checked_rate(imported, rate)?;
     let frames = frame_count(imported, rate)?;
     let edited = sample(imported, rate, frames);
@@ -237,7 +244,11 @@ pub fn markers(imported: &Imported, weights: &Weights, rate: f64) -> Take {
             for (o, &x) in w.iter_mut().zip(weights.frame(f)) {
                 *o = x as f64;
             }
-            let shape = m.shape(w);
+            let shape = match &imported.model.rig {
+                // The rig's shapes at the markers, in the rig's frame, back to the capture's.
+                Some(r) => r.markers(w).chunks_exact(3).flat_map(|p| sim.inverse_point([p[0], p[1], p[2]])).collect(),
+                None => m.shape(w),
+            };
             let (r, tv) = if head {
                 let r2 = imported
                     .head_rotation

@@ -11,6 +11,7 @@
 mod character;
 mod face;
 mod long;
+mod rig;
 mod rng;
 mod truth;
 
@@ -20,6 +21,7 @@ pub use character::{CHARACTER_OBJ, CHARACTER_TRUTH_FILE};
 use face::smoothstep;
 pub use face::FaceMesh;
 pub use long::{long_take, long_take_without_gaps};
+pub use rig::{rig, rig_weights, JAW_OPEN_RAD, RIG_FILE};
 pub use rng::Rng;
 pub use truth::{Truth, MESH_TO_MOCAP, TRUTH_FILE};
 
@@ -451,6 +453,10 @@ pub fn generate(seed: u64) -> Result<Sample> {
         attach: Vec::new(),
         transfer: Default::default(),
         offsets: Default::default(),
+        rig: crate::layout::RigSettings {
+            exclusive: vec![["jaw_left".into(), "jaw_right".into()]],
+            ..Default::default()
+        },
         lines: Default::default(),
     };
 
@@ -533,6 +539,7 @@ pub fn write(sample: &Sample, dir: &Path) -> Result<Vec<std::path::PathBuf>> {
     let obj = sample.character.to_obj("face.mtl").replacen("sample face", "sample character", 1);
     out.write(&dir.join(CHARACTER_OBJ), obj.as_bytes())?;
     out.write(&dir.join(CHARACTER_TRUTH_FILE), &sample.character_truth.to_bytes())?;
+    crate::gltf::write_rig_mesh_to(&mut out, &dir.join(RIG_FILE), &rig(&sample.mesh, &sample.truth))?;
     out.commit()
 }
 
@@ -556,7 +563,8 @@ fn scene(sample: &Sample, dir: &Path) -> Result<Outputs> {
     )?;
     let header = "# The orthoblend sample layout, written by `orthoblend sample`; see docs/layout.md.\n\
                   # 90 face markers in the ten regions of Li and Deng, 4 rigid head markers, the default\n\
-                  # hierarchy, and every marker bound to a vertex of face.obj.\n";
+                  # hierarchy, every marker bound to a vertex of face.obj (rig.glb has the same vertices),\n\
+                  # and the exclusive jaw pair of rig.glb for `build --rig`.\n";
     out.write(&dir.join("layout.toml"), format!("{header}{}", sample.layout.to_toml()).as_bytes())?;
     Ok(out)
 }

@@ -10,4 +10,6 @@ mod determinism;
 mod golden;
 mod mesh;
 mod render;
+mod rig;
+mod rig_ict;
 mod transfer;

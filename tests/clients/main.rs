@@ -5,5 +5,6 @@ mod common;
 
 mod blender_decimate;
 mod clients;
+mod rig;
 mod studio_browser;
 mod tool_roundtrips;

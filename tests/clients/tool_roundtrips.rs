@@ -122,7 +122,7 @@ fn meshopt_compressed_files_are_refused_naming_the_extension() {
 }
 
 /// Runs our Blender script; returns what it reported.
-fn blender(blender: &Path, input: &Path, output: &Path, sampling: &str, edit: &[&str]) -> serde_json::Value {
+pub(crate) fn blender(blender: &Path, input: &Path, output: &Path, sampling: &str, edit: &[&str]) -> serde_json::Value {
     let script = common::root().join("tests/clients/blender_edit.py");
     let what = if edit.is_empty() {
         "no edit".to_string()

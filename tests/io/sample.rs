@@ -25,7 +25,8 @@ fn committed_sample_is_what_the_generator_writes() {
         assert!(ours == theirs, "samples/{} differs from `orthoblend sample` (regenerate it)", name.to_string_lossy());
         total += ours.len();
     }
-    assert!(total < 8 << 20, "the sample is {total} bytes");
+    // 8.0 MB of face, character, take and truth, and 0.6 MB of rig.
+    assert!(total < 9 << 20, "the sample is {total} bytes");
 }
 
 #[test]

@@ -4,5 +4,6 @@
 mod common;
 
 mod reconstruct;
+mod rig;
 mod roundtrip;
 mod studio;

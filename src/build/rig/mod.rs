@@ -1,0 +1,352 @@
+//! The capture on the user's own rig: the markers bound to the rig's face, each frame's marker
+//! displacement solved for the rig's weights within their range ([`crate::rig`]), the curves
+//! smoothed on request, and the head motion carried into the rig's frame.
+//!
+//! The displacement is measured from where the markers sit with every weight at 0: the rig's
+//! face at the bound vertices when the rig is the actor's face (a neutral, when named, then
+//! only helps fit the similarity), the actor's neutral carried by the similarity on another
+//! face, and without a neutral the take's mean, with a warning.
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::{animation, binding, neutral, transfer, NeutralReport, ACTOR_RESIDUAL_MM};
+use crate::asset::{AssetModel, RigClip, RigModel};
+use crate::error::{Error, Location, Result};
+use crate::layout::{Layout, Neutral, TransferScale};
+use crate::mesh;
+use crate::mocap::{stabilize, Take, Units};
+use crate::model::Model;
+use crate::rig::RigFace;
+
+mod shapes;
+
+pub use shapes::HeldShape;
+
+/// `build --rig` settings.
+#[derive(Debug, Clone, Default)]
+pub struct RigOptions {
+    /// The clip's name (the take's).
+    pub name: String,
+    /// Smooth the solved curves within their noise (and within their bounds).
+    pub smooth: bool,
+    /// Where the actor holds a neutral face (overrides the layout's `[neutral]`).
+    pub neutral: Option<Neutral>,
+    /// Leave head motion out.
+    pub remove_head_motion: bool,
+    /// Distance (m) above which a marker's distance from the rig's surface is warned about.
+    pub warn_distance: Option<f64>,
+}
+
+/// The clip for the rig and what the build did.
+#[derive(Debug, Clone)]
+pub struct RigBuilt {
+    /// What the glTF layer adds to the rig.
+    pub clip: RigClip,
+    /// What the build did.
+    pub report: RigReport,
+}
+
+/// Where the markers' displacements are measured from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Origin {
+    /// The rig's rest face at the bound vertices: the rig is the actor's face.
+    Rig,
+    /// The actor's neutral, carried onto the rig by the similarity.
+    Neutral,
+    /// The take's mean marker shape (another face, and no neutral given).
+    Mean,
+}
+
+/// How far the solved weights leave the markers from the capture, per frame (mm RMS over the
+/// frame's markers).
+#[derive(Debug, Clone, Serialize)]
+pub struct Residual {
+    /// Mean over the frames.
+    pub mean_mm: f64,
+    /// 95th percentile.
+    pub p95_mm: f64,
+    /// The worst frame's.
+    pub max_mm: f64,
+    /// The worst frames: (frame, time in s, mm), worst first.
+    pub worst: Vec<(usize, f64, f64)>,
+}
+
+/// What `build --rig` reports.
+#[derive(Debug, Clone, Serialize)]
+pub struct RigReport {
+    /// Markers and where they sit on the rig's face.
+    pub markers: Vec<mesh::BoundMarker>,
+    /// What the capture-to-rig similarity was fitted to, and its residual (m).
+    pub binding: mesh::BindFit,
+    /// RMS distance of the expression-free markers from their vertices (mm): how far the rig's
+    /// face is from the actor's.
+    pub shape_residual_mm: f64,
+    /// Whether the rig was taken for the actor's own face ([`ACTOR_RESIDUAL_MM`]).
+    pub actor_rig: bool,
+    /// Where the displacements are measured from.
+    pub origin: Origin,
+    /// The neutral used, when one was given.
+    pub neutral: Option<NeutralReport>,
+    /// Scale of the capture-to-rig similarity (units and the fit together).
+    pub scale: f64,
+    /// Where the capture's x, y and z axes point in the rig's frame.
+    pub axes: [String; 3],
+    /// Frames.
+    pub frames: usize,
+    /// The rig's shapes.
+    pub shapes: usize,
+    /// The shapes solved for.
+    pub solved: Vec<String>,
+    /// The shapes held, with their value and why.
+    pub held: Vec<HeldShape>,
+    /// Per shape, the farthest it moves a marker at weight 1 beyond what the larger shapes can
+    /// do (mm): below `[rig] observable_mm` the markers cannot see it.
+    pub visibility: Vec<(String, f64)>,
+    /// Condition number of the solved shapes at the markers (the ratio of the largest to the
+    /// smallest singular value of `B`): how well the markers tell the shapes apart.
+    pub condition: f64,
+    /// The marker residual of the final weights.
+    pub residual: Residual,
+    /// Subsystem solves per frame, on average.
+    pub iterations_per_frame: f64,
+    /// Frames where the solver's iteration limit stopped it (their weights are within bounds).
+    pub unconverged: usize,
+    /// Frames solved again because an exclusive pair came out active together.
+    pub exclusive_frames: usize,
+    /// With `--smooth`: RMS and largest distance (mm) smoothing moved a marker.
+    pub smoothing: Option<[f64; 2]>,
+    /// Seconds the solve took.
+    pub solve_seconds: f64,
+    /// Head-motion rigidity residual (mocap units).
+    pub head_rms_residual: f64,
+    /// Warnings.
+    pub warnings: Vec<String>,
+}
+
+/// Builds the clip of `take` on `rig`. Takes the take by value: head motion is removed in place.
+pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptions) -> Result<RigBuilt> {
+    if let Some(u) = layout.mocap_units {
+        take.relabel_units(u);
+    }
+    let mut warnings = Vec::new();
+    if let Some(u) = layout.mesh_units.filter(|&u| u != Units::Meters) {
+        warnings.push(format!(
+            "the layout's mesh_units = \"{u}\" is for OBJ meshes; a glTF rig is in metres, as glTF is, and was read so"
+        ));
+    }
+    check_names(layout, rig)?;
+    let resolved = layout.resolve(&take)?;
+    let motion = stabilize::stabilize(&mut take, &resolved.stabilize)?;
+    let mut model = Model::fit(&take, layout, None)?;
+    model.stabilization = Some((&motion).into());
+    let mean: Vec<[f64; 3]> = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let neutral = match opts.neutral.or(layout.transfer.neutral) {
+        Some(n) => Some(neutral::neutral_shape(&take, &model, &model.project(&take)?.weights, n)?),
+        None => None,
+    };
+    let shape = neutral.as_ref().map_or(&mean, |n| &n.0);
+    let context = binding::Context { mesh_units: Units::Meters, warn_distance: opts.warn_distance };
+    let binding =
+        binding::bind_markers(&model, &motion, &rig.mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
+    let s = binding.similarity;
+    let Carried { origin, from, scales, actor, shape_mm } =
+        carry(&model, &binding, rig, layout, (shape, neutral.is_some()), &mut warnings);
+    let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
+    let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig)?;
+    let started = std::time::Instant::now();
+    let d = displacements(&take, &model, &s, (&from, &scales))?;
+    let (basis, held) = shapes.basis();
+    let mut solved = basis.solve(&shapes.minus_held(&d.0, &held), &d.1, take.frames)?;
+    let mut report_held = shapes.held_report(&held);
+    let smoothing = opts.smooth.then(|| shapes::smooth(&basis, &mut solved.weights, take.frames));
+    let weights = shapes.full_weights(&solved.weights, &held, take.frames);
+    let residual = if opts.smooth { shapes.residuals(&weights, &d, take.frames) } else { solved.residual.clone() };
+    let solve_seconds = started.elapsed().as_secs_f64();
+    report_held.sort_by(|a, b| a.name.cmp(&b.name));
+    let head = (!opts.remove_head_motion).then(|| animation::head_track(&motion, &s, 1.0, take.frames));
+    let rig_model = RigModel {
+        names: rig.names.clone(),
+        bounds: shapes.bounds.clone(),
+        held: held.iter().map(|&(j, v)| (rig.names[j].clone(), v)).collect(),
+        origin: from.iter().flatten().copied().collect(),
+        basis: shapes.basis_metres(&scales),
+    };
+    let report = RigReport {
+        markers: binding.markers.clone(),
+        binding: binding.fit.clone(),
+        shape_residual_mm: shape_mm,
+        actor_rig: actor,
+        origin,
+        neutral: neutral.map(|n| n.1),
+        scale: s.scale,
+        axes: animation::axes(&s),
+        frames: take.frames,
+        shapes: rig.names.len(),
+        solved: basis.names.clone(),
+        held: report_held,
+        visibility: shapes.visibility(),
+        condition: shapes::condition(&basis),
+        residual: residual_stats(&residual, take.rate),
+        iterations_per_frame: solved.iterations as f64 / take.frames.max(1) as f64,
+        unconverged: solved.unconverged,
+        exclusive_frames: solved.exclusive_frames,
+        smoothing,
+        solve_seconds,
+        head_rms_residual: motion.rms_residual,
+        warnings,
+    };
+    let clip = RigClip {
+        name: opts.name.clone(),
+        rate: take.rate,
+        shapes: rig.names.len(),
+        weights: weights.iter().map(|&w| w as f32).collect(),
+        head,
+        model: AssetModel {
+            version: 1,
+            model,
+            similarity: s,
+            mesh_units: Units::Meters,
+            meters_per_mesh_unit: 1.0,
+            unit_ranges: None,
+            frames: Some(take.frames),
+            rig: Some(rig_model),
+        },
+    };
+    Ok(RigBuilt { clip, report })
+}
+
+/// Where the displacements start and how they are scaled onto the rig.
+struct Carried {
+    origin: Origin,
+    /// Per marker (model order), where it sits with every weight at 0 (rig frame, m).
+    from: Vec<[f64; 3]>,
+    /// Per marker, its transfer factor on top of the similarity's scale.
+    scales: Vec<f64>,
+    actor: bool,
+    shape_mm: f64,
+}
+
+/// Decides the origin from the shape residual and the neutral (`shape` is the neutral marker
+/// shape when `neutral`, else the mean), and each marker's transfer factor.
+fn carry(
+    model: &Model,
+    binding: &mesh::Binding,
+    rig: &RigFace,
+    layout: &Layout,
+    (shape, neutral): (&[[f64; 3]], bool),
+    warnings: &mut Vec<String>,
+) -> Carried {
+    let shape_mm = binding.fit.rms_residual * 1000.0;
+    let actor = shape_mm <= ACTOR_RESIDUAL_MM;
+    // The rig's own rest face is exact where a neutral frame carries the capture's noise: on
+    // the actor's rig the neutral only helps fit the similarity.
+    let origin = match (neutral, actor) {
+        (_, true) => Origin::Rig,
+        (true, false) => Origin::Neutral,
+        (false, false) => Origin::Mean,
+    };
+    if origin == Origin::Mean {
+        warnings.push(format!(
+            "the rig is not the actor's face: the markers fitted to it sit {shape_mm:.1} mm RMS from their vertices \
+             (more than {ACTOR_RESIDUAL_MM} mm), so the take's mean face is taken for the rig's rest pose; name a \
+             frame where the actor holds a neutral face (--neutral SECONDS, or [neutral] in the layout)"
+        ));
+    }
+    let scales = match layout.transfer.scale {
+        TransferScale::Similarity => vec![1.0; model.markers.len()],
+        TransferScale::Region => {
+            transfer::marker_scales(model, &transfer::region_scales(model, binding, shape, &rig.mesh))
+        }
+    };
+    let s = binding.similarity;
+    let from: Vec<[f64; 3]> = match origin {
+        Origin::Rig => binding
+            .markers
+            .iter()
+            .map(|b| {
+                let p = rig.mesh.position(b.vertex as usize);
+                [0, 1, 2].map(|a| p[a] as f64 + b.lift[a])
+            })
+            .collect(),
+        Origin::Neutral | Origin::Mean => shape.iter().map(|p| s.point(*p)).collect(),
+    };
+    Carried { origin, from, scales, actor, shape_mm }
+}
+
+/// Refuses a `[rig]` entry that names a shape the rig does not have.
+fn check_names(layout: &Layout, rig: &RigFace) -> Result<()> {
+    match layout.rig.unknown(&rig.names).next() {
+        Some((name, line)) => Err(Error::Layout {
+            path: layout.lines.path.clone(),
+            at: Location::Line(line),
+            message: format!(
+                "rig: the rig has no shape '{name}' (its {} shapes are {})",
+                rig.names.len(),
+                mesh::bind::list_labels(&rig.names)
+            ),
+        }),
+        None => Ok(()),
+    }
+}
+
+/// Marker displacements (mm, rig frame) per frame from `from` (rig frame, m), each scaled by its
+/// marker's transfer factor, `frames x markers x 3`, with which markers each frame has.
+type Displacements = (Vec<f32>, Vec<bool>);
+
+fn displacements(
+    take: &Take,
+    model: &Model,
+    s: &mesh::Similarity,
+    (from, scales): (&[[f64; 3]], &[f64]),
+) -> Result<Displacements> {
+    let idx = model.marker_indices(take)?;
+    let (m, count) = (idx.len(), take.markers());
+    let mut d = vec![0f32; take.frames * m * 3];
+    let mut valid = vec![false; take.frames * m];
+    d.par_chunks_mut(m * 3).zip(valid.par_chunks_mut(m)).enumerate().for_each(|(f, (d, valid))| {
+        for (k, &i) in idx.iter().enumerate() {
+            if !take.valid[f * count + i] {
+                continue;
+            }
+            let p = &take.positions[(f * count + i) * 3..(f * count + i) * 3 + 3];
+            let q = s.point([p[0] as f64, p[1] as f64, p[2] as f64]);
+            for a in 0..3 {
+                d[k * 3 + a] = ((q[a] - from[k][a]) * scales[k] * 1000.0) as f32;
+            }
+            valid[k] = true;
+        }
+    });
+    Ok((d, valid))
+}
+
+/// Mean, 95th percentile and worst of per-frame residuals (frames with no marker left out).
+fn residual_stats(residual: &[f64], rate: f64) -> Residual {
+    let mut frames: Vec<(usize, f64)> = residual.iter().copied().enumerate().filter(|(_, r)| r.is_finite()).collect();
+    let mean = frames.iter().map(|f| f.1).sum::<f64>() / frames.len().max(1) as f64;
+    frames.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+    let p95 = frames.get(frames.len() / 20).map_or(0.0, |f| f.1);
+    Residual {
+        mean_mm: mean,
+        p95_mm: p95,
+        max_mm: frames.first().map_or(0.0, |f| f.1),
+        worst: frames.iter().take(5).map(|&(f, r)| (f, f as f64 / rate, r)).collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn residual_statistics_skip_empty_frames_and_rank_the_worst() {
+        let mut r: Vec<f64> = (0..100).map(|i| i as f64 / 100.0).collect();
+        r[10] = f64::NAN;
+        let s = residual_stats(&r, 10.0);
+        assert!((s.max_mm - 0.99).abs() < 1e-12 && s.worst[0].0 == 99 && (s.worst[0].1 - 9.9).abs() < 1e-12);
+        assert!((s.p95_mm - 0.95).abs() < 1e-12, "{}", s.p95_mm);
+        let mean = (r.iter().filter(|x| x.is_finite()).sum::<f64>()) / 99.0;
+        assert!((s.mean_mm - mean).abs() < 1e-12);
+    }
+}

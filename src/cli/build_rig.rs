@@ -1,0 +1,134 @@
+//! `orthoblend build --rig`: mocap + the user's blendshape rig + layout -> the rig with the
+//! capture solved for its own shapes' weights, as one more animation.
+
+use anyhow::Result;
+use std::process::ExitCode;
+
+use orthoblend::build::{build_rig, RigOptions, RigReport};
+use orthoblend::layout::Layout;
+use orthoblend::output::Outputs;
+
+use super::build::{Args, HeadMotion, Keys};
+use super::Ui;
+
+pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
+    let Some(rig_path) = &a.rig else { anyhow::bail!("build --rig needs the rig") };
+    if matches!(a.interpolation, Keys::CatmullRom) {
+        anyhow::bail!(
+            "--interpolation catmull-rom does not apply to --rig yet: a rig's weights are written with a LINEAR key \
+             per frame (reduce them in the DCC tool, or with glTF-Transform's resample)"
+        );
+    }
+    if a.preview.is_some() {
+        anyhow::bail!("--preview draws orthoblend's own blendshapes; for a rig, use `orthoblend preview OUT.glb`");
+    }
+    let layout = Layout::read(&a.layout)?;
+    let loaded = super::read_take(&a.mocap, &a.read.options(layout.mocap_units), ui, true)?;
+    let rig = orthoblend::gltf::load_rig(rig_path, a.rig_mesh.as_deref())?;
+    ui.notes(rig_path, &rig.notes);
+    let mut out = Outputs::protecting(
+        [a.mocap.as_path(), a.layout.as_path()].into_iter().chain(rig.files().iter().map(|p| p.as_path())),
+    );
+    let name = a.mocap.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "take".into());
+    let opts = RigOptions {
+        name,
+        smooth: a.smooth,
+        neutral: a.neutral,
+        remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
+        warn_distance: None,
+    };
+    let bar = ui.progress(2, "solving the rig");
+    let built = super::naming(build_rig(loaded.take, &rig.face, &layout, &opts), || {
+        format!(
+            "building {} from {}, {} and {}",
+            a.output.display(),
+            a.mocap.display(),
+            rig_path.display(),
+            a.layout.display()
+        )
+    })?;
+    bar.inc(1);
+    let bytes = orthoblend::gltf::write_rig_to(&mut out, &rig, &built.clip, &a.output)?;
+    if let Some(p) = &a.report {
+        let json = serde_json::json!({ "rig": &built.report, "bytes": bytes });
+        out.write(p, &serde_json::to_vec_pretty(&json)?)?;
+    }
+    out.commit()?;
+    bar.finish_and_clear();
+    let r = &built.report;
+    for w in &r.warnings {
+        ui.note(w);
+    }
+    if rig.skinned && built.clip.head.is_some() {
+        ui.note(
+            "the rig's face is skinned: glTF ignores a skinned mesh's node transforms, so the head motion on node \
+             'head' does not move it; animate the head joint from the head track, or use --head-motion remove",
+        );
+    }
+    if !ui.quiet {
+        print_report(r, &built.clip.name, a, bytes);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The binding, the solve and what was written, for the terminal.
+fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
+    let farthest = r.markers.iter().map(|m| m.distance * 1000.0).fold(0.0, f64::max);
+    eprintln!(
+        "orthoblend: {} markers on the rig (farthest {farthest:.2} mm from the surface); capture x, y, z -> rig {}, \
+         {}, {} at scale {:.5}",
+        r.markers.len(),
+        r.axes[0],
+        r.axes[1],
+        r.axes[2],
+        r.scale
+    );
+    let face = if r.actor_rig { "the actor's face" } else { "another face than the actor's" };
+    let origin = match r.origin {
+        orthoblend::build::Origin::Rig => "from the rig's rest face",
+        orthoblend::build::Origin::Neutral => "from the actor's neutral",
+        orthoblend::build::Origin::Mean => "from the take's mean face",
+    };
+    eprintln!(
+        "orthoblend: shape residual {:.2} mm RMS: the rig is taken for {face}; displacements measured {origin}",
+        r.shape_residual_mm
+    );
+    eprintln!(
+        "orthoblend: {} of the rig's {} shapes solved (condition {:.0} at the markers), {} held",
+        r.solved.len(),
+        r.shapes,
+        r.condition,
+        r.held.len()
+    );
+    for h in &r.held {
+        let why = match h.reason {
+            "layout" => "as [rig] hold says".to_string(),
+            _ => {
+                format!("the markers cannot see it: it moves them {:.2} mm at most beyond the other shapes", h.moves_mm)
+            }
+        };
+        eprintln!("orthoblend:   {} held at {}: {why}", h.name, h.value);
+    }
+    let worst: Vec<String> =
+        r.residual.worst.iter().take(3).map(|(_, t, mm)| format!("{t:.2} s ({mm:.2} mm)")).collect();
+    eprintln!(
+        "orthoblend: marker residual {:.3} mm mean, {:.3} mm p95, {:.3} mm worst; worst frames at {}",
+        r.residual.mean_mm,
+        r.residual.p95_mm,
+        r.residual.max_mm,
+        worst.join(", ")
+    );
+    eprintln!(
+        "orthoblend: {} frames solved in {:.2} s ({:.1} subsystem solves per frame, {} frames re-solved for \
+         exclusive pairs, {} stopped at the iteration limit)",
+        r.frames, r.solve_seconds, r.iterations_per_frame, r.exclusive_frames, r.unconverged
+    );
+    if let Some([rms, max]) = r.smoothing {
+        eprintln!("orthoblend: smoothing moved the markers {rms:.3} mm RMS, {max:.3} mm at most");
+    }
+    eprintln!(
+        "orthoblend: wrote {} ({bytes} bytes): the rig with animation '{clip}'{}",
+        a.output.display(),
+        if matches!(a.head_motion, HeadMotion::Keep) { " and the head motion on node 'head'" } else { "" }
+    );
+}

@@ -1,0 +1,111 @@
+//! The way back from the user's rig: a rig asset (as `build --rig` writes it, or edited) back
+//! to marker mocap through the rig's own shapes at the markers, in the capture's frame with its
+//! head motion; `edit` on the rig's weights by name; propagation refused.
+
+use std::path::Path;
+
+use crate::common;
+
+fn orthoblend() -> assert_cmd::Command {
+    let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    c.arg("-q");
+    c
+}
+
+/// `build --rig` of the sample's take on the sample's rig, to `out`.
+fn rigged(out: &Path) {
+    let s = common::root().join("samples");
+    orthoblend()
+        .args(["build", "--mocap"])
+        .arg(s.join("take.c3d"))
+        .arg("--rig")
+        .arg(s.join("rig.glb"))
+        .arg("--layout")
+        .arg(s.join("layout.toml"))
+        .arg("-o")
+        .arg(out)
+        .assert()
+        .success();
+}
+
+/// Mean distance (mm) of `take`'s face markers from the truth's, over its valid samples.
+fn from_truth(take: &orthoblend::mocap::Take, truth: &orthoblend::sample::Truth) -> f64 {
+    let m = take.markers();
+    let face = truth.markers.len() - 4;
+    let (mut sum, mut count) = (0.0, 0);
+    for f in 0..take.frames {
+        let t = truth.markers_in_capture(f);
+        for k in (0..face).filter(|&k| take.valid[f * m + k]) {
+            let p = &take.positions[(f * m + k) * 3..(f * m + k) * 3 + 3];
+            sum += (0..3).map(|a| (p[a] - t[k * 3 + a]) as f64).map(|d| d * d).sum::<f64>().sqrt();
+            count += 1;
+        }
+    }
+    sum / count as f64
+}
+
+#[test]
+fn a_rig_asset_reconstructs_the_capture_through_its_shapes() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rigged.glb");
+    rigged(&out);
+    let back = dir.path().join("back.c3d");
+    orthoblend().arg("reconstruct").arg(&out).arg("-o").arg(&back).assert().success();
+    let take = orthoblend::mocap::read(&back, &Default::default()).unwrap().take;
+    let original = orthoblend::mocap::read(&common::root().join("samples/take.c3d"), &Default::default()).unwrap().take;
+    assert_eq!(
+        (take.labels.clone(), take.frames, take.rate),
+        (original.labels.clone(), original.frames, original.rate)
+    );
+    let truth = orthoblend::sample::Truth::read(&common::root().join("samples/truth.bin")).unwrap();
+    // The capture's noise is 0.15 mm a coordinate (0.26 mm a marker); the rig's jaw_open is a
+    // chord of the jaw's rotation.
+    let (ours, capture) = (from_truth(&take, &truth), from_truth(&original, &truth));
+    eprintln!("rig reconstruction {ours:.3} mm from the truth's markers, the capture {capture:.3} mm");
+    assert!(ours < 0.45, "{ours:.3} mm from the truth");
+
+    // An edit by the rig's own names comes back: the jaw opens at 2-3 s and nowhere else.
+    let edited = dir.path().join("edited.glb");
+    orthoblend()
+        .arg("edit")
+        .arg(&out)
+        .arg("-o")
+        .arg(&edited)
+        .args(["--set", "jaw_open=0.6@2.0..3.0"])
+        .assert()
+        .success();
+    let posed = orthoblend::gltf::Posed::load(&edited, None).unwrap();
+    let j = posed.names.iter().position(|n| n == "jaw_open").unwrap();
+    assert!((posed.weights_at(2.5)[j] - 0.6).abs() < 1e-6);
+    let back2 = dir.path().join("edited.c3d");
+    orthoblend().arg("reconstruct").arg(&edited).arg("-o").arg(&back2).assert().success();
+    let take2 = orthoblend::mocap::read(&back2, &Default::default()).unwrap().take;
+    let m = take.markers();
+    let moved = |f: usize| {
+        (0..m)
+            .map(|k| {
+                let i = (f * m + k) * 3;
+                (0..3)
+                    .map(|a| (take2.positions[i + a] - take.positions[i + a]) as f64)
+                    .map(|d| d * d)
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(0.0, f64::max)
+    };
+    assert!(moved(300) > 2.0 && moved(100) < 1e-3 && moved(500) < 1e-3, "{} {} {}", moved(300), moved(100), moved(500));
+
+    // Propagation is for orthoblend's own blendshapes: refused as bad input.
+    let run = orthoblend()
+        .arg("reconstruct")
+        .arg(&edited)
+        .arg("-o")
+        .arg(dir.path().join("p.c3d"))
+        .arg("--propagate")
+        .arg("--reference")
+        .arg(&out)
+        .assert()
+        .code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+    assert!(err.contains("propagation applies to orthoblend's own blendshapes"), "{err}");
+}
