@@ -171,6 +171,7 @@ impl RigBasis {
                     }
                 }
                 markers_of_h = Some(vf);
+                solver.new_h(&h);
             }
             g.iter_mut().for_each(|x| *x = 0.0);
             for (k, _) in vf.iter().enumerate().filter(|(_, &ok)| ok) {
@@ -180,7 +181,7 @@ impl RigBasis {
                 }
             }
             let qp = BoxQp { h: &h, g: &g, lo: &self.lo, hi: &self.hi };
-            let mut outcome = solver.solve(&qp, &mut w, &mut held).ok_or_else(dependent)?;
+            let mut outcome = solver.solve_same_h(&qp, &mut w, &mut held).ok_or_else(dependent)?;
             if self.clash(&w, &self.lo).is_some() {
                 outcome = self.exclusive_solve(&mut solver, (&h, &g), &mut w, &mut held, outcome)?;
                 out.exclusive_frames += 1;
@@ -216,7 +217,7 @@ impl RigBasis {
             let weaker = if w[a] < w[b] { a } else { b };
             let zero = 0f64.clamp(self.lo[weaker], self.hi[weaker]);
             (lo[weaker], hi[weaker]) = (zero, zero);
-            outcome = solver.solve(&BoxQp { h, g, lo: &lo, hi: &hi }, w, held).ok_or_else(dependent)?;
+            outcome = solver.solve_same_h(&BoxQp { h, g, lo: &lo, hi: &hi }, w, held).ok_or_else(dependent)?;
             iterations += outcome.iterations;
         }
         Ok(Outcome { iterations, ..outcome })

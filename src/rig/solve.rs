@@ -99,13 +99,25 @@ impl Solver {
     /// anything: they are first made consistent with the bounds) and leave as the minimum.
     /// `None` when a free subsystem is not positive definite (`H` was not).
     pub fn solve(&mut self, qp: &BoxQp, w: &mut [f64], held: &mut [Held]) -> Option<Outcome> {
+        if self.factored_h != qp.h {
+            self.new_h(qp.h);
+        }
+        self.solve_same_h(qp, w, held)
+    }
+
+    /// Tells the solver that the next solves are on `h`: what it kept of another `H` goes.
+    pub fn new_h(&mut self, h: &[f64]) {
+        (self.factored, self.inverse) = (None, None);
+        self.factored_h.clear();
+        self.factored_h.extend_from_slice(h);
+    }
+
+    /// [`Solver::solve`] on the `H` of the last solve or [`Solver::new_h`], without comparing
+    /// `H` again (an `n x n` comparison a frame, a fifth of a frame's time at 53 shapes).
+    pub fn solve_same_h(&mut self, qp: &BoxQp, w: &mut [f64], held: &mut [Held]) -> Option<Outcome> {
         let n = qp.len();
         debug_assert!(w.len() == n && held.len() == n && qp.h.len() == n * n);
-        if self.factored_h != qp.h {
-            (self.factored, self.inverse) = (None, None);
-            self.factored_h.clear();
-            self.factored_h.extend_from_slice(qp.h);
-        }
+        debug_assert!(self.factored_h == qp.h, "solve_same_h on another H");
         for i in 0..n {
             match held[i] {
                 Held::Low => w[i] = qp.lo[i],
@@ -130,8 +142,13 @@ impl Solver {
             for (&i, &z) in self.free.iter().zip(&self.z) {
                 w[i] = z;
             }
+            // Only a held weight's gradient decides anything (a free one's is zero at its
+            // subsystem's minimum).
             self.grad.clear();
-            self.grad.extend((0..n).map(|i| (0..n).map(|j| qp.h[i * n + j] * w[j]).sum::<f64>() - qp.g[i]));
+            self.grad.extend((0..n).map(|i| match held[i] {
+                Held::Free => 0.0,
+                _ => qp.h[i * n..(i + 1) * n].iter().zip(w.iter()).map(|(h, w)| h * w).sum::<f64>() - qp.g[i],
+            }));
             let slack = |i: usize| 1e-12 * (1.0 + qp.lo[i].abs().max(qp.hi[i].abs()));
             let wrong = |i: usize| match held[i] {
                 _ if qp.lo[i] == qp.hi[i] => false,
@@ -182,16 +199,19 @@ impl Solver {
         let n = qp.len();
         self.free.clear();
         self.free.extend((0..n).filter(|&i| held[i] == Held::Free));
+        self.held_at.clear();
+        self.held_at.extend((0..n).filter(|&i| held[i] != Held::Free));
         self.z.clear();
         for &i in &self.free {
-            let fixed: f64 = (0..n).filter(|&j| held[j] != Held::Free).map(|j| qp.h[i * n + j] * w[j]).sum();
+            let row = &qp.h[i * n..(i + 1) * n];
+            let fixed: f64 = self.held_at.iter().map(|&j| row[j] * w[j]).sum();
             self.z.push(qp.g[i] - fixed);
         }
         if self.free.is_empty() {
             return Some(());
         }
         if n - self.free.len() < self.free.len() {
-            return self.through_inverse(qp, held);
+            return self.through_inverse(qp);
         }
         if self.factored.as_ref().is_none_or(|(f, own)| !own || *f != self.free) {
             self.sub.clear();
@@ -212,15 +232,15 @@ impl Solver {
     /// The free minimum when fewer weights are held than free: with `P = H^-1`,
     /// `H_FF^-1 = P_FF - P_FA P_AA^-1 P_AF`, so one factor of the held block `P_AA` (and one
     /// inverse per `H`) stands in for a factor of the larger free block.
-    fn through_inverse(&mut self, qp: &BoxQp, held: &[Held]) -> Option<()> {
+    fn through_inverse(&mut self, qp: &BoxQp) -> Option<()> {
         let n = qp.len();
         if self.inverse.is_none() {
             self.inverse = Some(linalg::inverse_spd(qp.h, n)?);
         }
         let p = self.inverse.as_deref()?;
-        let held_at = &mut self.held_at;
-        held_at.clear();
-        held_at.extend((0..n).filter(|&i| held[i] != Held::Free));
+        // `held_at` is the held weights, as `free_minimum` listed them.
+        let held_at = &self.held_at;
+        debug_assert_eq!(held_at.len() + self.free.len(), n);
         // t = P_AF r_F, then s = P_AA^-1 t.
         self.t.clear();
         self.t.extend(

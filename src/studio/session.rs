@@ -151,6 +151,13 @@ impl Session {
     pub fn open(input: &Path, opts: &Open) -> Result<Session> {
         let model = opts.model.map(crate::gltf::read_model).transpose()?;
         let imported = crate::gltf::import_with_model(input, opts.animation, model)?;
+        if imported.model.rig.is_some() {
+            return Err(Error::Invalid(format!(
+                "{}: the studio edits orthoblend's own region blendshapes; a rig asset (build --rig) is edited with \
+                 `orthoblend edit` by its shapes' names, or in Blender, and comes back with `orthoblend reconstruct`",
+                input.display()
+            )));
+        }
         let reference = opts.reference;
         let posed = Posed::from_source(&imported.source, Some(imported.animation.as_str()).filter(|a| !a.is_empty()))?;
         let rate = imported.model.model.rate;

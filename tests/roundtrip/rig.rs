@@ -109,3 +109,13 @@ fn a_rig_asset_reconstructs_the_capture_through_its_shapes() {
     let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
     assert!(err.contains("propagation applies to orthoblend's own blendshapes"), "{err}");
 }
+
+#[test]
+fn the_studio_refuses_a_rig_asset_and_says_what_edits_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rigged.glb");
+    rigged(&out);
+    let run = orthoblend().arg("studio").arg(&out).assert().code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+    assert!(err.contains("rigged.glb") && err.contains("orthoblend edit"), "{err}");
+}
