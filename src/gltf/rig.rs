@@ -148,7 +148,7 @@ fn insert_head(root: &mut Value, face: usize, src: &Source) -> Result<usize> {
     if nodes.iter().any(|n| n["name"].as_str() == Some("head")) {
         return Err(Error::Invalid(format!(
             "{}: the rig already has a node named 'head', where orthoblend puts the head motion: rename it, \
-             or build with --no-head-motion",
+             or build with --head-motion remove",
             src.path.display()
         )));
     }

@@ -215,3 +215,60 @@ fn build_rig_writes_the_rig_animated_with_its_targets_untouched() {
     assert!(err.contains("layout.toml") && err.contains("line ") && err.contains("no shape 'jaw_rihgt'"), "{err}");
     assert!(!dir.path().join("x.glb").exists());
 }
+
+/// The sample rig with its JSON changed by `change`, written to `path`.
+fn edited_rig(path: &std::path::Path, change: impl FnOnce(&mut serde_json::Value)) {
+    let (mut json, bin) = common::glb_parts(&std::fs::read(common::root().join("samples/rig.glb")).unwrap());
+    change(&mut json);
+    std::fs::write(path, common::glb(&json, &bin)).unwrap();
+}
+
+fn build_rig_cmd(rig: &std::path::Path, out: &std::path::Path) -> assert_cmd::Command {
+    let samples = common::root().join("samples");
+    let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    c.args(["-q", "build", "--mocap"]).arg(samples.join("take.c3d")).arg("--rig").arg(rig);
+    c.arg("--layout").arg(samples.join("layout.toml")).arg("-o").arg(out);
+    c
+}
+
+#[test]
+fn a_rig_under_a_transformed_node_moves_with_the_head_in_its_own_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    // The face node turned, scaled and moved, under a parent of its own, as exporters write rigs.
+    let rig = dir.path().join("moved.glb");
+    edited_rig(&rig, |j| {
+        j["nodes"][0]["translation"] = serde_json::json!([0.1, 1.6, -0.2]);
+        j["nodes"][0]["rotation"] = serde_json::json!([0.0, 0.3826834, 0.0, 0.9238795]);
+        j["nodes"][0]["scale"] = serde_json::json!([2.0, 2.0, 2.0]);
+        j["nodes"].as_array_mut().unwrap().push(serde_json::json!({ "name": "character", "children": [0] }));
+        j["scenes"][0]["nodes"] = serde_json::json!([1]);
+    });
+    let (plain, moved) = (dir.path().join("plain.glb"), dir.path().join("moved_out.glb"));
+    build_rig_cmd(&common::root().join("samples/rig.glb"), &plain).assert().success();
+    build_rig_cmd(&rig, &moved).assert().success();
+    let (json, _) = common::glb_parts(&std::fs::read(&moved).unwrap());
+    let head = json["nodes"].as_array().unwrap().iter().position(|n| n["name"] == "head").unwrap();
+    assert_eq!(json["nodes"][1]["children"], serde_json::json!([head]), "head goes between the face and its parent");
+    assert_eq!(json["nodes"][0]["scale"], serde_json::json!([2.0, 2.0, 2.0]), "the face node keeps its transform");
+    // The capture comes back the same through both: the solve happened in the rig's own frame.
+    let (a, b) = (common::reconstruct(&plain, None), common::reconstruct(&moved, None));
+    let (rms, max) = common::take_error(&a, &b);
+    assert!(rms < 0.01 && max < 0.05, "{rms} mm RMS, {max} mm at most");
+}
+
+#[test]
+fn the_rig_mesh_is_chosen_by_name_and_a_head_node_of_its_own_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = common::root().join("samples/rig.glb");
+    build_rig_cmd(&rig, &dir.path().join("a.glb")).args(["--rig-mesh", "face"]).assert().success();
+    let run = build_rig_cmd(&rig, &dir.path().join("b.glb")).args(["--rig-mesh", "body"]).assert().code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+    assert!(err.contains("no mesh named 'body'") && err.contains("'face'"), "{err}");
+    let named = dir.path().join("named.glb");
+    edited_rig(&named, |j| j["nodes"].as_array_mut().unwrap().push(serde_json::json!({ "name": "head" })));
+    let run = build_rig_cmd(&named, &dir.path().join("c.glb")).assert().code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+    assert!(err.contains("already has a node named 'head'") && err.contains("--head-motion remove"), "{err}");
+    build_rig_cmd(&named, &dir.path().join("d.glb")).args(["--head-motion", "remove"]).assert().success();
+    assert!(!dir.path().join("c.glb").exists());
+}
