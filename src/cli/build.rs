@@ -102,10 +102,10 @@ pub struct Args {
     /// Head motion in the asset.
     #[arg(long, value_enum, default_value = "keep")]
     pub(super) head_motion: HeadMotion,
-    /// How the mesh follows the markers.
+    /// How the mesh follows the markers (default: biharmonic).
     #[arg(long, value_enum, conflicts_with = "rig")]
     deform: Option<DeformMethod>,
-    /// How weights are stored (a rig keeps its own range).
+    /// How weights are stored (default: unit; a rig keeps its own range).
     #[arg(long, value_enum, conflicts_with = "rig")]
     weights: Option<WeightRange>,
     /// Where the actor holds a neutral face: seconds into the capture (`T`), or a still span to
@@ -128,7 +128,9 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let mesh_path = match (&a.mesh, &a.rig) {
         (_, Some(_)) => return super::build_rig::run(&a, ui),
         (Some(m), None) => m.clone(),
-        (None, None) => anyhow::bail!("build needs --mesh FACE.obj or --rig RIG.glb"),
+        (None, None) => {
+            anyhow::bail!(orthoblend::Error::Invalid("build needs --mesh FACE.obj or --rig RIG.glb".into()))
+        }
     };
     let layout = Layout::read(&a.layout)?;
     let take = super::read_take(&a.mocap, &a.read.options(layout.mocap_units), ui, true)?.take;

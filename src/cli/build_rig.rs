@@ -12,15 +12,17 @@ use super::build::{Args, HeadMotion, Keys};
 use super::Ui;
 
 pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
-    let Some(rig_path) = &a.rig else { anyhow::bail!("build --rig needs the rig") };
+    // Usage errors: exit 2, as bad input.
+    let usage = |msg: &str| anyhow::Error::new(orthoblend::Error::Invalid(msg.into()));
+    let Some(rig_path) = &a.rig else { return Err(usage("build --rig needs the rig")) };
     if matches!(a.interpolation, Keys::CatmullRom) {
-        anyhow::bail!(
+        return Err(usage(
             "--interpolation catmull-rom does not apply to --rig yet: a rig's weights are written with a LINEAR key \
-             per frame (reduce them in the DCC tool, or with glTF-Transform's resample)"
-        );
+             per frame (reduce them in the DCC tool, or with glTF-Transform's resample)",
+        ));
     }
     if a.preview.is_some() {
-        anyhow::bail!("--preview draws orthoblend's own blendshapes; for a rig, use `orthoblend preview OUT.glb`");
+        return Err(usage("--preview draws orthoblend's own blendshapes; for a rig, use `orthoblend preview OUT.glb`"));
     }
     let layout = Layout::read(&a.layout)?;
     let loaded = super::read_take(&a.mocap, &a.read.options(layout.mocap_units), ui, true)?;

@@ -53,6 +53,19 @@ fn dependent() -> Error {
     Error::Invalid("the rig's shapes at the markers are not independent".into())
 }
 
+impl Solved {
+    /// Nothing solved yet, with room for `frames` frames of `shapes` weights.
+    fn with_capacity(frames: usize, shapes: usize) -> Solved {
+        Solved {
+            weights: Vec::with_capacity(frames * shapes),
+            residual: Vec::with_capacity(frames),
+            unconverged: 0,
+            iterations: 0,
+            exclusive_frames: 0,
+        }
+    }
+}
+
 impl RigBasis {
     /// Shapes.
     pub fn shapes(&self) -> usize {
@@ -121,13 +134,7 @@ impl RigBasis {
                 )
             })
             .collect();
-        let mut out = Solved {
-            weights: Vec::with_capacity(frames * n),
-            residual: Vec::with_capacity(frames),
-            unconverged: 0,
-            iterations: 0,
-            exclusive_frames: 0,
-        };
+        let mut out = Solved::with_capacity(frames, n);
         for c in chunks {
             let c = c?;
             out.weights.extend(c.weights);
@@ -144,13 +151,7 @@ impl RigBasis {
     fn solve_chunk(&self, full: &[f64], d: &[f32], valid: &[bool]) -> Result<Solved> {
         let (m, n) = (self.markers, self.shapes());
         let frames = valid.len() / m.max(1);
-        let mut out = Solved {
-            weights: Vec::with_capacity(frames * n),
-            residual: Vec::with_capacity(frames),
-            unconverged: 0,
-            iterations: 0,
-            exclusive_frames: 0,
-        };
+        let mut out = Solved::with_capacity(frames, n);
         let (mut w, mut held) = (self.lo.clone(), vec![Held::Low; n]);
         let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
         let mut solver = Solver::default();
@@ -221,6 +222,32 @@ impl RigBasis {
             iterations += outcome.iterations;
         }
         Ok(Outcome { iterations, ..outcome })
+    }
+
+    /// Per frame, the RMS over its markers of `|B_k w - d_k|` for weights from elsewhere (the
+    /// solve's own, smoothed), `weights` and `d` as [`RigBasis::solve`] gives and takes them;
+    /// NaN for a frame with no marker.
+    pub fn residuals(&self, weights: &[f64], d: &[f32], valid: &[bool]) -> Vec<f64> {
+        let (m, n) = (self.markers, self.shapes());
+        (0..valid.len() / m.max(1))
+            .into_par_iter()
+            .map(|f| {
+                let w = &weights[f * n..(f + 1) * n];
+                let (mut sum, mut count) = (0.0, 0usize);
+                for k in (0..m).filter(|&k| valid[f * m + k]) {
+                    for (a, row) in self.b[k * 3 * n..(k + 1) * 3 * n].chunks_exact(n).enumerate() {
+                        let e = row.iter().zip(w).map(|(b, w)| b * w).sum::<f64>() - d[(f * m + k) * 3 + a] as f64;
+                        sum += e * e;
+                    }
+                    count += 1;
+                }
+                if count == 0 {
+                    f64::NAN
+                } else {
+                    (sum / count as f64).sqrt()
+                }
+            })
+            .collect()
     }
 
     /// RMS over the frame's markers of `|B_k w - d_k|`, from the normal equations already
@@ -297,18 +324,10 @@ mod tests {
         assert!(solved.weights.iter().all(|w| (0.0..=1.0).contains(w)));
         assert!(solved.residual.iter().all(|r| *r < 1e-3), "residual");
         // The residual from the normal equations is the one measured at the markers.
-        for f in [0, 3, 350, frames - 1] {
-            let (mut sum, mut count) = (0.0, 0);
-            for k in (0..m).filter(|&k| valid[f * m + k]) {
-                for a in 0..3 {
-                    let row = &basis.b[(k * 3 + a) * n..(k * 3 + a + 1) * n];
-                    let x: f64 = row.iter().zip(&solved.weights[f * n..(f + 1) * n]).map(|(b, w)| b * w).sum();
-                    sum += (x - d[(f * m + k) * 3 + a] as f64).powi(2);
-                }
-                count += 1;
-            }
-            let direct = (sum / count as f64).sqrt();
-            assert!((solved.residual[f] - direct).abs() < 1e-7, "frame {f}: {} against {direct}", solved.residual[f]);
+        let direct = basis.residuals(&solved.weights, &d, &valid);
+        assert_eq!(direct.len(), frames);
+        for (f, (r, x)) in solved.residual.iter().zip(&direct).enumerate() {
+            assert!((r - x).abs() < 1e-7, "frame {f}: {r} against {x}");
         }
     }
 

@@ -270,5 +270,11 @@ fn the_rig_mesh_is_chosen_by_name_and_a_head_node_of_its_own_is_refused() {
     let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
     assert!(err.contains("already has a node named 'head'") && err.contains("--head-motion remove"), "{err}");
     build_rig_cmd(&named, &dir.path().join("d.glb")).args(["--head-motion", "remove"]).assert().success();
+    // What does not apply to a rig is a usage error, exit 2, and says why.
+    for extra in [&["--interpolation", "catmull-rom"][..], &["--preview", "sheet.png"][..]] {
+        let run = build_rig_cmd(&rig, &dir.path().join("e.glb")).args(extra).assert().code(2);
+        let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+        assert!(err.contains(extra[0]), "{err}");
+    }
     assert!(!dir.path().join("c.glb").exists());
 }

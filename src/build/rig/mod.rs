@@ -156,13 +156,17 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
     let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig)?;
     let started = std::time::Instant::now();
-    let d = displacements(&take, &model, &s, (&from, &scales))?;
+    let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales))?;
     let (basis, held) = shapes.basis();
-    let mut solved = basis.solve(&shapes.minus_held(&d.0, &held), &d.1, take.frames)?;
+    shapes.remove_held(&mut d, &held);
+    let mut solved = basis.solve(&d, &valid, take.frames)?;
     let mut report_held = shapes.held_report(&held);
     let smoothing = opts.smooth.then(|| shapes::smooth(&basis, &mut solved.weights, take.frames));
+    let residual = match smoothing {
+        Some(_) => basis.residuals(&solved.weights, &d, &valid),
+        None => std::mem::take(&mut solved.residual),
+    };
     let weights = shapes.full_weights(&solved.weights, &held, take.frames);
-    let residual = if opts.smooth { shapes.residuals(&weights, &d, take.frames) } else { solved.residual.clone() };
     let solve_seconds = started.elapsed().as_secs_f64();
     report_held.sort_by(|a, b| a.name.cmp(&b.name));
     let head = (!opts.remove_head_motion).then(|| animation::head_track(&motion, &s, 1.0, take.frames));

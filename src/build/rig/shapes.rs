@@ -173,16 +173,18 @@ impl Shapes {
         (basis, held)
     }
 
-    /// The displacements less what the held shapes do at their values (the same every frame).
-    pub fn minus_held(&self, d: &[f32], held: &[(usize, f64)]) -> Vec<f32> {
+    /// Takes from the displacements, in place, what the held shapes do at their values (the
+    /// same every frame), so that the solve sees only what the free shapes must explain.
+    pub fn remove_held(&self, d: &mut [f32], held: &[(usize, f64)]) {
         let n = self.names.len();
-        let fixed: Vec<f64> =
-            self.b.chunks_exact(n).map(|row| held.iter().map(|&(j, v)| row[j] * v).sum::<f64>()).collect();
-        let mut out = d.to_vec();
-        out.par_chunks_mut(fixed.len().max(1)).for_each(|frame| {
-            frame.iter_mut().zip(&fixed).for_each(|(x, c)| *x -= *c as f32);
+        let fixed: Vec<f32> =
+            self.b.chunks_exact(n).map(|row| held.iter().map(|&(j, v)| row[j] * v).sum::<f64>() as f32).collect();
+        if fixed.iter().all(|&c| c == 0.0) {
+            return;
+        }
+        d.par_chunks_mut(fixed.len().max(1)).for_each(|frame| {
+            frame.iter_mut().zip(&fixed).for_each(|(x, c)| *x -= c);
         });
-        out
     }
 
     /// What the report says of each held shape.
@@ -211,31 +213,6 @@ impl Shapes {
             }
         }
         out
-    }
-
-    /// Per frame, the RMS over its markers of `|B w - d|` (mm) for every shape's `weights`.
-    pub fn residuals(&self, weights: &[f64], (d, valid): &(Vec<f32>, Vec<bool>), frames: usize) -> Vec<f64> {
-        let (n, m) = (self.names.len(), self.markers);
-        (0..frames)
-            .into_par_iter()
-            .map(|f| {
-                let w = &weights[f * n..(f + 1) * n];
-                let (mut sum, mut count) = (0.0, 0usize);
-                for k in (0..m).filter(|&k| valid[f * m + k]) {
-                    for a in 0..3 {
-                        let row = &self.b[(k * 3 + a) * n..(k * 3 + a + 1) * n];
-                        let e = row.iter().zip(w).map(|(b, w)| b * w).sum::<f64>() - d[(f * m + k) * 3 + a] as f64;
-                        sum += e * e;
-                    }
-                    count += 1;
-                }
-                if count == 0 {
-                    f64::NAN
-                } else {
-                    (sum / count as f64).sqrt()
-                }
-            })
-            .collect()
     }
 
     /// `B` in metres per unit weight with each marker's transfer factor taken back out: what a
