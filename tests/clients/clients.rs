@@ -47,10 +47,19 @@ fn sample_asset(opts: &orthoblend::build::BuildOptions) -> orthoblend::asset::As
     orthoblend::build::build(take, &mesh, &layout, opts).unwrap().asset
 }
 
-/// What three.js reads from `glb`: each morphed mesh's target names and influences at `times`.
-fn three_weights(clients: &std::path::Path, glb: &std::path::Path, times: &[f64]) -> serde_json::Value {
+/// The engines' players the weights are checked in: three.js and Babylon.js, each in plain Node.
+pub(crate) const PLAYERS: [&str; 2] = ["three_weights.mjs", "babylon_weights.mjs"];
+
+/// What a player (one of [`PLAYERS`]) reads from `glb` playing the clip `take`: each morphed
+/// mesh's target names and influences at `times`.
+pub(crate) fn client_weights(
+    clients: &std::path::Path,
+    player: &str,
+    glb: &std::path::Path,
+    times: &[f64],
+) -> serde_json::Value {
     let run = Command::new("node")
-        .arg(clients.join("three_weights.mjs"))
+        .arg(clients.join(player))
         .arg(glb)
         .arg("take")
         .args(times.iter().map(|t| format!("{t}")))
@@ -61,7 +70,7 @@ fn three_weights(clients: &std::path::Path, glb: &std::path::Path, times: &[f64]
 }
 
 #[test]
-fn three_js_plays_our_weights() {
+fn three_js_and_babylon_play_our_weights() {
     let Some(clients) = common::clients() else { return };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("face.glb");
@@ -74,8 +83,8 @@ fn three_js_plays_our_weights() {
     let frames = [0usize, 1, 117, 600, 1198];
     let mut times: Vec<f64> = frames.iter().map(|&f| f as f64 / asset.rate).collect();
     times.push(250.5 / asset.rate);
-    let r = three_weights(&clients, &out, &times);
-    for mesh in ["face", "markers"] {
+    for (player, mesh) in PLAYERS.iter().flat_map(|p| ["face", "markers"].map(|m| (*p, m))) {
+        let r = client_weights(&clients, player, &out, &times);
         let m = &r["meshes"][mesh];
         let names: Vec<&str> = m["names"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
         assert_eq!(names, w.names, "{mesh}: target names");
@@ -92,14 +101,14 @@ fn three_js_plays_our_weights() {
                 let b = w.frame(f0 + 1)[j] as f64;
                 let expect = a + s * (b - a);
                 let got = got.as_f64().unwrap();
-                assert!((got - expect).abs() < 1e-5, "{mesh} t={t} {}: three.js {got}, ours {expect}", w.names[j]);
+                assert!((got - expect).abs() < 1e-5, "{player} {mesh} t={t} {}: {got}, ours {expect}", w.names[j]);
             }
         }
     }
 }
 
 #[test]
-fn three_js_plays_our_catmull_rom_keys() {
+fn three_js_and_babylon_play_our_catmull_rom_keys() {
     let Some(clients) = common::clients() else { return };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("keys.glb");
@@ -112,14 +121,16 @@ fn three_js_plays_our_catmull_rom_keys() {
     assert!(curve.keys() < asset.weights.frames, "the keys are reduced");
     let spline = curve.to_cubic_spline();
     let times: Vec<f64> = [0.0, 0.123, 1.0, 2.5042, 7.77, 9.98].to_vec();
-    let r = three_weights(&clients, &out, &times);
-    let inf = r["meshes"]["face"]["influences"].as_array().unwrap();
     let mut ours = vec![0.0; spline.width];
-    for (i, &t) in times.iter().enumerate() {
-        spline.eval(t, &mut ours);
-        for (j, got) in inf[i].as_array().unwrap().iter().enumerate() {
-            let got = got.as_f64().unwrap();
-            assert!((got - ours[j]).abs() < 1e-5, "t={t} {}: three.js {got}, ours {}", asset.names[j], ours[j]);
+    for player in PLAYERS {
+        let r = client_weights(&clients, player, &out, &times);
+        let inf = r["meshes"]["face"]["influences"].as_array().unwrap();
+        for (i, &t) in times.iter().enumerate() {
+            spline.eval(t, &mut ours);
+            for (j, got) in inf[i].as_array().unwrap().iter().enumerate() {
+                let got = got.as_f64().unwrap();
+                assert!((got - ours[j]).abs() < 1e-5, "{player} t={t} {}: {got}, ours {}", asset.names[j], ours[j]);
+            }
         }
     }
 }

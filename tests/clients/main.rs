@@ -1,4 +1,4 @@
-//! Other tools on our files: the Khronos validator, three.js, glTF-Transform, gltfpack, Blender and Chromium (the slow tests, in one binary).
+//! Other tools on our files: the Khronos validator, three.js, Babylon.js, glTF-Transform, gltfpack, Blender and Chromium (the slow tests, in one binary).
 
 #[path = "../common/mod.rs"]
 mod common;

@@ -1,5 +1,6 @@
 //! The user's rig driven by the capture, as clients read it: the Khronos validator finds nothing
-//! new in it, and three.js plays the clip by the rig's own shape names.
+//! new in it, three.js and Babylon.js play the clip by the rig's own shape names, and Blender
+//! imports it and brings an edit back.
 
 use std::path::Path;
 use std::process::Command;
@@ -43,30 +44,24 @@ fn the_validator_finds_nothing_new_in_an_animated_rig() {
 }
 
 #[test]
-fn three_js_plays_the_rig_by_its_shape_names() {
+fn three_js_and_babylon_play_the_rig_by_its_shape_names() {
     let Some(clients) = common::clients() else { return };
     let dir = tempfile::tempdir().unwrap();
     let samples = common::root().join("samples");
     let out = dir.path().join("rigged.glb");
     build_rig(&samples.join("rig.glb"), &samples.join("layout.toml"), &out);
     let times = [0.0, 2.0, 5.0, 5.0 + 0.5 / 120.0, 9.99];
-    let run = Command::new("node")
-        .arg(clients.join("three_weights.mjs"))
-        .arg(&out)
-        .arg("take")
-        .args(times.iter().map(|t| t.to_string()))
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let three: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
-    let face = &three["meshes"]["face"];
     let posed = orthoblend::gltf::Posed::load(&out, Some("take")).unwrap();
-    let names: Vec<String> = face["names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap().into()).collect();
-    assert_eq!(names, posed.names, "morphTargetDictionary has the rig's names");
-    for (t, influences) in times.iter().zip(face["influences"].as_array().unwrap()) {
-        let ours = posed.weights_at(*t);
-        for (name, (a, b)) in names.iter().zip(influences.as_array().unwrap().iter().zip(&ours)) {
-            assert!((a.as_f64().unwrap() - *b as f64).abs() < 1e-5, "{name} at {t} s: three.js {a}, ours {b}");
+    for player in crate::clients::PLAYERS {
+        let got = crate::clients::client_weights(&clients, player, &out, &times);
+        let face = &got["meshes"]["face"];
+        let names: Vec<String> = face["names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap().into()).collect();
+        assert_eq!(names, posed.names, "{player} names the targets as the rig does");
+        for (t, influences) in times.iter().zip(face["influences"].as_array().unwrap()) {
+            let ours = posed.weights_at(*t);
+            for (name, (a, b)) in names.iter().zip(influences.as_array().unwrap().iter().zip(&ours)) {
+                assert!((a.as_f64().unwrap() - *b as f64).abs() < 1e-5, "{player}: {name} at {t} s: {a}, ours {b}");
+            }
         }
     }
 }
