@@ -171,7 +171,7 @@ impl Asset {
                     *w = r.encode(*w);
                 }
             }
-            for key in c.slopes.chunks_exact_mut(n) {
+            for key in c.slopes.chunks_exact_mut(n).chain(c.out_slopes.chunks_exact_mut(n)) {
                 for (m, r) in key.iter_mut().zip(&ranges) {
                     *m = r.encode_slope(*m);
                 }

@@ -63,6 +63,9 @@ pub struct RigClip {
     pub shapes: usize,
     /// Weights, `frames x shapes`, as the rig stores them.
     pub weights: Vec<f32>,
+    /// The weights reduced to Catmull-Rom keys, written as glTF `CUBICSPLINE` in place of a
+    /// key per frame.
+    pub curve: Option<crate::model::CatmullRom>,
     /// Head motion in the face node's parent frame (m), when kept.
     pub head: Option<HeadTrack>,
     /// What `extras.orthoblend` carries (the capture's model and [`RigModel`]).

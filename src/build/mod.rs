@@ -29,7 +29,7 @@ use crate::model::Model;
 pub use crate::asset::WeightRange;
 pub use curves::{KeyReport, SmoothReport};
 pub use neutral::NeutralReport;
-pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport};
+pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport, RigTolerance};
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
 pub use transfer::{Base, TransferReport, ACTOR_RESIDUAL_MM};
 

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use orthoblend::asset::Asset;
-use orthoblend::build::{build, BuildOptions, BuildReport, Deform, Interpolation, Tolerance};
+use orthoblend::build::{build, BuildOptions, BuildReport, Deform, Interpolation, KeyReport, RigTolerance, Tolerance};
 use orthoblend::gltf::WriteReport;
 use orthoblend::layout::Layout;
 use orthoblend::output::Outputs;
@@ -38,18 +38,57 @@ enum WeightRange {
     Sigma,
 }
 
-fn parse_tolerance(s: &str) -> Result<Tolerance, String> {
+/// `--tolerance` as given: a plain number is in the curves' own unit, sigmas of the capture for
+/// orthoblend's blendshapes and the rig's weights for a rig.
+#[derive(Clone, Copy, Debug)]
+pub(super) enum ToleranceArg {
+    Plain(f64),
+    Sigma(f64),
+    Millimetres(f64),
+}
+
+impl ToleranceArg {
+    fn blendshapes(self) -> Tolerance {
+        match self {
+            ToleranceArg::Plain(x) | ToleranceArg::Sigma(x) => Tolerance::Sigma(x),
+            ToleranceArg::Millimetres(mm) => Tolerance::Millimetres(mm),
+        }
+    }
+
+    /// The tolerance on a rig's curves; sigmas are refused (a rig's weights are not in them).
+    pub(super) fn rig(self) -> Result<RigTolerance, String> {
+        match self {
+            ToleranceArg::Plain(x) => Ok(RigTolerance::Weight(x)),
+            ToleranceArg::Millimetres(mm) => Ok(RigTolerance::Millimetres(mm)),
+            ToleranceArg::Sigma(x) => Err(format!(
+                "--tolerance {x}sigma: a rig's weights are not in sigmas; give a weight ({x}) or millimetres at the \
+                 markers (0.1mm)"
+            )),
+        }
+    }
+
+    pub(super) fn describe(self) -> String {
+        match self {
+            ToleranceArg::Plain(x) => format!("{x}"),
+            ToleranceArg::Sigma(x) => format!("{x} sigma"),
+            ToleranceArg::Millimetres(mm) => format!("{mm} mm"),
+        }
+    }
+}
+
+fn parse_tolerance(s: &str) -> Result<ToleranceArg, String> {
     let (number, unit) = match s.find(|c: char| c.is_ascii_alphabetic()) {
         Some(i) => s.split_at(i),
-        None => (s, "sigma"),
+        None => (s, ""),
     };
     let x: f64 = number.trim().parse().map_err(|_| format!("'{s}' is not a tolerance such as 0.3mm or 0.01"))?;
     if !(x.is_finite() && x > 0.0) {
         return Err(format!("the tolerance must be positive, got {s}"));
     }
     match unit.trim() {
-        "mm" => Ok(Tolerance::Millimetres(x)),
-        "sigma" | "sigmas" => Ok(Tolerance::Sigma(x)),
+        "" => Ok(ToleranceArg::Plain(x)),
+        "mm" => Ok(ToleranceArg::Millimetres(x)),
+        "sigma" | "sigmas" => Ok(ToleranceArg::Sigma(x)),
         other => Err(format!("unknown tolerance unit '{other}' (mm or sigma)")),
     }
 }
@@ -92,9 +131,10 @@ pub struct Args {
     pub(super) interpolation: Keys,
     /// With catmull-rom: how far the reduced curves may stray from the captured frames, at every
     /// frame: `0.3mm` bounds every reconstructed marker (and so the face) in millimetres; a plain
-    /// number (or `0.01sigma`) bounds every weight curve in sigmas.
+    /// number bounds every weight curve in its own unit: sigmas of the capture (`0.01sigma`), or
+    /// with --rig the rig's weights.
     #[arg(long, default_value = "0.01", value_parser = parse_tolerance)]
-    tolerance: Tolerance,
+    pub(super) tolerance: ToleranceArg,
     /// Remove frame-to-frame noise below the capture's noise level from the weight curves before
     /// they are keyed; the report says how much it moved the markers.
     #[arg(long)]
@@ -185,7 +225,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
 fn options(a: &Args) -> BuildOptions {
     let interpolation = match a.interpolation {
         Keys::Linear => Interpolation::Linear,
-        Keys::CatmullRom => Interpolation::CatmullRom(a.tolerance),
+        Keys::CatmullRom => Interpolation::CatmullRom(a.tolerance.blendshapes()),
     };
     BuildOptions {
         interpolation,
@@ -286,21 +326,7 @@ fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteRepo
         );
     }
     if let Some(k) = &r.keys {
-        let tolerance = match a.tolerance {
-            Tolerance::Millimetres(mm) => format!("{mm} mm"),
-            Tolerance::Sigma(x) => format!("{x} sigma"),
-        };
-        let mut busiest: Vec<&(String, usize)> = k.limited_by.iter().filter(|(_, n)| *n > 0).collect();
-        busiest.sort_by_key(|b| std::cmp::Reverse(b.1));
-        let busiest: Vec<String> = busiest.iter().take(3).map(|(name, n)| format!("{name} {n}")).collect();
-        eprintln!(
-            "orthoblend: {} keys for {} frames (tolerance {tolerance}); the worst marker is {:.3} mm from its \
-             unreduced position; the curves that need the most keys: {}",
-            k.keys,
-            k.frames,
-            k.worst_marker_mm,
-            busiest.join(", ")
-        );
+        print_keys(k, a.tolerance);
     }
     eprintln!(
         "orthoblend: wrote {} ({} bytes; morph-target accessors: {} sparse, {} dense, {} zero without data; \
@@ -336,4 +362,20 @@ fn print_transfer(t: &orthoblend::build::TransferReport, units: orthoblend::moca
         let scales: Vec<String> = t.region_scales.iter().map(|(r, x)| format!("{r} {x:.3}")).collect();
         eprintln!("orthoblend: displacements scaled per region: {}", scales.join(", "));
     }
+}
+
+/// What key reduction kept and what it cost at the markers, for the terminal.
+pub(super) fn print_keys(k: &KeyReport, tolerance: ToleranceArg) {
+    let mut busiest: Vec<&(String, usize)> = k.limited_by.iter().filter(|(_, n)| *n > 0).collect();
+    busiest.sort_by_key(|b| std::cmp::Reverse(b.1));
+    let busiest: Vec<String> = busiest.iter().take(3).map(|(name, n)| format!("{name} {n}")).collect();
+    eprintln!(
+        "orthoblend: {} keys for {} frames (tolerance {}); the worst marker is {:.3} mm from its unreduced \
+         position; the curves that need the most keys: {}",
+        k.keys,
+        k.frames,
+        tolerance.describe(),
+        k.worst_marker_mm,
+        busiest.join(", ")
+    );
 }

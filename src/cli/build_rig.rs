@@ -15,12 +15,10 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
     // Usage errors: exit 2, as bad input.
     let usage = |msg: &str| anyhow::Error::new(orthoblend::Error::Invalid(msg.into()));
     let Some(rig_path) = &a.rig else { return Err(usage("build --rig needs the rig")) };
-    if matches!(a.interpolation, Keys::CatmullRom) {
-        return Err(usage(
-            "--interpolation catmull-rom does not apply to --rig yet: a rig's weights are written with a LINEAR key \
-             per frame (reduce them in the DCC tool, or with glTF-Transform's resample)",
-        ));
-    }
+    let keys = match a.interpolation {
+        Keys::CatmullRom => Some(a.tolerance.rig().map_err(|e| usage(&e))?),
+        Keys::Linear => None,
+    };
     if a.preview.is_some() {
         return Err(usage("--preview draws orthoblend's own blendshapes; for a rig, use `orthoblend preview OUT.glb`"));
     }
@@ -35,6 +33,7 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
     let opts = RigOptions {
         name,
         smooth: a.smooth,
+        keys,
         neutral: a.neutral,
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
         warn_distance: None,
@@ -127,6 +126,9 @@ fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
     );
     if let Some([rms, max]) = r.smoothing {
         eprintln!("orthoblend: smoothing moved the markers {rms:.3} mm RMS, {max:.3} mm at most");
+    }
+    if let Some(k) = &r.keys {
+        super::build::print_keys(k, a.tolerance);
     }
     eprintln!(
         "orthoblend: wrote {} ({bytes} bytes): the rig with animation '{clip}'{}",

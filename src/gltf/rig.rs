@@ -106,14 +106,23 @@ pub fn write_rig_to(outputs: &mut crate::output::Outputs, rig: &Rig, clip: &RigC
     let views_before = views_of(&root);
     let mut added = Added::new(&root);
     let frames = clip.frames();
-    let times: Vec<f32> = (0..frames).map(|f| (f as f64 / clip.rate) as f32).collect();
     let scalar = |count: usize| json!({ "componentType": 5126, "type": "SCALAR", "count": count });
-    let mut input_acc = scalar(frames);
-    input_acc["min"] = json!([times.first().copied().unwrap_or(0.0)]);
-    input_acc["max"] = json!([times.last().copied().unwrap_or(0.0)]);
-    let input = added.accessor(input_acc, f32_bytes(&times));
-    let output = added.accessor(scalar(clip.weights.len()), f32_bytes(&clip.weights));
-    let mut samplers = vec![json!({ "input": input, "output": output, "interpolation": "LINEAR" })];
+    let frame_times: Vec<f32> = (0..frames).map(|f| (f as f64 / clip.rate) as f32).collect();
+    let keys = clip.curve.as_ref().map(|c| c.to_cubic_spline());
+    // One key per frame, unless the weights are reduced and the head motion is left out.
+    let input = (keys.is_none() || clip.head.is_some()).then(|| times_accessor(&mut added, &frame_times));
+    let weights = match (&keys, input) {
+        (Some(keys), _) => {
+            let input = times_accessor(&mut added, &keys.times);
+            let output = added.accessor(scalar(keys.values.len()), f32_bytes(&keys.values));
+            json!({ "input": input, "output": output, "interpolation": "CUBICSPLINE" })
+        }
+        (None, input) => {
+            let output = added.accessor(scalar(clip.weights.len()), f32_bytes(&clip.weights));
+            json!({ "input": input, "output": output, "interpolation": "LINEAR" })
+        }
+    };
+    let mut samplers = vec![weights];
     let face_nodes: Vec<usize> =
         src.doc.nodes().filter(|n| n.mesh().is_some_and(|m| m.index() == rig.mesh)).map(|n| n.index()).collect();
     let mut channels: Vec<Value> =
@@ -136,6 +145,14 @@ pub fn write_rig_to(outputs: &mut crate::output::Outputs, rig: &Rig, clip: &RigC
         None => root["animations"] = json!([animation]),
     }
     finish(outputs, (root, src), added, &views_before, &clip.model, out)
+}
+
+/// Key times as an animation input accessor, with the bounds glTF asks of one.
+fn times_accessor(added: &mut Added, times: &[f32]) -> usize {
+    let mut a = json!({ "componentType": 5126, "type": "SCALAR", "count": times.len() });
+    a["min"] = json!([times.first().copied().unwrap_or(0.0)]);
+    a["max"] = json!([times.last().copied().unwrap_or(0.0)]);
+    added.accessor(a, f32_bytes(times))
 }
 
 /// Puts a new node named `head` between the face node and its parent (or in its place among

@@ -11,7 +11,11 @@
 //!
 //! Keyframe reduction ([`CatmullRom::fit_with`]) keeps keys on captured frames and gives each the
 //! capture's own slope there, so every span depends on its two keys alone and keys can be placed
-//! by farthest reach. The spline is the reduction's exact result in double precision, kept so
+//! by farthest reach. Given bounds ([`CatmullRom::fit_within`], a rig's weight ranges), each
+//! span's end tangents are limited so that its Bezier control points stay inside them: the curve
+//! then stays inside at every time, not only at the captured frames, and a key where a tangent
+//! was limited has different in- and out-tangents (glTF's `CUBICSPLINE` stores both). The
+//! spline is the reduction's exact result in double precision, kept so
 //! until the weights are encoded for the file; the glTF writer writes it as a [`Track`]
 //! ([`CatmullRom::to_cubic_spline`]), the one keyframe curve that the glTF reader, edit and the
 //! studio evaluate and edit.
@@ -35,6 +39,10 @@ pub struct CatmullRom {
     /// every tangent is Catmull-Rom's.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub slopes: Vec<f64>,
+    /// `keys x channels` out-tangents where they differ from the in-tangents (`slopes`); empty:
+    /// each key leaves with the tangent it arrives with.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub out_slopes: Vec<f64>,
 }
 
 /// Refuses times that are not finite and strictly increasing.
@@ -59,7 +67,7 @@ impl CatmullRom {
             )));
         }
         increasing(&times)?;
-        Ok(CatmullRom { times, channels, values, slopes: Vec::new() })
+        Ok(CatmullRom { times, channels, values, slopes: Vec::new(), out_slopes: Vec::new() })
     }
 
     /// Number of keys.
@@ -71,7 +79,16 @@ impl CatmullRom {
         self.values[k * self.channels + c]
     }
 
-    /// The Catmull-Rom tangent (value per second) of channel `c` at key `k`.
+    /// The tangent (value per second) with which channel `c` leaves key `k`.
+    pub fn out_tangent(&self, k: usize, c: usize) -> f64 {
+        match self.out_slopes.get(k * self.channels + c) {
+            Some(&m) => m,
+            None => self.tangent(k, c),
+        }
+    }
+
+    /// The tangent (value per second) with which channel `c` reaches key `k`: Catmull-Rom's
+    /// unless the key carries its own.
     pub fn tangent(&self, k: usize, c: usize) -> f64 {
         if !self.slopes.is_empty() {
             return self.slopes[k * self.channels + c];
@@ -100,7 +117,7 @@ impl CatmullRom {
         let td = self.times[k + 1] - self.times[k];
         let s = (t - self.times[k]) / td;
         for (c, o) in out.iter_mut().enumerate() {
-            *o = hermite(s, td, self.value(k, c), self.tangent(k, c), self.value(k + 1, c), self.tangent(k + 1, c));
+            *o = hermite(s, td, self.value(k, c), self.out_tangent(k, c), self.value(k + 1, c), self.tangent(k + 1, c));
         }
     }
 
@@ -139,12 +156,32 @@ impl CatmullRom {
         channels: usize,
         error: impl Fn(usize, &[f64]) -> (f64, usize),
     ) -> Result<(CatmullRom, Vec<Option<usize>>)> {
+        Self::fit_within(times, samples, channels, None, error)
+    }
+
+    /// As [`CatmullRom::fit_with`], with every channel `c` kept within `bounds[c]` (`[lo, hi]`)
+    /// at every time when bounds are given: each span's end tangents are limited so that its
+    /// Bezier control points `v_i + m_i td / 3` and `v_j - m_j td / 3` lie inside, and the
+    /// cubic lies in their hull. Samples outside their bounds are clamped into them first.
+    pub fn fit_within(
+        times: &[f64],
+        samples: &[f64],
+        channels: usize,
+        bounds: Option<&[[f64; 2]]>,
+        error: impl Fn(usize, &[f64]) -> (f64, usize),
+    ) -> Result<(CatmullRom, Vec<Option<usize>>)> {
         let n = times.len();
         if n == 0 || samples.len() != n * channels || channels == 0 {
             return Err(Error::Invalid("a fit needs samples for every channel".into()));
         }
+        if bounds.is_some_and(|b| {
+            b.len() != channels || b.iter().any(|[lo, hi]| lo.partial_cmp(hi).is_none_or(|o| o.is_gt()))
+        }) {
+            return Err(Error::Invalid("a bounded fit needs a range lo <= hi for every channel".into()));
+        }
         increasing(times)?;
-        let y = |i: usize, c: usize| samples[i * channels + c];
+        let inside = |v: f64, c: usize| bounds.map_or(v, |b| v.clamp(b[c][0], b[c][1]));
+        let y = |i: usize, c: usize| inside(samples[i * channels + c], c);
         let slope = |i: usize, c: usize| {
             let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
             if a == b {
@@ -153,14 +190,25 @@ impl CatmullRom {
                 (y(b, c) - y(a, c)) / (times[b] - times[a])
             }
         };
+        // The tangents of span (i, j) at its ends, limited to the bounds: (out of i, into j).
+        let ends = |i: usize, j: usize, c: usize| {
+            let (mi, mj) = (slope(i, c), slope(j, c));
+            let Some(b) = bounds else { return (mi, mj) };
+            let k = 3.0 / (times[j] - times[i]);
+            let [lo, hi] = b[c];
+            let out = mi.clamp(k * (lo - y(i, c)), k * (hi - y(i, c)));
+            let into = mj.clamp(k * (y(j, c) - hi), k * (y(j, c) - lo));
+            (out, into)
+        };
         let mut buf = vec![0.0; channels];
         // The first sample of span (i, j) out of bounds, with the channel to blame.
-        let mut violation = |i: usize, j: usize| -> Option<usize> {
+        let violation = |i: usize, j: usize| -> Option<usize> {
             let td = times[j] - times[i];
             for f in i + 1..j {
                 let s = (times[f] - times[i]) / td;
                 for (c, d) in buf.iter_mut().enumerate() {
-                    *d = hermite(s, td, y(i, c), slope(i, c), y(j, c), slope(j, c)) - y(f, c);
+                    let (mi, mj) = ends(i, j, c);
+                    *d = hermite(s, td, y(i, c), mi, y(j, c), mj) - y(f, c);
                 }
                 let (e, c) = error(f, &buf);
                 if e > 1.0 || e.is_nan() {
@@ -169,40 +217,28 @@ impl CatmullRom {
             }
             None
         };
-        let (mut keys, mut blame) = (vec![0usize], vec![None]);
-        let mut i = 0;
-        while i + 1 < n {
-            // Double the span while it holds, then bisect between the last good and first bad.
-            let (mut good, mut bad, mut culprit) = (i + 1, None, None);
-            let mut step = 2;
-            while good + 1 < n && bad.is_none() {
-                let j = (i + step).min(n - 1);
-                match violation(i, j) {
-                    None => good = j,
-                    Some(c) => (bad, culprit) = (Some(j), Some(c)),
-                }
-                step *= 2;
-            }
-            if let Some(mut hi) = bad {
-                while hi > good + 1 {
-                    let mid = good + (hi - good) / 2;
-                    match violation(i, mid) {
-                        None => good = mid,
-                        Some(c) => (hi, culprit) = (mid, Some(c)),
-                    }
+        let (keys, blame) = farthest_keys(n, violation);
+        let each = |i: usize| (0..channels).map(move |c| (i, c));
+        let values = keys.iter().flat_map(|&i| each(i)).map(|(i, c)| y(i, c)).collect();
+        let (mut slopes, mut out_slopes) = (Vec::with_capacity(keys.len() * channels), Vec::new());
+        if bounds.is_some() {
+            out_slopes.reserve(keys.len() * channels);
+            // Key k arrives with span (k-1, k)'s tangent and leaves with span (k, k+1)'s; the
+            // ends take the one span they have.
+            for (k, &i) in keys.iter().enumerate() {
+                for c in 0..channels {
+                    let into = k.checked_sub(1).map(|p| ends(keys[p], i, c).1);
+                    let out = keys.get(k + 1).map(|&j| ends(i, j, c).0);
+                    let fallback = slope(i, c);
+                    slopes.push(into.or(out).unwrap_or(fallback));
+                    out_slopes.push(out.or(into).unwrap_or(fallback));
                 }
             }
-            keys.push(good);
-            blame.push(culprit);
-            i = good;
+        } else {
+            slopes.extend(keys.iter().flat_map(|&i| each(i)).map(|(i, c)| slope(i, c)));
         }
-        let spline = CatmullRom {
-            times: keys.iter().map(|&i| times[i]).collect(),
-            channels,
-            values: keys.iter().flat_map(|&i| (0..channels).map(move |c| (i, c))).map(|(i, c)| y(i, c)).collect(),
-            slopes: keys.iter().flat_map(|&i| (0..channels).map(move |c| (i, c))).map(|(i, c)| slope(i, c)).collect(),
-        };
-        Ok((spline, blame))
+        let times = keys.iter().map(|&i| times[i]).collect();
+        Ok((CatmullRom { times, channels, values, slopes, out_slopes }, blame))
     }
 
     /// The glTF `CUBICSPLINE` keyframes that reproduce this spline exactly.
@@ -210,10 +246,9 @@ impl CatmullRom {
         let c = self.channels;
         let mut data = Vec::with_capacity(self.keys() * 3 * c);
         for k in 0..self.keys() {
-            let m: Vec<f32> = (0..c).map(|ch| self.tangent(k, ch) as f32).collect();
-            data.extend_from_slice(&m);
+            data.extend((0..c).map(|ch| self.tangent(k, ch) as f32));
             data.extend((0..c).map(|ch| self.value(k, ch) as f32));
-            data.extend_from_slice(&m);
+            data.extend((0..c).map(|ch| self.out_tangent(k, ch) as f32));
         }
         Track {
             times: self.times.iter().map(|&t| t as f32).collect(),
@@ -222,6 +257,43 @@ impl CatmullRom {
             values: data,
         }
     }
+}
+
+/// Keys on `n` samples, each placed as far after the last as `violation(i, j)` allows (the
+/// channel to blame when span `(i, j)` is out of bounds, `None` when it holds): the span is
+/// doubled while it holds, then bisected between the last good and the first bad end.
+fn farthest_keys(
+    n: usize,
+    mut violation: impl FnMut(usize, usize) -> Option<usize>,
+) -> (Vec<usize>, Vec<Option<usize>>) {
+    let (mut keys, mut blame) = (vec![0usize], vec![None]);
+    let mut i = 0;
+    while i + 1 < n {
+        // Double the span while it holds, then bisect between the last good and first bad.
+        let (mut good, mut bad, mut culprit) = (i + 1, None, None);
+        let mut step = 2;
+        while good + 1 < n && bad.is_none() {
+            let j = (i + step).min(n - 1);
+            match violation(i, j) {
+                None => good = j,
+                Some(c) => (bad, culprit) = (Some(j), Some(c)),
+            }
+            step *= 2;
+        }
+        if let Some(mut hi) = bad {
+            while hi > good + 1 {
+                let mid = good + (hi - good) / 2;
+                match violation(i, mid) {
+                    None => good = mid,
+                    Some(c) => (hi, culprit) = (mid, Some(c)),
+                }
+            }
+        }
+        keys.push(good);
+        blame.push(culprit);
+        i = good;
+    }
+    (keys, blame)
 }
 
 /// The largest `|dev[c]| / tolerance(c)` over the channels, and its channel (the first on ties;
@@ -278,6 +350,44 @@ mod tests {
         // Catmull-Rom tangents are second-order accurate: about 3x the keys per decade.
         assert!(counts[0] < counts[1] && counts[1] < counts[2], "{counts:?}");
         assert!(counts[1] * 8 < times.len(), "{counts:?} keys for {} samples", times.len());
+    }
+
+    #[test]
+    fn a_bounded_fit_stays_inside_its_bounds_between_the_frames_too() {
+        // Curves resting on their bounds and leaving them steeply, as a rig's weights do: an
+        // unbounded Catmull-Rom tangent at the last resting frame dips below 0.
+        let times: Vec<f64> = (0..600).map(|i| i as f64 / 120.0).collect();
+        let values: Vec<f64> = times
+            .iter()
+            .flat_map(|&t| [(2.0 * (t * 1.3).sin()).clamp(0.0, 1.0), ((t * 2.9).cos() * 3.0 - 1.0).clamp(0.0, 1.0)])
+            .collect();
+        let bounds = [[0.0, 1.0]; 2];
+        let tol = 0.01;
+        let error = |_: usize, dev: &[f64]| worst_ratio(dev, |_| tol);
+        let (free, _) = CatmullRom::fit_with(&times, &values, 2, error).unwrap();
+        let (s, _) = CatmullRom::fit_within(&times, &values, 2, Some(&bounds), error).unwrap();
+        let track = s.to_cubic_spline();
+        let (mut a, mut b, mut c) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+        let mut free_outside = 0.0f64;
+        for i in 0..50_000 {
+            let t = i as f64 * 5.0 / 50_000.0;
+            s.eval(t, &mut a);
+            track.eval(t, &mut b);
+            free.eval(t, &mut c);
+            for ch in 0..2 {
+                assert!((0.0..=1.0).contains(&a[ch]), "channel {ch} at {t}: {}", a[ch]);
+                assert!((a[ch] - b[ch]).abs() < 1e-5, "glTF keys at {t}: {} vs {}", b[ch], a[ch]);
+                free_outside = free_outside.max(-c[ch]).max(c[ch] - 1.0);
+            }
+        }
+        assert!(free_outside > 1e-3, "the unbounded fit leaves the bounds ({free_outside}): the test means something");
+        for (i, &t) in times.iter().enumerate() {
+            s.eval(t, &mut a);
+            for ch in 0..2 {
+                assert!((a[ch] - values[i * 2 + ch]).abs() <= tol + 1e-12, "tolerance at {t}");
+            }
+        }
+        assert!(s.keys() < free.keys() * 2, "{} keys bounded, {} free", s.keys(), free.keys());
     }
 
     #[test]

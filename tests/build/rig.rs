@@ -271,10 +271,43 @@ fn the_rig_mesh_is_chosen_by_name_and_a_head_node_of_its_own_is_refused() {
     assert!(err.contains("already has a node named 'head'") && err.contains("--head-motion remove"), "{err}");
     build_rig_cmd(&named, &dir.path().join("d.glb")).args(["--head-motion", "remove"]).assert().success();
     // What does not apply to a rig is a usage error, exit 2, and says why.
-    for extra in [&["--interpolation", "catmull-rom"][..], &["--preview", "sheet.png"][..]] {
-        let run = build_rig_cmd(&rig, &dir.path().join("e.glb")).args(extra).assert().code(2);
+    let sigma = ["--interpolation", "catmull-rom", "--tolerance", "0.01sigma"];
+    for extra in [&sigma[2..], &["--preview", "sheet.png"][..]] {
+        let run = build_rig_cmd(&rig, &dir.path().join("e.glb")).args(extra).args(&sigma[..2]).assert().code(2);
         let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
         assert!(err.contains(extra[0]), "{err}");
     }
     assert!(!dir.path().join("c.glb").exists());
+}
+
+#[test]
+fn reduced_rig_keys_keep_the_markers_within_the_tolerance_and_the_weights_within_their_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let rig = common::root().join("samples/rig.glb");
+    let (every, reduced, report) =
+        (dir.path().join("every.glb"), dir.path().join("keys.glb"), dir.path().join("r.json"));
+    build_rig_cmd(&rig, &every).arg("--smooth").assert().success();
+    let keys = ["--smooth", "--interpolation", "catmull-rom", "--tolerance", "0.1mm", "--report"];
+    build_rig_cmd(&rig, &reduced).args(keys).arg(&report).assert().success();
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let (k, frames) = (r["rig"]["keys"]["keys"].as_u64().unwrap(), r["rig"]["keys"]["frames"].as_u64().unwrap());
+    assert!(k * 3 < frames, "{k} keys for {frames} frames");
+    assert!(r["rig"]["keys"]["worst_marker_mm"].as_f64().unwrap() <= 0.1 + 1e-9, "{:#}", r["rig"]["keys"]);
+    // The markers the reduced keys make, at every frame, against the key per frame's.
+    let (a, b) = (common::reconstruct(&every, None), common::reconstruct(&reduced, None));
+    let (_, max) = common::take_error(&a, &b);
+    assert!(max <= 0.1 + 2e-3, "a marker moves {max} mm");
+    // Inside every shape's range between the frames too, where a player samples them.
+    let posed = orthoblend::gltf::Posed::load(&reduced, Some("take")).unwrap();
+    let model = orthoblend::gltf::read_model(&reduced).unwrap();
+    let bounds = &model.rig.as_ref().unwrap().bounds;
+    for i in 0..frames * 7 {
+        let t = i as f64 / (120.0 * 7.0);
+        for (w, [lo, hi]) in posed.weights_at(t).iter().zip(bounds) {
+            assert!((*lo - 1e-6..=*hi + 1e-6).contains(&(*w as f64)), "{w} at {t} s outside [{lo}, {hi}]");
+        }
+    }
+    let (json, _) = common::glb_parts(&std::fs::read(&reduced).unwrap());
+    let weights = &json["animations"][0]["samplers"][0];
+    assert_eq!(weights["interpolation"], "CUBICSPLINE");
 }

@@ -4,7 +4,7 @@
 //! over ICT's narrow face area against the rig posed with the true weights, on the actor's own
 //! rig and, through a neutral, on another ICT identity's.
 
-use orthoblend::build::{build_rig, RigBuilt, RigOptions};
+use orthoblend::build::{build_rig, RigBuilt, RigOptions, RigTolerance};
 use orthoblend::layout::{Layout, Neutral};
 use orthoblend::mocap::{Take, Units};
 use orthoblend::rig::RigFace;
@@ -109,8 +109,17 @@ struct Error {
 /// norm of the face's second difference in time over the truth's.
 fn dense(rig: &RigFace, built: &RigBuilt, truth: &[f64]) -> Error {
     let n = rig.names.len();
-    let solved =
-        |f: usize| pose(rig, &built.clip.weights[f * n..(f + 1) * n].iter().map(|&w| w as f64).collect::<Vec<_>>());
+    // The weights as the file plays them at each frame: the reduced keys' curve when there is one.
+    let rate = built.clip.rate;
+    let weights = |f: usize| match &built.clip.curve {
+        Some(c) => {
+            let mut w = vec![0.0; n];
+            c.eval(f as f64 / rate, &mut w);
+            w
+        }
+        None => built.clip.weights[f * n..(f + 1) * n].iter().map(|&w| w as f64).collect(),
+    };
+    let solved = |f: usize| pose(rig, &weights(f));
     let real = |f: usize| pose(rig, &truth[f * n..(f + 1) * n]);
     let mut e = Vec::new();
     for f in (0..FRAMES).step_by(3) {
@@ -149,15 +158,27 @@ fn the_ict_rig_recovers_a_known_performance() {
     let face = &rig.face;
     let truth = performance(face.names.len(), 7);
     let take = capture(face, &layout, &truth, 8);
-    let solve = |smooth: bool| {
-        let opts = RigOptions { name: "ict".into(), smooth, ..Default::default() };
+    let solve = |smooth: bool, keys: Option<RigTolerance>| {
+        let opts = RigOptions { name: "ict".into(), smooth, keys, ..Default::default() };
         build_rig(take.clone(), face, &layout, &opts).unwrap()
     };
-    let (raw, smooth) = (solve(false), solve(true));
-    let (e, es) = (dense(face, &raw, &truth), dense(face, &smooth, &truth));
+    let (raw, smooth) = (solve(false, None), solve(true, None));
+    let reduced = solve(true, Some(RigTolerance::Millimetres(0.1)));
+    let (e, es, er) = (dense(face, &raw, &truth), dense(face, &smooth, &truth), dense(face, &reduced, &truth));
+    let keys = reduced.report.keys.as_ref().unwrap();
     eprintln!(
-        "ICT rig, actor: unsmoothed {:.3} mm mean, {:.3} p95 (jitter {:.2}x); smoothed {:.3}, {:.3} ({:.2}x); held {:?}",
-        e.mean, e.p95, e.jitter, es.mean, es.p95, es.jitter,
+        "ICT rig, actor: unsmoothed {:.3} mm mean, {:.3} p95 (jitter {:.2}x); smoothed {:.3}, {:.3} ({:.2}x); \
+         {} keys for {FRAMES} frames within 0.1 mm: {:.3}, {:.3} ({:.2}x); held {:?}",
+        e.mean,
+        e.p95,
+        e.jitter,
+        es.mean,
+        es.p95,
+        es.jitter,
+        keys.keys,
+        er.mean,
+        er.p95,
+        er.jitter,
         raw.report.held.iter().map(|h| h.name.as_str()).collect::<Vec<_>>()
     );
     assert!(e.mean <= 0.3 && e.p95 <= 1.0, "unsmoothed {:.3} mm mean, {:.3} p95", e.mean, e.p95);
@@ -168,6 +189,9 @@ fn the_ict_rig_recovers_a_known_performance() {
         es.p95,
         es.jitter
     );
+    // Reduced keys cost the face no more than the tolerance allows the markers.
+    assert!(keys.keys * 4 < FRAMES && keys.worst_marker_mm <= 0.1 + 1e-9, "{keys:?}");
+    assert!(er.mean <= es.mean + 0.05 && er.p95 <= 0.6, "reduced {:.3} {:.3}", er.mean, er.p95);
     assert!(raw.report.actor_rig, "the rig is the actor's face");
     // The layout has no marker where mouthShrugUpper acts (0.08 mm at most); ICT's eyeLook
     // shapes drag the lids, which the eye markers see (up to 7 mm at LEYE4), so they are solved.

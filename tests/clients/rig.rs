@@ -9,10 +9,17 @@ use crate::common;
 
 /// `build --rig` of the sample's take on `rig` with `layout`, written to `out`.
 fn build_rig(rig: &Path, layout: &Path, out: &Path) {
+    build_rig_with(rig, layout, out, &[]);
+}
+
+fn build_rig_with(rig: &Path, layout: &Path, out: &Path, extra: &[&str]) {
     let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
     c.args(["-q", "build", "--mocap"]).arg(common::root().join("samples/take.c3d")).arg("--rig").arg(rig);
-    c.arg("--layout").arg(layout).arg("-o").arg(out).assert().success();
+    c.arg("--layout").arg(layout).arg("-o").arg(out).args(extra).assert().success();
 }
+
+/// Reduced keys: CUBICSPLINE weights beside the head's LINEAR keys.
+const KEYS: [&str; 4] = ["--interpolation", "catmull-rom", "--tolerance", "0.1mm"];
 
 /// The validator's issue codes for `file`, after checking it has no errors or warnings.
 fn validate(clients: &Path, file: &Path) -> Vec<String> {
@@ -34,6 +41,8 @@ fn the_validator_finds_nothing_new_in_an_animated_rig() {
     build_rig(&samples.join("rig.glb"), &samples.join("layout.toml"), &out);
     // The one info: the model's accessor, which only orthoblend reads.
     assert_eq!(validate(&clients, &out), ["UNUSED_OBJECT"]);
+    build_rig_with(&samples.join("rig.glb"), &samples.join("layout.toml"), &out, &KEYS);
+    assert_eq!(validate(&clients, &out), ["UNUSED_OBJECT"], "with reduced keys");
     let Some(ict) = common::shared("data/rigs/ict-facekit-arkit.glb") else { return };
     let before = validate(&clients, &ict);
     let out = dir.path().join("ict.glb");
@@ -48,19 +57,27 @@ fn three_js_and_babylon_play_the_rig_by_its_shape_names() {
     let Some(clients) = common::clients() else { return };
     let dir = tempfile::tempdir().unwrap();
     let samples = common::root().join("samples");
-    let out = dir.path().join("rigged.glb");
-    build_rig(&samples.join("rig.glb"), &samples.join("layout.toml"), &out);
-    let times = [0.0, 2.0, 5.0, 5.0 + 0.5 / 120.0, 9.99];
-    let posed = orthoblend::gltf::Posed::load(&out, Some("take")).unwrap();
-    for player in crate::clients::PLAYERS {
-        let got = crate::clients::client_weights(&clients, player, &out, &times);
+    let times = [0.0, 2.0, 5.0, 5.0 + 0.5 / 120.0, 7.7731, 9.99];
+    let builds = [false, true].map(|keys| {
+        let out = dir.path().join(format!("rigged_{keys}.glb"));
+        let extra: &[&str] = if keys { &KEYS } else { &[] };
+        build_rig_with(&samples.join("rig.glb"), &samples.join("layout.toml"), &out, extra);
+        let posed = orthoblend::gltf::Posed::load(&out, Some("take")).unwrap();
+        (keys, out, posed)
+    });
+    for (player, (keys, out, posed)) in crate::clients::PLAYERS.iter().flat_map(|p| builds.iter().map(move |b| (*p, b)))
+    {
+        let got = crate::clients::client_weights(&clients, player, out, &times);
         let face = &got["meshes"]["face"];
         let names: Vec<String> = face["names"].as_array().unwrap().iter().map(|n| n.as_str().unwrap().into()).collect();
         assert_eq!(names, posed.names, "{player} names the targets as the rig does");
         for (t, influences) in times.iter().zip(face["influences"].as_array().unwrap()) {
             let ours = posed.weights_at(*t);
             for (name, (a, b)) in names.iter().zip(influences.as_array().unwrap().iter().zip(&ours)) {
-                assert!((a.as_f64().unwrap() - *b as f64).abs() < 1e-5, "{player}: {name} at {t} s: {a}, ours {b}");
+                assert!(
+                    (a.as_f64().unwrap() - *b as f64).abs() < 1e-5,
+                    "{player} ({keys}): {name} at {t}: {a}, ours {b}"
+                );
             }
         }
     }

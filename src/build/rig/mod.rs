@@ -1,6 +1,6 @@
 //! The capture on the user's own rig: the markers bound to the rig's face, each frame's marker
 //! displacement solved for the rig's weights within their range ([`crate::rig`]), the curves
-//! smoothed on request, and the head motion carried into the rig's frame.
+//! smoothed and reduced to keys on request, and the head motion carried into the rig's frame.
 //!
 //! The displacement is measured from where the markers sit with every weight at 0: the rig's
 //! face at the bound vertices when the rig is the actor's face (a neutral, when named, then
@@ -19,8 +19,10 @@ use crate::mocap::{stabilize, Take, Units};
 use crate::model::Model;
 use crate::rig::RigFace;
 
+mod keys;
 mod shapes;
 
+pub use keys::RigTolerance;
 pub use shapes::HeldShape;
 
 /// `build --rig` settings.
@@ -30,6 +32,9 @@ pub struct RigOptions {
     pub name: String,
     /// Smooth the solved curves within their noise (and within their bounds).
     pub smooth: bool,
+    /// Reduce the curves to Catmull-Rom keys within this tolerance (and within their bounds at
+    /// every time); `None` writes a key per frame.
+    pub keys: Option<RigTolerance>,
     /// Where the actor holds a neutral face (overrides the layout's `[neutral]`).
     pub neutral: Option<Neutral>,
     /// Leave head motion out.
@@ -117,6 +122,8 @@ pub struct RigReport {
     pub exclusive_frames: usize,
     /// With `--smooth`: RMS and largest distance (mm) smoothing moved a marker.
     pub smoothing: Option<[f64; 2]>,
+    /// With key reduction: the keys kept and the worst marker error they leave (mm).
+    pub keys: Option<super::KeyReport>,
     /// Seconds the solve took.
     pub solve_seconds: f64,
     /// Head-motion rigidity residual (mocap units).
@@ -168,6 +175,10 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     };
     let weights = shapes.full_weights(&solved.weights, &held, take.frames);
     let solve_seconds = started.elapsed().as_secs_f64();
+    let (curve, keys) = match opts.keys {
+        Some(tolerance) => keys::reduce(&shapes.at_markers(), &weights, take.rate, tolerance)?,
+        None => (None, None),
+    };
     report_held.sort_by(|a, b| a.name.cmp(&b.name));
     let head = (!opts.remove_head_motion).then(|| animation::head_track(&motion, &s, 1.0, take.frames));
     let rig_model = RigModel {
@@ -197,6 +208,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         unconverged: solved.unconverged,
         exclusive_frames: solved.exclusive_frames,
         smoothing,
+        keys,
         solve_seconds,
         head_rms_residual: motion.rms_residual,
         warnings,
@@ -206,6 +218,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         rate: take.rate,
         shapes: rig.names.len(),
         weights: weights.iter().map(|&w| w as f32).collect(),
+        curve,
         head,
         model: AssetModel {
             version: 1,

@@ -215,6 +215,11 @@ impl Shapes {
         out
     }
 
+    /// Every shape at the markers (mm per unit weight, as the solve sees them), with its range.
+    pub fn at_markers(&self) -> super::keys::AtMarkers<'_> {
+        super::keys::AtMarkers { b: &self.b, names: &self.names, bounds: &self.bounds }
+    }
+
     /// `B` in metres per unit weight with each marker's transfer factor taken back out: what a
     /// unit weight moves the marker by in the capture's proportions, in the rig's frame.
     pub fn basis_metres(&self, scales: &[f64]) -> Vec<f64> {
