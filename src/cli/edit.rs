@@ -97,6 +97,12 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
         if let Some(k) = report.propagated_keys {
             eprintln!("orthoblend: propagated the edit at {k} keys");
         }
+        if report.clamped > 0 {
+            eprintln!(
+                "orthoblend: {} key values left their shape's range and were put back at its nearest end",
+                report.clamped
+            );
+        }
         eprintln!("orthoblend: wrote {} ({} keys)", output.display(), report.keys);
     }
     Ok(ExitCode::SUCCESS)

@@ -265,6 +265,29 @@ pub struct EditReport {
     pub keys: usize,
     /// Propagation, when asked for: keys at which an edit was propagated.
     pub propagated_keys: Option<usize>,
+    /// Key values of a rig's shapes that the operations took out of the shape's range, and that
+    /// were put back at the nearest end of it.
+    pub clamped: usize,
+}
+
+/// Puts every key value of a rig's shapes back inside the shape's range (the rig's bounds, by
+/// name); returns how many moved.
+fn clamp_to_ranges(t: &mut Track, imported: &Imported) -> usize {
+    let Some(rig) = &imported.model.rig else { return 0 };
+    let mut moved = 0;
+    for (j, &[lo, hi]) in rig.bounds.iter().enumerate() {
+        let Some(c) = imported.targets.of_blendshape.get(j).copied().flatten() else { continue };
+        for k in 0..t.times.len() {
+            let i = t.slot(k, 1, c);
+            let v = t.values[i] as f64;
+            if v < lo || v > hi {
+                t.values[i] = v.clamp(lo, hi) as f32;
+                t.retangent(c, k.saturating_sub(1)..k + 2);
+                moved += 1;
+            }
+        }
+    }
+    moved
 }
 
 /// Applies `ops` in order to the imported face weights (sigmas), then propagates the change when
@@ -275,6 +298,7 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
     for op in ops {
         operations.push((op.to_string(), apply(&mut t, &imported.names, op)?));
     }
+    let clamped = clamp_to_ranges(&mut t, imported);
     let mut propagated_keys = None;
     if let Some(opts) = propagate {
         let m = &imported.model.model;
@@ -310,7 +334,7 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
         propagated_keys = Some(count);
     }
     let keys = t.times.len();
-    Ok((t, EditReport { operations, keys, propagated_keys }))
+    Ok((t, EditReport { operations, keys, propagated_keys, clamped }))
 }
 
 #[cfg(test)]

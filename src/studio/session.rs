@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::groups::{self, RegionInfo};
 use crate::asset::TargetMap;
 use crate::error::{Error, Result};
 use crate::gltf::{Imported, Posed};
@@ -53,18 +54,6 @@ pub struct OpSpec {
     pub spec: String,
 }
 
-/// A region of the model, for the page's list.
-#[derive(Debug, Clone, Serialize)]
-pub struct RegionInfo {
-    /// Region name.
-    pub name: String,
-    /// Its blendshapes, `<region>_<k>`, as indices into the asset's targets (`None`: the asset
-    /// has no such target).
-    pub blendshapes: Vec<(String, Option<usize>)>,
-    /// Its markers.
-    pub markers: Vec<String>,
-}
-
 /// What the page needs to lay itself out, besides the binary arrays.
 #[derive(Debug, Clone, Serialize)]
 pub struct Info {
@@ -74,8 +63,16 @@ pub struct Info {
     pub reference: Option<PathBuf>,
     /// The asset's target names, in target order (the columns of the weight arrays).
     pub names: Vec<String>,
-    /// The model's regions.
+    /// The model's regions, or a rig's shapes grouped by name.
     pub regions: Vec<RegionInfo>,
+    /// What the weights are in: `sigma` (orthoblend's blendshapes: sigmas of the capture) or
+    /// `weight` (a rig's own weights).
+    pub unit: &'static str,
+    /// Per target, the range its slider and curve span: -4 to 4 sigmas, or a rig shape's range.
+    pub ranges: Vec<[f64; 2]>,
+    /// Whether edits can propagate through the hierarchy (orthoblend's blendshapes; a rig's
+    /// shapes have none).
+    pub propagation: bool,
     /// Hierarchy nodes: name and the regions under each.
     pub nodes: Vec<(String, Vec<String>)>,
     /// Frames of the timeline (the capture's rate over the animation).
@@ -151,13 +148,6 @@ impl Session {
     pub fn open(input: &Path, opts: &Open) -> Result<Session> {
         let model = opts.model.map(crate::gltf::read_model).transpose()?;
         let imported = crate::gltf::import_with_model(input, opts.animation, model)?;
-        if imported.model.rig.is_some() {
-            return Err(Error::Invalid(format!(
-                "{}: the studio edits orthoblend's own region blendshapes; a rig asset (build --rig) is edited with \
-                 `orthoblend edit` by its shapes' names, or in Blender, and comes back with `orthoblend reconstruct`",
-                input.display()
-            )));
-        }
         let reference = opts.reference;
         let posed = Posed::from_source(&imported.source, Some(imported.animation.as_str()).filter(|a| !a.is_empty()))?;
         let rate = imported.model.model.rate;
@@ -208,16 +198,16 @@ impl Session {
     /// The page's layout data.
     pub fn info(&self) -> Info {
         let m = &self.imported.model.model;
-        let offsets = &m.offsets;
-        let regions = m
-            .regions
+        let rig = self.imported.model.rig.as_ref();
+        let ranges = self
+            .imported
+            .targets
+            .of_target
             .iter()
-            .zip(self.region_targets())
-            .enumerate()
-            .map(|(i, (r, blendshapes))| RegionInfo {
-                name: r.name.clone(),
-                blendshapes,
-                markers: m.markers[offsets[i] / 3..offsets[i + 1] / 3].to_vec(),
+            .map(|b| match (rig, b) {
+                (Some(r), Some(j)) => r.bounds[*j],
+                (Some(_), None) => [0.0, 1.0],
+                (None, _) => [-4.0, 4.0],
             })
             .collect();
         let nodes = m
@@ -229,7 +219,10 @@ impl Session {
             input: self.input().to_path_buf(),
             reference: self.reference.clone(),
             names: self.imported.names.clone(),
-            regions,
+            regions: groups::regions(&self.imported),
+            unit: if rig.is_some() { "weight" } else { "sigma" },
+            ranges,
+            propagation: rig.is_none(),
             nodes,
             frames: self.frames,
             rate: self.rate,
@@ -305,6 +298,13 @@ impl Session {
 
     /// Changes the propagation settings.
     pub fn set(&mut self, settings: Settings) -> Result<()> {
+        if self.imported.model.rig.is_some() && (settings.propagate || !settings.locked.is_empty()) {
+            return Err(Error::Invalid(
+                "propagation applies to orthoblend's own blendshapes; a rig's shapes have no hierarchy to propagate \
+                 through"
+                    .into(),
+            ));
+        }
         let m = &self.imported.model.model;
         for r in &settings.locked {
             m.region(r)?;
@@ -491,9 +491,9 @@ impl Session {
     fn vertex_regions(&self, targets: &[Vec<f32>]) -> Vec<i32> {
         let v = self.posed.vertices();
         let mut best = vec![(0f32, -1i32); v];
-        for (r, blendshapes) in self.region_targets().iter().enumerate() {
+        for (r, region) in groups::regions(&self.imported).iter().enumerate() {
             let mut score = vec![0f32; v];
-            for t in blendshapes.iter().filter_map(|b| b.1) {
+            for t in region.blendshapes.iter().filter_map(|b| b.1) {
                 for (s, d) in score.iter_mut().zip(targets[t].chunks_exact(3)) {
                     *s += d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                 }
@@ -507,14 +507,6 @@ impl Session {
         let most = best.iter().map(|b| b.0).fold(0f32, f32::max);
         // A vertex moved by less than 5% of the largest motion belongs to no region.
         best.iter().map(|&(s, r)| if s > most * 0.05f32.powi(2) { r } else { -1 }).collect()
-    }
-
-    /// Per region of the model, its blendshapes `<region>_<k>` with their index among the
-    /// asset's targets (`None`: the asset has no such target).
-    fn region_targets(&self) -> Vec<Vec<(String, Option<usize>)>> {
-        let model = &self.imported.model.model;
-        let (names, at) = (model.blendshape_names(), &self.imported.targets.of_blendshape);
-        model.weight_offsets().windows(2).map(|w| (w[0]..w[1]).map(|j| (names[j].clone(), at[j])).collect()).collect()
     }
 
     /// Writes the edited asset to `path` (refusing the inputs unless `in_place`).

@@ -5,6 +5,8 @@
 //   node studio_browser.mjs --latency N BIN FACE.glb        N slider moves, latency figures
 //   node studio_browser.mjs --pick REGION BIN FACE.glb OUT_DIR   pick REGION on the face, move
 //                                                            its first slider (OUT_DIR/pick.json)
+//   node studio_browser.mjs --rig BIN RIG.glb OUT_DIR       a rig asset: pick the jaw's shapes on
+//                                                            the face, move jaw_open (OUT_DIR/pick.json)
 //
 // The studio runs in FACE.glb's folder; the tour saves there as studio.glb.
 import { spawn } from 'node:child_process';
@@ -15,8 +17,9 @@ import { chromium } from 'playwright-core';
 
 const args = process.argv.slice(2);
 const latencyRuns = args[0] === '--latency' ? Number(args[1]) : 0;
-const pickRegion = args[0] === '--pick' ? args[1] : null;
-const [binArg, glb, outDir] = latencyRuns || pickRegion ? args.slice(2) : args;
+const rig = args[0] === '--rig';
+const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
+const [binArg, glb, outDir] = rig ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
@@ -60,7 +63,7 @@ try {
   if (!at) throw new Error(`no point of the face picks ${region}`);
   await page.mouse.click(at.x, at.y);
   await page.waitForFunction((r) => window.studio.selected === r, region, { timeout: 10000 });
-  const slider = page.locator(`.slider[data-name="${region}_1"] input`);
+  const slider = page.locator(`.slider[data-name="${rig ? 'jaw_open' : `${region}_1`}"] input`);
 
   if (pickRegion) {
     await page.waitForTimeout(100);
@@ -70,7 +73,17 @@ try {
     await idle();
     await page.waitForTimeout(100);
     await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
-    fs.writeFileSync(path.join(outDir, 'pick.json'), JSON.stringify({ picked: await page.evaluate(() => window.studio.selected), view: await view(), errors }));
+    // How the page lays out the asset: a rig's shapes, each slider over its own range.
+    const layout = await page.evaluate(() => ({
+      title: document.getElementById('regions-title').textContent,
+      propagationHidden: document.getElementById('propagation').hidden,
+      locks: document.querySelectorAll('#regions li input').length,
+      sliders: [...document.querySelectorAll('.slider')].map((d) => {
+        const i = d.querySelector('input');
+        return { name: d.dataset.name, min: Number(i.min), max: Number(i.max) };
+      }),
+    }));
+    fs.writeFileSync(path.join(outDir, 'pick.json'), JSON.stringify({ picked: await page.evaluate(() => window.studio.selected), view: await view(), layout, errors }));
   } else if (latencyRuns) {
     // Each move is one edit: event to the frame drawn with the server's answer.
     const box = await slider.boundingBox();

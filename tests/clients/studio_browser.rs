@@ -1,7 +1,8 @@
 //! The studio in a real browser: headless Debian Chromium driven by playwright-core
 //! (`tests/clients/studio_browser.mjs`) picks a region on the face, drags a slider, locks a
 //! region, propagates, drags a key, undoes and saves; here the results are checked against
-//! `orthoblend edit` with the same operations, and the screenshots against the background.
+//! `orthoblend edit` with the same operations, and the screenshots against the background. On a
+//! rig asset it shows the rig's shapes by group, each slider over the shape's range.
 
 use crate::common;
 
@@ -73,6 +74,46 @@ fn the_ict_head_is_drawn_picked_and_edited_in_a_real_browser() {
     let changed =
         before.iter().zip(&after).filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 16)).count();
     assert!(changed > 200, "the jaw slider changed only {changed} pixels");
+}
+
+#[test]
+fn a_rig_is_edited_by_its_own_shapes_in_a_real_browser() {
+    let Some(clients) = common::clients() else { return };
+    let Some(browser) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let samples = common::root().join("samples");
+    let rigged = dir.path().join("rigged.glb");
+    let mut build = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    build.args(["-q", "build", "--mocap"]).arg(samples.join("take.c3d")).arg("--rig").arg(samples.join("rig.glb"));
+    build.arg("--layout").arg(samples.join("layout.toml")).arg("-o").arg(&rigged).assert().success();
+    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
+    tour(&clients, &browser, &["--rig".as_ref(), bin, rigged.as_os_str(), dir.path().as_os_str()]);
+    let pick: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join("pick.json")).unwrap()).unwrap();
+    assert_eq!(pick["errors"].as_array().unwrap().len(), 0, "{}", pick["errors"]);
+    assert_eq!(pick["picked"], "jaw", "a click on the chin picks the jaw's shapes");
+    let layout = &pick["layout"];
+    assert_eq!(layout["title"], "Shapes");
+    assert_eq!((layout["propagationHidden"].as_bool(), layout["locks"].as_u64()), (Some(true), Some(0)));
+    let sliders: Vec<(String, f64, f64)> = layout["sliders"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| (s["name"].as_str().unwrap().into(), s["min"].as_f64().unwrap(), s["max"].as_f64().unwrap()))
+        .collect();
+    let names: Vec<&str> = sliders.iter().map(|s| s.0.as_str()).collect();
+    assert_eq!(names, ["jaw_left", "jaw_right", "jaw_open"], "one slider per jaw shape");
+    assert!(sliders.iter().all(|s| (s.1, s.2) == (0.0, 1.0)), "each over the rig's range: {sliders:?}");
+    // A click near the end of the track sets jaw_open at the shown frame to about 0.9.
+    let ops = pick["view"]["ops"].as_array().unwrap();
+    let value = ops[0]["spec"].as_str().and_then(|s| s.strip_prefix("jaw_open=")).and_then(|s| s.split('@').next());
+    let value = value.and_then(|v| v.parse::<f64>().ok());
+    assert!(ops.len() == 1 && value.is_some_and(|v| (0.8..=1.0).contains(&v)), "{ops:?}");
+    let (before, _) = drawn(&dir.path().join("before.png"));
+    let (after, _) = drawn(&dir.path().join("after.png"));
+    let changed =
+        before.iter().zip(&after).filter(|(a, b)| a.iter().zip(b.iter()).any(|(x, y)| x.abs_diff(*y) > 16)).count();
+    assert!(changed > 200, "jaw_open changed only {changed} pixels");
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! The way back from the user's rig: a rig asset (as `build --rig` writes it, or edited) back
 //! to marker mocap through the rig's own shapes at the markers, in the capture's frame with its
-//! head motion; `edit` on the rig's weights by name; propagation refused.
+//! head motion; `edit` and the studio on the rig's weights by name, within each shape's range;
+//! propagation refused.
 
 use std::path::Path;
 
@@ -111,11 +112,50 @@ fn a_rig_asset_reconstructs_the_capture_through_its_shapes() {
 }
 
 #[test]
-fn the_studio_refuses_a_rig_asset_and_says_what_edits_it() {
+fn the_studio_edits_a_rig_by_its_shapes_within_their_ranges_and_saves_what_edit_writes() {
+    use orthoblend::studio::{OpSpec, Open, Session, Settings};
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rigged.glb");
     rigged(&out);
-    let run = orthoblend().arg("studio").arg(&out).assert().code(2);
-    let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
-    assert!(err.contains("rigged.glb") && err.contains("orthoblend edit"), "{err}");
+    let mut s = Session::open(&out, &Open::default()).unwrap();
+    let info = s.info();
+    let rig = orthoblend::gltf::read_model(&out).unwrap().rig.unwrap();
+    assert_eq!((info.unit, info.propagation), ("weight", false));
+    assert_eq!(info.names, rig.names);
+    assert_eq!(info.ranges, rig.bounds, "each slider spans its shape's range");
+    // Every shape in one group; a group's pattern names exactly its shapes.
+    let mut listed: Vec<&str> = info.regions.iter().flat_map(|r| r.blendshapes.iter().map(|b| b.0.as_str())).collect();
+    listed.sort();
+    let mut names: Vec<&str> = rig.names.iter().map(String::as_str).collect();
+    names.sort();
+    assert_eq!(listed, names);
+    for r in &info.regions {
+        let Some(p) = &r.pattern else { continue };
+        let matched: Vec<&str> =
+            rig.names.iter().filter(|n| orthoblend::roundtrip::edit::glob(p, n)).map(String::as_str).collect();
+        assert_eq!(matched, r.blendshapes.iter().map(|b| b.0.as_str()).collect::<Vec<_>>(), "{}", r.name);
+    }
+    let jaw = info.regions.iter().find(|r| r.name == "jaw").unwrap();
+    assert_eq!(jaw.pattern.as_deref(), Some("jaw*"));
+    assert!(!jaw.markers.is_empty(), "the jaw's shapes own the markers they move most");
+    // Nothing propagates through a rig's shapes.
+    let propagate = Settings { propagate: true, ..Default::default() };
+    let err = s.set(propagate).unwrap_err().to_string();
+    assert!(err.contains("propagation applies to orthoblend's own blendshapes"), "{err}");
+    // A drag past the end of the range stops at it.
+    let op = |kind: &str, spec: &str| OpSpec { kind: kind.into(), spec: spec.into() };
+    s.apply(&op("set", "jaw_open=1.5@2..3"), None).unwrap();
+    s.apply(&op("offset", "brow*=0.2@5..6"), None).unwrap();
+    assert!(s.view().report.clamped > 0, "{:?}", s.view().report);
+    let j = info.names.iter().position(|n| n == "jaw_open").unwrap();
+    let (w, n, rate) = (s.weights(), info.names.len(), info.rate);
+    for f in (2.0 * rate) as usize..=(3.0 * rate) as usize {
+        assert_eq!(w[f * n + j], 1.0, "jaw_open at frame {f}");
+    }
+    assert!(w.iter().zip(info.ranges.iter().cycle()).all(|(v, [lo, hi])| (*lo..=*hi).contains(&(*v as f64))));
+    // What the studio saves is what `orthoblend edit` writes given its command.
+    let (studio, cli) = (dir.path().join("studio.glb"), dir.path().join("cli.glb"));
+    s.save(&studio, false).unwrap();
+    orthoblend().arg("edit").arg(&out).arg("-o").arg(&cli).args(s.command()).assert().success();
+    assert_eq!(std::fs::read(&studio).unwrap(), std::fs::read(&cli).unwrap());
 }

@@ -1,7 +1,7 @@
 // The weight curves of the selected region: drawn on a 2D canvas with the captured curves
 // behind, their keys dragged, ranges selected, keys inserted and deleted.
 
-import { $, S, fmt, frameTime, newGesture, status, weightAt } from './state.js?token={{TOKEN}}';
+import { $, S, fmt, frameTime, newGesture, rangeOf, status, unitSign, weightAt } from './state.js?token={{TOKEN}}';
 import { sendOp } from './edits.js?token={{TOKEN}}';
 import { setFrame } from './transport.js?token={{TOKEN}}';
 
@@ -68,9 +68,10 @@ export function drawCurves() {
   if (S.range) { cx.fillStyle = 'rgba(224,160,80,0.15)'; cx.fillRect(tx(S.range[0]), 0, tx(S.range[1]) - tx(S.range[0]), cv.height); }
   cx.strokeStyle = '#3a3f47'; cx.lineWidth = 1;
   cx.fillStyle = '#8b929c'; cx.font = `${11 * dpr}px system-ui`;
-  for (let v = Math.ceil(C.lo); v <= Math.floor(C.hi); v++) {
+  const step = gridStep(C.hi - C.lo);
+  for (let v = Math.ceil(C.lo / step) * step; v <= C.hi + 1e-9; v += step) {
     cx.beginPath(); cx.moveTo(C.pad, ty(v)); cx.lineTo(cv.width, ty(v)); cx.stroke();
-    cx.fillText(`${v}σ`, 4, ty(v) + 4);
+    cx.fillText(`${fmt(v)}${unitSign()}`, 4, ty(v) + 4);
   }
   const key = [S.selected, C.t0, C.t1, cv.width, cv.height, C.lo, C.hi].join('|');
   if (originalLayer.key !== key) {
@@ -114,6 +115,20 @@ function keysVisible() {
 
 export function fitCurves() {
   C.t0 = 0; C.t1 = Math.max(frameTime(S.info.frames - 1), 1e-3);
+}
+
+// Grid lines 1, 2 or 5 times a power of ten apart, four to ten of them over `span`.
+function gridStep(span) {
+  const p = 10 ** Math.floor(Math.log10(span / 4));
+  return [1, 2, 5, 10].map((k) => k * p).find((s) => span / s <= 10);
+}
+
+// The value axis for the selected curves: -3 to 3 sigmas, or a rig's ranges with a margin.
+export function fitValues() {
+  if (S.info.unit === 'sigma') { C.lo = -3; C.hi = 3; return; }
+  const [lo, hi] = rangeOf(curveNames().map((b) => b[1]));
+  const margin = (hi - lo) * 0.05;
+  C.lo = lo - margin; C.hi = hi + margin;
 }
 
 // The key dot under canvas pixel (x, y): { name, time, index }.
@@ -210,7 +225,8 @@ export function setupCurveInput() {
     const names = curveNames();
     if (!names.length) return status('pick a region first', true);
     const r = S.info.regions[S.selected];
-    const pattern = $('whole-region').checked ? `${r.name}_*` : (names[S.active] ?? names[0])[0];
+    const whole = $('whole-region').checked && r.pattern !== null;
+    const pattern = whole ? r.pattern : (names[S.active] ?? names[0])[0];
     const range = S.range ? `${S.range[0]}..${S.range[1]}` : '..';
     sendOp(kind, `${pattern}=${value}@${range}`);
   };

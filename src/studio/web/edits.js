@@ -61,7 +61,8 @@ export async function refresh(view) {
   for (const li of $('regions').children) {
     const locked = view.settings.locked.includes(li.dataset.name);
     li.classList.toggle('locked', locked);
-    li.querySelector('input').checked = locked;
+    const lock = li.querySelector('input');
+    if (lock) lock.checked = locked;
   }
   showCommand();
   const lockedKey = view.settings.locked.join(',');

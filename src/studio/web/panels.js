@@ -1,15 +1,26 @@
-// The regions list (select, lock) and the selected region's sliders.
+// The regions list (select, lock) and the selected region's sliders. A rig's shapes are listed in
+// groups by name, with sliders over each shape's own range and no locks (nothing propagates).
 
 import { change, keyAtFrame, loadKeys, sendOp } from './edits.js?token={{TOKEN}}';
 import { $, S, fmt, frameTime, newGesture, weightAt } from './state.js?token={{TOKEN}}';
-import { buildLegend } from './curves.js?token={{TOKEN}}';
+import { buildLegend, fitValues } from './curves.js?token={{TOKEN}}';
 import { updateColors } from './view.js?token={{TOKEN}}';
 
 export function buildRegions() {
   const ul = $('regions');
+  if (!S.info.propagation) {
+    $('regions-title').textContent = 'Shapes';
+    $('propagation').hidden = true;
+  }
   S.info.regions.forEach((r, i) => {
     const li = document.createElement('li');
     li.dataset.name = r.name;
+    const name = document.createElement('span');
+    name.className = 'name';
+    name.textContent = r.name;
+    li.addEventListener('click', () => select(i));
+    ul.append(li);
+    if (!S.info.propagation) { li.append(name); return; }
     const lock = document.createElement('input');
     lock.type = 'checkbox';
     lock.title = `lock ${r.name}`;
@@ -21,12 +32,7 @@ export function buildRegions() {
       const order = S.info.regions.map((x) => x.name).filter((n) => locked.has(n));
       change('/api/settings', { ...S.view.settings, locked: order });
     });
-    const name = document.createElement('span');
-    name.className = 'name';
-    name.textContent = r.name;
     li.append(lock, name);
-    li.addEventListener('click', () => select(i));
-    ul.append(li);
   });
 }
 
@@ -35,9 +41,11 @@ export async function select(i) {
   S.active = 0;
   S.selKey = null;
   for (const [j, li] of [...$('regions').children].entries()) li.classList.toggle('selected', j === i);
+  $('whole-region').disabled = S.info.regions[i].pattern === null;
   await loadKeys();
   buildSliders();
   buildLegend();
+  fitValues();
   updateColors();
   S.dirty = true;
   S.curvesDirty = true;
@@ -65,7 +73,8 @@ function buildSliders() {
     track.className = 'track';
     const input = document.createElement('input');
     input.type = 'range';
-    input.min = -4; input.max = 4; input.step = 0.01;
+    const [lo, hi] = target === null ? [-4, 4] : S.info.ranges[target];
+    input.min = lo; input.max = hi; input.step = (hi - lo) / 800;
     input.setAttribute('aria-label', name);
     const tick = document.createElement('div');
     tick.className = 'captured';
@@ -101,7 +110,8 @@ export function updateSliders() {
     const input = div.querySelector('input');
     if (!input.dataset.active) input.value = v;
     div.querySelector('.value').textContent = fmt(v);
-    const c = Math.max(-4, Math.min(4, weightAt(S.original, S.frame, target)));
-    div.querySelector('.captured').style.left = `calc(${((c + 4) / 8) * 100}% - 1px)`;
+    const [lo, hi] = S.info.ranges[target];
+    const c = Math.max(lo, Math.min(hi, weightAt(S.original, S.frame, target)));
+    div.querySelector('.captured').style.left = `calc(${((c - lo) / (hi - lo)) * 100}% - 1px)`;
   }
 }

@@ -5,7 +5,7 @@ export const $ = (id) => document.getElementById(id);
 
 export const S = {
   info: null, view: null, mesh: null,
-  weights: null, original: null, // frames x targets, sigmas
+  weights: null, original: null, // frames x targets, in S.info.unit (sigmas, or a rig's weights)
   keys: null, // keys of the selected region's curves
   frame: 0, time: 0, playing: false, speed: 1,
   selected: -1, active: 0, // selected region, active curve within it
@@ -24,6 +24,13 @@ export const fmt = (x) => String(Math.round(x * 1e4) / 1e4);
 export const frameTime = (f) => f / S.info.rate;
 export const width = () => S.info.names.length;
 export const weightAt = (arr, f, c) => arr[f * width() + c];
+/** The unit's sign after a value: σ for sigmas, nothing for a rig's own weights. */
+export const unitSign = () => (S.info.unit === 'sigma' ? 'σ' : '');
+/** The span of the sliders and curves of `targets`: the least and greatest of their ranges. */
+export function rangeOf(targets) {
+  if (!targets.length) return [-4, 4];
+  return [Math.min(...targets.map((t) => S.info.ranges[t][0])), Math.max(...targets.map((t) => S.info.ranges[t][1]))];
+}
 
 function quote(a) {
   return /^[\w@.,=:/+-]+$/.test(a) ? a : `'${a.replace(/'/g, `'\\''`)}'`;
