@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use super::solve::{BoxQp, Held, Outcome, Solver};
+use super::solve::{dot, BoxQp, Held, Outcome, Solver};
 use crate::error::{Error, Result};
 
 /// Frames solved in sequence, each warm-started from the one before; the chunks are solved in
@@ -258,10 +258,9 @@ impl RigBasis {
         if count == 0 {
             return f64::NAN;
         }
-        let quad: f64 =
-            (0..n).map(|i| w[i] * h[i * n..(i + 1) * n].iter().zip(w).map(|(h, w)| h * w).sum::<f64>()).sum();
-        let ridge = self.lambda * w.iter().map(|w| w * w).sum::<f64>();
-        let cross: f64 = w.iter().zip(g).map(|(w, g)| w * g).sum();
+        let quad: f64 = (0..n).map(|i| w[i] * dot(&h[i * n..(i + 1) * n], w)).sum();
+        let ridge = self.lambda * dot(w, w);
+        let cross = dot(w, g);
         let dd: f64 = valid
             .iter()
             .enumerate()

@@ -90,6 +90,8 @@ pub struct Solver {
     /// `H^-1`, once a solve on this `H` has needed it.
     inverse: Option<Vec<f64>>,
     held_at: Vec<usize>,
+    /// The held weights' values, in the order of `held_at`.
+    held_w: Vec<f64>,
     t: Vec<f64>,
     x: Vec<f64>,
 }
@@ -147,7 +149,7 @@ impl Solver {
             self.grad.clear();
             self.grad.extend((0..n).map(|i| match held[i] {
                 Held::Free => 0.0,
-                _ => qp.h[i * n..(i + 1) * n].iter().zip(w.iter()).map(|(h, w)| h * w).sum::<f64>() - qp.g[i],
+                _ => dot(&qp.h[i * n..(i + 1) * n], w) - qp.g[i],
             }));
             let slack = |i: usize| 1e-12 * (1.0 + qp.lo[i].abs().max(qp.hi[i].abs()));
             let wrong = |i: usize| match held[i] {
@@ -201,10 +203,11 @@ impl Solver {
         self.free.extend((0..n).filter(|&i| held[i] == Held::Free));
         self.held_at.clear();
         self.held_at.extend((0..n).filter(|&i| held[i] != Held::Free));
+        self.held_w.clear();
+        self.held_w.extend(self.held_at.iter().map(|&j| w[j]));
         self.z.clear();
         for &i in &self.free {
-            let row = &qp.h[i * n..(i + 1) * n];
-            let fixed: f64 = self.held_at.iter().map(|&j| row[j] * w[j]).sum();
+            let fixed = gather_dot(&qp.h[i * n..(i + 1) * n], &self.held_at, &self.held_w);
             self.z.push(qp.g[i] - fixed);
         }
         if self.free.is_empty() {
@@ -243,9 +246,7 @@ impl Solver {
         debug_assert_eq!(held_at.len() + self.free.len(), n);
         // t = P_AF r_F, then s = P_AA^-1 t.
         self.t.clear();
-        self.t.extend(
-            held_at.iter().map(|&a| self.free.iter().zip(&self.z).map(|(&f, r)| p[a * n + f] * r).sum::<f64>()),
-        );
+        self.t.extend(held_at.iter().map(|&a| gather_dot(&p[a * n..(a + 1) * n], &self.free, &self.z)));
         if !held_at.is_empty() {
             if self.factored.as_ref().is_none_or(|(f, own)| *own || *f != self.free) {
                 self.sub.clear();
@@ -264,12 +265,41 @@ impl Solver {
         // x_F = P_FF r_F - P_FA s.
         self.x.clear();
         self.x.extend(self.free.iter().map(|&i| {
-            let direct: f64 = self.free.iter().zip(&self.z).map(|(&f, r)| p[i * n + f] * r).sum();
-            direct - held_at.iter().zip(&self.t).map(|(&a, s)| p[i * n + a] * s).sum::<f64>()
+            let row = &p[i * n..(i + 1) * n];
+            gather_dot(row, &self.free, &self.z) - gather_dot(row, held_at, &self.t)
         }));
         std::mem::swap(&mut self.z, &mut self.x);
         self.z.iter().all(|v| v.is_finite()).then_some(())
     }
+}
+
+/// `sum_k a[k] b[k]` in four running sums. One running sum makes every addition wait for the
+/// one before: at the rig's sizes that wait, not the arithmetic, was most of a frame's time.
+pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (a[..n].chunks_exact(4), b[..n].chunks_exact(4));
+    let tail: f64 = a.remainder().iter().zip(b.remainder()).map(|(x, y)| x * y).sum();
+    let mut s = [0.0f64; 4];
+    for (x, y) in a.zip(b) {
+        for k in 0..4 {
+            s[k] += x[k] * y[k];
+        }
+    }
+    (s[0] + s[1]) + (s[2] + s[3]) + tail
+}
+
+/// `sum_k row[at[k]] v[k]` in four running sums, as [`dot`].
+pub(super) fn gather_dot(row: &[f64], at: &[usize], v: &[f64]) -> f64 {
+    let n = at.len().min(v.len());
+    let (at, v) = (at[..n].chunks_exact(4), v[..n].chunks_exact(4));
+    let tail: f64 = at.remainder().iter().zip(v.remainder()).map(|(&i, y)| row[i] * y).sum();
+    let mut s = [0.0f64; 4];
+    for (i, y) in at.zip(v) {
+        for k in 0..4 {
+            s[k] += row[i[k]] * y[k];
+        }
+    }
+    (s[0] + s[1]) + (s[2] + s[3]) + tail
 }
 
 /// Puts every weight within its bounds (the last iterate's rounding, or an unfinished solve).
