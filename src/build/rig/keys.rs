@@ -90,7 +90,7 @@ pub(super) fn reduce(
     let report = KeyReport {
         keys: curve.keys(),
         frames,
-        limited_by: shapes.names.iter().cloned().zip(limited).filter(|(_, k)| *k > 0).collect(),
+        limited_by: shapes.names.iter().cloned().zip(limited).collect(),
         worst_marker_mm,
     };
     Ok((Some(curve), Some(report)))
@@ -123,7 +123,8 @@ mod tests {
         let (curve, report) = (curve.unwrap(), report.unwrap());
         assert!(report.worst_marker_mm <= 0.05 + 1e-9, "{report:?}");
         assert!(report.keys < 300, "{report:?}");
-        assert_eq!(report.limited_by.iter().map(|l| l.0.as_str()).collect::<Vec<_>>(), ["big"]);
+        let limited: Vec<(&str, bool)> = report.limited_by.iter().map(|(s, k)| (s.as_str(), *k > 0)).collect();
+        assert_eq!(limited, [("big", true), ("small", false)], "{report:?}");
         let mut w = [0.0; 2];
         for i in 0..6000 {
             curve.eval(i as f64 / 1200.0, &mut w);

@@ -127,7 +127,8 @@ function gridStep(span) {
 export function fitValues() {
   if (S.info.unit === 'sigma') { C.lo = -3; C.hi = 3; return; }
   const [lo, hi] = rangeOf(curveNames().map((b) => b[1]));
-  const margin = (hi - lo) * 0.05;
+  // A shape whose range is one value (held there by the layout) still gets an axis.
+  const margin = hi > lo ? (hi - lo) * 0.05 : 0.5;
   C.lo = lo - margin; C.hi = hi + margin;
 }
 

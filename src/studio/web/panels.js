@@ -74,7 +74,7 @@ function buildSliders() {
     const input = document.createElement('input');
     input.type = 'range';
     const [lo, hi] = target === null ? [-4, 4] : S.info.ranges[target];
-    input.min = lo; input.max = hi; input.step = (hi - lo) / 800;
+    input.min = lo; input.max = hi; input.step = hi > lo ? (hi - lo) / 800 : 'any';
     input.setAttribute('aria-label', name);
     const tick = document.createElement('div');
     tick.className = 'captured';
@@ -112,6 +112,7 @@ export function updateSliders() {
     div.querySelector('.value').textContent = fmt(v);
     const [lo, hi] = S.info.ranges[target];
     const c = Math.max(lo, Math.min(hi, weightAt(S.original, S.frame, target)));
-    div.querySelector('.captured').style.left = `calc(${((c - lo) / (hi - lo)) * 100}% - 1px)`;
+    const at = hi > lo ? (c - lo) / (hi - lo) : 0.5;
+    div.querySelector('.captured').style.left = `calc(${at * 100}% - 1px)`;
   }
 }
