@@ -301,6 +301,9 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
     let clamped = clamp_to_ranges(&mut t, imported);
     let mut propagated_keys = None;
     if let Some(opts) = propagate {
+        if imported.model.rig.is_some() {
+            return Err(super::no_propagation_on_rig(&imported.source.path, "edit without --propagate"));
+        }
         let m = &imported.model.model;
         let constrained = m.constrained_regions(&opts.constrain)?;
         // Per key, the asset's original weights and the edited ones, in model order.

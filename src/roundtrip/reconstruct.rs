@@ -125,11 +125,7 @@ pub fn reconstruct_propagated(
     opts: &PropagateOptions,
 ) -> Result<(Take, Weights, ReconstructReport)> {
     if imported.model.rig.is_some() {
-        return Err(Error::Invalid(format!(
-            "{}: propagation applies to orthoblend's own blendshapes; a rig's shapes have no hierarchy to propagate \
-             through (reconstruct without --propagate)",
-            imported.source.path.display()
-        )));
+        return Err(super::no_propagation_on_rig(&imported.source.path, "reconstruct without --propagate"));
     }
     let rate = checked_rate(imported, rate)?;
     let frames = frame_count(imported, rate)?;

@@ -299,11 +299,8 @@ impl Session {
     /// Changes the propagation settings.
     pub fn set(&mut self, settings: Settings) -> Result<()> {
         if self.imported.model.rig.is_some() && (settings.propagate || !settings.locked.is_empty()) {
-            return Err(Error::Invalid(
-                "propagation applies to orthoblend's own blendshapes; a rig's shapes have no hierarchy to propagate \
-                 through"
-                    .into(),
-            ));
+            let path = &self.imported.source.path;
+            return Err(crate::roundtrip::no_propagation_on_rig(path, "the studio edits a rig's shapes without it"));
         }
         let m = &self.imported.model.model;
         for r in &settings.locked {

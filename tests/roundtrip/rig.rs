@@ -109,6 +109,11 @@ fn a_rig_asset_reconstructs_the_capture_through_its_shapes() {
         .code(2);
     let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
     assert!(err.contains("propagation applies to orthoblend's own blendshapes"), "{err}");
+    let p = dir.path().join("p.glb");
+    let mut edit = orthoblend();
+    edit.arg("edit").arg(&out).arg("-o").arg(&p).args(["--set", "jaw_open=0.6@2..3", "--propagate"]);
+    let err = String::from_utf8_lossy(&edit.assert().code(2).get_output().stderr).to_string();
+    assert!(err.contains("propagation applies to orthoblend's own blendshapes") && !p.exists(), "{err}");
 }
 
 #[test]

@@ -55,14 +55,13 @@ impl AtMarkers<'_> {
 type Measure<'a> = Box<dyn Fn(usize, &[f64]) -> (f64, usize) + 'a>;
 
 /// Reduces `weights` (`frames x shapes`, at `rate`) to keys within `tolerance` and the shapes'
-/// ranges, and measures the worst marker error of the reduction over every frame (both `Some`,
-/// as the build's report and clip take them).
+/// ranges, and measures the worst marker error of the reduction over every frame.
 pub(super) fn reduce(
     shapes: &AtMarkers,
     weights: &[f64],
     rate: f64,
     tolerance: RigTolerance,
-) -> Result<(Option<CatmullRom>, Option<KeyReport>)> {
+) -> Result<(CatmullRom, KeyReport)> {
     let n = shapes.names.len();
     let frames = weights.len() / n.max(1);
     if frames < 2 {
@@ -93,7 +92,7 @@ pub(super) fn reduce(
         limited_by: shapes.names.iter().cloned().zip(limited).collect(),
         worst_marker_mm,
     };
-    Ok((Some(curve), Some(report)))
+    Ok((curve, report))
 }
 
 #[cfg(test)]
@@ -120,7 +119,6 @@ mod tests {
             })
             .collect();
         let (curve, report) = reduce(&shapes, &weights, 120.0, RigTolerance::Millimetres(0.05)).unwrap();
-        let (curve, report) = (curve.unwrap(), report.unwrap());
         assert!(report.worst_marker_mm <= 0.05 + 1e-9, "{report:?}");
         assert!(report.keys < 300, "{report:?}");
         let limited: Vec<(&str, bool)> = report.limited_by.iter().map(|(s, k)| (s.as_str(), *k > 0)).collect();
@@ -130,7 +128,7 @@ mod tests {
             curve.eval(i as f64 / 1200.0, &mut w);
             assert!(w.iter().all(|x| (0.0..=1.0).contains(x)), "{w:?} at {}", i as f64 / 1200.0);
         }
-        let by_weight = reduce(&shapes, &weights, 120.0, RigTolerance::Weight(0.005)).unwrap().1.unwrap();
+        let by_weight = reduce(&shapes, &weights, 120.0, RigTolerance::Weight(0.005)).unwrap().1;
         assert!(by_weight.worst_marker_mm <= 0.05 + 1e-9, "0.005 of 10 mm is 0.05 mm: {by_weight:?}");
     }
 }

@@ -175,10 +175,8 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     };
     let weights = shapes.full_weights(&solved.weights, &held, take.frames);
     let solve_seconds = started.elapsed().as_secs_f64();
-    let (curve, keys) = match opts.keys {
-        Some(tolerance) => keys::reduce(&shapes.at_markers(), &weights, take.rate, tolerance)?,
-        None => (None, None),
-    };
+    let reduced = opts.keys.map(|t| keys::reduce(&shapes.at_markers(), &weights, take.rate, t)).transpose()?;
+    let (curve, keys) = reduced.unzip();
     report_held.sort_by(|a, b| a.name.cmp(&b.name));
     let head = (!opts.remove_head_motion).then(|| animation::head_track(&motion, &s, 1.0, take.frames));
     let rig_model = RigModel {
