@@ -53,17 +53,12 @@ fn dependent() -> Error {
     Error::Invalid("the rig's shapes at the markers are not independent".into())
 }
 
-impl Solved {
-    /// Nothing solved yet, with room for `frames` frames of `shapes` weights.
-    fn with_capacity(frames: usize, shapes: usize) -> Solved {
-        Solved {
-            weights: Vec::with_capacity(frames * shapes),
-            residual: Vec::with_capacity(frames),
-            unconverged: 0,
-            iterations: 0,
-            exclusive_frames: 0,
-        }
-    }
+/// How hard a run of frames was, for [`Solved`].
+#[derive(Debug, Clone, Copy, Default)]
+struct Effort {
+    unconverged: usize,
+    iterations: usize,
+    exclusive_frames: usize,
 }
 
 impl RigBasis {
@@ -74,7 +69,8 @@ impl RigBasis {
 
     fn check(&self) -> Result<()> {
         let n = self.shapes();
-        let ok = self.b.len() == self.markers * 3 * n
+        let ok = n > 0
+            && self.b.len() == self.markers * 3 * n
             && self.lo.len() == n
             && self.hi.len() == n
             && self.lo.iter().zip(&self.hi).all(|(l, h)| l.is_finite() && h.is_finite() && l <= h)
@@ -84,7 +80,7 @@ impl RigBasis {
             && self.exclusive.iter().all(|&(a, b)| a < n && b < n && a != b);
         if !ok {
             return Err(Error::Invalid(format!(
-                "a rig basis of {n} shapes and {} markers needs {} finite displacements, bounds with lo <= hi, \
+                "a rig basis of {n} shapes and {} markers needs a shape, {} finite displacements, bounds with lo <= hi, \
                  a positive ridge and exclusive pairs of two of its shapes",
                 self.markers,
                 self.markers * 3 * n
@@ -123,35 +119,42 @@ impl RigBasis {
             )));
         }
         let full = self.normal_matrix();
-        let chunks: Vec<Result<Solved>> = (0..frames.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let range = c * CHUNK..((c + 1) * CHUNK).min(frames);
+        // Each chunk writes its frames in place: no chunk's weights are copied again.
+        let (mut weights, mut residual) = (vec![0.0; frames * n], vec![0.0; frames]);
+        let efforts: Vec<Result<Effort>> = weights
+            .par_chunks_mut(CHUNK * n.max(1))
+            .zip(residual.par_chunks_mut(CHUNK))
+            .enumerate()
+            .map(|(c, (weights, residual))| {
+                let range = c * CHUNK..c * CHUNK + residual.len();
                 self.solve_chunk(
                     &full,
-                    &d[range.start * m * 3..range.end * m * 3],
-                    &valid[range.start * m..range.end * m],
+                    (&d[range.start * m * 3..range.end * m * 3], &valid[range.start * m..range.end * m]),
+                    (weights, residual),
                 )
             })
             .collect();
-        let mut out = Solved::with_capacity(frames, n);
-        for c in chunks {
-            let c = c?;
-            out.weights.extend(c.weights);
-            out.residual.extend(c.residual);
-            out.unconverged += c.unconverged;
-            out.iterations += c.iterations;
-            out.exclusive_frames += c.exclusive_frames;
+        let mut out = Solved { weights, residual, unconverged: 0, iterations: 0, exclusive_frames: 0 };
+        for effort in efforts {
+            let effort = effort?;
+            out.unconverged += effort.unconverged;
+            out.iterations += effort.iterations;
+            out.exclusive_frames += effort.exclusive_frames;
         }
         Ok(out)
     }
 
     /// A run of frames in order, each from the previous one's weights (the first from all
     /// shapes at their lower bounds).
-    fn solve_chunk(&self, full: &[f64], d: &[f32], valid: &[bool]) -> Result<Solved> {
+    fn solve_chunk(
+        &self,
+        full: &[f64],
+        (d, valid): (&[f32], &[bool]),
+        (weights, residual): (&mut [f64], &mut [f64]),
+    ) -> Result<Effort> {
         let (m, n) = (self.markers, self.shapes());
-        let frames = valid.len() / m.max(1);
-        let mut out = Solved::with_capacity(frames, n);
+        let frames = residual.len();
+        let mut out = Effort::default();
         let (mut w, mut held) = (self.lo.clone(), vec![Held::Low; n]);
         let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
         let mut solver = Solver::default();
@@ -174,13 +177,7 @@ impl RigBasis {
                 markers_of_h = Some(vf);
                 solver.new_h(&h);
             }
-            g.iter_mut().for_each(|x| *x = 0.0);
-            for (k, _) in vf.iter().enumerate().filter(|(_, &ok)| ok) {
-                for (a, row) in self.b[k * 3 * n..(k + 1) * 3 * n].chunks_exact(n).enumerate() {
-                    let target = df[k * 3 + a] as f64;
-                    g.iter_mut().zip(row).for_each(|(g, b)| *g += b * target);
-                }
-            }
+            self.normal_rhs(df, vf, &mut g);
             let qp = BoxQp { h: &h, g: &g, lo: &self.lo, hi: &self.hi };
             let mut outcome = solver.solve_same_h(&qp, &mut w, &mut held).ok_or_else(dependent)?;
             if self.clash(&w, &self.lo).is_some() {
@@ -189,10 +186,26 @@ impl RigBasis {
             }
             out.unconverged += usize::from(!outcome.converged);
             out.iterations += outcome.iterations;
-            out.weights.extend_from_slice(&w);
-            out.residual.push(self.residual(&h, &g, df, vf, &w));
+            weights[f * n..(f + 1) * n].copy_from_slice(&w);
+            residual[f] = self.residual(&h, &g, df, vf, &w);
         }
         Ok(out)
+    }
+
+    /// `g = B^T d` over the markers the frame has: a marker's three rows at once, so that `g`
+    /// is read and written once a marker rather than once a row.
+    fn normal_rhs(&self, d: &[f32], valid: &[bool], g: &mut [f64]) {
+        let n = self.shapes();
+        g.iter_mut().for_each(|x| *x = 0.0);
+        for (k, _) in valid.iter().enumerate().filter(|(_, &ok)| ok) {
+            let rows = &self.b[k * 3 * n..(k + 1) * 3 * n];
+            let (x, rest) = rows.split_at(n);
+            let (y, z) = rest.split_at(n);
+            let [dx, dy, dz] = [0, 1, 2].map(|a| f64::from(d[k * 3 + a]));
+            for (i, g) in g.iter_mut().enumerate() {
+                *g += x[i] * dx + y[i] * dy + z[i] * dz;
+            }
+        }
     }
 
     /// The first exclusive pair that `w` has active together.

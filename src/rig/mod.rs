@@ -6,6 +6,7 @@
 //! runs it over a take: the rig's shapes at the bound markers ([`RigBasis`]), the missing
 //! markers' rows dropped frame by frame, each frame warm-started from the one before.
 
+mod factor;
 pub mod frames;
 pub mod solve;
 

@@ -12,9 +12,11 @@
 //! few subsystem solves even when noise moves many weights on and off their bounds, where a
 //! method that frees one weight per step (Stark and Parker's bounded-variable least squares)
 //! needed twenty. When fewer weights are held than free, the free subsystem is solved through
-//! the held weights' block of `H^-1`, the smaller factorisation.
+//! the held weights' block of `H^-1`, the smaller factorisation, whose solution is also the held
+//! weights' multipliers. Either factor is kept from step to step and from frame to frame and
+//! brought to the next subsystem by adding and removing rows (`factor`).
 
-use crate::model::linalg;
+use super::factor::Principal;
 
 /// Where a weight is at the end of a solve.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -71,29 +73,30 @@ pub struct Outcome {
     pub converged: bool,
 }
 
-/// Reusable scratch for solves of one size. It keeps the last Cholesky factor it made (of the
-/// free block of `H`, or of the held block of `H^-1`) with the `H` it came from: a later step or
-/// solve on the same `H` with the same free weights reuses it, as a frame of a smooth
-/// performance mostly does.
+/// Reusable scratch for solves of one size. It keeps the Cholesky factor of its last subsystem
+/// (of the free weights' block of `H`, or of the held weights' block of `H^-1`) and brings it to
+/// the next one by rank-one updates: from step to step, and from frame to frame of a smooth
+/// performance, only a few weights change side.
 #[derive(Debug, Clone, Default)]
 pub struct Solver {
     free: Vec<usize>,
-    sub: Vec<f64>,
-    z: Vec<f64>,
+    held_at: Vec<usize>,
+    /// The subsystem's right-hand side, then its solution, in the factor's order.
+    rhs: Vec<f64>,
+    /// Per weight, the objective's gradient (kept for the held weights only).
     grad: Vec<f64>,
-    /// The free weights whose solve `factor` serves, and whether it is the factor of their own
-    /// block of `H` (false: of the held weights' block of `H^-1`).
-    factored: Option<(Vec<usize>, bool)>,
-    factor: Vec<f64>,
+    wrong: Vec<bool>,
+    factor: Principal,
+    /// Whether `factor` is of a block of `H` (true) or of `H^-1` (false).
+    factor_of_h: Option<bool>,
     /// The `H` of `factor` and `inverse`.
     factored_h: Vec<f64>,
     /// `H^-1`, once a solve on this `H` has needed it.
     inverse: Option<Vec<f64>>,
-    held_at: Vec<usize>,
-    /// The held weights' values, in the order of `held_at`.
-    held_w: Vec<f64>,
-    t: Vec<f64>,
-    x: Vec<f64>,
+    /// `H^-1 g`, the unbounded minimum, once this solve has needed it.
+    unbounded: Option<Vec<f64>>,
+    /// The weights at a step, from the unbounded minimum.
+    step: Vec<f64>,
 }
 
 impl Solver {
@@ -109,7 +112,8 @@ impl Solver {
 
     /// Tells the solver that the next solves are on `h`: what it kept of another `H` goes.
     pub fn new_h(&mut self, h: &[f64]) {
-        (self.factored, self.inverse) = (None, None);
+        (self.factor_of_h, self.inverse) = (None, None);
+        self.factor.clear();
         self.factored_h.clear();
         self.factored_h.extend_from_slice(h);
     }
@@ -131,6 +135,8 @@ impl Solver {
                 (w[i], held[i]) = (qp.lo[i], Held::Low);
             }
         }
+        self.unbounded = None;
+        self.grad.resize(n, 0.0);
         // Multipliers below this are rounding, not a reason to free a weight.
         let scale = qp.g.iter().fold(1.0f64, |m, g| m.max(g.abs()));
         let tolerance = 1e-11 * scale;
@@ -140,25 +146,16 @@ impl Solver {
         // otherwise only the last of them (Murty's rule, which cannot cycle).
         let (mut fewest, mut tries) = (usize::MAX, 0);
         for iteration in 1..=limit {
-            self.free_minimum(qp, w, held)?;
-            for (&i, &z) in self.free.iter().zip(&self.z) {
-                w[i] = z;
-            }
-            // Only a held weight's gradient decides anything (a free one's is zero at its
-            // subsystem's minimum).
-            self.grad.clear();
-            self.grad.extend((0..n).map(|i| match held[i] {
-                Held::Free => 0.0,
-                _ => dot(&qp.h[i * n..(i + 1) * n], w) - qp.g[i],
-            }));
+            self.subsystem(qp, w, held)?;
             let slack = |i: usize| 1e-12 * (1.0 + qp.lo[i].abs().max(qp.hi[i].abs()));
-            let wrong = |i: usize| match held[i] {
+            self.wrong.clear();
+            self.wrong.extend((0..n).map(|i| match held[i] {
                 _ if qp.lo[i] == qp.hi[i] => false,
                 Held::Free => w[i] < qp.lo[i] - slack(i) || w[i] > qp.hi[i] + slack(i),
                 Held::Low => self.grad[i] < -tolerance,
                 Held::High => self.grad[i] > tolerance,
-            };
-            let count = (0..n).filter(|&i| wrong(i)).count();
+            }));
+            let count = self.wrong.iter().filter(|&&x| x).count();
             if count == 0 {
                 clamp(qp, w);
                 return Some(Outcome { iterations: iteration, converged: true });
@@ -172,12 +169,8 @@ impl Solver {
             } else {
                 false
             };
-            let change: Vec<usize> = if every {
-                (0..n).filter(|&i| wrong(i)).collect()
-            } else {
-                (0..n).rfind(|&i| wrong(i)).into_iter().collect()
-            };
-            for i in change {
+            let last = self.wrong.iter().rposition(|&x| x);
+            for i in (0..n).filter(|&i| self.wrong[i] && (every || Some(i) == last)) {
                 held[i] = match held[i] {
                     Held::Free if w[i] < qp.lo[i] => Held::Low,
                     Held::Free => Held::High,
@@ -195,81 +188,76 @@ impl Solver {
         Some(Outcome { iterations: limit, converged: false })
     }
 
-    /// The minimum of the free weights with the held ones fixed, into `self.z` (by position in
-    /// `self.free`).
-    fn free_minimum(&mut self, qp: &BoxQp, w: &[f64], held: &[Held]) -> Option<()> {
+    /// The minimum over the free weights with the held ones fixed, into `w`, and the gradient
+    /// at the held ones, into `self.grad`. Through the factor of the smaller block: the free
+    /// weights' block of `H`, or the held weights' block of `H^-1`.
+    fn subsystem(&mut self, qp: &BoxQp, w: &mut [f64], held: &[Held]) -> Option<()> {
         let n = qp.len();
         self.free.clear();
         self.free.extend((0..n).filter(|&i| held[i] == Held::Free));
         self.held_at.clear();
         self.held_at.extend((0..n).filter(|&i| held[i] != Held::Free));
-        self.held_w.clear();
-        self.held_w.extend(self.held_at.iter().map(|&j| w[j]));
-        self.z.clear();
-        for &i in &self.free {
-            let fixed = gather_dot(&qp.h[i * n..(i + 1) * n], &self.held_at, &self.held_w);
-            self.z.push(qp.g[i] - fixed);
+        if self.held_at.len() < self.free.len() {
+            return self.through_multipliers(qp, w);
         }
-        if self.free.is_empty() {
-            return Some(());
-        }
-        if n - self.free.len() < self.free.len() {
-            return self.through_inverse(qp);
-        }
-        if self.factored.as_ref().is_none_or(|(f, own)| !own || *f != self.free) {
-            self.sub.clear();
-            for &i in &self.free {
-                self.sub.extend(self.free.iter().map(|&j| qp.h[i * n + j]));
+        if !self.free.is_empty() {
+            if self.factor_of_h != Some(true) {
+                self.factor.clear();
+                self.factor_of_h = Some(true);
             }
-            if !linalg::cholesky(&mut self.sub, self.free.len()) {
-                self.factored = None;
+            if !self.factor.fit(qp.h, n, &self.free) {
                 return None;
             }
-            std::mem::swap(&mut self.sub, &mut self.factor);
-            self.factored = Some((self.free.clone(), true));
+            self.rhs.clear();
+            for &i in self.factor.order() {
+                self.rhs.push(qp.g[i] - gather_dot(&qp.h[i * n..(i + 1) * n], w, &self.held_at));
+            }
+            self.factor.solve(&mut self.rhs);
+            for (&i, &x) in self.factor.order().iter().zip(&self.rhs) {
+                w[i] = x;
+            }
         }
-        linalg::solve_factored(&self.factor, &mut self.z);
-        self.z.iter().all(|v| v.is_finite()).then_some(())
+        for &a in &self.held_at {
+            self.grad[a] = dot(&qp.h[a * n..(a + 1) * n], w) - qp.g[a];
+        }
+        w.iter().all(|v| v.is_finite()).then_some(())
     }
 
-    /// The free minimum when fewer weights are held than free: with `P = H^-1`,
-    /// `H_FF^-1 = P_FF - P_FA P_AA^-1 P_AF`, so one factor of the held block `P_AA` (and one
-    /// inverse per `H`) stands in for a factor of the larger free block.
-    fn through_inverse(&mut self, qp: &BoxQp) -> Option<()> {
+    /// The free minimum when fewer weights are held than free, from the unbounded minimum
+    /// `u = H^-1 g`: holding `w_A = c` costs the multipliers `mu = (H^-1)_AA^-1 (c - u_A)`,
+    /// which are the held weights' gradient, and moves the rest to `u + (H^-1)_{.A} mu`.
+    fn through_multipliers(&mut self, qp: &BoxQp, w: &mut [f64]) -> Option<()> {
         let n = qp.len();
         if self.inverse.is_none() {
-            self.inverse = Some(linalg::inverse_spd(qp.h, n)?);
+            // The factor is the held block's from here on.
+            (self.factor_of_h, self.inverse) = (Some(false), Some(self.factor.inverse(qp.h, n)?));
         }
         let p = self.inverse.as_deref()?;
-        // `held_at` is the held weights, as `free_minimum` listed them.
-        let held_at = &self.held_at;
-        debug_assert_eq!(held_at.len() + self.free.len(), n);
-        // t = P_AF r_F, then s = P_AA^-1 t.
-        self.t.clear();
-        self.t.extend(held_at.iter().map(|&a| gather_dot(&p[a * n..(a + 1) * n], &self.free, &self.z)));
-        if !held_at.is_empty() {
-            if self.factored.as_ref().is_none_or(|(f, own)| *own || *f != self.free) {
-                self.sub.clear();
-                for &a in held_at.iter() {
-                    self.sub.extend(held_at.iter().map(|&b| p[a * n + b]));
-                }
-                if !linalg::cholesky(&mut self.sub, held_at.len()) {
-                    self.factored = None;
-                    return None;
-                }
-                std::mem::swap(&mut self.sub, &mut self.factor);
-                self.factored = Some((self.free.clone(), false));
+        let u = self.unbounded.get_or_insert_with(|| (0..n).map(|i| dot(&p[i * n..(i + 1) * n], qp.g)).collect());
+        self.step.clear();
+        self.step.extend_from_slice(u);
+        if !self.held_at.is_empty() {
+            if self.factor_of_h != Some(false) {
+                self.factor.clear();
+                self.factor_of_h = Some(false);
             }
-            linalg::solve_factored(&self.factor, &mut self.t);
+            if !self.factor.fit(p, n, &self.held_at) {
+                return None;
+            }
+            self.rhs.clear();
+            self.rhs.extend(self.factor.order().iter().map(|&a| w[a] - u[a]));
+            self.factor.solve(&mut self.rhs);
+            for (&a, &mu) in self.factor.order().iter().zip(&self.rhs) {
+                self.grad[a] = mu;
+                for (s, p) in self.step.iter_mut().zip(&p[a * n..(a + 1) * n]) {
+                    *s += mu * p;
+                }
+            }
         }
-        // x_F = P_FF r_F - P_FA s.
-        self.x.clear();
-        self.x.extend(self.free.iter().map(|&i| {
-            let row = &p[i * n..(i + 1) * n];
-            gather_dot(row, &self.free, &self.z) - gather_dot(row, held_at, &self.t)
-        }));
-        std::mem::swap(&mut self.z, &mut self.x);
-        self.z.iter().all(|v| v.is_finite()).then_some(())
+        for &i in &self.free {
+            w[i] = self.step[i];
+        }
+        self.step.iter().all(|v| v.is_finite()).then_some(())
     }
 }
 
@@ -288,15 +276,14 @@ pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     (s[0] + s[1]) + (s[2] + s[3]) + tail
 }
 
-/// `sum_k row[at[k]] v[k]` in four running sums, as [`dot`].
-pub(super) fn gather_dot(row: &[f64], at: &[usize], v: &[f64]) -> f64 {
-    let n = at.len().min(v.len());
-    let (at, v) = (at[..n].chunks_exact(4), v[..n].chunks_exact(4));
-    let tail: f64 = at.remainder().iter().zip(v.remainder()).map(|(&i, y)| row[i] * y).sum();
+/// `sum_k a[at[k]] b[at[k]]` in four running sums, as [`dot`].
+fn gather_dot(a: &[f64], b: &[f64], at: &[usize]) -> f64 {
+    let at = at.chunks_exact(4);
+    let tail: f64 = at.remainder().iter().map(|&i| a[i] * b[i]).sum();
     let mut s = [0.0f64; 4];
-    for (i, y) in at.zip(v) {
+    for i in at {
         for k in 0..4 {
-            s[k] += row[i[k]] * y[k];
+            s[k] += a[i[k]] * b[i[k]];
         }
     }
     (s[0] + s[1]) + (s[2] + s[3]) + tail
@@ -344,11 +331,10 @@ mod tests {
                 })
                 .collect();
             let mut s = Solver::default();
-            if s.free_minimum(qp, &w, &held).is_none() {
+            s.new_h(qp.h);
+            s.grad.resize(n, 0.0);
+            if s.subsystem(qp, &mut w, &held).is_none() {
                 continue;
-            }
-            for (&i, &z) in s.free.iter().zip(&s.z) {
-                w[i] = z;
             }
             if (0..n).all(|i| w[i] >= qp.lo[i] - 1e-12 && w[i] <= qp.hi[i] + 1e-12) {
                 let f = qp.objective(&w);

@@ -1,0 +1,292 @@
+//! The Cholesky factor of a principal submatrix of a symmetric positive definite matrix, kept
+//! while the submatrix's indices change one at a time: an index joins by one triangular solve
+//! (a new row), and leaves by a sweep of plane rotations over the rows after it, instead of a new
+//! factorisation each time, as a bounded solve's held or free weights change from step to step.
+
+use super::solve::dot;
+
+/// Updates after which the factor is made anew, so that the rotations' rounding cannot grow.
+const REFRESH: usize = 256;
+
+/// `L` with `L L^T = M[order, order]` for the `n x n` matrix `M` it was fitted to. `L` is
+/// lower triangular, row-major with a row stride of `n`, so a new row needs no copying.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Principal {
+    /// The indices of `M` in the factor's order.
+    order: Vec<usize>,
+    l: Vec<f64>,
+    /// `1 / L[t, t]` per position: the solves multiply where they would divide, which keeps a
+    /// division's latency out of their chains of dependent steps.
+    recip: Vec<f64>,
+    /// A column of `L` while the factor is made anew (scratch).
+    column: Vec<f64>,
+    n: usize,
+    /// Updates since the factor was last made from nothing.
+    updates: usize,
+    /// Per index of `M`, whether the wanted set holds it (scratch).
+    wanted: Vec<bool>,
+    /// Per index of `M`, whether `order` holds it (scratch).
+    present: Vec<bool>,
+}
+
+impl Principal {
+    /// Forgets the factor: the next [`Principal::fit`] makes one from nothing.
+    pub(super) fn clear(&mut self) {
+        self.order.clear();
+        self.updates = REFRESH;
+    }
+
+    /// The indices in the factor's order, as [`Principal::solve`] takes and gives vectors.
+    pub(super) fn order(&self) -> &[usize] {
+        &self.order
+    }
+
+    /// Brings the factor to `M[want, want]` (`m` is `n x n` row-major, the matrix of every
+    /// earlier fit since [`Principal::clear`]): by updates when few indices change, anew when
+    /// many do. False when the submatrix is not positive definite.
+    pub(super) fn fit(&mut self, m: &[f64], n: usize, want: &[usize]) -> bool {
+        if self.n != n {
+            (self.n, self.order) = (n, Vec::new());
+            (self.l, self.recip, self.column) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; n]);
+            self.updates = REFRESH;
+        }
+        self.wanted.clear();
+        self.wanted.resize(n, false);
+        want.iter().for_each(|&i| self.wanted[i] = true);
+        self.present.clear();
+        self.present.resize(n, false);
+        self.order.iter().for_each(|&i| self.present[i] = true);
+        let leave = self.order.iter().filter(|&&i| !self.wanted[i]).count();
+        let join = want.iter().filter(|&&i| !self.present[i]).count();
+        if leave + join == 0 {
+            return true;
+        }
+        // A change of more than a third of the indices costs about as much as a new factor.
+        if self.updates + leave + join > REFRESH || 3 * (leave + join) > want.len() + 2 {
+            return self.anew(m, want);
+        }
+        self.updates += leave + join;
+        for t in (0..self.order.len()).rev() {
+            if !self.wanted[self.order[t]] {
+                self.remove(t);
+            }
+        }
+        for &i in want {
+            if !self.present[i] && !self.append(m, i) {
+                return self.anew(m, want);
+            }
+        }
+        true
+    }
+
+    /// Solves `M[order, order] x = b` in place, `b` in the factor's order.
+    pub(super) fn solve(&self, b: &mut [f64]) {
+        let (k, n) = (self.order.len(), self.n);
+        debug_assert_eq!(b.len(), k);
+        for i in 0..k {
+            let row = &self.l[i * n..i * n + i];
+            b[i] = (b[i] - dot(row, &b[..i])) * self.recip[i];
+        }
+        // `L^T x = y` by rows of `L`: once `x_i` is known, it leaves every earlier equation.
+        for i in (0..k).rev() {
+            let x = b[i] * self.recip[i];
+            b[i] = x;
+            for (b, l) in b[..i].iter_mut().zip(&self.l[i * n..i * n + i]) {
+                *b -= x * l;
+            }
+        }
+    }
+
+    /// The inverse of the whole of `m` (`n x n`, symmetric positive definite) through its
+    /// factor, exactly symmetric: column `j` is solved for its entries from `j` down only (the
+    /// forward solve of `e_j` is zero above `j`, and the backward one needs nothing above it),
+    /// a third of the work of whole columns. `None` when `m` is not positive definite.
+    pub(super) fn inverse(&mut self, m: &[f64], n: usize) -> Option<Vec<f64>> {
+        let all: Vec<usize> = (0..n).collect();
+        self.clear();
+        if !self.fit(m, n, &all) {
+            return None;
+        }
+        let (l, recip) = (&self.l, &self.recip);
+        let mut inverse = vec![0.0; n * n];
+        let mut c = vec![0.0; n];
+        for j in 0..n {
+            for i in j..n {
+                let e = f64::from(u8::from(i == j));
+                c[i] = (e - dot(&l[i * n + j..i * n + i], &c[j..i])) * recip[i];
+            }
+            for i in (j..n).rev() {
+                let x = c[i] * recip[i];
+                c[i] = x;
+                for (c, l) in c[j..i].iter_mut().zip(&l[i * n + j..i * n + i]) {
+                    *c -= x * l;
+                }
+            }
+            for i in j..n {
+                (inverse[i * n + j], inverse[j * n + i]) = (c[i], c[i]);
+            }
+        }
+        self.clear();
+        inverse.iter().all(|v| v.is_finite()).then_some(inverse)
+    }
+
+    /// A new factor of `M[want, want]` in `want`'s order, by columns (a column is scaled, then
+    /// leaves the columns after it): unlike rows made one after another, the steps within a
+    /// column do not wait for each other.
+    fn anew(&mut self, m: &[f64], want: &[usize]) -> bool {
+        let (k, n) = (want.len(), self.n);
+        self.order.clear();
+        self.updates = 0;
+        for (r, &i) in want.iter().enumerate() {
+            for (c, &j) in want[..=r].iter().enumerate() {
+                self.l[r * n + c] = m[i * n + j];
+            }
+        }
+        for j in 0..k {
+            let diag = self.l[j * n + j];
+            if !positive_left(diag, m[want[j] * n + want[j]]) {
+                self.updates = REFRESH;
+                return false;
+            }
+            let d = diag.sqrt();
+            (self.l[j * n + j], self.recip[j]) = (d, 1.0 / d);
+            for i in j + 1..k {
+                self.l[i * n + j] *= self.recip[j];
+                self.column[i] = self.l[i * n + j];
+            }
+            for i in j + 1..k {
+                let lij = self.column[i];
+                for (x, c) in self.l[i * n + j + 1..=i * n + i].iter_mut().zip(&self.column[j + 1..=i]) {
+                    *x -= lij * c;
+                }
+            }
+        }
+        self.order.extend_from_slice(want);
+        true
+    }
+
+    /// Adds index `i` as the factor's last: its row `l` solves `L l = M[order, i]`, and its
+    /// diagonal is what `M[i, i]` has left. False when nothing is left (not positive definite).
+    fn append(&mut self, m: &[f64], i: usize) -> bool {
+        let (k, n) = (self.order.len(), self.n);
+        let (done, rest) = self.l.split_at_mut(k * n);
+        let row = &mut rest[..n];
+        for (t, &j) in self.order.iter().enumerate() {
+            let lt = &done[t * n..t * n + t];
+            row[t] = (m[j * n + i] - dot(lt, &row[..t])) * self.recip[t];
+        }
+        let diag = m[i * n + i] - dot(&row[..k], &row[..k]);
+        if !positive_left(diag, m[i * n + i]) {
+            return false;
+        }
+        row[k] = diag.sqrt();
+        self.recip[k] = 1.0 / row[k];
+        self.order.push(i);
+        true
+    }
+
+    /// Takes out the factor's `t`-th index: its row goes, and the rows after it, which then
+    /// reach one column past the diagonal, are turned back to triangular by rotations of
+    /// neighbouring columns (which leave `L L^T` as it is).
+    fn remove(&mut self, t: usize) {
+        let (k, n) = (self.order.len(), self.n);
+        self.order.remove(t);
+        self.l.copy_within((t + 1) * n..k * n, t * n);
+        for j in t..k - 1 {
+            let (a, b) = (self.l[j * n + j], self.l[j * n + j + 1]);
+            // No overflow to guard against: the entries are square roots of `M`'s.
+            let r = (a * a + b * b).sqrt();
+            self.recip[j] = 1.0 / r;
+            let (c, s) = (a * self.recip[j], b * self.recip[j]);
+            for i in j..k - 1 {
+                let (x, y) = (self.l[i * n + j], self.l[i * n + j + 1]);
+                self.l[i * n + j] = c * x + s * y;
+                self.l[i * n + j + 1] = c * y - s * x;
+            }
+            self.l[j * n + j + 1] = 0.0;
+        }
+    }
+}
+
+/// Whether a pivot `diag` left of the diagonal entry `m_ii` is a pivot at all: below a
+/// millionth of a millionth of it, the index is, to rounding, a combination of the others.
+fn positive_left(diag: f64, m_ii: f64) -> bool {
+    diag > 1e-12 * m_ii.abs() && diag.is_finite()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::Rng;
+
+    fn spd(rng: &mut Rng, n: usize) -> Vec<f64> {
+        let a: Vec<f64> = (0..n * n).map(|_| rng.normal()).collect();
+        let mut m = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                m[i * n + j] = (0..n).map(|r| a[r * n + i] * a[r * n + j]).sum::<f64>() + f64::from(u8::from(i == j));
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn updated_factors_solve_as_new_ones_through_many_changes() {
+        let mut rng = Rng::new(8);
+        let n = 20;
+        let m = spd(&mut rng, n);
+        let mut kept = Principal::default();
+        kept.clear();
+        let mut set: Vec<bool> = (0..n).map(|i| i % 2 == 0).collect();
+        for step in 0..400 {
+            // One to three indices change side each step.
+            for _ in 0..1 + step % 3 {
+                let i = rng.below(n);
+                set[i] = !set[i];
+            }
+            let want: Vec<usize> = (0..n).filter(|&i| set[i]).collect();
+            assert!(kept.fit(&m, n, &want), "step {step}");
+            let order = kept.order().to_vec();
+            let mut sorted = order.clone();
+            sorted.sort_unstable();
+            assert_eq!(sorted, want, "step {step}");
+            let b: Vec<f64> = order.iter().map(|&i| 1.0 + i as f64).collect();
+            let mut x = b.clone();
+            kept.solve(&mut x);
+            // `M[order, order] x = b`.
+            for (r, &i) in order.iter().enumerate() {
+                let lhs: f64 = order.iter().zip(&x).map(|(&j, x)| m[i * n + j] * x).sum();
+                assert!((lhs - b[r]).abs() < 1e-9 * (1.0 + b[r].abs()), "step {step}: {lhs} against {}", b[r]);
+            }
+        }
+    }
+
+    #[test]
+    fn the_inverse_is_symmetric_and_inverts() {
+        let mut rng = Rng::new(9);
+        let n = 13;
+        let m = spd(&mut rng, n);
+        let p = Principal::default().inverse(&m, n).unwrap();
+        for i in 0..n {
+            for j in 0..n {
+                assert_eq!(p[i * n + j], p[j * n + i]);
+                let e: f64 = (0..n).map(|k| m[i * n + k] * p[k * n + j]).sum();
+                assert!((e - f64::from(u8::from(i == j))).abs() < 1e-10, "({i}, {j}): {e}");
+            }
+        }
+        assert!(Principal::default().inverse(&[1.0, 1.0, 1.0, 1.0], 2).is_none());
+    }
+
+    #[test]
+    fn a_singular_submatrix_is_refused_and_the_factor_made_anew_after() {
+        // `M[{0, 1}]` is singular: the second index is the first again.
+        let m = [1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 2.0];
+        let mut f = Principal::default();
+        assert!(f.fit(&m, 3, &[0]));
+        assert!(!f.fit(&m, 3, &[0, 1]));
+        assert!(f.fit(&m, 3, &[1, 2]));
+        let mut x = vec![1.0, 4.0];
+        f.solve(&mut x);
+        assert!((x[0] - 1.0).abs() < 1e-12 && (x[1] - 2.0).abs() < 1e-12, "{x:?}");
+    }
+}
