@@ -44,6 +44,41 @@ pub struct HeadTrack {
     pub translations: Vec<[f32; 3]>,
 }
 
+/// One take's animation in an asset: the weights of its frames (or their reduced keys) and its
+/// head motion, named by the take. An asset of many takes has one clip per take over the same
+/// face and targets.
+#[derive(Debug, Clone)]
+pub struct Clip {
+    /// The animation's name: the take's file stem.
+    pub name: String,
+    /// Per frame weights, as stored (sigmas, or unit range).
+    pub weights: Weights,
+    /// The weight curves as reduced Catmull-Rom keys, when asked for.
+    pub curve: Option<CatmullRom>,
+    /// Frame rate (Hz).
+    pub rate: f64,
+    /// The head motion in the mesh frame, when exported.
+    pub head: Option<HeadTrack>,
+}
+
+impl Clip {
+    /// What reconstruction needs to know of the clip to write its take's frames back.
+    pub fn info(&self) -> ClipInfo {
+        ClipInfo { name: self.name.clone(), frames: self.weights.frames, rate: self.rate }
+    }
+}
+
+/// A clip's take as the asset's model records it: reconstruction writes exactly its frames.
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct ClipInfo {
+    /// The animation's name.
+    pub name: String,
+    /// Frames of the take.
+    pub frames: usize,
+    /// The take's frame rate (Hz).
+    pub rate: f64,
+}
+
 /// Everything the glTF writer needs.
 #[derive(Debug, Clone)]
 pub struct Asset {
@@ -63,16 +98,10 @@ pub struct Asset {
     pub marker_positions: Vec<f32>,
     /// Per target, marker deltas (m).
     pub marker_targets: Vec<Vec<f32>>,
-    /// Per frame weights, as stored (sigmas, or unit range).
-    pub weights: Weights,
     /// The meshes' default weights (the mean face).
     pub default_weights: Vec<f32>,
-    /// The weight curves as reduced Catmull-Rom keys, when asked for.
-    pub curve: Option<CatmullRom>,
-    /// Frame rate (Hz).
-    pub rate: f64,
-    /// The head motion in the mesh frame, when exported.
-    pub head: Option<HeadTrack>,
+    /// One animation per take, in order.
+    pub clips: Vec<Clip>,
     /// The model and the maps that travel in the asset.
     pub model: AssetModel,
 }
@@ -94,9 +123,13 @@ pub struct AssetModel {
     /// ([`UnitRange`]); absent: weights in sigmas.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub unit_ranges: Option<Vec<f64>>,
-    /// Frames of the capture, so that reconstruction writes exactly its frame times.
+    /// Frames of the capture, so that reconstruction writes exactly its frame times (of the
+    /// first clip, at the model's rate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frames: Option<usize>,
+    /// Every clip's take, when the asset has more than one.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub clips: Vec<ClipInfo>,
     /// For the user's own rig driven by the capture: its shapes at the markers. The rig's
     /// weights are then the asset's, and the region model only names the markers and the head
     /// motion's reference.
@@ -117,9 +150,9 @@ pub enum WeightRange {
 }
 
 impl Asset {
-    /// The per-frame weights in sigmas, whatever range the asset stores.
-    pub fn sigma_weights(&self) -> Weights {
-        let mut w = self.weights.clone();
+    /// Clip `clip`'s per-frame weights in sigmas, whatever range the asset stores.
+    pub fn sigma_weights(&self, clip: usize) -> Weights {
+        let mut w = self.clips[clip].weights.clone();
         if let Some(ranges) = &self.model.unit_ranges {
             let n = w.names.len();
             for frame in w.values.chunks_exact_mut(n) {
@@ -137,15 +170,17 @@ impl Asset {
     pub fn to_unit_range(&mut self) {
         let n = self.names.len();
         let mut peak = vec![0f64; n];
-        for frame in self.weights.values.chunks_exact(n) {
-            for (p, &w) in peak.iter_mut().zip(frame) {
-                *p = p.max((w as f64).abs());
+        for clip in &self.clips {
+            for frame in clip.weights.values.chunks_exact(n) {
+                for (p, &w) in peak.iter_mut().zip(frame) {
+                    *p = p.max((w as f64).abs());
+                }
             }
-        }
-        if let Some(c) = &self.curve {
-            for key in c.values.chunks_exact(n) {
-                for (p, &w) in peak.iter_mut().zip(key) {
-                    *p = p.max(w.abs());
+            if let Some(c) = &clip.curve {
+                for key in c.values.chunks_exact(n) {
+                    for (p, &w) in peak.iter_mut().zip(key) {
+                        *p = p.max(w.abs());
+                    }
                 }
             }
         }
@@ -160,25 +195,16 @@ impl Asset {
                 nrm.iter_mut().for_each(|x| *x /= l);
             }
         }
-        for frame in self.weights.values.chunks_exact_mut(n) {
-            for (w, r) in frame.iter_mut().zip(&ranges) {
-                *w = r.encode(*w as f64) as f32;
-            }
-        }
-        if let Some(c) = &mut self.curve {
-            for key in c.values.chunks_exact_mut(n) {
-                for (w, r) in key.iter_mut().zip(&ranges) {
-                    *w = r.encode(*w);
-                }
-            }
-            for key in c.slopes.chunks_exact_mut(n).chain(c.out_slopes.chunks_exact_mut(n)) {
-                for (m, r) in key.iter_mut().zip(&ranges) {
-                    *m = r.encode_slope(*m);
-                }
-            }
+        for clip in &mut self.clips {
+            encode_clip(clip, &ranges);
         }
         self.default_weights = vec![0.5; n];
         self.model.unit_ranges = Some(ranges.iter().map(|r| r.0).collect());
+    }
+
+    /// The clip named `name`.
+    pub fn clip(&self, name: &str) -> Option<&Clip> {
+        self.clips.iter().find(|c| c.name == name)
     }
 
     /// Moves the base by `-r` of target `j` and scales the target by `2 r`.
@@ -202,7 +228,38 @@ impl Asset {
     }
 }
 
+/// A clip's weights and keys from sigmas into the unit range of each blendshape.
+fn encode_clip(clip: &mut Clip, ranges: &[UnitRange]) {
+    let n = ranges.len();
+    for frame in clip.weights.values.chunks_exact_mut(n) {
+        for (w, r) in frame.iter_mut().zip(ranges) {
+            *w = r.encode(*w as f64) as f32;
+        }
+    }
+    if let Some(c) = &mut clip.curve {
+        for key in c.values.chunks_exact_mut(n) {
+            for (w, r) in key.iter_mut().zip(ranges) {
+                *w = r.encode(*w);
+            }
+        }
+        for key in c.slopes.chunks_exact_mut(n).chain(c.out_slopes.chunks_exact_mut(n)) {
+            for (m, r) in key.iter_mut().zip(ranges) {
+                *m = r.encode_slope(*m);
+            }
+        }
+    }
+}
+
 impl AssetModel {
+    /// The frame count and rate of animation `name`'s take: from the clips the model records,
+    /// or, for an asset of one take, its frames at the model's rate. `None` when unknown.
+    pub fn clip_frames(&self, name: &str) -> Option<(usize, f64)> {
+        if self.clips.is_empty() {
+            return self.frames.map(|f| (f, self.model.rate));
+        }
+        self.clips.iter().find(|c| c.name == name).map(|c| (c.frames, c.rate))
+    }
+
     /// Checks that the model and what goes with it agree (see [`Model::check`]): a unit range per
     /// blendshape, a finite similarity and mesh scale.
     pub fn check(&self) -> Result<(), String> {

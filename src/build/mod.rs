@@ -14,22 +14,24 @@ mod binding;
 mod curves;
 mod neutral;
 mod rig;
+mod takes;
 mod targets;
 mod transfer;
 
 use serde::Serialize;
 
-use crate::asset::{Asset, AssetModel};
+use crate::asset::{Asset, AssetModel, Clip};
 use crate::error::Result;
 use crate::layout::{Layout, Neutral, TransferScale};
 use crate::mesh::{self, Mesh};
 use crate::mocap::{stabilize, Take, Units};
-use crate::model::Model;
+use crate::model::{CatmullRom, Model, Weights};
 
 pub use crate::asset::WeightRange;
 pub use curves::{KeyReport, SmoothReport};
 pub use neutral::NeutralReport;
 pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport, RigTolerance};
+pub use takes::Takes;
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
 pub use transfer::{Base, TransferReport, ACTOR_RESIDUAL_MM};
 
@@ -57,13 +59,41 @@ pub struct BuildReport {
     pub scale: f64,
     /// Where the capture's x, y and z axes point in the mesh frame (nearest axis, e.g. "+Y").
     pub axes: [String; 3],
-    /// Frames.
+    /// Frames, over every take.
     pub frames: usize,
     /// Morph targets.
     pub targets: usize,
     /// Per region: name, fraction of its variance the kept components explain, and the RMSE of
-    /// the reconstruction against the capture (capture units).
+    /// the reconstruction against the capture (capture units; over the takes, weighted by their
+    /// frames).
     pub regions: Vec<(String, f64, f64)>,
+    /// Marker samples filled from the model, over every take.
+    pub filled_samples: usize,
+    /// What `--smooth` removed, for a build of one take (per take in `clips`).
+    pub smoothing: Option<SmoothReport>,
+    /// The key reduction, with `--interpolation catmull-rom`, for a build of one take (per take
+    /// in `clips`).
+    pub keys: Option<KeyReport>,
+    /// Head-motion rigidity residual (mocap units; over the takes, weighted by their frames).
+    pub head_rms_residual: f64,
+    /// Per take, its clip.
+    pub clips: Vec<ClipReport>,
+    /// Warnings.
+    pub warnings: Vec<String>,
+}
+
+/// What `build` reports of one take's clip.
+#[derive(Debug, Clone, Serialize)]
+pub struct ClipReport {
+    /// The clip's name (the take's).
+    pub name: String,
+    /// Frames of the take.
+    pub frames: usize,
+    /// Its frame rate (Hz).
+    pub rate: f64,
+    /// Per region, the RMSE of the reconstruction against this take (capture units): a take the
+    /// session's model fits badly shows here.
+    pub region_rmse: Vec<f64>,
     /// Marker samples filled from the model.
     pub filled_samples: usize,
     /// What `--smooth` removed.
@@ -72,8 +102,6 @@ pub struct BuildReport {
     pub keys: Option<KeyReport>,
     /// Head-motion rigidity residual (mocap units).
     pub head_rms_residual: f64,
-    /// Warnings.
-    pub warnings: Vec<String>,
 }
 
 /// How the mesh follows the markers.
@@ -129,34 +157,31 @@ pub struct BuildOptions {
     pub base: Option<Base>,
 }
 
-/// Builds the asset. Takes the take by value: head motion is removed in place, so a paper-scale
-/// capture is not copied.
-pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
-    if let Some(u) = layout.mocap_units {
-        take.relabel_units(u);
-    }
+/// Builds the asset of one take, the clip `take`.
+pub fn build(take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
+    build_takes(Takes::one("take", take), mesh, layout, opts)
+}
+
+/// Builds one asset from the takes of one session: one model over all of them, one face with
+/// one set of targets, and a clip per take. The takes are read one at a time, twice (the last
+/// once): first for the model, then each projected onto it.
+pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
     let mesh_units = layout.mesh_units.unwrap_or(Units::Centimeters);
     let mut warnings = Vec::new();
     if layout.mesh_units.is_none() {
         warnings.push("the layout gives no mesh_units; assuming cm".into());
     }
-    let resolved = layout.resolve(&take)?;
-    let motion = stabilize::stabilize(&mut take, &resolved.stabilize)?;
-    let mut model = Model::fit(&take, layout, None)?;
-    model.stabilization = Some((&motion).into());
-    let mut projection = model.project(&take)?;
-    let rmse = projection.region_rmse();
-    let smoothing = opts.smooth.then(|| curves::smooth_weights(&model, &mut projection.weights));
+    let session = takes::fit(&mut takes, layout)?;
+    let mut model = session.model;
+    let projected = project_takes(&mut takes, (&model, &session.motions, session.kept), layout, opts)?;
     let started = std::time::Instant::now();
     let mean_pts = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<[f64; 3]>>();
-    let neutral = match opts.neutral.or(layout.transfer.neutral) {
-        Some(n) => Some(neutral::neutral_shape(&take, &model, &projection.weights, n)?),
-        None => None,
-    };
+    let neutral = projected.neutral;
     let shape = neutral.as_ref().map_or(&mean_pts, |n| &n.0);
     let context = binding::Context { mesh_units, warn_distance: opts.warn_distance };
+    let motion = &session.motions[0];
     let binding =
-        binding::bind_markers(&model, &motion, mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
+        binding::bind_markers(&model, motion, mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
     let s = binding.similarity;
     let carried = carry(&model, &binding, mesh, layout, (&mean_pts, neutral), opts.base, &mut warnings);
     let (deformation, mut deform) = targets::deformation(mesh, layout, &binding, opts.deform)?;
@@ -167,16 +192,18 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
     let (faces, dropped) =
         targets::targets(mesh, &deformation, (&base, &base_normals), (&shapes.0, shapes.1), (&s, &carried.scales), k)?;
     deform.largest_dropped = dropped as f64;
-    let head = (!opts.remove_head_motion).then(|| animation::head_track(&motion, &s, k, take.frames));
-    let (curve, keys) = match opts.interpolation {
-        Interpolation::Linear => (None, None),
-        Interpolation::CatmullRom(tolerance) => {
-            let (c, r) = curves::reduce_keys(&model, &projection.weights, take.rate, tolerance)?;
-            (Some(c), Some(r))
-        }
-    };
+    let clips: Vec<Clip> = projected
+        .clips
+        .into_iter()
+        .zip(&session.motions)
+        .map(|(c, motion)| Clip {
+            head: (!opts.remove_head_motion).then(|| animation::head_track(motion, &s, k, c.weights.frames)),
+            ..c
+        })
+        .collect();
     let marker_positions = carried.marker_positions(&mean_pts, &binding, mesh, k);
     let names = model.blendshape_names();
+    let reports = projected.reports;
     let report = BuildReport {
         markers: binding.markers.clone(),
         binding: binding.fit.clone(),
@@ -184,20 +211,18 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         transfer: carried.report,
         scale: s.scale,
         axes: animation::axes(&s),
-        frames: take.frames,
+        frames: reports.iter().map(|r| r.frames).sum(),
         targets: names.len(),
-        regions: model
-            .regions
-            .iter()
-            .zip(&rmse)
-            .map(|(r, &e)| (r.name.clone(), r.explained(r.components()), e))
-            .collect(),
-        filled_samples: projection.filled_samples,
-        smoothing,
-        keys,
-        head_rms_residual: motion.rms_residual,
+        regions: pooled_regions(&model, &reports),
+        filled_samples: reports.iter().map(|r| r.filled_samples).sum(),
+        smoothing: reports.first().filter(|_| reports.len() == 1).and_then(|r| r.smoothing.clone()),
+        keys: reports.first().filter(|_| reports.len() == 1).and_then(|r| r.keys.clone()),
+        head_rms_residual: pooled(&reports, |r| r.head_rms_residual),
         warnings,
+        clips: reports,
     };
+    model.stabilization = Some(motion.into());
+    let infos = if clips.len() > 1 { clips.iter().map(Clip::info).collect() } else { Vec::new() };
     let mut asset = Asset {
         default_weights: vec![0.0; names.len()],
         names,
@@ -208,25 +233,113 @@ pub fn build(mut take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) 
         marker_labels: model.markers.clone(),
         marker_positions,
         marker_targets: faces.markers,
-        weights: projection.weights,
-        curve,
-        rate: take.rate,
-        head,
         model: AssetModel {
             version: 1,
-            model,
             similarity: s,
             mesh_units,
             meters_per_mesh_unit: mesh_units.meters(),
             unit_ranges: None,
-            frames: Some(take.frames),
+            frames: clips.first().map(|c| c.weights.frames),
+            clips: infos,
             rig: None,
+            model,
         },
+        clips,
     };
     if opts.weights == WeightRange::Unit {
         asset.to_unit_range();
     }
     Ok(Built { asset, report })
+}
+
+/// Every take projected onto the model, as clips without head motion yet (it needs the mesh
+/// frame), with their reports and the neutral shape (from the first take).
+struct Projected {
+    clips: Vec<Clip>,
+    reports: Vec<ClipReport>,
+    neutral: Option<NeutralShape>,
+}
+
+/// The second pass: the take kept from the first pass, then every other one read again with its
+/// head motion removed, each projected onto the model; the clips come out in the takes' order.
+fn project_takes(
+    takes: &mut Takes,
+    (model, motions, kept): (&Model, &[stabilize::HeadMotion], Take),
+    layout: &Layout,
+    opts: &BuildOptions,
+) -> Result<Projected> {
+    let count = takes.names().len();
+    let mut done: Vec<Option<(Clip, ClipReport)>> = vec![None; count];
+    let mut neutral = None;
+    let mut kept = Some(kept);
+    for at in std::iter::once(count - 1).chain(0..count - 1) {
+        let take = match kept.take() {
+            Some(take) => take,
+            None => {
+                let mut take = takes.read(at, layout, Some(model.units))?;
+                stabilize::remove(&mut take, &motions[at]).map_err(|e| takes.naming(at, e))?;
+                take
+            }
+        };
+        let (clip, report) = project_take(&take, &takes.names()[at], model, &motions[at], opts)?;
+        if let Some(n) = opts.neutral.or(layout.transfer.neutral).filter(|_| at == 0) {
+            let shape = neutral::neutral_shape(&take, model, &clip.weights, n).map_err(|e| takes.naming(at, e))?;
+            neutral = Some(shape);
+        }
+        done[at] = Some((clip, report));
+    }
+    let (clips, reports) = done.into_iter().flatten().unzip();
+    Ok(Projected { clips, reports, neutral })
+}
+
+/// One stabilized take projected onto the model: its clip (weights in sigmas, smoothed and keyed
+/// as asked, no head motion yet) and its report.
+fn project_take(
+    take: &Take,
+    name: &str,
+    model: &Model,
+    motion: &stabilize::HeadMotion,
+    opts: &BuildOptions,
+) -> Result<(Clip, ClipReport)> {
+    let mut projection = model.project(take)?;
+    let region_rmse = projection.region_rmse();
+    let smoothing = opts.smooth.then(|| curves::smooth_weights(model, &mut projection.weights));
+    let (curve, keys): (Option<CatmullRom>, _) = match opts.interpolation {
+        Interpolation::Linear => (None, None),
+        Interpolation::CatmullRom(tolerance) => {
+            let (c, r) = curves::reduce_keys(model, &projection.weights, take.rate, tolerance)?;
+            (Some(c), Some(r))
+        }
+    };
+    let weights: Weights = projection.weights;
+    let report = ClipReport {
+        name: name.to_string(),
+        frames: take.frames,
+        rate: take.rate,
+        region_rmse,
+        filled_samples: projection.filled_samples,
+        smoothing,
+        keys,
+        head_rms_residual: motion.rms_residual,
+    };
+    Ok((Clip { name: name.to_string(), weights, curve, rate: take.rate, head: None }, report))
+}
+
+/// Per region: name, variance explained, and the reconstruction RMSE over every take.
+fn pooled_regions(model: &Model, reports: &[ClipReport]) -> Vec<(String, f64, f64)> {
+    let regions = model.regions.iter().enumerate();
+    regions.map(|(i, r)| (r.name.clone(), r.explained(r.components()), pooled(reports, |c| c.region_rmse[i]))).collect()
+}
+
+/// An RMS figure over the takes, each weighted by its frames.
+fn pooled(reports: &[ClipReport], of: impl Fn(&ClipReport) -> f64) -> f64 {
+    let frames: usize = reports.iter().map(|r| r.frames).sum();
+    let sum: f64 = reports.iter().map(|r| of(r).powi(2) * r.frames as f64).sum();
+    if frames == 0 {
+        0.0
+    } else {
+        (sum / frames as f64).sqrt()
+    }
 }
 
 /// The actor's neutral marker shape (model order) and what the build used for it.

@@ -6,7 +6,9 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use orthoblend::asset::Asset;
-use orthoblend::build::{build, BuildOptions, BuildReport, Deform, Interpolation, KeyReport, RigTolerance, Tolerance};
+use orthoblend::build::{
+    build_takes, BuildOptions, BuildReport, Deform, Interpolation, KeyReport, RigTolerance, Takes, Tolerance,
+};
 use orthoblend::gltf::WriteReport;
 use orthoblend::layout::Layout;
 use orthoblend::output::Outputs;
@@ -104,9 +106,11 @@ enum DeformMethod {
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The capture (.c3d, .trc, .csv).
-    #[arg(long)]
-    pub(super) mocap: PathBuf,
+    /// The capture (.c3d, .trc, .csv), or the takes of one session: several files, a folder of
+    /// them, or a text file with one path per line. One model is fitted over every take, and
+    /// each becomes an animation named by its file's stem.
+    #[arg(long, required = true, num_args = 1..)]
+    pub(super) mocap: Vec<PathBuf>,
     /// The static face mesh (.obj).
     #[arg(long, required_unless_present = "rig", conflicts_with = "rig")]
     mesh: Option<PathBuf>,
@@ -173,19 +177,37 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         }
     };
     let layout = Layout::read(&a.layout)?;
-    let take = super::read_take(&a.mocap, &a.read.options(layout.mocap_units), ui, true)?.take;
+    let files = orthoblend::mocap::session_files(&a.mocap)?;
     let mesh = orthoblend::mesh::obj::read(&mesh_path)?;
     ui.notes(&mesh_path, &mesh.warnings);
     let mut out = Outputs::protecting(
-        [a.mocap.as_path(), a.layout.as_path()].into_iter().chain(mesh.files.iter().map(|p| p.as_path())),
+        files
+            .iter()
+            .chain(&a.mocap)
+            .map(|p| p.as_path())
+            .chain([a.layout.as_path()])
+            .chain(mesh.files.iter().map(|p| p.as_path())),
     );
+    let read = a.read.options(layout.mocap_units);
+    let names = files.iter().map(|p| orthoblend::mocap::clip_name(p)).collect();
+    let takes = Takes::new(names, |i| {
+        let bar = ui.progress(0, "reading");
+        let loaded = orthoblend::mocap::read_with_progress(&files[i], &read, &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        })?;
+        bar.finish_and_clear();
+        ui.notes(&files[i], &loaded.warnings);
+        Ok(loaded.take)
+    })?;
     let bar = ui.progress(2, "building");
     let opts = options(&a);
-    let built = super::naming(build(take, &mesh.mesh, &layout, &opts), || {
+    let sources: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
+    let built = super::naming(build_takes(takes, &mesh.mesh, &layout, &opts), || {
         format!(
             "building {} from {}, {} and {}",
             a.output.display(),
-            a.mocap.display(),
+            sources.join(", "),
             mesh_path.display(),
             a.layout.display()
         )
@@ -310,14 +332,30 @@ fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteRepo
             asset.model.model.units
         );
     }
-    eprintln!(
-        "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {}",
-        r.targets,
-        r.frames,
-        asset.rate,
-        r.filled_samples,
-        if asset.head.is_some() { "animated on node 'head'" } else { "removed" }
-    );
+    let head = asset.clips.iter().any(|c| c.head.is_some());
+    let head = if head { "animated on node 'head'" } else { "removed" };
+    match &asset.clips[..] {
+        [clip] => eprintln!(
+            "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {head}",
+            r.targets, r.frames, clip.rate, r.filled_samples,
+        ),
+        clips => {
+            eprintln!(
+                "orthoblend: {} morph targets, {} clips ({} frames), {} gap samples filled, head motion {head}",
+                r.targets,
+                clips.len(),
+                r.frames,
+                r.filled_samples
+            );
+            for c in &r.clips {
+                let worst = c.region_rmse.iter().copied().fold(0.0, f64::max);
+                eprintln!(
+                    "orthoblend:   clip {:<16} {} frames at {} Hz, worst region RMSE {worst:.3} {}",
+                    c.name, c.frames, c.rate, asset.model.model.units
+                );
+            }
+        }
+    }
     if let Some(sm) = &r.smoothing {
         eprintln!(
             "orthoblend: smoothing moved the markers {:.3} mm RMS, {:.3} mm at most (noise below the capture's \

@@ -22,14 +22,22 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
     if a.preview.is_some() {
         return Err(usage("--preview draws orthoblend's own blendshapes; for a rig, use `orthoblend preview OUT.glb`"));
     }
+    let files = orthoblend::mocap::session_files(&a.mocap)?;
+    let [mocap] = &files[..] else {
+        return Err(usage(&format!(
+            "build --rig solves one take ({} given): run it once per take, or build orthoblend's own blendshapes \
+             (--mesh) for one asset of many takes",
+            files.len()
+        )));
+    };
     let layout = Layout::read(&a.layout)?;
-    let loaded = super::read_take(&a.mocap, &a.read.options(layout.mocap_units), ui, true)?;
+    let loaded = super::read_take(mocap, &a.read.options(layout.mocap_units), ui, true)?;
     let rig = orthoblend::gltf::load_rig(rig_path, a.rig_mesh.as_deref())?;
     ui.notes(rig_path, &rig.notes);
     let mut out = Outputs::protecting(
-        [a.mocap.as_path(), a.layout.as_path()].into_iter().chain(rig.files().iter().map(|p| p.as_path())),
+        [mocap.as_path(), a.layout.as_path()].into_iter().chain(rig.files().iter().map(|p| p.as_path())),
     );
-    let name = a.mocap.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "take".into());
+    let name = orthoblend::mocap::clip_name(mocap);
     let opts = RigOptions {
         name,
         smooth: a.smooth,
@@ -43,7 +51,7 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
         format!(
             "building {} from {}, {} and {}",
             a.output.display(),
-            a.mocap.display(),
+            mocap.display(),
             rig_path.display(),
             a.layout.display()
         )

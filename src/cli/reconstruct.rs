@@ -96,7 +96,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         let Some(reference) = &a.propagation.reference else {
             bail!(orthoblend::Error::Invalid("--propagate needs --reference ORIGINAL.glb".into()));
         };
-        let reference = orthoblend::gltf::import_with_model(reference, None, model)?;
+        let reference = orthoblend::gltf::import_reference(reference, &imported.animation, model)?;
         reference.source.files.iter().for_each(|f| out.protect(f));
         let (take, weights, report) = super::naming(
             reconstruct::reconstruct_propagated(&imported, &reference, a.rate, &a.propagation.options()),

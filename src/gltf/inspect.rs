@@ -86,6 +86,9 @@ pub struct ModelSummary {
     pub rig: Option<RigSummary>,
     /// Frames of the capture, when recorded.
     pub frames: Option<u64>,
+    /// For an asset of many takes, each clip's take: name, frames and rate (Hz).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub clips: Vec<(String, u64, f64)>,
     /// Bytes of the model's metadata in `extras.orthoblend`.
     pub json_bytes: u64,
     /// Bytes of its arrays in the accessor `orthoblend.model`.
@@ -234,14 +237,30 @@ fn summary(o: &serde_json::Value, json_bytes: u64, binary_bytes: u64) -> ModelSu
             held: r["held"].as_array().into_iter().flatten().filter_map(|h| h[0].as_str().map(String::from)).collect(),
         }),
         frames: o["frames"].as_u64(),
+        clips: o["clips"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|c| Some((c["name"].as_str()?.to_string(), c["frames"].as_u64()?, c["rate"].as_f64()?)))
+            .collect(),
         json_bytes,
         binary_bytes,
     }
 }
 
-/// Gives the take that `model` describes its duration as the capture had it, frames / rate: the
-/// animation whose last key is the capture's last frame (within half a frame).
+/// Gives each take that `model` describes its duration as the capture had it, frames / rate: the
+/// clip of that name, or for an asset of one take the animation whose last key is the capture's
+/// last frame (within half a frame).
 fn take_durations(animations: &mut [AnimationReport], model: &ModelSummary) {
+    if !model.clips.is_empty() {
+        for a in animations.iter_mut() {
+            let clip = model.clips.iter().find(|c| a.name.as_deref() == Some(c.0.as_str()));
+            if let Some((_, frames, rate)) = clip.filter(|c| c.1 > 0 && c.2 > 0.0) {
+                (a.duration, a.frames) = (*frames as f64 / rate, Some(*frames));
+            }
+        }
+        return;
+    }
     let Some(frames) = model.frames.filter(|&f| f > 0 && model.rate > 0.0) else { return };
     let last_frame = (frames - 1) as f64 / model.rate;
     for a in animations.iter_mut().filter(|a| (a.last_key - last_frame).abs() <= 0.5 / model.rate) {

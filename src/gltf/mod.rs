@@ -16,7 +16,7 @@ pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshRepor
 pub(crate) use load::percent_decode;
 pub use load::Source;
 pub use posed::{Points, Posed};
-pub use read::{import, import_with_model, read_model, Imported, Matching};
+pub use read::{import, import_reference, import_with_model, read_model, Imported, Matching};
 pub use rewrite::{write_weights, write_weights_to};
 pub use rig::{load_rig, write_rig, write_rig_mesh_to, write_rig_to, Rig, RigMesh};
 pub use write::{write, write_to, WriteReport};

@@ -352,7 +352,10 @@ impl Posed {
             weights,
             unit_ranges,
             rig: model.as_ref().is_some_and(|m| m.rig.is_some()),
-            rate: model.map(|m| m.model.rate),
+            rate: model.map(|m| {
+                let clip = anim.as_ref().and_then(|a| a.name()).and_then(|name| m.clip_frames(name));
+                clip.map_or(m.model.rate, |c| c.1)
+            }),
             chain,
             files: src.files.clone(),
             notes: src.notes.clone(),

@@ -54,6 +54,17 @@ pub struct Imported {
     pub(crate) weight_samplers: Vec<(usize, usize)>,
 }
 
+impl Imported {
+    /// The frame count (when the model records it) and the rate of the take behind the
+    /// animation read: its clip's, or the model's for an asset of one take.
+    pub fn take_frames(&self) -> (Option<usize>, f64) {
+        match self.model.clip_frames(&self.animation) {
+            Some((frames, rate)) => (Some(frames), rate),
+            None => (None, self.model.model.rate),
+        }
+    }
+}
+
 /// Reads an orthoblend asset's model, weights and head motion.
 pub fn import(path: &Path, animation: Option<&str>) -> Result<Imported> {
     import_with_model(path, animation, None)
@@ -92,8 +103,20 @@ pub(crate) fn track(src: &Source, c: &gltf::animation::Channel, width: usize) ->
 
 /// As [`import`], with the model taken from `model` when given.
 pub fn import_with_model(path: &Path, animation: Option<&str>, model: Option<AssetModel>) -> Result<Imported> {
-    let bad = |msg: String| Error::format(path, Location::File, msg);
+    import_source(Source::open(path)?, animation, model)
+}
+
+/// The asset an edit of clip `animation` is compared with (the original of `--reference`): its
+/// clip of that name when it has one, else the animation [`import`] reads by default.
+pub fn import_reference(path: &Path, animation: &str, model: Option<AssetModel>) -> Result<Imported> {
     let source = Source::open(path)?;
+    let has = source.doc.animations().any(|a| a.name() == Some(animation));
+    import_source(source, Some(animation).filter(|_| has), model)
+}
+
+fn import_source(source: Source, animation: Option<&str>, model: Option<AssetModel>) -> Result<Imported> {
+    let path = source.path.clone();
+    let bad = |msg: String| Error::format(&path, Location::File, msg);
     let doc = &source.doc;
     let model = match model {
         Some(m) => m,

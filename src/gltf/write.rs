@@ -13,7 +13,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::Path;
 
-use crate::asset::Asset;
+use crate::asset::{Asset, Clip};
 use crate::error::{Error, Result};
 use crate::output::Outputs;
 
@@ -295,7 +295,9 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
     let scene =
         b.root.push(json::Scene { extensions: None, extras: None, name: Some("scene".into()), nodes: vec![head] });
     b.root.scene = Some(scene);
-    b.animation(asset, face, markers, head);
+    for clip in &asset.clips {
+        b.animation(clip, face, markers, head);
+    }
     let (model_json_bytes, model_binary_bytes) = b.model(asset)?;
     while !b.data.len().is_multiple_of(4) {
         b.data.push(0);
@@ -485,26 +487,26 @@ impl Bin {
         Ok(marker_mesh)
     }
 
-    /// The take: weights of both meshes on one sampler (LINEAR at the capture rate, or the
-    /// asset's cubic-spline keys); head rotation and translation on the `head` node.
+    /// A clip, named by its take: weights of both meshes on one sampler (LINEAR at the capture
+    /// rate, or the clip's cubic-spline keys); head rotation and translation on the `head` node.
     fn animation(
         &mut self,
-        asset: &Asset,
+        clip: &Clip,
         face: json::Index<json::Node>,
         markers: json::Index<json::Node>,
         head: json::Index<json::Node>,
     ) {
-        let frames = asset.weights.frames;
+        let frames = clip.weights.frames;
         if frames > 0 {
-            let times: Vec<f32> = (0..frames).map(|f| (f as f64 / asset.rate) as f32).collect();
+            let times: Vec<f32> = (0..frames).map(|f| (f as f64 / clip.rate) as f32).collect();
             let input = self.floats(&times, 1, true, None);
-            let weights_sampler = match &asset.curve {
+            let weights_sampler = match &clip.curve {
                 None => json::animation::Sampler {
                     extensions: None,
                     extras: None,
                     input,
                     interpolation: Valid(json::animation::Interpolation::Linear),
-                    output: self.floats(&asset.weights.values, 1, false, None),
+                    output: self.floats(&clip.weights.values, 1, false, None),
                 },
                 Some(curve) => {
                     let keys = curve.to_cubic_spline();
@@ -530,7 +532,7 @@ impl Bin {
                 channel(0, face, json::animation::Property::MorphTargetWeights),
                 channel(0, markers, json::animation::Property::MorphTargetWeights),
             ];
-            if let Some(h) = &asset.head {
+            if let Some(h) = &clip.head {
                 let r: Vec<f32> = h.rotations.iter().flatten().copied().collect();
                 let t: Vec<f32> = h.translations.iter().flatten().copied().collect();
                 for (data, n, path) in
@@ -551,7 +553,7 @@ impl Bin {
                 extensions: None,
                 extras: None,
                 channels,
-                name: Some("take".into()),
+                name: Some(clip.name.clone()),
                 samplers,
             });
         }

@@ -3,6 +3,7 @@
 
 pub mod c3d;
 pub mod csv;
+mod session;
 pub mod stabilize;
 mod take;
 mod text;
@@ -10,6 +11,7 @@ pub mod trc;
 
 use std::path::Path;
 
+pub use session::{clip_name, session_files};
 pub use take::{Bounds, MarkerSummary, Take, Units};
 
 use crate::error::{Error, Location, Result};

@@ -219,9 +219,32 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
         )));
     };
     let reference = reference_shape(take, markers, &complete, start)?;
-    let FrameFits { mut rotations, mut translations, interpolated, err, count } = fit_frames(take, markers, &reference);
+    Ok(motion_onto(take, markers, &reference))
+}
+
+/// Estimates the head motion of `take` onto a reference shape found before (another take's,
+/// `markers x 3` in the order of `markers`), so that takes of one session share one head frame.
+pub fn estimate_onto(take: &Take, markers: &[usize], reference: &[f32]) -> Result<HeadMotion> {
+    let k = markers.len();
+    if k < 3 || reference.len() != k * 3 {
+        return Err(Error::Invalid(format!(
+            "head-motion removal onto a reference of {} points needs as many markers (at least 3), got {k}",
+            reference.len() / 3
+        )));
+    }
+    if let Some(&m) = markers.iter().find(|&&m| m >= take.markers()) {
+        return Err(Error::Invalid(format!("stabilization marker index {m} is out of range")));
+    }
+    let reference: Vec<Vector3<f64>> =
+        reference.chunks_exact(3).map(|p| Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)).collect();
+    Ok(motion_onto(take, markers, &reference))
+}
+
+/// The head motion of every frame onto `reference`.
+fn motion_onto(take: &Take, markers: &[usize], reference: &[Vector3<f64>]) -> HeadMotion {
+    let FrameFits { mut rotations, mut translations, interpolated, err, count } = fit_frames(take, markers, reference);
     fill_unsolved(&mut rotations, &mut translations, &interpolated);
-    Ok(HeadMotion {
+    HeadMotion {
         labels: markers.iter().map(|&m| take.labels[m].clone()).collect(),
         reference: reference.iter().flat_map(|p| [p.x as f32, p.y as f32, p.z as f32]).collect(),
         units: take.units,
@@ -229,7 +252,7 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
         translations,
         interpolated,
         rms_residual: if count > 0 { (err / count as f64).sqrt() } else { 0.0 },
-    })
+    }
 }
 
 /// The head's reference shape: generalized Procrustes over an even subsample of the `complete`

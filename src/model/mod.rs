@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 pub use analyze::{analyze, Analysis, SpaceReport, StabilizationReport};
 pub(crate) use curves::worst_ratio;
 pub use curves::CatmullRom;
+pub use pca::Moments;
 pub use projection::{Projection, TruncationError};
 pub use propagate::{held_out_check, holdout_split, propagation_check, Estimator, PropagationCheck, RegionCheck};
 use subspace::subspace;
@@ -136,7 +137,21 @@ impl Model {
         let range = train.unwrap_or(0..take.frames);
         let range = range.start.min(take.frames)..range.end.min(take.frames);
         let moments = pca::moments(take, &resolved.regions, &[range]);
-        Ok(Model::from_moments(&moments[0], take, layout)?.0)
+        Ok(Model::from_moments(&moments[0], (take.rate, take.units), layout)?.0)
+    }
+
+    /// The moments of a stabilized take over all its frames (`regions` from [`Layout::resolve`]),
+    /// about `centre` (an earlier take's [`Moments::centre`]) when given, to be summed over the
+    /// takes of a session and fitted with [`Model::from_sum`].
+    pub fn moments(take: &Take, regions: &[Vec<usize>], centre: Option<&[f64]>) -> Moments {
+        // One range in, one set of moments out.
+        let all = 0..take.frames;
+        pca::moments_about(take, regions, &[all], centre).swap_remove(0)
+    }
+
+    /// The model of moments summed over takes, at the first take's `rate` and `units`.
+    pub fn from_sum(moments: &Moments, rate: f64, units: Units, layout: &Layout) -> Result<Model> {
+        Ok(Model::from_moments(moments, (rate, units), layout)?.0)
     }
 
     /// Fits the model on all frames and, from the same pass, on the first `split` frames only
@@ -147,14 +162,16 @@ impl Model {
         let parts = pca::moments(take, &resolved.regions, &[0..split, split..take.frames]);
         let mut all = parts[0].clone();
         all.add(&parts[1]);
-        let (first, all) =
-            rayon::join(|| Model::from_moments(&parts[0], take, layout), || Model::from_moments(&all, take, layout));
+        let (first, all) = rayon::join(
+            || Model::from_moments(&parts[0], (take.rate, take.units), layout),
+            || Model::from_moments(&all, (take.rate, take.units), layout),
+        );
         let ((all, clamped), (first, _)) = (all?, first?);
         Ok(Holdout { all, first, clamped })
     }
 
     /// The model of these moments, and per node the share of variance clamped (see [`Holdout`]).
-    fn from_moments(moments: &pca::Moments, take: &Take, layout: &Layout) -> Result<(Model, Vec<f64>)> {
+    fn from_moments(moments: &Moments, (rate, units): (f64, Units), layout: &Layout) -> Result<(Model, Vec<f64>)> {
         for (i, r) in layout.regions.iter().enumerate() {
             let n = moments.frames(i);
             if n < 2 {
@@ -227,8 +244,8 @@ impl Model {
             offsets: moments.offsets.clone(),
             regions,
             nodes,
-            rate: take.rate,
-            units: take.units,
+            rate,
+            units,
             stabilization: None,
         };
         Ok((model, clamped))

@@ -115,6 +115,17 @@ struct ChunkSums {
 /// centre (so they can be added). Chunks of frames run in parallel and are merged in chunk
 /// order, so the result does not depend on the number of threads.
 pub fn moments(take: &Take, regions: &[Vec<usize>], ranges: &[Range<usize>]) -> Vec<Moments> {
+    moments_about(take, regions, ranges, None)
+}
+
+/// As [`moments`], about `centre` when given (another take's, so that the moments of the takes of
+/// one session add up): the moments of a take are then the same whichever take came first.
+pub fn moments_about(
+    take: &Take,
+    regions: &[Vec<usize>],
+    ranges: &[Range<usize>],
+    centre_given: Option<&[f64]>,
+) -> Vec<Moments> {
     let r = regions.len();
     let mut offsets = vec![0usize];
     for reg in regions {
@@ -129,7 +140,10 @@ pub fn moments(take: &Take, regions: &[Vec<usize>], ranges: &[Range<usize>]) -> 
     let used = |f: usize| ranges.iter().any(|rg| rg.contains(&f));
     // Provisional centre: the first complete sample of each region.
     let mut centre = vec![0.0; d];
-    for i in 0..r {
+    if let Some(c) = centre_given.filter(|c| c.len() == d) {
+        centre.copy_from_slice(c);
+    }
+    for i in (0..r).filter(|_| centre_given.is_none_or(|c| c.len() != d)) {
         if let Some(f) = (0..take.frames).find(|&f| used(f) && complete(f, i)) {
             for c in offsets[i]..offsets[i + 1] {
                 centre[c] = take.positions[f * m * 3 + source[c]] as f64;

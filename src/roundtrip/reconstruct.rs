@@ -63,10 +63,11 @@ pub struct PropagationReport {
 /// frame count from the file can ask for anything).
 pub fn frame_count(imported: &Imported, rate: f64) -> Result<usize> {
     let m = &imported.model;
-    let same_rate = (rate - m.model.rate).abs() < 1e-9 * rate;
-    let frames = match m.frames {
+    let (take_frames, take_rate) = imported.take_frames();
+    let same_rate = (rate - take_rate).abs() < 1e-9 * rate;
+    let frames = match take_frames {
         Some(f) if same_rate => f as f64,
-        Some(f) if f > 0 => ((f - 1) as f64 / m.model.rate * rate + 1e-6).floor() + 1.0,
+        Some(f) if f > 0 => ((f - 1) as f64 / take_rate * rate + 1e-6).floor() + 1.0,
         _ => {
             let end = imported.weights.times.last().copied().unwrap_or(0.0) as f64;
             (end * rate + 1e-6).floor() + 1.0
@@ -187,7 +188,7 @@ pub fn weights_track(imported: &Imported, weights: &Weights, rate: f64) -> Track
 }
 
 fn checked_rate(imported: &Imported, rate: Option<f64>) -> Result<f64> {
-    let rate = rate.unwrap_or(imported.model.model.rate);
+    let rate = rate.unwrap_or(imported.take_frames().1);
     if !(rate.is_finite() && rate > 0.0) {
         return Err(Error::Invalid(format!("frame rate {rate} is not positive")));
     }

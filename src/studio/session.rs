@@ -150,12 +150,12 @@ impl Session {
         let imported = crate::gltf::import_with_model(input, opts.animation, model)?;
         let reference = opts.reference;
         let posed = Posed::from_source(&imported.source, Some(imported.animation.as_str()).filter(|a| !a.is_empty()))?;
-        let rate = imported.model.model.rate;
+        let rate = imported.take_frames().1;
         let frames = reconstruct::frame_count(&imported, rate)?;
         let original = match reference {
             None => sample(&imported.weights, frames, rate),
             Some(r) => {
-                let reference = crate::gltf::import_with_model(r, None, Some(imported.model.clone()))?;
+                let reference = crate::gltf::import_reference(r, &imported.animation, Some(imported.model.clone()))?;
                 let index = TargetMap::new(&imported.names, &reference.names).of_blendshape;
                 let theirs = sample(&reference.weights, frames, rate);
                 let (w, wr) = (imported.names.len(), reference.names.len());

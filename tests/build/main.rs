@@ -12,4 +12,5 @@ mod mesh;
 mod render;
 mod rig;
 mod rig_ict;
+mod takes;
 mod transfer;

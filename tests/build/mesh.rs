@@ -243,8 +243,8 @@ fn the_ict_worked_example_moves_the_lower_teeth_with_the_jaw_and_holds_the_rest_
         asset.marker_labels.iter().enumerate().filter(|(_, l)| l.starts_with("JAW")).map(|(i, _)| i).collect();
     let n = asset.names.len();
     let (mut dot, mut tt, mut jj) = (0.0f64, 0.0f64, 0.0f64);
-    for f in 0..asset.weights.frames {
-        let w = &asset.weights.values[f * n..(f + 1) * n];
+    for f in 0..asset.clips[0].weights.frames {
+        let w = &asset.clips[0].weights.values[f * n..(f + 1) * n];
         let mean = |rows: &mut dyn Iterator<Item = usize>, of: &dyn Fn(usize, usize) -> f32| {
             let (mut m, mut c) = ([0.0f64; 3], 0.0);
             for v in rows {

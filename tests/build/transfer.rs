@@ -180,7 +180,7 @@ fn dense_error(asset: &Asset, character: &[f32], rig: &Rig, weights: &[f32]) -> 
         }
     }
     let (n, targets) = (rig.names.len(), asset.names.len());
-    let w = asset.sigma_weights();
+    let w = asset.sigma_weights(0);
     assert!(asset.model.unit_ranges.is_none(), "evaluated in sigmas");
     let mut errors = Vec::new();
     for f in (0..FRAMES).step_by(4) {
@@ -421,7 +421,7 @@ fn sample_error(asset: &Asset, truth: &orthoblend::sample::Truth) -> (f64, f64) 
     let mut moving = vec![false; n];
     truth.actions.iter().flat_map(|a| &a.vertices).for_each(|&v| moving[v as usize] = true);
     truth.jaw_vertices.iter().for_each(|&v| moving[v as usize] = true);
-    let w = asset.sigma_weights();
+    let w = asset.sigma_weights(0);
     let targets = asset.names.len();
     let mut errors = Vec::new();
     for f in (0..truth.frames).step_by(6) {

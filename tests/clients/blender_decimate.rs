@@ -17,7 +17,7 @@ const TOLERANCE_MM: f64 = 0.3;
 /// (sigmas, frames x blendshapes) and the dense asset's weights put out.
 fn worst_marker_mm(dense: &Asset, curves: &[Vec<f64>]) -> f64 {
     let model = &dense.model.model;
-    let w = dense.sigma_weights();
+    let w = dense.sigma_weights(0);
     let mut worst = 0.0f64;
     for (f, reduced) in curves.iter().enumerate() {
         let full: Vec<f64> = w.frame(f).iter().map(|&v| v as f64).collect();
@@ -31,7 +31,7 @@ fn worst_marker_mm(dense: &Asset, curves: &[Vec<f64>]) -> f64 {
 
 /// Per curve, the largest deviation of `curves` (sigmas) from the dense asset's weights.
 fn deviation(dense: &Asset, curves: &[Vec<f64>]) -> Vec<f64> {
-    let w = dense.sigma_weights();
+    let w = dense.sigma_weights(0);
     let mut dev = vec![0.0f64; dense.names.len()];
     for (f, c) in curves.iter().enumerate() {
         for (t, (a, b)) in c.iter().zip(w.frame(f)).enumerate() {
@@ -43,9 +43,9 @@ fn deviation(dense: &Asset, curves: &[Vec<f64>]) -> Vec<f64> {
 
 /// Our reduction of each curve alone, to the deviation Blender's reduction of it reached.
 fn ours_per_curve(dense: &Asset, deviations: &[f64]) -> Vec<usize> {
-    let w = dense.sigma_weights();
+    let w = dense.sigma_weights(0);
     let n = dense.names.len();
-    let times: Vec<f64> = (0..w.frames).map(|f| f as f64 / dense.rate).collect();
+    let times: Vec<f64> = (0..w.frames).map(|f| f as f64 / dense.clips[0].rate).collect();
     (0..n)
         .map(|t| {
             let y: Vec<f64> = (0..w.frames).map(|f| w.values[f * n + t] as f64).collect();
@@ -99,8 +99,8 @@ fn blender_decimate(bl: &std::path::Path, dense: &Asset, glb: &std::path::Path, 
             serde_json::Value::Object(m)
         })
         .collect();
-    let frames = dense.weights.frames;
-    let spec = serde_json::json!({ "rate": dense.rate, "frames": frames, "trials": trials });
+    let frames = dense.clips[0].weights.frames;
+    let spec = serde_json::json!({ "rate": dense.clips[0].rate, "frames": frames, "trials": trials });
     let margins = glb.with_extension("json");
     std::fs::write(&margins, spec.to_string()).unwrap();
     common::progress(&format!(
@@ -156,12 +156,12 @@ fn ours(s: &orthoblend::sample::Sample, mesh: &orthoblend::mesh::Mesh, smooth: b
         ..Default::default()
     };
     let asset = build(s.take.clone(), mesh, &s.layout, &opts).unwrap().asset;
-    let curve = asset.curve.as_ref().unwrap();
+    let curve = asset.clips[0].curve.as_ref().unwrap();
     let ranges = asset.model.unit_ranges.as_ref().unwrap();
     let mut at = vec![0.0; asset.names.len()];
-    let curves: Vec<Vec<f64>> = (0..asset.weights.frames)
+    let curves: Vec<Vec<f64>> = (0..asset.clips[0].weights.frames)
         .map(|f| {
-            curve.eval(f as f64 / asset.rate, &mut at);
+            curve.eval(f as f64 / asset.clips[0].rate, &mut at);
             at.iter().zip(ranges).map(|(u, r)| (u - 0.5) * 2.0 * r).collect()
         })
         .collect();

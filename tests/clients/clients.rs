@@ -58,15 +58,71 @@ pub(crate) fn client_weights(
     glb: &std::path::Path,
     times: &[f64],
 ) -> serde_json::Value {
+    clip_weights(clients, player, (glb, "take"), times)
+}
+
+/// As [`client_weights`], playing the clip `clip`.
+fn clip_weights(
+    clients: &std::path::Path,
+    player: &str,
+    (glb, clip): (&std::path::Path, &str),
+    times: &[f64],
+) -> serde_json::Value {
     let run = Command::new("node")
         .arg(clients.join(player))
         .arg(glb)
-        .arg("take")
+        .arg(clip)
         .args(times.iter().map(|t| format!("{t}")))
         .output()
         .unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
     serde_json::from_slice(&run.stdout).unwrap()
+}
+
+#[test]
+fn every_clip_of_a_session_validates_and_plays_by_name_in_three_js_and_babylon() {
+    let Some(clients) = common::clients() else { return };
+    let s = common::root().join("samples");
+    let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
+    let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
+    let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
+    let parts = [("smile", 0..420), ("talk", 420..800), ("blink", 800..1200)];
+    let names = parts.iter().map(|p| p.0.to_string()).collect();
+    let takes =
+        orthoblend::build::Takes::new(names, |i| Ok(take.select_frames(&parts[i].1.clone().collect::<Vec<_>>())))
+            .unwrap();
+    let asset = orthoblend::build::build_takes(takes, &mesh, &layout, &Default::default()).unwrap().asset;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("session.glb");
+    orthoblend::gltf::write(&asset, &out).unwrap();
+    let run = Command::new("node").arg(clients.join("validate.mjs")).arg(&out).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(report["issues"]["numErrors"], 0, "{:#}", report["issues"]);
+    assert_eq!(report["issues"]["numWarnings"], 0, "{:#}", report["issues"]);
+    assert_eq!(report["info"]["animationCount"], 3);
+    for clip in &asset.clips {
+        let w = &clip.weights;
+        // Not the last frame: a looping player is back at the first at the clip's end.
+        let frames = [0, 1, w.frames / 2, w.frames - 2];
+        // On the keys as the file stores them (f32 times), each player shows that frame.
+        let times: Vec<f64> = frames.iter().map(|&f| (f as f64 / clip.rate) as f32 as f64).collect();
+        for player in PLAYERS {
+            let r = clip_weights(&clients, player, (&out, &clip.name), &times);
+            let inf = r["meshes"]["face"]["influences"].as_array().unwrap();
+            for (row, &f) in inf.iter().zip(&frames) {
+                for (j, got) in row.as_array().unwrap().iter().enumerate() {
+                    let (got, ours) = (got.as_f64().unwrap(), w.frame(f)[j] as f64);
+                    assert!(
+                        (got - ours).abs() < 1e-5,
+                        "{player} {} frame {f} {}: {got}, ours {ours}",
+                        clip.name,
+                        w.names[j]
+                    );
+                }
+            }
+        }
+    }
 }
 
 #[test]
@@ -77,12 +133,12 @@ fn three_js_and_babylon_play_our_weights() {
     build_sample(&out);
     // Our own weights, for comparison.
     let asset = sample_asset(&Default::default());
-    let w = &asset.weights;
+    let w = &asset.clips[0].weights;
     let n = w.names.len();
     // Times on frames and between them (LINEAR interpolation).
     let frames = [0usize, 1, 117, 600, 1198];
-    let mut times: Vec<f64> = frames.iter().map(|&f| f as f64 / asset.rate).collect();
-    times.push(250.5 / asset.rate);
+    let mut times: Vec<f64> = frames.iter().map(|&f| f as f64 / asset.clips[0].rate).collect();
+    times.push(250.5 / asset.clips[0].rate);
     for (player, mesh) in PLAYERS.iter().flat_map(|p| ["face", "markers"].map(|m| (*p, m))) {
         let r = client_weights(&clients, player, &out, &times);
         let m = &r["meshes"][mesh];
@@ -90,7 +146,7 @@ fn three_js_and_babylon_play_our_weights() {
         assert_eq!(names, w.names, "{mesh}: target names");
         let inf = m["influences"].as_array().unwrap();
         // The keys as the file stores them: f32 times.
-        let keys: Vec<f64> = (0..w.frames).map(|f| (f as f64 / asset.rate) as f32 as f64).collect();
+        let keys: Vec<f64> = (0..w.frames).map(|f| (f as f64 / asset.clips[0].rate) as f32 as f64).collect();
         for (i, &t) in times.iter().enumerate() {
             let f0 = keys.partition_point(|&k| k <= t).saturating_sub(1).min(w.frames - 2);
             let s = ((t - keys[f0]) / (keys[f0 + 1] - keys[f0])).clamp(0.0, 1.0);
@@ -117,8 +173,8 @@ fn three_js_and_babylon_play_our_catmull_rom_keys() {
         interpolation: orthoblend::build::Interpolation::CatmullRom(orthoblend::build::Tolerance::Sigma(1.0)),
         ..Default::default()
     });
-    let curve = asset.curve.as_ref().unwrap();
-    assert!(curve.keys() < asset.weights.frames, "the keys are reduced");
+    let curve = asset.clips[0].curve.as_ref().unwrap();
+    assert!(curve.keys() < asset.clips[0].weights.frames, "the keys are reduced");
     let spline = curve.to_cubic_spline();
     let times: Vec<f64> = [0.0, 0.123, 1.0, 2.5042, 7.77, 9.98].to_vec();
     let mut ours = vec![0.0; spline.width];

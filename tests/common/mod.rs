@@ -139,9 +139,18 @@ pub fn build_sample_command(out: &std::path::Path) -> assert_cmd::Command {
 
 /// The `orthoblend -q build` command of `mocap` on `mesh` with the sample's layout, writing `out`.
 pub fn build_command(mocap: &std::path::Path, mesh: &std::path::Path, out: &std::path::Path) -> assert_cmd::Command {
+    build_takes_command(&[mocap], mesh, out)
+}
+
+/// As [`build_command`], of the takes `mocap` (files, folders or lists) into one asset.
+pub fn build_takes_command(
+    mocap: &[&std::path::Path],
+    mesh: &std::path::Path,
+    out: &std::path::Path,
+) -> assert_cmd::Command {
     let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
     c.args(["-q", "build", "--mocap"])
-        .arg(mocap)
+        .args(mocap)
         .arg("--mesh")
         .arg(mesh)
         .arg("--layout")

@@ -16,16 +16,16 @@ fn a_millimetre_tolerance_holds_at_every_frame() {
         BuildOptions { interpolation: Interpolation::CatmullRom(Tolerance::Millimetres(1.0)), ..Default::default() };
     let built = orthoblend::build::build(take, &mesh, &layout, &opts).unwrap();
     let asset = &built.asset;
-    let curve = asset.curve.as_ref().unwrap();
+    let curve = asset.clips[0].curve.as_ref().unwrap();
     let report = built.report.keys.as_ref().unwrap();
     assert!(curve.keys() < report.frames, "{} keys", curve.keys());
     let model = &asset.model.model;
-    let w = asset.sigma_weights();
+    let w = asset.sigma_weights(0);
     let n = w.names.len();
     let mut reduced = vec![0.0; n];
     let mut worst = 0.0f64;
     for f in 0..w.frames {
-        curve.eval(f as f64 / asset.rate, &mut reduced);
+        curve.eval(f as f64 / asset.clips[0].rate, &mut reduced);
         // The curve is fitted to the weights in sigmas; the asset stores them in the unit range.
         let ranges = asset.model.unit_ranges.as_ref().unwrap();
         let reduced: Vec<f64> = reduced.iter().zip(ranges).map(|(u, r)| (u - 0.5) * 2.0 * r).collect();

@@ -43,7 +43,7 @@ fn lossless_up_to_truncation(
         let resolved = layout.resolve(&stab).unwrap();
         let motion = stabilize::stabilize(&mut stab, &resolved.stabilize).unwrap();
         let model = &asset.model.model;
-        let expect = model.reconstruct(&asset.sigma_weights()).unwrap();
+        let expect = model.reconstruct(&asset.sigma_weights(0)).unwrap();
         // The reconstruction holds the 90 modelled markers; add the head markers' reference.
         let heads: Vec<usize> = (0..rec.markers()).filter(|&i| !model.markers.contains(&rec.labels[i])).collect();
         assert_eq!(heads.len(), 4);

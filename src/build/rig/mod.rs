@@ -226,6 +226,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
             meters_per_mesh_unit: 1.0,
             unit_ranges: None,
             frames: Some(take.frames),
+            clips: Vec::new(),
             rig: Some(rig_model),
         },
     };
