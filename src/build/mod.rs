@@ -14,7 +14,6 @@ mod binding;
 mod curves;
 mod neutral;
 mod rig;
-mod takes;
 mod targets;
 mod transfer;
 
@@ -24,14 +23,13 @@ use crate::asset::{Asset, AssetModel, Clip};
 use crate::error::Result;
 use crate::layout::{Layout, Neutral, TransferScale};
 use crate::mesh::{self, Mesh};
-use crate::mocap::{stabilize, Take, Units};
+use crate::mocap::{stabilize, Take, Takes, Units};
 use crate::model::{CatmullRom, Model, Weights};
 
 pub use crate::asset::WeightRange;
 pub use curves::{KeyReport, SmoothReport};
 pub use neutral::NeutralReport;
 pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport, RigTolerance};
-pub use takes::Takes;
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
 pub use transfer::{Base, TransferReport, ACTOR_RESIDUAL_MM};
 
@@ -171,9 +169,9 @@ pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildO
     if layout.mesh_units.is_none() {
         warnings.push("the layout gives no mesh_units; assuming cm".into());
     }
-    let session = takes::fit(&mut takes, layout)?;
+    let mut session = crate::model::session::fit(&mut takes, layout, false)?;
+    let projected = project_takes(&mut takes, &mut session, layout, opts)?;
     let mut model = session.model;
-    let projected = project_takes(&mut takes, (&model, &session.motions, session.kept), layout, opts)?;
     let started = std::time::Instant::now();
     let mean_pts = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<[f64; 3]>>();
     let neutral = projected.neutral;
@@ -260,34 +258,25 @@ struct Projected {
     neutral: Option<NeutralShape>,
 }
 
-/// The second pass: the take kept from the first pass, then every other one read again with its
-/// head motion removed, each projected onto the model; the clips come out in the takes' order.
+/// The second pass: every take projected onto the model, the clips in the takes' order.
 fn project_takes(
     takes: &mut Takes,
-    (model, motions, kept): (&Model, &[stabilize::HeadMotion], Take),
+    session: &mut crate::model::session::Session,
     layout: &Layout,
     opts: &BuildOptions,
 ) -> Result<Projected> {
-    let count = takes.names().len();
-    let mut done: Vec<Option<(Clip, ClipReport)>> = vec![None; count];
+    let names = takes.names().to_vec();
+    let mut done: Vec<Option<(Clip, ClipReport)>> = vec![None; names.len()];
     let mut neutral = None;
-    let mut kept = Some(kept);
-    for at in std::iter::once(count - 1).chain(0..count - 1) {
-        let take = match kept.take() {
-            Some(take) => take,
-            None => {
-                let mut take = takes.read(at, layout, Some(model.units))?;
-                stabilize::remove(&mut take, &motions[at]).map_err(|e| takes.naming(at, e))?;
-                take
-            }
-        };
-        let (clip, report) = project_take(&take, &takes.names()[at], model, &motions[at], opts)?;
+    session.revisit(takes, layout, |session, at, take| {
+        let (clip, report) = project_take(take, &names[at], &session.model, &session.motions[at], opts)?;
         if let Some(n) = opts.neutral.or(layout.transfer.neutral).filter(|_| at == 0) {
-            let shape = neutral::neutral_shape(&take, model, &clip.weights, n).map_err(|e| takes.naming(at, e))?;
-            neutral = Some(shape);
+            neutral = Some(neutral::neutral_shape(take, &session.model, &clip.weights, n));
         }
         done[at] = Some((clip, report));
-    }
+        Ok(())
+    })?;
+    let neutral = neutral.transpose().map_err(|e| takes.naming(0, e))?;
     let (clips, reports) = done.into_iter().flatten().unzip();
     Ok(Projected { clips, reports, neutral })
 }

@@ -11,9 +11,11 @@ use super::Ui;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// The capture (.c3d, .trc, .csv).
-    #[arg(long)]
-    mocap: PathBuf,
+    /// The capture (.c3d, .trc, .csv), or the takes of one session (several files, a folder, a
+    /// list): one model over all of them, each take's fit, and propagation tested on the last
+    /// take against the model of the others.
+    #[arg(long, required = true, num_args = 1..)]
+    mocap: Vec<PathBuf>,
     /// The marker layout (TOML).
     #[arg(long)]
     layout: PathBuf,
@@ -24,13 +26,64 @@ pub struct Args {
     read: super::MocapArgs,
 }
 
+/// Whether propagation helps: on the held-out frames, or on the last take of a session.
+fn print_propagation(out: &mut impl Write, r: &orthoblend::model::Analysis) -> Result<()> {
+    let u = r.units;
+    let p = &r.propagation;
+    match r.takes.last() {
+        Some(last) => writeln!(
+            out,
+            "\npropagation on a new take ('{}', {} frames tested, against the model of the other takes' {} frames):",
+            last.name, p.test_frames, p.train_frames
+        )?,
+        None => writeln!(
+            out,
+            "\npropagation on held-out frames (trained on the first {} frames, tested on {}):",
+            p.train_frames, p.test_frames
+        )?,
+    }
+    writeln!(out, "  RMSE ({u}) of the other regions' markers when one region is set to the true weights")?;
+    writeln!(out, "  {:<16} {:>12} {:>12} {:>12}", "edited region", "no propagation", "projection", "conditional")?;
+    for c in &p.regions {
+        writeln!(out, "  {:<16} {:>12.3} {:>12.3} {:>12.3}", c.region, c.without, c.projection, c.conditional)?;
+    }
+    writeln!(out, "  better estimator on this take: {:?}", p.better)?;
+    Ok(())
+}
+
+/// For a session: how well the one model fits each take (its worst region).
+fn print_takes(out: &mut impl Write, r: &orthoblend::model::Analysis) -> Result<()> {
+    if r.takes.is_empty() {
+        return Ok(());
+    }
+    writeln!(out, "takes (the RMSE of each take's reconstruction, its worst region):")?;
+    for t in &r.takes {
+        let (worst, rmse) = (r.regions.iter().zip(&t.region_rmse))
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .map_or(("", 0.0), |(g, &e)| (g.name.as_str(), e));
+        writeln!(
+            out,
+            "  {:<16} {:>7} frames at {} Hz, {worst} {rmse:.3} {}, head rigidity {:.3}",
+            t.name, t.frames, t.rate, r.units, t.head_rms_residual
+        )?;
+    }
+    Ok(())
+}
+
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let layout = Layout::read(&a.layout)?;
     let opts = a.read.options(layout.mocap_units);
-    let take = super::read_take(&a.mocap, &opts, ui, true)?.take;
+    let files = orthoblend::mocap::session_files(&a.mocap)?;
+    let names = files.iter().map(|p| orthoblend::mocap::clip_name(p)).collect();
+    let takes = orthoblend::mocap::Takes::new(names, |i| {
+        let loaded = orthoblend::mocap::read(&files[i], &opts)?;
+        ui.notes(&files[i], &loaded.warnings);
+        Ok(loaded.take)
+    })?;
+    let sources = files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
     let bar = ui.progress(1, "analyzing");
-    let (_, r) = super::naming(orthoblend::model::analyze(take, &layout), || {
-        format!("{} with {}", a.mocap.display(), a.layout.display())
+    let (_, r) = super::naming(orthoblend::model::analyze_takes(takes, &layout), || {
+        format!("{sources} with {}", a.layout.display())
     })?;
     bar.finish_and_clear();
     let mut out = std::io::stdout().lock();
@@ -40,7 +93,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let u = r.units;
-    writeln!(out, "{}: {} frames at {} Hz, {}", a.mocap.display(), r.frames, r.rate, u)?;
+    writeln!(out, "{sources}: {} frames at {} Hz, {}", r.frames, r.rate, u)?;
+    print_takes(&mut out, &r)?;
     let s = &r.stabilization;
     writeln!(
         out,
@@ -98,17 +152,6 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         "gaps: {} marker samples filled ({} region-frames fitted to partial markers, {} interpolated in time)",
         r.filled_samples, r.partial_fits, r.interpolated_region_frames
     )?;
-    let p = &r.propagation;
-    writeln!(
-        out,
-        "\npropagation on held-out frames (trained on the first {} frames, tested on {}):",
-        p.train_frames, p.test_frames
-    )?;
-    writeln!(out, "  RMSE ({u}) of the other regions' markers when one region is set to the true weights")?;
-    writeln!(out, "  {:<16} {:>12} {:>12} {:>12}", "edited region", "no propagation", "projection", "conditional")?;
-    for c in &p.regions {
-        writeln!(out, "  {:<16} {:>12.3} {:>12.3} {:>12.3}", c.region, c.without, c.projection, c.conditional)?;
-    }
-    writeln!(out, "  better estimator on this take: {:?}", p.better)?;
+    print_propagation(&mut out, &r)?;
     Ok(ExitCode::SUCCESS)
 }

@@ -7,10 +7,11 @@ use std::process::ExitCode;
 
 use orthoblend::asset::Asset;
 use orthoblend::build::{
-    build_takes, BuildOptions, BuildReport, Deform, Interpolation, KeyReport, RigTolerance, Takes, Tolerance,
+    build_takes, BuildOptions, BuildReport, Deform, Interpolation, KeyReport, RigTolerance, Tolerance,
 };
 use orthoblend::gltf::WriteReport;
 use orthoblend::layout::Layout;
+use orthoblend::mocap::Takes;
 use orthoblend::output::Outputs;
 
 use super::Ui;

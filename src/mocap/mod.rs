@@ -11,7 +11,7 @@ pub mod trc;
 
 use std::path::Path;
 
-pub use session::{clip_name, session_files};
+pub use session::{clip_name, session_files, Takes};
 pub use take::{Bounds, MarkerSummary, Take, Units};
 
 use crate::error::{Error, Location, Result};

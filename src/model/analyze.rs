@@ -4,9 +4,9 @@
 use serde::Serialize;
 
 use super::{held_out_check, holdout_split, Model, PropagationCheck, Subspace};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::layout::Layout;
-use crate::mocap::{stabilize, Take, Units};
+use crate::mocap::{stabilize, Take, Takes, Units};
 
 /// One region's or node's PCA, as reported.
 #[derive(Debug, Clone, Serialize)]
@@ -61,6 +61,22 @@ pub struct StabilizationReport {
     pub interpolated_frames: usize,
 }
 
+/// One take of a session, as `analyze` reports it: how well the session's model fits it.
+#[derive(Debug, Clone, Serialize)]
+pub struct TakeFit {
+    /// The take's name.
+    pub name: String,
+    /// Its frames.
+    pub frames: usize,
+    /// Its frame rate (Hz).
+    pub rate: f64,
+    /// Per region (in the model's order), the RMSE of the reconstruction against this take: a
+    /// take the session's model fits badly shows here.
+    pub region_rmse: Vec<f64>,
+    /// How rigid its head markers were onto the session's head reference (take units).
+    pub head_rms_residual: f64,
+}
+
 /// Everything `orthoblend analyze` reports.
 #[derive(Debug, Clone, Serialize)]
 pub struct Analysis {
@@ -86,8 +102,13 @@ pub struct Analysis {
     pub partial_fits: usize,
     /// Region-frames interpolated in time (no valid marker).
     pub interpolated_region_frames: usize,
-    /// Propagation on held-out frames.
+    /// Propagation on held-out frames: of one take, its last fifth; of a session, its last take
+    /// against the model of the others.
     pub propagation: PropagationCheck,
+    /// For a session of more than one take, each take's fit (the figures above are then over
+    /// all of them).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub takes: Vec<TakeFit>,
 }
 
 /// Held-out frames the propagation check tests at most (evenly spread).
@@ -125,6 +146,74 @@ pub fn analyze(mut take: Take, layout: &Layout) -> Result<(Model, Analysis)> {
         partial_fits: projection.partial_fits,
         interpolated_region_frames: projection.interpolated,
         propagation,
+        takes: Vec::new(),
+    };
+    Ok((model, analysis))
+}
+
+/// [`analyze`] over the takes of a session: one model over all of them (as `build` fits it),
+/// each take's own fit, and propagation tested on the last take against the model of the others,
+/// as a new take of the same actor would meet it. One take is [`analyze`]d alone.
+pub fn analyze_takes(mut takes: Takes, layout: &Layout) -> Result<(Model, Analysis)> {
+    let count = takes.names().len();
+    if count == 1 {
+        return analyze(takes.read(0, None, None)?, layout);
+    }
+    let mut session = super::session::fit(&mut takes, layout, true)?;
+    let trained = session.trained.take().ok_or_else(|| Error::Invalid("no take to hold out".into()))?;
+    let names = takes.names().to_vec();
+    let mut fits: Vec<Option<TakeFit>> = vec![None; count];
+    let (mut filled, mut partial, mut interpolated, mut propagation) = (0, 0, 0, None);
+    session.revisit(&mut takes, layout, |session, at, take| {
+        let projection = session.model.project(take)?;
+        (filled, partial, interpolated) = (
+            filled + projection.filled_samples,
+            partial + projection.partial_fits,
+            interpolated + projection.interpolated,
+        );
+        if at + 1 == count {
+            propagation = Some(held_out_check(&trained, take, 0, CHECK_FRAMES)?);
+        }
+        fits[at] = Some(TakeFit {
+            name: names[at].clone(),
+            frames: take.frames,
+            rate: take.rate,
+            region_rmse: projection.region_rmse(),
+            head_rms_residual: session.motions[at].rms_residual,
+        });
+        Ok(())
+    })?;
+    let fits: Vec<TakeFit> = fits.into_iter().flatten().collect();
+    let mut propagation = propagation.ok_or_else(|| Error::Invalid("the last take was not revisited".into()))?;
+    propagation.train_frames = session.frames[..count - 1].iter().sum();
+    let model = session.model;
+    let pooled = |of: &dyn Fn(&TakeFit) -> f64| {
+        let frames: usize = fits.iter().map(|t| t.frames).sum();
+        (fits.iter().map(|t| of(t).powi(2) * t.frames as f64).sum::<f64>() / frames.max(1) as f64).sqrt()
+    };
+    let first = &session.motions[0];
+    let analysis = Analysis {
+        frames: session.frames.iter().sum(),
+        rate: model.rate,
+        units: model.units,
+        stabilization: StabilizationReport {
+            markers: first.labels.clone(),
+            rms_residual: pooled(&|t| t.head_rms_residual),
+            interpolated_frames: session.motions.iter().map(|m| m.interpolated_frames()).sum(),
+        },
+        regions: (model.regions.iter().enumerate())
+            .map(|(i, r)| SpaceReport::new(r, Some(pooled(&|t| t.region_rmse[i])), None))
+            .collect(),
+        nodes: (model.nodes.iter().zip(&session.clamped))
+            .map(|(n, &c)| SpaceReport::new(&n.space, None, Some(c)))
+            .collect(),
+        blendshapes: model.blendshape_names().len(),
+        orthogonality_error: model.orthogonality_error(),
+        filled_samples: filled,
+        partial_fits: partial,
+        interpolated_region_frames: interpolated,
+        propagation,
+        takes: fits,
     };
     Ok((model, analysis))
 }

@@ -20,6 +20,7 @@ pub(crate) mod linalg;
 mod pca;
 mod projection;
 mod propagate;
+pub mod session;
 pub mod smooth;
 mod subspace;
 mod track;
@@ -27,7 +28,7 @@ mod track;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use analyze::{analyze, Analysis, SpaceReport, StabilizationReport};
+pub use analyze::{analyze, analyze_takes, Analysis, SpaceReport, StabilizationReport, TakeFit};
 pub(crate) use curves::worst_ratio;
 pub use curves::CatmullRom;
 pub use pca::Moments;
@@ -149,9 +150,10 @@ impl Model {
         pca::moments_about(take, regions, &[all], centre).swap_remove(0)
     }
 
-    /// The model of moments summed over takes, at the first take's `rate` and `units`.
-    pub fn from_sum(moments: &Moments, rate: f64, units: Units, layout: &Layout) -> Result<Model> {
-        Ok(Model::from_moments(moments, (rate, units), layout)?.0)
+    /// The model of moments summed over takes, at the first take's `rate` and `units`, and per
+    /// node the share of variance clamped (see [`Holdout::clamped`]).
+    pub fn from_sum(moments: &Moments, rate: f64, units: Units, layout: &Layout) -> Result<(Model, Vec<f64>)> {
+        Model::from_moments(moments, (rate, units), layout)
     }
 
     /// Fits the model on all frames and, from the same pass, on the first `split` frames only

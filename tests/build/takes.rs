@@ -156,3 +156,73 @@ fn a_folder_or_a_list_of_takes_builds_the_same_asset_as_the_files() {
     let names: Vec<&str> = json["animations"].as_array().unwrap().iter().map(|a| a["name"].as_str().unwrap()).collect();
     assert_eq!(names, ["blink", "smile", "talk"]);
 }
+
+#[test]
+fn an_edit_of_one_clip_leaves_the_face_and_every_other_clip_as_they_were() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = cut(dir.path());
+    let lib = dir.path().join("lib.glb");
+    build(&files.iter().map(PathBuf::as_path).collect::<Vec<_>>(), &lib).success();
+    let edited = dir.path().join("edited.glb");
+    orthoblend()
+        .arg("edit")
+        .arg(&lib)
+        .args(["--animation", "talk", "--offset", "jaw_*=1"])
+        .arg("-o")
+        .arg(&edited)
+        .assert()
+        .success();
+    let diff = orthoblend().arg("diff").arg(&lib).arg(&edited).arg("--json").assert().code(1);
+    let report: serde_json::Value = serde_json::from_slice(&diff.get_output().stdout).unwrap();
+    let differences = report["differences"].as_array().unwrap();
+    assert!(!differences.is_empty());
+    for d in differences {
+        let what = d["what"].as_str().unwrap();
+        assert!(what.starts_with("animation 'talk'"), "only the edited clip changes: {d}");
+    }
+    // The edited clip comes back with its jaw moved by one sigma, at its own length.
+    let back = reconstruct(&edited, Some("talk"), &dir.path().join("talk.c3d"));
+    let before = reconstruct(&lib, Some("talk"), &dir.path().join("talk_before.c3d"));
+    assert_eq!(back.frames, PARTS[1].1.len());
+    let model = orthoblend::gltf::read_model(&lib).unwrap().model;
+    assert!(rms_mm(&back, &before, &model.markers) > 0.1, "the edit moves the markers");
+}
+
+#[test]
+fn analyze_over_the_takes_reports_each_takes_fit_and_tests_propagation_on_the_last() {
+    let dir = tempfile::tempdir().unwrap();
+    let files = cut(dir.path());
+    let layout = common::root().join("samples/layout.toml");
+    let analyze = |mocap: &[&Path]| -> serde_json::Value {
+        let run =
+            orthoblend().arg("analyze").arg("--mocap").args(mocap).arg("--layout").arg(&layout).arg("--json").assert();
+        serde_json::from_slice(&run.success().get_output().stdout).unwrap()
+    };
+    let session = analyze(&files.iter().map(PathBuf::as_path).collect::<Vec<_>>());
+    let whole = analyze(&[&common::root().join("samples/take.c3d")]);
+    let takes = session["takes"].as_array().unwrap();
+    let listed: Vec<(&str, u64)> =
+        takes.iter().map(|t| (t["name"].as_str().unwrap(), t["frames"].as_u64().unwrap())).collect();
+    assert_eq!(listed, [("smile", 420), ("talk", 380), ("blink", 400)]);
+    assert!(whole.get("takes").is_none(), "one take has no per-take list");
+    assert_eq!(session["frames"], 1200);
+    // The last take is the new one: tested against the model of the other two.
+    let p = &session["propagation"];
+    assert_eq!((p["train_frames"].as_u64(), p["test_frames"].as_u64().unwrap() > 100), (Some(800), true));
+    // One model over the three takes is the model of the whole take: the same variance explained,
+    // and each region's RMSE over the takes that of the whole.
+    for (a, b) in session["regions"].as_array().unwrap().iter().zip(whole["regions"].as_array().unwrap()) {
+        let (ea, eb) = (a["explained"].as_array().unwrap(), b["explained"].as_array().unwrap());
+        for (x, y) in ea.iter().zip(eb) {
+            assert!((x.as_f64().unwrap() - y.as_f64().unwrap()).abs() < 1e-4, "{}: {ea:?} against {eb:?}", a["name"]);
+        }
+        let (ra, rb) = (a["rmse"].as_f64().unwrap(), b["rmse"].as_f64().unwrap());
+        assert!((ra - rb).abs() < 0.02 * rb, "{}: {ra} against {rb}", a["name"]);
+        // Each take's own RMSE of the region, around the pooled one.
+        let i = session["regions"].as_array().unwrap().iter().position(|r| r["name"] == a["name"]).unwrap();
+        for t in takes {
+            let own = t["region_rmse"][i].as_f64().unwrap();
+            assert!(own > 0.5 * ra && own < 2.0 * ra, "{} in {}: {own} against {ra}", a["name"], t["name"]);
+        }
+    }
+}

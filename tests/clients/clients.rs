@@ -89,7 +89,7 @@ fn every_clip_of_a_session_validates_and_plays_by_name_in_three_js_and_babylon()
     let parts = [("smile", 0..420), ("talk", 420..800), ("blink", 800..1200)];
     let names = parts.iter().map(|p| p.0.to_string()).collect();
     let takes =
-        orthoblend::build::Takes::new(names, |i| Ok(take.select_frames(&parts[i].1.clone().collect::<Vec<_>>())))
+        orthoblend::mocap::Takes::new(names, |i| Ok(take.select_frames(&parts[i].1.clone().collect::<Vec<_>>())))
             .unwrap();
     let asset = orthoblend::build::build_takes(takes, &mesh, &layout, &Default::default()).unwrap().asset;
     let dir = tempfile::tempdir().unwrap();
