@@ -202,11 +202,6 @@ impl Asset {
         self.model.unit_ranges = Some(ranges.iter().map(|r| r.0).collect());
     }
 
-    /// The clip named `name`.
-    pub fn clip(&self, name: &str) -> Option<&Clip> {
-        self.clips.iter().find(|c| c.name == name)
-    }
-
     /// Moves the base by `-r` of target `j` and scales the target by `2 r`.
     fn scale_target(&mut self, j: usize, r: f32) {
         let r2 = 2.0 * r;

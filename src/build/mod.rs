@@ -24,7 +24,7 @@ use crate::error::Result;
 use crate::layout::{Layout, Neutral, TransferScale};
 use crate::mesh::{self, Mesh};
 use crate::mocap::{stabilize, Take, Takes, Units};
-use crate::model::{CatmullRom, Model, Weights};
+use crate::model::Model;
 
 pub use crate::asset::WeightRange;
 pub use curves::{KeyReport, SmoothReport};
@@ -171,7 +171,7 @@ pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildO
     }
     let mut session = crate::model::session::fit(&mut takes, layout, false)?;
     let projected = project_takes(&mut takes, &mut session, layout, opts)?;
-    let mut model = session.model;
+    let model = session.model;
     let started = std::time::Instant::now();
     let mean_pts = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<[f64; 3]>>();
     let neutral = projected.neutral;
@@ -219,7 +219,6 @@ pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildO
         warnings,
         clips: reports,
     };
-    model.stabilization = Some(motion.into());
     let infos = if clips.len() > 1 { clips.iter().map(Clip::info).collect() } else { Vec::new() };
     let mut asset = Asset {
         default_weights: vec![0.0; names.len()],
@@ -293,14 +292,14 @@ fn project_take(
     let mut projection = model.project(take)?;
     let region_rmse = projection.region_rmse();
     let smoothing = opts.smooth.then(|| curves::smooth_weights(model, &mut projection.weights));
-    let (curve, keys): (Option<CatmullRom>, _) = match opts.interpolation {
+    let (curve, keys) = match opts.interpolation {
         Interpolation::Linear => (None, None),
         Interpolation::CatmullRom(tolerance) => {
             let (c, r) = curves::reduce_keys(model, &projection.weights, take.rate, tolerance)?;
             (Some(c), Some(r))
         }
     };
-    let weights: Weights = projection.weights;
+    let weights = projection.weights;
     let report = ClipReport {
         name: name.to_string(),
         frames: take.frames,
@@ -322,13 +321,7 @@ fn pooled_regions(model: &Model, reports: &[ClipReport]) -> Vec<(String, f64, f6
 
 /// An RMS figure over the takes, each weighted by its frames.
 fn pooled(reports: &[ClipReport], of: impl Fn(&ClipReport) -> f64) -> f64 {
-    let frames: usize = reports.iter().map(|r| r.frames).sum();
-    let sum: f64 = reports.iter().map(|r| of(r).powi(2) * r.frames as f64).sum();
-    if frames == 0 {
-        0.0
-    } else {
-        (sum / frames as f64).sqrt()
-    }
+    crate::model::session::pooled_rms(reports.iter().map(|r| (of(r), r.frames)))
 }
 
 /// The actor's neutral marker shape (model order) and what the build used for it.

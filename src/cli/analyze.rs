@@ -74,12 +74,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let layout = Layout::read(&a.layout)?;
     let opts = a.read.options(layout.mocap_units);
     let files = orthoblend::mocap::session_files(&a.mocap)?;
-    let names = files.iter().map(|p| orthoblend::mocap::clip_name(p)).collect();
-    let takes = orthoblend::mocap::Takes::new(names, |i| {
-        let loaded = orthoblend::mocap::read(&files[i], &opts)?;
-        ui.notes(&files[i], &loaded.warnings);
-        Ok(loaded.take)
-    })?;
+    let takes = super::session_takes(&files, &opts, ui)?;
     let sources = files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
     let bar = ui.progress(1, "analyzing");
     let (_, r) = super::naming(orthoblend::model::analyze_takes(takes, &layout), || {

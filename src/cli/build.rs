@@ -11,7 +11,6 @@ use orthoblend::build::{
 };
 use orthoblend::gltf::WriteReport;
 use orthoblend::layout::Layout;
-use orthoblend::mocap::Takes;
 use orthoblend::output::Outputs;
 
 use super::Ui;
@@ -190,17 +189,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             .chain(mesh.files.iter().map(|p| p.as_path())),
     );
     let read = a.read.options(layout.mocap_units);
-    let names = files.iter().map(|p| orthoblend::mocap::clip_name(p)).collect();
-    let takes = Takes::new(names, |i| {
-        let bar = ui.progress(0, "reading");
-        let loaded = orthoblend::mocap::read_with_progress(&files[i], &read, &mut |done, total| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-        })?;
-        bar.finish_and_clear();
-        ui.notes(&files[i], &loaded.warnings);
-        Ok(loaded.take)
-    })?;
+    let takes = super::session_takes(&files, &read, ui)?;
     let bar = ui.progress(2, "building");
     let opts = options(&a);
     let sources: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();

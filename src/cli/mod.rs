@@ -207,6 +207,27 @@ pub fn read_take(
     ui: &Ui,
     notes: bool,
 ) -> anyhow::Result<orthoblend::mocap::Loaded> {
+    Ok(load_take(path, opts, ui, notes)?)
+}
+
+/// The takes `--mocap` names (files, folders, lists), each read with [`read_take`]'s progress
+/// and notes when a build or an analysis comes to it, named by its file's stem.
+pub fn session_takes<'a>(
+    files: &'a [std::path::PathBuf],
+    opts: &'a orthoblend::mocap::ReadOptions,
+    ui: &'a Ui,
+) -> anyhow::Result<orthoblend::mocap::Takes<'a>> {
+    let names = files.iter().map(|p| orthoblend::mocap::clip_name(p)).collect();
+    Ok(orthoblend::mocap::Takes::new(names, |i| Ok(load_take(&files[i], opts, ui, true)?.take))?)
+}
+
+/// [`read_take`] with the library's error.
+fn load_take(
+    path: &std::path::Path,
+    opts: &orthoblend::mocap::ReadOptions,
+    ui: &Ui,
+    notes: bool,
+) -> orthoblend::Result<orthoblend::mocap::Loaded> {
     let bar = ui.progress(0, "reading");
     let loaded = orthoblend::mocap::read_with_progress(path, opts, &mut |done, total| {
         bar.set_length(total as u64);

@@ -187,10 +187,7 @@ pub fn analyze_takes(mut takes: Takes, layout: &Layout) -> Result<(Model, Analys
     let mut propagation = propagation.ok_or_else(|| Error::Invalid("the last take was not revisited".into()))?;
     propagation.train_frames = session.frames[..count - 1].iter().sum();
     let model = session.model;
-    let pooled = |of: &dyn Fn(&TakeFit) -> f64| {
-        let frames: usize = fits.iter().map(|t| t.frames).sum();
-        (fits.iter().map(|t| of(t).powi(2) * t.frames as f64).sum::<f64>() / frames.max(1) as f64).sqrt()
-    };
+    let pooled = |of: &dyn Fn(&TakeFit) -> f64| super::session::pooled_rms(fits.iter().map(|t| (of(t), t.frames)));
     let first = &session.motions[0];
     let analysis = Analysis {
         frames: session.frames.iter().sum(),

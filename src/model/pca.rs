@@ -140,13 +140,15 @@ pub fn moments_about(
     let used = |f: usize| ranges.iter().any(|rg| rg.contains(&f));
     // Provisional centre: the first complete sample of each region.
     let mut centre = vec![0.0; d];
-    if let Some(c) = centre_given.filter(|c| c.len() == d) {
-        centre.copy_from_slice(c);
-    }
-    for i in (0..r).filter(|_| centre_given.is_none_or(|c| c.len() != d)) {
-        if let Some(f) = (0..take.frames).find(|&f| used(f) && complete(f, i)) {
-            for c in offsets[i]..offsets[i + 1] {
-                centre[c] = take.positions[f * m * 3 + source[c]] as f64;
+    match centre_given {
+        Some(given) if given.len() == d => centre.copy_from_slice(given),
+        _ => {
+            for i in 0..r {
+                if let Some(f) = (0..take.frames).find(|&f| used(f) && complete(f, i)) {
+                    for c in offsets[i]..offsets[i + 1] {
+                        centre[c] = take.positions[f * m * 3 + source[c]] as f64;
+                    }
+                }
             }
         }
     }

@@ -73,6 +73,17 @@ pub fn fit(takes: &mut Takes, layout: &Layout, hold_out_last: bool) -> Result<Se
     Ok(Session { model, clamped, trained, motions, frames, kept })
 }
 
+/// An RMS figure over the takes, each `(rms, frames)` weighted by its frames; 0 with no frames.
+pub fn pooled_rms(takes: impl Iterator<Item = (f64, usize)> + Clone) -> f64 {
+    let frames: usize = takes.clone().map(|t| t.1).sum();
+    let sum: f64 = takes.map(|(rms, frames)| rms * rms * frames as f64).sum();
+    if frames == 0 {
+        0.0
+    } else {
+        (sum / frames as f64).sqrt()
+    }
+}
+
 impl Session {
     /// The second pass: every take again, stabilized as the first pass found it, handed to `f`
     /// with its index; the take kept from the first pass first, then the others read again in

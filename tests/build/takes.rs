@@ -46,6 +46,12 @@ fn reconstruct(asset: &Path, animation: Option<&str>, out: &Path) -> mocap::Take
     mocap::read(out, &Default::default()).unwrap().take
 }
 
+/// The names of an asset's animations, in the file's order.
+fn animation_names(asset: &Path) -> Vec<String> {
+    let (json, _) = common::glb_parts(&std::fs::read(asset).unwrap());
+    json["animations"].as_array().unwrap().iter().map(|a| a["name"].as_str().unwrap().to_string()).collect()
+}
+
 /// RMS distance (mm) over the modelled markers' valid samples of `a` from `b`.
 fn rms_mm(a: &mocap::Take, b: &mocap::Take, labels: &[String]) -> f64 {
     let (mut sum, mut n) = (0.0, 0usize);
@@ -66,9 +72,8 @@ fn three_takes_make_one_face_with_a_clip_each_as_close_as_one_build_of_the_whole
     let files = cut(dir.path());
     let lib = dir.path().join("lib.glb");
     build(&files.iter().map(PathBuf::as_path).collect::<Vec<_>>(), &lib).success();
+    assert_eq!(animation_names(&lib), ["smile", "talk", "blink"]);
     let (json, _) = common::glb_parts(&std::fs::read(&lib).unwrap());
-    let names: Vec<&str> = json["animations"].as_array().unwrap().iter().map(|a| a["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["smile", "talk", "blink"]);
     let faces = json["meshes"].as_array().unwrap().iter().filter(|m| m["name"] == "face").count();
     assert_eq!(faces, 1, "one face for every clip");
     let clips = json["extras"]["orthoblend"]["clips"].as_array().unwrap();
@@ -152,9 +157,7 @@ fn a_folder_or_a_list_of_takes_builds_the_same_asset_as_the_files() {
     // A folder lists its takes by name: blink, smile, talk.
     let by_folder = dir.path().join("folder.glb");
     build(&[&takes], &by_folder).success();
-    let (json, _) = common::glb_parts(&std::fs::read(&by_folder).unwrap());
-    let names: Vec<&str> = json["animations"].as_array().unwrap().iter().map(|a| a["name"].as_str().unwrap()).collect();
-    assert_eq!(names, ["blink", "smile", "talk"]);
+    assert_eq!(animation_names(&by_folder), ["blink", "smile", "talk"]);
 }
 
 #[test]
