@@ -5,6 +5,7 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::OnceLock;
 
 use orthoblend::gltf::{self, Posed};
@@ -29,16 +30,30 @@ pub const TARGETS: &[(&str, Target)] = &[
     ("edit", edit),
 ];
 
-/// This process's scratch folder (in /dev/shm where there is one: inputs are files).
-fn scratch_dir() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let shm = Path::new("/dev/shm");
-        let base = if shm.is_dir() { shm.to_path_buf() } else { std::env::temp_dir() };
-        let d = base.join(format!("orthoblend-fuzz-{}", std::process::id()));
-        std::fs::create_dir_all(&d).expect("scratch folder");
-        d
-    })
+/// A scratch folder, removed with its files when its thread ends.
+struct Scratch(PathBuf);
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// This thread's scratch folder (in /dev/shm where there is one: inputs are files). Each thread
+/// has its own, so tests replaying targets side by side never read each other's inputs.
+fn scratch_dir() -> PathBuf {
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    thread_local! {
+        static DIR: Scratch = {
+            let shm = Path::new("/dev/shm");
+            let base = if shm.is_dir() { shm.to_path_buf() } else { std::env::temp_dir() };
+            let n = NEXT.fetch_add(1, Ordering::Relaxed);
+            let d = base.join(format!("orthoblend-fuzz-{}-{n}", std::process::id()));
+            std::fs::create_dir_all(&d).expect("scratch folder");
+            Scratch(d)
+        };
+    }
+    DIR.with(|d| d.0.clone())
 }
 
 fn scratch(name: &str, bytes: &[u8]) -> PathBuf {
