@@ -36,6 +36,13 @@ impl TargetMap {
             *o = i.map_or(T::default(), |i| asset[i]);
         }
     }
+
+    /// Asset-order values from model-order ones: 0 for a target that shows no blendshape.
+    pub fn to_targets<T: Copy + Default>(&self, model: &[T], out: &mut [T]) {
+        for (o, j) in out.iter_mut().zip(&self.of_target) {
+            *o = j.map_or(T::default(), |j| model[j]);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -51,5 +58,8 @@ mod tests {
         let mut out = [9.0; 3];
         m.to_model(&[1.0, 2.0, 3.0, 4.0], &mut out);
         assert_eq!(out, [3.0, 0.0, 1.0]);
+        let mut back = [9.0; 4];
+        m.to_targets(&[1.0, 2.0, 3.0], &mut back);
+        assert_eq!(back, [3.0, 0.0, 1.0, 3.0]);
     }
 }

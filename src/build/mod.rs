@@ -7,11 +7,13 @@
 //! The stages: `binding` puts the markers on the mesh, `neutral` and `transfer` decide how the
 //! capture's motion is carried onto a mesh that may not be the actor's face, `targets` deforms
 //! the mesh into the base face and the targets, `animation` carries the head motion into the mesh
-//! frame, and `curves` smooths and reduces the weight curves.
+//! frame, and `curves` smooths and reduces the weight curves. `extend` projects new takes onto an
+//! existing asset's model, as clips for its face.
 
 mod animation;
 mod binding;
 mod curves;
+mod extend;
 mod neutral;
 mod rig;
 mod targets;
@@ -28,6 +30,7 @@ use crate::model::Model;
 
 pub use crate::asset::WeightRange;
 pub use curves::{KeyReport, SmoothReport};
+pub use extend::{extend, ExtendReport, Extended};
 pub use neutral::NeutralReport;
 pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport, RigTolerance};
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};

@@ -17,8 +17,12 @@ pub struct Args {
     #[arg(long, required = true, num_args = 1..)]
     mocap: Vec<PathBuf>,
     /// The marker layout (TOML).
-    #[arg(long)]
-    layout: PathBuf,
+    #[arg(long, required_unless_present = "model", conflicts_with = "model")]
+    layout: Option<PathBuf>,
+    /// Test the takes against the model of an asset built before (.glb or .gltf) instead: how
+    /// well each new take fits it, against a model of the take alone, and propagation on it.
+    #[arg(long, value_name = "ASSET")]
+    model: Option<PathBuf>,
     /// Print the report as JSON.
     #[arg(long)]
     json: bool,
@@ -71,22 +75,26 @@ fn print_takes(out: &mut impl Write, r: &orthoblend::model::Analysis) -> Result<
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
-    let layout = Layout::read(&a.layout)?;
+    if let Some(asset) = &a.model {
+        return run_model(&a, asset, ui);
+    }
+    let Some(layout_path) = &a.layout else {
+        anyhow::bail!(orthoblend::Error::Invalid("analyze needs --layout LAYOUT.toml or --model ASSET.glb".into()))
+    };
+    let layout = Layout::read(layout_path)?;
     let opts = a.read.options(layout.mocap_units);
     let files = orthoblend::mocap::session_files(&a.mocap)?;
     let takes = super::session_takes(&files, &opts, ui)?;
     let sources = files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
     let bar = ui.progress(1, "analyzing");
     let (_, r) = super::naming(orthoblend::model::analyze_takes(takes, &layout), || {
-        format!("{sources} with {}", a.layout.display())
+        format!("{sources} with {}", layout_path.display())
     })?;
     bar.finish_and_clear();
-    let mut out = std::io::stdout().lock();
     if a.json {
-        serde_json::to_writer_pretty(&mut out, &r)?;
-        writeln!(out)?;
-        return Ok(ExitCode::SUCCESS);
+        return print_json(&r);
     }
+    let mut out = std::io::stdout().lock();
     let u = r.units;
     writeln!(out, "{sources}: {} frames at {} Hz, {}", r.frames, r.rate, u)?;
     print_takes(&mut out, &r)?;
@@ -149,4 +157,78 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     )?;
     print_propagation(&mut out, &r)?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// `analyze --model`: the new takes against an asset's model.
+fn run_model(a: &Args, asset: &std::path::Path, ui: &Ui) -> Result<ExitCode> {
+    let model = orthoblend::gltf::read_model(asset)?;
+    if model.rig.is_some() {
+        anyhow::bail!(orthoblend::Error::Invalid(format!(
+            "{}: drives a rig, whose weights are solved, not projected onto a model",
+            asset.display()
+        )));
+    }
+    let model = model.model;
+    let files = orthoblend::mocap::session_files(&a.mocap)?;
+    let read = a.read.options(model.layout.mocap_units);
+    let mut takes = super::session_takes(&files, &read, ui)?;
+    let sources = files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ");
+    let bar = ui.progress(1, "analyzing");
+    let r = super::naming(orthoblend::model::fit_new_takes(&model, &mut takes), || {
+        format!("{sources} against the model of {}", asset.display())
+    })?;
+    bar.finish_and_clear();
+    if a.json {
+        return print_json(&r);
+    }
+    let mut out = std::io::stdout().lock();
+    print_model_fit(&mut out, &r, (&sources, asset))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Prints `r` as JSON on stdout.
+fn print_json(r: &impl serde::Serialize) -> Result<ExitCode> {
+    let mut out = std::io::stdout().lock();
+    serde_json::to_writer_pretty(&mut out, r)?;
+    writeln!(out)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Each new take against the asset's model: per region, its RMSE by the model and by its own.
+fn print_model_fit(
+    out: &mut impl Write,
+    r: &orthoblend::model::ModelFit,
+    (sources, asset): (&str, &std::path::Path),
+) -> Result<()> {
+    let u = r.units;
+    writeln!(out, "{sources} against the model of {} ({} frames):", asset.display(), r.model_frames)?;
+    for t in &r.takes {
+        let f = &t.fit;
+        writeln!(
+            out,
+            "
+{}: {} frames at {} Hz, head rigidity {:.3} {u}",
+            f.name, f.frames, f.rate, f.head_rms_residual
+        )?;
+        writeln!(out, "  {:<16} {:>10} {:>10} {:>6}", "region", "rmse", "own model", "ratio")?;
+        for ((name, &rmse), &own) in r.regions.iter().zip(&f.region_rmse).zip(&t.own_rmse) {
+            writeln!(out, "  {name:<16} {rmse:>10.3} {own:>10.3} {:>6.2}", rmse / own.max(f64::MIN_POSITIVE))?;
+        }
+        let p = &t.propagation;
+        let mean = |of: fn(&orthoblend::model::RegionCheck) -> f64| {
+            p.regions.iter().map(of).sum::<f64>() / p.regions.len().max(1) as f64
+        };
+        writeln!(
+            out,
+            "  propagation ({} frames): other regions' RMSE {:.3} {u} without, {:.3} by projection, {:.3} conditional; \
+             better: {:?}",
+            p.test_frames,
+            mean(|c| c.without),
+            mean(|c| c.projection),
+            mean(|c| c.conditional),
+            p.better
+        )?;
+    }
+    writeln!(out, "\nrmse: the take's reconstruction by the model ({u}); own model: a model of the take alone with as many components")?;
+    Ok(())
 }

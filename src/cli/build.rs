@@ -112,8 +112,17 @@ pub struct Args {
     #[arg(long, required = true, num_args = 1..)]
     pub(super) mocap: Vec<PathBuf>,
     /// The static face mesh (.obj).
-    #[arg(long, required_unless_present = "rig", conflicts_with = "rig")]
+    #[arg(long, required_unless_present_any = ["rig", "model"], conflicts_with_all = ["rig", "model"])]
     mesh: Option<PathBuf>,
+    /// Add the takes to an asset built before (.glb or .gltf) instead: each projected onto the
+    /// asset's model as a new clip, the asset's mesh, targets and clips kept as they are. The
+    /// asset's model brings its layout.
+    #[arg(long, value_name = "ASSET", conflicts_with_all = ["rig", "layout", "deform", "weights", "neutral", "preview"])]
+    pub(super) model: Option<PathBuf>,
+    /// With --model: a take named like one of the asset's clips replaces that clip (otherwise it
+    /// is refused).
+    #[arg(long, requires = "model")]
+    pub(super) replace: bool,
     /// Drive your own blendshape rig instead (.glb or .gltf with morph targets): the output is
     /// the rig with the capture solved for its shapes' weights, as one more animation. The
     /// layout's [bind] names vertices of the rig's face; [rig] sets ranges, held shapes and
@@ -124,8 +133,8 @@ pub struct Args {
     #[arg(long, requires = "rig", value_name = "NAME")]
     pub(super) rig_mesh: Option<String>,
     /// The marker layout (TOML) with the [bind] table.
-    #[arg(long)]
-    pub(super) layout: PathBuf,
+    #[arg(long, required_unless_present = "model")]
+    pub(super) layout: Option<PathBuf>,
     /// Output: .glb, or .gltf with a .bin beside it.
     #[arg(short, long)]
     pub(super) output: PathBuf,
@@ -169,14 +178,16 @@ pub struct Args {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
-    let mesh_path = match (&a.mesh, &a.rig) {
-        (_, Some(_)) => return super::build_rig::run(&a, ui),
-        (Some(m), None) => m.clone(),
-        (None, None) => {
-            anyhow::bail!(orthoblend::Error::Invalid("build needs --mesh FACE.obj or --rig RIG.glb".into()))
-        }
+    let mesh_path = match (&a.mesh, &a.rig, &a.model) {
+        (_, Some(_), _) => return super::build_rig::run(&a, ui),
+        (None, None, Some(_)) => return super::build_model::run(&a, ui),
+        (Some(m), None, _) => m.clone(),
+        (None, None, None) => anyhow::bail!(orthoblend::Error::Invalid(
+            "build needs --mesh FACE.obj, --rig RIG.glb or --model ASSET.glb".into()
+        )),
     };
-    let layout = Layout::read(&a.layout)?;
+    let layout_path = a.layout_path()?;
+    let layout = Layout::read(layout_path)?;
     let files = orthoblend::mocap::session_files(&a.mocap)?;
     let mesh = orthoblend::mesh::obj::read(&mesh_path)?;
     ui.notes(&mesh_path, &mesh.warnings);
@@ -185,7 +196,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             .iter()
             .chain(&a.mocap)
             .map(|p| p.as_path())
-            .chain([a.layout.as_path()])
+            .chain([layout_path])
             .chain(mesh.files.iter().map(|p| p.as_path())),
     );
     let read = a.read.options(layout.mocap_units);
@@ -199,7 +210,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             a.output.display(),
             sources.join(", "),
             mesh_path.display(),
-            a.layout.display()
+            layout_path.display()
         )
     })?;
     bar.inc(1);
@@ -233,8 +244,17 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+impl Args {
+    /// The layout's path: required except with --model, whose asset brings its own.
+    pub(super) fn layout_path(&self) -> Result<&std::path::Path> {
+        self.layout
+            .as_deref()
+            .ok_or_else(|| anyhow::Error::new(orthoblend::Error::Invalid("build needs --layout LAYOUT.toml".into())))
+    }
+}
+
 /// The library's build options from the command line's.
-fn options(a: &Args) -> BuildOptions {
+pub(super) fn options(a: &Args) -> BuildOptions {
     let interpolation = match a.interpolation {
         Keys::Linear => Interpolation::Linear,
         Keys::CatmullRom => Interpolation::CatmullRom(a.tolerance.blendshapes()),

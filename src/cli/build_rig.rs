@@ -30,13 +30,13 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
             files.len()
         )));
     };
-    let layout = Layout::read(&a.layout)?;
+    let layout_path = a.layout_path()?;
+    let layout = Layout::read(layout_path)?;
     let loaded = super::read_take(mocap, &a.read.options(layout.mocap_units), ui, true)?;
     let rig = orthoblend::gltf::load_rig(rig_path, a.rig_mesh.as_deref())?;
     ui.notes(rig_path, &rig.notes);
-    let mut out = Outputs::protecting(
-        [mocap.as_path(), a.layout.as_path()].into_iter().chain(rig.files().iter().map(|p| p.as_path())),
-    );
+    let mut out =
+        Outputs::protecting([mocap.as_path(), layout_path].into_iter().chain(rig.files().iter().map(|p| p.as_path())));
     let name = orthoblend::mocap::clip_name(mocap);
     let opts = RigOptions {
         name,
@@ -53,7 +53,7 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
             a.output.display(),
             mocap.display(),
             rig_path.display(),
-            a.layout.display()
+            layout_path.display()
         )
     })?;
     bar.inc(1);

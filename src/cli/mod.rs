@@ -2,6 +2,7 @@
 
 mod analyze;
 mod build;
+mod build_model;
 mod build_rig;
 mod convert;
 mod diff;

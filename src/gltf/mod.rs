@@ -1,7 +1,8 @@
 //! glTF 2.0 in and out: the asset written (gltf-json), any glTF file read back through our own
-//! accessor decoding, an edited file rewritten with new weights, and a user's rig read and
-//! written back with the capture as a clip.
+//! accessor decoding, an edited file rewritten with new weights or with new clips added, and a
+//! user's rig read and written back with the capture as a clip.
 
+mod clips;
 mod inspect;
 mod load;
 pub mod model;
@@ -11,6 +12,7 @@ mod rewrite;
 mod rig;
 mod write;
 
+pub use clips::{add_clips, add_clips_to, ClipsReport};
 pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshReport, ModelSummary, RigSummary};
 #[cfg(feature = "server")]
 pub(crate) use load::percent_decode;

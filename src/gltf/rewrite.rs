@@ -44,35 +44,59 @@ fn view_refs(root: &Value) -> Vec<(String, usize)> {
     refs
 }
 
-/// How many samplers, meshes and skins refer to each accessor.
-fn accessor_uses(root: &Value) -> BTreeMap<usize, usize> {
-    let mut uses = BTreeMap::new();
-    let mut add = |v: &Value| {
+/// Every reference to an accessor, as (JSON pointer to the reference, accessor): animation
+/// samplers, mesh attributes, indices and targets, skins, and GPU instancing attributes.
+pub(super) fn accessor_refs(root: &Value) -> Vec<(String, usize)> {
+    let mut refs = Vec::new();
+    let mut add = |ptr: String, v: &Value| {
         if let Some(i) = index(v) {
-            *uses.entry(i).or_insert(0) += 1;
+            refs.push((ptr, i));
         }
     };
-    for a in root["animations"].as_array().into_iter().flatten() {
-        for s in a["samplers"].as_array().into_iter().flatten() {
-            add(&s["input"]);
-            add(&s["output"]);
+    for (a, anim) in root["animations"].as_array().into_iter().flatten().enumerate() {
+        for (s, sampler) in anim["samplers"].as_array().into_iter().flatten().enumerate() {
+            for part in ["input", "output"] {
+                add(format!("/animations/{a}/samplers/{s}/{part}"), &sampler[part]);
+            }
         }
     }
-    for m in root["meshes"].as_array().into_iter().flatten() {
-        for p in m["primitives"].as_array().into_iter().flatten() {
-            add(&p["indices"]);
-            for v in p["attributes"].as_object().into_iter().flatten().map(|(_, v)| v) {
-                add(v);
+    let attributes = |v: &Value| {
+        v.as_object()
+            .into_iter()
+            .flatten()
+            .map(|(k, v)| (k.replace('~', "~0").replace('/', "~1"), v.clone()))
+            .collect::<Vec<_>>()
+    };
+    for (m, mesh) in root["meshes"].as_array().into_iter().flatten().enumerate() {
+        for (p, prim) in mesh["primitives"].as_array().into_iter().flatten().enumerate() {
+            let at = format!("/meshes/{m}/primitives/{p}");
+            add(format!("{at}/indices"), &prim["indices"]);
+            for (k, v) in attributes(&prim["attributes"]) {
+                add(format!("{at}/attributes/{k}"), &v);
             }
-            for t in p["targets"].as_array().into_iter().flatten() {
-                for v in t.as_object().into_iter().flatten().map(|(_, v)| v) {
-                    add(v);
+            for (t, target) in prim["targets"].as_array().into_iter().flatten().enumerate() {
+                for (k, v) in attributes(target) {
+                    add(format!("{at}/targets/{t}/{k}"), &v);
                 }
             }
         }
     }
-    for s in root["skins"].as_array().into_iter().flatten() {
-        add(&s["inverseBindMatrices"]);
+    for (i, skin) in root["skins"].as_array().into_iter().flatten().enumerate() {
+        add(format!("/skins/{i}/inverseBindMatrices"), &skin["inverseBindMatrices"]);
+    }
+    for (i, node) in root["nodes"].as_array().into_iter().flatten().enumerate() {
+        for (k, v) in attributes(&node["extensions"]["EXT_mesh_gpu_instancing"]["attributes"]) {
+            add(format!("/nodes/{i}/extensions/EXT_mesh_gpu_instancing/attributes/{k}"), &v);
+        }
+    }
+    refs
+}
+
+/// How many samplers, meshes, skins and nodes refer to each accessor.
+fn accessor_uses(root: &Value) -> BTreeMap<usize, usize> {
+    let mut uses = BTreeMap::new();
+    for (_, i) in accessor_refs(root) {
+        *uses.entry(i).or_insert(0) += 1;
     }
     uses
 }
@@ -356,6 +380,28 @@ pub fn write_weights_to(
     let mut added = Added::new(&root);
     replace_weight_samplers(&mut root, imported, &stored, &mut added);
     finish(outputs, (root, src), added, &views_before, &imported.model, out)
+}
+
+/// Moves `added`'s accessors into `root`, then removes the accessors in `dead` (which nothing
+/// refers to any more) and renumbers every reference to the accessors after them. Their views
+/// then go with the other unreferenced ones.
+pub(super) fn drop_accessors(root: &mut Value, added: &mut Added, dead: &BTreeSet<usize>) {
+    if dead.is_empty() {
+        return;
+    }
+    let refs = accessor_refs(root);
+    let Some(list) = root.get_mut("accessors").and_then(|v| v.as_array_mut()) else { return };
+    list.append(&mut added.accessors);
+    let len = list.len();
+    for &i in dead.range(..len).rev() {
+        list.remove(i);
+    }
+    added.accessors_before = list.len();
+    for (ptr, i) in refs {
+        if let Some(slot) = root.pointer_mut(&ptr) {
+            *slot = json!(i - dead.range(..i).count());
+        }
+    }
 }
 
 /// Every buffer view the document refers to now, before anything is added or replaced.

@@ -214,3 +214,58 @@ pub fn analyze_takes(mut takes: Takes, layout: &Layout) -> Result<(Model, Analys
     };
     Ok((model, analysis))
 }
+
+/// How well a model fitted before (an asset's) fits new takes of its actor, as
+/// `analyze --model` reports it.
+#[derive(Debug, Clone, Serialize)]
+pub struct ModelFit {
+    /// Units of every length.
+    pub units: Units,
+    /// The model's regions, in its order (the order of every per-region list).
+    pub regions: Vec<String>,
+    /// Frames the model was fitted on.
+    pub model_frames: usize,
+    /// Per new take, its fit.
+    pub takes: Vec<NewTakeFit>,
+}
+
+/// One new take against a model fitted before.
+#[derive(Debug, Clone, Serialize)]
+pub struct NewTakeFit {
+    /// Its fit: the RMSE of its reconstruction per region, and its head rigidity onto the
+    /// model's head reference.
+    #[serde(flatten)]
+    pub fit: TakeFit,
+    /// Per region, the RMSE of a model of this take alone with as many components: the least
+    /// the region could cost it, so `region_rmse / own_rmse` is what sharing the model costs.
+    pub own_rmse: Vec<f64>,
+    /// Propagation on this take with the model.
+    pub propagation: PropagationCheck,
+}
+
+/// Every take of `takes` against `model`, one take at a time: each stabilized onto the model's
+/// head reference, projected onto its blendshapes, and compared with a model of its own.
+pub fn fit_new_takes(model: &Model, takes: &mut Takes) -> Result<ModelFit> {
+    let names = takes.names().to_vec();
+    let model_frames = model.regions.iter().map(|r| r.frames).max().unwrap_or(0);
+    let mut fits = Vec::with_capacity(names.len());
+    for (i, name) in names.iter().enumerate() {
+        let (take, motion) = super::session::onto(model, takes, i)?;
+        let check = || -> Result<NewTakeFit> {
+            let own = Model::fit(&take, &model.layout, None)?;
+            let mut propagation = held_out_check(model, &take, 0, CHECK_FRAMES)?;
+            propagation.train_frames = model_frames;
+            let fit = TakeFit {
+                name: name.clone(),
+                frames: take.frames,
+                rate: take.rate,
+                region_rmse: model.project(&take)?.region_rmse(),
+                head_rms_residual: motion.rms_residual,
+            };
+            Ok(NewTakeFit { fit, own_rmse: own.project(&take)?.region_rmse(), propagation })
+        };
+        fits.push(check().map_err(|e| takes.naming(i, e))?);
+    }
+    let regions = model.regions.iter().map(|r| r.name.clone()).collect();
+    Ok(ModelFit { units: model.units, regions, model_frames, takes: fits })
+}

@@ -28,7 +28,9 @@ mod track;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-pub use analyze::{analyze, analyze_takes, Analysis, SpaceReport, StabilizationReport, TakeFit};
+pub use analyze::{
+    analyze, analyze_takes, fit_new_takes, Analysis, ModelFit, NewTakeFit, SpaceReport, StabilizationReport, TakeFit,
+};
 pub(crate) use curves::worst_ratio;
 pub use curves::CatmullRom;
 pub use pca::Moments;

@@ -73,6 +73,21 @@ pub fn fit(takes: &mut Takes, layout: &Layout, hold_out_last: bool) -> Result<Se
     Ok(Session { model, clamped, trained, motions, frames, kept })
 }
 
+/// Take `i` of `takes` as a new take for `model`: read in the model's units, its head motion
+/// estimated onto the model's head reference and removed, so that it projects onto the model's
+/// blendshapes as the model's own takes did. Returns the stabilized take and its head motion.
+pub fn onto(model: &Model, takes: &mut Takes, i: usize) -> Result<(Take, HeadMotion)> {
+    let mut take = takes.read(i, model.layout.mocap_units, Some(model.units))?;
+    let resolved = model.layout.resolve(&take).map_err(|e| takes.naming(i, e))?;
+    let reference = model.stabilization.as_ref().ok_or_else(|| {
+        Error::Invalid("the model records no head reference, so a new take cannot share its head frame".into())
+    })?;
+    let motion = stabilize::estimate_onto(&take, &resolved.stabilize, &reference.reference)
+        .and_then(|m| stabilize::remove(&mut take, &m).map(|()| m))
+        .map_err(|e| takes.naming(i, e))?;
+    Ok((take, motion))
+}
+
 /// An RMS figure over the takes, each `(rms, frames)` weighted by its frames; 0 with no frames.
 pub fn pooled_rms(takes: impl Iterator<Item = (f64, usize)> + Clone) -> f64 {
     let frames: usize = takes.clone().map(|t| t.1).sum();

@@ -9,6 +9,7 @@ mod deform_quality;
 mod determinism;
 mod golden;
 mod mesh;
+mod model;
 mod render;
 mod rig;
 mod rig_ict;

@@ -8,13 +8,14 @@ use orthoblend::mocap;
 
 /// The sample take cut into three takes of different lengths, written as C3D files named by the
 /// clips they become.
-const PARTS: [(&str, std::ops::Range<usize>); 3] = [("smile", 0..420), ("talk", 420..800), ("blink", 800..1200)];
+pub(super) const PARTS: [(&str, std::ops::Range<usize>); 3] =
+    [("smile", 0..420), ("talk", 420..800), ("blink", 800..1200)];
 
-fn sample_take() -> mocap::Take {
+pub(super) fn sample_take() -> mocap::Take {
     mocap::read(&common::root().join("samples/take.c3d"), &Default::default()).unwrap().take
 }
 
-fn cut(dir: &Path) -> Vec<PathBuf> {
+pub(super) fn cut(dir: &Path) -> Vec<PathBuf> {
     let take = sample_take();
     PARTS
         .iter()
@@ -26,17 +27,17 @@ fn cut(dir: &Path) -> Vec<PathBuf> {
         .collect()
 }
 
-fn orthoblend() -> assert_cmd::Command {
+pub(super) fn orthoblend() -> assert_cmd::Command {
     let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
     c.arg("-q");
     c
 }
 
-fn build(mocap: &[&Path], out: &Path) -> assert_cmd::assert::Assert {
+pub(super) fn build(mocap: &[&Path], out: &Path) -> assert_cmd::assert::Assert {
     common::build_takes_command(mocap, &common::root().join("samples/face.obj"), out).assert()
 }
 
-fn reconstruct(asset: &Path, animation: Option<&str>, out: &Path) -> mocap::Take {
+pub(super) fn reconstruct(asset: &Path, animation: Option<&str>, out: &Path) -> mocap::Take {
     let mut c = orthoblend();
     c.arg("reconstruct").arg(asset).arg("-o").arg(out);
     if let Some(a) = animation {
@@ -47,13 +48,13 @@ fn reconstruct(asset: &Path, animation: Option<&str>, out: &Path) -> mocap::Take
 }
 
 /// The names of an asset's animations, in the file's order.
-fn animation_names(asset: &Path) -> Vec<String> {
+pub(super) fn animation_names(asset: &Path) -> Vec<String> {
     let (json, _) = common::glb_parts(&std::fs::read(asset).unwrap());
     json["animations"].as_array().unwrap().iter().map(|a| a["name"].as_str().unwrap().to_string()).collect()
 }
 
 /// RMS distance (mm) over the modelled markers' valid samples of `a` from `b`.
-fn rms_mm(a: &mocap::Take, b: &mocap::Take, labels: &[String]) -> f64 {
+pub(super) fn rms_mm(a: &mocap::Take, b: &mocap::Take, labels: &[String]) -> f64 {
     let (mut sum, mut n) = (0.0, 0usize);
     for l in labels {
         let (i, j) = (a.marker(l).unwrap(), b.marker(l).unwrap());

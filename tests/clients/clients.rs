@@ -126,6 +126,58 @@ fn every_clip_of_a_session_validates_and_plays_by_name_in_three_js_and_babylon()
 }
 
 #[test]
+fn a_take_added_to_an_asset_validates_and_plays_by_name_in_three_js_and_babylon() {
+    let Some(clients) = common::clients() else { return };
+    let s = common::root().join("samples");
+    let layout = orthoblend::layout::Layout::read(&s.join("layout.toml")).unwrap();
+    let take = orthoblend::mocap::read(&s.join("take.c3d"), &Default::default()).unwrap().take;
+    let mesh = orthoblend::mesh::obj::read(&s.join("face.obj")).unwrap().mesh;
+    let part = |r: std::ops::Range<usize>| take.select_frames(&r.collect::<Vec<_>>());
+    let (first, second) = (part(0..600), part(600..1200));
+    let takes = orthoblend::mocap::Takes::new(vec!["first".into()], |_| Ok(first.clone())).unwrap();
+    let asset = orthoblend::build::build_takes(takes, &mesh, &layout, &Default::default()).unwrap().asset;
+    let dir = tempfile::tempdir().unwrap();
+    let (lib, out) = (dir.path().join("lib.glb"), dir.path().join("lib2.glb"));
+    orthoblend::gltf::write(&asset, &lib).unwrap();
+    let imported = orthoblend::gltf::import(&lib, None).unwrap();
+    let mut takes = orthoblend::mocap::Takes::new(vec!["second".into()], |_| Ok(second.clone())).unwrap();
+    let added = orthoblend::build::extend(&imported.model, &mut takes, &Default::default()).unwrap();
+    orthoblend::gltf::add_clips(&imported, &added.clips, false, &out).unwrap();
+    // Added, and added again in place of itself: both files as clean as the asset.
+    let replaced = dir.path().join("lib3.glb");
+    let again = orthoblend::gltf::import(&out, None).unwrap();
+    orthoblend::gltf::add_clips(&again, &added.clips, true, &replaced).unwrap();
+    for file in [&out, &replaced] {
+        let run = Command::new("node").arg(clients.join("validate.mjs")).arg(file).output().unwrap();
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+        assert_eq!(report["issues"]["numErrors"], 0, "{:#}", report["issues"]);
+        assert_eq!(report["issues"]["numWarnings"], 0, "{:#}", report["issues"]);
+        for m in report["issues"]["messages"].as_array().unwrap() {
+            assert_eq!(m["code"], "UNUSED_OBJECT", "{m}");
+        }
+        assert_eq!(report["info"]["animationCount"], 2);
+    }
+    // The new clip as the file stores it: unit-range weights in the asset's own ranges.
+    let clip = &added.clips[0];
+    let ranges = imported.model.unit_ranges.clone().unwrap();
+    let w = &clip.weights;
+    let frames = [0, 1, w.frames / 2, w.frames - 2];
+    let times: Vec<f64> = frames.iter().map(|&f| (f as f64 / clip.rate) as f32 as f64).collect();
+    for player in PLAYERS {
+        let r = clip_weights(&clients, player, (&out, "second"), &times);
+        let inf = r["meshes"]["face"]["influences"].as_array().unwrap();
+        for (row, &f) in inf.iter().zip(&frames) {
+            for (j, got) in row.as_array().unwrap().iter().enumerate() {
+                let ours = orthoblend::asset::UnitRange(ranges[j]).encode(w.frame(f)[j] as f64) as f32 as f64;
+                let got = got.as_f64().unwrap();
+                assert!((got - ours).abs() < 1e-5, "{player} frame {f} {}: {got}, ours {ours}", w.names[j]);
+            }
+        }
+    }
+}
+
+#[test]
 fn three_js_and_babylon_play_our_weights() {
     let Some(clients) = common::clients() else { return };
     let dir = tempfile::tempdir().unwrap();
