@@ -220,6 +220,7 @@ const ROUTES: &[Route] = &[
     Route { path: "/api/redo", method: "POST", answer: Answer::Api(|s, _| step(s, Session::redo)) },
     Route { path: "/api/save", method: "POST", answer: Answer::Api(save) },
     Route { path: "/api/export", method: "POST", answer: Answer::Api(export) },
+    Route { path: "/api/clip", method: "POST", answer: Answer::Api(clip) },
 ];
 
 /// Answers one request that passed the [`Guard`].
@@ -329,6 +330,23 @@ fn save(session: &mut Session, req: &Request) -> Reply {
     match session.save(&r.path, r.in_place) {
         Ok(()) => Reply::json(200, &json!({ "path": r.path, "command": session.command() })),
         Err(e) => Reply::error(400, e),
+    }
+}
+
+/// `POST /api/clip`: opens another clip of the asset (409 while the edits are unsaved).
+fn clip(session: &mut Session, req: &Request) -> Reply {
+    #[derive(serde::Deserialize)]
+    struct Clip {
+        name: String,
+    }
+    let c: Clip = match body(req) {
+        Ok(c) => c,
+        Err(e) => return e,
+    };
+    let status = if session.unsaved() { 409 } else { 400 };
+    match session.switch(&c.name) {
+        Ok(()) => Reply::json(200, &json!({ "animation": c.name, "input": session.input() })),
+        Err(e) => Reply::error(status, e),
     }
 }
 

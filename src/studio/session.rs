@@ -89,6 +89,8 @@ pub struct Info {
     pub head_motion: bool,
     /// The animation edited.
     pub animation: String,
+    /// Every animation of the file: the clips the page can switch to.
+    pub animations: Vec<String>,
     /// What the reader noticed about the file.
     pub notes: Vec<String>,
 }
@@ -141,6 +143,8 @@ pub struct Session {
     result: Track,
     report: EditReport,
     version: u64,
+    /// The version last saved and where: a clip opened next comes from that file.
+    saved: Option<(u64, PathBuf)>,
 }
 
 impl Session {
@@ -179,7 +183,37 @@ impl Session {
             result,
             report,
             version: 0,
+            saved: None,
         })
+    }
+
+    /// Whether there are edits that no save has written.
+    pub fn unsaved(&self) -> bool {
+        !self.state.ops.is_empty() && self.saved.as_ref().map(|s| s.0) != Some(self.version)
+    }
+
+    /// Opens another clip of the asset for editing, refused while the edits of this one are
+    /// unsaved (a session edits one clip). After a save, the clip comes from the file saved, so
+    /// a later save holds the edits of both; its captured values still come from the original.
+    pub fn switch(&mut self, animation: &str) -> Result<()> {
+        if animation == self.imported.animation {
+            return Ok(());
+        }
+        if self.unsaved() {
+            return Err(Error::Invalid(format!(
+                "the edits of '{}' are not saved: save or undo them before opening '{animation}'",
+                self.imported.animation
+            )));
+        }
+        let input = self.input().to_path_buf();
+        let source = self.saved.as_ref().map_or(input.clone(), |s| s.1.clone());
+        let reference = self.reference.clone().or_else(|| (source != input).then_some(input));
+        let model = self.model.clone();
+        let opts = Open { reference: reference.as_deref(), animation: Some(animation), model: model.as_deref() };
+        let mut next = Session::open(&source, &opts)?;
+        next.version = self.version + 1;
+        *self = next;
+        Ok(())
     }
 
     /// The asset edited.
@@ -231,6 +265,7 @@ impl Session {
             markers: self.posed.markers.as_ref().map_or(0, |p| p.base.len() / 3),
             head_motion: self.imported.head_rotation.is_some() || self.imported.head_translation.is_some(),
             animation: self.imported.animation.clone(),
+            animations: self.imported.animations.clone(),
             notes: self.imported.warnings.clone(),
         }
     }
@@ -507,10 +542,11 @@ impl Session {
     }
 
     /// Writes the edited asset to `path` (refusing the inputs unless `in_place`).
-    pub fn save(&self, path: &Path, in_place: bool) -> Result<()> {
+    pub fn save(&mut self, path: &Path, in_place: bool) -> Result<()> {
         let mut out = self.outputs(in_place);
         crate::gltf::write_weights_to(&mut out, &self.imported, &self.result, path)?;
         out.commit()?;
+        self.saved = Some((self.version, path.to_path_buf()));
         Ok(())
     }
 

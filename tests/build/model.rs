@@ -1,7 +1,7 @@
 //! New takes against an asset built before (`build --model`): the asset's face, targets and
 //! clips kept byte for byte, the new take added as a clip of the same model.
 
-use super::takes::{animation_names, orthoblend, reconstruct, rms_mm, sample_take};
+use super::takes::{animation_names, orthoblend, reconstruct, rms_mm};
 use crate::common;
 
 use std::path::{Path, PathBuf};
@@ -13,13 +13,7 @@ const FOUR: [(&str, std::ops::Range<usize>); 4] =
     [("smile", 0..300), ("talk", 300..600), ("blink", 600..900), ("frown", 900..1200)];
 
 fn cut_four(dir: &Path) -> Vec<PathBuf> {
-    let take = sample_take();
-    let write = |(name, range): &(&str, std::ops::Range<usize>)| {
-        let path = dir.join(format!("{name}.c3d"));
-        mocap::write(&path, &take.select_frames(&range.clone().collect::<Vec<_>>()), None).unwrap();
-        path
-    };
-    FOUR.iter().map(write).collect()
+    common::cut_sample(dir, &FOUR)
 }
 
 fn add(asset: &Path, mocap: &Path, out: &Path, extra: &[&str]) -> assert_cmd::assert::Assert {

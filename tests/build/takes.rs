@@ -16,15 +16,7 @@ pub(super) fn sample_take() -> mocap::Take {
 }
 
 pub(super) fn cut(dir: &Path) -> Vec<PathBuf> {
-    let take = sample_take();
-    PARTS
-        .iter()
-        .map(|(name, range)| {
-            let path = dir.join(format!("{name}.c3d"));
-            mocap::write(&path, &take.select_frames(&range.clone().collect::<Vec<_>>()), None).unwrap();
-            path
-        })
-        .collect()
+    common::cut_sample(dir, &PARTS)
 }
 
 pub(super) fn orthoblend() -> assert_cmd::Command {

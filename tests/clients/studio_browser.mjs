@@ -7,6 +7,8 @@
 //                                                            its first slider (OUT_DIR/pick.json)
 //   node studio_browser.mjs --rig BIN RIG.glb OUT_DIR       a rig asset: pick the jaw's shapes on
 //                                                            the face, move jaw_open (OUT_DIR/pick.json)
+//   node studio_browser.mjs --clips BIN LIB.glb OUT_DIR     an asset of clips: edit the first, try
+//                                                            the second, save, open the second (OUT_DIR/clips.json)
 //
 // The studio runs in FACE.glb's folder; the tour saves there as studio.glb.
 import { spawn } from 'node:child_process';
@@ -18,8 +20,9 @@ import { chromium } from 'playwright-core';
 const args = process.argv.slice(2);
 const latencyRuns = args[0] === '--latency' ? Number(args[1]) : 0;
 const rig = args[0] === '--rig';
+const clips = args[0] === '--clips';
 const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
-const [binArg, glb, outDir] = rig ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
+const [binArg, glb, outDir] = rig || clips ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
@@ -65,7 +68,30 @@ try {
   await page.waitForFunction((r) => window.studio.selected === r, region, { timeout: 10000 });
   const slider = page.locator(`.slider[data-name="${rig ? 'jaw_open' : `${region}_1`}"] input`);
 
-  if (pickRegion) {
+  if (clips) {
+    const picker = () => page.evaluate(() => ({
+      visible: !document.getElementById('clip-box').hidden,
+      options: [...document.getElementById('clip').options].map((o) => o.value),
+      value: document.getElementById('clip').value,
+      animation: window.studio.animation,
+      file: document.getElementById('file').textContent,
+      status: document.getElementById('status').textContent,
+    }));
+    const opened = await picker();
+    const box = await slider.boundingBox();
+    await page.mouse.click(box.x + box.width * 0.8, box.y + box.height / 2);
+    await idle();
+    await page.selectOption('#clip', opened.options[1]);
+    await page.waitForFunction(() => document.getElementById('status').classList.contains('error'), null, { timeout: 10000 });
+    const refused = await picker();
+    await page.fill('#save-path', 'first.glb');
+    await page.click('#save');
+    await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
+    await page.selectOption('#clip', opened.options[1]);
+    await page.waitForFunction((a) => window.studio && window.studio.ready && window.studio.animation === a, opened.options[1], { timeout: 60000 });
+    const switched = await picker();
+    fs.writeFileSync(path.join(outDir, 'clips.json'), JSON.stringify({ opened, refused, switched, errors }));
+  } else if (pickRegion) {
     await page.waitForTimeout(100);
     await page.locator('#viewport').screenshot({ path: path.join(outDir, 'before.png') });
     const box = await slider.boundingBox();

@@ -236,3 +236,29 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     let latencies: Vec<f64> = tour["latencies"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     eprintln!("studio: {} edits, slider-to-frame latencies (ms): {latencies:.1?}", latencies.len());
 }
+
+#[test]
+fn the_clip_picker_opens_each_clip_once_the_edits_are_saved() {
+    let Some(clients) = common::clients() else { return };
+    let Some(browser) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let lib = common::two_clip_sample(dir.path());
+    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
+    tour(&clients, &browser, &["--clips".as_ref(), bin, lib.as_os_str(), dir.path().as_os_str()]);
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("clips.json")).unwrap()).unwrap();
+    assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
+    let o = &r["opened"];
+    assert_eq!(
+        (o["visible"].as_bool(), strings(&o["options"]), o["value"].as_str()),
+        (Some(true), vec!["smile".to_string(), "talk".into()], Some("smile"))
+    );
+    // With the edit unsaved, the picker stays on its clip and says why.
+    let refused = &r["refused"];
+    assert_eq!((refused["value"].as_str(), refused["animation"].as_str()), (Some("smile"), Some("smile")));
+    assert!(refused["status"].as_str().unwrap().contains("not saved"), "{refused}");
+    // Saved, the next clip opens from the file saved.
+    let s = &r["switched"];
+    assert_eq!((s["value"].as_str(), s["animation"].as_str()), (Some("talk"), Some("talk")));
+    assert!(s["file"].as_str().unwrap().contains("first.glb"), "{s}");
+    assert!(dir.path().join("first.glb").is_file());
+}

@@ -160,6 +160,27 @@ pub fn build_takes_command(
     c
 }
 
+/// The sample take cut into `parts` (name, frames), each written as `DIR/NAME.c3d`: the takes of
+/// a session, named by the clips they become.
+pub fn cut_sample(dir: &std::path::Path, parts: &[(&str, std::ops::Range<usize>)]) -> Vec<std::path::PathBuf> {
+    let take = orthoblend::mocap::read(&root().join("samples/take.c3d"), &Default::default()).unwrap().take;
+    let write = |(name, range): &(&str, std::ops::Range<usize>)| {
+        let path = dir.join(format!("{name}.c3d"));
+        orthoblend::mocap::write(&path, &take.select_frames(&range.clone().collect::<Vec<_>>()), None).unwrap();
+        path
+    };
+    parts.iter().map(write).collect()
+}
+
+/// The sample as an asset of two clips, `smile` and `talk` (its two halves), in `dir/lib.glb`.
+pub fn two_clip_sample(dir: &std::path::Path) -> std::path::PathBuf {
+    let parts = cut_sample(dir, &[("smile", 0..600), ("talk", 600..1200)]);
+    let lib = dir.join("lib.glb");
+    let parts: Vec<&std::path::Path> = parts.iter().map(|p| p.as_path()).collect();
+    build_takes_command(&parts, &root().join("samples/face.obj"), &lib).assert().success();
+    lib
+}
+
 /// Per marker, the largest distance between two takes of the same labels (their units), over
 /// the frames `frames` selects.
 pub fn marker_errors(

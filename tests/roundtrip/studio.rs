@@ -497,3 +497,44 @@ fn an_asset_a_tool_stripped_of_its_model_opens_with_the_original_as_model() {
     let (status, v) = s.post("/api/save", &serde_json::json!({"path": sample(), "overwrite": true}));
     assert_eq!(status, 400, "the model's file is an input too: {v}");
 }
+
+#[test]
+fn each_clip_of_a_session_is_edited_in_turn_and_the_saves_keep_every_edit() {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = common::two_clip_sample(dir.path());
+    let s = Studio::start_on(&lib, &[]);
+    let info = |s: &Studio| -> serde_json::Value { serde_json::from_slice(&s.get("/api/info").1).unwrap() };
+    let i = info(&s);
+    assert_eq!(
+        (i["animation"].as_str(), i["animations"].clone()),
+        (Some("smile"), serde_json::json!(["smile", "talk"]))
+    );
+    let op = |spec: &str| assert_eq!(s.post("/api/op", &serde_json::json!({"kind": "offset", "spec": spec})).0, 200);
+    op("jaw_1=1@0.5..1");
+    // A session edits one clip: another is refused until the edits are saved.
+    let (status, v) = s.post("/api/clip", &serde_json::json!({"name": "talk"}));
+    assert!(status == 409 && v["error"].as_str().unwrap().contains("not saved"), "{status} {v}");
+    let first = dir.path().join("first.glb");
+    assert_eq!(s.post("/api/save", &serde_json::json!({"path": first})).0, 200);
+    let (status, v) = s.post("/api/clip", &serde_json::json!({"name": "talk"}));
+    assert_eq!(status, 200, "{v}");
+    // The next clip comes from the file saved, its captured values from the original.
+    let i = info(&s);
+    assert_eq!(i["animation"], "talk");
+    assert_eq!((i["input"].as_str(), i["reference"].as_str()), (first.to_str(), lib.to_str()));
+    assert_eq!(i["frames"], 600);
+    op("jaw_1=-1@0.5..1");
+    let both = dir.path().join("both.glb");
+    assert_eq!(s.post("/api/save", &serde_json::json!({"path": both})).0, 200);
+    assert_eq!(s.post("/api/clip", &serde_json::json!({"name": "nothing"})).0, 400);
+
+    // What orthoblend edit writes, one clip after the other.
+    let edit = |input: &str, clip: &str, spec: &str, out: &str| {
+        let args = ["edit", input, "--animation", clip, "--offset", spec, "-o", out].map(String::from);
+        let run = cli(dir.path(), &args);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    };
+    edit("lib.glb", "smile", "jaw_1=1@0.5..1", "cli_first.glb");
+    edit("cli_first.glb", "talk", "jaw_1=-1@0.5..1", "cli_both.glb");
+    assert_eq!(std::fs::read(&both).unwrap(), std::fs::read(dir.path().join("cli_both.glb")).unwrap());
+}

@@ -2,7 +2,7 @@
 // which applies it (and the propagation) with the library and answers with the session; the
 // page draws the face from the asset's own morph targets with WebGL2.
 
-import { getBytes, getJson } from './api.js?token={{TOKEN}}';
+import { getBytes, getJson, post } from './api.js?token={{TOKEN}}';
 import { $, S, frameTime, status } from './state.js?token={{TOKEN}}';
 import { idle, refresh } from './edits.js?token={{TOKEN}}';
 import { buildRegions } from './panels.js?token={{TOKEN}}';
@@ -11,10 +11,28 @@ import { screenPointOf, setupViewportInput } from './picking.js?token={{TOKEN}}'
 import { fitCurves, keyPoint, setupCurveInput } from './curves.js?token={{TOKEN}}';
 import { loop, setFrame, setupControls } from './transport.js?token={{TOKEN}}';
 
+// The clip picker: every animation of the file; another clip is opened by the server (refused
+// while the edits are unsaved) and the page starts again on it.
+function setupClips() {
+  const select = $('clip');
+  for (const name of S.info.animations) select.append(new Option(name, name, false, name === S.info.animation));
+  $('clip-box').hidden = S.info.animations.length < 2;
+  select.addEventListener('change', async () => {
+    try {
+      await post('/api/clip', { name: select.value });
+      location.reload();
+    } catch (e) {
+      select.value = S.info.animation;
+      status(e.message, true);
+    }
+  });
+}
+
 async function start() {
   if (!gl) { status('this browser has no WebGL2', true); return; }
   S.info = await getJson('/api/info');
   $('file').textContent = S.info.input + (S.info.reference ? ` (captured values from ${S.info.reference})` : '');
+  setupClips();
   const stem = S.info.input.replace(/\.(glb|gltf)$/i, '');
   $('save-path').value = `${stem}_edited.glb`;
   $('export-path').value = `${stem}_edited.c3d`;
@@ -43,6 +61,7 @@ window.studio = {
   latencies: S.latencies,
   allWeights: () => Array.from(S.weights),
   names: () => S.info.names.slice(),
+  get animation() { return S.info.animation; },
   setFrame,
   frameTime: (f) => frameTime(f),
   screenPointOf,
