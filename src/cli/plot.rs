@@ -39,9 +39,10 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let other = a.compare.as_deref().map(|p| Posed::load(p, a.animation.as_deref())).transpose()?;
     let name = |p: &std::path::Path| p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let unit = if posed.rig { "the rig's weights" } else { "weights in \u{3c3}" };
+    let clip = a.animation.as_deref().map(|n| format!(", {n}")).unwrap_or_default();
     let title = match &a.compare {
-        Some(c) => format!("{} (colour) over {} (grey): {unit}", name(&a.input), name(c)),
-        None => format!("{}: {unit}", name(&a.input)),
+        Some(c) => format!("{}{clip} (colour) over {} (grey): {unit}", name(&a.input), name(c)),
+        None => format!("{}{clip}: {unit}", name(&a.input)),
     };
     let plotted = render::plot(&posed, other.as_ref(), &title, &PlotOptions { width, height, region: a.region });
     let picture = super::naming(plotted, || a.input.display().to_string())?;

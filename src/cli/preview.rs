@@ -67,6 +67,17 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             (_, Some(t)) => Some(t),
             _ => None,
         };
+        if let (Some(t), Some(w)) = (t, &posed.weights) {
+            // Past the last key the face would hold still: a time the animation does not have.
+            let end = w.times.last().copied().unwrap_or(0.0) as f64;
+            if !(-1e-6..=end + 0.5 / posed.rate.unwrap_or(30.0)).contains(&t) {
+                let clip = a.animation.as_deref().map_or("its animation".to_string(), |n| format!("animation '{n}'"));
+                anyhow::bail!(orthoblend::Error::Invalid(format!(
+                    "{}: {t:.3} s is outside {clip}, which runs from 0 to {end:.3} s",
+                    a.input.display()
+                )));
+            }
+        }
         let others: Vec<Posed> =
             a.compare.iter().map(|p| Posed::load(p, a.animation.as_deref())).collect::<Result<_, _>>()?;
         let files: Vec<&PathBuf> = std::iter::once(&a.input).chain(&a.compare).collect();

@@ -292,11 +292,12 @@ impl Posed {
             .find(|n| n.mesh().is_some_and(|m| m.index() == face.index()))
             .ok_or_else(|| bad("no node shows the face mesh".into()))?;
         let anim = match animation {
-            Some(name) => Some(
-                doc.animations()
-                    .find(|a| a.name() == Some(name))
-                    .ok_or_else(|| bad(format!("no animation named '{name}'")))?,
-            ),
+            Some(name) => Some(doc.animations().find(|a| a.name() == Some(name)).ok_or_else(|| {
+                let names: Vec<String> =
+                    doc.animations().map(|a| a.name().unwrap_or("(unnamed)").to_string()).collect();
+                let has = if names.is_empty() { "none".to_string() } else { names.join(", ") };
+                bad(format!("no animation named '{name}' (the file has: {has})"))
+            })?),
             None => doc
                 .animations()
                 .find(|a| {

@@ -16,6 +16,16 @@ fn cut_four(dir: &Path) -> Vec<PathBuf> {
     common::cut_sample(dir, &FOUR)
 }
 
+/// The sample cut into four takes in `dir`, and `dir/lib.glb` built of the first two.
+fn two_of_four(dir: &Path) -> (Vec<PathBuf>, PathBuf) {
+    let files = cut_four(dir);
+    let lib = dir.join("lib.glb");
+    common::build_takes_command(&[&files[0], &files[1]], &common::root().join("samples/face.obj"), &lib)
+        .assert()
+        .success();
+    (files, lib)
+}
+
 fn add(asset: &Path, mocap: &Path, out: &Path, extra: &[&str]) -> assert_cmd::assert::Assert {
     let mut c = orthoblend();
     c.args(["build", "--model"]).arg(asset).arg("--mocap").arg(mocap).arg("-o").arg(out).args(extra);
@@ -127,11 +137,7 @@ fn a_new_take_joins_the_asset_as_a_clip_and_leaves_its_face_and_clips_as_they_we
 #[test]
 fn a_clip_of_the_same_name_is_refused_unless_replaced_and_the_replaced_one_leaves_nothing_behind() {
     let dir = tempfile::tempdir().unwrap();
-    let files = cut_four(dir.path());
-    let lib = dir.path().join("lib.glb");
-    common::build_takes_command(&[&files[0], &files[1]], &common::root().join("samples/face.obj"), &lib)
-        .assert()
-        .success();
+    let (files, lib) = two_of_four(dir.path());
     // A new "talk": the frames of the fourth take, under the second's name.
     let again = dir.path().join("again");
     std::fs::create_dir(&again).unwrap();
@@ -194,4 +200,39 @@ fn analyze_against_an_asset_shows_what_its_model_costs_a_new_take() {
     let mut both = orthoblend();
     both.args(["analyze", "--model"]).arg(&three).arg("--mocap").arg(&files[3]);
     both.arg("--layout").arg(common::root().join("samples/layout.toml")).assert().code(2);
+}
+
+#[test]
+fn plot_and_preview_show_the_clip_they_are_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let (files, lib) = two_of_four(dir.path());
+    // The second take again, as a clip of its own: the same model gives it the same weights.
+    std::fs::create_dir(dir.path().join("more")).unwrap();
+    let again = dir.path().join("more/again.c3d");
+    std::fs::copy(&files[1], &again).unwrap();
+    let lib2 = dir.path().join("lib2.glb");
+    add(&lib, &again, &lib2, &[]).success();
+    let picture = |command: &str, clip: &str, extra: &[&str]| -> Vec<u8> {
+        let out = dir.path().join(format!("{command}_{clip}.png"));
+        let mut c = orthoblend();
+        c.arg(command).arg(&lib2).args(["--animation", clip]).args(extra).arg("-o").arg(&out);
+        c.assert().success();
+        std::fs::read(out).unwrap()
+    };
+    let at = ["--time", "1.5", "--size", "256x256"];
+    let talk = picture("preview", "talk", &at);
+    assert_eq!(talk, picture("preview", "again", &at), "one take, one face, whichever clip it is");
+    assert_ne!(talk, picture("preview", "smile", &at));
+    assert_ne!(picture("plot", "talk", &[]), picture("plot", "smile", &[]));
+    // A clip the file lacks, or a moment past the clip's end, is refused naming what there is.
+    let refused = |args: &[&str]| -> String {
+        let mut c = orthoblend();
+        c.arg(args[0]).arg(&lib2).args(&args[1..]).arg("-o").arg(dir.path().join("refused.png"));
+        String::from_utf8_lossy(&c.assert().code(2).get_output().stderr).into_owned()
+    };
+    let message = refused(&["plot", "--animation", "frown"]);
+    assert!(message.contains("'frown'") && message.contains("smile, talk, again"), "{message}");
+    let message = refused(&["preview", "--animation", "talk", "--time", "2.6"]);
+    assert!(message.contains("2.492"), "{message}");
+    assert!(!dir.path().join("refused.png").exists());
 }

@@ -3,10 +3,12 @@
 #
 # blender -b --factory-startup --python blender_edit.py -- IN.glb OUT.glb SAMPLING [SHAPE T0 T1 DELTA]
 #   SAMPLING: "sampled" (Blender's default, every scene frame baked) or "keys" (keys kept).
-#   SHAPE T0 T1 DELTA: add DELTA to SHAPE's keys between T0 and T1 seconds.
+#   SHAPE T0 T1 DELTA: add DELTA to SHAPE's keys between T0 and T1 seconds; CLIP:SHAPE only in
+#   the clip CLIP's actions (an asset of many takes has one action per clip and object).
 # Prints one line "orthoblend-blender {json}" with what Blender did to the weights: per shape key
 # its slider range and how many keyed values lie outside it (Blender clamps those in the
-# viewport and the sliders), and the value Blender evaluates where the curve leaves the range.
+# viewport and the sliders), the value Blender evaluates where the curve leaves the range, every
+# action, and per object the NLA tracks the importer put the clips on.
 import json
 import sys
 
@@ -30,6 +32,13 @@ face = next(o for o in bpy.data.objects if o.type == "MESH" and o.data.shape_key
 keys = face.data.shape_keys
 action = keys.animation_data.action
 report = {"fps": fps, "shapes": {}, "clamped_example": None}
+report["actions"] = sorted(a.name for a in bpy.data.actions)
+report["tracks"] = {
+    o.name: sorted(t.name for t in ad.nla_tracks)
+    for o in bpy.data.objects
+    for ad in [o.data.shape_keys.animation_data if o.type == "MESH" and o.data.shape_keys else o.animation_data]
+    if ad
+}
 for kb in keys.key_blocks[1:]:
     fc = action.fcurves.find(f'key_blocks["{kb.name}"].value')
     values = [k.co[1] for k in fc.keyframe_points] if fc else []
@@ -52,7 +61,10 @@ for kb in keys.key_blocks[1:]:
 
 if edit:
     name, t0, t1, delta = edit[0], float(edit[1]), float(edit[2]), float(edit[3])
+    clip, _, name = name.rpartition(":")
     for act in bpy.data.actions:
+        if clip and not act.name.startswith(clip + "_"):
+            continue
         fc = act.fcurves.find(f'key_blocks["{name}"].value')
         if fc is None:
             continue
@@ -62,7 +74,7 @@ if edit:
                 kp.handle_left[1] += delta
                 kp.handle_right[1] += delta
         fc.update()
-    report["edited"] = {"shape": name, "t0": t0, "t1": t1, "delta": delta}
+    report["edited"] = {"clip": clip, "shape": name, "t0": t0, "t1": t1, "delta": delta}
 
 bpy.ops.export_scene.gltf(
     filepath=dst,

@@ -204,6 +204,55 @@ fn a_blender_edit_shows_in_its_region_and_nowhere_else() {
     }
 }
 
+/// Clip `clip` of `asset` back as mocap, the model from `model` (Blender drops the root's extras).
+fn reconstruct_clip(asset: &Path, clip: &str, model: &Path) -> orthoblend::mocap::Take {
+    let model = orthoblend::gltf::read_model(model).unwrap();
+    let imported = orthoblend::gltf::import_with_model(asset, Some(clip), Some(model)).unwrap();
+    orthoblend::roundtrip::reconstruct::reconstruct(&imported, None).unwrap().0
+}
+
+#[test]
+fn every_clip_goes_through_blender_as_an_action_and_comes_back_by_name() {
+    let Some(bl) = common::blender() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let clips = ["smile", "talk", "blink"];
+    let parts = common::cut_sample(dir.path(), &[("smile", 0..400), ("talk", 400..800), ("blink", 800..1200)]);
+    let lib = dir.path().join("lib.glb");
+    let parts: Vec<&Path> = parts.iter().map(PathBuf::as_path).collect();
+    common::build_takes_command(&parts, &common::root().join("samples/face.obj"), &lib).assert().success();
+    // Blender makes an action per clip and object, on an NLA track named by the clip.
+    let plain = dir.path().join("plain.glb");
+    let report = blender(&bl, &lib, &plain, "keys", &[]);
+    let mut sorted = clips.map(String::from).to_vec();
+    sorted.sort();
+    for object in ["face", "markers", "head"] {
+        let tracks: Vec<String> = serde_json::from_value(report["tracks"][object].clone()).unwrap();
+        assert_eq!(tracks, sorted, "{object}'s tracks");
+        for clip in clips {
+            assert!(report["actions"].as_array().unwrap().iter().any(|a| a == &format!("{clip}_{object}")), "{report}");
+        }
+    }
+    // Exported, every clip is an animation again, and comes back as its take.
+    let (json, _) = common::glb_parts(&std::fs::read(&plain).unwrap());
+    let mut names: Vec<&str> =
+        json["animations"].as_array().unwrap().iter().map(|a| a["name"].as_str().unwrap()).collect();
+    names.sort();
+    assert_eq!(names, sorted);
+    for clip in clips {
+        let (ours, theirs) = (reconstruct_clip(&lib, clip, &lib), reconstruct_clip(&plain, clip, &lib));
+        assert_eq!(ours.frames, theirs.frames, "{clip}");
+        let (_, max) = common::take_error(&ours, &theirs);
+        assert!(max < 1e-3, "{clip}: unedited round trip {max} mm");
+    }
+    // An edit of one clip's action in Blender moves that clip's jaw and nothing of the others.
+    let edited = dir.path().join("edited.glb");
+    blender(&bl, &lib, &edited, "keys", &["talk:jaw_1", "1", "2", "0.1"]);
+    for clip in clips {
+        let (_, max) = common::take_error(&reconstruct_clip(&lib, clip, &lib), &reconstruct_clip(&edited, clip, &lib));
+        assert_eq!(max > 0.1, clip == "talk", "{clip}: {max} mm");
+    }
+}
+
 #[test]
 fn blender_clamps_sigma_weights_outside_its_sliders() {
     let Some(bl) = common::blender() else { return };
