@@ -167,20 +167,82 @@ pub fn build(take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> R
 /// one set of targets, and a clip per take. The takes are read one at a time, twice (the last
 /// once): first for the model, then each projected onto it.
 pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
+    let mut session = crate::model::session::fit(&mut takes, layout, false)?;
+    let projected = project_takes(&mut takes, &mut session, layout, opts)?;
+    assemble(session.model, &session.motions, projected, (mesh, layout), opts)
+}
+
+/// Builds a fresh asset on `mesh` from a model fitted before (an asset's): the takes are
+/// projected onto it in one pass, each stabilized onto its head reference, so every clip
+/// means the same blendshapes as the model's other assets. `layout` binds and deforms the new
+/// mesh; its regions, when it lists any, must be the model's.
+pub fn build_onto(model: Model, mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
+    let layout = &model_layout(&model, layout)?;
+    let names = takes.names().to_vec();
+    let (mut clips, mut reports, mut motions, mut neutral) = (Vec::new(), Vec::new(), Vec::new(), None);
+    for (i, name) in names.iter().enumerate() {
+        let (take, motion) = crate::model::session::onto(&model, &mut takes, i)?;
+        let (clip, report) = project_take(&take, name, &model, &motion, opts).map_err(|e| takes.naming(i, e))?;
+        if let Some(n) = opts.neutral.or(layout.transfer.neutral).filter(|_| i == 0) {
+            neutral = Some(neutral::neutral_shape(&take, &model, &clip.weights, n).map_err(|e| takes.naming(0, e))?);
+        }
+        clips.push(clip);
+        reports.push(report);
+        motions.push(motion);
+    }
+    assemble(model, &motions, Projected { clips, reports, neutral }, (mesh, layout), opts)
+}
+
+/// `layout` for a mesh built on `model`: its binding, deformation and transfer settings with the
+/// model's markers, regions, hierarchy and head markers. A layout whose regions differ from the
+/// model's is refused: the model's blendshapes are over its own regions.
+fn model_layout(model: &Model, layout: &Layout) -> Result<Layout> {
+    let theirs = &model.layout;
+    let differs = |a: &crate::layout::Region, b: &crate::layout::Region| a.name != b.name || a.markers != b.markers;
+    let listed = !layout.regions.is_empty();
+    if listed
+        && (layout.regions.len() != theirs.regions.len()
+            || layout.regions.iter().zip(&theirs.regions).any(|(a, b)| differs(a, b)))
+    {
+        let mine: Vec<&str> = layout.regions.iter().map(|r| r.name.as_str()).collect();
+        let model: Vec<&str> = theirs.regions.iter().map(|r| r.name.as_str()).collect();
+        return Err(crate::error::Error::Invalid(format!(
+            "{}: its regions ({}) are not the model's ({}, with their markers): the model's blendshapes are over its \
+             own regions, so leave [[region]] out of the layout or list the model's",
+            layout.lines.path.display(),
+            mine.join(", "),
+            model.join(", ")
+        )));
+    }
+    let mut l = layout.clone();
+    l.regions.clone_from(&theirs.regions);
+    l.nodes.clone_from(&theirs.nodes);
+    l.stabilize.clone_from(&theirs.stabilize);
+    l.mocap_units = theirs.mocap_units;
+    Ok(l)
+}
+
+/// The face, its targets and the clips' head motion for `model` and its projected takes: the
+/// asset, and the build's report.
+fn assemble(
+    model: Model,
+    motions: &[stabilize::HeadMotion],
+    projected: Projected,
+    (mesh, layout): (&Mesh, &Layout),
+    opts: &BuildOptions,
+) -> Result<Built> {
     let mesh_units = layout.mesh_units.unwrap_or(Units::Centimeters);
     let mut warnings = Vec::new();
     if layout.mesh_units.is_none() {
         warnings.push("the layout gives no mesh_units; assuming cm".into());
     }
-    let mut session = crate::model::session::fit(&mut takes, layout, false)?;
-    let projected = project_takes(&mut takes, &mut session, layout, opts)?;
-    let model = session.model;
     let started = std::time::Instant::now();
     let mean_pts = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<[f64; 3]>>();
     let neutral = projected.neutral;
     let shape = neutral.as_ref().map_or(&mean_pts, |n| &n.0);
     let context = binding::Context { mesh_units, warn_distance: opts.warn_distance };
-    let motion = &session.motions[0];
+    let motion =
+        motions.first().ok_or_else(|| crate::error::Error::Invalid("a build needs at least one take".into()))?;
     let binding =
         binding::bind_markers(&model, motion, mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
     let s = binding.similarity;
@@ -196,7 +258,7 @@ pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildO
     let clips: Vec<Clip> = projected
         .clips
         .into_iter()
-        .zip(&session.motions)
+        .zip(motions)
         .map(|(c, motion)| Clip {
             head: (!opts.remove_head_motion).then(|| animation::head_track(motion, &s, k, c.weights.frames)),
             ..c

@@ -32,7 +32,7 @@ pub(super) enum Keys {
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
-enum WeightRange {
+pub(super) enum WeightRange {
     /// Weights in [0, 1] (0.5 = the mean face), which every client keeps: Blender's sliders and
     /// gltfpack's 8-bit weights clamp to [0, 1]. The range of each blendshape is in the model.
     Unit,
@@ -96,7 +96,7 @@ fn parse_tolerance(s: &str) -> Result<ToleranceArg, String> {
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
-enum DeformMethod {
+pub(super) enum DeformMethod {
     /// Biharmonic interpolation: the skin follows every marker exactly and smoothly; skin far
     /// from every marker holds still ([deform] radius in the layout).
     Biharmonic,
@@ -112,12 +112,14 @@ pub struct Args {
     #[arg(long, required = true, num_args = 1..)]
     pub(super) mocap: Vec<PathBuf>,
     /// The static face mesh (.obj).
-    #[arg(long, required_unless_present_any = ["rig", "model"], conflicts_with_all = ["rig", "model"])]
+    #[arg(long, required_unless_present_any = ["rig", "model"], conflicts_with = "rig")]
     mesh: Option<PathBuf>,
-    /// Add the takes to an asset built before (.glb or .gltf) instead: each projected onto the
-    /// asset's model as a new clip, the asset's mesh, targets and clips kept as they are. The
-    /// asset's model brings its layout.
-    #[arg(long, value_name = "ASSET", conflicts_with_all = ["rig", "layout", "deform", "weights", "neutral", "preview"])]
+    /// The model of an asset built before (.glb or .gltf), instead of one fitted to the takes.
+    /// Alone, the takes are added to that asset: each projected onto its model as a new clip,
+    /// its mesh, targets and clips kept as they are. With --mesh, a fresh asset is built on that
+    /// mesh from the model, so its clips mean the same blendshapes as the asset's (--layout
+    /// then binds the new mesh; default: the model's own layout).
+    #[arg(long, value_name = "ASSET", conflicts_with = "rig")]
     pub(super) model: Option<PathBuf>,
     /// With --model: a take named like one of the asset's clips replaces that clip (otherwise it
     /// is refused).
@@ -157,10 +159,10 @@ pub struct Args {
     pub(super) head_motion: HeadMotion,
     /// How the mesh follows the markers (default: biharmonic).
     #[arg(long, value_enum, conflicts_with = "rig")]
-    deform: Option<DeformMethod>,
+    pub(super) deform: Option<DeformMethod>,
     /// How weights are stored (default: unit; a rig keeps its own range).
     #[arg(long, value_enum, conflicts_with = "rig")]
-    weights: Option<WeightRange>,
+    pub(super) weights: Option<WeightRange>,
     /// Where the actor holds a neutral face: seconds into the capture (`T`), or a still span to
     /// average (`T0..T1`). The mesh then keeps its own shape and takes the actor's motion from
     /// the neutral; needed when the mesh is a character, not the actor (overrides [neutral]).
@@ -186,8 +188,12 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             "build needs --mesh FACE.obj, --rig RIG.glb or --model ASSET.glb".into()
         )),
     };
-    let layout_path = a.layout_path()?;
-    let layout = Layout::read(layout_path)?;
+    let model = a.model.as_deref().map(super::build_model::saved_model).transpose()?;
+    let (layout, layout_path) = match (&a.layout, &model) {
+        (Some(p), _) => (Layout::read(p)?, p.clone()),
+        (None, Some(m)) => (m.layout.clone(), a.model.clone().unwrap_or_default()),
+        (None, None) => (Layout::read(a.layout_path()?)?, PathBuf::new()),
+    };
     let files = orthoblend::mocap::session_files(&a.mocap)?;
     let mesh = orthoblend::mesh::obj::read(&mesh_path)?;
     ui.notes(&mesh_path, &mesh.warnings);
@@ -196,7 +202,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             .iter()
             .chain(&a.mocap)
             .map(|p| p.as_path())
-            .chain([layout_path])
+            .chain([layout_path.as_path()])
+            .chain(a.model.as_deref())
             .chain(mesh.files.iter().map(|p| p.as_path())),
     );
     let read = a.read.options(layout.mocap_units);
@@ -204,7 +211,11 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let bar = ui.progress(2, "building");
     let opts = options(&a);
     let sources: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
-    let built = super::naming(build_takes(takes, &mesh.mesh, &layout, &opts), || {
+    let built = match model {
+        Some(model) => orthoblend::build::build_onto(model, takes, &mesh.mesh, &layout, &opts),
+        None => build_takes(takes, &mesh.mesh, &layout, &opts),
+    };
+    let built = super::naming(built, || {
         format!(
             "building {} from {}, {} and {}",
             a.output.display(),

@@ -9,10 +9,37 @@ use orthoblend::output::Outputs;
 use super::build::Args;
 use super::Ui;
 
+/// The model an asset carries, for a build on a new mesh; a rig's asset is refused.
+pub(super) fn saved_model(asset: &std::path::Path) -> Result<orthoblend::model::Model> {
+    let model = orthoblend::gltf::read_model(asset)?;
+    if model.rig.is_some() {
+        anyhow::bail!(orthoblend::Error::Invalid(format!(
+            "{}: drives a rig, whose weights are solved per take, not projected onto a model",
+            asset.display()
+        )));
+    }
+    Ok(model.model)
+}
+
 pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
     let Some(asset_path) = &a.model else {
         anyhow::bail!(orthoblend::Error::Invalid("build --model needs the asset".into()))
     };
+    // What makes a face has no say over one kept as it is.
+    let given = [
+        ("--layout", a.layout.is_some()),
+        ("--deform", a.deform.is_some()),
+        ("--weights", a.weights.is_some()),
+        ("--neutral", a.neutral.is_some()),
+        ("--preview", a.preview.is_some()),
+    ];
+    if let Some((flag, _)) = given.iter().find(|g| g.1) {
+        anyhow::bail!(orthoblend::Error::Invalid(format!(
+            "{flag} makes a new face: adding takes to {} keeps its face as it is (give --mesh to build a new one \
+             from its model)",
+            asset_path.display()
+        )));
+    }
     let files = orthoblend::mocap::session_files(&a.mocap)?;
     let imported = orthoblend::gltf::import(asset_path, None)?;
     ui.notes(asset_path, &imported.warnings);

@@ -218,8 +218,11 @@ pub fn estimate(take: &Take, markers: &[usize]) -> Result<HeadMotion> {
             "no frame has all {k} stabilization markers; head motion cannot be estimated"
         )));
     };
+    // The motion is fitted onto the reference as it is stored (f32), so that a later take
+    // fitted onto the stored reference, or this take again, gets exactly this motion.
     let reference = reference_shape(take, markers, &complete, start)?;
-    Ok(motion_onto(take, markers, &reference))
+    let stored: Vec<Vector3<f64>> = reference.iter().map(|p| p.map(|x| x as f32 as f64)).collect();
+    Ok(motion_onto(take, markers, &stored))
 }
 
 /// Estimates the head motion of `take` onto a reference shape found before (another take's,

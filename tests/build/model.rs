@@ -236,3 +236,49 @@ fn plot_and_preview_show_the_clip_they_are_asked_for() {
     assert!(message.contains("2.492"), "{message}");
     assert!(!dir.path().join("refused.png").exists());
 }
+
+#[test]
+fn a_saved_model_builds_a_fresh_asset_on_another_mesh_with_the_same_blendshapes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (files, lib) = two_of_four(dir.path());
+    let samples = common::root().join("samples");
+    let build = |mesh: &str, mocap: &[&Path], out: &Path, extra: &[&str]| {
+        let mut c = orthoblend();
+        c.args(["build", "--model"]).arg(&lib).arg("--mesh").arg(samples.join(mesh)).arg("--mocap").args(mocap);
+        c.arg("-o").arg(out).args(extra);
+        c.assert()
+    };
+    // The model's own takes on its own face: the asset it came from, byte for byte.
+    let same = dir.path().join("same.glb");
+    build("face.obj", &[&files[0], &files[1]], &same, &[]).success();
+    assert_eq!(std::fs::read(&same).unwrap(), std::fs::read(&lib).unwrap());
+
+    // A new take on another face: the model's blendshapes, and the weights a clip of the
+    // model's own asset gets for it.
+    let character = dir.path().join("character.glb");
+    build("character.obj", &[&files[3]], &character, &["--neutral", "0"]).success();
+    let added = dir.path().join("added.glb");
+    add(&lib, &files[3], &added, &[]).success();
+    let (a, b) =
+        (orthoblend::gltf::import(&character, None).unwrap(), orthoblend::gltf::import(&added, Some("frown")).unwrap());
+    assert_eq!(a.names, b.names);
+    assert_eq!(a.model.model, b.model.model, "one model");
+    assert_eq!(a.weights.values.len(), b.weights.values.len());
+    let worst = a.weights.values.iter().zip(&b.weights.values).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+    assert!(worst < 1e-5, "the same take, the same weights: {worst} sigma apart");
+
+    // A layout whose regions are not the model's is refused, naming them.
+    let layout = std::fs::read_to_string(samples.join("layout.toml")).unwrap().replace("\"jaw\"", "\"chin\"");
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, layout).unwrap();
+    let out = dir.path().join("refused.glb");
+    let refused = build("face.obj", &[&files[3]], &out, &["--layout", other.to_str().unwrap()]).code(2);
+    let message = String::from_utf8_lossy(&refused.get_output().stderr).into_owned();
+    assert!(message.contains("chin") && message.contains("regions"), "{message}");
+    // Without --mesh, what makes a face is refused: the asset's face is kept.
+    let mut c = orthoblend();
+    c.args(["build", "--model"]).arg(&lib).arg("--mocap").arg(&files[3]).arg("--layout").arg(&other);
+    let refused = c.arg("-o").arg(&out).assert().code(2);
+    assert!(String::from_utf8_lossy(&refused.get_output().stderr).contains("--layout"));
+    assert!(!out.exists());
+}
