@@ -31,6 +31,12 @@ pub struct Args {
     /// Multiply weights: `PATTERN=FACTOR[@T0..T1]`, e.g. `'left_cheek_*=1.5'` to exaggerate.
     #[arg(long, value_name = "SPEC")]
     scale: Vec<String>,
+    /// Blend every --set, --offset and --scale over a time range in and out over this many
+    /// seconds inside the range (smoothstep), so the curve has no step at the range's ends;
+    /// `~SECONDS` after one operation's range sets its own (`'jaw_1=1.5@2..3~0.25'`).
+    /// Catmull-Rom curves get keys where the blends start and end. Default: no blend.
+    #[arg(long, value_name = "SECONDS", value_parser = parse_ease)]
+    ease: Option<f64>,
     /// Move or insert a control point: `NAME@TIME=VALUE`.
     #[arg(long, value_name = "SPEC")]
     key: Vec<String>,
@@ -63,7 +69,22 @@ fn ordered(a: &Args, matches: &clap::ArgMatches) -> Result<Vec<Op>> {
         }
     }
     ops.sort_by_key(|o| o.0);
-    Ok(ops.into_iter().map(|o| o.1).collect())
+    let mut ops: Vec<Op> = ops.into_iter().map(|o| o.1).collect();
+    if let Some(e) = a.ease {
+        for op in &mut ops {
+            if let Op::Range { ease: ease @ None, .. } = op {
+                *ease = Some(e);
+            }
+        }
+    }
+    Ok(ops)
+}
+
+fn parse_ease(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(e) if e.is_finite() && e >= 0.0 => Ok(e),
+        _ => Err(format!("'{s}' is not a number of seconds (0 or more)")),
+    }
 }
 
 pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {

@@ -54,6 +54,9 @@ pub enum Op {
         action: Action,
         /// Where.
         range: TimeRange,
+        /// Seconds over which the change blends in after the range's start and out before its
+        /// end (`~E` after the range; `None`: not given, a hard step).
+        ease: Option<f64>,
     },
     /// `NAME@T=VALUE`: the curve of one blendshape passes through `VALUE` at `T`.
     Key {
@@ -108,6 +111,18 @@ impl Op {
         }
         let (pattern, rest) =
             spec.split_once('=').ok_or_else(|| Error::Invalid(format!("'{spec}': expected PATTERN=VALUE[@T0..T1]")))?;
+        let (rest, ease) = match rest.split_once('~') {
+            None => (rest, None),
+            Some((r, e)) => {
+                let e = number(e, "ease", spec)?;
+                if e < 0.0 || !rest.contains('@') {
+                    return Err(Error::Invalid(format!(
+                        "'{spec}': an ease is seconds (0 or more) after a time range, as in PATTERN=V@T0..T1~0.2"
+                    )));
+                }
+                (r, Some(e))
+            }
+        };
         let (value, range) = match rest.split_once('@') {
             None => (rest, TimeRange::default()),
             Some((v, r)) => {
@@ -131,7 +146,7 @@ impl Op {
             "scale" => Action::Scale(v),
             _ => return Err(Error::Invalid(format!("unknown edit '{kind}'"))),
         };
-        Ok(Op::Range { pattern: pattern.trim().to_string(), action, range })
+        Ok(Op::Range { pattern: pattern.trim().to_string(), action, range, ease })
     }
 }
 
@@ -141,14 +156,15 @@ impl Op {
         match self {
             Op::Key { name, time, value } => ("key", format!("{name}@{time}={value}")),
             Op::Delete { name, time } => ("delete", format!("{name}@{time}")),
-            Op::Range { pattern, action, range } => {
+            Op::Range { pattern, action, range, ease } => {
                 let (k, v) = match action {
                     Action::Set(v) => ("set", v),
                     Action::Offset(v) => ("offset", v),
                     Action::Scale(v) => ("scale", v),
                 };
                 let end = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
-                (k, format!("{pattern}={v}@{}..{}", end(range.start), end(range.end)))
+                let ease = ease.map(|e| format!("~{e}")).unwrap_or_default();
+                (k, format!("{pattern}={v}@{}..{}{ease}", end(range.start), end(range.end)))
             }
         }
     }
@@ -221,38 +237,111 @@ pub fn apply(t: &mut Track, names: &[String], op: &Op) -> Result<usize> {
             t.retangent(c, k.saturating_sub(1)..k + 2);
             Ok(1)
         }
-        Op::Range { pattern, action, range } => {
+        Op::Range { pattern, action, range, ease } => {
             let chans: Vec<usize> = (0..names.len()).filter(|&c| glob(pattern, &names[c])).collect();
             if chans.is_empty() {
                 return Err(Error::Invalid(format!("no blendshape matches '{pattern}'")));
+            }
+            let ease = Ease::new(*range, ease.unwrap_or(0.0));
+            if t.is_cubic() {
+                // Keys where the blend starts and ends: Hermite segments between them with the
+                // blend's own slopes are the smoothstep exactly.
+                let (first, last) = (t.times.first().copied(), t.times.last().copied());
+                if let (Some(first), Some(last)) = (first, last) {
+                    for time in ease.knots().into_iter().filter(|&x| x > first as f64 && x < last as f64) {
+                        t.key_at(time);
+                    }
+                }
             }
             let keys: Vec<usize> = (0..t.times.len()).filter(|&k| range.contains(t.times[k] as f64)).collect();
             if keys.is_empty() {
                 return Err(Error::Invalid(format!("no key lies in the time range of '{op}'")));
             }
             for &k in &keys {
+                let (f, df) = ease.at(t.times[k] as f64);
                 for &c in &chans {
-                    let i = t.slot(k, 1, c);
-                    let v = t.values[i] as f64;
-                    t.values[i] = match action {
-                        Action::Set(x) => *x,
-                        Action::Offset(x) => v + x,
-                        Action::Scale(x) => v * x,
-                    } as f32;
-                    if t.is_cubic() {
-                        for part in [0, 2] {
-                            let j = t.slot(k, part, c);
-                            t.values[j] = match action {
-                                Action::Set(_) => 0.0,
-                                Action::Offset(_) => t.values[j],
-                                Action::Scale(x) => (t.values[j] as f64 * x) as f32,
-                            };
-                        }
-                    }
+                    change_key(t, (k, c), *action, (f, df));
                 }
             }
             Ok(keys.len() * chans.len())
         }
+    }
+}
+
+/// Changes key `k` of channel `c` by `action`, blended in by the factor `f` (1: all of it)
+/// whose time derivative is `df`: the value `v` becomes `v + f g(v)` (`g` the full change) and
+/// a CUBICSPLINE key's tangents the derivative of that, `m + df g(v) + f g'(v) m`. With `f = 1`
+/// an offset keeps the tangents, a scale scales them and a set flattens them.
+fn change_key(t: &mut Track, (k, c): (usize, usize), action: Action, (f, df): (f64, f64)) {
+    let i = t.slot(k, 1, c);
+    let v = t.values[i] as f64;
+    let (g, dg) = match action {
+        Action::Set(x) => (x - v, -1.0),
+        Action::Offset(x) => (x, 0.0),
+        Action::Scale(x) => (v * (x - 1.0), x - 1.0),
+    };
+    t.values[i] = (v + f * g) as f32;
+    if t.is_cubic() {
+        for part in [0, 2] {
+            let j = t.slot(k, part, c);
+            let m = t.values[j] as f64;
+            t.values[j] = (m + df * g + f * dg * m) as f32;
+        }
+    }
+}
+
+/// How much of a range edit applies at each time: all of it, except within `seconds` after the
+/// range's start and before its end, where it blends in and out along a smoothstep, so the
+/// curve stays continuous with continuous slope. An open end does not blend. The ease is at
+/// most half the range.
+#[derive(Debug, Clone, Copy)]
+struct Ease {
+    range: TimeRange,
+    seconds: f64,
+}
+
+impl Ease {
+    fn new(range: TimeRange, seconds: f64) -> Ease {
+        let half = match (range.start, range.end) {
+            (Some(a), Some(b)) => ((b - a) / 2.0).max(0.0),
+            _ => f64::INFINITY,
+        };
+        Ease { range, seconds: seconds.min(half) }
+    }
+
+    /// The factor at `t` and its derivative (per second).
+    fn at(&self, t: f64) -> (f64, f64) {
+        let e = self.seconds;
+        if e <= 0.0 {
+            return (1.0, 0.0);
+        }
+        // Smoothstep 3u^2 - 2u^3 and its slope, over u in [0, 1].
+        let ramp = |u: f64| {
+            let u = u.clamp(0.0, 1.0);
+            (u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u) / e)
+        };
+        let rise = self.range.start.map_or((1.0, 0.0), |s| ramp((t - s) / e));
+        let fall = self.range.end.map_or((1.0, 0.0), |end| {
+            let (f, df) = ramp((end - t) / e);
+            (f, -df)
+        });
+        if rise.0 <= fall.0 {
+            rise
+        } else {
+            fall
+        }
+    }
+
+    /// The times the blend starts and ends at.
+    fn knots(&self) -> Vec<f64> {
+        if self.seconds <= 0.0 {
+            return Vec::new();
+        }
+        let e = self.seconds;
+        let mut knots: Vec<f64> = Vec::new();
+        knots.extend(self.range.start.into_iter().flat_map(|s| [s, s + e]));
+        knots.extend(self.range.end.into_iter().flat_map(|end| [end - e, end]));
+        knots
     }
 }
 
@@ -372,7 +461,8 @@ mod tests {
             Op::Range {
                 pattern: "left_cheek_*".into(),
                 action: Action::Scale(1.5),
-                range: TimeRange { start: None, end: Some(2.5) }
+                range: TimeRange { start: None, end: Some(2.5) },
+                ease: None,
             }
         );
         assert!(Op::parse("set", "jaw_1=x").is_err());
@@ -447,6 +537,71 @@ mod tests {
             t.eval(time, &mut x);
             before.eval(time, &mut y);
             assert!((x[1] - y[1]).abs() < 1e-3, "b_1 changed at {time}: {} vs {}", x[1], y[1]);
+        }
+    }
+
+    /// The eased factor of an edit over [1, 3] with a 0.5 s ease, at `t`.
+    fn smoothstep_over(t: f64) -> f64 {
+        let u = ((t - 1.0) / 0.5).min((3.0 - t) / 0.5).clamp(0.0, 1.0);
+        u * u * (3.0 - 2.0 * u)
+    }
+
+    #[test]
+    fn an_eased_range_edit_blends_in_and_out_without_a_step() {
+        // A key every 10 ms, as a LINEAR track of captured frames.
+        let times: Vec<f32> = (0..=400).map(|i| i as f32 * 0.01).collect();
+        let mut t = Track { values: vec![0.0; times.len()], times, interpolation: Interpolation::Linear, width: 1 };
+        let names = vec!["jaw_1".to_string()];
+        let op = Op::parse("offset", "jaw_1=2@1..3~0.5").unwrap();
+        assert_eq!(op.spec(), ("offset", "jaw_1=2@1..3~0.5".to_string()));
+        apply(&mut t, &names, &op).unwrap();
+        for (k, &time) in t.times.iter().enumerate() {
+            let want = if (1.0..=3.0).contains(&(time as f64)) { 2.0 * smoothstep_over(time as f64) } else { 0.0 };
+            assert!((t.values[k] as f64 - want).abs() < 1e-5, "at {time}: {} for {want}", t.values[k]);
+        }
+        let step = t.values.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f32::max);
+        assert!(step < 0.07, "the largest step between frames is {step}, the hard edit's is 2");
+        // An ease longer than half the range is half the range: the change still peaks, mid-range.
+        let mut short = t.clone();
+        apply(&mut short, &names, &Op::parse("offset", "jaw_1=1@1..2~5").unwrap()).unwrap();
+        let moved: Vec<f32> = short.values.iter().zip(&t.values).map(|(a, b)| a - b).collect();
+        assert!(
+            moved[100].abs() < 1e-6 && moved[200].abs() < 1e-6 && (moved[150] - 1.0).abs() < 1e-6,
+            "{:?}",
+            &moved[95..205]
+        );
+        assert!(Op::parse("offset", "a_1=1~0.2").is_err() && Op::parse("offset", "a_1=1@1..2~-1").is_err());
+    }
+
+    #[test]
+    fn an_eased_edit_of_cubic_keys_is_the_smoothstep_exactly() {
+        // A flat cubic curve with keys at 0 and 4 only: the ease adds its own keys.
+        let mut t = Track {
+            times: vec![0.0, 4.0],
+            interpolation: Interpolation::CubicSpline,
+            width: 1,
+            values: vec![0.0, 1.0, 0.0, 0.0, 1.0, 0.0],
+        };
+        let names = vec!["jaw_1".to_string()];
+        apply(&mut t, &names, &Op::parse("offset", "jaw_1=2@1..3~0.5").unwrap()).unwrap();
+        assert_eq!(t.times, vec![0.0, 1.0, 1.5, 2.5, 3.0, 4.0]);
+        let mut x = [0.0];
+        for s in 0..=80 {
+            let time = s as f64 * 0.05;
+            t.eval(time, &mut x);
+            let want = 1.0 + 2.0 * smoothstep_over(time);
+            assert!((x[0] - want).abs() < 1e-5, "at {time}: {} for {want}", x[0]);
+        }
+        // Scaling and setting blend the same way: at the ends of the range, nothing changes.
+        for (kind, spec) in [("scale", "jaw_1=3@1..3~0.5"), ("set", "jaw_1=-1@1..3~0.5")] {
+            let mut u = t.clone();
+            apply(&mut u, &names, &Op::parse(kind, spec).unwrap()).unwrap();
+            for time in [1.0, 3.0] {
+                let (mut a, mut b) = ([0.0], [0.0]);
+                u.eval(time, &mut a);
+                t.eval(time, &mut b);
+                assert!((a[0] - b[0]).abs() < 1e-6, "{kind} at {time}: {} for {}", a[0], b[0]);
+            }
         }
     }
 }

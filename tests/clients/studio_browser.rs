@@ -203,7 +203,10 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     // The range ends are the selected frames' times (the keys' f32 times within a microsecond).
     let spec = ranged[1]["spec"].as_str().unwrap();
     let ends = spec.strip_prefix("jaw_2=0.5@").and_then(|r| r.split_once("..")).unwrap_or_else(|| panic!("{spec}"));
-    let (a, b): (f64, f64) = (ends.0.parse().unwrap(), ends.1.parse().unwrap());
+    // A range edit blends in and out over the page's default ease.
+    let (end, ease) = ends.1.split_once('~').unwrap_or_else(|| panic!("{spec} has no ease"));
+    assert_eq!(ease, "0.2", "{spec}");
+    let (a, b): (f64, f64) = (ends.0.parse().unwrap(), end.parse().unwrap());
     assert!((a - r0).abs() < 1e-6 && (b - r1).abs() < 1e-6, "{spec} is not {r0}..{r1}");
     assert_eq!(ranged[2]["kind"], "delete");
     assert_eq!(ranged[2]["spec"], format!("jaw_3@{}", tour["deletedTime"].as_f64().unwrap()));

@@ -3,6 +3,7 @@
 #[path = "../common/mod.rs"]
 mod common;
 
+mod ease;
 mod reconstruct;
 mod rig;
 mod roundtrip;

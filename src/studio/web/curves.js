@@ -1,7 +1,7 @@
 // The weight curves of the selected region: drawn on a 2D canvas with the captured curves
 // behind, their keys dragged, ranges selected, keys inserted and deleted.
 
-import { $, S, fmt, frameTime, newGesture, rangeOf, status, unitSign, weightAt } from './state.js?token={{TOKEN}}';
+import { $, S, easeSuffix, fmt, frameTime, newGesture, rangeOf, status, unitSign, weightAt } from './state.js?token={{TOKEN}}';
 import { sendOp } from './edits.js?token={{TOKEN}}';
 import { setFrame } from './transport.js?token={{TOKEN}}';
 
@@ -228,7 +228,7 @@ export function setupCurveInput() {
     const r = S.info.regions[S.selected];
     const whole = $('whole-region').checked && r.pattern !== null;
     const pattern = whole ? r.pattern : (names[S.active] ?? names[0])[0];
-    const range = S.range ? `${S.range[0]}..${S.range[1]}` : '..';
+    const range = S.range ? `${S.range[0]}..${S.range[1]}${easeSuffix()}` : '..';
     sendOp(kind, `${pattern}=${value}@${range}`);
   };
   $('offset').addEventListener('click', () => rangeOp('offset', Number($('offset-value').value)));

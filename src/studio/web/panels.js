@@ -2,7 +2,7 @@
 // groups by name, with sliders over each shape's own range and no locks (nothing propagates).
 
 import { change, keyAtFrame, loadKeys, sendOp } from './edits.js?token={{TOKEN}}';
-import { $, S, fmt, frameTime, newGesture, weightAt } from './state.js?token={{TOKEN}}';
+import { $, S, easeSuffix, fmt, frameTime, newGesture, weightAt } from './state.js?token={{TOKEN}}';
 import { buildLegend, fitValues } from './curves.js?token={{TOKEN}}';
 import { updateColors } from './view.js?token={{TOKEN}}';
 
@@ -89,7 +89,7 @@ function buildSliders() {
       const v = Number(input.value);
       value.textContent = fmt(v);
       if (S.range) {
-        sendOp('offset', `${name}=${fmt(v - start)}@${S.range[0]}..${S.range[1]}`, gesture, t0);
+        sendOp('offset', `${name}=${fmt(v - start)}@${S.range[0]}..${S.range[1]}${easeSuffix()}`, gesture, t0);
       } else {
         const kt = keyAtFrame(S.frame);
         if (kt !== null) sendOp('set', `${name}=${fmt(v)}@${kt}..${kt}`, gesture, t0);

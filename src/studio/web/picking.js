@@ -59,8 +59,11 @@ export function screenPointOf(regionName) {
   candidates.sort((a, b) => a[0] - b[0]);
   for (const [, v] of candidates.slice(0, 200)) {
     const q = [0, 1, 2, 3].map((row) => m[row] * p[v * 3] + m[4 + row] * p[v * 3 + 1] + m[8 + row] * p[v * 3 + 2] + m[12 + row]);
-    const x = ((q[0] / q[3] + 1) / 2) * c.width / dpr, y = ((1 - q[1] / q[3]) / 2) * c.height / dpr;
-    if (pick(x, y).region === r) return { x: rect.left + x, y: rect.top + y };
+    // Whole pixels (events arrive rounded), and their neighbours too: not a point on a border.
+    const x = Math.round(rect.left + ((q[0] / q[3] + 1) / 2) * c.width / dpr) - rect.left;
+    const y = Math.round(rect.top + ((1 - q[1] / q[3]) / 2) * c.height / dpr) - rect.top;
+    const around = [[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1]];
+    if (around.every(([dx, dy]) => pick(x + dx, y + dy).region === r)) return { x: rect.left + x, y: rect.top + y };
   }
   return null;
 }

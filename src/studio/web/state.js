@@ -32,6 +32,12 @@ export function rangeOf(targets) {
   return [Math.min(...targets.map((t) => S.info.ranges[t][0])), Math.max(...targets.map((t) => S.info.ranges[t][1]))];
 }
 
+/** The ease of a range edit as its spec's suffix (`~SECONDS`), from the ease field. */
+export function easeSuffix() {
+  const e = Number($('ease-value').value);
+  return Number.isFinite(e) && e > 0 ? `~${e}` : '';
+}
+
 function quote(a) {
   return /^[\w@.,=:/+-]+$/.test(a) ? a : `'${a.replace(/'/g, `'\\''`)}'`;
 }
