@@ -9,6 +9,8 @@
 //                                                            the face, move jaw_open (OUT_DIR/pick.json)
 //   node studio_browser.mjs --clips BIN LIB.glb OUT_DIR     an asset of clips: edit the first, try
 //                                                            the second, save, open the second (OUT_DIR/clips.json)
+//   node studio_browser.mjs --keys BIN FACE.glb OUT_DIR      the keyboard alone: select the jaw, change
+//                                                            jaw_1, undo, lock the upper lip, save (OUT_DIR/keys.json)
 //
 // The studio runs in FACE.glb's folder; the tour saves there as studio.glb.
 import { spawn } from 'node:child_process';
@@ -21,8 +23,9 @@ const args = process.argv.slice(2);
 const latencyRuns = args[0] === '--latency' ? Number(args[1]) : 0;
 const rig = args[0] === '--rig';
 const clips = args[0] === '--clips';
+const keys = args[0] === '--keys';
 const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
-const [binArg, glb, outDir] = rig || clips ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
+const [binArg, glb, outDir] = rig || clips || keys ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
@@ -60,162 +63,166 @@ try {
   const idle = () => page.waitForFunction(() => window.studio.idle, null, { timeout: 30000 });
   const view = () => page.evaluate(() => window.studio.view);
 
-  // Pick a region (the jaw unless told) by clicking the face where it is drawn.
-  const region = pickRegion || 'jaw';
-  const at = await page.evaluate((r) => window.studio.screenPointOf(r), region);
-  if (!at) throw new Error(`no point of the face picks ${region}`);
-  await page.mouse.click(at.x, at.y);
-  await page.waitForFunction((r) => window.studio.selected === r, region, { timeout: 10000 });
-  const slider = page.locator(`.slider[data-name="${rig ? 'jaw_open' : `${region}_1`}"] input`);
-
-  if (clips) {
-    const picker = () => page.evaluate(() => ({
-      visible: !document.getElementById('clip-box').hidden,
-      options: [...document.getElementById('clip').options].map((o) => o.value),
-      value: document.getElementById('clip').value,
-      animation: window.studio.animation,
-      file: document.getElementById('file').textContent,
-      status: document.getElementById('status').textContent,
-    }));
-    const opened = await picker();
-    const box = await slider.boundingBox();
-    await page.mouse.click(box.x + box.width * 0.8, box.y + box.height / 2);
-    await idle();
-    await page.selectOption('#clip', opened.options[1]);
-    await page.waitForFunction(() => document.getElementById('status').classList.contains('error'), null, { timeout: 10000 });
-    const refused = await picker();
-    await page.fill('#save-path', 'first.glb');
-    await page.click('#save');
-    await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
-    await page.selectOption('#clip', opened.options[1]);
-    await page.waitForFunction((a) => window.studio && window.studio.ready && window.studio.animation === a, opened.options[1], { timeout: 60000 });
-    const switched = await picker();
-    fs.writeFileSync(path.join(outDir, 'clips.json'), JSON.stringify({ opened, refused, switched, errors }));
-  } else if (pickRegion) {
-    await page.waitForTimeout(100);
-    await page.locator('#viewport').screenshot({ path: path.join(outDir, 'before.png') });
-    const box = await slider.boundingBox();
-    await page.mouse.click(box.x + box.width * 0.9, box.y + box.height / 2);
-    await idle();
-    await page.waitForTimeout(100);
-    await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
-    // How the page lays out the asset: a rig's shapes, each slider over its own range.
-    const layout = await page.evaluate(() => ({
-      title: document.getElementById('regions-title').textContent,
-      propagationHidden: document.getElementById('propagation').hidden,
-      locks: document.querySelectorAll('#regions li input').length,
-      sliders: [...document.querySelectorAll('.slider')].map((d) => {
-        const i = d.querySelector('input');
-        return { name: d.dataset.name, min: Number(i.min), max: Number(i.max) };
-      }),
-    }));
-    fs.writeFileSync(path.join(outDir, 'pick.json'), JSON.stringify({ picked: await page.evaluate(() => window.studio.selected), view: await view(), layout, errors }));
-  } else if (latencyRuns) {
-    // Each move is one edit: event to the frame drawn with the server's answer.
-    const box = await slider.boundingBox();
-    await page.evaluate(() => window.studio.setFrame(300));
-    for (let i = 0; i < latencyRuns; i++) {
-      const x = box.x + box.width * (0.3 + 0.4 * ((i * 7) % 10) / 10);
-      await page.mouse.click(x, box.y + box.height / 2);
-      await idle();
-      await page.waitForTimeout(50);
-    }
-    const l = (await page.evaluate(() => window.studio.latencies.slice())).sort((a, b) => a - b);
-    const q = (p) => l[Math.min(l.length - 1, Math.floor(p * l.length))];
-    console.log(JSON.stringify({ moves: l.length, median_ms: q(0.5), p90_ms: q(0.9), max_ms: l[l.length - 1] }));
+  if (keys) {
+    fs.writeFileSync(path.join(outDir, 'keys.json'), JSON.stringify({ ...await keyboardTour(page, idle, view), errors }));
   } else {
-    // Transport: step three frames, play a moment, pause.
-    await page.evaluate(() => window.studio.setFrame(600));
-    for (let i = 0; i < 3; i++) await page.click('#next');
-    const stepped = await page.evaluate(() => window.studio.frame);
-    await page.click('#play');
-    await page.waitForTimeout(400);
-    await page.click('#play');
-    const played = await page.evaluate(() => window.studio.frame);
-    await page.evaluate((f) => window.studio.setFrame(f), stepped);
-    await page.waitForTimeout(100);
-    await page.locator('#viewport').screenshot({ path: path.join(outDir, 'before.png') });
+    // Pick a region (the jaw unless told) by clicking the face where it is drawn.
+    const region = pickRegion || 'jaw';
+    const at = await page.evaluate((r) => window.studio.screenPointOf(r), region);
+    if (!at) throw new Error(`no point of the face picks ${region}`);
+    await page.mouse.click(at.x, at.y);
+    await page.waitForFunction((r) => window.studio.selected === r, region, { timeout: 10000 });
+    const slider = page.locator(`.slider[data-name="${rig ? 'jaw_open' : `${region}_1`}"] input`);
 
-    // Drag the jaw_1 slider from its thumb to three quarters of its track.
-    const box = await slider.boundingBox();
-    const value0 = Number(await slider.inputValue());
-    const thumb = box.x + ((value0 + 4) / 8) * box.width;
-    await page.mouse.move(thumb, box.y + box.height / 2);
-    await page.mouse.down();
-    for (let s = 1; s <= 8; s++) await page.mouse.move(thumb + ((box.x + box.width * 0.75 - thumb) * s) / 8, box.y + box.height / 2);
-    await page.mouse.up();
-    await idle();
-    const sliderValue = Number(await slider.inputValue());
-    const afterSlider = await view();
-    await page.waitForTimeout(100);
-    await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
+    if (clips) {
+      const picker = () => page.evaluate(() => ({
+        visible: !document.getElementById('clip-box').hidden,
+        options: [...document.getElementById('clip').options].map((o) => o.value),
+        value: document.getElementById('clip').value,
+        animation: window.studio.animation,
+        file: document.getElementById('file').textContent,
+        status: document.getElementById('status').textContent,
+      }));
+      const opened = await picker();
+      const box = await slider.boundingBox();
+      await page.mouse.click(box.x + box.width * 0.8, box.y + box.height / 2);
+      await idle();
+      await page.selectOption('#clip', opened.options[1]);
+      await page.waitForFunction(() => document.getElementById('status').classList.contains('error'), null, { timeout: 10000 });
+      const refused = await picker();
+      await page.fill('#save-path', 'first.glb');
+      await page.click('#save');
+      await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
+      await page.selectOption('#clip', opened.options[1]);
+      await page.waitForFunction((a) => window.studio && window.studio.ready && window.studio.animation === a, opened.options[1], { timeout: 60000 });
+      const switched = await picker();
+      fs.writeFileSync(path.join(outDir, 'clips.json'), JSON.stringify({ opened, refused, switched, errors }));
+    } else if (pickRegion) {
+      await page.waitForTimeout(100);
+      await page.locator('#viewport').screenshot({ path: path.join(outDir, 'before.png') });
+      const box = await slider.boundingBox();
+      await page.mouse.click(box.x + box.width * 0.9, box.y + box.height / 2);
+      await idle();
+      await page.waitForTimeout(100);
+      await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
+      // How the page lays out the asset: a rig's shapes, each slider over its own range.
+      const layout = await page.evaluate(() => ({
+        title: document.getElementById('regions-title').textContent,
+        propagationHidden: document.getElementById('propagation').hidden,
+        locks: document.querySelectorAll('#regions li input').length,
+        sliders: [...document.querySelectorAll('.slider')].map((d) => {
+          const i = d.querySelector('input');
+          return { name: d.dataset.name, min: Number(i.min), max: Number(i.max) };
+        }),
+      }));
+      fs.writeFileSync(path.join(outDir, 'pick.json'), JSON.stringify({ picked: await page.evaluate(() => window.studio.selected), view: await view(), layout, errors }));
+    } else if (latencyRuns) {
+      // Each move is one edit: event to the frame drawn with the server's answer.
+      const box = await slider.boundingBox();
+      await page.evaluate(() => window.studio.setFrame(300));
+      for (let i = 0; i < latencyRuns; i++) {
+        const x = box.x + box.width * (0.3 + 0.4 * ((i * 7) % 10) / 10);
+        await page.mouse.click(x, box.y + box.height / 2);
+        await idle();
+        await page.waitForTimeout(50);
+      }
+      const l = (await page.evaluate(() => window.studio.latencies.slice())).sort((a, b) => a - b);
+      const q = (p) => l[Math.min(l.length - 1, Math.floor(p * l.length))];
+      console.log(JSON.stringify({ moves: l.length, median_ms: q(0.5), p90_ms: q(0.9), max_ms: l[l.length - 1] }));
+    } else {
+      // Transport: step three frames, play a moment, pause.
+      await page.evaluate(() => window.studio.setFrame(600));
+      for (let i = 0; i < 3; i++) await page.click('#next');
+      const stepped = await page.evaluate(() => window.studio.frame);
+      await page.click('#play');
+      await page.waitForTimeout(400);
+      await page.click('#play');
+      const played = await page.evaluate(() => window.studio.frame);
+      await page.evaluate((f) => window.studio.setFrame(f), stepped);
+      await page.waitForTimeout(100);
+      await page.locator('#viewport').screenshot({ path: path.join(outDir, 'before.png') });
 
-    // Lock the upper lip, propagate.
-    await page.click('li[data-name="upper_lip"] input');
-    await idle();
-    await page.click('#propagate');
-    await idle();
-    await page.waitForFunction(() => window.studio.view.settings.propagate, null, { timeout: 10000 });
-    await idle();
-    const propagated = await view();
-    const propagatedWeights = await page.evaluate(() => window.studio.allWeights());
+      // Drag the jaw_1 slider from its thumb to three quarters of its track.
+      const box = await slider.boundingBox();
+      const value0 = Number(await slider.inputValue());
+      const thumb = box.x + ((value0 + 4) / 8) * box.width;
+      await page.mouse.move(thumb, box.y + box.height / 2);
+      await page.mouse.down();
+      for (let s = 1; s <= 8; s++) await page.mouse.move(thumb + ((box.x + box.width * 0.75 - thumb) * s) / 8, box.y + box.height / 2);
+      await page.mouse.up();
+      await idle();
+      const sliderValue = Number(await slider.inputValue());
+      const afterSlider = await view();
+      await page.waitForTimeout(100);
+      await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
 
-    // Zoom the curves around the current frame until keys show, then drag a jaw_2 key down.
-    const curves = await page.locator('#curves').boundingBox();
-    const now = await page.evaluate(() => window.studio.keyPoint('jaw_2', window.studio.frameTime(window.studio.frame)));
-    await page.mouse.move(now.x, curves.y + curves.height / 2);
-    await page.mouse.wheel(0, -800);
-    await page.waitForTimeout(200);
-    const keyTime = await page.evaluate(() => window.studio.keyPoint('jaw_2', window.studio.frameTime(window.studio.frame + 20)).time);
-    const key = await page.evaluate((t) => window.studio.keyPoint('jaw_2', t), keyTime);
-    await page.mouse.move(key.x, key.y);
-    await page.mouse.down();
-    for (let s = 1; s <= 5; s++) await page.mouse.move(key.x, key.y + 8 * s);
-    await page.mouse.up();
-    await idle();
-    const dragged = await view();
+      // Lock the upper lip, propagate.
+      await page.click('li[data-name="upper_lip"] input');
+      await idle();
+      await page.click('#propagate');
+      await idle();
+      await page.waitForFunction(() => window.studio.view.settings.propagate, null, { timeout: 10000 });
+      await idle();
+      const propagated = await view();
+      const propagatedWeights = await page.evaluate(() => window.studio.allWeights());
 
-    // Undo the drag.
-    await page.click('#undo');
-    await idle();
-    await page.waitForFunction((n) => window.studio.view.ops.length === n, propagated.ops.length, { timeout: 10000 });
-    const undone = await view();
-    const undoneWeights = await page.evaluate(() => window.studio.allWeights());
+      // Zoom the curves around the current frame until keys show, then drag a jaw_2 key down.
+      const curves = await page.locator('#curves').boundingBox();
+      const now = await page.evaluate(() => window.studio.keyPoint('jaw_2', window.studio.frameTime(window.studio.frame)));
+      await page.mouse.move(now.x, curves.y + curves.height / 2);
+      await page.mouse.wheel(0, -800);
+      await page.waitForTimeout(200);
+      const keyTime = await page.evaluate(() => window.studio.keyPoint('jaw_2', window.studio.frameTime(window.studio.frame + 20)).time);
+      const key = await page.evaluate((t) => window.studio.keyPoint('jaw_2', t), keyTime);
+      await page.mouse.move(key.x, key.y);
+      await page.mouse.down();
+      for (let s = 1; s <= 5; s++) await page.mouse.move(key.x, key.y + 8 * s);
+      await page.mouse.up();
+      await idle();
+      const dragged = await view();
 
-    // Select a range by shift-dragging over the curves, offset the active curve (jaw_2) there;
-    // click a jaw_3 key and delete it with the keyboard.
-    const frameAt = (df) => page.evaluate((d) => window.studio.keyPoint('jaw_3', window.studio.frameTime(window.studio.frame + d)), df);
-    const [r0, r1] = [await frameAt(30), await frameAt(60)];
-    await page.keyboard.down('Shift');
-    await page.mouse.move(r0.x, curves.y + 20);
-    await page.mouse.down();
-    await page.mouse.move((r0.x + r1.x) / 2, curves.y + 20);
-    await page.mouse.move(r1.x, curves.y + 20);
-    await page.mouse.up();
-    await page.keyboard.up('Shift');
-    await page.click('#offset');
-    await idle();
-    const del = await frameAt(40);
-    await page.mouse.click(del.x, del.y);
-    await page.keyboard.press('Delete');
-    await idle();
-    await page.waitForFunction((n) => window.studio.view.ops.length === n, propagated.ops.length + 2, { timeout: 10000 });
-    const ranged = await view();
-    const deletedTime = del.time;
+      // Undo the drag.
+      await page.click('#undo');
+      await idle();
+      await page.waitForFunction((n) => window.studio.view.ops.length === n, propagated.ops.length, { timeout: 10000 });
+      const undone = await view();
+      const undoneWeights = await page.evaluate(() => window.studio.allWeights());
 
-    // Save.
-    await page.fill('#save-path', 'studio.glb');
-    await page.click('#save');
-    await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
-    await page.screenshot({ path: path.join(outDir, 'page.png') });
+      // Select a range by shift-dragging over the curves, offset the active curve (jaw_2) there;
+      // click a jaw_3 key and delete it with the keyboard.
+      const frameAt = (df) => page.evaluate((d) => window.studio.keyPoint('jaw_3', window.studio.frameTime(window.studio.frame + d)), df);
+      const [r0, r1] = [await frameAt(30), await frameAt(60)];
+      await page.keyboard.down('Shift');
+      await page.mouse.move(r0.x, curves.y + 20);
+      await page.mouse.down();
+      await page.mouse.move((r0.x + r1.x) / 2, curves.y + 20);
+      await page.mouse.move(r1.x, curves.y + 20);
+      await page.mouse.up();
+      await page.keyboard.up('Shift');
+      await page.click('#offset');
+      await idle();
+      const del = await frameAt(40);
+      await page.mouse.click(del.x, del.y);
+      await page.keyboard.press('Delete');
+      await idle();
+      await page.waitForFunction((n) => window.studio.view.ops.length === n, propagated.ops.length + 2, { timeout: 10000 });
+      const ranged = await view();
+      const deletedTime = del.time;
 
-    const tour = {
-      picked: await page.evaluate(() => window.studio.selected),
-      stepped, played, frame: stepped, sliderValue, afterSlider, propagated, propagatedWeights,
-      keyTime, dragged, undone, undoneWeights, ranged, deletedTime, range: [r0.time, r1.time], names: await page.evaluate(() => window.studio.names()),
-      latencies: await page.evaluate(() => window.studio.latencies.slice()), errors, dialogs,
-    };
-    fs.writeFileSync(path.join(outDir, 'tour.json'), JSON.stringify(tour));
+      // Save.
+      await page.fill('#save-path', 'studio.glb');
+      await page.click('#save');
+      await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
+      await page.screenshot({ path: path.join(outDir, 'page.png') });
+
+      const tour = {
+        picked: await page.evaluate(() => window.studio.selected),
+        stepped, played, frame: stepped, sliderValue, afterSlider, propagated, propagatedWeights,
+        keyTime, dragged, undone, undoneWeights, ranged, deletedTime, range: [r0.time, r1.time], names: await page.evaluate(() => window.studio.names()),
+        latencies: await page.evaluate(() => window.studio.latencies.slice()), errors, dialogs,
+      };
+      fs.writeFileSync(path.join(outDir, 'tour.json'), JSON.stringify(tour));
+    }
   }
 } finally {
   await ctx.close();
@@ -223,3 +230,49 @@ try {
   fs.rmSync(udd, { recursive: true, force: true });
 }
 if (errors.length) { console.error(errors.join('\n')); process.exit(1); }
+
+// The keyboard alone, from the page's first Tab stop.
+async function keyboardTour(page, idle, view) {
+  const focused = () => page.evaluate(() => {
+    const a = document.activeElement;
+    return { id: a.id, tag: a.tagName, role: a.getAttribute('role'), name: a.dataset.name || a.closest('.slider')?.dataset.name || null, outline: getComputedStyle(a).outlineStyle };
+  });
+  const tabTo = async (test, back = false) => {
+    for (let i = 0; i < 80; i++) {
+      await page.keyboard.press(back ? 'Shift+Tab' : 'Tab');
+      const f = await focused();
+      if (test(f)) return f;
+    }
+    throw new Error('Tab never reached the control');
+  };
+  const moveTo = async (name) => {
+    for (let i = 0; i < 20 && (await focused()).name !== name; i++) await page.keyboard.press('ArrowDown');
+    if ((await focused()).name !== name) throw new Error(`the list never reached ${name}`);
+  };
+  const list = await tabTo((f) => f.role === 'option');
+  await moveTo('jaw');
+  await page.keyboard.press('Enter');
+  await page.waitForFunction(() => window.studio.selected === 'jaw', null, { timeout: 10000 });
+  const slider = await tabTo((f) => f.name === 'jaw_1' && f.tag === 'INPUT');
+  for (let i = 0; i < 3; i++) { await page.keyboard.press('ArrowRight'); await idle(); }
+  const changed = await view();
+  // Space on the focused slider is the slider's, not playback's.
+  await page.keyboard.press(' ');
+  const play = await page.evaluate(() => document.getElementById('play').textContent);
+  await page.keyboard.press('Control+z');
+  await page.waitForFunction(() => window.studio.view.ops.length === 0, null, { timeout: 10000 });
+  const undone = await view();
+  await tabTo((f) => f.role === 'option', true);
+  for (let i = 0; i < 20 && (await focused()).name !== 'upper_lip'; i++) await page.keyboard.press('ArrowUp');
+  await page.keyboard.press('l');
+  await page.waitForFunction(() => window.studio.view.settings.locked.length === 1, null, { timeout: 10000 });
+  await idle();
+  const locked = await view();
+  await tabTo((f) => f.id === 'save-path', true);
+  await page.keyboard.press('Control+a');
+  await page.keyboard.type('keys.glb');
+  const save = await tabTo((f) => f.id === 'save');
+  await page.keyboard.press('Enter');
+  await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
+  return { list, slider, save, changed, play, undone, locked, status: await page.evaluate(() => document.getElementById('status').textContent) };
+}

@@ -265,3 +265,29 @@ fn the_clip_picker_opens_each_clip_once_the_edits_are_saved() {
     assert!(s["file"].as_str().unwrap().contains("first.glb"), "{s}");
     assert!(dir.path().join("first.glb").is_file());
 }
+
+#[test]
+fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
+    let Some(clients) = common::clients() else { return };
+    let Some(browser) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let face = dir.path().join("face.glb");
+    common::build_sample(&face, &[]);
+    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
+    tour(&clients, &browser, &["--keys".as_ref(), bin, face.as_os_str(), dir.path().as_os_str()]);
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("keys.json")).unwrap()).unwrap();
+    assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
+    // Every control reached by Tab shows where the focus is.
+    for stop in ["list", "slider", "save"] {
+        assert_ne!(r[stop]["outline"], "none", "{stop}: {}", r[stop]);
+    }
+    // Three arrow presses on one slider are one operation, one undo step; Space there does not
+    // start playback.
+    let ops = r["changed"]["ops"].as_array().unwrap();
+    assert!(ops.len() == 1 && ops[0]["spec"].as_str().unwrap().starts_with("jaw_1="), "{ops:?}");
+    assert_eq!(r["play"], "Play");
+    assert_eq!(r["undone"]["ops"].as_array().unwrap().len(), 0);
+    assert_eq!(r["locked"]["settings"]["locked"], serde_json::json!(["upper_lip"]));
+    assert!(r["status"].as_str().unwrap().starts_with("wrote"), "{}", r["status"]);
+    assert!(dir.path().join("keys.glb").is_file());
+}

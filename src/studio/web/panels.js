@@ -6,8 +6,31 @@ import { $, S, easeSuffix, fmt, frameTime, newGesture, weightAt } from './state.
 import { buildLegend, fitValues } from './curves.js?token={{TOKEN}}';
 import { updateColors } from './view.js?token={{TOKEN}}';
 
+// The regions list is a listbox: one Tab stop, arrow keys move between the regions, Enter or
+// Space selects the focused one, L locks it.
+function setupRegionKeys(ul) {
+  const items = () => [...ul.children];
+  const focusAt = (i) => {
+    const list = items();
+    const j = Math.max(0, Math.min(list.length - 1, i));
+    list.forEach((li, k) => { li.tabIndex = k === j ? 0 : -1; });
+    list[j].focus();
+  };
+  ul.addEventListener('keydown', (e) => {
+    const list = items(), at = list.indexOf(document.activeElement);
+    if (at < 0) return;
+    if (e.key === 'ArrowDown' || e.key === 'ArrowUp') { e.preventDefault(); focusAt(at + (e.key === 'ArrowDown' ? 1 : -1)); }
+    else if (e.key === 'Home' || e.key === 'End') { e.preventDefault(); focusAt(e.key === 'Home' ? 0 : list.length - 1); }
+    else if (e.key === 'Enter' || e.key === ' ') { e.preventDefault(); select(at); }
+    else if (e.key.toLowerCase() === 'l') { const lock = list[at].querySelector('input'); if (lock) lock.click(); }
+  });
+}
+
 export function buildRegions() {
   const ul = $('regions');
+  ul.setAttribute('role', 'listbox');
+  ul.setAttribute('aria-label', 'regions (arrow keys move, Enter selects, L locks)');
+  setupRegionKeys(ul);
   if (!S.info.propagation) {
     $('regions-title').textContent = 'Shapes';
     $('propagation').hidden = true;
@@ -15,6 +38,9 @@ export function buildRegions() {
   S.info.regions.forEach((r, i) => {
     const li = document.createElement('li');
     li.dataset.name = r.name;
+    li.setAttribute('role', 'option');
+    li.setAttribute('aria-selected', 'false');
+    li.tabIndex = i === 0 ? 0 : -1;
     const name = document.createElement('span');
     name.className = 'name';
     name.textContent = r.name;
@@ -25,6 +51,8 @@ export function buildRegions() {
     lock.type = 'checkbox';
     lock.title = `lock ${r.name}`;
     lock.setAttribute('aria-label', `lock ${r.name}`);
+    // Locked from the list with L: the boxes are not Tab stops of their own.
+    lock.tabIndex = -1;
     lock.addEventListener('click', (e) => e.stopPropagation());
     lock.addEventListener('change', () => {
       const locked = new Set(S.view.settings.locked);
@@ -40,7 +68,10 @@ export async function select(i) {
   S.selected = i;
   S.active = 0;
   S.selKey = null;
-  for (const [j, li] of [...$('regions').children].entries()) li.classList.toggle('selected', j === i);
+  for (const [j, li] of [...$('regions').children].entries()) {
+    li.classList.toggle('selected', j === i);
+    li.setAttribute('aria-selected', String(j === i));
+  }
   $('whole-region').disabled = S.info.regions[i].pattern === null;
   await loadKeys();
   buildSliders();
@@ -96,7 +127,13 @@ function buildSliders() {
         else sendOp('key', `${name}@${frameTime(S.frame)}=${fmt(v)}`, gesture, t0);
       }
     });
-    input.addEventListener('change', () => { gesture = null; delete input.dataset.active; });
+    // A pointer drag is one gesture (one undo step), and so is a run of arrow keys on one
+    // slider at one frame: it ends when the slider loses focus or the frame changes.
+    const end = () => { gesture = null; delete input.dataset.active; };
+    input.addEventListener('pointerdown', end);
+    input.addEventListener('pointerup', end);
+    input.addEventListener('blur', end);
+    input.addEventListener('keydown', () => { if (gesture !== null && input.dataset.frame !== String(S.frame)) end(); input.dataset.frame = String(S.frame); });
   }
   updateSliders();
 }

@@ -52,12 +52,16 @@ export function setupControls() {
   $('save-path').addEventListener('input', showCommand);
   window.addEventListener('resize', () => { S.dirty = true; S.curvesDirty = true; });
   window.addEventListener('keydown', (e) => {
-    if (e.target instanceof HTMLInputElement && e.target.type !== 'range' && e.target.type !== 'checkbox') return;
+    const t = e.target;
+    // Text fields keep every key, their own undo included.
+    if (t instanceof HTMLTextAreaElement || (t instanceof HTMLInputElement && t.type !== 'range' && t.type !== 'checkbox')) return;
     const mod = e.ctrlKey || e.metaKey;
-    if (mod && e.key.toLowerCase() === 'z') { e.preventDefault(); change(e.shiftKey ? '/api/redo' : '/api/undo'); }
-    else if (mod && e.key.toLowerCase() === 'y') { e.preventDefault(); change('/api/redo'); }
-    else if (e.target.type === 'range') return;
-    else if (e.key === ' ') { e.preventDefault(); $('play').click(); }
+    if (mod && e.key.toLowerCase() === 'z') { e.preventDefault(); change(e.shiftKey ? '/api/redo' : '/api/undo'); return; }
+    if (mod && e.key.toLowerCase() === 'y') { e.preventDefault(); change('/api/redo'); return; }
+    // A focused control takes its own keys (Space presses a button, arrows move a slider, a list
+    // or a select): the transport's shortcuts are for the page, the face and the curves.
+    if (t instanceof Element && t.closest('button, select, input, [role="listbox"], [role="option"]')) return;
+    if (e.key === ' ') { e.preventDefault(); $('play').click(); }
     else if (e.key === 'ArrowLeft') setFrame(S.frame - 1);
     else if (e.key === 'ArrowRight') setFrame(S.frame + 1);
     else if ((e.key === 'Delete' || e.key === 'Backspace') && S.selKey) deleteKey();
