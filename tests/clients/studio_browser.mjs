@@ -9,6 +9,8 @@
 //                                                            the face, move jaw_open (OUT_DIR/pick.json)
 //   node studio_browser.mjs --clips BIN LIB.glb OUT_DIR     an asset of clips: edit the first, try
 //                                                            the second, save, open the second (OUT_DIR/clips.json)
+//   node studio_browser.mjs --curves BIN FACE.glb OUT_DIR    the jaw's curves at 800, 1024 and 1920 px
+//                                                            wide: axis, time ticks, gaps (OUT_DIR/curves.json)
 //   node studio_browser.mjs --keys BIN FACE.glb OUT_DIR      the keyboard alone: select the jaw, change
 //                                                            jaw_1, undo, lock the upper lip, save (OUT_DIR/keys.json)
 //
@@ -24,8 +26,9 @@ const latencyRuns = args[0] === '--latency' ? Number(args[1]) : 0;
 const rig = args[0] === '--rig';
 const clips = args[0] === '--clips';
 const keys = args[0] === '--keys';
+const curvesAt = args[0] === '--curves';
 const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
-const [binArg, glb, outDir] = rig || clips || keys ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
+const [binArg, glb, outDir] = rig || clips || keys || curvesAt ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
@@ -65,6 +68,17 @@ try {
 
   if (keys) {
     fs.writeFileSync(path.join(outDir, 'keys.json'), JSON.stringify({ ...await keyboardTour(page, idle, view), errors }));
+  } else if (curvesAt) {
+    await page.click('li[data-name="jaw"]');
+    await page.waitForFunction(() => window.studio.selected === 'jaw', null, { timeout: 10000 });
+    const widths = {};
+    for (const width of [800, 1024, 1920]) {
+      await page.setViewportSize({ width, height: 800 });
+      await page.waitForTimeout(300);
+      widths[width] = await curveGaps(page);
+      await page.locator('#curves').screenshot({ path: path.join(outDir, `curves_${width}.png`) });
+    }
+    fs.writeFileSync(path.join(outDir, 'curves.json'), JSON.stringify({ widths, errors }));
   } else {
     // Pick a region (the jaw unless told) by clicking the face where it is drawn.
     const region = pickRegion || 'jaw';
@@ -275,4 +289,26 @@ async function keyboardTour(page, idle, view) {
   await page.keyboard.press('Enter');
   await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
   return { list, slider, save, changed, play, undone, locked, status: await page.evaluate(() => document.getElementById('status').textContent) };
+}
+
+// The active curve on the canvas: the value axis against the curves' extent, the time ticks,
+// and the pixel columns of the plot where the curve's colour is missing (a broken line).
+async function curveGaps(page) {
+  return page.evaluate(() => {
+    const a = window.studio.curveAxis();
+    const cv = document.getElementById('curves'), d = window.devicePixelRatio || 1;
+    const img = cv.getContext('2d').getImageData(0, 0, cv.width, cv.height).data;
+    const rgb = [1, 3, 5].map((i) => parseInt(a.color.slice(i, i + 2), 16));
+    const at = [];
+    const [x0, x1] = [Math.ceil(a.left * d) + 1, Math.floor(a.right * d) - 1];
+    for (let x = x0; x <= x1; x++) {
+      let found = false;
+      for (let y = 0; y < cv.height && !found; y++) {
+        const i = (y * cv.width + x) * 4;
+        found = rgb.every((c, k) => Math.abs(img[i + k] - c) < 40);
+      }
+      if (!found) at.push(x);
+    }
+    return { ...a, columns: x1 - x0 + 1, gaps: at.length, at: at.slice(0, 20), canvasWidth: cv.width };
+  });
 }

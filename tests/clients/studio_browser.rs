@@ -291,3 +291,29 @@ fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
     assert!(r["status"].as_str().unwrap().starts_with("wrote"), "{}", r["status"]);
     assert!(dir.path().join("keys.glb").is_file());
 }
+
+#[test]
+fn the_curves_fit_their_values_label_time_and_draw_unbroken_at_any_width() {
+    let Some(clients) = common::clients() else { return };
+    let Some(browser) = chromium() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let face = dir.path().join("face.glb");
+    common::build_sample(&face, &[]);
+    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
+    tour(&clients, &browser, &["--curves".as_ref(), bin, face.as_os_str(), dir.path().as_os_str()]);
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("curves.json")).unwrap()).unwrap();
+    assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
+    for width in ["800", "1024", "1920"] {
+        let w = &r["widths"][width];
+        let f = |k: &str| w[k].as_f64().unwrap();
+        // Every value of the curves is on the axis, and the axis is not much wider than them.
+        assert!(f("lo") <= f("min") && f("hi") >= f("max"), "{width}: {w}");
+        assert!(f("hi") - f("lo") < 1.3 * (f("max") - f("min")).max(2.0), "{width}: the axis is loose: {w}");
+        assert!(f("timeTicks") >= 3.0, "{width}: {} labelled times", w["timeTicks"]);
+        assert_eq!(
+            w["gaps"], 0,
+            "{width}: the jaw_1 curve is broken in {} of {} columns: {}",
+            w["gaps"], w["columns"], w["at"]
+        );
+    }
+}

@@ -6,19 +6,26 @@ import { sendOp } from './edits.js?token={{TOKEN}}';
 import { setFrame } from './transport.js?token={{TOKEN}}';
 
 const COLORS = ['#e0a050', '#60b0e0', '#a0d070', '#d070b0', '#e06060', '#70d0c0', '#c0a0f0', '#f0e070'];
-const C = { t0: 0, t1: 1, lo: -3, hi: 3, pad: 36 };
+// The time span and value axis shown, the key the axis was fitted for, and how many time ticks
+// the last drawing labelled.
+const C = { t0: 0, t1: 1, lo: -3, hi: 3, fitted: '', dragging: false, timeTicks: 0 };
 const cv = $('curves');
 const cx = cv.getContext('2d');
+const ratio = () => window.devicePixelRatio || 1;
+// Margins in canvas pixels: the value labels on the left, the time axis below.
+const margins = () => { const d = ratio(); return { left: 40 * d, right: 8 * d, top: 8 * d, bottom: 22 * d }; };
 
 function curveNames() {
   if (S.selected < 0) return [];
   return S.info.regions[S.selected].blendshapes.filter((b) => b[1] !== null);
 }
 
-const tx = (t) => C.pad + ((t - C.t0) / (C.t1 - C.t0)) * (cv.width - C.pad - 8);
-const ty = (v) => 8 + ((C.hi - v) / (C.hi - C.lo)) * (cv.height - 24);
-const xt = (x) => C.t0 + ((x - C.pad) / (cv.width - C.pad - 8)) * (C.t1 - C.t0);
-const yv = (y) => C.hi - ((y - 8) / (cv.height - 24)) * (C.hi - C.lo);
+const plotWidth = () => { const m = margins(); return cv.width - m.left - m.right; };
+const plotHeight = () => { const m = margins(); return cv.height - m.top - m.bottom; };
+const tx = (t) => margins().left + ((t - C.t0) / (C.t1 - C.t0)) * plotWidth();
+const ty = (v) => margins().top + ((C.hi - v) / (C.hi - C.lo)) * plotHeight();
+const xt = (x) => C.t0 + ((x - margins().left) / plotWidth()) * (C.t1 - C.t0);
+const yv = (y) => C.hi - ((y - margins().top) / plotHeight()) * (C.hi - C.lo);
 
 export function buildLegend() {
   const legend = $('legend');
@@ -44,11 +51,23 @@ function curvePath(ctx, arr, target) {
     }
     return;
   }
-  let col = -1, lo = 0, hi = 0;
-  const flush = () => { if (col >= 0) { ctx.moveTo(col + 0.5, ty(hi)); ctx.lineTo(col + 0.5, ty(lo) + 1); } };
+  // Each column's span reaches the previous column's last value, so the columns join up.
+  let col = -1, lo = 0, hi = 0, last = null;
+  // Whole rows: a flat run is one full row of pixels, not two half-covered ones.
+  const flush = () => {
+    if (col < 0) return;
+    const y0 = Math.floor(ty(hi));
+    ctx.moveTo(col + 0.5, y0); ctx.lineTo(col + 0.5, Math.max(Math.ceil(ty(lo)), y0 + 1));
+  };
   for (let f = f0; f <= f1; f++) {
     const x = Math.floor(tx(frameTime(f))), v = weightAt(arr, f, target);
-    if (x !== col) { flush(); col = x; lo = hi = v; } else { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+    if (x !== col) {
+      flush();
+      col = x;
+      lo = hi = v;
+      if (last !== null) { lo = Math.min(lo, last); hi = Math.max(hi, last); }
+    } else { lo = Math.min(lo, v); hi = Math.max(hi, v); }
+    last = v;
   }
   flush();
 }
@@ -66,13 +85,9 @@ export function drawCurves() {
   const names = curveNames();
   for (const [i, span] of [...$('legend').children].entries()) span.classList.toggle('active', i === S.active);
   if (S.range) { cx.fillStyle = 'rgba(224,160,80,0.15)'; cx.fillRect(tx(S.range[0]), 0, tx(S.range[1]) - tx(S.range[0]), cv.height); }
-  cx.strokeStyle = '#3a3f47'; cx.lineWidth = 1;
-  cx.fillStyle = '#8b929c'; cx.font = `${11 * dpr}px system-ui`;
-  const step = gridStep(C.hi - C.lo);
-  for (let v = Math.ceil(C.lo / step) * step; v <= C.hi + 1e-9; v += step) {
-    cx.beginPath(); cx.moveTo(C.pad, ty(v)); cx.lineTo(cv.width, ty(v)); cx.stroke();
-    cx.fillText(`${fmt(v)}${unitSign()}`, 4, ty(v) + 4);
-  }
+  const fitFor = `${S.selected}|${S.view ? S.view.version : 0}`;
+  if (!C.dragging && C.fitted !== fitFor) fitValues(true);
+  drawAxes(dpr);
   const key = [S.selected, C.t0, C.t1, cv.width, cv.height, C.lo, C.hi].join('|');
   if (originalLayer.key !== key) {
     const layer = originalLayer.canvas;
@@ -85,7 +100,9 @@ export function drawCurves() {
   }
   cx.drawImage(originalLayer.canvas, 0, 0);
   const showKeys = keysVisible();
-  names.forEach(([name, target], i) => {
+  // The active curve last, on top of the others.
+  const order = names.map((b, i) => [b, i]).sort((a, b) => (a[1] === S.active) - (b[1] === S.active));
+  order.forEach(([[name, target], i]) => {
     const color = COLORS[i % COLORS.length];
     cx.strokeStyle = color; cx.lineWidth = (i === S.active ? 2 : 1.2) * dpr;
     curvePath(cx, S.weights, target);
@@ -106,30 +123,82 @@ export function drawCurves() {
   $('delete-key').disabled = !S.selKey;
 }
 
+// The value grid with its labels on the left and the time axis in seconds below, on whole
+// pixels so that one-pixel lines stay crisp at any width and pixel ratio.
+function drawAxes(dpr) {
+  const m = margins(), crisp = (x) => Math.round(x) + 0.5;
+  cx.strokeStyle = '#3a3f47'; cx.lineWidth = 1;
+  cx.fillStyle = '#8b929c'; cx.font = `${11 * dpr}px system-ui`;
+  const step = gridStep(C.hi - C.lo);
+  for (let v = Math.ceil(C.lo / step) * step; v <= C.hi + 1e-9; v += step) {
+    const y = crisp(ty(v));
+    cx.beginPath(); cx.moveTo(m.left, y); cx.lineTo(cv.width - m.right, y); cx.stroke();
+    cx.fillText(`${fmt(v)}${unitSign()}`, 4 * dpr, y + 4 * dpr);
+  }
+  const base = crisp(cv.height - m.bottom);
+  cx.beginPath(); cx.moveTo(m.left, base); cx.lineTo(cv.width - m.right, base); cx.stroke();
+  // Ticks far enough apart for their labels: at least 60 CSS pixels.
+  const tstep = gridStep(C.t1 - C.t0, Math.max(2, plotWidth() / (60 * dpr)));
+  cx.textAlign = 'center';
+  C.timeTicks = 0;
+  for (let t = Math.ceil(C.t0 / tstep) * tstep; t <= C.t1 + 1e-9; t += tstep) {
+    const x = crisp(tx(t));
+    cx.beginPath(); cx.moveTo(x, base); cx.lineTo(x, base + 4 * dpr); cx.stroke();
+    cx.fillText(`${fmt(t)} s`, x, cv.height - 5 * dpr);
+    C.timeTicks++;
+  }
+  cx.textAlign = 'start';
+}
+
 // Key dots are drawn (and draggable) when they are at least 4 pixels apart.
 function keysVisible() {
   if (!S.keys) return false;
   const n = S.keys.times.filter((t) => t >= C.t0 && t <= C.t1).length;
-  return n > 0 && (cv.width - C.pad) / n >= 4 * (window.devicePixelRatio || 1);
+  return n > 0 && plotWidth() / n >= 4 * ratio();
 }
 
 export function fitCurves() {
   C.t0 = 0; C.t1 = Math.max(frameTime(S.info.frames - 1), 1e-3);
 }
 
-// Grid lines 1, 2 or 5 times a power of ten apart, four to ten of them over `span`.
-function gridStep(span) {
-  const p = 10 ** Math.floor(Math.log10(span / 4));
-  return [1, 2, 5, 10].map((k) => k * p).find((s) => span / s <= 10);
+// Grid lines 1, 2 or 5 times a power of ten apart, at most `most` of them over `span`.
+function gridStep(span, most = 10) {
+  const p = 10 ** Math.floor(Math.log10(span / most));
+  return [1, 2, 5, 10, 20].map((k) => k * p).find((s) => span / s <= most);
 }
 
-// The value axis for the selected curves: -3 to 3 sigmas, or a rig's ranges with a margin.
-export function fitValues() {
-  if (S.info.unit === 'sigma') { C.lo = -3; C.hi = 3; return; }
-  const [lo, hi] = rangeOf(curveNames().map((b) => b[1]));
+// The least and greatest value of the selected curves, edited and captured, over the take.
+function curveExtent() {
+  let lo = Infinity, hi = -Infinity;
+  for (const [, target] of curveNames()) {
+    for (const arr of [S.weights, S.original]) {
+      if (!arr) continue;
+      for (let f = 0; f < S.info.frames; f++) { const v = weightAt(arr, f, target); lo = Math.min(lo, v); hi = Math.max(hi, v); }
+    }
+  }
+  return [lo, hi];
+}
+
+// The value axis for the selected curves: sigmas fitted to every value of the curves (at least
+// -1 to 1), or a rig's ranges, with a margin. `grow`: only widened, so an edit never makes the
+// axis jump in; a new selection fits it afresh.
+export function fitValues(grow = false) {
+  C.fitted = `${S.selected}|${S.view ? S.view.version : 0}`;
+  let [lo, hi] = S.info.unit === 'sigma' ? curveExtent() : rangeOf(curveNames().map((b) => b[1]));
+  if (S.info.unit === 'sigma') { lo = Math.min(lo, -1); hi = Math.max(hi, 1); }
   // A shape whose range is one value (held there by the layout) still gets an axis.
-  const margin = hi > lo ? (hi - lo) * 0.05 : 0.5;
-  C.lo = lo - margin; C.hi = hi + margin;
+  const margin = hi > lo ? (hi - lo) * 0.06 : 0.5;
+  [lo, hi] = [lo - margin, hi + margin];
+  if (grow && S.info.unit === 'sigma') { if (lo >= C.lo && hi <= C.hi) return; lo = Math.min(lo, C.lo); hi = Math.max(hi, C.hi); }
+  C.lo = lo; C.hi = hi;
+  S.curvesDirty = true;
+}
+
+// What the curves show, for tests: the value axis, the curves' extent, the plot's left and
+// right ends (CSS pixels) and the time ticks labelled.
+export function curveAxis() {
+  const [min, max] = curveExtent(), r = cv.getBoundingClientRect(), d = ratio();
+  return { lo: C.lo, hi: C.hi, min, max, left: tx(C.t0) / d, right: tx(C.t1) / d, top: r.top, height: r.height, timeTicks: C.timeTicks, color: COLORS[S.active % COLORS.length] };
 }
 
 // The key dot under canvas pixel (x, y): { name, time, index }.
@@ -170,6 +239,7 @@ export function setupCurveInput() {
       S.selKey = { name: key.name, time: key.time };
       S.active = Math.max(0, curveNames().findIndex((b) => b[0] === key.name));
       drag = { kind: 'key', key, gesture: newGesture(), moved: false };
+      C.dragging = true;
     } else if (e.shiftKey) {
       const t = frameTime(snapFrame(xt(x)));
       drag = { kind: 'range', start: t };
@@ -198,6 +268,7 @@ export function setupCurveInput() {
   cv.addEventListener('pointerup', () => {
     if (drag && drag.kind === 'range' && S.range[0] === S.range[1]) S.range = null;
     drag = null;
+    C.dragging = false;
     S.curvesDirty = true;
   });
   cv.addEventListener('dblclick', (e) => {

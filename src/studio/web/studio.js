@@ -8,7 +8,7 @@ import { idle, refresh } from './edits.js?token={{TOKEN}}';
 import { buildRegions } from './panels.js?token={{TOKEN}}';
 import { gl, parseMesh, setupGl, updateColors } from './view.js?token={{TOKEN}}';
 import { screenPointOf, setupViewportInput } from './picking.js?token={{TOKEN}}';
-import { fitCurves, keyPoint, setupCurveInput } from './curves.js?token={{TOKEN}}';
+import { curveAxis, fitCurves, keyPoint, setupCurveInput } from './curves.js?token={{TOKEN}}';
 import { loop, setFrame, setupControls } from './transport.js?token={{TOKEN}}';
 
 // The clip picker: every animation of the file; another clip is opened by the server (refused
@@ -66,6 +66,7 @@ window.studio = {
   frameTime: (f) => frameTime(f),
   screenPointOf,
   keyPoint,
+  curveAxis,
 };
 
 start().catch((e) => status(`could not start: ${e.message}`, true));
