@@ -223,11 +223,9 @@ pub fn atomically<T>(write: impl FnOnce(&mut Outputs) -> Result<T>) -> Result<T>
 mod tests {
     use super::*;
 
-    fn scratch(name: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("orthoblend-output-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
+    /// A folder of the test's own, removed with what is left in it when the test ends.
+    fn scratch() -> tempfile::TempDir {
+        tempfile::tempdir().unwrap()
     }
 
     fn entries(d: &Path) -> Vec<String> {
@@ -239,7 +237,8 @@ mod tests {
 
     #[test]
     fn a_failure_part_way_leaves_every_destination_as_it_was() {
-        let d = scratch("fail");
+        let dir = scratch();
+        let d = dir.path();
         std::fs::write(d.join("a.txt"), "old a").unwrap();
         std::fs::write(d.join("b.txt"), "old b").unwrap();
         let mut out = Outputs::new();
@@ -249,16 +248,17 @@ mod tests {
             Err(Error::Invalid("disk full".into()))
         });
         assert!(r.is_err());
-        assert_eq!(entries(&d).len(), 3, "the failed output's temporary is gone at once");
+        assert_eq!(entries(d).len(), 3, "the failed output's temporary is gone at once");
         drop(out);
         assert_eq!(std::fs::read_to_string(d.join("a.txt")).unwrap(), "old a");
         assert_eq!(std::fs::read_to_string(d.join("b.txt")).unwrap(), "old b");
-        assert_eq!(entries(&d), ["a.txt", "b.txt"], "no temporary or partial file is left");
+        assert_eq!(entries(d), ["a.txt", "b.txt"], "no temporary or partial file is left");
     }
 
     #[test]
     fn commit_writes_all_outputs_and_keeps_a_symlink() {
-        let d = scratch("commit");
+        let dir = scratch();
+        let d = dir.path();
         std::fs::write(d.join("real.txt"), "old").unwrap();
         #[cfg(unix)]
         std::os::unix::fs::symlink(d.join("real.txt"), d.join("link.txt")).unwrap();
@@ -277,7 +277,8 @@ mod tests {
 
     #[test]
     fn an_input_is_refused_through_links_unless_in_place() {
-        let d = scratch("input");
+        let dir = scratch();
+        let d = dir.path();
         let input = d.join("take.c3d");
         std::fs::write(&input, "capture").unwrap();
         std::fs::hard_link(&input, d.join("hard.c3d")).unwrap();
@@ -295,20 +296,22 @@ mod tests {
 
     #[test]
     fn a_destination_name_at_the_length_limit_is_written() {
-        let d = scratch("long");
+        let dir = scratch();
+        let d = dir.path();
         let name = format!("{}.glb", "\u{e9}".repeat(125));
         assert_eq!(name.len(), 254);
         atomically(|out| out.write(&d.join(&name), b"asset")).unwrap();
-        assert_eq!(entries(&d), [name]);
+        assert_eq!(entries(d), [name]);
     }
 
     #[test]
     fn the_same_destination_twice_and_folders_are_refused() {
-        let d = scratch("twice");
+        let dir = scratch();
+        let d = dir.path();
         let mut out = Outputs::new();
         out.write(&d.join("x.json"), b"1").unwrap();
         assert!(out.write(&d.join("x.json"), b"2").is_err());
-        assert!(out.write(&d, b"2").is_err());
+        assert!(out.write(d, b"2").is_err());
         assert!(out.write(Path::new(""), b"2").is_err());
     }
 }
