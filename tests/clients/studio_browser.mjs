@@ -12,7 +12,8 @@
 //   node studio_browser.mjs --curves BIN FACE.glb OUT_DIR    the jaw's curves at 800, 1024 and 1920 px
 //                                                            wide: axis, time ticks, gaps (OUT_DIR/curves.json)
 //   node studio_browser.mjs --keys BIN FACE.glb OUT_DIR      the keyboard alone: select the jaw, change
-//                                                            jaw_1, undo, lock the upper lip, save (OUT_DIR/keys.json)
+//                                                            jaw_1, undo, lock the upper lip, move a key
+//                                                            on the curves, save (OUT_DIR/keys.json)
 //
 // The studio runs in FACE.glb's folder; the tour saves there as studio.glb.
 import { spawn } from 'node:child_process';
@@ -276,19 +277,30 @@ async function keyboardTour(page, idle, view) {
   await page.keyboard.press('Control+z');
   await page.waitForFunction(() => window.studio.view.ops.length === 0, null, { timeout: 10000 });
   const undone = await view();
+  const undoStatus = await page.evaluate(() => document.getElementById('status').textContent);
   await tabTo((f) => f.role === 'option', true);
   for (let i = 0; i < 20 && (await focused()).name !== 'upper_lip'; i++) await page.keyboard.press('ArrowUp');
   await page.keyboard.press('l');
   await page.waitForFunction(() => window.studio.view.settings.locked.length === 1, null, { timeout: 10000 });
   await idle();
   const locked = await view();
+  // The curves: to the active curve's next key, then move it up two steps (one operation).
+  const curves = await tabTo((f) => f.id === 'curves');
+  await page.keyboard.press('Shift+ArrowRight');
+  const keyFrame = await page.evaluate(() => window.studio.frame);
+  await page.keyboard.press('ArrowUp');
+  await idle();
+  await page.keyboard.press('ArrowUp');
+  await idle();
+  await page.waitForFunction(() => window.studio.view.ops.length === 1, null, { timeout: 10000 });
+  const nudged = await view();
   await tabTo((f) => f.id === 'save-path', true);
   await page.keyboard.press('Control+a');
   await page.keyboard.type('keys.glb');
   const save = await tabTo((f) => f.id === 'save');
   await page.keyboard.press('Enter');
   await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
-  return { list, slider, save, changed, play, undone, locked, status: await page.evaluate(() => document.getElementById('status').textContent) };
+  return { list, slider, save, curves, changed, play, undone, undoStatus, locked, keyFrame, nudged, status: await page.evaluate(() => document.getElementById('status').textContent) };
 }
 
 // The active curve on the canvas: the value axis against the curves' extent, the time ticks,

@@ -278,7 +278,7 @@ fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
     let r: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("keys.json")).unwrap()).unwrap();
     assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
     // Every control reached by Tab shows where the focus is.
-    for stop in ["list", "slider", "save"] {
+    for stop in ["list", "slider", "curves", "save"] {
         assert_ne!(r[stop]["outline"], "none", "{stop}: {}", r[stop]);
     }
     // Three arrow presses on one slider are one operation, one undo step; Space there does not
@@ -287,7 +287,14 @@ fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
     assert!(ops.len() == 1 && ops[0]["spec"].as_str().unwrap().starts_with("jaw_1="), "{ops:?}");
     assert_eq!(r["play"], "Play");
     assert_eq!(r["undone"]["ops"].as_array().unwrap().len(), 0);
+    assert_eq!(r["undoStatus"], "undone: 0 operations left", "undo says what it did");
     assert_eq!(r["locked"]["settings"]["locked"], serde_json::json!(["upper_lip"]));
+    // On the curves, Shift+ArrowRight goes to the next key and two Up presses move it: one
+    // operation, a key of jaw_1 at that frame.
+    let ops = r["nudged"]["ops"].as_array().unwrap();
+    let spec = ops[0]["spec"].as_str().unwrap();
+    assert!(ops.len() == 1 && ops[0]["kind"] == "key" && spec.starts_with("jaw_1@"), "{ops:?}");
+    assert!(r["keyFrame"].as_u64().unwrap() > 0, "the frame moved to the key");
     assert!(r["status"].as_str().unwrap().starts_with("wrote"), "{}", r["status"]);
     assert!(dir.path().join("keys.glb").is_file());
 }

@@ -305,6 +305,40 @@ export function setupCurveInput() {
   $('offset').addEventListener('click', () => rangeOp('offset', Number($('offset-value').value)));
   $('scale').addEventListener('click', () => rangeOp('scale', Number($('scale-value').value)));
   $('delete-key').addEventListener('click', deleteKey);
+  setupCurveKeys();
+}
+
+// With the curves focused: Shift+arrows step to the active curve's previous or next key and
+// select it, Up and Down move the selected key (a run of them is one undo step), Alt for finer
+// steps. Plain arrows step frames and Delete takes the key out, as on the page.
+function setupCurveKeys() {
+  let nudge = null;
+  cv.addEventListener('blur', () => { nudge = null; });
+  cv.addEventListener('keydown', (e) => {
+    const names = curveNames();
+    if (!names.length || !S.keys) return;
+    const step = e.key === 'ArrowRight' ? 1 : e.key === 'ArrowLeft' ? -1 : 0;
+    if (e.shiftKey && step) {
+      e.preventDefault(); e.stopPropagation();
+      const [name] = names[S.active] ?? names[0], now = frameTime(S.frame), times = S.keys.times;
+      const t = step > 0 ? times.find((x) => x > now + 1e-6) : times.findLast((x) => x < now - 1e-6);
+      if (t === undefined) return;
+      S.selKey = { name, time: t };
+      nudge = null;
+      setFrame(snapFrame(t));
+      S.curvesDirty = true;
+    } else if ((e.key === 'ArrowUp' || e.key === 'ArrowDown') && S.selKey) {
+      e.preventDefault(); e.stopPropagation();
+      const k = S.keys.names.indexOf(S.selKey.name), j = S.keys.times.indexOf(S.selKey.time);
+      if (k < 0 || j < 0) return;
+      if (!nudge || nudge.name !== S.selKey.name || nudge.time !== S.selKey.time) {
+        nudge = { ...S.selKey, gesture: newGesture(), value: S.keys.values[k][j] };
+      }
+      const target = S.info.names.indexOf(nudge.name), [lo, hi] = S.info.ranges[target];
+      nudge.value += (e.key === 'ArrowUp' ? 1 : -1) * ((hi - lo) / 80) * (e.altKey ? 0.1 : 1);
+      sendOp('key', `${nudge.name}@${nudge.time}=${fmt(nudge.value)}`, nudge.gesture);
+    }
+  });
 }
 
 export function deleteKey() {

@@ -38,10 +38,12 @@ async function pump() {
   }
 }
 
-export async function change(path, body) {
+// A change of the session: undo, redo or settings; `done` is said in the status line after it.
+export async function change(path, body, done = null) {
   S.refreshing++;
   try {
     await refresh(await post(path, body));
+    if (done) status(done(S.view));
   } catch (e) {
     status(e.message, true);
   } finally {
@@ -49,7 +51,6 @@ export async function change(path, body) {
   }
 }
 
-// The session changed: fetch the new weights and the selected region's keys.
 // The session changed: show its state, then fetch its weights and the selected region's keys
 // (dropped if a newer change came meanwhile).
 export async function refresh(view) {

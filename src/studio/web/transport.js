@@ -43,8 +43,8 @@ export function setupControls() {
   $('head').disabled = !S.info.head_motion;
   $('markers').addEventListener('change', () => { S.dirty = true; });
   $('captured').addEventListener('change', () => { S.dirty = true; });
-  $('undo').addEventListener('click', () => change('/api/undo'));
-  $('redo').addEventListener('click', () => change('/api/redo'));
+  $('undo').addEventListener('click', undo);
+  $('redo').addEventListener('click', redo);
   $('propagate').addEventListener('change', () => change('/api/settings', { ...S.view.settings, propagate: $('propagate').checked }));
   $('estimator').addEventListener('change', () => change('/api/settings', { ...S.view.settings, estimator: $('estimator').value }));
   $('save').addEventListener('click', () => write('/api/save', $('save-path').value));
@@ -56,8 +56,8 @@ export function setupControls() {
     // Text fields keep every key, their own undo included.
     if (t instanceof HTMLTextAreaElement || (t instanceof HTMLInputElement && t.type !== 'range' && t.type !== 'checkbox')) return;
     const mod = e.ctrlKey || e.metaKey;
-    if (mod && e.key.toLowerCase() === 'z') { e.preventDefault(); change(e.shiftKey ? '/api/redo' : '/api/undo'); return; }
-    if (mod && e.key.toLowerCase() === 'y') { e.preventDefault(); change('/api/redo'); return; }
+    if (mod && e.key.toLowerCase() === 'z') { e.preventDefault(); (e.shiftKey ? redo : undo)(); return; }
+    if (mod && e.key.toLowerCase() === 'y') { e.preventDefault(); redo(); return; }
     // A focused control takes its own keys (Space presses a button, arrows move a slider, a list
     // or a select): the transport's shortcuts are for the page, the face and the curves.
     if (t instanceof Element && t.closest('button, select, input, [role="listbox"], [role="option"]')) return;
@@ -67,6 +67,17 @@ export function setupControls() {
     else if ((e.key === 'Delete' || e.key === 'Backspace') && S.selKey) deleteKey();
     else if (e.key === 'Escape') { S.range = null; S.selKey = null; S.curvesDirty = true; }
   });
+}
+
+// Undo and redo, saying what the session holds after them.
+const count = (v) => `${v.ops.length} operation${v.ops.length === 1 ? '' : 's'}`;
+function undo() {
+  if (!S.view.can_undo) return status('nothing to undo');
+  change('/api/undo', undefined, (v) => `undone: ${count(v)} left`);
+}
+function redo() {
+  if (!S.view.can_redo) return status('nothing to redo');
+  change('/api/redo', undefined, (v) => `redone: ${count(v)}`);
 }
 
 async function write(path, file, overwrite = false) {
