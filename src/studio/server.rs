@@ -76,6 +76,19 @@ impl Reply {
         Reply::json(status, &json!({ "error": message.to_string() }))
     }
 
+    /// A refusal as a small page of its own, for a browser that opened a link: `message` (our
+    /// own text, never the request's) and what to do.
+    fn page(status: u16, message: &str) -> Reply {
+        let body = format!(
+            "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>orthoblend studio: {message}</title></head>\n\
+             <body style=\"font:15px/1.5 system-ui,sans-serif;margin:3em;background:#1e2126;color:#d8dce2\">\n\
+             <h1 style=\"font-size:20px\">This link does not open this studio: {message}</h1>\n\
+             <p>Open the address <code>orthoblend studio</code> printed when it started; it ends in \
+             <code>/?token=</code> and a number. A studio started again has a new one.</p>\n</body></html>\n"
+        );
+        Reply { status, content_type: HTML, body: body.into_bytes() }
+    }
+
     fn bytes(body: Vec<u8>) -> Reply {
         Reply { status: 200, content_type: "application/octet-stream", body }
     }
@@ -120,11 +133,19 @@ impl Guard {
         if req.headers.get("sec-fetch-site").is_some_and(|s| s == "cross-site") {
             return Some(Reply::error(403, "cross-site requests are refused"));
         }
-        match req.query.get("token") {
-            Some(t) if same(t, &self.token) => None,
-            Some(_) => Some(Reply::error(403, "wrong token: open the address orthoblend studio printed")),
-            None => Some(Reply::error(403, "no token: open the address orthoblend studio printed")),
-        }
+        let problem = match req.query.get("token") {
+            Some(t) if same(t, &self.token) => return None,
+            Some(_) => "wrong token",
+            None => "no token",
+        };
+        // A browser opening the page gets a page that says what to do; the API gets JSON.
+        let page = req.method == "GET" && !req.path.starts_with("/api/");
+        let html = req.headers.get("accept").is_some_and(|a| a.contains("text/html"));
+        Some(if page && html {
+            Reply::page(403, problem)
+        } else {
+            Reply::error(403, format!("{problem}: open the address orthoblend studio printed"))
+        })
     }
 }
 

@@ -155,6 +155,15 @@ fn every_request_needs_the_token() {
     assert_eq!(s.post("/api/undo", &serde_json::json!({})).1["can_undo"], false, "the refused edit did nothing");
     let (_, page) = s.get("/");
     assert!(String::from_utf8_lossy(&page).contains(&s.token), "the page carries the token for its requests");
+    // A browser following a stale link gets a page saying what to do, the API still JSON.
+    let html = [("Accept", "text/html,application/xhtml+xml")];
+    let (status, body) = s.request("GET", &format!("/?token={}", "0".repeat(32)), &html, b"");
+    let body = String::from_utf8_lossy(&body).into_owned();
+    assert!(status == 403 && body.starts_with("<!doctype html>") && body.contains("wrong token"), "{body}");
+    assert!(body.contains("orthoblend studio</code> printed") && !body.contains(&s.token), "{body}");
+    let (status, body) = s.request("GET", "/api/state", &html, b"");
+    let error: serde_json::Value = serde_json::from_slice(&body).unwrap();
+    assert!(status == 403 && error["error"].as_str().unwrap().starts_with("no token"), "{error}");
 }
 
 #[test]
