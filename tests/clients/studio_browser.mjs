@@ -79,7 +79,13 @@ try {
       widths[width] = await curveGaps(page);
       await page.locator('#curves').screenshot({ path: path.join(outDir, `curves_${width}.png`) });
     }
-    fs.writeFileSync(path.join(outDir, 'curves.json'), JSON.stringify({ widths, errors }));
+    // A reload keeps the selection, the frame and the file name.
+    await page.evaluate(() => window.studio.setFrame(300));
+    await page.fill('#save-path', 'kept.glb');
+    await page.reload();
+    await page.waitForFunction(() => window.studio && window.studio.ready, null, { timeout: 60000 });
+    const reloaded = await page.evaluate(() => ({ selected: window.studio.selected, frame: window.studio.frame, save: document.getElementById('save-path').value }));
+    fs.writeFileSync(path.join(outDir, 'curves.json'), JSON.stringify({ widths, reloaded, errors }));
   } else {
     // Pick a region (the jaw unless told) by clicking the face where it is drawn.
     const region = pickRegion || 'jaw';
@@ -277,6 +283,7 @@ async function keyboardTour(page, idle, view) {
   await page.keyboard.press('Control+z');
   await page.waitForFunction(() => window.studio.view.ops.length === 0, null, { timeout: 10000 });
   const undone = await view();
+  await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('undone'), null, { timeout: 10000 });
   const undoStatus = await page.evaluate(() => document.getElementById('status').textContent);
   await tabTo((f) => f.role === 'option', true);
   for (let i = 0; i < 20 && (await focused()).name !== 'upper_lip'; i++) await page.keyboard.press('ArrowUp');

@@ -323,4 +323,6 @@ fn the_curves_fit_their_values_label_time_and_draw_unbroken_at_any_width() {
             w["gaps"], w["columns"], w["at"]
         );
     }
+    let reloaded = serde_json::json!({"selected": "jaw", "frame": 300, "save": "kept.glb"});
+    assert_eq!(r["reloaded"], reloaded, "a reload keeps the selection, the frame and the file name");
 }

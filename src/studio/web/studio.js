@@ -5,7 +5,7 @@
 import { getBytes, getJson, post } from './api.js?token={{TOKEN}}';
 import { $, S, frameTime, status } from './state.js?token={{TOKEN}}';
 import { idle, refresh } from './edits.js?token={{TOKEN}}';
-import { buildRegions } from './panels.js?token={{TOKEN}}';
+import { buildRegions, select } from './panels.js?token={{TOKEN}}';
 import { gl, parseMesh, setupGl, updateColors } from './view.js?token={{TOKEN}}';
 import { screenPointOf, setupViewportInput } from './picking.js?token={{TOKEN}}';
 import { curveAxis, fitCurves, keyPoint, setupCurveInput } from './curves.js?token={{TOKEN}}';
@@ -28,6 +28,28 @@ function setupClips() {
   });
 }
 
+// What a reload keeps, per asset and clip, for this tab: the selected region, the frame, the
+// range, the file names and the ease.
+const memoryKey = () => `orthoblend-studio:${S.info.input}:${S.info.animation}`;
+const fields = ['save-path', 'export-path', 'ease-value'];
+
+function remember() {
+  const selected = S.selected >= 0 ? S.info.regions[S.selected].name : null;
+  const values = Object.fromEntries(fields.map((id) => [id, $(id).value]));
+  sessionStorage.setItem(memoryKey(), JSON.stringify({ selected, frame: S.frame, range: S.range, values }));
+}
+
+async function recall() {
+  let m = null;
+  try { m = JSON.parse(sessionStorage.getItem(memoryKey()) || 'null'); } catch { /* a stale entry */ }
+  if (!m) return;
+  for (const id of fields) if (typeof m.values?.[id] === 'string') $(id).value = m.values[id];
+  const i = S.info.regions.findIndex((r) => r.name === m.selected);
+  if (i >= 0) await select(i);
+  if (Number.isInteger(m.frame)) setFrame(m.frame);
+  if (Array.isArray(m.range) && m.range.length === 2) S.range = m.range;
+}
+
 async function start() {
   if (!gl) { status('this browser has no WebGL2', true); return; }
   S.info = await getJson('/api/info');
@@ -46,6 +68,8 @@ async function start() {
   setupCurveInput();
   fitCurves();
   await refresh(await getJson('/api/state'));
+  await recall();
+  window.addEventListener('pagehide', remember);
   if (S.info.notes.length) status(S.info.notes.join('; '));
   loop(performance.now());
   S.ready = true;
