@@ -5,7 +5,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use orthoblend::studio::{Open, Server, Session};
+use orthoblend::studio::{recovery, Open, Server, Session};
 
 use super::Ui;
 
@@ -29,6 +29,13 @@ pub struct Args {
     /// Open the page in the system's browser.
     #[arg(long)]
     open: bool,
+    /// Take back the unsaved edits a studio on this asset left in its recovery file.
+    #[arg(long)]
+    recover: bool,
+    /// Keep unsaved edits in this file (default: beside the asset, named after it with
+    /// `.recovery.json`).
+    #[arg(long, value_name = "FILE")]
+    recovery_file: Option<PathBuf>,
 }
 
 /// Opens `url` with the desktop's handler for web pages.
@@ -47,11 +54,17 @@ fn open(url: &str) -> std::io::Result<()> {
 }
 
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
-    let opts = Open { reference: a.reference.as_deref(), animation: a.animation.as_deref(), model: a.model.as_deref() };
-    let mut session = Session::open(&a.input, &opts)?;
-    ui.notes(&a.input, &session.info().notes);
+    let kept = match &a.recovery_file {
+        Some(f) => std::path::absolute(f)?,
+        None => recovery::path_for(&a.input)?,
+    };
+    let mut session = open_session(&a, &kept, ui)?;
     let server = Server::bind(a.port)?;
     let url = server.url();
+    // Ctrl+C and SIGTERM stop the server after the request it is answering: what the session
+    // holds is then known, and said.
+    let stopper = server.stopper();
+    ctrlc::set_handler(move || stopper.stop())?;
     // The address is the one line on stdout, for scripts; the rest goes to stderr.
     writeln!(std::io::stdout(), "{url}")?;
     std::io::stdout().flush()?;
@@ -69,5 +82,77 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             eprintln!("orthoblend: studio: {line}");
         }
     })?;
-    Ok(ExitCode::SUCCESS)
+    Ok(stopped(&session, &a))
+}
+
+/// The session: the one the recovery file describes with `--recover`; otherwise the asset's,
+/// with a recovery found there offered on the page.
+fn open_session(a: &Args, kept: &std::path::Path, ui: &Ui) -> Result<Session> {
+    let found = recovery::find(kept)?;
+    if let Some(r) = &found {
+        r.check(kept)?;
+    }
+    let mut session = match (found, a.recover) {
+        (Some(r), true) => {
+            let s = Session::restore(&r)?;
+            eprintln!("orthoblend: studio: took back {} from {}", recovery::operations(r.ops.len()), kept.display());
+            s
+        }
+        (None, true) => anyhow::bail!(orthoblend::Error::Invalid(format!(
+            "{}: no unsaved edits to recover (no file {})",
+            a.input.display(),
+            kept.display()
+        ))),
+        (found, false) => {
+            let opts = Open {
+                reference: a.reference.as_deref(),
+                animation: a.animation.as_deref(),
+                model: a.model.as_deref(),
+            };
+            let mut s = Session::open(&a.input, &opts)?;
+            if let Some(r) = found {
+                eprintln!(
+                    "orthoblend: studio: {} holds {} from an earlier studio: the page offers them (or start with --recover)",
+                    kept.display(),
+                    recovery::operations(r.ops.len())
+                );
+                s.offer(r);
+            }
+            s
+        }
+    };
+    ui.notes(&a.input, &session.info().notes);
+    session.keep_recovery(kept.to_path_buf(), &a.input)?;
+    Ok(session)
+}
+
+/// What a stop says: unsaved edits and where they are (exit 1), or nothing (exit 0).
+fn stopped(session: &Session, a: &Args) -> ExitCode {
+    let input = &a.input;
+    if !session.unsaved() {
+        if let Some(r) = session.recovery().filter(|r| r.pending.is_some()) {
+            eprintln!(
+                "orthoblend: studio: the unsaved edits in {} are left there, neither recovered nor discarded",
+                r.path.display()
+            );
+        }
+        return ExitCode::SUCCESS;
+    }
+    let ops = session.view().ops.len();
+    match session.recovery() {
+        Some(r) if r.problem.is_none() => eprintln!(
+            "orthoblend: studio stopped with unsaved edits to {}: {} in the recovery file {} (orthoblend studio {}{} --recover takes them back)",
+            input.display(),
+            recovery::operations(ops),
+            r.path.display(),
+            input.display(),
+            a.recovery_file.as_ref().map_or(String::new(), |f| format!(" --recovery-file {}", f.display()))
+        ),
+        r => eprintln!(
+            "orthoblend: studio stopped with unsaved edits to {}, and its recovery file could not be written ({}): they are lost",
+            input.display(),
+            r.and_then(|r| r.problem).unwrap_or_else(|| "none was kept".into())
+        ),
+    }
+    ExitCode::from(1)
 }

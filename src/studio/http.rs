@@ -30,6 +30,8 @@ pub enum Event {
     Request(Request, mpsc::Sender<Reply>),
     /// A request refused before it was whole (not HTTP, too large), with the reply it got.
     Refused(Reply),
+    /// Stop serving (a signal): the server returns after the requests before it.
+    Stop,
 }
 
 /// Reads one request from `stream`, passes it on through `events`, writes the reply that comes

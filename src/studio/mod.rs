@@ -16,4 +16,5 @@ pub mod session;
 pub use groups::RegionInfo;
 #[cfg(feature = "server")]
 pub use server::{Guard, Reply, Request, Server};
-pub use session::{Info, OpSpec, Open, Session, Settings, View};
+pub use session::recovery;
+pub use session::{Info, OpSpec, Open, Recovery, RecoveryView, Session, Settings, View};

@@ -229,6 +229,7 @@ const ROUTES: &[Route] = &[
     page_file!("picking.js", JS),
     page_file!("curves.js", JS),
     page_file!("transport.js", JS),
+    page_file!("connection.js", JS),
     Route { path: "/api/info", method: "GET", answer: Answer::Api(info) },
     Route { path: "/api/mesh", method: "GET", answer: Answer::Api(|s, _| Reply::bytes(s.mesh())) },
     Route { path: "/api/weights", method: "GET", answer: Answer::Api(|s, _| Reply::bytes(words(&s.weights()))) },
@@ -242,6 +243,8 @@ const ROUTES: &[Route] = &[
     Route { path: "/api/save", method: "POST", answer: Answer::Api(save) },
     Route { path: "/api/export", method: "POST", answer: Answer::Api(export) },
     Route { path: "/api/clip", method: "POST", answer: Answer::Api(clip) },
+    Route { path: "/api/ping", method: "GET", answer: Answer::Api(ping) },
+    Route { path: "/api/recovery", method: "POST", answer: Answer::Api(recovery) },
 ];
 
 /// Answers one request that passed the [`Guard`].
@@ -251,6 +254,11 @@ pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
     };
     if route.method != req.method {
         return Reply::error(405, format!("{} is not allowed on {}", crate::error::quote(&req.method), req.path));
+    }
+    let changes = ["/api/op", "/api/settings", "/api/undo", "/api/redo", "/api/clip"];
+    // A recovery found at the start is answered first: a change would overwrite its file.
+    if let (true, Err(e)) = (changes.contains(&route.path), session.no_pending()) {
+        return Reply::error(409, e);
     }
     match route.answer {
         Answer::File(content_type, text) => {
@@ -371,6 +379,36 @@ fn clip(session: &mut Session, req: &Request) -> Reply {
     }
 }
 
+/// `GET /api/ping`: the session's version, for a page that checks the server is there.
+fn ping(session: &mut Session, _: &Request) -> Reply {
+    Reply::json(200, &json!({ "version": session.view().version, "unsaved": session.unsaved() }))
+}
+
+/// `POST /api/recovery`: `{"action": "recover"}` takes back the unsaved edit found at the start,
+/// `"discard"` deletes it.
+fn recovery(session: &mut Session, req: &Request) -> Reply {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Action {
+        action: String,
+    }
+    let a: Action = match body(req) {
+        Ok(a) => a,
+        Err(e) => return e,
+    };
+    let done = match a.action.as_str() {
+        "recover" => session.recover(),
+        "discard" => session.discard(),
+        other => {
+            return Reply::error(400, format!("unknown action '{}' (recover or discard)", crate::error::quote(other)))
+        }
+    };
+    match done {
+        Ok(()) => state(session),
+        Err(e) => Reply::error(400, e),
+    }
+}
+
 /// `POST /api/export`: writes the edited take as mocap.
 fn export(session: &mut Session, req: &Request) -> Reply {
     let r = match destination(req) {
@@ -400,6 +438,21 @@ const HEADERS: [(&str, &str); 5] = [
 pub struct Server {
     listener: TcpListener,
     guard: Guard,
+    events: mpsc::Sender<Event>,
+    incoming: mpsc::Receiver<Event>,
+}
+
+/// Ends [`Server::run`] from another thread (a signal's handler), after the requests that came
+/// before.
+#[derive(Clone)]
+pub struct Stopper(mpsc::Sender<Event>);
+
+impl Stopper {
+    /// Asks the server to stop.
+    pub fn stop(&self) {
+        // A server already gone has nothing to stop.
+        let _ = self.0.send(Event::Stop);
+    }
 }
 
 impl Server {
@@ -408,7 +461,13 @@ impl Server {
         let listener = TcpListener::bind(SocketAddr::from((Ipv4Addr::LOCALHOST, port)))
             .map_err(|e| Error::Invalid(format!("cannot listen on 127.0.0.1:{port}: {e}")))?;
         let port = listener.local_addr().map(|a| a.port()).unwrap_or(port);
-        Ok(Server { listener, guard: Guard { port, token: token()? } })
+        let (events, incoming) = mpsc::channel();
+        Ok(Server { listener, guard: Guard { port, token: token()? }, events, incoming })
+    }
+
+    /// What stops [`Server::run`].
+    pub fn stopper(&self) -> Stopper {
+        Stopper(self.events.clone())
     }
 
     /// The address to open, with the token.
@@ -416,15 +475,16 @@ impl Server {
         format!("http://127.0.0.1:{}/?token={}", self.guard.port, self.guard.token)
     }
 
-    /// Serves `session` until the process ends; `log` hears of each refused or failed request.
-    /// Connections are read on threads of their own; their requests are answered here, one at
-    /// a time, in the order they arrive, so the session needs no lock.
+    /// Serves `session` until its [`Stopper`] stops it; `log` hears of each refused or failed
+    /// request. Connections are read on threads of their own; their requests are answered here,
+    /// one at a time, in the order they arrive, so the session needs no lock.
     pub fn run(&self, session: &mut Session, log: &mut dyn FnMut(&str)) -> Result<()> {
         let listener = self.listener.try_clone().map_err(|e| Error::Invalid(format!("cannot serve: {e}")))?;
-        let (events, incoming) = mpsc::channel();
+        let events = self.events.clone();
         std::thread::spawn(move || accept(listener, events));
-        for event in incoming {
+        for event in self.incoming.iter() {
             let (req, reply, to) = match event {
+                Event::Stop => return Ok(()),
                 Event::Refused(reply) => (Request::default(), reply, None),
                 Event::Request(req, to) => {
                     let reply = self.guard.refuse(&req).unwrap_or_else(|| handle(session, &self.guard, &req));

@@ -19,6 +19,9 @@ use crate::roundtrip::edit::{self, EditReport, Op};
 use crate::roundtrip::reconstruct::{self, PropagateOptions};
 
 mod mesh;
+pub mod recovery;
+
+pub use recovery::{Recovery, RecoveryView};
 
 /// How edits propagate: the options of `edit --propagate`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -114,6 +117,9 @@ pub struct View {
     pub command: Vec<String>,
     /// What the last edit did.
     pub report: EditReport,
+    /// Where the unsaved edits are kept, and a recovery found at the start that waits for an
+    /// answer.
+    pub recovery: Option<RecoveryView>,
 }
 
 /// How to open a session.
@@ -147,6 +153,10 @@ pub struct Session {
     version: u64,
     /// The version last saved and where: a clip opened next comes from that file.
     saved: Option<(u64, PathBuf)>,
+    /// Where the unsaved edits are kept.
+    recovery: Option<recovery::Keeper>,
+    /// A recovery found at the start, not yet recovered or discarded.
+    pending: Option<Recovery>,
 }
 
 impl Session {
@@ -186,6 +196,8 @@ impl Session {
             report,
             version: 0,
             saved: None,
+            recovery: None,
+            pending: None,
         })
     }
 
@@ -198,6 +210,7 @@ impl Session {
     /// unsaved (a session edits one clip). After a save, the clip comes from the file saved, so
     /// a later save holds the edits of both; its captured values still come from the original.
     pub fn switch(&mut self, animation: &str) -> Result<()> {
+        self.no_pending()?;
         if animation == self.imported.animation {
             return Ok(());
         }
@@ -214,7 +227,12 @@ impl Session {
         let opts = Open { reference: reference.as_deref(), animation: Some(animation), model: model.as_deref() };
         let mut next = Session::open(&source, &opts)?;
         next.version = self.version + 1;
+        let keeper = self.recovery.take();
         *self = next;
+        if let Some(k) = keeper {
+            // The edits from here on apply to the file the clip came from.
+            self.keep_recovery(k.path, &k.asset)?;
+        }
         Ok(())
     }
 
@@ -282,6 +300,7 @@ impl Session {
             can_redo: !self.redo.is_empty(),
             command: self.command(),
             report: self.report.clone(),
+            recovery: self.recovery(),
         }
     }
 
@@ -321,6 +340,7 @@ impl Session {
                 Op::KINDS.join(", ")
             )));
         }
+        self.no_pending()?;
         let parsed = Op::parse(&op.kind, &op.spec)?;
         let mut next = self.state.clone();
         let same = gesture.is_some() && gesture == self.gesture && !next.ops.is_empty();
@@ -339,6 +359,7 @@ impl Session {
             let path = &self.imported.source.path;
             return Err(crate::roundtrip::no_propagation_on_rig(path, "the studio edits a rig's shapes without it"));
         }
+        self.no_pending()?;
         let m = &self.imported.model.model;
         for r in &settings.locked {
             m.region(r)?;
@@ -366,6 +387,7 @@ impl Session {
     }
 
     fn step(&mut self, back: bool) -> Result<bool> {
+        self.no_pending()?;
         self.gesture = None;
         let popped = if back { self.undo.pop() } else { self.redo.pop() };
         let Some(target) = popped else { return Ok(false) };
@@ -394,6 +416,7 @@ impl Session {
         self.result = result;
         self.report = report;
         self.version += 1;
+        self.keep();
         Ok(())
     }
 
@@ -451,6 +474,7 @@ impl Session {
         crate::gltf::write_weights_to(&mut out, &self.imported, &self.result, path)?;
         out.commit()?;
         self.saved = Some((self.version, path.to_path_buf()));
+        self.keep();
         Ok(())
     }
 

@@ -14,6 +14,9 @@
 //   node studio_browser.mjs --keys BIN FACE.glb OUT_DIR      the keyboard alone: select the jaw, change
 //                                                            jaw_1, undo, lock the upper lip, move a key
 //                                                            on the curves, save (OUT_DIR/keys.json)
+//   node studio_browser.mjs --lost BIN FACE.glb OUT_DIR      edit, freeze the server (SIGSTOP) and wake it,
+//                                                            stop it with unsaved edits (SIGINT), start it
+//                                                            again and recover them, save (OUT_DIR/lost.json)
 //
 // The studio runs in FACE.glb's folder; the tour saves there as studio.glb.
 import { spawn } from 'node:child_process';
@@ -28,24 +31,31 @@ const rig = args[0] === '--rig';
 const clips = args[0] === '--clips';
 const keys = args[0] === '--keys';
 const curvesAt = args[0] === '--curves';
+const lost = args[0] === '--lost';
 const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
-const [binArg, glb, outDir] = rig || clips || keys || curvesAt ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
+const [binArg, glb, outDir] = rig || clips || keys || curvesAt || lost ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
+// The studio on FACE.glb; what it says on stderr is kept (and passed on), its exit code awaited.
 function startStudio() {
   const srv = spawn(bin, ['-q', 'studio', path.basename(glb), '--port', '0'], {
-    cwd: path.dirname(path.resolve(glb)), stdio: ['ignore', 'pipe', 'inherit'],
+    cwd: path.dirname(path.resolve(glb)), stdio: ['ignore', 'pipe', 'pipe'],
   });
+  let said = '';
+  srv.stderr.on('data', (d) => { said += d; process.stderr.write(d); });
+  const exited = new Promise((resolve) => srv.once('exit', (code, signal) => resolve({ code, signal })));
   const url = new Promise((resolve, reject) => {
     let text = '';
     srv.stdout.on('data', (d) => { text += d; if (text.includes('\n')) resolve(text.split('\n')[0].trim()); });
     srv.once('exit', (code) => reject(new Error(`orthoblend studio exited with ${code}`)));
   });
-  return { srv, url };
+  return { srv, url, exited, stderr: () => said };
 }
 
-const { srv, url } = startStudio();
+const studio = startStudio();
+const { srv, url } = studio;
+const others = [];
 const udd = fs.mkdtempSync(path.join(os.tmpdir(), 'orthoblend-chromium-'));
 const ctx = await chromium.launchPersistentContext(udd, {
   executablePath: process.env.CHROMIUM || '/usr/bin/chromium', headless: true,
@@ -67,7 +77,9 @@ try {
   const idle = () => page.waitForFunction(() => window.studio.idle, null, { timeout: 30000 });
   const view = () => page.evaluate(() => window.studio.view);
 
-  if (keys) {
+  if (lost) {
+    fs.writeFileSync(path.join(outDir, 'lost.json'), JSON.stringify({ ...await lostTour(page, idle, view), errors }));
+  } else if (keys) {
     fs.writeFileSync(path.join(outDir, 'keys.json'), JSON.stringify({ ...await keyboardTour(page, idle, view), errors }));
   } else if (curvesAt) {
     await page.click('li[data-name="jaw"]');
@@ -248,6 +260,7 @@ try {
 } finally {
   await ctx.close();
   srv.kill();
+  for (const o of others) o.srv.kill();
   fs.rmSync(udd, { recursive: true, force: true });
 }
 if (errors.length) { console.error(errors.join('\n')); process.exit(1); }
@@ -330,4 +343,64 @@ async function curveGaps(page) {
     }
     return { ...a, columns: x1 - x0 + 1, gaps: at.length, at: at.slice(0, 20), canvasWidth: cv.width };
   });
+}
+
+// The server frozen and woken, then stopped with unsaved edits and started again: what the page
+// shows and which controls it leaves on, what the server says, and the edits recovered.
+async function lostTour(page, idle, view) {
+  const controls = () => page.evaluate(() => {
+    const off = (sel) => document.querySelector(sel).disabled;
+    const banner = document.getElementById('lost');
+    return {
+      banner: banner.hidden ? null : { role: banner.getAttribute('role'), text: banner.textContent },
+      online: window.studio.online,
+      save: off('#save'), undo: off('#undo'), slider: off('.slider[data-name="jaw_1"] input'),
+      propagate: off('#propagate'), offset: off('#offset'), play: off('#play'),
+    };
+  });
+  const bannerShown = (shown) => page.waitForFunction((s) => document.getElementById('lost').hidden !== s, shown, { timeout: 20000 });
+  const moveTo = async (at) => {
+    const box = await page.locator('.slider[data-name="jaw_1"] input').boundingBox();
+    await page.mouse.click(box.x + box.width * at, box.y + box.height / 2);
+    await idle();
+  };
+  await page.click('li[data-name="jaw"]');
+  await page.waitForFunction(() => window.studio.selected === 'jaw', null, { timeout: 10000 });
+  await moveTo(0.8);
+  const edited = await view();
+  const kept = edited.recovery.path;
+  const keptAfterEdit = fs.existsSync(kept);
+  process.kill(srv.pid, 'SIGSTOP');
+  const t0 = Date.now();
+  await bannerShown(true);
+  const frozen = { ...await controls(), after_ms: Date.now() - t0 };
+  process.kill(srv.pid, 'SIGCONT');
+  await bannerShown(false);
+  const woken = await controls();
+  await moveTo(0.3);
+  const editedAgain = await view();
+  process.kill(srv.pid, 'SIGINT');
+  const exit = await studio.exited;
+  await bannerShown(true);
+  const stopped = { ...await controls(), stderr: studio.stderr(), exit, kept: fs.existsSync(kept) };
+  // Started again on the same asset: the page offers the edits.
+  const again = startStudio();
+  others.push(again);
+  await page.goto(await again.url);
+  await page.waitForFunction(() => window.studio && window.studio.ready, null, { timeout: 60000 });
+  const offered = await page.evaluate(() => ({
+    visible: !document.getElementById('recovery-box').hidden,
+    role: document.getElementById('recovery-box').getAttribute('role'),
+    text: document.getElementById('recovery-text').textContent,
+    focused: document.activeElement.id,
+    save: document.querySelector('#save').disabled,
+  }));
+  await page.click('#recover');
+  await page.waitForFunction((n) => window.studio && window.studio.ready && window.studio.view.ops.length === n, editedAgain.ops.length, { timeout: 60000 });
+  const recovered = await view();
+  await page.fill('#save-path', 'recovered.glb');
+  await page.click('#save');
+  await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
+  await idle();
+  return { kept, keptAfterEdit, edited, frozen, woken, editedAgain, stopped, offered, recovered, keptAfterSave: fs.existsSync(kept) };
 }

@@ -46,6 +46,23 @@ fn tour(clients: &Path, browser: &Path, args: &[&std::ffi::OsStr]) {
     assert!(run.status.success(), "{}{}", String::from_utf8_lossy(&run.stdout), String::from_utf8_lossy(&run.stderr));
 }
 
+/// The browser tour `flag` over a fresh build of the sample in a folder of its own: the folder
+/// and the `NAME.json` the tour wrote there, with no error on the page. `None` (with a notice)
+/// when the clients or the browser are missing.
+fn sample_tour(flag: &str, name: &str) -> Option<(tempfile::TempDir, serde_json::Value)> {
+    let clients = common::clients()?;
+    let browser = chromium()?;
+    let dir = tempfile::tempdir().unwrap();
+    let face = dir.path().join("face.glb");
+    common::build_sample(&face, &[]);
+    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
+    tour(&clients, &browser, &[flag.as_ref(), bin, face.as_os_str(), dir.path().as_os_str()]);
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join(format!("{name}.json"))).unwrap()).unwrap();
+    assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
+    Some((dir, r))
+}
+
 #[test]
 fn the_ict_head_is_drawn_picked_and_edited_in_a_real_browser() {
     let Some(clients) = common::clients() else { return };
@@ -268,15 +285,7 @@ fn the_clip_picker_opens_each_clip_once_the_edits_are_saved() {
 
 #[test]
 fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
-    let Some(clients) = common::clients() else { return };
-    let Some(browser) = chromium() else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let face = dir.path().join("face.glb");
-    common::build_sample(&face, &[]);
-    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
-    tour(&clients, &browser, &["--keys".as_ref(), bin, face.as_os_str(), dir.path().as_os_str()]);
-    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("keys.json")).unwrap()).unwrap();
-    assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
+    let Some((dir, r)) = sample_tour("--keys", "keys") else { return };
     // Every control reached by Tab shows where the focus is.
     for stop in ["list", "slider", "curves", "save"] {
         assert_ne!(r[stop]["outline"], "none", "{stop}: {}", r[stop]);
@@ -301,15 +310,7 @@ fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
 
 #[test]
 fn the_curves_fit_their_values_label_time_and_draw_unbroken_at_any_width() {
-    let Some(clients) = common::clients() else { return };
-    let Some(browser) = chromium() else { return };
-    let dir = tempfile::tempdir().unwrap();
-    let face = dir.path().join("face.glb");
-    common::build_sample(&face, &[]);
-    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
-    tour(&clients, &browser, &["--curves".as_ref(), bin, face.as_os_str(), dir.path().as_os_str()]);
-    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("curves.json")).unwrap()).unwrap();
-    assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
+    let Some((_dir, r)) = sample_tour("--curves", "curves") else { return };
     for width in ["800", "1024", "1920"] {
         let w = &r["widths"][width];
         let f = |k: &str| w[k].as_f64().unwrap();
@@ -325,4 +326,55 @@ fn the_curves_fit_their_values_label_time_and_draw_unbroken_at_any_width() {
     }
     let reloaded = serde_json::json!({"selected": "jaw", "frame": 300, "save": "kept.glb"});
     assert_eq!(r["reloaded"], reloaded, "a reload keeps the selection, the frame and the file name");
+}
+
+#[test]
+fn a_lost_server_is_shown_and_a_stopped_one_leaves_its_edits_to_recover() {
+    let Some((dir, r)) = sample_tour("--lost", "lost") else { return };
+    let kept = r["kept"].as_str().unwrap();
+    assert!(Path::new(kept).is_absolute() && kept.contains("recovery"), "{kept}");
+    assert_eq!(r["keptAfterEdit"], true, "the edit is kept at once");
+    // Frozen (SIGSTOP): within a few seconds a banner says so, and every control that needs the
+    // server is off; the transport is the page's own.
+    let frozen = &r["frozen"];
+    assert_eq!(frozen["banner"]["role"], "alert", "{frozen}");
+    assert!(frozen["banner"]["text"].as_str().unwrap().contains(kept), "{frozen}");
+    assert!(frozen["after_ms"].as_f64().unwrap() < 8000.0, "{frozen}");
+    for control in ["save", "undo", "slider", "propagate", "offset"] {
+        assert_eq!(frozen[control], true, "{control} is on while the server is lost: {frozen}");
+    }
+    assert_eq!(frozen["play"], false);
+    // Woken: the banner goes, the controls come back, and the next edit reaches the server.
+    let woken = &r["woken"];
+    assert!(woken["banner"].is_null(), "{woken}");
+    for control in ["save", "undo", "slider", "propagate", "offset"] {
+        assert_eq!(woken[control], false, "{control} stays off with the server back: {woken}");
+    }
+    assert_eq!(r["editedAgain"]["ops"].as_array().unwrap().len(), 2);
+    // Stopped (SIGINT) with the edits unsaved: said on stderr with the file, exit 1.
+    let stopped = &r["stopped"];
+    let said = stopped["stderr"].as_str().unwrap();
+    assert!(said.contains("unsaved") && said.contains(kept), "{said}");
+    assert_eq!(stopped["exit"]["code"], 1, "{stopped}");
+    assert!(stopped["banner"].is_object() && stopped["save"] == true, "{stopped}");
+    // Started again: the page offers the edits, and recovers them.
+    let offered = &r["offered"];
+    assert_eq!(
+        (offered["visible"].as_bool(), offered["role"].as_str()),
+        (Some(true), Some("alertdialog")),
+        "{offered}"
+    );
+    assert!(offered["text"].as_str().unwrap().contains("2 unsaved operations"), "{offered}");
+    assert_eq!((offered["focused"].as_str(), offered["save"].as_bool()), (Some("recover"), Some(true)), "{offered}");
+    assert_eq!(r["recovered"]["command"], r["editedAgain"]["command"]);
+    assert_eq!(r["keptAfterSave"], false, "saved, nothing is left to recover");
+    let mut args: Vec<String> = ["-q", "edit", "face.glb", "-o", "cli.glb"].map(String::from).to_vec();
+    args.extend(strings(&r["recovered"]["command"]));
+    let run = Command::new(env!("CARGO_BIN_EXE_orthoblend")).args(&args).current_dir(dir.path()).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert_eq!(
+        std::fs::read(dir.path().join("recovered.glb")).unwrap(),
+        std::fs::read(dir.path().join("cli.glb")).unwrap(),
+        "the recovered edit saves what orthoblend edit writes"
+    );
 }

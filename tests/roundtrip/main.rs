@@ -8,3 +8,4 @@ mod reconstruct;
 mod rig;
 mod roundtrip;
 mod studio;
+mod studio_recovery;

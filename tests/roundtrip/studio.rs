@@ -20,17 +20,19 @@ fn sample() -> &'static Path {
     })
 }
 
-/// A running studio on a copy of the sample in its own folder.
-struct Studio {
+/// A running studio on a copy of the sample in its own folder; what it says on stderr goes to
+/// a file outside it.
+pub(crate) struct Studio {
     child: Child,
     port: u16,
     token: String,
-    dir: tempfile::TempDir,
+    pub(crate) dir: tempfile::TempDir,
+    said: tempfile::NamedTempFile,
 }
 
 impl Studio {
     /// A studio on a copy of the sample, as `face.glb` in a folder of its own.
-    fn start(extra: &[&str]) -> Studio {
+    pub(crate) fn start(extra: &[&str]) -> Studio {
         let dir = tempfile::tempdir().unwrap();
         std::fs::copy(sample(), dir.path().join("face.glb")).unwrap();
         Studio::spawn(dir, Path::new("face.glb"), extra)
@@ -41,7 +43,9 @@ impl Studio {
         Studio::spawn(tempfile::tempdir().unwrap(), asset, extra)
     }
 
-    fn spawn(dir: tempfile::TempDir, asset: &Path, extra: &[&str]) -> Studio {
+    /// A studio on `asset` in `dir`, started with `extra` arguments.
+    pub(crate) fn spawn(dir: tempfile::TempDir, asset: &Path, extra: &[&str]) -> Studio {
+        let said = tempfile::NamedTempFile::new().unwrap();
         let mut child = Command::new(env!("CARGO_BIN_EXE_orthoblend"))
             .args(["-q", "studio"])
             .arg(asset)
@@ -49,18 +53,19 @@ impl Studio {
             .args(extra)
             .current_dir(dir.path())
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
+            .stderr(said.reopen().unwrap())
             .spawn()
             .unwrap();
         let mut line = String::new();
         BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+        assert!(!line.is_empty(), "the studio did not start: {}", std::fs::read_to_string(said.path()).unwrap());
         let url = line.trim().to_string();
         let rest = url.strip_prefix("http://127.0.0.1:").unwrap_or_else(|| panic!("not a loopback address: {url}"));
         let (port, token) = rest.split_once("/?token=").unwrap();
-        Studio { child, port: port.parse().unwrap(), token: token.to_string(), dir }
+        Studio { child, port: port.parse().unwrap(), token: token.to_string(), dir, said }
     }
 
-    fn path(&self, name: &str) -> PathBuf {
+    pub(crate) fn path(&self, name: &str) -> PathBuf {
         self.dir.path().join(name)
     }
 
@@ -91,11 +96,11 @@ impl Studio {
         self.raw(&bytes)
     }
 
-    fn get(&self, path: &str) -> (u16, Vec<u8>) {
+    pub(crate) fn get(&self, path: &str) -> (u16, Vec<u8>) {
         self.request("GET", &format!("{path}?token={}", self.token), &[], b"")
     }
 
-    fn post(&self, path: &str, json: &serde_json::Value) -> (u16, serde_json::Value) {
+    pub(crate) fn post(&self, path: &str, json: &serde_json::Value) -> (u16, serde_json::Value) {
         let (status, body) = self.request(
             "POST",
             &format!("{path}?token={}", self.token),
@@ -107,6 +112,24 @@ impl Studio {
 
     fn alive(&self) -> bool {
         self.get("/api/state").0 == 200
+    }
+
+    /// The session's state.
+    pub(crate) fn state(&self) -> serde_json::Value {
+        let (status, body) = self.get("/api/state");
+        assert_eq!(status, 200);
+        serde_json::from_slice(&body).unwrap()
+    }
+
+    /// Sends `signal` (`INT`, `TERM`) and waits for the exit: its code and what it said on
+    /// stderr. The folder is kept.
+    pub(crate) fn stop(mut self, signal: &str) -> (Option<i32>, String, tempfile::TempDir) {
+        let pid = self.child.id().to_string();
+        assert!(Command::new("kill").args([&format!("-{signal}"), &pid]).status().unwrap().success());
+        let code = self.child.wait().unwrap().code();
+        let said = std::fs::read_to_string(self.said.path()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        (code, said, std::mem::replace(&mut self.dir, dir))
     }
 }
 
@@ -275,7 +298,8 @@ fn the_server_writes_only_where_it_is_told() {
     let (status, _) = s.post("/api/save", &serde_json::json!({"path": "other.glb"}));
     assert_eq!(status, 409);
     assert_eq!(std::fs::read(s.path("other.glb")).unwrap(), b"mine");
-    assert_eq!(files(s.dir.path()), ["face.glb", "other.glb"], "no temporaries left");
+    // The unsaved edit is kept beside the asset; nothing else is written.
+    assert_eq!(files(s.dir.path()), ["face.glb", "face.glb.recovery.json", "other.glb"], "no temporaries left");
     let (status, v) = s.post("/api/save", &serde_json::json!({"path": "edited.glb"}));
     assert_eq!(status, 200, "{v}");
     let (status, v) = s.post("/api/export", &serde_json::json!({"path": "edited.trc"}));
@@ -288,7 +312,7 @@ fn the_server_writes_only_where_it_is_told() {
     assert_eq!(files(s.dir.path()), ["edited.glb", "edited.trc", "face.glb", "other.glb"]);
 }
 
-fn cli(dir: &Path, args: &[String]) -> std::process::Output {
+pub(crate) fn cli(dir: &Path, args: &[String]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_orthoblend")).arg("-q").args(args).current_dir(dir).output().unwrap()
 }
 

@@ -19,7 +19,7 @@ async function reply(r) {
   throw e;
 }
 
-export const getJson = async (path, params) => (await reply(await fetch(url(path, params)))).json();
+export const getJson = async (path, params, signal) => (await reply(await fetch(url(path, params), { signal }))).json();
 export const getBytes = async (path) => (await reply(await fetch(url(path)))).arrayBuffer();
 export const post = async (path, body = {}) =>
   (await reply(await fetch(url(path), {

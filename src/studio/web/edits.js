@@ -12,6 +12,7 @@ let inFlight = false;
 let pending = null;
 
 export function sendOp(kind, spec, gesture = null, started = performance.now()) {
+  if (!S.online) { status('no edit now: the server is not answering or a recovery waits', true); return; }
   pending = { kind, spec, gesture, started };
   if (!inFlight) pump();
 }
@@ -32,6 +33,8 @@ async function pump() {
     refresh(view);
   } catch (e) {
     status(e.message, true);
+    // The sliders go back to what the session holds.
+    updateSliders();
   } finally {
     inFlight = false;
     if (pending) pump();
@@ -40,6 +43,7 @@ async function pump() {
 
 // A change of the session: undo, redo or settings; `done` is said in the status line after it.
 export async function change(path, body, done = null) {
+  if (!S.online) { status('no change now: the server is not answering or a recovery waits', true); return; }
   S.refreshing++;
   try {
     await refresh(await post(path, body));
@@ -55,8 +59,8 @@ export async function change(path, body, done = null) {
 // (dropped if a newer change came meanwhile).
 export async function refresh(view) {
   S.view = view;
-  $('undo').disabled = !view.can_undo;
-  $('redo').disabled = !view.can_redo;
+  $('undo').disabled = !view.can_undo || !S.online;
+  $('redo').disabled = !view.can_redo || !S.online;
   $('propagate').checked = view.settings.propagate;
   $('estimator').value = view.settings.estimator;
   for (const li of $('regions').children) {

@@ -113,6 +113,8 @@ function buildSliders() {
     div.append(top, track);
     box.append(div);
     if (target === null) { div.classList.add('disabled'); input.disabled = true; continue; }
+    // Built while the server is away: off until it is back, as the others.
+    if (!S.online) { input.disabled = true; input.dataset.blocked = '1'; }
     let gesture = null, start = 0;
     input.addEventListener('input', () => {
       const t0 = performance.now();

@@ -13,6 +13,8 @@ export const S = {
   selKey: null, // { name, time }
   latencies: [], shown: [], // edits (their start times) waiting for the frame that shows them
   dirty: true, curvesDirty: true, ready: false, lockedKey: '', refreshing: 0,
+  online: true, // false while the server is lost or a recovery waits for an answer
+  busy: 0, // long requests of our own in flight (a save)
 };
 
 export function status(text, error = false) {

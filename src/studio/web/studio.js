@@ -10,6 +10,7 @@ import { gl, parseMesh, setupGl, updateColors } from './view.js?token={{TOKEN}}'
 import { screenPointOf, setupViewportInput } from './picking.js?token={{TOKEN}}';
 import { curveAxis, fitCurves, keyPoint, setupCurveInput } from './curves.js?token={{TOKEN}}';
 import { loop, setFrame, setupControls } from './transport.js?token={{TOKEN}}';
+import { setupConnection } from './connection.js?token={{TOKEN}}';
 
 // The clip picker: every animation of the file; another clip is opened by the server (refused
 // while the edits are unsaved) and the page starts again on it.
@@ -69,6 +70,7 @@ async function start() {
   fitCurves();
   await refresh(await getJson('/api/state'));
   await recall();
+  setupConnection();
   window.addEventListener('pagehide', remember);
   if (S.info.notes.length) status(S.info.notes.join('; '));
   loop(performance.now());
@@ -86,6 +88,7 @@ window.studio = {
   allWeights: () => Array.from(S.weights),
   names: () => S.info.names.slice(),
   get animation() { return S.info.animation; },
+  get online() { return S.online; },
   setFrame,
   frameTime: (f) => frameTime(f),
   screenPointOf,

@@ -83,11 +83,14 @@ function redo() {
 async function write(path, file, overwrite = false) {
   if (!file) return status('give a file name', true);
   const inPlace = path === '/api/save' && $('in-place').checked;
+  S.busy++;
   try {
     const r = await post(path, { path: inPlace ? S.info.input : file, overwrite, in_place: inPlace });
     status(path === '/api/save' ? `wrote ${r.path}` : `wrote ${r.path} (${r.frames} frames, ${r.markers} markers)`);
   } catch (e) {
     if (e.status === 409 && window.confirm(`${e.message}?`)) return write(path, file, true);
     status(e.message, true);
+  } finally {
+    S.busy--;
   }
 }
