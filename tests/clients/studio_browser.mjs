@@ -14,6 +14,9 @@
 //   node studio_browser.mjs --keys BIN FACE.glb OUT_DIR      the keyboard alone: select the jaw, change
 //                                                            jaw_1, undo, lock the upper lip, move a key
 //                                                            on the curves, save (OUT_DIR/keys.json)
+//   node studio_browser.mjs --layout BIN FACE.glb OUT_DIR    the page at 800x600, 1280x800 and 1920x1080: scrolling,
+//                                                            controls cut off, the viewport's share, screenshots
+//                                                            (OUT_DIR/layout.json, OUT_DIR/page_WxH.png)
 //   node studio_browser.mjs --lost BIN FACE.glb OUT_DIR      edit, freeze the server (SIGSTOP) and wake it,
 //                                                            stop it with unsaved edits (SIGINT), start it
 //                                                            again and recover them, save (OUT_DIR/lost.json)
@@ -32,8 +35,9 @@ const clips = args[0] === '--clips';
 const keys = args[0] === '--keys';
 const curvesAt = args[0] === '--curves';
 const lost = args[0] === '--lost';
+const layoutAt = args[0] === '--layout';
 const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
-const [binArg, glb, outDir] = rig || clips || keys || curvesAt || lost ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
+const [binArg, glb, outDir] = rig || clips || keys || curvesAt || lost || layoutAt ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
@@ -77,7 +81,18 @@ try {
   const idle = () => page.waitForFunction(() => window.studio.idle, null, { timeout: 30000 });
   const view = () => page.evaluate(() => window.studio.view);
 
-  if (lost) {
+  if (layoutAt) {
+    await page.click('li[data-name="jaw"]');
+    await page.waitForFunction(() => window.studio.selected === 'jaw', null, { timeout: 10000 });
+    const sizes = {};
+    for (const [width, height] of [[800, 600], [1280, 800], [1920, 1080]]) {
+      await page.setViewportSize({ width, height });
+      await page.waitForTimeout(300);
+      sizes[`${width}x${height}`] = await layoutFigures(page);
+      await page.screenshot({ path: path.join(outDir, `page_${width}x${height}.png`) });
+    }
+    fs.writeFileSync(path.join(outDir, 'layout.json'), JSON.stringify({ sizes, errors }));
+  } else if (lost) {
     fs.writeFileSync(path.join(outDir, 'lost.json'), JSON.stringify({ ...await lostTour(page, idle, view), errors }));
   } else if (keys) {
     fs.writeFileSync(path.join(outDir, 'keys.json'), JSON.stringify({ ...await keyboardTour(page, idle, view), errors }));
@@ -403,4 +418,47 @@ async function lostTour(page, idle, view) {
   await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
   await idle();
   return { kept, keptAfterEdit, edited, frozen, woken, editedAgain, stopped, offered, recovered, keptAfterSave: fs.existsSync(kept) };
+}
+
+// The page as laid out now: whether it scrolls sideways, the controls cut off (outside the
+// window, or clipped by a box that does not scroll that way), the rows of the bars, and the
+// viewport's share of the window.
+async function layoutFigures(page) {
+  return page.evaluate(() => {
+    const win = { w: window.innerWidth, h: window.innerHeight };
+    const scrolls = (el, axis) => {
+      const o = getComputedStyle(el)[axis === 'x' ? 'overflowX' : 'overflowY'];
+      return o === 'auto' || o === 'scroll';
+    };
+    const cut = [];
+    for (const c of document.querySelectorAll('button, input, select, label, #frame-label, #range-label, h2')) {
+      if (c.closest('[hidden]') || c.closest('.banner')) continue;
+      const r = c.getBoundingClientRect();
+      if (r.width === 0 && r.height === 0) continue;
+      const out = (b) => r.left < b.left - 0.5 || r.right > b.right + 0.5 || r.top < b.top - 0.5 || r.bottom > b.bottom + 0.5;
+      let why = out({ left: 0, top: 0, right: win.w, bottom: win.h }) ? 'window' : null;
+      for (let a = c.parentElement; a && !why; a = a.parentElement) {
+        const st = getComputedStyle(a);
+        if (st.overflowX === 'visible' && st.overflowY === 'visible') continue;
+        const b = a.getBoundingClientRect();
+        const x = r.left < b.left - 0.5 || r.right > b.right + 0.5, y = r.top < b.top - 0.5 || r.bottom > b.bottom + 0.5;
+        if ((x && !scrolls(a, 'x')) || (y && !scrolls(a, 'y'))) why = a.id || a.tagName;
+      }
+      if (why) cut.push({ what: c.id || c.textContent.trim().slice(0, 30) || c.tagName, by: why });
+    }
+    // Rows of a bar: its items' tops, apart by more than half an item.
+    const rows = (sel) => {
+      const items = [...document.querySelector(sel).children].map((e) => e.getBoundingClientRect()).filter((r) => r.width > 0);
+      const tops = items.map((r) => r.top).sort((x, y) => x - y);
+      return tops.filter((t, i) => i === 0 || t - tops[i - 1] > 12).length;
+    };
+    const v = document.getElementById('viewport').getBoundingClientRect();
+    const d = document.documentElement;
+    return {
+      sideways: d.scrollWidth > win.w || document.body.scrollWidth > win.w,
+      cut,
+      rows: { header: rows('header'), transport: rows('#transport'), tools: rows('#curve-tools') },
+      viewport: { w: Math.round(v.width), h: Math.round(v.height), share: (v.width * v.height) / (win.w * win.h) },
+    };
+  });
 }

@@ -378,3 +378,21 @@ fn a_lost_server_is_shown_and_a_stopped_one_leaves_its_edits_to_recover() {
         "the recovered edit saves what orthoblend edit writes"
     );
 }
+
+#[test]
+fn the_page_fits_windows_from_800x600_up_with_the_face_taking_the_room() {
+    let Some((dir, r)) = sample_tour("--layout", "layout") else { return };
+    for (w, h) in [(800, 600), (1280, 800), (1920, 1080)] {
+        let size = format!("{w}x{h}");
+        let s = &r["sizes"][&size];
+        assert_eq!(s["sideways"], false, "{size}: the page scrolls sideways: {s}");
+        assert_eq!(s["cut"], serde_json::json!([]), "{size}: controls cut off: {s}");
+        for bar in ["header", "transport", "tools"] {
+            assert_eq!(s["rows"][bar], 1, "{size}: the {bar} takes {} rows", s["rows"][bar]);
+        }
+        let share = s["viewport"]["share"].as_f64().unwrap();
+        assert!(share >= 0.4, "{size}: the face has {:.0}% of the window: {s}", share * 100.0);
+        let shot = image::open(dir.path().join(format!("page_{size}.png"))).unwrap();
+        assert_eq!((shot.width(), shot.height()), (w, h));
+    }
+}

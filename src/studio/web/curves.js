@@ -119,7 +119,7 @@ export function drawCurves() {
   });
   cx.strokeStyle = '#f0f0f0'; cx.lineWidth = dpr;
   cx.beginPath(); cx.moveTo(tx(frameTime(S.frame)), 0); cx.lineTo(tx(frameTime(S.frame)), cv.height); cx.stroke();
-  $('range-label').textContent = S.range ? `range ${S.range[0].toFixed(3)}..${S.range[1].toFixed(3)} s` : 'no range (shift-drag on the curves to select one)';
+  $('range-label').textContent = S.range ? `range ${S.range[0].toFixed(3)}..${S.range[1].toFixed(3)} s` : 'no range: shift-drag the curves';
   $('delete-key').disabled = !S.selKey;
 }
 

@@ -55,6 +55,7 @@ async function start() {
   if (!gl) { status('this browser has no WebGL2', true); return; }
   S.info = await getJson('/api/info');
   $('file').textContent = S.info.input + (S.info.reference ? ` (captured values from ${S.info.reference})` : '');
+  $('file').title = $('file').textContent;
   setupClips();
   const stem = S.info.input.replace(/\.(glb|gltf)$/i, '');
   $('save-path').value = `${stem}_edited.glb`;
