@@ -4,6 +4,7 @@
 //! It belongs to no stage: `build` makes one, the glTF writer writes one, and the round trip
 //! (edit, reconstruct, studio, diff) reads the model it carries.
 
+pub mod motion;
 mod rig;
 mod targets;
 mod unit;

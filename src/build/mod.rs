@@ -15,6 +15,7 @@ mod binding;
 mod curves;
 mod extend;
 mod neutral;
+mod orient;
 mod rig;
 mod targets;
 mod transfer;
@@ -169,7 +170,7 @@ pub fn build(take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> R
 pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
     let mut session = crate::model::session::fit(&mut takes, layout, false)?;
     let projected = project_takes(&mut takes, &mut session, layout, opts)?;
-    assemble(session.model, &session.motions, projected, (mesh, layout), opts)
+    assemble(session.model, &session.motions, projected, (mesh, layout), (opts, Signs::Orient))
 }
 
 /// Builds a fresh asset on `mesh` from a model fitted before (an asset's): the takes are
@@ -190,7 +191,7 @@ pub fn build_onto(model: Model, mut takes: Takes, mesh: &Mesh, layout: &Layout, 
         reports.push(report);
         motions.push(motion);
     }
-    assemble(model, &motions, Projected { clips, reports, neutral }, (mesh, layout), opts)
+    assemble(model, &motions, Projected { clips, reports, neutral }, (mesh, layout), (opts, Signs::Keep))
 }
 
 /// `layout` for a mesh built on `model`: its binding, deformation and transfer settings with the
@@ -222,14 +223,22 @@ fn model_layout(model: &Model, layout: &Layout) -> Result<Layout> {
     Ok(l)
 }
 
+/// Whether a build turns the model's blendshapes to the expected signs: a fresh model's are
+/// turned, a saved one's kept (its other assets mean them as they are).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Signs {
+    Orient,
+    Keep,
+}
+
 /// The face, its targets and the clips' head motion for `model` and its projected takes: the
 /// asset, and the build's report.
 fn assemble(
-    model: Model,
+    mut model: Model,
     motions: &[stabilize::HeadMotion],
-    projected: Projected,
+    mut projected: Projected,
     (mesh, layout): (&Mesh, &Layout),
-    opts: &BuildOptions,
+    (opts, signs): (&BuildOptions, Signs),
 ) -> Result<Built> {
     let mesh_units = layout.mesh_units.unwrap_or(Units::Centimeters);
     let mut warnings = Vec::new();
@@ -246,6 +255,9 @@ fn assemble(
     let binding =
         binding::bind_markers(&model, motion, mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
     let s = binding.similarity;
+    if signs == Signs::Orient {
+        orient::orient(&mut model, &mut projected.clips, &s);
+    }
     let carried = carry(&model, &binding, mesh, layout, (&mean_pts, neutral), opts.base, &mut warnings);
     let (deformation, mut deform) = targets::deformation(mesh, layout, &binding, opts.deform)?;
     deform.seconds = started.elapsed().as_secs_f64();

@@ -103,6 +103,11 @@ fn run_gltf(a: &Args) -> Result<ExitCode> {
         } else {
             writeln!(out, "              regions: {}", regions.join(", "))?;
             writeln!(out, "              hierarchy: {}", nodes.join(", "))?;
+            let width = m.blendshapes.iter().map(|b| b.name.len()).max().unwrap_or(0);
+            for (i, b) in m.blendshapes.iter().enumerate() {
+                let head = if i == 0 { "blendshapes at +1 sigma:" } else { "" };
+                writeln!(out, "              {head:<24} {:<width$}  {}", b.name, b.description)?;
+            }
         }
         writeln!(
             out,

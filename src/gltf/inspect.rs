@@ -89,10 +89,25 @@ pub struct ModelSummary {
     /// For an asset of many takes, each clip's take: name, frames and rate (Hz).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub clips: Vec<(String, u64, f64)>,
+    /// What each blendshape does: its most-moving marker and that marker's motion at +1 sigma
+    /// (empty for a rig asset, whose shapes are the rig's).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub blendshapes: Vec<BlendshapeSummary>,
     /// Bytes of the model's metadata in `extras.orthoblend`.
     pub json_bytes: u64,
     /// Bytes of its arrays in the accessor `orthoblend.model`.
     pub binary_bytes: u64,
+}
+
+/// One blendshape in words.
+#[derive(Debug, Clone, Serialize)]
+pub struct BlendshapeSummary {
+    /// `<region>_<k>`.
+    pub name: String,
+    /// What +1 sigma does, e.g. "JAW8 moves 5.7 mm down and 4.1 mm back".
+    pub description: String,
+    /// The motion itself.
+    pub motion: crate::asset::motion::ShapeMotion,
 }
 
 /// The `inspect` report of a glTF file.
@@ -185,7 +200,8 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
     let packed = src.json.get("extras").and_then(|e| e.get("orthoblend"));
     let json_bytes = packed.and_then(|p| serde_json::to_vec(p).ok()).map_or(0, |v| v.len() as u64);
     let binary_bytes = packed.and_then(|p| p["data"]["byteLength"].as_u64()).unwrap_or(0);
-    let model = unpacked.as_ref().map(|o| summary(o, json_bytes, binary_bytes));
+    let model =
+        unpacked.as_ref().map(|o| ModelSummary { blendshapes: blendshapes(o), ..summary(o, json_bytes, binary_bytes) });
     if let Some(m) = &model {
         take_durations(&mut animations, m);
     }
@@ -201,6 +217,24 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
         model_problem,
         notes: src.notes.clone(),
     })
+}
+
+/// Each blendshape of the model in `o` in words; none for a rig asset or a model that does not
+/// read (the summary says what it can of it).
+fn blendshapes(o: &serde_json::Value) -> Vec<BlendshapeSummary> {
+    let Ok(m) = serde_json::from_value::<crate::asset::AssetModel>(o.clone()) else { return Vec::new() };
+    if m.rig.is_some() {
+        return Vec::new();
+    }
+    let motions = crate::asset::motion::shape_motions(&m.model, &m.similarity);
+    motions
+        .into_iter()
+        .map(|motion| BlendshapeSummary {
+            name: motion.name.clone(),
+            description: crate::asset::motion::describe(&motion),
+            motion,
+        })
+        .collect()
 }
 
 /// The summary of `extras.orthoblend` (`o`, its arrays unpacked).
@@ -243,6 +277,7 @@ fn summary(o: &serde_json::Value, json_bytes: u64, binary_bytes: u64) -> ModelSu
             .flatten()
             .filter_map(|c| Some((c["name"].as_str()?.to_string(), c["frames"].as_u64()?, c["rate"].as_f64()?)))
             .collect(),
+        blendshapes: Vec::new(),
         json_bytes,
         binary_bytes,
     }

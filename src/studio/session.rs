@@ -75,6 +75,9 @@ pub struct Info {
     pub unit: &'static str,
     /// Per target, the range its slider and curve span: -4 to 4 sigmas, or a rig shape's range.
     pub ranges: Vec<[f64; 2]>,
+    /// Per target, what +1 sigma does ("JAW8 moves 5.7 mm down and 4.1 mm back"); none for a
+    /// rig's shapes, whose names say it.
+    pub descriptions: Vec<Option<String>>,
     /// Whether edits can propagate through the hierarchy (orthoblend's blendshapes; a rig's
     /// shapes have none).
     pub propagation: bool,
@@ -276,6 +279,7 @@ impl Session {
             regions: groups::regions(&self.imported),
             unit: if rig.is_some() { "weight" } else { "sigma" },
             ranges,
+            descriptions: self.descriptions(),
             propagation: rig.is_none(),
             nodes,
             frames: self.frames,
@@ -288,6 +292,15 @@ impl Session {
             animations: self.imported.animations.clone(),
             notes: self.imported.warnings.clone(),
         }
+    }
+
+    /// What each target's +1 sigma does, in the order of the weights.
+    fn descriptions(&self) -> Vec<Option<String>> {
+        let m = &self.imported.model;
+        let motions =
+            if m.rig.is_some() { Vec::new() } else { crate::asset::motion::shape_motions(&m.model, &m.similarity) };
+        let of = |name: &String| motions.iter().find(|x| &x.name == name).map(crate::asset::motion::describe);
+        self.imported.names.iter().map(of).collect()
     }
 
     /// The session as the page shows it.

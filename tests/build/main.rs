@@ -13,5 +13,6 @@ mod model;
 mod render;
 mod rig;
 mod rig_ict;
+mod signs;
 mod takes;
 mod transfer;

@@ -111,6 +111,15 @@ function buildSliders() {
     tick.className = 'captured';
     track.append(input, tick);
     div.append(top, track);
+    // What + does, from the marker that moves most.
+    const what = target === null ? null : S.info.descriptions[target];
+    if (what) {
+      const line = document.createElement('div');
+      line.className = 'what';
+      line.textContent = `+1σ: ${what}`;
+      input.setAttribute('aria-description', line.textContent);
+      div.append(line);
+    }
     box.append(div);
     if (target === null) { div.classList.add('disabled'); input.disabled = true; continue; }
     // Built while the server is away: off until it is back, as the others.
