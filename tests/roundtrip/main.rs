@@ -8,4 +8,5 @@ mod reconstruct;
 mod rig;
 mod roundtrip;
 mod studio;
+mod studio_mesh;
 mod studio_recovery;

@@ -13,25 +13,26 @@ impl Session {
         let mut out: Vec<u8> = Vec::new();
         let f32s = |out: &mut Vec<u8>, x: &[f32]| out.extend(x.iter().flat_map(|x| x.to_le_bytes()));
         let i32s = |out: &mut Vec<u8>, x: &mut dyn Iterator<Item = i32>| out.extend(x.flat_map(|x| x.to_le_bytes()));
-        f32s(&mut out, &p.positions(&p.mean_weights()));
+        let mean = p.positions(&p.mean_weights());
+        f32s(&mut out, &mean);
         let targets = self.per_sigma(&p.targets, v);
         targets.iter().for_each(|d| f32s(&mut out, d));
         i32s(&mut out, &mut p.triangles.iter().flatten().map(|&i| i as i32));
         i32s(&mut out, &mut p.weld().iter().map(|&i| i as i32));
-        i32s(&mut out, &mut self.vertex_regions(&targets).into_iter());
-        if let Some(m) = &p.markers {
-            f32s(&mut out, &p.marker_positions(&p.mean_weights()).unwrap_or_default());
+        let markers = p.markers.as_ref().map(|m| {
+            let at = p.marker_positions(&p.mean_weights()).unwrap_or_default();
+            (m, at, m.labels.iter().map(|l| self.marker_region(l)).collect::<Vec<i32>>())
+        });
+        // Orthoblend's regions are where their markers are; a rig's groups, where they move.
+        let regions = match &markers {
+            Some((_, at, of)) if self.imported.model.rig.is_none() && !at.is_empty() => near_markers(&mean, at, of),
+            _ => self.vertex_regions(&targets),
+        };
+        i32s(&mut out, &mut regions.into_iter());
+        if let Some((m, at, of)) = &markers {
+            f32s(&mut out, at);
             self.per_sigma(&m.targets, m.base.len() / 3).iter().for_each(|d| f32s(&mut out, d));
-            let model = &self.imported.model.model;
-            let region_of = |label: &str| -> i32 {
-                model
-                    .markers
-                    .iter()
-                    .position(|l| l == label)
-                    .and_then(|j| model.offsets.iter().rposition(|&o| o <= j * 3))
-                    .map_or(-1, |r| r as i32)
-            };
-            i32s(&mut out, &mut m.labels.iter().map(|l| region_of(l)));
+            i32s(&mut out, &mut of.iter().copied());
         }
         let head: Vec<f32> = (0..self.frames)
             .flat_map(|f| {
@@ -80,6 +81,17 @@ impl Session {
         parts
     }
 
+    /// The model region of the marker `label`, -1 for a marker no region has.
+    fn marker_region(&self, label: &str) -> i32 {
+        let model = &self.imported.model.model;
+        model
+            .markers
+            .iter()
+            .position(|l| l == label)
+            .and_then(|j| model.offsets.iter().rposition(|&o| o <= j * 3))
+            .map_or(-1, |r| r as i32)
+    }
+
     /// Per vertex, the region whose blendshapes move it most (`targets` per sigma; -1: none moves
     /// it noticeably): what a click on the face selects.
     fn vertex_regions(&self, targets: &[Vec<f32>]) -> Vec<i32> {
@@ -102,4 +114,31 @@ impl Session {
         // A vertex moved by less than 5% of the largest motion belongs to no region.
         best.iter().map(|&(s, r)| if s > most * 0.05f32.powi(2) { r } else { -1 }).collect()
     }
+}
+
+/// Per vertex, the region of the nearest marker when one is near (within 1.5 times the
+/// markers' median spacing), else -1: the tint shows where each region's markers are (not
+/// every vertex its blendshapes reach, such as the collar under the jaw), and a click there
+/// picks the region.
+fn near_markers(vertices: &[f32], markers: &[f32], regions: &[i32]) -> Vec<i32> {
+    let points: Vec<&[f32]> = markers.chunks_exact(3).collect();
+    let d2 = |a: &[f32], b: &[f32]| (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f32>();
+    let nearest = |v: &[f32], skip: Option<usize>| {
+        points
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| Some(*j) != skip)
+            .map(|(j, q)| (d2(v, q), j))
+            .fold((f32::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a })
+    };
+    let mut spacing: Vec<f32> = points.iter().enumerate().map(|(i, p)| nearest(p, Some(i)).0).collect();
+    spacing.sort_by(f32::total_cmp);
+    let reach = 1.5f32.powi(2) * spacing.get(spacing.len() / 2).copied().unwrap_or(0.0);
+    vertices
+        .chunks_exact(3)
+        .map(|v| match nearest(v, None) {
+            (d, j) if d <= reach => regions.get(j).copied().unwrap_or(-1),
+            _ => -1,
+        })
+        .collect()
 }
