@@ -155,6 +155,8 @@ try {
       await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
       // How the page lays out the asset: a rig's shapes, each slider over its own range.
       const layout = await page.evaluate(() => ({
+        loading: { hidden: document.getElementById('loading').hidden, role: document.getElementById('loading').getAttribute('role') },
+        description: document.querySelector('.slider .what')?.textContent ?? null,
         title: document.getElementById('regions-title').textContent,
         propagationHidden: document.getElementById('propagation').hidden,
         locks: document.querySelectorAll('#regions li input').length,

@@ -81,6 +81,14 @@ fn the_ict_head_is_drawn_picked_and_edited_in_a_real_browser() {
         serde_json::from_slice(&std::fs::read(dir.path().join("pick.json")).unwrap()).unwrap();
     assert_eq!(pick["errors"].as_array().unwrap().len(), 0, "{}", pick["errors"]);
     assert_eq!(pick["picked"], "jaw", "a click on the chin picks the jaw");
+    // The loading notice is gone once the face is drawn; the sliders say what + does.
+    let layout = &pick["layout"];
+    assert_eq!(
+        (layout["loading"]["hidden"].as_bool(), layout["loading"]["role"].as_str()),
+        (Some(true), Some("status"))
+    );
+    let what = layout["description"].as_str().unwrap_or_default();
+    assert!(what.starts_with("+1σ: JAW") && what.contains(" mm down"), "jaw_1: {what}");
     let ops = pick["view"]["ops"].as_array().unwrap();
     // A click near the end of the slider's track sets jaw_1 at the shown frame to about 3.5 sigma.
     let value = ops[0]["spec"].as_str().and_then(|s| s.strip_prefix("jaw_1=")).and_then(|s| s.split('@').next());

@@ -53,6 +53,7 @@ async function recall() {
 
 async function start() {
   if (!gl) { status('this browser has no WebGL2', true); return; }
+  $('loading').textContent = 'Loading the asset…';
   S.info = await getJson('/api/info');
   $('file').textContent = S.info.input + (S.info.reference ? ` (captured values from ${S.info.reference})` : '');
   $('file').title = $('file').textContent;
@@ -60,6 +61,7 @@ async function start() {
   const stem = S.info.input.replace(/\.(glb|gltf)$/i, '');
   $('save-path').value = `${stem}_edited.glb`;
   $('export-path').value = `${stem}_edited.c3d`;
+  $('loading').textContent = `Loading the face (${S.info.vertices.toLocaleString()} vertices, ${S.info.names.length} targets)…`;
   S.mesh = parseMesh(await getBytes('/api/mesh'));
   S.original = new Float32Array(await getBytes('/api/original'));
   setupGl();
@@ -75,6 +77,8 @@ async function start() {
   window.addEventListener('pagehide', remember);
   if (S.info.notes.length) status(S.info.notes.join('; '));
   loop(performance.now());
+  // Hidden once the first frame is drawn.
+  requestAnimationFrame(() => requestAnimationFrame(() => { $('loading').hidden = true; }));
   S.ready = true;
 }
 
@@ -97,4 +101,7 @@ window.studio = {
   curveAxis,
 };
 
-start().catch((e) => status(`could not start: ${e.message}`, true));
+start().catch((e) => {
+  $('loading').textContent = `could not start: ${e.message}`;
+  status(`could not start: ${e.message}`, true);
+});
