@@ -10,7 +10,8 @@
 //   node studio_browser.mjs --clips BIN LIB.glb OUT_DIR     an asset of clips: edit the first, try
 //                                                            the second, save, open the second (OUT_DIR/clips.json)
 //   node studio_browser.mjs --curves BIN FACE.glb OUT_DIR    the jaw's curves at 800, 1024 and 1920 px
-//                                                            wide: axis, time ticks, gaps (OUT_DIR/curves.json)
+//                                                            wide and 1024 px at 2x: axis, time ticks, gaps
+//                                                            (OUT_DIR/curves.json)
 //   node studio_browser.mjs --keys BIN FACE.glb OUT_DIR      the keyboard alone: select the jaw, change
 //                                                            jaw_1, undo, lock the upper lip, move a key
 //                                                            on the curves, save (OUT_DIR/keys.json)
@@ -106,6 +107,13 @@ try {
       widths[width] = await curveGaps(page);
       await page.locator('#curves').screenshot({ path: path.join(outDir, `curves_${width}.png`) });
     }
+    // A screen of two device pixels per CSS pixel, at 1024 px (no screenshot: Playwright's does
+    // not know of the emulated ratio and clips the canvas).
+    const cdp = await page.context().newCDPSession(page);
+    await cdp.send('Emulation.setDeviceMetricsOverride', { width: 1024, height: 800, deviceScaleFactor: 2, mobile: false });
+    await page.waitForTimeout(300);
+    widths['1024@2x'] = { ...await curveGaps(page), ratio: await page.evaluate(() => window.devicePixelRatio) };
+    await cdp.send('Emulation.clearDeviceMetricsOverride');
     // A reload keeps the selection, the frame and the file name.
     await page.evaluate(() => window.studio.setFrame(300));
     await page.fill('#save-path', 'kept.glb');

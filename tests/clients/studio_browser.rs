@@ -319,7 +319,8 @@ fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
 #[test]
 fn the_curves_fit_their_values_label_time_and_draw_unbroken_at_any_width() {
     let Some((_dir, r)) = sample_tour("--curves", "curves") else { return };
-    for width in ["800", "1024", "1920"] {
+    assert_eq!(r["widths"]["1024@2x"]["ratio"], 2.0, "the 2x screen was emulated");
+    for width in ["800", "1024", "1920", "1024@2x"] {
         let w = &r["widths"][width];
         let f = |k: &str| w[k].as_f64().unwrap();
         // Every value of the curves is on the axis, and the axis is not much wider than them.
