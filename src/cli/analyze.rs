@@ -52,6 +52,31 @@ fn print_propagation(out: &mut impl Write, r: &orthoblend::model::Analysis) -> R
         writeln!(out, "  {:<16} {:>12.3} {:>12.3} {:>12.3}", c.region, c.without, c.projection, c.conditional)?;
     }
     writeln!(out, "  better estimator on this take: {:?}", p.better)?;
+    print_leaks(out, r)
+}
+
+/// How far an edit of each region moves the others: its worst blendshape per estimator.
+fn print_leaks(out: &mut impl Write, r: &orthoblend::model::Analysis) -> Result<()> {
+    let u = r.units;
+    writeln!(
+        out,
+        "
+leakage: a +1 sigma edit of one blendshape, propagated; the largest motion ({u}) it gives a marker of another region"
+    )?;
+    writeln!(out, "  {:<16} {:>10} {:>26} {:>26}", "edited region", "own", "projection", "conditional")?;
+    // The motion, the marker, and the largest weight given to another region's blendshape.
+    let cell = |m: &orthoblend::model::Moved| format!("{:.3} {}, {:.2}σ", m.largest_motion, m.marker, m.largest);
+    for region in &r.regions {
+        let prefix = format!("{}_", region.name);
+        let of: Vec<_> = r.propagation.leaks.iter().filter(|l| l.blendshape.starts_with(&prefix)).collect();
+        let worst = |f: fn(&orthoblend::model::Leak) -> &orthoblend::model::Moved| {
+            of.iter().map(|l| f(l)).max_by(|a, b| a.largest_motion.total_cmp(&b.largest_motion))
+        };
+        let own = of.iter().map(|l| l.own_motion).fold(0.0, f64::max);
+        if let (Some(p), Some(c)) = (worst(|l| &l.projection), worst(|l| &l.conditional)) {
+            writeln!(out, "  {:<16} {:>10.3} {:>26} {:>26}", region.name, own, cell(p), cell(c))?;
+        }
+    }
     Ok(())
 }
 

@@ -16,6 +16,7 @@
 mod analyze;
 mod check;
 mod curves;
+mod leakage;
 pub(crate) mod linalg;
 mod pca;
 mod projection;
@@ -33,6 +34,7 @@ pub use analyze::{
 };
 pub(crate) use curves::worst_ratio;
 pub use curves::CatmullRom;
+pub use leakage::{leakage, Leak, Moved};
 pub use pca::Moments;
 pub use projection::{Projection, TruncationError};
 pub use propagate::{held_out_check, holdout_split, propagation_check, Estimator, PropagationCheck, RegionCheck};

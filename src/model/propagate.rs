@@ -265,6 +265,8 @@ pub struct PropagationCheck {
     pub regions: Vec<RegionCheck>,
     /// The estimator with the lower mean RMSE over all regions.
     pub better: Estimator,
+    /// How far a +1 sigma edit of each blendshape moves the other regions, per estimator.
+    pub leaks: Vec<super::Leak>,
 }
 
 /// Where a take of `frames` frames splits into training and held-out frames at `train`.
@@ -342,5 +344,6 @@ pub fn held_out_check(model: &Model, take: &Take, split: usize, max_test_frames:
     let mean = |f: fn(&RegionCheck) -> f64| regions.iter().map(f).sum::<f64>() / regions.len().max(1) as f64;
     let better =
         if mean(|r| r.conditional) < mean(|r| r.projection) { Estimator::Conditional } else { Estimator::Projection };
-    Ok(PropagationCheck { train_frames: split, test_frames: test.len(), regions, better })
+    let leaks = super::leakage(model)?;
+    Ok(PropagationCheck { train_frames: split, test_frames: test.len(), regions, better, leaks })
 }

@@ -217,6 +217,31 @@ fn propagation_brings_held_out_faces_closer_to_the_truth() {
 }
 
 #[test]
+fn leakage_says_how_far_an_edit_of_each_blendshape_moves_the_other_regions() {
+    let (take, layout) = sample();
+    let check = model::propagation_check(&take, &layout, 0.8, 60).unwrap();
+    let m = Model::fit(&take, &layout, Some(0..960)).unwrap();
+    assert_eq!(check.leaks.len(), m.blendshape_names().len(), "one line per blendshape");
+    for l in &check.leaks {
+        let region = l.blendshape.rsplit_once('_').unwrap().0;
+        assert!(l.own_motion > 0.0, "{}: +1 sigma moves nothing", l.blendshape);
+        for moved in [&l.projection, &l.conditional] {
+            assert!(moved.largest_motion.is_finite() && moved.largest.is_finite(), "{l:?}");
+            assert!(
+                !moved.at.starts_with(&format!("{region}_")),
+                "{}: its own region counted: {moved:?}",
+                l.blendshape
+            );
+        }
+        // Projection keeps an edit near its region: the other regions move less than it.
+        assert!(l.projection.largest_motion < l.own_motion, "{l:?}");
+    }
+    // The conditional estimator carries a jaw edit to the lips, where the capture moves with it.
+    let jaw = check.leaks.iter().find(|l| l.blendshape == "jaw_1").unwrap();
+    assert!(jaw.conditional.marker.starts_with("LLIP"), "{jaw:?}");
+}
+
+#[test]
 fn the_model_is_plain_data_and_fits_deterministically() {
     let (take, layout) = sample();
     let (m, _) = model::analyze(take.clone(), &layout).unwrap();
