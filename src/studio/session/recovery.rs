@@ -105,10 +105,6 @@ impl Recovery {
     }
 }
 
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
-}
-
 /// The marks of `files`, as they are now.
 fn marks(files: &[PathBuf]) -> Result<Vec<FileMark>> {
     files
@@ -116,7 +112,11 @@ fn marks(files: &[PathBuf]) -> Result<Vec<FileMark>> {
         .map(|f| {
             let bytes = std::fs::read(f).map_err(|e| Error::io(f, e))?;
             let path = std::path::absolute(f).map_err(|e| Error::io(f, e))?;
-            Ok(FileMark { path, bytes: bytes.len() as u64, fnv1a: format!("{:016x}", fnv1a(&bytes)) })
+            Ok(FileMark {
+                path,
+                bytes: bytes.len() as u64,
+                fnv1a: format!("{:016x}", crate::gltf::model::fnv1a(&bytes)),
+            })
         })
         .collect()
 }
