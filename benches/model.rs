@@ -62,5 +62,5 @@ fn propagate_one_frame(bencher: Bencher, estimator: Estimator) {
     let mut after = before.clone();
     after[27] = 2.0;
     let free = vec![false; 10];
-    bencher.bench(|| model.propagate(&before, &after, &free, estimator, 1e-9).expect("propagate"));
+    bencher.bench(|| model.propagate(&before, &after, &free, estimator.into(), 1e-9).expect("propagate"));
 }

@@ -101,7 +101,7 @@ fn propagate_12000_frames(bencher: Bencher, estimator: &str) {
     let (after, before) = (reconstruct::sample(edited, rate, frames), reconstruct::sample(original, rate, frames));
     let opts = PropagateOptions {
         constrain: vec!["upper_lip".into()],
-        estimator: estimator.parse().expect("estimator"),
+        estimate: estimator.parse::<orthoblend::model::Estimator>().expect("estimator").into(),
         ..Default::default()
     };
     bencher.bench(|| reconstruct::propagate(edited, &before, &after, &opts).expect("propagate"));

@@ -78,6 +78,9 @@ pub struct BuildReport {
     pub keys: Option<KeyReport>,
     /// Head-motion rigidity residual (mocap units; over the takes, weighted by their frames).
     pub head_rms_residual: f64,
+    /// The conditional estimator's shrinkage stored with the model, as chosen on held-out frames
+    /// (a model fitted before keeps its own).
+    pub shrinkage: Option<crate::model::ShrinkageChoice>,
     /// Per take, its clip.
     pub clips: Vec<ClipReport>,
     /// Warnings.
@@ -168,9 +171,12 @@ pub fn build(take: Take, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> R
 /// one set of targets, and a clip per take. The takes are read one at a time, twice (the last
 /// once): first for the model, then each projected onto it.
 pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
-    let mut session = crate::model::session::fit(&mut takes, layout, false)?;
+    let mut session = crate::model::session::fit(&mut takes, layout, true)?;
+    let shrinkage = session.choose_shrinkage()?;
     let projected = project_takes(&mut takes, &mut session, layout, opts)?;
-    assemble(session.model, &session.motions, projected, (mesh, layout), (opts, Signs::Orient))
+    let mut built = assemble(session.model, &session.motions, projected, (mesh, layout), (opts, Signs::Orient))?;
+    built.report.shrinkage = shrinkage;
+    Ok(built)
 }
 
 /// Builds a fresh asset on `mesh` from a model fitted before (an asset's): the takes are
@@ -293,6 +299,7 @@ fn assemble(
         smoothing: reports.first().filter(|_| reports.len() == 1).and_then(|r| r.smoothing.clone()),
         keys: reports.first().filter(|_| reports.len() == 1).and_then(|r| r.keys.clone()),
         head_rms_residual: pooled(&reports, |r| r.head_rms_residual),
+        shrinkage: None,
         warnings,
         clips: reports,
     };

@@ -52,7 +52,23 @@ fn print_propagation(out: &mut impl Write, r: &orthoblend::model::Analysis) -> R
         writeln!(out, "  {:<16} {:>12.3} {:>12.3} {:>12.3}", c.region, c.without, c.projection, c.conditional)?;
     }
     writeln!(out, "  better estimator on this take: {:?}", p.better)?;
+    print_shrinkage(out, p, None)?;
     print_leaks(out, r)
+}
+
+/// The conditional estimator's mean RMSE at each shrinkage tried, and the take's best: what a
+/// build stores, or against the asset's own (`stored`).
+fn print_shrinkage(out: &mut impl Write, p: &orthoblend::model::PropagationCheck, stored: Option<f64>) -> Result<()> {
+    let c = &p.shrinkage;
+    let cells: Vec<String> = c.tried.iter().zip(&c.rmse).map(|(s, r)| format!("{s}: {r:.3}")).collect();
+    writeln!(out, "  conditional by shrinkage: {}", cells.join(", "))?;
+    match stored {
+        None => {
+            writeln!(out, "  best shrinkage: {} (a build stores it as the asset's; --shrinkage S for another)", c.best)?
+        }
+        Some(s) => writeln!(out, "  best shrinkage on this take: {} (the asset's is {s})", c.best)?,
+    }
+    Ok(())
 }
 
 /// How far an edit of each region moves the others: its worst blendshape per estimator.
@@ -253,6 +269,7 @@ fn print_model_fit(
             mean(|c| c.conditional),
             p.better
         )?;
+        print_shrinkage(out, p, Some(r.shrinkage))?;
     }
     writeln!(out, "\nrmse: the take's reconstruction by the model ({u}); own model: a model of the take alone with as many components")?;
     Ok(())

@@ -387,6 +387,12 @@ fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteRepo
     if let Some(k) = &r.keys {
         print_keys(k, a.tolerance);
     }
+    if let Some(c) = &r.shrinkage {
+        eprintln!(
+            "orthoblend: propagation: the conditional estimator's shrinkage is {}, the best on {} held-out frames",
+            c.best, c.test_frames
+        );
+    }
     eprintln!(
         "orthoblend: wrote {} ({} bytes; morph-target accessors: {} sparse, {} dense, {} zero without data; \
          {} bytes saved against dense)",

@@ -98,7 +98,7 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
     let model = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?;
     let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model)?;
     ui.notes(&a.input, &imported.warnings);
-    let opts = a.propagation.propagate.then(|| a.propagation.options());
+    let opts = a.propagation.propagate.then(|| a.propagation.options()).transpose()?;
     let (track, report) = super::naming(edit::edit(&imported, &ops, opts.as_ref()), || a.input.display().to_string())?;
     let mut out = Outputs::protecting(imported.source.files.iter().map(|p| p.as_path()).chain(a.model.as_deref()));
     out.in_place_flag("--in-place");

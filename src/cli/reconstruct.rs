@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use orthoblend::mocap::{self, Format};
-use orthoblend::model::Estimator;
+use orthoblend::model::{Estimate, Estimator};
 use orthoblend::roundtrip::reconstruct::{self, PropagateOptions};
 
 use orthoblend::output::Outputs;
@@ -62,18 +62,33 @@ pub struct PropagationArgs {
     /// How each node re-estimates the edit.
     #[arg(long, default_value = "projection", requires = "propagate")]
     pub estimator: Estimator,
+    /// The conditional estimator's shrinkage of each node's covariance toward the identity, 0 to
+    /// 1: larger keeps an edit nearer its region (`analyze` says which suits a take best).
+    #[arg(long, value_name = "S", value_parser = parse_shrinkage, requires = "propagate")]
+    pub shrinkage: Option<f64>,
     /// A weight that differs from the reference by more than this (sigmas) is an edit.
     #[arg(long, default_value_t = 1e-3, requires = "propagate")]
     pub edit_tolerance: f64,
 }
 
+fn parse_shrinkage(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("'{s}' is not a number"))?;
+    orthoblend::model::checked_shrinkage(v).map_err(|e| e.to_string())
+}
+
 impl PropagationArgs {
-    pub fn options(&self) -> PropagateOptions {
-        PropagateOptions {
-            constrain: self.constrain.clone(),
-            estimator: self.estimator,
-            tolerance: self.edit_tolerance,
+    /// The options, or a refusal of a shrinkage given to the projection estimator (which has none).
+    pub fn options(&self) -> orthoblend::Result<PropagateOptions> {
+        let mut estimate = Estimate::from(self.estimator);
+        if let Some(s) = self.shrinkage {
+            if self.estimator != Estimator::Conditional {
+                return Err(orthoblend::Error::Invalid(
+                    "--shrinkage is for --estimator conditional (projection has none)".into(),
+                ));
+            }
+            estimate.shrinkage = Some(s);
         }
+        Ok(PropagateOptions { constrain: self.constrain.clone(), estimate, tolerance: self.edit_tolerance })
     }
 }
 
@@ -99,7 +114,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         let reference = orthoblend::gltf::import_reference(reference, &imported.animation, model)?;
         reference.source.files.iter().for_each(|f| out.protect(f));
         let (take, weights, report) = super::naming(
-            reconstruct::reconstruct_propagated(&imported, &reference, a.rate, &a.propagation.options()),
+            reconstruct::reconstruct_propagated(&imported, &reference, a.rate, &a.propagation.options()?),
             || a.input.display().to_string(),
         )?;
         if let Some(glb) = &a.write_glb {

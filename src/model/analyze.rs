@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use super::{held_out_check, holdout_split, Model, PropagationCheck, Subspace};
+use super::{held_out_check, holdout_split, Model, PropagationCheck, Subspace, CHECK_FRAMES};
 use crate::error::{Error, Result};
 use crate::layout::Layout;
 use crate::mocap::{stabilize, Take, Takes, Units};
@@ -110,9 +110,6 @@ pub struct Analysis {
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub takes: Vec<TakeFit>,
 }
-
-/// Held-out frames the propagation check tests at most (evenly spread).
-const CHECK_FRAMES: usize = 240;
 
 /// Stabilizes `take` (in place: it is consumed) with the layout's stabilization markers, fits
 /// the model on all frames, and reports; the propagation check trains on the first 80% of the
@@ -225,6 +222,8 @@ pub struct ModelFit {
     pub regions: Vec<String>,
     /// Frames the model was fitted on.
     pub model_frames: usize,
+    /// The model's own shrinkage ([`Model::shrinkage`]).
+    pub shrinkage: f64,
     /// Per new take, its fit.
     pub takes: Vec<NewTakeFit>,
 }
@@ -267,5 +266,5 @@ pub fn fit_new_takes(model: &Model, takes: &mut Takes) -> Result<ModelFit> {
         fits.push(check().map_err(|e| takes.naming(i, e))?);
     }
     let regions = model.regions.iter().map(|r| r.name.clone()).collect();
-    Ok(ModelFit { units: model.units, regions, model_frames, takes: fits })
+    Ok(ModelFit { units: model.units, regions, model_frames, shrinkage: model.shrinkage, takes: fits })
 }

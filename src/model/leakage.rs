@@ -48,8 +48,8 @@ pub fn leakage(model: &Model) -> Result<Vec<Leak>> {
         let own = (model.offsets[r] / 3, model.offsets[r + 1] / 3);
         let mut after = zeros.clone();
         after[i] = 1.0;
-        let moved = |estimator| -> Result<Moved> {
-            let w = model.propagate(&zeros, &after, &free, estimator, 0.0)?;
+        let moved = |estimator: Estimator| -> Result<Moved> {
+            let w = model.propagate(&zeros, &after, &free, estimator.into(), 0.0)?;
             let (mut largest, mut at) = (0.0, 0);
             for (j, v) in w.iter().enumerate().filter(|(j, _)| !(wo[r]..wo[r + 1]).contains(j)) {
                 if v.abs() > largest {

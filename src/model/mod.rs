@@ -22,6 +22,7 @@ mod pca;
 mod projection;
 mod propagate;
 pub mod session;
+mod shrinkage;
 pub mod smooth;
 mod subspace;
 mod track;
@@ -37,7 +38,10 @@ pub use curves::CatmullRom;
 pub use leakage::{leakage, Leak, Moved};
 pub use pca::Moments;
 pub use projection::{Projection, TruncationError};
-pub use propagate::{held_out_check, holdout_split, propagation_check, Estimator, PropagationCheck, RegionCheck};
+pub use propagate::{
+    held_out_check, holdout_split, propagation_check, Estimate, Estimator, PropagationCheck, RegionCheck,
+};
+pub use shrinkage::{checked_shrinkage, choose as choose_shrinkage, ShrinkageChoice, CHECK_FRAMES, SHRINKAGES};
 use subspace::subspace;
 pub use subspace::Subspace;
 pub use track::{Interpolation, Track};
@@ -99,6 +103,11 @@ pub struct Model {
     pub units: Units,
     /// The head-motion reference, when the take was stabilized.
     pub stabilization: Option<Stabilization>,
+    /// The conditional estimator's shrinkage when an edit names none: a build chooses it on
+    /// held-out frames ([`choose_shrinkage`]); 0 (none) for a model fitted otherwise and in
+    /// assets that predate it.
+    #[serde(default)]
+    pub shrinkage: f64,
 }
 
 /// Per-frame blendshape weights, `frames x blendshapes`, in sigmas.
@@ -253,6 +262,7 @@ impl Model {
             rate,
             units,
             stabilization: None,
+            shrinkage: 0.0,
         };
         Ok((model, clamped))
     }

@@ -14,6 +14,9 @@
 //! - `conditional`: the node's coefficients fitted to the fixed markers only (edited and
 //!   constrained), regularised by the eigenvalues, predicting the free ones: the most likely
 //!   completion under the node's Gaussian model. Nodes without fixed markers keep `dV` as is.
+//!   The node's covariance can be shrunk toward a multiple of the identity (Ledoit and Wolf's
+//!   target): a correlation of one take then carries less of an edit to markers it does not
+//!   bind, at 1 none at all.
 
 use rayon::prelude::*;
 use serde::Serialize;
@@ -31,6 +34,24 @@ pub enum Estimator {
     Projection,
     /// Most likely completion of the free markers given the fixed ones.
     Conditional,
+}
+
+/// How each node re-estimates an edit's displacement: the estimator and, for the conditional
+/// one, how far the nodes' covariances are shrunk.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// The estimator.
+    pub estimator: Estimator,
+    /// The conditional estimator's shrinkage, 0 to 1 (ignored by projection); `None` is the
+    /// model's own ([`Model::shrinkage`]).
+    pub shrinkage: Option<f64>,
+}
+
+impl From<Estimator> for Estimate {
+    /// The estimator at the model's shrinkage.
+    fn from(estimator: Estimator) -> Estimate {
+        Estimate { estimator, shrinkage: None }
+    }
 }
 
 impl std::str::FromStr for Estimator {
@@ -83,7 +104,7 @@ impl Model {
         before: &[f64],
         after: &[f64],
         constrained: &[bool],
-        estimator: Estimator,
+        how: Estimate,
         tolerance: f64,
     ) -> Result<Vec<f64>> {
         let n = self.weight_offsets()[self.regions.len()];
@@ -102,11 +123,12 @@ impl Model {
         if !edited.iter().any(|e| *e) {
             return Ok(after.to_vec());
         }
+        let how = (how.estimator, how.shrinkage.unwrap_or(self.shrinkage));
         for step in self.visit_order(&edited) {
             match step {
-                Child::Node(j) => self.estimate(&self.nodes[j].space, &mut dv, &fixed, estimator),
-                Child::Region(i) if !fixed[i] && estimator == Estimator::Projection => {
-                    self.estimate(&self.regions[i], &mut dv, &fixed, estimator)
+                Child::Node(j) => self.estimate(&self.nodes[j].space, &mut dv, &fixed, how),
+                Child::Region(i) if !fixed[i] && how.0 == Estimator::Projection => {
+                    self.estimate(&self.regions[i], &mut dv, &fixed, how)
                 }
                 Child::Region(_) => {}
             }
@@ -139,7 +161,7 @@ impl Model {
         before: &[f64],
         after: &mut [f64],
         constrained: &[bool],
-        estimator: Estimator,
+        how: Estimate,
         tolerance: f64,
     ) -> Result<Vec<Vec<bool>>> {
         let n = self.weight_offsets()[self.regions.len()];
@@ -152,7 +174,7 @@ impl Model {
             .map(|(after, before)| {
                 let edited = self.edited_regions(before, after, tolerance);
                 if edited.iter().any(|e| *e) {
-                    let w = self.propagate(before, after, constrained, estimator, tolerance)?;
+                    let w = self.propagate(before, after, constrained, how, tolerance)?;
                     after.copy_from_slice(&w);
                 }
                 Ok(edited)
@@ -204,7 +226,7 @@ impl Model {
     }
 
     /// Re-estimates the part of `dv` in `space` and writes it back to the free regions.
-    fn estimate(&self, space: &Subspace, dv: &mut [f64], fixed: &[bool], estimator: Estimator) {
+    fn estimate(&self, space: &Subspace, dv: &mut [f64], fixed: &[bool], (estimator, shrinkage): (Estimator, f64)) {
         let d = space.dims();
         let k = space.components();
         // The space's coordinates in model coordinates, and which are fixed.
@@ -226,7 +248,7 @@ impl Model {
                 }
                 let xk: Vec<f64> = known.iter().map(|&c| x[c]).collect();
                 // Unsolvable only for non-finite edits: leave them as they are.
-                match space.fit_partial(&known, &xk) {
+                match space.fit_partial_shrunk(&known, &xk, shrinkage) {
                     Some(c) => c,
                     None => return,
                 }
@@ -249,8 +271,10 @@ pub struct RegionCheck {
     pub without: f64,
     /// The same after propagating the edit with the projection estimator.
     pub projection: f64,
-    /// The same with the conditional estimator.
+    /// The same with the conditional estimator at the model's shrinkage.
     pub conditional: f64,
+    /// The same with the conditional estimator at each of [`PropagationCheck::shrinkage`]'s.
+    pub shrunk: Vec<f64>,
 }
 
 /// The paper's claim as a number: editing one region and propagating brings the rest of the face
@@ -263,8 +287,11 @@ pub struct PropagationCheck {
     pub test_frames: usize,
     /// Per edited region.
     pub regions: Vec<RegionCheck>,
-    /// The estimator with the lower mean RMSE over all regions.
+    /// The estimator with the lower mean RMSE over all regions (conditional at the model's
+    /// shrinkage).
     pub better: Estimator,
+    /// The conditional estimator at each shrinkage tried, and the best.
+    pub shrinkage: super::ShrinkageChoice,
     /// How far a +1 sigma edit of each blendshape moves the other regions, per estimator.
     pub leaks: Vec<super::Leak>,
 }
@@ -293,57 +320,29 @@ pub fn propagation_check(
 }
 
 /// The propagation check of `model`, trained on the frames before `split`, on at most
-/// `max_test_frames` evenly spread frames after it (only those are projected).
+/// `max_test_frames` evenly spread frames after it (only those are projected), with the
+/// conditional estimator at the model's shrinkage and at each of [`super::SHRINKAGES`].
 pub fn held_out_check(model: &Model, take: &Take, split: usize, max_test_frames: usize) -> Result<PropagationCheck> {
-    if split >= take.frames {
-        return Err(Error::Invalid(format!("no held-out frames after frame {split} of {}", take.frames)));
-    }
-    let step = ((take.frames - split) / max_test_frames.max(1)).max(1);
-    let test: Vec<usize> = (split..take.frames).step_by(step).collect();
-    let take = take.select_frames(&test);
-    let idx = model.marker_indices(&take)?;
-    let truth = model.project(&take)?.weights;
-    let n = model.blendshape_names().len();
-    let wo = model.weight_offsets();
-    let zeros = vec![0.0; n];
-    let free = vec![false; model.regions.len()];
+    let (take, truth) = super::shrinkage::held_out(model, take, split, max_test_frames)?;
+    let mut ways = vec![Estimator::Projection.into(), Estimator::Conditional.into()];
+    let grid = super::SHRINKAGES.map(|s| Estimate { estimator: Estimator::Conditional, shrinkage: Some(s) });
+    ways.extend(grid);
     let mut regions = Vec::new();
-    for (i, r) in model.regions.iter().enumerate() {
-        let mut sq = [0.0f64; 3];
-        let mut count = 0usize;
-        for f in 0..take.frames {
-            let mut after = zeros.clone();
-            for (a, &t) in after[wo[i]..wo[i + 1]].iter_mut().zip(&truth.frame(f)[wo[i]..wo[i + 1]]) {
-                *a = t as f64;
-            }
-            let shapes = [
-                model.shape(&after),
-                model.shape(&model.propagate(&zeros, &after, &free, Estimator::Projection, 0.0)?),
-                model.shape(&model.propagate(&zeros, &after, &free, Estimator::Conditional, 0.0)?),
-            ];
-            for (mi, &k) in idx.iter().enumerate() {
-                let region = model.offsets.partition_point(|&o| o <= mi * 3) - 1;
-                if region == i || !take.is_valid(f, k) {
-                    continue;
-                }
-                let p = take.position(f, k);
-                for (s, shape) in sq.iter_mut().zip(&shapes) {
-                    *s += (0..3).map(|a| (shape[mi * 3 + a] - p[a] as f64).powi(2)).sum::<f64>();
-                }
-                count += 1;
-            }
-        }
-        let rmse = |s: f64| if count > 0 { (s / count as f64).sqrt() } else { 0.0 };
+    for i in 0..model.regions.len() {
+        let rmse = super::shrinkage::region_check(model, &take, &truth, i, &ways)?;
         regions.push(RegionCheck {
-            region: r.name.clone(),
-            without: rmse(sq[0]),
-            projection: rmse(sq[1]),
-            conditional: rmse(sq[2]),
+            region: model.regions[i].name.clone(),
+            without: rmse[0],
+            projection: rmse[1],
+            conditional: rmse[2],
+            shrunk: rmse[3..].to_vec(),
         });
     }
-    let mean = |f: fn(&RegionCheck) -> f64| regions.iter().map(f).sum::<f64>() / regions.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&RegionCheck) -> f64| regions.iter().map(f).sum::<f64>() / regions.len().max(1) as f64;
     let better =
-        if mean(|r| r.conditional) < mean(|r| r.projection) { Estimator::Conditional } else { Estimator::Projection };
+        if mean(&|r| r.conditional) < mean(&|r| r.projection) { Estimator::Conditional } else { Estimator::Projection };
+    let rmse = (0..grid.len()).map(|j| mean(&|r| r.shrunk[j])).collect();
+    let shrinkage = super::ShrinkageChoice::of(rmse, take.frames);
     let leaks = super::leakage(model)?;
-    Ok(PropagationCheck { train_frames: split, test_frames: test.len(), regions, better, leaks })
+    Ok(PropagationCheck { train_frames: split, test_frames: take.frames, regions, better, shrinkage, leaks })
 }

@@ -16,27 +16,29 @@ pub struct Session {
     /// Per node of `model`, the share of its covariance's variance clamped (see
     /// [`super::Holdout::clamped`]).
     pub clamped: Vec<f64>,
-    /// The model over every take but the last, when asked for and there are two or more: the
-    /// last take is then a new take for it.
+    /// When asked for, the model over every take but the last (or, of a single take, over its
+    /// first 80%): the rest is then new to it.
     pub trained: Option<Model>,
     /// Per take, its head motion onto the shared reference.
     pub motions: Vec<HeadMotion>,
     /// Per take, its frames.
     pub frames: Vec<usize>,
+    /// The last take's first frame that `trained` has not seen (0 of two takes or more).
+    pub held_out_from: usize,
     /// The last take read, stabilized, until [`Session::revisit`] hands it on: the second pass
     /// starts with it instead of reading it again (one take is read once).
     kept: Option<Take>,
 }
 
 /// The first pass: every take read, stabilized onto the first take's head reference, and its
-/// moments added to the session's; then the model of their sum (and, with `hold_out_last`, of
-/// every take's but the last).
-pub fn fit(takes: &mut Takes, layout: &Layout, hold_out_last: bool) -> Result<Session> {
+/// moments added to the session's; then the model of their sum (and, with `hold_out`, of
+/// every take's but the last, or of a single take's first 80%).
+pub fn fit(takes: &mut Takes, layout: &Layout, hold_out: bool) -> Result<Session> {
     let count = takes.names().len();
     let mut motions: Vec<HeadMotion> = Vec::with_capacity(count);
     let (mut sum, mut before_last): (Option<super::Moments>, Option<super::Moments>) = (None, None);
     let mut first: Option<(f64, Units)> = None;
-    let (mut kept, mut frames) = (None, Vec::with_capacity(count));
+    let (mut kept, mut frames, mut held_out_from) = (None, Vec::with_capacity(count), 0);
     for i in 0..count {
         let mut take = takes.read(i, layout.mocap_units, first.map(|f| f.1))?;
         let resolved = layout.resolve(&take).map_err(|e| takes.naming(i, e))?;
@@ -47,8 +49,22 @@ pub fn fit(takes: &mut Takes, layout: &Layout, hold_out_last: bool) -> Result<Se
         }
         .map_err(|e| takes.naming(i, e))?;
         let centre = sum.as_ref().map(|m| m.centre.as_slice());
-        let part = Model::moments(&take, &resolved.regions, centre);
-        if hold_out_last && i + 1 == count && count > 1 {
+        let split = super::holdout_split(take.frames, 0.8).ok().filter(|_| hold_out && count == 1);
+        let part = match split {
+            // One take: its first part and the rest, about the same centre, in one pass.
+            Some(split) => {
+                let mut parts =
+                    super::pca::moments_about(&take, &resolved.regions, &[0..split, split..take.frames], centre);
+                let rest = parts.pop();
+                let mut part = parts.swap_remove(0);
+                before_last = Some(part.clone());
+                held_out_from = split;
+                rest.iter().for_each(|r| part.add(r));
+                part
+            }
+            None => Model::moments(&take, &resolved.regions, centre),
+        };
+        if hold_out && i + 1 == count && count > 1 {
             before_last = sum.clone();
         }
         match &mut sum {
@@ -70,7 +86,7 @@ pub fn fit(takes: &mut Takes, layout: &Layout, hold_out_last: bool) -> Result<Se
         t.stabilization.clone_from(&model.stabilization);
         t
     });
-    Ok(Session { model, clamped, trained, motions, frames, kept })
+    Ok(Session { model, clamped, trained, motions, frames, held_out_from, kept })
 }
 
 /// Take `i` of `takes` as a new take for `model`: read in the model's units, its head motion
@@ -100,6 +116,15 @@ pub fn pooled_rms(takes: impl Iterator<Item = (f64, usize)> + Clone) -> f64 {
 }
 
 impl Session {
+    /// Chooses the model's shrinkage on the frames `trained` has not seen
+    /// ([`super::choose_shrinkage`]) and stores it in `model`: `None` when nothing was held out.
+    pub fn choose_shrinkage(&mut self) -> Result<Option<super::ShrinkageChoice>> {
+        let (Some(trained), Some(take)) = (&self.trained, &self.kept) else { return Ok(None) };
+        let choice = super::choose_shrinkage(trained, take, self.held_out_from)?;
+        self.model.shrinkage = choice.best;
+        Ok(Some(choice))
+    }
+
     /// The second pass: every take again, stabilized as the first pass found it, handed to `f`
     /// with its index; the take kept from the first pass first, then the others read again in
     /// order, one at a time.

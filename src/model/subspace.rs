@@ -78,10 +78,16 @@ impl Subspace {
         g
     }
 
-    /// The regulariser `s2 / lambda_j` of each component in a partial fit.
-    pub(super) fn prior(&self) -> Vec<f64> {
+    /// The regulariser `s2 / lambda_j` of each component in a partial fit, with the space's
+    /// covariance shrunk by `shrinkage` (0 to 1) toward a multiple of the identity of the same
+    /// trace, as Ledoit and Wolf do: `(1 - r) C + r (tr C / d) I` has components of variance
+    /// `(1 - r) lambda_j` over a noise of `(1 - r) s2 + r tr C / d`.
+    pub(super) fn prior(&self, shrinkage: f64) -> Vec<f64> {
         let s2 = self.residual_variance();
-        self.sigmas.iter().map(|s| s2 / (s * s).max(s2 * 1e-12).max(f64::MIN_POSITIVE)).collect()
+        let r = shrinkage.clamp(0.0, 1.0);
+        let level = self.eigenvalues.iter().sum::<f64>() / self.dims().max(1) as f64;
+        let noise = (1.0 - r) * s2 + r * level;
+        self.sigmas.iter().map(|s| noise / ((1.0 - r) * (s * s)).max(s2 * 1e-12).max(f64::MIN_POSITIVE)).collect()
     }
 
     /// The normal matrix of a fit to all coordinates, `B B^T + s2 diag(1 / lambda)` (`k x k`,
@@ -90,7 +96,7 @@ impl Subspace {
     pub(super) fn normal_matrix(&self) -> Vec<f64> {
         let k = self.components();
         let mut a = self.gram();
-        for (j, p) in self.prior().iter().enumerate() {
+        for (j, p) in self.prior(0.0).iter().enumerate() {
             a[j * k + j] += p;
         }
         a
@@ -113,6 +119,13 @@ impl Subspace {
     /// `(B_K B_K^T + s2 diag(1 / lambda)) c = B_K x` with `s2` the residual variance. `None` when
     /// the system cannot be solved, which only non-finite input causes.
     pub fn fit_partial(&self, known: &[usize], x: &[f64]) -> Option<Vec<f64>> {
+        self.fit_partial_shrunk(known, x, 0.0)
+    }
+
+    /// [`Subspace::fit_partial`] under the space's covariance shrunk by `shrinkage` (0 to 1)
+    /// toward a multiple of the identity: the larger it is, the less the known coordinates say
+    /// of the others, and at 1 the fit is zero.
+    pub fn fit_partial_shrunk(&self, known: &[usize], x: &[f64], shrinkage: f64) -> Option<Vec<f64>> {
         let (d, k) = (self.dims(), self.components());
         let mut a = vec![0.0; k * k];
         let mut c = vec![0.0; k];
@@ -125,7 +138,7 @@ impl Subspace {
                 }
             }
         }
-        for (i, p) in self.prior().iter().enumerate() {
+        for (i, p) in self.prior(shrinkage).iter().enumerate() {
             for j in 0..i {
                 a[j * k + i] = a[i * k + j];
             }

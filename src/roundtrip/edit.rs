@@ -405,7 +405,7 @@ pub fn edit(imported: &Imported, ops: &[Op], propagate: Option<&PropagateOptions
             imported.targets.to_model(&orig, &mut before[k * n..(k + 1) * n]);
             imported.targets.to_model(&now, &mut after[k * n..(k + 1) * n]);
         }
-        let flags = m.propagate_frames(&before, &mut after, &constrained, opts.estimator, opts.tolerance)?;
+        let flags = m.propagate_frames(&before, &mut after, &constrained, opts.estimate, opts.tolerance)?;
         let mut changed = vec![false; t.width];
         for (k, _) in flags.iter().enumerate().filter(|(_, f)| f.iter().any(|e| *e)) {
             for (j, i) in index.iter().enumerate() {

@@ -11,7 +11,7 @@ use crate::asset::TargetMap;
 use crate::error::{Error, Result};
 use crate::gltf::{Imported, Matching};
 use crate::mocap::Take;
-use crate::model::{Estimator, Weights};
+use crate::model::{Estimate, Estimator, Weights};
 use crate::model::{Interpolation, Track};
 
 /// What reconstruction matched and filled in.
@@ -34,15 +34,15 @@ pub struct ReconstructReport {
 pub struct PropagateOptions {
     /// Regions locked in place.
     pub constrain: Vec<String>,
-    /// The estimator at each node.
-    pub estimator: Estimator,
+    /// The estimator at each node, and its shrinkage.
+    pub estimate: Estimate,
     /// A blendshape whose weight differs from the reference by more than this (sigmas) is edited.
     pub tolerance: f64,
 }
 
 impl Default for PropagateOptions {
     fn default() -> Self {
-        PropagateOptions { constrain: Vec::new(), estimator: Estimator::Projection, tolerance: 1e-3 }
+        PropagateOptions { constrain: Vec::new(), estimate: Estimator::Projection.into(), tolerance: 1e-3 }
     }
 }
 
@@ -152,7 +152,7 @@ pub fn propagate(
     let constrained = m.constrained_regions(&opts.constrain)?;
     let before: Vec<f64> = original.values.iter().map(|&x| x as f64).collect();
     let mut after: Vec<f64> = edited.values.iter().map(|&x| x as f64).collect();
-    let flags = m.propagate_frames(&before, &mut after, &constrained, opts.estimator, opts.tolerance)?;
+    let flags = m.propagate_frames(&before, &mut after, &constrained, opts.estimate, opts.tolerance)?;
     let values: Vec<f32> = after.iter().map(|&x| x as f32).collect();
     let edited_frames = flags.iter().filter(|f| f.iter().any(|e| *e)).count();
     let edited_regions = m

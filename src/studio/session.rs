@@ -12,7 +12,7 @@ use crate::asset::TargetMap;
 use crate::error::{Error, Result};
 use crate::gltf::{Imported, Posed};
 use crate::mocap::Format;
-use crate::model::Estimator;
+use crate::model::{checked_shrinkage, Estimate, Estimator};
 use crate::model::{Interpolation, Track};
 use crate::output::Outputs;
 use crate::roundtrip::edit::{self, EditReport, Op};
@@ -30,6 +30,9 @@ pub struct Settings {
     pub propagate: bool,
     /// How each node re-estimates the edit.
     pub estimator: Estimator,
+    /// The conditional estimator's shrinkage (`--shrinkage`); `None` is the model's own.
+    #[serde(default)]
+    pub shrinkage: Option<f64>,
     /// Regions locked in place while propagating (`--constrain`).
     pub locked: Vec<String>,
     /// A weight that moves by more than this (sigmas) is an edit (`--edit-tolerance`).
@@ -38,7 +41,13 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { propagate: false, estimator: Estimator::Projection, locked: Vec::new(), tolerance: 1e-3 }
+        Settings {
+            propagate: false,
+            estimator: Estimator::Projection,
+            shrinkage: None,
+            locked: Vec::new(),
+            tolerance: 1e-3,
+        }
     }
 }
 
@@ -81,6 +90,8 @@ pub struct Info {
     /// Whether edits can propagate through the hierarchy (orthoblend's blendshapes; a rig's
     /// shapes have none).
     pub propagation: bool,
+    /// The model's own shrinkage for the conditional estimator (what `None` in [`Settings`] is).
+    pub shrinkage: f64,
     /// Hierarchy nodes: name and the regions under each.
     pub nodes: Vec<(String, Vec<String>)>,
     /// Frames of the timeline (the capture's rate over the animation).
@@ -281,6 +292,7 @@ impl Session {
             ranges,
             descriptions: self.descriptions(),
             propagation: rig.is_none(),
+            shrinkage: self.imported.model.model.shrinkage,
             nodes,
             frames: self.frames,
             rate: self.rate,
@@ -335,6 +347,9 @@ impl Session {
             }
             if s.estimator != Estimator::Projection {
                 args.extend(["--estimator".into(), "conditional".into()]);
+                if let Some(v) = s.shrinkage {
+                    args.extend(["--shrinkage".into(), v.to_string()]);
+                }
             }
             if s.tolerance != Settings::default().tolerance {
                 args.extend(["--edit-tolerance".into(), s.tolerance.to_string()]);
@@ -380,6 +395,7 @@ impl Session {
         if !(settings.tolerance.is_finite() && settings.tolerance >= 0.0) {
             return Err(Error::Invalid(format!("edit tolerance {} is not a non-negative number", settings.tolerance)));
         }
+        settings.shrinkage.map(checked_shrinkage).transpose()?;
         let mut next = self.state.clone();
         next.settings = settings;
         self.gesture = None;
@@ -416,7 +432,7 @@ impl Session {
     fn change(&mut self, next: State, record: bool) -> Result<()> {
         let opts = next.settings.propagate.then(|| PropagateOptions {
             constrain: next.settings.locked.clone(),
-            estimator: next.settings.estimator,
+            estimate: Estimate { estimator: next.settings.estimator, shrinkage: next.settings.shrinkage },
             tolerance: next.settings.tolerance,
         });
         let (result, report) = edit::edit(&self.imported, &next.ops, opts.as_ref())?;

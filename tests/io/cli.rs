@@ -136,7 +136,14 @@ fn analyze_reports_the_model_for_people_and_machines() {
         String::from_utf8(c.assert().success().get_output().stdout.clone()).unwrap()
     };
     let text = args(false);
-    for want in ["lower_lip", "30 blendshapes", "orthogonality error", "marker samples filled", "better estimator"] {
+    for want in [
+        "lower_lip",
+        "30 blendshapes",
+        "orthogonality error",
+        "marker samples filled",
+        "better estimator",
+        "best shrinkage",
+    ] {
         assert!(text.contains(want), "{want} missing from:\n{text}");
     }
     let json: serde_json::Value = serde_json::from_str(&args(true)).unwrap();

@@ -166,13 +166,13 @@ fn constrained_regions_do_not_move_and_zero_edits_change_nothing() {
     let x0 = m.shape(&before);
     for estimator in [Estimator::Projection, Estimator::Conditional] {
         let none = vec![false; 10];
-        assert_eq!(m.propagate(&before, &before, &none, estimator, 1e-9).unwrap(), before, "zero edit");
+        assert_eq!(m.propagate(&before, &before, &none, estimator.into(), 1e-9).unwrap(), before, "zero edit");
         // Lock the lips: their markers stay put to 1e-9.
         let mut locked = none.clone();
         for name in ["upper_lip", "lower_lip"] {
             locked[m.region(name).unwrap()] = true;
         }
-        let w = m.propagate(&before, &after, &locked, estimator, 1e-9).unwrap();
+        let w = m.propagate(&before, &after, &locked, estimator.into(), 1e-9).unwrap();
         let x = m.shape(&w);
         for name in ["upper_lip", "lower_lip"] {
             let i = m.region(name).unwrap();
@@ -185,7 +185,7 @@ fn constrained_regions_do_not_move_and_zero_edits_change_nothing() {
         // With everything else locked, nothing else changes.
         let mut all = vec![true; 10];
         all[jaw] = false;
-        let w = m.propagate(&before, &after, &all, estimator, 1e-9).unwrap();
+        let w = m.propagate(&before, &after, &all, estimator.into(), 1e-9).unwrap();
         let x = m.shape(&w);
         for i in (0..10).filter(|&i| i != jaw) {
             for c in m.offsets[i]..m.offsets[i + 1] {
@@ -193,7 +193,7 @@ fn constrained_regions_do_not_move_and_zero_edits_change_nothing() {
             }
         }
         // Unlocked, the rest of the face follows the jaw.
-        let w = m.propagate(&before, &after, &none, estimator, 1e-9).unwrap();
+        let w = m.propagate(&before, &after, &none, estimator.into(), 1e-9).unwrap();
         let lower_lip = m.region("lower_lip").unwrap();
         let moved: f64 = (m.offsets[lower_lip]..m.offsets[lower_lip + 1]).map(|c| (m.shape(&w)[c] - x0[c]).abs()).sum();
         assert!(moved > 1.0, "{estimator:?}: the lower lip moved only {moved} mm in all");
@@ -214,6 +214,53 @@ fn propagation_brings_held_out_faces_closer_to_the_truth() {
     // The conditional estimator helps much more on the lower face, where regions move together.
     assert_eq!(check.better, Estimator::Conditional);
     assert!(mean(|r| r.conditional) < 0.8 * mean(|r| r.without));
+}
+
+#[test]
+fn shrinkage_weakens_what_an_edit_says_of_the_other_regions() {
+    let (take, layout) = sample();
+    let mut m = Model::fit(&take, &layout, None).unwrap();
+    let n = m.blendshape_names().len();
+    let jaw = m.blendshape_names().iter().position(|b| b == "jaw_1").unwrap();
+    let (zeros, free) = (vec![0.0; n], vec![false; m.regions.len()]);
+    let mut after = zeros.clone();
+    after[jaw] = 1.0;
+    let jaw_region = m.region("jaw").unwrap();
+    let own = (m.offsets[jaw_region], m.offsets[jaw_region + 1]);
+    let x0 = m.shape(&after);
+    // How far the markers outside the jaw move at each shrinkage.
+    let moved = |m: &Model, shrinkage: Option<f64>| {
+        let how = model::Estimate { estimator: Estimator::Conditional, shrinkage };
+        let x = m.shape(&m.propagate(&zeros, &after, &free, how, 0.0).unwrap());
+        let outside = (0..x.len()).filter(|c| !(own.0..own.1).contains(c));
+        outside.map(|c| (x[c] - x0[c]).powi(2)).sum::<f64>().sqrt()
+    };
+    let by: Vec<f64> = [0.0, 0.1, 0.3, 0.7, 1.0].iter().map(|&s| moved(&m, Some(s))).collect();
+    assert!(by[0] > 1.0, "the jaw edit moved the rest only {} mm unshrunk", by[0]);
+    assert!(by.windows(2).all(|w| w[1] < w[0]), "more shrinkage moved the rest more: {by:?}");
+    assert!(by[4] < 1e-6 * by[0], "at 1 the rest should stay: {by:?}");
+    // No shrinkage given is the model's own.
+    assert_eq!(moved(&m, None), by[0]);
+    m.shrinkage = 0.3;
+    assert_eq!(moved(&m, None), by[2]);
+}
+
+#[test]
+fn a_short_capture_wants_shrinkage_where_a_long_one_does_not() {
+    let (take, layout) = sample();
+    // Trained on 1.25 s, the conditional estimator's correlations are partly noise: shrinking
+    // them comes nearer the truth on the take's later frames. Trained on 8 s, they hold there.
+    let short = Model::fit(&take, &layout, Some(0..150)).unwrap();
+    let check = model::held_out_check(&short, &take, 960, 240).unwrap();
+    let c = &check.shrinkage;
+    assert!(c.best > 0.0, "{c:?}");
+    let at = |s: f64| c.rmse[c.tried.iter().position(|&t| t == s).unwrap()];
+    assert!(at(c.best) < 0.9 * at(0.0), "{c:?}");
+    let long = Model::fit(&take, &layout, Some(0..960)).unwrap();
+    let check = model::held_out_check(&long, &take, 960, 240).unwrap();
+    assert!(check.shrinkage.best < 0.05, "{:?}", check.shrinkage);
+    let choice = model::choose_shrinkage(&long, &take, 960).unwrap();
+    assert_eq!(choice, check.shrinkage, "a build's choice is analyze's");
 }
 
 #[test]

@@ -7,6 +7,7 @@ mod ease;
 mod reconstruct;
 mod rig;
 mod roundtrip;
+mod shrinkage;
 mod studio;
 mod studio_mesh;
 mod studio_recovery;

@@ -345,7 +345,10 @@ fn a_studio_session_saves_what_orthoblend_edit_writes() {
     let (_, v) = s.post("/api/redo", &serde_json::json!({}));
     assert_eq!(v["can_redo"], false);
     op("delete", "jaw_1@2.5", None);
-    let (_, v) = s.post("/api/settings", &serde_json::json!({"propagate": true, "estimator": "conditional", "locked": ["upper_lip", "jaw"], "tolerance": 0.001}));
+    let (_, v) = s.post(
+        "/api/settings",
+        &serde_json::json!({"propagate": true, "estimator": "conditional", "shrinkage": 0.3, "locked": ["upper_lip", "jaw"], "tolerance": 0.001}),
+    );
     let command: Vec<String> =
         v["command"].as_array().unwrap().iter().map(|x| x.as_str().unwrap().to_string()).collect();
     assert_eq!(
@@ -363,7 +366,9 @@ fn a_studio_session_saves_what_orthoblend_edit_writes() {
             "--constrain",
             "upper_lip,jaw",
             "--estimator",
-            "conditional"
+            "conditional",
+            "--shrinkage",
+            "0.3"
         ]
     );
     let (status, v) = s.post("/api/save", &serde_json::json!({"path": "studio.glb"}));

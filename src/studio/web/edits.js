@@ -63,6 +63,8 @@ export async function refresh(view) {
   $('redo').disabled = !view.can_redo || !S.online;
   $('propagate').checked = view.settings.propagate;
   $('estimator').value = view.settings.estimator;
+  $('shrinkage').value = String(view.settings.shrinkage ?? S.info.shrinkage);
+  $('shrinkage').disabled = view.settings.estimator !== 'conditional' || !S.online;
   for (const li of $('regions').children) {
     const locked = view.settings.locked.includes(li.dataset.name);
     li.classList.toggle('locked', locked);

@@ -47,6 +47,12 @@ export function setupControls() {
   $('redo').addEventListener('click', redo);
   $('propagate').addEventListener('change', () => change('/api/settings', { ...S.view.settings, propagate: $('propagate').checked }));
   $('estimator').addEventListener('change', () => change('/api/settings', { ...S.view.settings, estimator: $('estimator').value }));
+  $('shrinkage').addEventListener('change', () => {
+    const v = Number($('shrinkage').value);
+    if ($('shrinkage').value === '' || !(v >= 0 && v <= 1)) { $('shrinkage').value = String(S.view.settings.shrinkage ?? S.info.shrinkage); return; }
+    // The model's own shrinkage is no setting of the edit's: the saved command leaves it out.
+    change('/api/settings', { ...S.view.settings, shrinkage: v === S.info.shrinkage ? null : v });
+  });
   $('save').addEventListener('click', () => write('/api/save', $('save-path').value));
   $('export').addEventListener('click', () => write('/api/export', $('export-path').value));
   $('save-path').addEventListener('input', showCommand);
