@@ -116,6 +116,13 @@ bench-studio: build tests/clients/node_modules/.installed chromium
 	@mkdir -p target/bench/studio
 	$(BIN) -q build --mocap samples/take.c3d --mesh samples/face.obj --layout samples/layout.toml -o target/bench/studio/face.glb
 	node tests/clients/studio_browser.mjs --latency 50 $(BIN) target/bench/studio/face.glb
+	node tests/clients/studio_browser.mjs --latency 50 --propagate $(BIN) target/bench/studio/face.glb
+	node tests/clients/studio_browser.mjs --playback 4 $(BIN) target/bench/studio/face.glb
+	@if [ -f $(ICT) ]; then \
+		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml -o target/bench/studio/ict.glb && \
+		node tests/clients/studio_browser.mjs --latency 50 --propagate $(BIN) target/bench/studio/ict.glb && \
+		node tests/clients/studio_browser.mjs --playback 4 $(BIN) target/bench/studio/ict.glb; \
+	else echo "notice: $(ICT) is missing (../shared): the ICT head's latency and playback are not measured"; fi
 
 # The pictures in docs/images (committed; README and docs/method.md show them): the sample's
 # blendshapes, a frame, an edit with and without propagation (the paper's figures 6 to 9), and

@@ -2,7 +2,10 @@
 // and writes what it saw for tests/clients/studio_browser.rs to check against the command line.
 //
 //   node studio_browser.mjs BIN FACE.glb OUT_DIR            the editing tour (OUT_DIR/tour.json)
-//   node studio_browser.mjs --latency N BIN FACE.glb        N slider moves, latency figures
+//   node studio_browser.mjs --latency N [--propagate] BIN FACE.glb
+//                                                            N slider moves, latency figures (with
+//                                                            propagation on: the conditional estimator)
+//   node studio_browser.mjs --playback SECONDS BIN FACE.glb  play SECONDS, faces drawn per second
 //   node studio_browser.mjs --pick REGION BIN FACE.glb OUT_DIR   pick REGION on the face, move
 //                                                            its first slider (OUT_DIR/pick.json)
 //   node studio_browser.mjs --rig BIN RIG.glb OUT_DIR       a rig asset: pick the jaw's shapes on
@@ -30,7 +33,10 @@ import path from 'node:path';
 import { chromium } from 'playwright-core';
 
 const args = process.argv.slice(2);
+const propagated = args[0] === '--latency' && args[2] === '--propagate';
+if (propagated) args.splice(2, 1);
 const latencyRuns = args[0] === '--latency' ? Number(args[1]) : 0;
+const playSeconds = args[0] === '--playback' ? Number(args[1]) : 0;
 const rig = args[0] === '--rig';
 const clips = args[0] === '--clips';
 const keys = args[0] === '--keys';
@@ -38,13 +44,15 @@ const curvesAt = args[0] === '--curves';
 const lost = args[0] === '--lost';
 const layoutAt = args[0] === '--layout';
 const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
-const [binArg, glb, outDir] = rig || clips || keys || curvesAt || lost || layoutAt ? args.slice(1) : latencyRuns || pickRegion ? args.slice(2) : args;
+const [binArg, glb, outDir] = rig || clips || keys || curvesAt || lost || layoutAt ? args.slice(1) : latencyRuns || playSeconds || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
 // The studio on FACE.glb; what it says on stderr is kept (and passed on), its exit code awaited.
+// A bench's edits are kept out of the asset's folder, where the next run would find them.
+const benchRecovery = latencyRuns ? ['--recovery-file', path.join(fs.mkdtempSync(path.join(os.tmpdir(), 'orthoblend-bench-')), 'recovery.json')] : [];
 function startStudio() {
-  const srv = spawn(bin, ['-q', 'studio', path.basename(glb), '--port', '0'], {
+  const srv = spawn(bin, ['-q', 'studio', path.basename(glb), '--port', '0', ...benchRecovery], {
     cwd: path.dirname(path.resolve(glb)), stdio: ['ignore', 'pipe', 'pipe'],
   });
   let said = '';
@@ -107,6 +115,16 @@ try {
       widths[width] = await curveGaps(page);
       await page.locator('#curves').screenshot({ path: path.join(outDir, `curves_${width}.png`) });
     }
+    // Playback redraws the playhead over the curves as drawn: they stay whole, the playhead is
+    // where the frame is, and not where it was.
+    await page.evaluate(() => window.studio.setFrame(100));
+    await page.waitForTimeout(200);
+    const before = await page.evaluate(() => window.studio.curveAxis().playhead);
+    await page.click('#play');
+    await page.waitForTimeout(700);
+    await page.click('#play');
+    await page.waitForTimeout(200);
+    widths.played = { ...await curveGaps(page), playheads: await playheadColumns(page, before) };
     // A screen of two device pixels per CSS pixel, at 1024 px (no screenshot: Playwright's does
     // not know of the emulated ratio and clips the canvas).
     const cdp = await page.context().newCDPSession(page);
@@ -174,8 +192,28 @@ try {
         }),
       }));
       fs.writeFileSync(path.join(outDir, 'pick.json'), JSON.stringify({ picked: await page.evaluate(() => window.studio.selected), view: await view(), layout, errors }));
+    } else if (playSeconds) {
+      // Playback: the faces drawn per second and how far the take moved on, once the page
+      // has settled (the whole take's weights fetched, its code compiled).
+      await idle();
+      await page.waitForTimeout(1000);
+      const [drawn0, frame0] = await page.evaluate(() => [window.studio.drawn, window.studio.frame]);
+      await page.click('#play');
+      const t0 = Date.now();
+      await page.waitForTimeout(playSeconds * 1000);
+      const [drawn1, frame1] = await page.evaluate(() => [window.studio.drawn, window.studio.frame]);
+      const seconds = (Date.now() - t0) / 1000;
+      await page.click('#play');
+      const rate = await page.evaluate(() => window.studio.rate);
+      console.log(JSON.stringify({ asset: path.basename(glb), seconds, fps: (drawn1 - drawn0) / seconds, take_rate: rate, frames_advanced: frame1 - frame0 }));
     } else if (latencyRuns) {
       // Each move is one edit: event to the frame drawn with the server's answer.
+      if (propagated) {
+        await page.check('#propagate');
+        await idle();
+        await page.selectOption('#estimator', 'conditional');
+        await idle();
+      }
       const box = await slider.boundingBox();
       await page.evaluate(() => window.studio.setFrame(300));
       for (let i = 0; i < latencyRuns; i++) {
@@ -186,7 +224,11 @@ try {
       }
       const l = (await page.evaluate(() => window.studio.latencies.slice())).sort((a, b) => a - b);
       const q = (p) => l[Math.min(l.length - 1, Math.floor(p * l.length))];
-      console.log(JSON.stringify({ moves: l.length, median_ms: q(0.5), p90_ms: q(0.9), max_ms: l[l.length - 1] }));
+      const settings = await page.evaluate(() => window.studio.view.settings);
+      console.log(JSON.stringify({
+        asset: path.basename(glb), propagate: settings.propagate, estimator: settings.estimator,
+        moves: l.length, median_ms: q(0.5), p90_ms: q(0.9), max_ms: l[l.length - 1],
+      }));
     } else {
       // Transport: step three frames, play a moment, pause.
       await page.evaluate(() => window.studio.setFrame(600));
@@ -359,6 +401,8 @@ async function curveGaps(page) {
     const at = [];
     const [x0, x1] = [Math.ceil(a.left * d) + 1, Math.floor(a.right * d) - 1];
     for (let x = x0; x <= x1; x++) {
+      // The playhead is drawn over the curves.
+      if (Math.abs(x - a.playhead) <= 2 * d) continue;
       let found = false;
       for (let y = 0; y < cv.height && !found; y++) {
         const i = (y * cv.width + x) * 4;
@@ -368,6 +412,22 @@ async function curveGaps(page) {
     }
     return { ...a, columns: x1 - x0 + 1, gaps: at.length, at: at.slice(0, 20), canvasWidth: cv.width };
   });
+}
+
+// How much of the curves canvas's column at the playhead, and at `before`, is the playhead's
+// colour (a share of the plot's height).
+async function playheadColumns(page, before) {
+  return page.evaluate((was) => {
+    const cv = document.getElementById('curves'), cx = cv.getContext('2d');
+    const share = (x) => {
+      const col = cx.getImageData(Math.floor(x - 0.5), 0, 1, cv.height).data;
+      let white = 0;
+      for (let y = 0; y < cv.height; y++) if (col[y * 4] > 225 && col[y * 4 + 1] > 225 && col[y * 4 + 2] > 225) white++;
+      return white / cv.height;
+    };
+    const now = window.studio.curveAxis().playhead;
+    return { now: share(now), before: share(was), moved: now - was };
+  }, before);
 }
 
 // The server frozen and woken, then stopped with unsaved edits and started again: what the page

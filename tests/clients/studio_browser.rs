@@ -320,7 +320,7 @@ fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
 fn the_curves_fit_their_values_label_time_and_draw_unbroken_at_any_width() {
     let Some((_dir, r)) = sample_tour("--curves", "curves") else { return };
     assert_eq!(r["widths"]["1024@2x"]["ratio"], 2.0, "the 2x screen was emulated");
-    for width in ["800", "1024", "1920", "1024@2x"] {
+    for width in ["800", "1024", "1920", "1024@2x", "played"] {
         let w = &r["widths"][width];
         let f = |k: &str| w[k].as_f64().unwrap();
         // Every value of the curves is on the axis, and the axis is not much wider than them.
@@ -333,6 +333,10 @@ fn the_curves_fit_their_values_label_time_and_draw_unbroken_at_any_width() {
             w["gaps"], w["columns"], w["at"]
         );
     }
+    // After playing, the playhead is drawn where the frame is and gone from where it was.
+    let p = &r["widths"]["played"]["playheads"];
+    assert!(p["moved"].as_f64().unwrap() > 5.0, "the playhead did not move: {p}");
+    assert!(p["now"].as_f64().unwrap() > 0.9 && p["before"].as_f64().unwrap() < 0.5, "{p}");
     let reloaded = serde_json::json!({"selected": "jaw", "frame": 300, "save": "kept.glb"});
     assert_eq!(r["reloaded"], reloaded, "a reload keeps the selection, the frame and the file name");
 }

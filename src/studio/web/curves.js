@@ -75,8 +75,14 @@ function curvePath(ctx, arr, target) {
 // The captured curves never change: drawn once per view into a layer of their own.
 const originalLayer = { canvas: document.createElement('canvas'), key: '' };
 
+// Everything of the curves but the playhead, as last drawn: playing or scrubbing redraws the
+// playhead over it instead of stroking every curve again (which halved the frame rate of
+// playback on the ICT head).
+const drawnLayer = document.createElement('canvas');
+
 export function drawCurves() {
   S.curvesDirty = false;
+  S.playheadDirty = false;
   const dpr = window.devicePixelRatio || 1;
   const w = Math.round(cv.clientWidth * dpr), h = Math.round(cv.clientHeight * dpr);
   if (cv.width !== w || cv.height !== h) { cv.width = w; cv.height = h; }
@@ -117,10 +123,30 @@ export function drawCurves() {
       });
     }
   });
-  cx.strokeStyle = '#f0f0f0'; cx.lineWidth = dpr;
-  cx.beginPath(); cx.moveTo(tx(frameTime(S.frame)), 0); cx.lineTo(tx(frameTime(S.frame)), cv.height); cx.stroke();
+  drawnLayer.width = cv.width; drawnLayer.height = cv.height;
+  drawnLayer.getContext('2d').drawImage(cv, 0, 0);
+  strokePlayhead(dpr);
   $('range-label').textContent = S.range ? `range ${S.range[0].toFixed(3)}..${S.range[1].toFixed(3)} s` : 'no range: shift-drag the curves';
   $('delete-key').disabled = !S.selKey;
+}
+
+// The playhead moved and nothing else: the curves as last drawn, and the playhead over them.
+export function drawPlayhead() {
+  if (drawnLayer.width !== cv.width || drawnLayer.height !== cv.height || !S.weights) { drawCurves(); return; }
+  S.playheadDirty = false;
+  cx.drawImage(drawnLayer, 0, 0);
+  strokePlayhead(window.devicePixelRatio || 1);
+}
+
+// The playhead's centre, on whole pixels (a line of `width` device pixels stays crisp).
+function playheadX(width) {
+  return Math.round(tx(frameTime(S.frame))) + (width % 2) / 2;
+}
+
+function strokePlayhead(dpr) {
+  const width = Math.max(1, Math.round(dpr)), x = playheadX(width);
+  cx.strokeStyle = '#f0f0f0'; cx.lineWidth = width;
+  cx.beginPath(); cx.moveTo(x, 0); cx.lineTo(x, cv.height); cx.stroke();
 }
 
 // The value grid with its labels on the left and the time axis in seconds below, on whole
@@ -198,7 +224,7 @@ export function fitValues(grow = false) {
 // right ends (CSS pixels) and the time ticks labelled.
 export function curveAxis() {
   const [min, max] = curveExtent(), r = cv.getBoundingClientRect(), d = ratio();
-  return { lo: C.lo, hi: C.hi, min, max, left: tx(C.t0) / d, right: tx(C.t1) / d, top: r.top, height: r.height, timeTicks: C.timeTicks, color: COLORS[S.active % COLORS.length] };
+  return { lo: C.lo, hi: C.hi, min, max, left: tx(C.t0) / d, right: tx(C.t1) / d, top: r.top, height: r.height, timeTicks: C.timeTicks, color: COLORS[S.active % COLORS.length], playhead: playheadX(Math.max(1, Math.round(window.devicePixelRatio || 1))) };
 }
 
 // The key dot under canvas pixel (x, y): { name, time, index }.

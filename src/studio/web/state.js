@@ -7,7 +7,8 @@ export const S = {
   info: null, view: null, mesh: null,
   weights: null, original: null, // frames x targets, in S.info.unit (sigmas, or a rig's weights)
   keys: null, // keys of the selected region's curves
-  frame: 0, time: 0, playing: false, speed: 1,
+  frame: 0, time: 0, playing: false, speed: 1, drawn: 0, // faces drawn so far
+  playheadDirty: false, // the frame moved: the curves' playhead wants drawing again
   selected: -1, active: 0, // selected region, active curve within it
   range: null, // [t0, t1] seconds
   selKey: null, // { name, time }

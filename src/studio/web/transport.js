@@ -4,7 +4,7 @@ import { $, S, frameTime, showCommand, status } from './state.js?token={{TOKEN}}
 import { change } from './edits.js?token={{TOKEN}}';
 import { updateSliders } from './panels.js?token={{TOKEN}}';
 import { V, draw } from './view.js?token={{TOKEN}}';
-import { deleteKey, drawCurves } from './curves.js?token={{TOKEN}}';
+import { deleteKey, drawCurves, drawPlayhead } from './curves.js?token={{TOKEN}}';
 import { post } from './api.js?token={{TOKEN}}';
 
 export function setFrame(f) {
@@ -12,7 +12,7 @@ export function setFrame(f) {
   S.time = frameTime(S.frame);
   S.dirty = true;
   updateSliders();
-  S.curvesDirty = true;
+  S.playheadDirty = true;
 }
 
 export function loop(last) {
@@ -22,10 +22,11 @@ export function loop(last) {
       const end = S.info.frames / S.info.rate;
       if (S.time >= end) S.time %= end;
       const f = Math.floor(S.time * S.info.rate);
-      if (f !== S.frame) { S.frame = f; S.dirty = true; updateSliders(); S.curvesDirty = true; }
+      if (f !== S.frame) { S.frame = f; S.dirty = true; updateSliders(); S.playheadDirty = true; }
     }
     if (S.dirty) draw();
     if (S.curvesDirty) drawCurves();
+    else if (S.playheadDirty) drawPlayhead();
     // The frame just drawn shows every edit that arrived before it.
     for (const started of S.shown.splice(0)) S.latencies.push(performance.now() - started);
     loop(now);

@@ -106,8 +106,8 @@ export function parseMesh(buffer) {
   }
   const v = S.info.vertices, t = width(), m = S.info.markers;
   const mesh = { ...parts, vertices: v, targets: [], markerTargets: [], markers: m };
-  for (let i = 0; i < t; i++) mesh.targets.push(parts.targets.subarray(i * v * 3, (i + 1) * v * 3));
-  for (let i = 0; i < t && m > 0; i++) mesh.markerTargets.push(parts.marker_targets.subarray(i * m * 3, (i + 1) * m * 3));
+  for (let i = 0; i < t; i++) mesh.targets.push(sparse(parts.targets.subarray(i * v * 3, (i + 1) * v * 3)));
+  for (let i = 0; i < t && m > 0; i++) mesh.markerTargets.push(sparse(parts.marker_targets.subarray(i * m * 3, (i + 1) * m * 3)));
   mesh.positions = new Float32Array(v * 3);
   mesh.normals = new Float32Array(v * 3);
   mesh.markerPositions = new Float32Array(m * 3);
@@ -121,13 +121,26 @@ export function parseMesh(buffer) {
   return mesh;
 }
 
+// A target's offsets as the points it moves and their xyz: a region's blendshape moves a part of
+// the face, and posing then costs what the targets move, not the whole mesh per target.
+function sparse(d) {
+  const points = [];
+  for (let i = 0; i < d.length; i += 3) if (d[i] !== 0 || d[i + 1] !== 0 || d[i + 2] !== 0) points.push(i);
+  const at = Uint32Array.from(points), xyz = new Float32Array(points.length * 3);
+  for (let j = 0; j < at.length; j++) xyz.set(d.subarray(at[j], at[j] + 3), j * 3);
+  return { at, xyz };
+}
+
 function morph(out, base, targets, w) {
   out.set(base);
   for (let t = 0; t < targets.length; t++) {
     const k = w[t];
     if (Math.abs(k) < 1e-6) continue;
-    const d = targets[t];
-    for (let i = 0; i < out.length; i++) out[i] += k * d[i];
+    const { at, xyz } = targets[t];
+    for (let j = 0; j < at.length; j++) {
+      const i = at[j];
+      out[i] += k * xyz[j * 3]; out[i + 1] += k * xyz[j * 3 + 1]; out[i + 2] += k * xyz[j * 3 + 2];
+    }
   }
 }
 
@@ -146,12 +159,15 @@ function pose() {
     const ux = p[b] - p[a], uy = p[b + 1] - p[a + 1], uz = p[b + 2] - p[a + 2];
     const vx = p[c] - p[a], vy = p[c + 1] - p[a + 1], vz = p[c + 2] - p[a + 2];
     const nx = uy * vz - uz * vy, ny = uz * vx - ux * vz, nz = ux * vy - uy * vx;
-    for (const j of [a, b, c]) { n[j] += nx; n[j + 1] += ny; n[j + 2] += nz; }
+    // Written out: a loop over [a, b, c] allocates an array per triangle.
+    n[a] += nx; n[a + 1] += ny; n[a + 2] += nz;
+    n[b] += nx; n[b + 1] += ny; n[b + 2] += nz;
+    n[c] += nx; n[c + 1] += ny; n[c + 2] += nz;
   }
   for (let v = 0; v < m.vertices; v++) {
-    const r = weld[v] * 3;
-    const l = Math.hypot(n[r], n[r + 1], n[r + 2]) || 1;
-    n[v * 3] = n[r] / l; n[v * 3 + 1] = n[r + 1] / l; n[v * 3 + 2] = n[r + 2] / l;
+    const r = weld[v] * 3, x = n[r], y = n[r + 1], z = n[r + 2];
+    const l = Math.sqrt(x * x + y * y + z * z) || 1;
+    n[v * 3] = x / l; n[v * 3 + 1] = y / l; n[v * 3 + 2] = z / l;
   }
   if (m.markers > 0) {
     morph(m.markerPositions, m.marker_mean, m.markerTargets, frameWeights(S.weights, S.frame));
@@ -238,6 +254,7 @@ export function draw() {
   }
   gl.bindVertexArray(null);
   S.dirty = false;
+  S.drawn++;
   updateFrameLabel();
 }
 
