@@ -291,7 +291,7 @@ try {
       // Select a range by shift-dragging over the curves, offset the active curve (jaw_2) there;
       // click a jaw_3 key and delete it with the keyboard.
       const frameAt = (df) => page.evaluate((d) => window.studio.keyPoint('jaw_3', window.studio.frameTime(window.studio.frame + d)), df);
-      const [r0, r1] = [await frameAt(30), await frameAt(60)];
+      const [r0, r1] = [await frameAt(30), await frameAt(90)];
       await page.keyboard.down('Shift');
       await page.mouse.move(r0.x, curves.y + 20);
       await page.mouse.down();
@@ -301,6 +301,7 @@ try {
       await page.keyboard.up('Shift');
       await page.click('#offset');
       await idle();
+      const offsetWeights = await page.evaluate(() => window.studio.allWeights());
       const del = await frameAt(40);
       await page.mouse.click(del.x, del.y);
       await page.keyboard.press('Delete');
@@ -318,7 +319,7 @@ try {
       const tour = {
         picked: await page.evaluate(() => window.studio.selected),
         stepped, played, frame: stepped, sliderValue, afterSlider, propagated, propagatedWeights,
-        keyTime, dragged, undone, undoneWeights, ranged, deletedTime, range: [r0.time, r1.time], names: await page.evaluate(() => window.studio.names()),
+        keyTime, dragged, undone, undoneWeights, offsetWeights, ranged, deletedTime, range: [r0.time, r1.time], names: await page.evaluate(() => window.studio.names()),
         latencies: await page.evaluate(() => window.studio.latencies.slice()), errors, dialogs,
       };
       fs.writeFileSync(path.join(outDir, 'tour.json'), JSON.stringify(tour));

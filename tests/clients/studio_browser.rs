@@ -233,6 +233,17 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     assert_eq!(ease, "0.2", "{spec}");
     let (a, b): (f64, f64) = (ends.0.parse().unwrap(), end.parse().unwrap());
     assert!((a - r0).abs() < 1e-6 && (b - r1).abs() < 1e-6, "{spec} is not {r0}..{r1}");
+    // The offset's change to jaw_2, frame by frame, blends in and out: no step between two frames
+    // is more than a tenth of it, and it reaches the whole of it.
+    let names = strings(&tour["names"]);
+    let (j, width) = (names.iter().position(|n| n == "jaw_2").unwrap(), names.len());
+    let weights = |k: &str| -> Vec<f64> {
+        tour[k].as_array().unwrap().iter().skip(j).step_by(width).map(|v| v.as_f64().unwrap()).collect()
+    };
+    let change: Vec<f64> = weights("offsetWeights").iter().zip(weights("undoneWeights")).map(|(a, b)| a - b).collect();
+    let step = change.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
+    let most = change.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+    assert!(step <= 0.05 && (most - 0.5).abs() < 1e-3, "the offset of 0.5 steps by {step}, reaches {most}");
     assert_eq!(ranged[2]["kind"], "delete");
     assert_eq!(ranged[2]["spec"], format!("jaw_3@{}", tour["deletedTime"].as_f64().unwrap()));
     let mut args: Vec<String> = vec!["-q".into(), "edit".into(), "face.glb".into(), "-o".into(), "cli_all.glb".into()];
