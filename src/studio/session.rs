@@ -127,6 +127,8 @@ pub struct View {
     pub can_undo: bool,
     /// See `can_undo`.
     pub can_redo: bool,
+    /// Whether some edits are not yet in a saved file.
+    pub unsaved: bool,
     /// The `orthoblend edit` arguments that write the same asset (after the input and `-o`).
     pub command: Vec<String>,
     /// What the last edit did.
@@ -323,6 +325,7 @@ impl Session {
             settings: self.state.settings.clone(),
             can_undo: !self.undo.is_empty(),
             can_redo: !self.redo.is_empty(),
+            unsaved: self.unsaved(),
             command: self.command(),
             report: self.report.clone(),
             recovery: self.recovery(),

@@ -74,6 +74,24 @@ fn the_recovery_file_goes_where_it_is_told() {
 }
 
 #[test]
+fn a_recovery_file_that_cannot_be_written_is_said_to_the_page_and_at_the_stop() {
+    let elsewhere = tempfile::tempdir().unwrap();
+    let folder = elsewhere.path().join("folder");
+    std::fs::create_dir(&folder).unwrap();
+    let kept = folder.join("mine.json");
+    let s = Studio::start(&["--recovery-file", kept.to_str().unwrap()]);
+    // The folder becomes a file while the studio runs: no write there can succeed, root or not.
+    std::fs::remove_dir(&folder).unwrap();
+    std::fs::write(&folder, b"").unwrap();
+    let v = op(&s, "offset", "jaw_1=1@1..2");
+    let problem = v["recovery"]["problem"].as_str().unwrap_or_else(|| panic!("no problem said: {v}"));
+    assert!(problem.contains("mine.json") && v["unsaved"] == true, "{problem}");
+    let (code, said, _dir) = s.stop("INT");
+    assert_eq!(code, Some(1));
+    assert!(said.contains("could not be written") && said.contains("lost"), "{said}");
+}
+
+#[test]
 fn a_stop_with_unsaved_edits_says_so_and_where_they_are() {
     let s = Studio::start(&[]);
     op(&s, "offset", "jaw_1=1@1..2");

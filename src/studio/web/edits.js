@@ -61,6 +61,13 @@ export async function refresh(view) {
   S.view = view;
   $('undo').disabled = !view.can_undo || !S.online;
   $('redo').disabled = !view.can_redo || !S.online;
+  // The recovery file could not be written (the edits are not kept until it can be, or a save),
+  // or, with nothing unsaved, not removed.
+  const problem = view.recovery && view.recovery.problem;
+  $('unkept').hidden = !problem;
+  $('unkept').textContent = !problem ? ''
+    : view.unsaved ? `Unsaved edits are not being kept for recovery: ${problem}. Save to keep them.`
+      : `The recovery file could not be removed: ${problem}.`;
   $('propagate').checked = view.settings.propagate;
   $('estimator').value = view.settings.estimator;
   $('shrinkage').value = String(view.settings.shrinkage ?? S.info.shrinkage);
