@@ -67,6 +67,24 @@ impl Clip {
     pub fn info(&self) -> ClipInfo {
         ClipInfo { name: self.name.clone(), frames: self.weights.frames, rate: self.rate }
     }
+
+    /// Per blendshape, the largest absolute weight of the clip's frames and of its keys, as
+    /// stored: what a weight range has to cover.
+    pub fn peak_weights(&self) -> Vec<f64> {
+        let n = self.weights.names.len();
+        let mut peak = vec![0f64; n];
+        for frame in self.weights.values.chunks_exact(n.max(1)) {
+            for (p, &w) in peak.iter_mut().zip(frame) {
+                *p = p.max((w as f64).abs());
+            }
+        }
+        for key in self.curve.iter().flat_map(|c| c.values.chunks_exact(n.max(1))) {
+            for (p, &w) in peak.iter_mut().zip(key) {
+                *p = p.max(w.abs());
+            }
+        }
+        peak
+    }
 }
 
 /// A clip's take as the asset's model records it: reconstruction writes exactly its frames.
@@ -172,17 +190,8 @@ impl Asset {
         let n = self.names.len();
         let mut peak = vec![0f64; n];
         for clip in &self.clips {
-            for frame in clip.weights.values.chunks_exact(n) {
-                for (p, &w) in peak.iter_mut().zip(frame) {
-                    *p = p.max((w as f64).abs());
-                }
-            }
-            if let Some(c) = &clip.curve {
-                for key in c.values.chunks_exact(n) {
-                    for (p, &w) in peak.iter_mut().zip(key) {
-                        *p = p.max(w.abs());
-                    }
-                }
+            for (p, c) in peak.iter_mut().zip(clip.peak_weights()) {
+                *p = p.max(c);
             }
         }
         let ranges: Vec<UnitRange> = peak.iter().map(|&p| UnitRange::covering(p)).collect();

@@ -60,22 +60,8 @@ pub fn extend(asset: &AssetModel, takes: &mut Takes, opts: &BuildOptions) -> Res
 /// magnitude and the range; none for a sigma-range asset.
 fn beyond_range(asset: &AssetModel, clip: &Clip) -> Vec<(String, f64, f64)> {
     let Some(ranges) = &asset.unit_ranges else { return Vec::new() };
-    let n = ranges.len();
-    let mut peak = vec![0f64; n];
-    for frame in clip.weights.values.chunks_exact(n) {
-        for (p, &w) in peak.iter_mut().zip(frame) {
-            *p = p.max((w as f64).abs());
-        }
-    }
-    if let Some(c) = &clip.curve {
-        for key in c.values.chunks_exact(n) {
-            for (p, &w) in peak.iter_mut().zip(key) {
-                *p = p.max(w.abs());
-            }
-        }
-    }
     let names = clip.weights.names.iter();
-    let over = names.zip(peak).zip(ranges).filter(|((_, p), &r)| UnitRange(r).encode(*p) > 1.0 + 1e-6);
+    let over = names.zip(clip.peak_weights()).zip(ranges).filter(|((_, p), &r)| UnitRange(r).encode(*p) > 1.0 + 1e-6);
     over.map(|((name, p), &r)| (name.clone(), p, r)).collect()
 }
 

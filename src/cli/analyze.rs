@@ -202,14 +202,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
 
 /// `analyze --model`: the new takes against an asset's model.
 fn run_model(a: &Args, asset: &std::path::Path, ui: &Ui) -> Result<ExitCode> {
-    let model = orthoblend::gltf::read_model(asset)?;
-    if model.rig.is_some() {
-        anyhow::bail!(orthoblend::Error::Invalid(format!(
-            "{}: drives a rig, whose weights are solved, not projected onto a model",
-            asset.display()
-        )));
-    }
-    let model = model.model;
+    let model = super::build_model::saved_model(asset)?;
     let files = orthoblend::mocap::session_files(&a.mocap)?;
     let read = a.read.options(model.layout.mocap_units);
     let mut takes = super::session_takes(&files, &read, ui)?;

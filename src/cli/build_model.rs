@@ -9,7 +9,8 @@ use orthoblend::output::Outputs;
 use super::build::Args;
 use super::Ui;
 
-/// The model an asset carries, for a build on a new mesh; a rig's asset is refused.
+/// The model an asset carries, for a build on a new mesh or new takes to meet; a rig's asset is
+/// refused.
 pub(super) fn saved_model(asset: &std::path::Path) -> Result<orthoblend::model::Model> {
     let model = orthoblend::gltf::read_model(asset)?;
     if model.rig.is_some() {

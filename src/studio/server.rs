@@ -195,6 +195,9 @@ enum Answer {
     File(&'static str, &'static str),
     /// A call on the session.
     Api(fn(&mut Session, &Request) -> Reply),
+    /// A call that changes the session: refused (409) while a recovery found at the start waits
+    /// for an answer, since the change would overwrite its file.
+    Change(fn(&mut Session, &Request) -> Reply),
 }
 
 /// One path the server answers, with its method.
@@ -236,13 +239,13 @@ const ROUTES: &[Route] = &[
     Route { path: "/api/original", method: "GET", answer: Answer::Api(|s, _| Reply::bytes(words(s.original()))) },
     Route { path: "/api/keys", method: "GET", answer: Answer::Api(keys) },
     Route { path: "/api/state", method: "GET", answer: Answer::Api(|s, _| state(s)) },
-    Route { path: "/api/op", method: "POST", answer: Answer::Api(op) },
-    Route { path: "/api/settings", method: "POST", answer: Answer::Api(settings) },
-    Route { path: "/api/undo", method: "POST", answer: Answer::Api(|s, _| step(s, Session::undo)) },
-    Route { path: "/api/redo", method: "POST", answer: Answer::Api(|s, _| step(s, Session::redo)) },
+    Route { path: "/api/op", method: "POST", answer: Answer::Change(op) },
+    Route { path: "/api/settings", method: "POST", answer: Answer::Change(settings) },
+    Route { path: "/api/undo", method: "POST", answer: Answer::Change(|s, _| step(s, Session::undo)) },
+    Route { path: "/api/redo", method: "POST", answer: Answer::Change(|s, _| step(s, Session::redo)) },
     Route { path: "/api/save", method: "POST", answer: Answer::Api(save) },
     Route { path: "/api/export", method: "POST", answer: Answer::Api(export) },
-    Route { path: "/api/clip", method: "POST", answer: Answer::Api(clip) },
+    Route { path: "/api/clip", method: "POST", answer: Answer::Change(clip) },
     Route { path: "/api/ping", method: "GET", answer: Answer::Api(ping) },
     Route { path: "/api/recovery", method: "POST", answer: Answer::Api(recovery) },
 ];
@@ -255,16 +258,15 @@ pub fn handle(session: &mut Session, guard: &Guard, req: &Request) -> Reply {
     if route.method != req.method {
         return Reply::error(405, format!("{} is not allowed on {}", crate::error::quote(&req.method), req.path));
     }
-    let changes = ["/api/op", "/api/settings", "/api/undo", "/api/redo", "/api/clip"];
-    // A recovery found at the start is answered first: a change would overwrite its file.
-    if let (true, Err(e)) = (changes.contains(&route.path), session.no_pending()) {
-        return Reply::error(409, e);
-    }
     match route.answer {
         Answer::File(content_type, text) => {
             Reply { status: 200, content_type, body: text.replace("{{TOKEN}}", &guard.token).into_bytes() }
         }
         Answer::Api(call) => call(session, req),
+        Answer::Change(call) => match session.no_pending() {
+            Ok(()) => call(session, req),
+            Err(e) => Reply::error(409, e),
+        },
     }
 }
 
