@@ -203,7 +203,7 @@ pub fn build_onto(model: Model, mut takes: Takes, mesh: &Mesh, layout: &Layout, 
 /// `layout` for a mesh built on `model`: its binding, deformation and transfer settings with the
 /// model's markers, regions, hierarchy and head markers. A layout whose regions differ from the
 /// model's is refused: the model's blendshapes are over its own regions.
-fn model_layout(model: &Model, layout: &Layout) -> Result<Layout> {
+pub(super) fn model_layout(model: &Model, layout: &Layout) -> Result<Layout> {
     let theirs = &model.layout;
     let differs = |a: &crate::layout::Region, b: &crate::layout::Region| a.name != b.name || a.markers != b.markers;
     let listed = !layout.regions.is_empty();

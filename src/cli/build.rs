@@ -118,8 +118,10 @@ pub struct Args {
     /// Alone, the takes are added to that asset: each projected onto its model as a new clip,
     /// its mesh, targets and clips kept as they are. With --mesh, a fresh asset is built on that
     /// mesh from the model, so its clips mean the same blendshapes as the asset's (--layout
-    /// then binds the new mesh; default: the model's own layout).
-    #[arg(long, value_name = "ASSET", conflicts_with = "rig")]
+    /// then binds the new mesh; default: the model's own layout). With --rig, the take is
+    /// stabilized onto the model's head reference and measured from its mean (any asset's
+    /// model, a rig asset's too), so every take's rig asset shares one head frame and rest.
+    #[arg(long, value_name = "ASSET")]
     pub(super) model: Option<PathBuf>,
     /// With --model: a take named like one of the asset's clips replaces that clip (otherwise it
     /// is refused).

@@ -30,13 +30,21 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
             files.len()
         )));
     };
-    let layout_path = a.layout_path()?;
-    let layout = Layout::read(layout_path)?;
-    let loaded = super::read_take(mocap, &a.read.options(layout.mocap_units), ui, true)?;
+    // A saved model (any asset's, a rig's too) brings its markers, head reference and layout.
+    let saved = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?.map(|m| m.model);
+    let (layout, layout_path) = match (&a.layout, &saved) {
+        (None, Some(m)) => (m.layout.clone(), a.model.as_deref().unwrap_or(mocap.as_path())),
+        _ => {
+            let p = a.layout_path()?;
+            (Layout::read(p)?, p)
+        }
+    };
+    let mocap_units = saved.as_ref().map_or(layout.mocap_units, |m| m.layout.mocap_units);
+    let loaded = super::read_take(mocap, &a.read.options(mocap_units), ui, true)?;
     let rig = orthoblend::gltf::load_rig(rig_path, a.rig_mesh.as_deref())?;
     ui.notes(rig_path, &rig.notes);
-    let mut out =
-        Outputs::protecting([mocap.as_path(), layout_path].into_iter().chain(rig.files().iter().map(|p| p.as_path())));
+    let inputs = [mocap.as_path(), layout_path].into_iter().chain(a.model.as_deref());
+    let mut out = Outputs::protecting(inputs.chain(rig.files().iter().map(|p| p.as_path())));
     let name = orthoblend::mocap::clip_name(mocap);
     let opts = RigOptions {
         name,
@@ -45,6 +53,7 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
         neutral: a.neutral,
         remove_head_motion: matches!(a.head_motion, HeadMotion::Remove),
         warn_distance: None,
+        model: saved,
     };
     let bar = ui.progress(2, "solving the rig");
     let built = super::naming(build_rig(loaded.take, &rig.face, &layout, &opts), || {

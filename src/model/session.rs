@@ -94,14 +94,20 @@ pub fn fit(takes: &mut Takes, layout: &Layout, hold_out: bool) -> Result<Session
 /// blendshapes as the model's own takes did. Returns the stabilized take and its head motion.
 pub fn onto(model: &Model, takes: &mut Takes, i: usize) -> Result<(Take, HeadMotion)> {
     let mut take = takes.read(i, model.layout.mocap_units, Some(model.units))?;
-    let resolved = model.layout.resolve(&take).map_err(|e| takes.naming(i, e))?;
+    let motion = stabilize_onto(model, &mut take).map_err(|e| takes.naming(i, e))?;
+    Ok((take, motion))
+}
+
+/// Removes the head motion of `take` (in the model's units), estimated onto `model`'s head
+/// reference, and returns it: the take then meets the model as the model's own takes did.
+pub fn stabilize_onto(model: &Model, take: &mut Take) -> Result<HeadMotion> {
+    let resolved = model.layout.resolve(take)?;
     let reference = model.stabilization.as_ref().ok_or_else(|| {
         Error::Invalid("the model records no head reference, so a new take cannot share its head frame".into())
     })?;
-    let motion = stabilize::estimate_onto(&take, &resolved.stabilize, &reference.reference)
-        .and_then(|m| stabilize::remove(&mut take, &m).map(|()| m))
-        .map_err(|e| takes.naming(i, e))?;
-    Ok((take, motion))
+    let motion = stabilize::estimate_onto(take, &resolved.stabilize, &reference.reference)?;
+    stabilize::remove(take, &motion)?;
+    Ok(motion)
 }
 
 /// An RMS figure over the takes, each `(rms, frames)` weighted by its frames; 0 with no frames.

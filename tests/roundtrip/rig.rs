@@ -164,3 +164,47 @@ fn the_studio_edits_a_rig_by_its_shapes_within_their_ranges_and_saves_what_edit_
     orthoblend().arg("edit").arg(&out).arg("-o").arg(&cli).args(s.command()).assert().success();
     assert_eq!(std::fs::read(&studio).unwrap(), std::fs::read(&cli).unwrap());
 }
+
+/// RMS distance (capture units) of `back` from `take` over `take`'s valid samples.
+fn valid_rms(back: &orthoblend::mocap::Take, take: &orthoblend::mocap::Take) -> f64 {
+    assert_eq!((back.frames, back.labels.clone()), (take.frames, take.labels.clone()));
+    let (mut sum, mut count) = (0.0, 0usize);
+    for (i, (p, q)) in back.positions.chunks_exact(3).zip(take.positions.chunks_exact(3)).enumerate() {
+        if take.valid[i] {
+            sum += (0..3).map(|a| ((p[a] - q[a]) as f64).powi(2)).sum::<f64>();
+            count += 1;
+        }
+    }
+    (sum / count.max(1) as f64).sqrt()
+}
+
+#[test]
+fn a_rig_asset_built_on_a_saved_model_shares_its_head_frame_and_rest() {
+    let dir = tempfile::tempdir().unwrap();
+    let parts = common::cut_sample(dir.path(), &[("first", 0..600), ("second", 600..1200)]);
+    let s = common::root().join("samples");
+    let rig = |mocap: &Path, out: &str, extra: &[&std::ffi::OsStr]| {
+        let mut c = orthoblend();
+        c.args(["build", "--mocap"]).arg(mocap).arg("--rig").arg(s.join("rig.glb")).args(extra);
+        c.arg("-o").arg(dir.path().join(out)).assert().success();
+    };
+    let layout = s.join("layout.toml");
+    let first = dir.path().join("first.glb");
+    rig(&parts[0], "first.glb", &["--layout".as_ref(), layout.as_os_str()]);
+    // The saved model brings its layout: no --layout.
+    rig(&parts[1], "second.glb", &["--model".as_ref(), first.as_os_str()]);
+    rig(&parts[1], "alone.glb", &["--layout".as_ref(), layout.as_os_str()]);
+    let model = |n: &str| orthoblend::gltf::read_model(&dir.path().join(n)).unwrap();
+    let (a, b) = (model("first.glb"), model("second.glb"));
+    assert_eq!(
+        b.model, a.model,
+        "the second take is measured with the first's model: its markers, rest and head frame"
+    );
+    assert!(b.rig.is_some() && b.frames == Some(600));
+    assert_ne!(model("alone.glb").model, a.model, "a build of the take alone fits its own");
+    // The way back: the second take, through the rig, as near as a build of it alone.
+    let take = orthoblend::mocap::read(&parts[1], &Default::default()).unwrap().take;
+    let onto = valid_rms(&common::reconstruct(&dir.path().join("second.glb"), None), &take);
+    let alone = valid_rms(&common::reconstruct(&dir.path().join("alone.glb"), None), &take);
+    assert!(onto < 1.2 * alone + 0.05, "on the saved model {onto} against {alone} alone (capture units)");
+}

@@ -41,6 +41,10 @@ pub struct RigOptions {
     pub remove_head_motion: bool,
     /// Distance (m) above which a marker's distance from the rig's surface is warned about.
     pub warn_distance: Option<f64>,
+    /// A model fitted before (an asset's), instead of one fitted to the take: the take is
+    /// stabilized onto its head reference and its markers measured from its mean, so that the
+    /// rig's clips of one actor share one head frame and one rest.
+    pub model: Option<Model>,
 }
 
 /// The clip for the rig and what the build did.
@@ -50,6 +54,21 @@ pub struct RigBuilt {
     pub clip: RigClip,
     /// What the build did.
     pub report: RigReport,
+}
+
+/// The model the take is measured with and its head motion, removed from `take`: `saved`, onto
+/// whose head reference the take is stabilized (in its units), or one fitted to the take.
+fn model_of(take: &mut Take, layout: &Layout, saved: Option<&Model>) -> Result<(Model, stabilize::HeadMotion)> {
+    if let Some(m) = saved {
+        take.convert_units(m.units);
+        let motion = crate::model::session::stabilize_onto(m, take)?;
+        return Ok((m.clone(), motion));
+    }
+    let resolved = layout.resolve(take)?;
+    let motion = stabilize::stabilize(take, &resolved.stabilize)?;
+    let mut model = Model::fit(take, layout, None)?;
+    model.stabilization = Some((&motion).into());
+    Ok((model, motion))
 }
 
 /// Where the markers' displacements are measured from.
@@ -134,6 +153,8 @@ pub struct RigReport {
 
 /// Builds the clip of `take` on `rig`. Takes the take by value: head motion is removed in place.
 pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptions) -> Result<RigBuilt> {
+    let merged = opts.model.as_ref().map(|m| super::model_layout(m, layout)).transpose()?;
+    let layout = merged.as_ref().unwrap_or(layout);
     if let Some(u) = layout.mocap_units {
         take.relabel_units(u);
     }
@@ -144,10 +165,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         ));
     }
     check_names(layout, rig)?;
-    let resolved = layout.resolve(&take)?;
-    let motion = stabilize::stabilize(&mut take, &resolved.stabilize)?;
-    let mut model = Model::fit(&take, layout, None)?;
-    model.stabilization = Some((&motion).into());
+    let (model, motion) = model_of(&mut take, layout, opts.model.as_ref())?;
     let mean: Vec<[f64; 3]> = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let neutral = match opts.neutral.or(layout.transfer.neutral) {
         Some(n) => Some(neutral::neutral_shape(&take, &model, &model.project(&take)?.weights, n)?),
@@ -211,6 +229,8 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         head_rms_residual: motion.rms_residual,
         warnings,
     };
+    let model_rate = model.rate;
+    let clip_info = crate::asset::ClipInfo { name: opts.name.clone(), frames: take.frames, rate: take.rate };
     let clip = RigClip {
         name: opts.name.clone(),
         rate: take.rate,
@@ -226,7 +246,8 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
             meters_per_mesh_unit: 1.0,
             unit_ranges: None,
             frames: Some(take.frames),
-            clips: Vec::new(),
+            // A take at another rate than a saved model's says its own.
+            clips: if take.rate == model_rate { Vec::new() } else { vec![clip_info] },
             rig: Some(rig_model),
         },
     };
