@@ -24,6 +24,9 @@
 //   node studio_browser.mjs --lost BIN FACE.glb OUT_DIR      edit, freeze the server (SIGSTOP) and wake it,
 //                                                            stop it with unsaved edits (SIGINT), start it
 //                                                            again and recover them, save (OUT_DIR/lost.json)
+//   node studio_browser.mjs --unkept BIN FACE.glb OUT_DIR    the recovery file's folder made a file while
+//                                                            the studio runs: an edit, the banner, a save
+//                                                            (OUT_DIR/unkept.json)
 //
 // The studio runs in FACE.glb's folder; the tour saves there as studio.glb.
 import { spawn } from 'node:child_process';
@@ -43,16 +46,21 @@ const keys = args[0] === '--keys';
 const curvesAt = args[0] === '--curves';
 const lost = args[0] === '--lost';
 const layoutAt = args[0] === '--layout';
+const unkept = args[0] === '--unkept';
 const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
-const [binArg, glb, outDir] = rig || clips || keys || curvesAt || lost || layoutAt ? args.slice(1) : latencyRuns || playSeconds || pickRegion ? args.slice(2) : args;
+const [binArg, glb, outDir] = rig || clips || keys || curvesAt || lost || layoutAt || unkept ? args.slice(1) : latencyRuns || playSeconds || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
 
 // The studio on FACE.glb; what it says on stderr is kept (and passed on), its exit code awaited.
 // A bench's edits are kept out of the asset's folder, where the next run would find them.
-const benchRecovery = latencyRuns ? ['--recovery-file', path.join(fs.mkdtempSync(path.join(os.tmpdir(), 'orthoblend-bench-')), 'recovery.json')] : [];
+const recoveryArgs = latencyRuns ? ['--recovery-file', path.join(fs.mkdtempSync(path.join(os.tmpdir(), 'orthoblend-bench-')), 'recovery.json')] : [];
+// The unkept tour's recovery file, in a folder it turns into a file.
+const keptFolder = unkept ? path.join(outDir, 'kept') : null;
+if (keptFolder) fs.mkdirSync(keptFolder);
+if (keptFolder) recoveryArgs.push('--recovery-file', path.join(keptFolder, 'recovery.json'));
 function startStudio() {
-  const srv = spawn(bin, ['-q', 'studio', path.basename(glb), '--port', '0', ...benchRecovery], {
+  const srv = spawn(bin, ['-q', 'studio', path.basename(glb), '--port', '0', ...recoveryArgs], {
     cwd: path.dirname(path.resolve(glb)), stdio: ['ignore', 'pipe', 'pipe'],
   });
   let said = '';
@@ -101,6 +109,26 @@ try {
       await page.screenshot({ path: path.join(outDir, `page_${width}x${height}.png`) });
     }
     fs.writeFileSync(path.join(outDir, 'layout.json'), JSON.stringify({ sizes, errors }));
+  } else if (unkept) {
+    fs.rmSync(keptFolder, { recursive: true });
+    fs.writeFileSync(keptFolder, '');
+    const banner = () => page.evaluate(() => {
+      const b = document.getElementById('unkept');
+      return { hidden: b.hidden, role: b.getAttribute('role'), text: b.textContent };
+    });
+    const before = await banner();
+    await page.click('li[data-name="jaw"]');
+    await page.waitForFunction(() => window.studio.selected === 'jaw', null, { timeout: 10000 });
+    const box = await page.locator('.slider[data-name="jaw_1"] input').boundingBox();
+    await page.mouse.click(box.x + box.width * 0.8, box.y + box.height / 2);
+    await idle();
+    const edited = await banner();
+    await page.fill('#save-path', 'studio.glb');
+    await page.click('#save');
+    await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
+    await idle();
+    const saved = await banner();
+    fs.writeFileSync(path.join(outDir, 'unkept.json'), JSON.stringify({ before, edited, saved, kept: path.join(keptFolder, 'recovery.json'), errors }));
   } else if (lost) {
     fs.writeFileSync(path.join(outDir, 'lost.json'), JSON.stringify({ ...await lostTour(page, idle, view), errors }));
   } else if (keys) {

@@ -353,6 +353,17 @@ fn the_curves_fit_their_values_label_time_and_draw_unbroken_at_any_width() {
 }
 
 #[test]
+fn a_recovery_file_that_cannot_be_written_shows_a_banner_until_a_save() {
+    let Some((_dir, r)) = sample_tour("--unkept", "unkept") else { return };
+    assert_eq!(r["before"]["hidden"], true, "{r}");
+    let edited = &r["edited"];
+    assert_eq!((&edited["hidden"], &edited["role"]), (&false.into(), &"alert".into()), "{r}");
+    let text = edited["text"].as_str().unwrap();
+    assert!(text.contains("not being kept") && text.contains(r["kept"].as_str().unwrap()), "{text}");
+    assert_eq!(r["saved"]["hidden"], true, "saved, nothing is left to keep: {r}");
+}
+
+#[test]
 fn a_lost_server_is_shown_and_a_stopped_one_leaves_its_edits_to_recover() {
     let Some((dir, r)) = sample_tour("--lost", "lost") else { return };
     let kept = r["kept"].as_str().unwrap();

@@ -187,8 +187,11 @@ impl Session {
             Some(r) => serde_json::to_vec_pretty(&r)
                 .map_err(|e| Error::Invalid(e.to_string()))
                 .and_then(|json| crate::output::atomically(|out| out.write(&k.path, &json))),
+            // No file there (nor a folder to hold one) is nothing to remove.
             None => match std::fs::remove_file(&k.path) {
-                Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::io(&k.path, e)),
+                Err(e) if !matches!(e.kind(), std::io::ErrorKind::NotFound | std::io::ErrorKind::NotADirectory) => {
+                    Err(Error::io(&k.path, e))
+                }
                 _ => Ok(()),
             },
         };

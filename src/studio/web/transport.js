@@ -1,11 +1,11 @@
 // The transport (play, step, scrub, speed), the display toggles and the keyboard.
 
 import { $, S, frameTime, showCommand, status } from './state.js?token={{TOKEN}}';
-import { change } from './edits.js?token={{TOKEN}}';
+import { change, refresh } from './edits.js?token={{TOKEN}}';
 import { updateSliders } from './panels.js?token={{TOKEN}}';
 import { V, draw } from './view.js?token={{TOKEN}}';
 import { deleteKey, drawCurves, drawPlayhead } from './curves.js?token={{TOKEN}}';
-import { post } from './api.js?token={{TOKEN}}';
+import { getJson, post } from './api.js?token={{TOKEN}}';
 
 export function setFrame(f) {
   S.frame = Math.max(0, Math.min(S.info.frames - 1, f));
@@ -94,6 +94,8 @@ async function write(path, file, overwrite = false) {
   try {
     const r = await post(path, { path: inPlace ? S.info.input : file, overwrite, in_place: inPlace });
     status(path === '/api/save' ? `wrote ${r.path}` : `wrote ${r.path} (${r.frames} frames, ${r.markers} markers)`);
+    // A save leaves nothing unsaved, and the recovery file gone: the page shows the session so.
+    if (path === '/api/save') await refresh(await getJson('/api/state'));
   } catch (e) {
     if (e.status === 409 && window.confirm(`${e.message}?`)) return write(path, file, true);
     status(e.message, true);
