@@ -328,8 +328,7 @@ pub fn held_out_check(model: &Model, take: &Take, split: usize, max_test_frames:
     let grid = super::SHRINKAGES.map(|s| Estimate { estimator: Estimator::Conditional, shrinkage: Some(s) });
     ways.extend(grid);
     let mut regions = Vec::new();
-    for i in 0..model.regions.len() {
-        let rmse = super::shrinkage::region_check(model, &take, &truth, i, &ways)?;
+    for (i, rmse) in super::shrinkage::by_region(model, &take, &truth, &ways)?.into_iter().enumerate() {
         regions.push(RegionCheck {
             region: model.regions[i].name.clone(),
             without: rmse[0],

@@ -3,6 +3,7 @@
 //! truth there is the one a build stores with the model. A long capture's correlations hold on
 //! new frames and want little shrinkage; a short one's are partly noise and want more.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::{Estimate, Estimator, Model, Weights};
@@ -52,8 +53,7 @@ pub fn choose(model: &Model, take: &Take, split: usize) -> Result<ShrinkageChoic
     let (take, truth) = held_out(model, take, split, CHECK_FRAMES)?;
     let ways = SHRINKAGES.map(|s| Estimate { estimator: Estimator::Conditional, shrinkage: Some(s) });
     let mut sum = vec![0.0; ways.len()];
-    for i in 0..model.regions.len() {
-        let rmse = region_check(model, &take, &truth, i, &ways)?;
+    for rmse in by_region(model, &take, &truth, &ways)? {
         sum.iter_mut().zip(&rmse[1..]).for_each(|(s, r)| *s += r);
     }
     let n = model.regions.len().max(1) as f64;
@@ -70,6 +70,12 @@ pub(super) fn held_out(model: &Model, take: &Take, split: usize, max_test_frames
     let take = take.select_frames(&test);
     let truth = model.project(&take)?.weights;
     Ok((take, truth))
+}
+
+/// [`region_check`] of every region, in the model's order. The regions run in parallel; each
+/// one's figures are its own, so they are the same on any thread count.
+pub(super) fn by_region(model: &Model, take: &Take, truth: &Weights, ways: &[Estimate]) -> Result<Vec<Vec<f64>>> {
+    (0..model.regions.len()).into_par_iter().map(|i| region_check(model, take, truth, i, ways)).collect()
 }
 
 /// The RMSE of the markers outside region `i` over the frames of `take`, when region `i` takes
