@@ -34,6 +34,7 @@ fn session_take(dir: &std::path::Path, i: usize) -> std::path::PathBuf {
 
 /// In this process: the asset of the first `count` session takes, and the peak it took.
 fn measure_build(dir: &std::path::Path, count: usize) {
+    let dir = dir.to_path_buf();
     let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples");
     let layout = orthoblend::layout::Layout::read(&root.join("layout.toml")).expect("layout");
     let mesh = orthoblend::mesh::obj::read(&root.join("face.obj")).expect("mesh").mesh;
@@ -43,14 +44,20 @@ fn measure_build(dir: &std::path::Path, count: usize) {
     let takes =
         orthoblend::mocap::Takes::new(names, |i| Ok(orthoblend::mocap::c3d::read(&files[i])?.take)).expect("takes");
     let started = std::time::Instant::now();
-    let built = orthoblend::build::build_takes(takes, &mesh, &layout, &Default::default()).expect("build");
+    // As `orthoblend build` does: a session's clips wait in a scratch file beside the output.
+    let output = dir.join(format!("session_{count}.glb"));
+    let spill = (count > 1).then(|| dir.clone());
+    let opts = orthoblend::build::BuildOptions { spill, ..Default::default() };
+    let mut built = orthoblend::build::build_takes(takes, &mesh, &layout, &opts).expect("build");
+    let written = orthoblend::output::atomically(|out| built.write_to(out, &output)).expect("write");
     let seconds = started.elapsed().as_secs_f64();
     let peak = high_water_kib() as f64 * 1024.0;
     println!(
-        "build of {count} take(s) of {TAKE_FRAMES} frames ({:.0} MB of C3D): {} clips, peak RSS {:.0} MB, {seconds:.1} s \
-         ({:.0} MB of C3D a second)",
+        "build of {count} take(s) of {TAKE_FRAMES} frames ({:.0} MB of C3D), written ({:.0} MB): {} clips, peak RSS \
+         {:.0} MB, {seconds:.1} s ({:.0} MB of C3D a second)",
         bytes as f64 / 1e6,
-        built.asset.clips.len(),
+        written.bytes as f64 / 1e6,
+        built.report.clips.len(),
         peak / 1e6,
         bytes as f64 / 1e6 / seconds
     );

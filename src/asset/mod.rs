@@ -6,6 +6,7 @@
 
 pub mod motion;
 mod rig;
+mod spill;
 mod targets;
 mod unit;
 
@@ -16,6 +17,7 @@ use crate::mocap::Units;
 use crate::model::{CatmullRom, Model, Weights};
 
 pub use rig::{RigClip, RigModel};
+pub use spill::{ClipSource, ClipSpill};
 pub use targets::TargetMap;
 pub use unit::{UnitRange, UNIT_HEADROOM};
 
@@ -187,14 +189,21 @@ impl Asset {
     /// the base moved by `-R_j` of it, so `u = 0.5` everywhere is the mean face and every
     /// captured weight lies inside the range ([`UnitRange::covering`]).
     pub fn to_unit_range(&mut self) {
-        let n = self.names.len();
-        let mut peak = vec![0f64; n];
+        let mut peak = vec![0f64; self.names.len()];
         for clip in &self.clips {
             for (p, c) in peak.iter_mut().zip(clip.peak_weights()) {
                 *p = p.max(c);
             }
         }
-        let ranges: Vec<UnitRange> = peak.iter().map(|&p| UnitRange::covering(p)).collect();
+        self.to_unit_range_covering(&peak);
+    }
+
+    /// [`Asset::to_unit_range`] with ranges covering `peak` (per blendshape, the largest
+    /// absolute weight in sigmas): for clips kept elsewhere, which then need
+    /// [`Clip::to_unit_range`] with the ranges returned.
+    pub fn to_unit_range_covering(&mut self, peak: &[f64]) -> Vec<UnitRange> {
+        let n = self.names.len();
+        let ranges: Vec<UnitRange> = (0..n).map(|j| UnitRange::covering(peak.get(j).copied().unwrap_or(0.0))).collect();
         for (j, &UnitRange(r)) in ranges.iter().enumerate() {
             self.scale_target(j, r as f32);
         }
@@ -206,10 +215,11 @@ impl Asset {
             }
         }
         for clip in &mut self.clips {
-            encode_clip(clip, &ranges);
+            clip.to_unit_range(&ranges);
         }
         self.default_weights = vec![0.5; n];
         self.model.unit_ranges = Some(ranges.iter().map(|r| r.0).collect());
+        ranges
     }
 
     /// Moves the base by `-r` of target `j` and scales the target by `2 r`.
@@ -233,23 +243,25 @@ impl Asset {
     }
 }
 
-/// A clip's weights and keys from sigmas into the unit range of each blendshape.
-fn encode_clip(clip: &mut Clip, ranges: &[UnitRange]) {
-    let n = ranges.len();
-    for frame in clip.weights.values.chunks_exact_mut(n) {
-        for (w, r) in frame.iter_mut().zip(ranges) {
-            *w = r.encode(*w as f64) as f32;
-        }
-    }
-    if let Some(c) = &mut clip.curve {
-        for key in c.values.chunks_exact_mut(n) {
-            for (w, r) in key.iter_mut().zip(ranges) {
-                *w = r.encode(*w);
+impl Clip {
+    /// Moves the clip's weights and keys from sigmas into the unit range of each blendshape.
+    pub fn to_unit_range(&mut self, ranges: &[UnitRange]) {
+        let n = ranges.len();
+        for frame in self.weights.values.chunks_exact_mut(n) {
+            for (w, r) in frame.iter_mut().zip(ranges) {
+                *w = r.encode(*w as f64) as f32;
             }
         }
-        for key in c.slopes.chunks_exact_mut(n).chain(c.out_slopes.chunks_exact_mut(n)) {
-            for (m, r) in key.iter_mut().zip(ranges) {
-                *m = r.encode_slope(*m);
+        if let Some(c) = &mut self.curve {
+            for key in c.values.chunks_exact_mut(n) {
+                for (w, r) in key.iter_mut().zip(ranges) {
+                    *w = r.encode(*w);
+                }
+            }
+            for key in c.slopes.chunks_exact_mut(n).chain(c.out_slopes.chunks_exact_mut(n)) {
+                for (m, r) in key.iter_mut().zip(ranges) {
+                    *m = r.encode_slope(*m);
+                }
             }
         }
     }

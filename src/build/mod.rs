@@ -7,13 +7,16 @@
 //! The stages: `binding` puts the markers on the mesh, `neutral` and `transfer` decide how the
 //! capture's motion is carried onto a mesh that may not be the actor's face, `targets` deforms
 //! the mesh into the base face and the targets, `animation` carries the head motion into the mesh
-//! frame, and `curves` smooths and reduces the weight curves. `extend` projects new takes onto an
-//! existing asset's model, as clips for its face.
+//! frame, and `curves` smooths and reduces the weight curves. `finish` turns each clip with the
+//! blendshapes' signs, gives it the head motion and the stored range, in memory or as the writer
+//! reads it back from a scratch file. `extend` projects new takes onto an existing asset's model,
+//! as clips for its face.
 
 mod animation;
 mod binding;
 mod curves;
 mod extend;
+mod finish;
 mod neutral;
 mod orient;
 mod rig;
@@ -22,28 +25,45 @@ mod transfer;
 
 use serde::Serialize;
 
-use crate::asset::{Asset, AssetModel, Clip};
+use crate::asset::{Asset, AssetModel, Clip, ClipInfo};
 use crate::error::Result;
+use crate::gltf::WriteReport;
 use crate::layout::{Layout, Neutral, TransferScale};
 use crate::mesh::{self, Mesh};
 use crate::mocap::{stabilize, Take, Takes, Units};
 use crate::model::Model;
+use finish::{Clips, Finish};
 
 pub use crate::asset::WeightRange;
 pub use curves::{KeyReport, SmoothReport};
 pub use extend::{extend, ExtendReport, Extended};
+pub use finish::SpilledClips;
 pub use neutral::NeutralReport;
 pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport, RigTolerance};
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
 pub use transfer::{Base, TransferReport, ACTOR_RESIDUAL_MM};
 
 /// A built asset and what the build did.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Built {
-    /// The asset, ready for the glTF writer.
+    /// The asset, ready for the glTF writer; without clips when they were spilled.
     pub asset: Asset,
     /// What the build did.
     pub report: BuildReport,
+    /// The clips, when [`BuildOptions::spill`] kept them in a scratch file rather than in
+    /// `asset.clips`.
+    pub spilled: Option<SpilledClips>,
+}
+
+impl Built {
+    /// Stages the asset as glTF among `out`'s outputs, its clips from wherever the build kept
+    /// them: the same file either way.
+    pub fn write_to(&mut self, out: &mut crate::output::Outputs, path: &std::path::Path) -> Result<WriteReport> {
+        match &mut self.spilled {
+            Some(clips) => crate::gltf::write_clips_to(out, &self.asset, clips, path),
+            None => crate::gltf::write_to(out, &self.asset, path),
+        }
+    }
 }
 
 /// What `build` reports.
@@ -160,6 +180,11 @@ pub struct BuildOptions {
     pub neutral: Option<Neutral>,
     /// The face the targets move from; `None` lets the build choose from the shape residual.
     pub base: Option<Base>,
+    /// Keeps each clip in an unnamed scratch file in this folder as soon as its take is
+    /// projected, rather than in memory, for sessions of many long takes: memory then holds one
+    /// take and not every clip. The asset's `clips` stay empty, and [`Built::write_to`] writes
+    /// them from the file.
+    pub spill: Option<std::path::PathBuf>,
 }
 
 /// Builds the asset of one take, the clip `take`.
@@ -174,7 +199,8 @@ pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildO
     let mut session = crate::model::session::fit(&mut takes, layout, true)?;
     let shrinkage = session.choose_shrinkage()?;
     let projected = project_takes(&mut takes, &mut session, layout, opts)?;
-    let mut built = assemble(session.model, &session.motions, projected, (mesh, layout), (opts, Signs::Orient))?;
+    let motions = std::mem::take(&mut session.motions);
+    let mut built = assemble(session.model, motions, projected, (mesh, layout), (opts, Signs::Orient))?;
     built.report.shrinkage = shrinkage;
     Ok(built)
 }
@@ -186,18 +212,20 @@ pub fn build_takes(mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildO
 pub fn build_onto(model: Model, mut takes: Takes, mesh: &Mesh, layout: &Layout, opts: &BuildOptions) -> Result<Built> {
     let layout = &model_layout(&model, layout)?;
     let names = takes.names().to_vec();
-    let (mut clips, mut reports, mut motions, mut neutral) = (Vec::new(), Vec::new(), Vec::new(), None);
+    let mut clips = Clips::new(names.len(), opts.spill.as_deref())?;
+    let (mut reports, mut motions, mut neutral) = (Vec::new(), Vec::new(), None);
     for (i, name) in names.iter().enumerate() {
         let (take, motion) = crate::model::session::onto(&model, &mut takes, i)?;
         let (clip, report) = project_take(&take, name, &model, &motion, opts).map_err(|e| takes.naming(i, e))?;
         if let Some(n) = opts.neutral.or(layout.transfer.neutral).filter(|_| i == 0) {
             neutral = Some(neutral::neutral_shape(&take, &model, &clip.weights, n).map_err(|e| takes.naming(0, e))?);
         }
-        clips.push(clip);
+        drop(take);
+        clips.put(i, clip)?;
         reports.push(report);
         motions.push(motion);
     }
-    assemble(model, &motions, Projected { clips, reports, neutral }, (mesh, layout), (opts, Signs::Keep))
+    assemble(model, motions, Projected { clips, reports, neutral }, (mesh, layout), (opts, Signs::Keep))
 }
 
 /// `layout` for a mesh built on `model`: its binding, deformation and transfer settings with the
@@ -241,8 +269,8 @@ enum Signs {
 /// asset, and the build's report.
 fn assemble(
     mut model: Model,
-    motions: &[stabilize::HeadMotion],
-    mut projected: Projected,
+    motions: Vec<stabilize::HeadMotion>,
+    projected: Projected,
     (mesh, layout): (&Mesh, &Layout),
     (opts, signs): (&BuildOptions, Signs),
 ) -> Result<Built> {
@@ -261,9 +289,7 @@ fn assemble(
     let binding =
         binding::bind_markers(&model, motion, mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
     let s = binding.similarity;
-    if signs == Signs::Orient {
-        orient::orient(&mut model, &mut projected.clips, &s);
-    }
+    let flipped = if signs == Signs::Orient { orient::orient(&mut model, &s) } else { Vec::new() };
     let carried = carry(&model, &binding, mesh, layout, (&mean_pts, neutral), opts.base, &mut warnings);
     let (deformation, mut deform) = targets::deformation(mesh, layout, &binding, opts.deform)?;
     deform.seconds = started.elapsed().as_secs_f64();
@@ -273,18 +299,12 @@ fn assemble(
     let (faces, dropped) =
         targets::targets(mesh, &deformation, (&base, &base_normals), (&shapes.0, shapes.1), (&s, &carried.scales), k)?;
     deform.largest_dropped = dropped as f64;
-    let clips: Vec<Clip> = projected
-        .clips
-        .into_iter()
-        .zip(motions)
-        .map(|(c, motion)| Clip {
-            head: (!opts.remove_head_motion).then(|| animation::head_track(motion, &s, k, c.weights.frames)),
-            ..c
-        })
-        .collect();
+    let finish = Finish { flipped, head: (!opts.remove_head_motion).then_some((s, k)), ranges: None };
     let marker_positions = carried.marker_positions(&mean_pts, &binding, mesh, k);
     let names = model.blendshape_names();
     let reports = projected.reports;
+    let infos: Vec<ClipInfo> =
+        reports.iter().map(|r| ClipInfo { name: r.name.clone(), frames: r.frames, rate: r.rate }).collect();
     let report = BuildReport {
         markers: binding.markers.clone(),
         binding: binding.fit.clone(),
@@ -303,7 +323,6 @@ fn assemble(
         warnings,
         clips: reports,
     };
-    let infos = if clips.len() > 1 { clips.iter().map(Clip::info).collect() } else { Vec::new() };
     let mut asset = Asset {
         default_weights: vec![0.0; names.len()],
         names,
@@ -320,23 +339,50 @@ fn assemble(
             mesh_units,
             meters_per_mesh_unit: mesh_units.meters(),
             unit_ranges: None,
-            frames: clips.first().map(|c| c.weights.frames),
-            clips: infos,
+            frames: infos.first().map(|c| c.frames),
+            clips: if infos.len() > 1 { infos } else { Vec::new() },
             rig: None,
             model,
         },
-        clips,
+        clips: Vec::new(),
     };
-    if opts.weights == WeightRange::Unit {
-        asset.to_unit_range();
+    let spilled = finish_clips(&mut asset, projected.clips, motions, finish, opts.weights);
+    Ok(Built { asset, report, spilled })
+}
+
+/// The clips finished for `asset`, which takes the held ones and moves into the unit range when
+/// `range` says so; spilled clips come back to be finished as they are written.
+fn finish_clips(
+    asset: &mut Asset,
+    clips: Clips,
+    motions: Vec<stabilize::HeadMotion>,
+    mut finish: Finish,
+    range: WeightRange,
+) -> Option<SpilledClips> {
+    match clips {
+        Clips::Held(clips) => {
+            for (mut clip, motion) in clips.into_iter().flatten().zip(&motions) {
+                finish.apply(&mut clip, motion);
+                asset.clips.push(clip);
+            }
+            if range == WeightRange::Unit {
+                asset.to_unit_range();
+            }
+            None
+        }
+        Clips::Spilled(spill) => {
+            if range == WeightRange::Unit {
+                finish.ranges = Some(asset.to_unit_range_covering(spill.peak_weights()));
+            }
+            Some(SpilledClips::new(spill, motions, finish))
+        }
     }
-    Ok(Built { asset, report })
 }
 
 /// Every take projected onto the model, as clips without head motion yet (it needs the mesh
 /// frame), with their reports and the neutral shape (from the first take).
 struct Projected {
-    clips: Vec<Clip>,
+    clips: Clips,
     reports: Vec<ClipReport>,
     neutral: Option<NeutralShape>,
 }
@@ -349,19 +395,20 @@ fn project_takes(
     opts: &BuildOptions,
 ) -> Result<Projected> {
     let names = takes.names().to_vec();
-    let mut done: Vec<Option<(Clip, ClipReport)>> = vec![None; names.len()];
+    let mut clips = Clips::new(names.len(), opts.spill.as_deref())?;
+    let mut reports: Vec<Option<ClipReport>> = vec![None; names.len()];
     let mut neutral = None;
     session.revisit(takes, layout, |session, at, take| {
         let (clip, report) = project_take(take, &names[at], &session.model, &session.motions[at], opts)?;
         if let Some(n) = opts.neutral.or(layout.transfer.neutral).filter(|_| at == 0) {
             neutral = Some(neutral::neutral_shape(take, &session.model, &clip.weights, n));
         }
-        done[at] = Some((clip, report));
+        clips.put(at, clip)?;
+        reports[at] = Some(report);
         Ok(())
     })?;
     let neutral = neutral.transpose().map_err(|e| takes.naming(0, e))?;
-    let (clips, reports) = done.into_iter().flatten().unzip();
-    Ok(Projected { clips, reports, neutral })
+    Ok(Projected { clips, reports: reports.into_iter().flatten().collect(), neutral })
 }
 
 /// One stabilized take projected onto the model: its clip (weights in sigmas, smoothed and keyed

@@ -2,7 +2,7 @@
 //! capture as weight animation.
 
 use anyhow::Result;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use orthoblend::asset::Asset;
@@ -211,13 +211,18 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let read = a.read.options(layout.mocap_units);
     let takes = super::session_takes(&files, &read, ui)?;
     let bar = ui.progress(2, "building");
-    let opts = options(&a);
+    let mut opts = options(&a);
+    if files.len() > 1 {
+        // A session's clips wait in a scratch file beside the output, so that memory holds one
+        // take and not every clip.
+        opts.spill = Some(a.output.parent().map(Path::to_path_buf).unwrap_or_default());
+    }
     let sources: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
     let built = match model {
         Some(model) => orthoblend::build::build_onto(model, takes, &mesh.mesh, &layout, &opts),
         None => build_takes(takes, &mesh.mesh, &layout, &opts),
     };
-    let built = super::naming(built, || {
+    let mut built = super::naming(built, || {
         format!(
             "building {} from {}, {} and {}",
             a.output.display(),
@@ -227,8 +232,8 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         )
     })?;
     bar.inc(1);
+    let written = built.write_to(&mut out, &a.output)?;
     let (asset, report) = (&built.asset, &built.report);
-    let written = orthoblend::gltf::write_to(&mut out, asset, &a.output)?;
     if let Some(p) = &a.preview {
         let posed = orthoblend::gltf::Posed::of_asset(asset)?;
         let sheet = orthoblend::render::blendshape_sheet(
@@ -355,9 +360,8 @@ fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteRepo
             asset.model.model.units
         );
     }
-    let head = asset.clips.iter().any(|c| c.head.is_some());
-    let head = if head { "animated on node 'head'" } else { "removed" };
-    match &asset.clips[..] {
+    let head = if matches!(a.head_motion, HeadMotion::Keep) { "animated on node 'head'" } else { "removed" };
+    match &r.clips[..] {
         [clip] => eprintln!(
             "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {head}",
             r.targets, r.frames, clip.rate, r.filled_samples,

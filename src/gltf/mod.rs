@@ -2,6 +2,7 @@
 //! accessor decoding, an edited file rewritten with new weights or with new clips added, and a
 //! user's rig read and written back with the capture as a clip.
 
+mod buffer;
 mod clips;
 mod inspect;
 mod load;
@@ -21,4 +22,4 @@ pub use posed::{Points, Posed};
 pub use read::{import, import_reference, import_with_model, read_model, Imported, Matching};
 pub use rewrite::{write_weights, write_weights_to};
 pub use rig::{load_rig, write_rig, write_rig_mesh_to, write_rig_to, Rig, RigMesh};
-pub use write::{write, write_to, WriteReport};
+pub use write::{write, write_clips_to, write_to, WriteReport};

@@ -450,5 +450,5 @@ pub(super) fn finish(
     ext["orthoblend"] = packed.extras();
     extras.insert("extras".into(), ext);
     let text = serde_json::to_vec(&root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
-    super::write::write_container(outputs, out, text, &bin)
+    super::buffer::write_container(outputs, out, text, bin)
 }

@@ -282,5 +282,5 @@ pub fn write_rig_mesh_to(out: &mut crate::output::Outputs, path: &Path, rig: &Ri
         "buffers": [{ "byteLength": bin.len() }],
     });
     let text = serde_json::to_vec(&root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
-    super::write::write_container(out, path, text, &bin)
+    super::buffer::write_container(out, path, text, bin)
 }

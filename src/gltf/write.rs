@@ -10,10 +10,10 @@ use gltf_json as json;
 use json::validation::{Checked::Valid, USize64};
 use serde_json::value::RawValue;
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::Path;
 
-use crate::asset::{Asset, Clip};
+use super::buffer::{Buffer, Sink};
+use crate::asset::{Asset, Clip, ClipSource};
 use crate::error::{Error, Result};
 use crate::output::Outputs;
 
@@ -73,7 +73,7 @@ enum Delta {
 }
 
 struct Bin {
-    data: Vec<u8>,
+    data: Sink,
     root: json::Root,
     /// Bytes saved by sparse accessors.
     saved: u64,
@@ -81,15 +81,13 @@ struct Bin {
 
 impl Bin {
     fn view(&mut self, bytes: &[u8], target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
-        while !self.data.len().is_multiple_of(4) {
-            self.data.push(0);
-        }
+        self.data.align(4);
         let offset = self.data.len();
-        self.data.extend_from_slice(bytes);
+        self.data.extend(bytes);
         self.root.push(json::buffer::View {
             buffer: json::Index::new(0),
             byte_length: USize64(bytes.len() as u64),
-            byte_offset: Some(USize64(offset as u64)),
+            byte_offset: Some(USize64(offset)),
             byte_stride: None,
             name: None,
             target: target.map(Valid),
@@ -266,18 +264,51 @@ pub fn write(asset: &Asset, path: &Path) -> Result<WriteReport> {
 /// Stages the asset among a command's [`Outputs`]; `.glb` or `.gltf` (with `NAME.bin`) by
 /// extension.
 pub fn write_to(out: &mut Outputs, asset: &Asset, path: &Path) -> Result<WriteReport> {
+    let (text, bin, mut report) = encode_with(asset, &mut &asset.clips[..], buffer_uri(path), Sink::held())?;
+    report.bytes = super::buffer::write_buffer(out, path, text, bin)?;
+    Ok(report)
+}
+
+/// [`write_to`] with the clips from `clips` instead of the asset's own (which it ignores), read
+/// one at a time and written to a scratch buffer beside `path` as they come: memory holds one
+/// clip, however many the asset has. The file is the same, byte for byte.
+pub fn write_clips_to(
+    out: &mut Outputs,
+    asset: &Asset,
+    clips: &mut dyn ClipSource,
+    path: &Path,
+) -> Result<WriteReport> {
+    let folder = path.parent().unwrap_or(Path::new("."));
+    let (text, bin, mut report) = encode_with(asset, clips, buffer_uri(path), Sink::spilled(folder)?)?;
+    report.bytes = super::buffer::write_buffer(out, path, text, bin)?;
+    Ok(report)
+}
+
+/// The buffer's URI for `path`: none for a GLB (its own chunk), else `NAME.bin` beside it.
+fn buffer_uri(path: &Path) -> Option<String> {
     let glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
     let bin_name = path.with_extension("bin");
-    let uri = (!glb).then(|| bin_name.file_name().map(|n| n.to_string_lossy().into_owned())).flatten();
-    let (text, bin, mut report) = encode(asset, uri)?;
-    report.bytes = write_container(out, path, text, &bin)?;
-    Ok(report)
+    (!glb).then(|| bin_name.file_name().map(|n| n.to_string_lossy().into_owned())).flatten()
 }
 
 /// The asset's glTF JSON and binary buffer, the buffer at `bin_uri` (none: a GLB's own chunk),
 /// with the report (`bytes` still zero).
 pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>, Vec<u8>, WriteReport)> {
-    let mut b = Bin { data: Vec::new(), root: json::Root::default(), saved: 0 };
+    let (text, bin, report) = encode_with(asset, &mut &asset.clips[..], bin_uri, Sink::held())?;
+    match bin {
+        Buffer::Held(bytes) => Ok((text, bytes, report)),
+        Buffer::Spilled(..) => Err(Error::Invalid("an asset encoded in memory came back in a scratch file".into())),
+    }
+}
+
+/// The asset's glTF JSON and its binary buffer in `sink`, the clips from `clips`.
+fn encode_with(
+    asset: &Asset,
+    clips: &mut dyn ClipSource,
+    bin_uri: Option<String>,
+    sink: Sink,
+) -> Result<(Vec<u8>, Buffer, WriteReport)> {
+    let mut b = Bin { data: sink, root: json::Root::default(), saved: 0 };
     b.root.asset =
         json::Asset { generator: Some(format!("orthoblend {}", env!("CARGO_PKG_VERSION"))), ..Default::default() };
     let mut warnings = Vec::new();
@@ -295,15 +326,14 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
     let scene =
         b.root.push(json::Scene { extensions: None, extras: None, name: Some("scene".into()), nodes: vec![head] });
     b.root.scene = Some(scene);
-    for clip in &asset.clips {
-        b.animation(clip, face, markers, head);
+    for i in 0..clips.count() {
+        let clip = clips.clip(i)?;
+        b.animation(&clip, face, markers, head);
     }
     let (model_json_bytes, model_binary_bytes) = b.model(asset)?;
-    while !b.data.len().is_multiple_of(4) {
-        b.data.push(0);
-    }
+    b.data.align(4);
     b.root.push(json::Buffer {
-        byte_length: USize64(b.data.len() as u64),
+        byte_length: USize64(b.data.len()),
         name: None,
         uri: bin_uri,
         extensions: None,
@@ -312,7 +342,7 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
     let text = json::serialize::to_vec(&b.root).map_err(|e| Error::Invalid(format!("cannot serialise glTF: {e}")))?;
     let report = WriteReport {
         bytes: 0,
-        buffer_bytes: b.data.len() as u64,
+        buffer_bytes: b.data.len(),
         sparse_accessors: sparse,
         dense_accessors: dense,
         zero_accessors: zero,
@@ -321,7 +351,7 @@ pub(crate) fn encode(asset: &Asset, bin_uri: Option<String>) -> Result<(Vec<u8>,
         sparse_saved_bytes: b.saved,
         warnings,
     };
-    Ok((text, b.data, report))
+    Ok((text, b.data.finish()?, report))
 }
 
 /// The parts of the asset, each added to the document and its buffer.
@@ -564,9 +594,7 @@ impl Bin {
     fn model(&mut self, asset: &Asset) -> Result<(u64, u64)> {
         let packed = super::model::pack(&asset.model)?;
         if !packed.bytes.is_empty() {
-            while !self.data.len().is_multiple_of(8) {
-                self.data.push(0);
-            }
+            self.data.align(8);
             let view = self.view(&packed.bytes, None);
             self.u32_scalars(view, packed.bytes.len() / 4, Some(super::model::ACCESSOR_NAME.into()));
         }
@@ -575,42 +603,5 @@ impl Bin {
         let model_binary_bytes = packed.bytes.len() as u64;
         self.root.extras = Some(raw(&serde_json::json!({ "orthoblend": extras }))?);
         Ok((model_json_bytes, model_binary_bytes))
-    }
-}
-
-/// Writes glTF JSON and its one binary buffer: a GLB when `path` ends in `.glb`, else the JSON
-/// with a `.bin` beside it (the JSON's buffer URI must already name it). Returns the bytes written.
-pub(crate) fn write_container(out: &mut Outputs, path: &Path, mut text: Vec<u8>, bin: &[u8]) -> Result<u64> {
-    let glb = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("glb"));
-    if glb {
-        while !text.len().is_multiple_of(4) {
-            text.push(b' ');
-        }
-        let total = 12 + 8 + text.len() + 8 + bin.len();
-        let total32 = u32::try_from(total).map_err(|_| {
-            Error::Invalid(format!(
-                "{}: a GLB holds at most 4 GiB; this one would take {total} bytes (write .gltf)",
-                path.display()
-            ))
-        })?;
-        let mut head = Vec::with_capacity(28);
-        head.extend_from_slice(b"glTF");
-        head.extend_from_slice(&2u32.to_le_bytes());
-        head.extend_from_slice(&total32.to_le_bytes());
-        head.extend_from_slice(&(text.len() as u32).to_le_bytes());
-        head.extend_from_slice(b"JSON");
-        let io = |e| Error::io(path, e);
-        out.write_with(path, |w| {
-            w.write_all(&head).map_err(io)?;
-            w.write_all(&text).map_err(io)?;
-            w.write_all(&(bin.len() as u32).to_le_bytes()).map_err(io)?;
-            w.write_all(b"BIN\0").map_err(io)?;
-            w.write_all(bin).map_err(io)
-        })?;
-        Ok(total as u64)
-    } else {
-        out.write(path, &text)?;
-        out.write(&path.with_extension("bin"), bin)?;
-        Ok((text.len() + bin.len()) as u64)
     }
 }

@@ -40,6 +40,8 @@ pub fn fit(takes: &mut Takes, layout: &Layout, hold_out: bool) -> Result<Session
     let mut first: Option<(f64, Units)> = None;
     let (mut kept, mut frames, mut held_out_from) = (None, Vec::with_capacity(count), 0);
     for i in 0..count {
+        // The take before is no longer needed: it goes before the next one is read.
+        drop(kept.take());
         let mut take = takes.read(i, layout.mocap_units, first.map(|f| f.1))?;
         let resolved = layout.resolve(&take).map_err(|e| takes.naming(i, e))?;
         let motion = match motions.first() {

@@ -14,5 +14,6 @@ mod render;
 mod rig;
 mod rig_ict;
 mod signs;
+mod spill;
 mod takes;
 mod transfer;
