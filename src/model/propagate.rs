@@ -107,6 +107,20 @@ impl Model {
         how: Estimate,
         tolerance: f64,
     ) -> Result<Vec<f64>> {
+        self.propagate_with(before, after, constrained, how, tolerance, &mut Factors::default())
+    }
+
+    /// [`Model::propagate`] with the conditional estimator's systems kept in `factors` from
+    /// one call to the next (frames edited alike share them).
+    pub(super) fn propagate_with(
+        &self,
+        before: &[f64],
+        after: &[f64],
+        constrained: &[bool],
+        how: Estimate,
+        tolerance: f64,
+        factors: &mut Factors,
+    ) -> Result<Vec<f64>> {
         let n = self.weight_offsets()[self.regions.len()];
         if before.len() != n || after.len() != n || constrained.len() != self.regions.len() {
             return Err(Error::Invalid(format!(
@@ -124,11 +138,13 @@ impl Model {
             return Ok(after.to_vec());
         }
         let how = (how.estimator, how.shrinkage.unwrap_or(self.shrinkage));
+        factors.reset_unless(&fixed, how.1, self.regions.len() + self.nodes.len());
+        let r = self.regions.len();
         for step in self.visit_order(&edited) {
             match step {
-                Child::Node(j) => self.estimate(&self.nodes[j].space, &mut dv, &fixed, how),
+                Child::Node(j) => self.estimate((r + j, &self.nodes[j].space), &mut dv, &fixed, how, factors),
                 Child::Region(i) if !fixed[i] && how.0 == Estimator::Projection => {
-                    self.estimate(&self.regions[i], &mut dv, &fixed, how)
+                    self.estimate((i, &self.regions[i]), &mut dv, &fixed, how, factors)
                 }
                 Child::Region(_) => {}
             }
@@ -171,10 +187,10 @@ impl Model {
         after
             .par_chunks_mut(n.max(1))
             .zip(before.par_chunks(n.max(1)))
-            .map(|(after, before)| {
+            .map_init(Factors::default, |factors, (after, before)| {
                 let edited = self.edited_regions(before, after, tolerance);
                 if edited.iter().any(|e| *e) {
-                    let w = self.propagate(before, after, constrained, how, tolerance)?;
+                    let w = self.propagate_with(before, after, constrained, how, tolerance, factors)?;
                     after.copy_from_slice(&w);
                 }
                 Ok(edited)
@@ -226,7 +242,14 @@ impl Model {
     }
 
     /// Re-estimates the part of `dv` in `space` and writes it back to the free regions.
-    fn estimate(&self, space: &Subspace, dv: &mut [f64], fixed: &[bool], (estimator, shrinkage): (Estimator, f64)) {
+    fn estimate(
+        &self,
+        (slot, space): (usize, &Subspace),
+        dv: &mut [f64],
+        fixed: &[bool],
+        (estimator, shrinkage): (Estimator, f64),
+        factors: &mut Factors,
+    ) {
         let d = space.dims();
         let k = space.components();
         // The space's coordinates in model coordinates, and which are fixed.
@@ -248,7 +271,8 @@ impl Model {
                 }
                 let xk: Vec<f64> = known.iter().map(|&c| x[c]).collect();
                 // Unsolvable only for non-finite edits: leave them as they are.
-                match space.fit_partial_shrunk(&known, &xk, shrinkage) {
+                let factor = factors.spaces[slot].get_or_insert_with(|| space.partial_factor(&known, shrinkage));
+                match factor.as_deref().and_then(|f| space.partial_solve(f, &known, &xk)) {
                     Some(c) => c,
                     None => return,
                 }
@@ -258,6 +282,32 @@ impl Model {
             if !fx {
                 dv[mc] = (0..k).map(|j| coef[j] * space.basis[j * d + c]).sum();
             }
+        }
+    }
+}
+
+/// The conditional estimator's factored systems, kept from one propagation to the next while
+/// the fixed regions and the shrinkage stay the same: a node's system depends on which of its
+/// markers are fixed, not on where the edit put them, so frames edited alike factor each node
+/// once.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Factors {
+    fixed: Vec<bool>,
+    shrinkage: f64,
+    /// Per space (the regions, then the nodes), its factor once made; `None` inside when it has
+    /// none (non-finite input).
+    spaces: Vec<Option<Option<Vec<f64>>>>,
+}
+
+impl Factors {
+    /// Forgets every factor unless they were made for `fixed` and `shrinkage` over `spaces`.
+    fn reset_unless(&mut self, fixed: &[bool], shrinkage: f64, spaces: usize) {
+        if self.fixed != fixed || self.shrinkage.to_bits() != shrinkage.to_bits() || self.spaces.len() != spaces {
+            self.fixed.clear();
+            self.fixed.extend_from_slice(fixed);
+            self.shrinkage = shrinkage;
+            self.spaces.clear();
+            self.spaces.resize(spaces, None);
         }
     }
 }

@@ -93,14 +93,15 @@ pub(super) fn region_check(
     let free = vec![false; model.regions.len()];
     let mut sq = vec![0.0f64; ways.len() + 1];
     let mut count = 0usize;
+    let mut factors = vec![super::propagate::Factors::default(); ways.len()];
     for f in 0..take.frames {
         let mut after = zeros.clone();
         for (a, &t) in after[wo[i]..wo[i + 1]].iter_mut().zip(&truth.frame(f)[wo[i]..wo[i + 1]]) {
             *a = t as f64;
         }
         let mut shapes = vec![model.shape(&after)];
-        for &how in ways {
-            shapes.push(model.shape(&model.propagate(&zeros, &after, &free, how, 0.0)?));
+        for (&how, factors) in ways.iter().zip(&mut factors) {
+            shapes.push(model.shape(&model.propagate_with(&zeros, &after, &free, how, 0.0, factors)?));
         }
         for (mi, &k) in idx.iter().enumerate() {
             let region = model.offsets.partition_point(|&o| o <= mi * 3) - 1;

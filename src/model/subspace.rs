@@ -2,7 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::linalg::solve_spd;
+use super::linalg::{cholesky, solve_factored};
 use crate::layout::Components;
 
 /// A truncated PCA space: of one region (a leaf) or of a node of the hierarchy.
@@ -126,13 +126,17 @@ impl Subspace {
     /// toward a multiple of the identity: the larger it is, the less the known coordinates say
     /// of the others, and at 1 the fit is zero.
     pub fn fit_partial_shrunk(&self, known: &[usize], x: &[f64], shrinkage: f64) -> Option<Vec<f64>> {
+        self.partial_solve(&self.partial_factor(known, shrinkage)?, known, x)
+    }
+
+    /// The Cholesky factor of [`Subspace::fit_partial_shrunk`]'s system, which depends on which
+    /// coordinates are known and not on their values: one factor serves every frame edited alike.
+    pub(super) fn partial_factor(&self, known: &[usize], shrinkage: f64) -> Option<Vec<f64>> {
         let (d, k) = (self.dims(), self.components());
         let mut a = vec![0.0; k * k];
-        let mut c = vec![0.0; k];
-        for (&col, &v) in known.iter().zip(x) {
+        for &col in known {
             for i in 0..k {
                 let bi = self.basis[i * d + col];
-                c[i] += bi * v;
                 for j in 0..=i {
                     a[i * k + j] += bi * self.basis[j * d + col];
                 }
@@ -144,7 +148,21 @@ impl Subspace {
             }
             a[i * k + i] += p;
         }
-        solve_spd(&mut a, &mut c).then_some(c)
+        cholesky(&mut a, k).then_some(a)
+    }
+
+    /// [`Subspace::fit_partial_shrunk`] of `x` at `known` through the `factor` of
+    /// [`Subspace::partial_factor`] for the same `known`.
+    pub(super) fn partial_solve(&self, factor: &[f64], known: &[usize], x: &[f64]) -> Option<Vec<f64>> {
+        let (d, k) = (self.dims(), self.components());
+        let mut c = vec![0.0; k];
+        for (&col, &v) in known.iter().zip(x) {
+            for (i, c) in c.iter_mut().enumerate() {
+                *c += self.basis[i * d + col] * v;
+            }
+        }
+        solve_factored(factor, &mut c);
+        c.iter().all(|v| v.is_finite()).then_some(c)
     }
 }
 

@@ -201,6 +201,43 @@ fn constrained_regions_do_not_move_and_zero_edits_change_nothing() {
 }
 
 #[test]
+fn a_range_of_frames_propagates_as_each_frame_alone() {
+    // Frames edited alike share each node's factored system; frames edited otherwise, or with
+    // another shrinkage, must not be given it.
+    let (take, layout) = sample();
+    let m = Model::fit(&take, &layout, None).unwrap();
+    let p = m.project(&take).unwrap();
+    let n = p.weights.names.len();
+    let wo = m.weight_offsets();
+    let (jaw, brow) = (m.region("jaw").unwrap(), m.region("left_eyebrow").unwrap());
+    let frames: Vec<usize> = (200..260).collect();
+    let before: Vec<f64> = frames.iter().flat_map(|&f| p.weights.frame(f).iter().map(|&v| v as f64)).collect();
+    let mut after = before.clone();
+    for (i, frame) in after.chunks_exact_mut(n).enumerate() {
+        // Two runs of jaw edits with a run of brow edits and an unedited frame between them.
+        let region = if (20..30).contains(&i) { brow } else { jaw };
+        if i != 40 {
+            frame[wo[region]] += 0.5 + 0.02 * i as f64;
+        }
+    }
+    let mut locked = vec![false; m.regions.len()];
+    locked[m.region("upper_lip").unwrap()] = true;
+    for how in [
+        model::Estimate::from(Estimator::Conditional),
+        model::Estimate { estimator: Estimator::Conditional, shrinkage: Some(0.3) },
+        model::Estimate::from(Estimator::Projection),
+    ] {
+        let mut range = after.clone();
+        let edited = m.propagate_frames(&before, &mut range, &locked, how, 1e-9).unwrap();
+        assert_eq!(edited.iter().filter(|e| e.iter().any(|&x| x)).count(), frames.len() - 1);
+        for (i, (b, a)) in before.chunks_exact(n).zip(after.chunks_exact(n)).enumerate() {
+            let alone = if i == 40 { a.to_vec() } else { m.propagate(b, a, &locked, how, 1e-9).unwrap() };
+            assert!(range[i * n..(i + 1) * n] == alone[..], "{how:?}: frame {i} of the range differs from it alone");
+        }
+    }
+}
+
+#[test]
 fn propagation_brings_held_out_faces_closer_to_the_truth() {
     let (take, layout) = sample();
     let check = model::propagation_check(&take, &layout, 0.8, 240).unwrap();
