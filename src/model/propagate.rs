@@ -374,8 +374,15 @@ pub fn propagation_check(
 /// conditional estimator at the model's shrinkage and at each of [`super::SHRINKAGES`].
 pub fn held_out_check(model: &Model, take: &Take, split: usize, max_test_frames: usize) -> Result<PropagationCheck> {
     let (take, truth) = super::shrinkage::held_out(model, take, split, max_test_frames)?;
-    let mut ways = vec![Estimator::Projection.into(), Estimator::Conditional.into()];
     let grid = super::SHRINKAGES.map(|s| Estimate { estimator: Estimator::Conditional, shrinkage: Some(s) });
+    // The model's own shrinkage is usually one of the grid's (0 for a fresh fit): its column
+    // then serves for the conditional estimator as the model stands.
+    let own = super::SHRINKAGES.iter().position(|&s| s.to_bits() == model.shrinkage.to_bits());
+    let mut ways = vec![Estimator::Projection.into()];
+    if own.is_none() {
+        ways.push(Estimator::Conditional.into());
+    }
+    let at = ways.len() + 1;
     ways.extend(grid);
     let mut regions = Vec::new();
     for (i, rmse) in super::shrinkage::by_region(model, &take, &truth, &ways)?.into_iter().enumerate() {
@@ -383,8 +390,8 @@ pub fn held_out_check(model: &Model, take: &Take, split: usize, max_test_frames:
             region: model.regions[i].name.clone(),
             without: rmse[0],
             projection: rmse[1],
-            conditional: rmse[2],
-            shrunk: rmse[3..].to_vec(),
+            conditional: own.map_or(rmse[2], |j| rmse[at + j]),
+            shrunk: rmse[at..].to_vec(),
         });
     }
     let mean = |f: &dyn Fn(&RegionCheck) -> f64| regions.iter().map(f).sum::<f64>() / regions.len().max(1) as f64;
