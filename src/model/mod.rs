@@ -173,12 +173,9 @@ impl Model {
     /// (for checks on the frames after it).
     pub fn fit_with_holdout(take: &Take, layout: &Layout, split: usize) -> Result<Holdout> {
         let resolved = layout.resolve(take)?;
-        let split = split.min(take.frames);
-        let parts = pca::moments(take, &resolved.regions, &[0..split, split..take.frames]);
-        let mut all = parts[0].clone();
-        all.add(&parts[1]);
+        let (first, all) = pca::split_moments(take, &resolved.regions, split, None);
         let (first, all) = rayon::join(
-            || Model::from_moments(&parts[0], (take.rate, take.units), layout),
+            || Model::from_moments(&first, (take.rate, take.units), layout),
             || Model::from_moments(&all, (take.rate, take.units), layout),
         );
         let ((all, clamped), (first, _)) = (all?, first?);

@@ -118,6 +118,19 @@ pub fn moments(take: &Take, regions: &[Vec<usize>], ranges: &[Range<usize>]) -> 
     moments_about(take, regions, ranges, None)
 }
 
+/// The moments of the frames of `take` before `split` and of all of them, in one pass, about
+/// `centre` when given ([`moments_about`]): a model fitted on the first part is tested on the
+/// rest.
+pub fn split_moments(take: &Take, regions: &[Vec<usize>], split: usize, centre: Option<&[f64]>) -> (Moments, Moments) {
+    let split = split.min(take.frames);
+    let mut parts = moments_about(take, regions, &[0..split, split..take.frames], centre);
+    let rest = parts.pop();
+    let first = parts.swap_remove(0);
+    let mut all = first.clone();
+    rest.iter().for_each(|r| all.add(r));
+    (first, all)
+}
+
 /// As [`moments`], about `centre` when given (another take's, so that the moments of the takes of
 /// one session add up): the moments of a take are then the same whichever take came first.
 pub fn moments_about(

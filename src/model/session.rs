@@ -55,14 +55,9 @@ pub fn fit(takes: &mut Takes, layout: &Layout, hold_out: bool) -> Result<Session
         let part = match split {
             // One take: its first part and the rest, about the same centre, in one pass.
             Some(split) => {
-                let mut parts =
-                    super::pca::moments_about(&take, &resolved.regions, &[0..split, split..take.frames], centre);
-                let rest = parts.pop();
-                let mut part = parts.swap_remove(0);
-                before_last = Some(part.clone());
-                held_out_from = split;
-                rest.iter().for_each(|r| part.add(r));
-                part
+                let (first, all) = super::pca::split_moments(&take, &resolved.regions, split, centre);
+                (before_last, held_out_from) = (Some(first), split);
+                all
             }
             None => Model::moments(&take, &resolved.regions, centre),
         };
