@@ -1,7 +1,7 @@
 //! New takes against an asset built before (`build --model`): the asset's face, targets and
 //! clips kept byte for byte, the new take added as a clip of the same model.
 
-use super::takes::{animation_names, orthoblend, reconstruct, rms_mm};
+use super::takes::{animation_names, orthoblend, reconstruct};
 use crate::common;
 
 use std::path::{Path, PathBuf};
@@ -128,9 +128,10 @@ fn a_new_take_joins_the_asset_as_a_clip_and_leaves_its_face_and_clips_as_they_we
     let back = reconstruct(&lib2, Some("frown"), &dir.path().join("frown_back.c3d"));
     assert_eq!((back.frames, back.rate), (300, 120.0));
     let part = mocap::read(&files[3], &Default::default()).unwrap().take;
-    let (ours, theirs) = (rms_mm(&back, &part, &model.markers), rms_mm(&single, &part, &model.markers));
+    let (ours, theirs) =
+        (common::valid_rms(&back, &part, &model.markers), common::valid_rms(&single, &part, &model.markers));
     assert!(ours <= theirs + 0.15, "{ours:.4} mm from its take, the whole's build {theirs:.4} mm");
-    let apart = rms_mm(&back, &single, &model.markers);
+    let apart = common::valid_rms(&back, &single, &model.markers);
     assert!(apart < 0.15, "{apart:.4} mm from the single build's reconstruction");
 }
 
@@ -163,7 +164,7 @@ fn a_clip_of_the_same_name_is_refused_unless_replaced_and_the_replaced_one_leave
     let part = mocap::read(&talk, &Default::default()).unwrap().take;
     assert_eq!(back.frames, part.frames);
     let model = orthoblend::gltf::read_model(&out).unwrap().model;
-    assert!(rms_mm(&back, &part, &model.markers) < 1.0, "the replaced clip is the new take");
+    assert!(common::valid_rms(&back, &part, &model.markers) < 1.0, "the replaced clip is the new take");
 }
 
 #[test]

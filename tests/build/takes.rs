@@ -45,20 +45,6 @@ pub(super) fn animation_names(asset: &Path) -> Vec<String> {
     json["animations"].as_array().unwrap().iter().map(|a| a["name"].as_str().unwrap().to_string()).collect()
 }
 
-/// RMS distance (mm) over the modelled markers' valid samples of `a` from `b`.
-pub(super) fn rms_mm(a: &mocap::Take, b: &mocap::Take, labels: &[String]) -> f64 {
-    let (mut sum, mut n) = (0.0, 0usize);
-    for l in labels {
-        let (i, j) = (a.marker(l).unwrap(), b.marker(l).unwrap());
-        for f in (0..a.frames).filter(|&f| a.is_valid(f, i) && b.is_valid(f, j)) {
-            let (p, q) = (a.position(f, i), b.position(f, j));
-            sum += (0..3).map(|k| ((p[k] - q[k]) as f64).powi(2)).sum::<f64>();
-            n += 1;
-        }
-    }
-    (sum / n.max(1) as f64).sqrt()
-}
-
 #[test]
 fn three_takes_make_one_face_with_a_clip_each_as_close_as_one_build_of_the_whole() {
     let dir = tempfile::tempdir().unwrap();
@@ -101,10 +87,10 @@ fn three_takes_make_one_face_with_a_clip_each_as_close_as_one_build_of_the_whole
         assert_eq!((rec.frames, rec.rate), (range.len(), 120.0), "{name}");
         let frames: Vec<usize> = range.clone().collect();
         let single = whole_rec.select_frames(&frames);
-        let ours = rms_mm(&rec, &part, &model.markers);
-        let theirs = rms_mm(&single, &take.select_frames(&frames), &model.markers);
+        let ours = common::valid_rms(&rec, &part, &model.markers);
+        let theirs = common::valid_rms(&single, &take.select_frames(&frames), &model.markers);
         assert!(ours <= 1.1 * theirs + 0.01, "{name}: {ours:.4} mm from its take, the whole's build {theirs:.4} mm");
-        let apart = rms_mm(&rec, &single, &model.markers);
+        let apart = common::valid_rms(&rec, &single, &model.markers);
         assert!(apart < 0.1, "{name}: {apart:.4} mm from the single build's reconstruction");
     }
 }
@@ -181,7 +167,7 @@ fn an_edit_of_one_clip_leaves_the_face_and_every_other_clip_as_they_were() {
     let before = reconstruct(&lib, Some("talk"), &dir.path().join("talk_before.c3d"));
     assert_eq!(back.frames, PARTS[1].1.len());
     let model = orthoblend::gltf::read_model(&lib).unwrap().model;
-    assert!(rms_mm(&back, &before, &model.markers) > 0.1, "the edit moves the markers");
+    assert!(common::valid_rms(&back, &before, &model.markers) > 0.1, "the edit moves the markers");
 }
 
 #[test]

@@ -215,6 +215,21 @@ pub fn take_error(a: &orthoblend::mocap::Take, b: &orthoblend::mocap::Take) -> (
     ((sum / (a.positions.len() / 3) as f64).sqrt(), max)
 }
 
+/// RMS distance (the takes' units) of `a` from `b` over the samples of markers `labels` that
+/// both have.
+pub fn valid_rms(a: &orthoblend::mocap::Take, b: &orthoblend::mocap::Take, labels: &[String]) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for l in labels {
+        let (i, j) = (a.marker(l).unwrap(), b.marker(l).unwrap());
+        for f in (0..a.frames).filter(|&f| a.is_valid(f, i) && b.is_valid(f, j)) {
+            let (p, q) = (a.position(f, i), b.position(f, j));
+            sum += (0..3).map(|k| ((p[k] - q[k]) as f64).powi(2)).sum::<f64>();
+            n += 1;
+        }
+    }
+    (sum / n.max(1) as f64).sqrt()
+}
+
 /// Reconstructs an asset through the library, the model taken from `model` when given.
 pub fn reconstruct(path: &std::path::Path, model: Option<&std::path::Path>) -> orthoblend::mocap::Take {
     let model = model.map(|m| orthoblend::gltf::read_model(m).unwrap());

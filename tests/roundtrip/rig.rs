@@ -165,19 +165,6 @@ fn the_studio_edits_a_rig_by_its_shapes_within_their_ranges_and_saves_what_edit_
     assert_eq!(std::fs::read(&studio).unwrap(), std::fs::read(&cli).unwrap());
 }
 
-/// RMS distance (capture units) of `back` from `take` over `take`'s valid samples.
-fn valid_rms(back: &orthoblend::mocap::Take, take: &orthoblend::mocap::Take) -> f64 {
-    assert_eq!((back.frames, back.labels.clone()), (take.frames, take.labels.clone()));
-    let (mut sum, mut count) = (0.0, 0usize);
-    for (i, (p, q)) in back.positions.chunks_exact(3).zip(take.positions.chunks_exact(3)).enumerate() {
-        if take.valid[i] {
-            sum += (0..3).map(|a| ((p[a] - q[a]) as f64).powi(2)).sum::<f64>();
-            count += 1;
-        }
-    }
-    (sum / count.max(1) as f64).sqrt()
-}
-
 #[test]
 fn a_rig_asset_built_on_a_saved_model_shares_its_head_frame_and_rest() {
     let dir = tempfile::tempdir().unwrap();
@@ -204,7 +191,8 @@ fn a_rig_asset_built_on_a_saved_model_shares_its_head_frame_and_rest() {
     assert_ne!(model("alone.glb").model, a.model, "a build of the take alone fits its own");
     // The way back: the second take, through the rig, as near as a build of it alone.
     let take = orthoblend::mocap::read(&parts[1], &Default::default()).unwrap().take;
-    let onto = valid_rms(&common::reconstruct(&dir.path().join("second.glb"), None), &take);
-    let alone = valid_rms(&common::reconstruct(&dir.path().join("alone.glb"), None), &take);
+    let back = |n: &str| common::reconstruct(&dir.path().join(n), None);
+    let onto = common::valid_rms(&back("second.glb"), &take, &take.labels);
+    let alone = common::valid_rms(&back("alone.glb"), &take, &take.labels);
     assert!(onto < 1.2 * alone + 0.05, "on the saved model {onto} against {alone} alone (capture units)");
 }
