@@ -37,6 +37,7 @@ fn data() -> &'static (RigBasis, Vec<f32>, Vec<bool>) {
             lo: vec![0.0; SHAPES],
             hi: vec![1.0; SHAPES],
             lambda: 1e-3,
+            sparsity: orthoblend::layout::RigSettings::SPARSITY_MM,
             exclusive: Vec::new(),
         };
         let take = orthoblend::sample::long_take(FRAMES, 1).expect("take");

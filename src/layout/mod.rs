@@ -480,6 +480,21 @@ components = 1
     }
 
     #[test]
+    fn the_rig_settings_round_trip_and_name_their_lines() {
+        let rig = "[rig]\nsparsity_mm = 0.0\nridge = 0.02\nbounds = { jawOpen = [0.0, 1.5] }\n";
+        let l = parse(&format!("{GOOD}{rig}")).unwrap();
+        assert_eq!((l.rig.sparsity_mm, l.rig.ridge), (Some(0.0), Some(0.02)), "0 turns the sparsity off");
+        assert_eq!(l.rig.bounds["jawOpen"], [0.0, 1.5]);
+        let again = parse(&l.to_toml()).unwrap().rig;
+        assert_eq!((again.sparsity_mm, again.ridge, &again.bounds), (l.rig.sparsity_mm, l.rig.ridge, &l.rig.bounds));
+        assert_eq!(parse(GOOD).unwrap().rig.sparsity_mm, None, "the default is the solver's");
+        let e = err(&format!("{GOOD}[rig]\nsparsity_mm = -1.0\n"));
+        assert!(e.contains("line 22") && e.contains("sparsity_mm = -1, expected a number of at least 0"), "{e}");
+        let e = err(&format!("{GOOD}[rig]\nridge = 0.0\n"));
+        assert!(e.contains("line 22") && e.contains("ridge = 0, expected a positive number"), "{e}");
+    }
+
+    #[test]
     fn offsets_name_their_markers_and_round_trip() {
         let l = parse(&format!("{GOOD}[offset]\ndefault = 3.0\nU1 = 5.5\n")).unwrap();
         assert_eq!((l.offsets.of("U1"), l.offsets.of("L1")), (5.5, 3.0));

@@ -31,6 +31,11 @@ pub struct RigSettings {
     /// shapes can do, is unobservable and held; `None`: [`RigSettings::OBSERVABLE_MM`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observable_mm: Option<f64>,
+    /// The sparsity threshold (mm of the capture): a shape enters a frame only where it
+    /// explains more than this of the residual along its own motion; `None`:
+    /// [`RigSettings::SPARSITY_MM`], 0: none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sparsity_mm: Option<f64>,
     /// The line of each shape name in the file, for errors against the rig.
     #[serde(skip)]
     pub lines: BTreeMap<String, usize>,
@@ -42,6 +47,9 @@ impl RigSettings {
     pub const RIDGE: f64 = 0.01;
     /// The default observability threshold (mm): about three times an optical system's noise.
     pub const OBSERVABLE_MM: f64 = 0.5;
+    /// The default sparsity threshold (mm): two thirds of an optical system's noise, where the
+    /// synthetic ICT performance's error was lowest and its curves sparsest (docs/rig.md).
+    pub const SPARSITY_MM: f64 = 0.1;
 
     pub(super) fn is_default(&self) -> bool {
         self == &RigSettings::default()
@@ -73,6 +81,9 @@ impl RigSettings {
         if let Some(o) = self.observable_mm {
             let _ = writeln!(s, "observable_mm = {o:?}");
         }
+        if let Some(t) = self.sparsity_mm {
+            let _ = writeln!(s, "sparsity_mm = {t:?}");
+        }
     }
 
     /// The names this section gives that are not among the rig's `shapes`, with their lines.
@@ -93,10 +104,11 @@ pub(super) struct RawRig {
     exclusive: Vec<Spanned<[String; 2]>>,
     ridge: Option<Spanned<f64>>,
     observable_mm: Option<Spanned<f64>>,
+    sparsity_mm: Option<Spanned<f64>>,
 }
 
 /// Validates `[rig]`: finite bounds with `lo <= hi`, finite held values, pairs of two different
-/// shapes, a positive ridge and threshold.
+/// shapes, a positive ridge and threshold, a sparsity of at least 0.
 pub(super) fn parse(raw: Option<RawRig>, starts: &LineStarts, lines: &Lines) -> Result<RigSettings> {
     let Some(raw) = raw else { return Ok(RigSettings::default()) };
     let line = |span: std::ops::Range<usize>| starts.line(span.start);
@@ -129,15 +141,17 @@ pub(super) fn parse(raw: Option<RawRig>, starts: &LineStarts, lines: &Lines) -> 
         out.lines.entry(b.clone()).or_insert(at);
         out.exclusive.push([a, b]);
     }
-    let positive = |v: Option<Spanned<f64>>, what: &str| -> Result<Option<f64>> {
+    let above = |v: Option<Spanned<f64>>, what: &str, zero: bool| -> Result<Option<f64>> {
         let Some(v) = v else { return Ok(None) };
         let x = *v.get_ref();
-        if !(x.is_finite() && x > 0.0) {
-            return Err(lines.error(Some(line(v.span())), format!("rig: {what} = {x}, expected a positive number")));
+        if !(x.is_finite() && (x > 0.0 || zero && x == 0.0)) {
+            let expected = if zero { "a number of at least 0" } else { "a positive number" };
+            return Err(lines.error(Some(line(v.span())), format!("rig: {what} = {x}, expected {expected}")));
         }
         Ok(Some(x))
     };
-    out.ridge = positive(raw.ridge, "ridge")?;
-    out.observable_mm = positive(raw.observable_mm, "observable_mm")?;
+    out.ridge = above(raw.ridge, "ridge", false)?;
+    out.observable_mm = above(raw.observable_mm, "observable_mm", false)?;
+    out.sparsity_mm = above(raw.sparsity_mm, "sparsity_mm", true)?;
     Ok(out)
 }

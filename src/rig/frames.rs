@@ -1,5 +1,7 @@
 //! Every frame of a take solved for the rig's weights: the rows of the markers a frame lacks are
-//! dropped, and each frame starts from the one before it.
+//! dropped, and each frame starts from the one before it. The sparsity term is a shift of the
+//! right-hand side (a shape whose range ends at 0 has `|w_j| = ±w_j` there), so every frame stays
+//! one bounded quadratic for [`super::solve`].
 
 use rayon::prelude::*;
 
@@ -26,6 +28,10 @@ pub struct RigBasis {
     pub hi: Vec<f64>,
     /// Ridge weight `lambda` on `|w|^2`, in squared displacement units.
     pub lambda: f64,
+    /// Sparsity threshold `tau` (displacement units): each shape whose range ends at 0 adds
+    /// `2 tau |b_j| |w_j|` to `|B w - d|^2`, so it leaves 0 only where the residual along its
+    /// own displacement `b_j / |b_j|` exceeds `tau`. 0: none.
+    pub sparsity: f64,
     /// Pairs of shapes that never act together: when a frame solves both above their lower
     /// bounds, the weaker is held at 0 (or the bound nearest it) and the frame solved again.
     pub exclusive: Vec<(usize, usize)>,
@@ -77,6 +83,8 @@ impl RigBasis {
             && self.b.iter().all(|x| x.is_finite())
             && self.lambda.is_finite()
             && self.lambda > 0.0
+            && self.sparsity.is_finite()
+            && self.sparsity >= 0.0
             && self.exclusive.iter().all(|&(a, b)| a < n && b < n && a != b);
         if !ok {
             return Err(Error::Invalid(format!(
@@ -157,6 +165,7 @@ impl RigBasis {
         let mut out = Effort::default();
         let (mut w, mut held) = (self.lo.clone(), vec![Held::Low; n]);
         let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
+        let (mut pull, mut pulled) = (vec![0.0; n], vec![0.0; n]);
         let mut solver = Solver::default();
         let mut markers_of_h: Option<&[bool]> = None;
         for f in 0..frames {
@@ -176,12 +185,14 @@ impl RigBasis {
                 }
                 markers_of_h = Some(vf);
                 solver.new_h(&h);
+                self.sparsity_pull(&h, &mut pull);
             }
             self.normal_rhs(df, vf, &mut g);
-            let qp = BoxQp { h: &h, g: &g, lo: &self.lo, hi: &self.hi };
+            pulled.iter_mut().zip(&g).zip(&pull).for_each(|((p, g), u)| *p = g - u);
+            let qp = BoxQp { h: &h, g: &pulled, lo: &self.lo, hi: &self.hi };
             let mut outcome = solver.solve_same_h(&qp, &mut w, &mut held).ok_or_else(dependent)?;
             if self.clash(&w, &self.lo).is_some() {
-                outcome = self.exclusive_solve(&mut solver, (&h, &g), &mut w, &mut held, outcome)?;
+                outcome = self.exclusive_solve(&mut solver, (&h, &pulled), &mut w, &mut held, outcome)?;
                 out.exclusive_frames += 1;
             }
             out.unconverged += usize::from(!outcome.converged);
@@ -190,6 +201,23 @@ impl RigBasis {
             residual[f] = self.residual(&h, &g, df, vf, &w);
         }
         Ok(out)
+    }
+
+    /// Per shape, what the sparsity term takes from `g` on this `H`: `tau |b_j|` (the column's
+    /// norm over the frame's markers, `H_jj - lambda`) toward the range's end at 0, none for a
+    /// range across 0, where `|w_j|` is not linear.
+    fn sparsity_pull(&self, h: &[f64], pull: &mut [f64]) {
+        let n = self.shapes();
+        for (j, p) in pull.iter_mut().enumerate() {
+            let size = self.sparsity * (h[j * n + j] - self.lambda).max(0.0).sqrt();
+            *p = if self.lo[j] >= 0.0 {
+                size
+            } else if self.hi[j] <= 0.0 {
+                -size
+            } else {
+                0.0
+            };
+        }
     }
 
     /// `g = B^T d` over the markers the frame has: a marker's three rows at once, so that `g`
@@ -293,6 +321,17 @@ mod tests {
     /// A rig of `n` shapes seen by `m` markers, and a performance of known weights in [0, 1]
     /// (many at 0, as a face's expressions are) with noise and gaps.
     fn performance(rng: &mut Rng, m: usize, n: usize, frames: usize) -> (RigBasis, Vec<f64>, Vec<f32>, Vec<bool>) {
+        performance_of(rng, (m, n, frames), n, 1e-4)
+    }
+
+    /// [`performance`] where only the first `used` shapes act, with noise of `noise` per
+    /// coordinate (a shape moves a marker by about 1 per unit weight).
+    fn performance_of(
+        rng: &mut Rng,
+        (m, n, frames): (usize, usize, usize),
+        used: usize,
+        noise: f64,
+    ) -> (RigBasis, Vec<f64>, Vec<f32>, Vec<bool>) {
         let b: Vec<f64> = (0..m * 3 * n).map(|_| rng.normal()).collect();
         let basis = RigBasis {
             names: (0..n).map(|j| format!("shape{j}")).collect(),
@@ -301,12 +340,17 @@ mod tests {
             lo: vec![0.0; n],
             hi: vec![1.0; n],
             lambda: 1e-6,
+            sparsity: 0.0,
             exclusive: Vec::new(),
         };
         let truth: Vec<f64> = (0..frames * n)
             .map(|i| {
                 let (f, j) = (i / n, i % n);
-                (((f as f64 / 40.0) + j as f64).sin() * 0.8).max(0.0)
+                if j < used {
+                    (((f as f64 / 40.0) + j as f64).sin() * 0.8).max(0.0)
+                } else {
+                    0.0
+                }
             })
             .collect();
         let mut d = vec![0f32; frames * m * 3];
@@ -315,7 +359,7 @@ mod tests {
             for r in 0..m * 3 {
                 let row = &basis.b[r * n..(r + 1) * n];
                 let x: f64 = row.iter().zip(&truth[f * n..(f + 1) * n]).map(|(b, w)| b * w).sum();
-                d[f * m * 3 + r] = (x + 1e-4 * rng.normal()) as f32;
+                d[f * m * 3 + r] = (x + noise * rng.normal()) as f32;
             }
             if f % 7 == 3 {
                 valid[f * m + rng.below(m)] = false;
@@ -341,6 +385,37 @@ mod tests {
         for (f, (r, x)) in solved.residual.iter().zip(&direct).enumerate() {
             assert!((r - x).abs() < 1e-7, "frame {f}: {r} against {x}");
         }
+    }
+
+    #[test]
+    fn the_sparsity_keeps_shapes_the_face_does_not_use_at_0_at_little_cost() {
+        let mut rng = Rng::new(24);
+        let (m, n, frames, used, noise) = (30, 12, 700, 8, 0.15);
+        let (mut basis, truth, d, valid) = performance_of(&mut rng, (m, n, frames), used, noise);
+        let mut solve = |sparsity: f64| {
+            basis.sparsity = sparsity;
+            let solved = basis.solve(&d, &valid, frames).unwrap();
+            // The residual is the fit's, without the sparsity's cost.
+            let direct = basis.residuals(&solved.weights, &d, &valid);
+            assert!(solved.residual.iter().zip(&direct).all(|(r, x)| (r - x).abs() < 1e-7));
+            assert!(solved.weights.iter().all(|w| (0.0..=1.0).contains(w)));
+            let unused = solved.weights.chunks_exact(n).flat_map(|w| &w[used..]);
+            let zero = unused.filter(|&&w| w == 0.0).count() as f64 / (frames * (n - used)) as f64;
+            // The face's error: the solved weights' displacement against the true weights'.
+            let mut sum = 0.0;
+            for f in 0..frames {
+                let diff: Vec<f64> = (0..n).map(|j| solved.weights[f * n + j] - truth[f * n + j]).collect();
+                sum += basis.b.chunks_exact(n).map(|row| dot(row, &diff).powi(2)).sum::<f64>();
+            }
+            (zero, (sum / (frames * m * 3) as f64).sqrt())
+        };
+        let (zero_without, error_without) = solve(0.0);
+        let (zero_with, error_with) = solve(noise);
+        eprintln!("unused at 0: {zero_without:.3} -> {zero_with:.3}; error {error_without:.4} -> {error_with:.4}");
+        assert!(zero_without < 0.6 && zero_with > 0.8, "unused at 0: {zero_without} -> {zero_with}");
+        // On a rig whose shapes are this distinct the bias it adds to the acting shapes costs a
+        // little (on the ICT rig's overlapping shapes the noise it keeps out outweighs it).
+        assert!(error_with < 1.1 * error_without, "error {error_without} -> {error_with}");
     }
 
     #[test]

@@ -4,7 +4,8 @@
 //! [`RigFace`] is the rig as the solve sees it (its welded vertices and each shape's deltas),
 //! [`solve`] is the bounded least-squares solver that every frame goes through, and [`frames`]
 //! runs it over a take: the rig's shapes at the bound markers ([`RigBasis`]), the missing
-//! markers' rows dropped frame by frame, each frame warm-started from the one before.
+//! markers' rows dropped frame by frame, each frame warm-started from the one before, and a
+//! sparsity term that keeps the shapes a frame does not use at 0 rather than in the noise.
 
 mod factor;
 pub mod frames;

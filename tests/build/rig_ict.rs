@@ -168,7 +168,7 @@ fn the_ict_rig_recovers_a_known_performance() {
     let keys = reduced.report.keys.as_ref().unwrap();
     eprintln!(
         "ICT rig, actor: unsmoothed {:.3} mm mean, {:.3} p95 (jitter {:.2}x); smoothed {:.3}, {:.3} ({:.2}x); \
-         {} keys for {FRAMES} frames within 0.1 mm: {:.3}, {:.3} ({:.2}x); held {:?}",
+         {} keys for {FRAMES} frames within 0.1 mm: {:.3}, {:.3} ({:.2}x); held {:?}; {:.2} solves a frame, {:.3} mm marker residual",
         e.mean,
         e.p95,
         e.jitter,
@@ -179,7 +179,9 @@ fn the_ict_rig_recovers_a_known_performance() {
         er.mean,
         er.p95,
         er.jitter,
-        raw.report.held.iter().map(|h| h.name.as_str()).collect::<Vec<_>>()
+        raw.report.held.iter().map(|h| h.name.as_str()).collect::<Vec<_>>(),
+        raw.report.iterations_per_frame,
+        raw.report.residual.mean_mm
     );
     assert!(e.mean <= 0.3 && e.p95 <= 1.0, "unsmoothed {:.3} mm mean, {:.3} p95", e.mean, e.p95);
     assert!(

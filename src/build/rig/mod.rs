@@ -182,7 +182,8 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig)?;
     let started = std::time::Instant::now();
     let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales))?;
-    let (basis, held) = shapes.basis();
+    // The similarity's scale is the rig's metres per unit of the capture.
+    let (basis, held) = shapes.basis(s.scale / take.units.meters());
     shapes.remove_held(&mut d, &held);
     let mut solved = basis.solve(&d, &valid, take.frames)?;
     let mut report_held = shapes.held_report(&held);

@@ -38,6 +38,7 @@ pub(super) struct Shapes {
     exclusive: Vec<(usize, usize)>,
     ridge: f64,
     observable_mm: f64,
+    sparsity_mm: f64,
 }
 
 impl Shapes {
@@ -79,6 +80,7 @@ impl Shapes {
             exclusive,
             ridge: settings.ridge.unwrap_or(RigSettings::RIDGE),
             observable_mm: settings.observable_mm.unwrap_or(RigSettings::OBSERVABLE_MM),
+            sparsity_mm: settings.sparsity_mm.unwrap_or(RigSettings::SPARSITY_MM),
         };
         shapes.moves = shapes.beyond_others();
         Ok(shapes)
@@ -154,8 +156,9 @@ impl Shapes {
         self.named[j] || self.moves[j] < self.observable_mm
     }
 
-    /// The basis of the shapes solved for, and the held shapes with their values.
-    pub fn basis(&self) -> (RigBasis, Vec<(usize, f64)>) {
+    /// The basis of the shapes solved for, and the held shapes with their values. `scale` is
+    /// the rig's millimetres per millimetre of the capture, in which the sparsity is given.
+    pub fn basis(&self, scale: f64) -> (RigBasis, Vec<(usize, f64)>) {
         let n = self.names.len();
         let free: Vec<usize> = (0..n).filter(|&j| !self.is_held(j)).collect();
         let held: Vec<(usize, f64)> = (0..n).filter(|&j| self.is_held(j)).map(|j| (j, self.hold_at[j])).collect();
@@ -168,6 +171,7 @@ impl Shapes {
             lo: free.iter().map(|&j| self.bounds[j][0]).collect(),
             hi: free.iter().map(|&j| self.bounds[j][1]).collect(),
             lambda: self.ridge,
+            sparsity: self.sparsity_mm * scale,
             exclusive: self.exclusive.iter().filter_map(|&(a, c)| Some((at(a)?, at(c)?))).collect(),
         };
         (basis, held)
