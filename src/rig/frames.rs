@@ -198,7 +198,8 @@ impl RigBasis {
             out.unconverged += usize::from(!outcome.converged);
             out.iterations += outcome.iterations;
             weights[f * n..(f + 1) * n].copy_from_slice(&w);
-            residual[f] = self.residual(&h, &g, df, vf, &w);
+            let quad = solver.quadratic_at_minimum(&qp, &w, &held);
+            residual[f] = self.residual((&h, &g), quad, (df, vf), &w);
         }
         Ok(out)
     }
@@ -292,14 +293,15 @@ impl RigBasis {
     }
 
     /// RMS over the frame's markers of `|B_k w - d_k|`, from the normal equations already
-    /// formed: `|B w - d|^2 = w^T (H - lambda I) w - 2 w^T g + |d|^2` over the markers present.
-    fn residual(&self, h: &[f64], g: &[f64], d: &[f32], valid: &[bool], w: &[f64]) -> f64 {
+    /// formed: `|B w - d|^2 = w^T (H - lambda I) w - 2 w^T g + |d|^2` over the markers present,
+    /// with `w^T H w` from the solver where it has it (`quad`).
+    fn residual(&self, (h, g): (&[f64], &[f64]), quad: Option<f64>, (d, valid): (&[f32], &[bool]), w: &[f64]) -> f64 {
         let n = self.shapes();
         let count = valid.iter().filter(|&&ok| ok).count();
         if count == 0 {
             return f64::NAN;
         }
-        let quad: f64 = (0..n).map(|i| w[i] * dot(&h[i * n..(i + 1) * n], w)).sum();
+        let quad = quad.unwrap_or_else(|| (0..n).map(|i| w[i] * dot(&h[i * n..(i + 1) * n], w)).sum());
         let ridge = self.lambda * dot(w, w);
         let cross = dot(w, g);
         let dd: f64 = valid

@@ -97,6 +97,9 @@ pub struct Solver {
     unbounded: Option<Vec<f64>>,
     /// The weights at a step, from the unbounded minimum.
     step: Vec<f64>,
+    /// Whether the last solve ended at the minimum, where `grad` holds the held weights'
+    /// multipliers.
+    at_minimum: bool,
 }
 
 impl Solver {
@@ -135,7 +138,7 @@ impl Solver {
                 (w[i], held[i]) = (qp.lo[i], Held::Low);
             }
         }
-        self.unbounded = None;
+        (self.unbounded, self.at_minimum) = (None, false);
         self.grad.resize(n, 0.0);
         // Multipliers below this are rounding, not a reason to free a weight.
         let scale = qp.g.iter().fold(1.0f64, |m, g| m.max(g.abs()));
@@ -158,6 +161,7 @@ impl Solver {
             let count = self.wrong.iter().filter(|&&x| x).count();
             if count == 0 {
                 clamp(qp, w);
+                self.at_minimum = true;
                 return Some(Outcome { iterations: iteration, converged: true });
             }
             let every = if count < fewest {
@@ -186,6 +190,17 @@ impl Solver {
         // Out of steps: the nearest feasible weights to the last iterate.
         clamp(qp, w);
         Some(Outcome { iterations: limit, converged: false })
+    }
+
+    /// `w^T H w` at the minimum the last solve reached (its `w` and `held`), in `O(n)` from the
+    /// optimality conditions instead of `O(n^2)`: `(H w)_i` is `g_i` at a free weight and `g_i`
+    /// plus its multiplier at a held one. `None` when that solve stopped short of the minimum.
+    pub fn quadratic_at_minimum(&self, qp: &BoxQp, w: &[f64], held: &[Held]) -> Option<f64> {
+        if !self.at_minimum {
+            return None;
+        }
+        let multipliers: f64 = (0..qp.len()).filter(|&i| held[i] != Held::Free).map(|i| w[i] * self.grad[i]).sum();
+        Some(dot(w, qp.g) + multipliers)
     }
 
     /// The minimum over the free weights with the held ones fixed, into `w`, and the gradient
@@ -427,5 +442,13 @@ mod tests {
                 Held::High => assert!(grad <= 1e-8, "high {i}: {grad}"),
             }
         }
+        // `w^T H w` from the optimality conditions is the one from `H`.
+        let quad: f64 = (0..n).map(|i| w[i] * (0..n).map(|j| h[i * n + j] * w[j]).sum::<f64>()).sum();
+        let fast = solver.quadratic_at_minimum(&qp, &w, &held).unwrap();
+        assert!((fast - quad).abs() < 1e-9 * quad.abs().max(1.0), "{fast} against {quad}");
+        // Stopped short of the minimum, the solver does not claim one.
+        let mut stuck = solver.clone();
+        stuck.at_minimum = false;
+        assert_eq!(stuck.quadratic_at_minimum(&qp, &w, &held), None);
     }
 }
