@@ -145,79 +145,11 @@ pub fn moments_about(
         offsets.push(offsets.last().copied().unwrap_or(0) + 3 * reg.len());
     }
     let d = offsets[r];
-    let m = take.markers();
-    // Where each model coordinate lives in a frame of the take.
-    let source: Vec<usize> =
-        regions.iter().flat_map(|reg| reg.iter().flat_map(|&k| [k * 3, k * 3 + 1, k * 3 + 2])).collect();
-    let complete = |f: usize, i: usize| regions[i].iter().all(|&k| take.valid[f * m + k]);
-    let used = |f: usize| ranges.iter().any(|rg| rg.contains(&f));
-    // Provisional centre: the first complete sample of each region.
-    let mut centre = vec![0.0; d];
-    match centre_given {
-        Some(given) if given.len() == d => centre.copy_from_slice(given),
-        _ => {
-            for i in 0..r {
-                if let Some(f) = (0..take.frames).find(|&f| used(f) && complete(f, i)) {
-                    for c in offsets[i]..offsets[i + 1] {
-                        centre[c] = take.positions[f * m * 3 + source[c]] as f64;
-                    }
-                }
-            }
-        }
-    }
-    let process = |frames: Range<usize>| -> ChunkSums {
-        // Blocks of frames small enough for the core's cache, filled and multiplied in turn
-        // into the chunk's sums, so the product reads its operands from cache, not memory.
-        let block = BLOCK.min(frames.len().max(1));
-        let mut x = vec![0.0f64; block * d];
-        let mut mask = vec![0.0f64; block * r];
-        let mut products = Mat::<f64>::zeros(d, d);
-        let mut sums = Mat::<f64>::zeros(d, r);
-        let mut both = Mat::<f64>::zeros(r, r);
-        for start in frames.clone().step_by(block) {
-            let rows = block.min(frames.end - start);
-            for row in 0..rows {
-                let f = start + row;
-                let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
-                let out = &mut x[row * d..(row + 1) * d];
-                for (i, reg) in regions.iter().enumerate() {
-                    let out = &mut out[offsets[i]..offsets[i + 1]];
-                    if complete(f, i) {
-                        mask[row * r + i] = 1.0;
-                        let centre = &centre[offsets[i]..offsets[i + 1]];
-                        for ((o, c), &k) in out.chunks_exact_mut(3).zip(centre.chunks_exact(3)).zip(reg) {
-                            let p = &frame[k * 3..k * 3 + 3];
-                            o[0] = p[0] as f64 - c[0];
-                            o[1] = p[1] as f64 - c[1];
-                            o[2] = p[2] as f64 - c[2];
-                        }
-                    } else {
-                        mask[row * r + i] = 0.0;
-                        out.fill(0.0);
-                    }
-                }
-            }
-            let xm = MatRef::from_row_major_slice(&x[..rows * d], rows, d);
-            let mm = MatRef::from_row_major_slice(&mask[..rows * r], rows, r);
-            matmul(
-                products.as_mut(),
-                BlockStructure::TriangularLower,
-                Accum::Add,
-                xm.transpose(),
-                BlockStructure::Rectangular,
-                xm,
-                BlockStructure::Rectangular,
-                1.0,
-                Par::Seq,
-            );
-            faer::linalg::matmul::matmul(sums.as_mut(), Accum::Add, xm.transpose(), mm, 1.0, Par::Seq);
-            faer::linalg::matmul::matmul(both.as_mut(), Accum::Add, mm.transpose(), mm, 1.0, Par::Seq);
-        }
-        // Sums of zeros and ones below 2^53: exact.
-        let counts = (0..r * r).map(|p| both[(p / r, p % r)] as usize).collect();
-        let sums = (0..d * r).map(|p| sums[(p / r, p % r)]).collect();
-        ChunkSums { products, sums, counts }
+    let centre = match centre_given {
+        Some(given) if given.len() == d => given.to_vec(),
+        _ => provisional_centre(take, regions, &offsets, ranges),
     };
+    let process = |frames: Range<usize>| chunk_sums(take, (regions, &offsets), &centre, frames);
     ranges
         .iter()
         .map(|range| {
@@ -247,6 +179,89 @@ pub fn moments_about(
             out
         })
         .collect()
+}
+
+/// The first complete sample of each region among the frames of `ranges` (zero for a region
+/// with none): a centre near the data, so that the sums about it lose no precision.
+fn provisional_centre(take: &Take, regions: &[Vec<usize>], offsets: &[usize], ranges: &[Range<usize>]) -> Vec<f64> {
+    let m = take.markers();
+    let mut centre = vec![0.0; offsets[regions.len()]];
+    let used = |f: usize| ranges.iter().any(|rg| rg.contains(&f));
+    for (i, reg) in regions.iter().enumerate() {
+        let complete = |f: usize| reg.iter().all(|&k| take.valid[f * m + k]);
+        if let Some(f) = (0..take.frames).find(|&f| used(f) && complete(f)) {
+            let coords = reg.iter().flat_map(|&k| [k * 3, k * 3 + 1, k * 3 + 2]);
+            for (c, source) in (offsets[i]..offsets[i + 1]).zip(coords) {
+                centre[c] = take.positions[f * m * 3 + source] as f64;
+            }
+        }
+    }
+    centre
+}
+
+/// The sums of one chunk of frames about `centre`: products of the coordinates, per region the
+/// coordinates' sums over the frames where it is complete, and the counts of frames where two
+/// regions are both complete.
+fn chunk_sums(
+    take: &Take,
+    (regions, offsets): (&[Vec<usize>], &[usize]),
+    centre: &[f64],
+    frames: Range<usize>,
+) -> ChunkSums {
+    let (r, m) = (regions.len(), take.markers());
+    let d = offsets[r];
+    let complete = |f: usize, i: usize| regions[i].iter().all(|&k| take.valid[f * m + k]);
+    // Blocks of frames small enough for the core's cache, filled and multiplied in turn
+    // into the chunk's sums, so the product reads its operands from cache, not memory.
+    let block = BLOCK.min(frames.len().max(1));
+    let mut x = vec![0.0f64; block * d];
+    let mut mask = vec![0.0f64; block * r];
+    let mut products = Mat::<f64>::zeros(d, d);
+    let mut sums = Mat::<f64>::zeros(d, r);
+    let mut both = Mat::<f64>::zeros(r, r);
+    for start in frames.clone().step_by(block) {
+        let rows = block.min(frames.end - start);
+        for row in 0..rows {
+            let f = start + row;
+            let frame = &take.positions[f * m * 3..(f + 1) * m * 3];
+            let out = &mut x[row * d..(row + 1) * d];
+            for (i, reg) in regions.iter().enumerate() {
+                let out = &mut out[offsets[i]..offsets[i + 1]];
+                if complete(f, i) {
+                    mask[row * r + i] = 1.0;
+                    let centre = &centre[offsets[i]..offsets[i + 1]];
+                    for ((o, c), &k) in out.chunks_exact_mut(3).zip(centre.chunks_exact(3)).zip(reg) {
+                        let p = &frame[k * 3..k * 3 + 3];
+                        o[0] = p[0] as f64 - c[0];
+                        o[1] = p[1] as f64 - c[1];
+                        o[2] = p[2] as f64 - c[2];
+                    }
+                } else {
+                    mask[row * r + i] = 0.0;
+                    out.fill(0.0);
+                }
+            }
+        }
+        let xm = MatRef::from_row_major_slice(&x[..rows * d], rows, d);
+        let mm = MatRef::from_row_major_slice(&mask[..rows * r], rows, r);
+        matmul(
+            products.as_mut(),
+            BlockStructure::TriangularLower,
+            Accum::Add,
+            xm.transpose(),
+            BlockStructure::Rectangular,
+            xm,
+            BlockStructure::Rectangular,
+            1.0,
+            Par::Seq,
+        );
+        faer::linalg::matmul::matmul(sums.as_mut(), Accum::Add, xm.transpose(), mm, 1.0, Par::Seq);
+        faer::linalg::matmul::matmul(both.as_mut(), Accum::Add, mm.transpose(), mm, 1.0, Par::Seq);
+    }
+    // Sums of zeros and ones below 2^53: exact.
+    let counts = (0..r * r).map(|p| both[(p / r, p % r)] as usize).collect();
+    let sums = (0..d * r).map(|p| sums[(p / r, p % r)]).collect();
+    ChunkSums { products, sums, counts }
 }
 
 /// Eigenvalues (descending, negatives clamped to 0), eigenvectors (one per row, each with its
