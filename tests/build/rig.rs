@@ -99,6 +99,10 @@ fn the_sample_rig_follows_the_take_within_its_bounds() {
         }
     }
     assert!(raw.report.held.is_empty() && raw.report.unconverged == 0, "{:?}", raw.report.held);
+    // The sample's layout gives face.obj's centimetres; the rig is glTF, in metres, and the report
+    // says the layout's units were not used for it.
+    let units = raw.report.warnings.iter().any(|w| w.contains("mesh_units = \"cm\" is for OBJ meshes"));
+    assert!(units, "{:?}", raw.report.warnings);
 }
 
 #[test]

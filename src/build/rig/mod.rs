@@ -158,12 +158,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     if let Some(u) = layout.mocap_units {
         take.relabel_units(u);
     }
-    let mut warnings = Vec::new();
-    if let Some(u) = layout.mesh_units.filter(|&u| u != Units::Meters) {
-        warnings.push(format!(
-            "the layout's mesh_units = \"{u}\" is for OBJ meshes; a glTF rig is in metres, as glTF is, and was read so"
-        ));
-    }
+    let mut warnings: Vec<String> = mesh_units_warning(layout).into_iter().collect();
     check_names(layout, rig)?;
     let (model, motion) = model_of(&mut take, layout, opts.model.as_ref())?;
     let mean: Vec<[f64; 3]> = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
@@ -253,6 +248,14 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         },
     };
     Ok(RigBuilt { clip, report })
+}
+
+/// What the layout's `mesh_units` means for a glTF rig: nothing, since glTF is in metres.
+fn mesh_units_warning(layout: &Layout) -> Option<String> {
+    let u = layout.mesh_units.filter(|&u| u != Units::Meters)?;
+    Some(format!(
+        "the layout's mesh_units = \"{u}\" is for OBJ meshes; a glTF rig is in metres, as glTF is, and was read so"
+    ))
 }
 
 /// Where the displacements start and how they are scaled onto the rig.
