@@ -24,10 +24,11 @@ pub struct RigSettings {
     /// active, the weaker is zeroed and the frame solved again.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub exclusive: Vec<[String; 2]>,
-    /// The ridge `lambda` on `|w|^2` (mm^2 at the markers); `None`: [`RigSettings::RIDGE`].
+    /// The ridge `lambda` on `|w|^2` (mm^2 of the capture at the markers); `None`:
+    /// [`RigSettings::RIDGE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ridge: Option<f64>,
-    /// A shape that moves no marker farther than this (mm), alone or beyond what the other
+    /// A shape that moves no marker farther than this (mm of the capture), alone or beyond what the other
     /// shapes can do, is unobservable and held; `None`: [`RigSettings::OBSERVABLE_MM`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observable_mm: Option<f64>,

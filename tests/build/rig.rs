@@ -257,7 +257,10 @@ fn a_rig_under_a_transformed_node_moves_with_the_head_in_its_own_frame() {
     // The capture comes back the same through both: the solve happened in the rig's own frame.
     let (a, b) = (common::reconstruct(&plain, None), common::reconstruct(&moved, None));
     let (rms, max) = common::take_error(&a, &b);
-    assert!(rms < 0.01 && max < 0.05, "{rms} mm RMS, {max} mm at most");
+    // To the f32 weights' rounding: the layout's ridge and thresholds are in the capture's
+    // millimetres, which the node's scale of 2 does not change (taken in the rig's, they made
+    // the two differ by up to 1.6 um).
+    assert!(rms < 1e-3 && max < 1e-3, "{rms} mm RMS, {max} mm at most");
 }
 
 #[test]

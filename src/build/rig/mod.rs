@@ -126,7 +126,8 @@ pub struct RigReport {
     /// The shapes held, with their value and why.
     pub held: Vec<HeldShape>,
     /// Per shape, the farthest it moves a marker at weight 1 beyond what the larger shapes can
-    /// do (mm): below `[rig] observable_mm` the markers cannot see it.
+    /// do (mm on the rig's face): below `[rig] observable_mm` (the capture's mm, carried by the
+    /// similarity's scale) the markers cannot see it.
     pub visibility: Vec<(String, f64)>,
     /// Condition number of the solved shapes at the markers (the ratio of the largest to the
     /// smallest singular value of `B`): how well the markers tell the shapes apart.
@@ -174,11 +175,11 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     let Carried { origin, from, scales, actor, shape_mm } =
         carry(&model, &binding, rig, layout, (shape, neutral.is_some()), &mut warnings);
     let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
-    let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig)?;
+    // The similarity's scale is the rig's metres per unit of the capture.
+    let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig, s.scale / take.units.meters())?;
     let started = std::time::Instant::now();
     let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales))?;
-    // The similarity's scale is the rig's metres per unit of the capture.
-    let (basis, held) = shapes.basis(s.scale / take.units.meters());
+    let (basis, held) = shapes.basis();
     shapes.remove_held(&mut d, &held);
     let mut solved = basis.solve(&d, &valid, take.frames)?;
     let mut report_held = shapes.held_report(&held);

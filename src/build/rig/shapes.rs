@@ -36,14 +36,18 @@ pub(super) struct Shapes {
     moves: Vec<f64>,
     named: Vec<bool>,
     exclusive: Vec<(usize, usize)>,
+    /// The layout's ridge (mm² at the markers), visibility threshold and sparsity (mm), each
+    /// given in the capture's millimetres and here in the rig's.
     ridge: f64,
-    observable_mm: f64,
-    sparsity_mm: f64,
+    observable: f64,
+    sparsity: f64,
 }
 
 impl Shapes {
-    /// The rig's shapes at `vertices` (one per marker, welded), with the layout's settings.
-    pub fn new(rig: &RigFace, vertices: &[usize], settings: &RigSettings) -> Result<Shapes> {
+    /// The rig's shapes at `vertices` (one per marker, welded), with the layout's settings;
+    /// `scale` is the rig's millimetres per millimetre of the capture, in which those are given,
+    /// so that a rig scaled by its node solves the same weights.
+    pub fn new(rig: &RigFace, vertices: &[usize], settings: &RigSettings, scale: f64) -> Result<Shapes> {
         let n = rig.names.len();
         if n == 0 {
             return Err(Error::Invalid("the rig's face has no morph targets to solve for".into()));
@@ -78,9 +82,9 @@ impl Shapes {
             moves: Vec::new(),
             named,
             exclusive,
-            ridge: settings.ridge.unwrap_or(RigSettings::RIDGE),
-            observable_mm: settings.observable_mm.unwrap_or(RigSettings::OBSERVABLE_MM),
-            sparsity_mm: settings.sparsity_mm.unwrap_or(RigSettings::SPARSITY_MM),
+            ridge: settings.ridge.unwrap_or(RigSettings::RIDGE) * scale * scale,
+            observable: settings.observable_mm.unwrap_or(RigSettings::OBSERVABLE_MM) * scale,
+            sparsity: settings.sparsity_mm.unwrap_or(RigSettings::SPARSITY_MM) * scale,
         };
         shapes.moves = shapes.beyond_others();
         Ok(shapes)
@@ -114,7 +118,7 @@ impl Shapes {
                 r.iter_mut().zip(&columns[i]).for_each(|(r, b)| *r -= x * b);
             }
             moves[j] = farthest(&r).sqrt();
-            if !self.named[j] && moves[j] >= self.observable_mm {
+            if !self.named[j] && moves[j] >= self.observable {
                 kept.push(j);
             }
         }
@@ -153,12 +157,11 @@ impl Shapes {
 
     /// Whether shape `j` is held: named in `[rig] hold`, or unobservable.
     fn is_held(&self, j: usize) -> bool {
-        self.named[j] || self.moves[j] < self.observable_mm
+        self.named[j] || self.moves[j] < self.observable
     }
 
-    /// The basis of the shapes solved for, and the held shapes with their values. `scale` is
-    /// the rig's millimetres per millimetre of the capture, in which the sparsity is given.
-    pub fn basis(&self, scale: f64) -> (RigBasis, Vec<(usize, f64)>) {
+    /// The basis of the shapes solved for, and the held shapes with their values.
+    pub fn basis(&self) -> (RigBasis, Vec<(usize, f64)>) {
         let n = self.names.len();
         let free: Vec<usize> = (0..n).filter(|&j| !self.is_held(j)).collect();
         let held: Vec<(usize, f64)> = (0..n).filter(|&j| self.is_held(j)).map(|j| (j, self.hold_at[j])).collect();
@@ -171,7 +174,7 @@ impl Shapes {
             lo: free.iter().map(|&j| self.bounds[j][0]).collect(),
             hi: free.iter().map(|&j| self.bounds[j][1]).collect(),
             lambda: self.ridge,
-            sparsity: self.sparsity_mm * scale,
+            sparsity: self.sparsity,
             exclusive: self.exclusive.iter().filter_map(|&(a, c)| Some((at(a)?, at(c)?))).collect(),
         };
         (basis, held)
