@@ -112,10 +112,12 @@ fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
         r.shape_residual_mm
     );
     eprintln!(
-        "orthoblend: {} of the rig's {} shapes solved (condition {:.0} at the markers), {} held",
+        "orthoblend: {} of the rig's {} shapes solved (condition {:.0} at the markers; ridge {} mm², sparsity {} mm), {} held",
         r.solved.len(),
         r.shapes,
         r.condition,
+        r.terms.ridge,
+        r.terms.sparsity_mm,
         r.held.len()
     );
     for h in &r.held {

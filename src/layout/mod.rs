@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use crate::error::{Error, Location, Result};
 use crate::mocap::{Take, Units};
 
-pub use rig::RigSettings;
+pub use rig::{RigSettings, RigTerms};
 pub use transfer::{Neutral, Offsets, TransferScale, TransferSettings};
 
 /// How many principal components a region or node keeps.

@@ -52,6 +52,15 @@ impl RigSettings {
     /// synthetic ICT performance's error was lowest and its curves sparsest (docs/rig.md).
     pub const SPARSITY_MM: f64 = 0.1;
 
+    /// The solve's terms this section gives, with the defaults for those it does not.
+    pub fn terms(&self) -> RigTerms {
+        RigTerms {
+            ridge: self.ridge.unwrap_or(RigSettings::RIDGE),
+            observable_mm: self.observable_mm.unwrap_or(RigSettings::OBSERVABLE_MM),
+            sparsity_mm: self.sparsity_mm.unwrap_or(RigSettings::SPARSITY_MM),
+        }
+    }
+
     pub(super) fn is_default(&self) -> bool {
         self == &RigSettings::default()
     }
@@ -91,6 +100,18 @@ impl RigSettings {
     pub fn unknown<'a>(&'a self, shapes: &'a [String]) -> impl Iterator<Item = (&'a str, usize)> + 'a {
         self.lines.iter().filter(|(n, _)| !shapes.contains(n)).map(|(n, &l)| (n.as_str(), l))
     }
+}
+
+/// The terms of the rig solve, in the capture's millimetres: what `build --rig` used, for its
+/// report.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RigTerms {
+    /// The ridge `lambda` on `|w|^2` (mm^2 at the markers).
+    pub ridge: f64,
+    /// The visibility threshold (mm).
+    pub observable_mm: f64,
+    /// The sparsity threshold `tau` (mm); 0: none.
+    pub sparsity_mm: f64,
 }
 
 /// `[rig]` as TOML gives it.

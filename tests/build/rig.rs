@@ -128,8 +128,12 @@ fn shapes_the_markers_cannot_see_or_the_layout_names_are_held() {
     rig.face.default_weights.push(0.5);
     let mut layout = s.layout.clone();
     layout.rig.hold.insert("pucker".into(), 0.25);
+    layout.rig.sparsity_mm = Some(0.0);
     let opts = RigOptions { name: "take".into(), ..Default::default() };
     let built = build_rig(s.take.clone(), &rig.face, &layout, &opts).unwrap();
+    // The report says which terms the solve used: the layout's, and the defaults for the rest.
+    let terms = built.report.terms;
+    assert_eq!([terms.ridge, terms.observable_mm, terms.sparsity_mm], [0.01, 0.5, 0.0]);
     let held: Vec<(&str, f64, &str)> = built.report.held.iter().map(|h| (h.name.as_str(), h.value, h.reason)).collect();
     assert_eq!(held, [("back_of_head", 0.5, "unobservable"), ("pucker", 0.25, "layout")]);
     let n = rig.face.names.len();

@@ -125,6 +125,9 @@ pub struct RigReport {
     pub solved: Vec<String>,
     /// The shapes held, with their value and why.
     pub held: Vec<HeldShape>,
+    /// The solve's ridge, visibility threshold and sparsity, as the layout gave them or their
+    /// defaults (the capture's mm).
+    pub terms: crate::layout::RigTerms,
     /// Per shape, the farthest it moves a marker at weight 1 beyond what the larger shapes can
     /// do (mm on the rig's face): below `[rig] observable_mm` (the capture's mm, carried by the
     /// similarity's scale) the markers cannot see it.
@@ -214,6 +217,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         shapes: rig.names.len(),
         solved: basis.names.clone(),
         held: report_held,
+        terms: layout.rig.terms(),
         visibility: shapes.visibility(),
         condition: shapes::condition(&basis),
         residual: residual_stats(&residual, take.rate),

@@ -72,6 +72,7 @@ impl Shapes {
             })
             .collect();
         let named = rig.names.iter().map(|name| settings.hold.contains_key(name)).collect();
+        let terms = settings.terms();
         let exclusive = settings.exclusive.iter().filter_map(|[a, c]| Some((index(a)?, index(c)?))).collect();
         let mut shapes = Shapes {
             names: rig.names.clone(),
@@ -82,9 +83,9 @@ impl Shapes {
             moves: Vec::new(),
             named,
             exclusive,
-            ridge: settings.ridge.unwrap_or(RigSettings::RIDGE) * scale * scale,
-            observable: settings.observable_mm.unwrap_or(RigSettings::OBSERVABLE_MM) * scale,
-            sparsity: settings.sparsity_mm.unwrap_or(RigSettings::SPARSITY_MM) * scale,
+            ridge: terms.ridge * scale * scale,
+            observable: terms.observable_mm * scale,
+            sparsity: terms.sparsity_mm * scale,
         };
         shapes.moves = shapes.beyond_others();
         Ok(shapes)
