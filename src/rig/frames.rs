@@ -205,15 +205,16 @@ impl RigBasis {
     }
 
     /// Per shape, what the sparsity term takes from `g` on this `H`: `tau |b_j|` (the column's
-    /// norm over the frame's markers, `H_jj - lambda`) toward the range's end at 0, none for a
-    /// range across 0, where `|w_j|` is not linear.
+    /// norm over the frame's markers, `H_jj - lambda`) toward the range's end at 0. None for a
+    /// range without an end at 0: across 0 `|w_j|` is not linear, and away from 0 the term
+    /// would only pull the shape toward a bound it cannot leave the face at.
     fn sparsity_pull(&self, h: &[f64], pull: &mut [f64]) {
         let n = self.shapes();
         for (j, p) in pull.iter_mut().enumerate() {
             let size = self.sparsity * (h[j * n + j] - self.lambda).max(0.0).sqrt();
-            *p = if self.lo[j] >= 0.0 {
+            *p = if self.lo[j] == 0.0 {
                 size
-            } else if self.hi[j] <= 0.0 {
+            } else if self.hi[j] == 0.0 {
                 -size
             } else {
                 0.0
@@ -418,6 +419,28 @@ mod tests {
         // On a rig whose shapes are this distinct the bias it adds to the acting shapes costs a
         // little (on the ICT rig's overlapping shapes the noise it keeps out outweighs it).
         assert!(error_with < 1.1 * error_without, "error {error_without} -> {error_with}");
+    }
+
+    #[test]
+    fn the_sparsity_pulls_only_toward_a_range_end_at_0() {
+        let mut rng = Rng::new(25);
+        let (mut basis, ..) = performance(&mut rng, 5, 4, 1);
+        (basis.lo, basis.hi, basis.sparsity) = (vec![0.0, -1.0, -1.0, 0.2], vec![1.0, 0.0, 1.0, 1.0], 0.5);
+        let n = 4;
+        let mut h = vec![0.0; n * n];
+        for row in basis.b.chunks_exact(n) {
+            for i in 0..n {
+                for j in 0..n {
+                    h[i * n + j] += row[i] * row[j];
+                }
+            }
+        }
+        let size: Vec<f64> = (0..n).map(|j| 0.5 * h[j * n + j].sqrt()).collect();
+        (0..n).for_each(|j| h[j * n + j] += basis.lambda);
+        let mut pull = vec![f64::NAN; n];
+        basis.sparsity_pull(&h, &mut pull);
+        let expected = [size[0], -size[1], 0.0, 0.0];
+        assert!(pull.iter().zip(&expected).all(|(p, e)| (p - e).abs() < 1e-9), "{pull:?} against {expected:?}");
     }
 
     #[test]
