@@ -28,8 +28,8 @@ pub struct RigSettings {
     /// [`RigSettings::RIDGE`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ridge: Option<f64>,
-    /// A shape that moves no marker farther than this (mm of the capture), alone or beyond what the other
-    /// shapes can do, is unobservable and held; `None`: [`RigSettings::OBSERVABLE_MM`].
+    /// A shape that moves no marker farther than this (mm of the capture), alone or beyond what
+    /// the other shapes can do, is unobservable and held; `None`: [`RigSettings::OBSERVABLE_MM`].
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub observable_mm: Option<f64>,
     /// The sparsity threshold (mm of the capture): a shape enters a frame only where it
