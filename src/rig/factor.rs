@@ -8,6 +8,9 @@ use super::solve::dot;
 /// Updates after which the factor is made anew, so that the rotations' rounding cannot grow.
 const REFRESH: usize = 256;
 
+/// Columns of a new factor made together ([`Principal::anew`]).
+const PANEL: usize = 4;
+
 /// `L` with `L L^T = M[order, order]` for the `n x n` matrix `M` it was fitted to. `L` is
 /// lower triangular, row-major with a row stride of `n`, so a new row needs no copying.
 #[derive(Debug, Clone, Default)]
@@ -18,8 +21,8 @@ pub(super) struct Principal {
     /// `1 / L[t, t]` per position: the solves multiply where they would divide, which keeps a
     /// division's latency out of their chains of dependent steps.
     recip: Vec<f64>,
-    /// A column of `L` while the factor is made anew (scratch).
-    column: Vec<f64>,
+    /// The rows below a panel of a new factor, their entries in the panel's columns (scratch).
+    below: Vec<[f64; PANEL]>,
     n: usize,
     /// Updates since the factor was last made from nothing.
     updates: usize,
@@ -47,7 +50,7 @@ impl Principal {
     pub(super) fn fit(&mut self, m: &[f64], n: usize, want: &[usize]) -> bool {
         if self.n != n {
             (self.n, self.order) = (n, Vec::new());
-            (self.l, self.recip, self.column) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; n]);
+            (self.l, self.recip) = (vec![0.0; n * n], vec![0.0; n]);
             self.updates = REFRESH;
         }
         self.wanted.clear();
@@ -130,39 +133,91 @@ impl Principal {
         inverse.iter().all(|v| v.is_finite()).then_some(inverse)
     }
 
-    /// A new factor of `M[want, want]` in `want`'s order, by columns (a column is scaled, then
-    /// leaves the columns after it): unlike rows made one after another, the steps within a
-    /// column do not wait for each other.
+    /// A new factor of `M[want, want]` in `want`'s order, [`PANEL`] columns at a time: each
+    /// panel is factored by columns (a column is scaled, then leaves the panel's columns after
+    /// it), then leaves the columns after the panel in one pass.
     fn anew(&mut self, m: &[f64], want: &[usize]) -> bool {
         let (k, n) = (want.len(), self.n);
         self.order.clear();
         self.updates = 0;
         for (r, &i) in want.iter().enumerate() {
-            for (c, &j) in want[..=r].iter().enumerate() {
-                self.l[r * n + c] = m[i * n + j];
+            let source = &m[i * n..(i + 1) * n];
+            for (x, &j) in self.l[r * n..=r * n + r].iter_mut().zip(&want[..=r]) {
+                *x = source[j];
             }
         }
-        for j in 0..k {
-            let diag = self.l[j * n + j];
-            if !positive_left(diag, m[want[j] * n + want[j]]) {
+        for start in (0..k).step_by(PANEL) {
+            let end = (start + PANEL).min(k);
+            if !self.factor_panel(m, want, start, end) {
                 self.updates = REFRESH;
                 return false;
             }
-            let d = diag.sqrt();
-            (self.l[j * n + j], self.recip[j]) = (d, 1.0 / d);
-            for i in j + 1..k {
-                self.l[i * n + j] *= self.recip[j];
-                self.column[i] = self.l[i * n + j];
-            }
-            for i in j + 1..k {
-                let lij = self.column[i];
-                for (x, c) in self.l[i * n + j + 1..=i * n + i].iter_mut().zip(&self.column[j + 1..=i]) {
-                    *x -= lij * c;
-                }
+            // Only the last panel can be narrower, and nothing follows it.
+            if end < k {
+                self.leave_panel(start, k);
             }
         }
         self.order.extend_from_slice(want);
         true
+    }
+
+    /// Factors columns `start..end` of the matrix being made anew, whose earlier panels have
+    /// already left them: the diagonal block by rows, then each row below it by a triangular
+    /// solve with the block. False when a pivot is not positive.
+    fn factor_panel(&mut self, m: &[f64], want: &[usize], start: usize, end: usize) -> bool {
+        let (k, n) = (want.len(), self.n);
+        let l = &mut self.l;
+        for i in start..end {
+            for c in start..=i {
+                let mut x = l[i * n + c];
+                for t in start..c {
+                    x -= l[i * n + t] * l[c * n + t];
+                }
+                if c < i {
+                    l[i * n + c] = x * self.recip[c];
+                } else if positive_left(x, m[want[i] * n + want[i]]) {
+                    let d = x.sqrt();
+                    (l[i * n + i], self.recip[i]) = (d, 1.0 / d);
+                } else {
+                    return false;
+                }
+            }
+        }
+        // Only the last panel can be narrower, and no rows follow it.
+        if end - start < PANEL {
+            return true;
+        }
+        let block: [[f64; PANEL]; PANEL] =
+            std::array::from_fn(|c| std::array::from_fn(|t| l[(start + c) * n + start + t]));
+        let recip: [f64; PANEL] = std::array::from_fn(|c| self.recip[start + c]);
+        self.below.clear();
+        for row in l[end * n..k * n].chunks_exact_mut(n) {
+            let r = &mut row[start..end];
+            let x0 = r[0] * recip[0];
+            let x1 = (r[1] - x0 * block[1][0]) * recip[1];
+            let x2 = (r[2] - x0 * block[2][0] - x1 * block[2][1]) * recip[2];
+            let x3 = (r[3] - x0 * block[3][0] - x1 * block[3][1] - x2 * block[3][2]) * recip[3];
+            r.copy_from_slice(&[x0, x1, x2, x3]);
+            self.below.push([x0, x1, x2, x3]);
+        }
+        true
+    }
+
+    /// The factored panel of [`PANEL`] columns from `start` leaves every column after it: each
+    /// entry below the diagonal loses the dot product of its row's and its column's panel
+    /// entries, four products summed at once where a pass per column spent more on its
+    /// loops than on the arithmetic.
+    fn leave_panel(&mut self, start: usize, k: usize) {
+        let (n, end) = (self.n, start + PANEL);
+        let dot4 = |a: &[f64; PANEL], r: &[f64; PANEL]| (a[0] * r[0] + a[1] * r[1]) + (a[2] * r[2] + a[3] * r[3]);
+        for (i, a) in (end..k).zip(&self.below) {
+            // Row `i`'s entries from column `end` to its diagonal, against the rows below the
+            // panel, whose panel entries `below` holds in order.
+            let row = &mut self.l[i * n + end..=i * n + i];
+            for (x, r) in row.iter_mut().zip(&self.below) {
+                *x -= dot4(a, r);
+            }
+        }
     }
 
     /// Adds index `i` as the factor's last: its row `l` solves `L l = M[order, i]`, and its

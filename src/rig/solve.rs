@@ -81,6 +81,9 @@ pub struct Outcome {
 pub struct Solver {
     free: Vec<usize>,
     held_at: Vec<usize>,
+    /// The held weights that are not at 0, the only ones the free subsystem's right-hand side
+    /// needs (most are held at a lower bound of 0).
+    held_away: Vec<usize>,
     /// The subsystem's right-hand side, then its solution, in the factor's order.
     rhs: Vec<f64>,
     /// Per weight, the objective's gradient (kept for the held weights only).
@@ -223,9 +226,11 @@ impl Solver {
             if !self.factor.fit(qp.h, n, &self.free) {
                 return None;
             }
+            self.held_away.clear();
+            self.held_away.extend(self.held_at.iter().copied().filter(|&a| w[a] != 0.0));
             self.rhs.clear();
             for &i in self.factor.order() {
-                self.rhs.push(qp.g[i] - gather_dot(&qp.h[i * n..(i + 1) * n], w, &self.held_at));
+                self.rhs.push(qp.g[i] - gather_dot(&qp.h[i * n..(i + 1) * n], w, &self.held_away));
             }
             self.factor.solve(&mut self.rhs);
             for (&i, &x) in self.factor.order().iter().zip(&self.rhs) {
@@ -278,6 +283,7 @@ impl Solver {
 
 /// `sum_k a[k] b[k]` in four running sums. One running sum makes every addition wait for the
 /// one before: at the rig's sizes that wait, not the arithmetic, was most of a frame's time.
+#[inline]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (a[..n].chunks_exact(4), b[..n].chunks_exact(4));
@@ -292,6 +298,7 @@ pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// `sum_k a[at[k]] b[at[k]]` in four running sums, as [`dot`].
+#[inline]
 fn gather_dot(a: &[f64], b: &[f64], at: &[usize]) -> f64 {
     let at = at.chunks_exact(4);
     let tail: f64 = at.remainder().iter().map(|&i| a[i] * b[i]).sum();
