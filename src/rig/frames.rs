@@ -187,7 +187,7 @@ impl RigBasis {
                 solver.new_h(&h);
                 self.sparsity_pull(&h, &mut pull);
             }
-            self.normal_rhs(df, vf, &mut g);
+            normal_rhs(&self.b, (df, vf), &mut g);
             pulled.iter_mut().zip(&g).zip(&pull).for_each(|((p, g), u)| *p = g - u);
             let qp = BoxQp { h: &h, g: &pulled, lo: &self.lo, hi: &self.hi };
             let mut outcome = solver.solve_same_h(&qp, &mut w, &mut held).ok_or_else(dependent)?;
@@ -219,22 +219,6 @@ impl RigBasis {
             } else {
                 0.0
             };
-        }
-    }
-
-    /// `g = B^T d` over the markers the frame has: a marker's three rows at once, so that `g`
-    /// is read and written once a marker rather than once a row.
-    fn normal_rhs(&self, d: &[f32], valid: &[bool], g: &mut [f64]) {
-        let n = self.shapes();
-        g.iter_mut().for_each(|x| *x = 0.0);
-        for (k, _) in valid.iter().enumerate().filter(|(_, &ok)| ok) {
-            let rows = &self.b[k * 3 * n..(k + 1) * 3 * n];
-            let (x, rest) = rows.split_at(n);
-            let (y, z) = rest.split_at(n);
-            let [dx, dy, dz] = [0, 1, 2].map(|a| f64::from(d[k * 3 + a]));
-            for (i, g) in g.iter_mut().enumerate() {
-                *g += x[i] * dx + y[i] * dy + z[i] * dz;
-            }
         }
     }
 
@@ -316,6 +300,44 @@ impl RigBasis {
     }
 }
 
+/// `g = B^T d` over the markers the frame has (`B` as [`RigBasis::b`], `d` one frame's).
+/// Where the CPU has AVX2 the same loop runs four lanes wide instead of two: it is the one
+/// product a frame that no warm start saves. The lanes hold different shapes and each `g_i`
+/// is summed in the same order either way (Rust never fuses a multiply and an add), so the
+/// weights are the same to the bit on any x86-64 CPU.
+fn normal_rhs(b: &[f64], frame: (&[f32], &[bool]), g: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: `normal_rhs_avx2` needs only AVX2, which the CPU was just seen to have.
+        unsafe { normal_rhs_avx2(b, frame, g) };
+        return;
+    }
+    normal_rhs_portable(b, frame, g);
+}
+
+/// [`normal_rhs_portable`] compiled for AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn normal_rhs_avx2(b: &[f64], frame: (&[f32], &[bool]), g: &mut [f64]) {
+    normal_rhs_portable(b, frame, g);
+}
+
+/// [`normal_rhs`] in portable code: a marker's three rows at once, so that `g` is read and
+/// written once a marker rather than once a row.
+#[inline(always)]
+fn normal_rhs_portable(b: &[f64], (d, valid): (&[f32], &[bool]), g: &mut [f64]) {
+    let n = g.len();
+    g.iter_mut().for_each(|x| *x = 0.0);
+    for (rows, (d, _)) in b.chunks_exact(3 * n).zip(d.chunks_exact(3).zip(valid)).filter(|(_, (_, &ok))| ok) {
+        let (x, rest) = rows.split_at(n);
+        let (y, z) = rest.split_at(n);
+        let [dx, dy, dz] = [0, 1, 2].map(|a| f64::from(d[a]));
+        for (((g, x), y), z) in g.iter_mut().zip(x).zip(y).zip(z) {
+            *g += x * dx + y * dy + z * dz;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -369,6 +391,26 @@ mod tests {
             }
         }
         (basis, truth, d, valid)
+    }
+
+    #[test]
+    fn the_normal_rhs_is_b_transpose_d_and_the_same_to_the_bit_on_any_cpu() {
+        // On a CPU with AVX2, `normal_rhs` takes the wide path and `normal_rhs_portable` the
+        // two-lane one: the weights must not depend on which CPU solved them.
+        let mut rng = Rng::new(21);
+        let (m, n) = (37, 53);
+        let b: Vec<f64> = (0..m * 3 * n).map(|_| 4.0 * rng.normal()).collect();
+        let d: Vec<f32> = (0..m * 3).map(|_| rng.normal() as f32).collect();
+        let valid: Vec<bool> = (0..m).map(|k| k % 7 != 3).collect();
+        let (mut fast, mut plain) = (vec![1.0; n], vec![2.0; n]);
+        normal_rhs(&b, (&d, &valid), &mut fast);
+        normal_rhs_portable(&b, (&d, &valid), &mut plain);
+        let bits = |g: &[f64]| g.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fast), bits(&plain));
+        for (i, g) in fast.iter().enumerate() {
+            let expect: f64 = (0..m * 3).filter(|r| valid[r / 3]).map(|r| b[r * n + i] * f64::from(d[r])).sum();
+            assert!((g - expect).abs() < 1e-9 * (1.0 + expect.abs()), "shape {i}: {g} against {expect}");
+        }
     }
 
     #[test]
