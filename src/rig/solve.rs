@@ -11,9 +11,9 @@
 //! cycle. Started from the previous frame's partition, a frame of a smooth performance needs a
 //! few subsystem solves even when noise moves many weights on and off their bounds, where a
 //! method that frees one weight per step (Stark and Parker's bounded-variable least squares)
-//! needed twenty. When fewer weights are held than free, the free subsystem is solved through
-//! the held weights' block of `H^-1`, the smaller factorisation, whose solution is also the held
-//! weights' multipliers. Either factor is kept from step to step and from frame to frame and
+//! needed twenty. When far fewer weights are held than free, the free subsystem is solved
+//! through the held weights' block of `H^-1`, the smaller factorisation, whose solution is also
+//! the held weights' multipliers. Either factor is kept from step to step and from frame to frame and
 //! brought to the next subsystem by adding and removing rows (`factor`).
 
 use super::factor::Principal;
@@ -97,7 +97,9 @@ pub struct Solver {
     /// `H^-1`, once a solve on this `H` has needed it.
     inverse: Option<Vec<f64>>,
     /// `H^-1 g`, the unbounded minimum, once this solve has needed it.
-    unbounded: Option<Vec<f64>>,
+    unbounded: Vec<f64>,
+    /// Whether `unbounded` is this solve's.
+    unbounded_now: bool,
     /// The weights at a step, from the unbounded minimum.
     step: Vec<f64>,
     /// Whether the last solve ended at the minimum, where `grad` holds the held weights'
@@ -141,7 +143,7 @@ impl Solver {
                 (w[i], held[i]) = (qp.lo[i], Held::Low);
             }
         }
-        (self.unbounded, self.at_minimum) = (None, false);
+        (self.unbounded_now, self.at_minimum) = (false, false);
         self.grad.resize(n, 0.0);
         // Multipliers below this are rounding, not a reason to free a weight.
         let scale = qp.g.iter().fold(1.0f64, |m, g| m.max(g.abs()));
@@ -207,15 +209,15 @@ impl Solver {
     }
 
     /// The minimum over the free weights with the held ones fixed, into `w`, and the gradient
-    /// at the held ones, into `self.grad`. Through the factor of the smaller block: the free
-    /// weights' block of `H`, or the held weights' block of `H^-1`.
+    /// at the held ones, into `self.grad`. Through the factor of the free weights' block of
+    /// `H`, or of the held weights' block of `H^-1` where that is cheaper ([`by_multipliers`]).
     fn subsystem(&mut self, qp: &BoxQp, w: &mut [f64], held: &[Held]) -> Option<()> {
         let n = qp.len();
         self.free.clear();
         self.free.extend((0..n).filter(|&i| held[i] == Held::Free));
         self.held_at.clear();
         self.held_at.extend((0..n).filter(|&i| held[i] != Held::Free));
-        if self.held_at.len() < self.free.len() {
+        if by_multipliers(n, self.held_at.len()) {
             return self.through_multipliers(qp, w);
         }
         if !self.free.is_empty() {
@@ -243,7 +245,7 @@ impl Solver {
         w.iter().all(|v| v.is_finite()).then_some(())
     }
 
-    /// The free minimum when fewer weights are held than free, from the unbounded minimum
+    /// The free minimum when far fewer weights are held than free, from the unbounded minimum
     /// `u = H^-1 g`: holding `w_A = c` costs the multipliers `mu = (H^-1)_AA^-1 (c - u_A)`,
     /// which are the held weights' gradient, and moves the rest to `u + (H^-1)_{.A} mu`.
     fn through_multipliers(&mut self, qp: &BoxQp, w: &mut [f64]) -> Option<()> {
@@ -253,7 +255,12 @@ impl Solver {
             (self.factor_of_h, self.inverse) = (Some(false), Some(self.factor.inverse(qp.h, n)?));
         }
         let p = self.inverse.as_deref()?;
-        let u = self.unbounded.get_or_insert_with(|| (0..n).map(|i| dot(&p[i * n..(i + 1) * n], qp.g)).collect());
+        if !self.unbounded_now {
+            self.unbounded.clear();
+            self.unbounded.extend((0..n).map(|i| dot(&p[i * n..(i + 1) * n], qp.g)));
+            self.unbounded_now = true;
+        }
+        let u = &self.unbounded;
         self.step.clear();
         self.step.extend_from_slice(u);
         if !self.held_at.is_empty() {
@@ -279,6 +286,16 @@ impl Solver {
         }
         self.step.iter().all(|v| v.is_finite()).then_some(())
     }
+}
+
+/// Whether a subsystem with `held` of `n` weights held is cheaper through the held block of
+/// `H^-1`: its factor (`held^3 / 6` multiply-adds when made anew, as most frames make one) and
+/// the unbounded minimum `H^-1 g` it needs (`n^2` a frame), against the free block's factor
+/// (`free^3 / 6`). With about as many held as free, as a face's expressions leave them, the
+/// free block is the cheaper: the unbounded minimum costs more than the factor saves.
+fn by_multipliers(n: usize, held: usize) -> bool {
+    let free = n - held;
+    6 * n * n + held.pow(3) < free.pow(3)
 }
 
 /// `sum_k a[k] b[k]` in four running sums. One running sum makes every addition wait for the
@@ -392,6 +409,43 @@ mod tests {
         }
     }
 
+    /// The optimality conditions at `w`: no free weight's gradient is off 0 and no held
+    /// one's points inward.
+    fn assert_optimal(qp: &BoxQp, w: &[f64], held: &[Held]) {
+        let n = qp.len();
+        for i in 0..n {
+            let grad: f64 = (0..n).map(|j| qp.h[i * n + j] * w[j]).sum::<f64>() - qp.g[i];
+            assert!(w[i] >= qp.lo[i] && w[i] <= qp.hi[i], "{i}: {}", w[i]);
+            match held[i] {
+                Held::Free => assert!(grad.abs() < 1e-8, "free {i}: {grad}"),
+                Held::Low => assert!(grad >= -1e-8, "low {i}: {grad}"),
+                Held::High => assert!(grad <= 1e-8, "high {i}: {grad}"),
+            }
+        }
+    }
+
+    #[test]
+    fn a_minimum_with_few_weights_held_is_reached_through_the_multipliers() {
+        // Most of the unbounded minimum inside the box and a few weights outside it: the last
+        // subsystems hold few enough weights to go through the held block of `H^-1`.
+        let mut rng = Rng::new(6);
+        let n = 30;
+        for trial in 0..20 {
+            let (h, _) = problem(&mut rng, n);
+            let target: Vec<f64> =
+                (0..n).map(|i| if i % 6 == trial % 6 { 1.5 } else { 0.2 + 0.02 * i as f64 }).collect();
+            let g: Vec<f64> = (0..n).map(|i| (0..n).map(|j| h[i * n + j] * target[j]).sum()).collect();
+            let (lo, hi) = (vec![0.0; n], vec![1.0; n]);
+            let qp = BoxQp { h: &h, g: &g, lo: &lo, hi: &hi };
+            let (mut w, mut held) = (vec![0.0; n], vec![Held::Low; n]);
+            let out = Solver::default().solve(&qp, &mut w, &mut held).unwrap();
+            assert!(out.converged, "trial {trial}: {out:?}");
+            let count = held.iter().filter(|h| **h != Held::Free).count();
+            assert!(count > 0 && by_multipliers(n, count), "trial {trial}: {count} held");
+            assert_optimal(&qp, &w, &held);
+        }
+    }
+
     #[test]
     fn a_solver_kept_across_problems_answers_as_a_fresh_one() {
         // The kept factor must never serve an `H` it was not made from.
@@ -440,15 +494,7 @@ mod tests {
         let warm = solver.solve(&qp, &mut w, &mut held).unwrap();
         assert_eq!(warm, Outcome { iterations: 1, converged: true });
         assert_eq!(w, first);
-        // The optimality conditions: no held weight's gradient points inward.
-        for i in 0..n {
-            let grad: f64 = (0..n).map(|j| h[i * n + j] * w[j]).sum::<f64>() - g[i];
-            match held[i] {
-                Held::Free => assert!(grad.abs() < 1e-8, "free {i}: {grad}"),
-                Held::Low => assert!(grad >= -1e-8, "low {i}: {grad}"),
-                Held::High => assert!(grad <= 1e-8, "high {i}: {grad}"),
-            }
-        }
+        assert_optimal(&qp, &w, &held);
         // `w^T H w` from the optimality conditions is the one from `H`.
         let quad: f64 = (0..n).map(|i| w[i] * (0..n).map(|j| h[i * n + j] * w[j]).sum::<f64>()).sum();
         let fast = solver.quadratic_at_minimum(&qp, &w, &held).unwrap();
