@@ -134,8 +134,8 @@ impl Principal {
     }
 
     /// A new factor of `M[want, want]` in `want`'s order, [`PANEL`] columns at a time: each
-    /// panel is factored by columns (a column is scaled, then leaves the panel's columns after
-    /// it), then leaves the columns after the panel in one pass.
+    /// panel is factored ([`Principal::factor_panel`]), then leaves the columns after it in
+    /// one pass ([`Principal::leave_panel`]).
     fn anew(&mut self, m: &[f64], want: &[usize]) -> bool {
         let (k, n) = (want.len(), self.n);
         self.order.clear();
@@ -204,9 +204,9 @@ impl Principal {
     }
 
     /// The factored panel of [`PANEL`] columns from `start` leaves every column after it: each
-    /// entry below the diagonal loses the dot product of its row's and its column's panel
-    /// entries, four products summed at once where a pass per column spent more on its
-    /// loops than on the arithmetic.
+    /// entry of the rows below it, up to the diagonal, loses the dot product of its row's and
+    /// its column's panel entries, four products summed at once where a pass per column spent
+    /// more on its loops than on the arithmetic.
     fn leave_panel(&mut self, start: usize, k: usize) {
         let (n, end) = (self.n, start + PANEL);
         let dot4 = |a: &[f64; PANEL], r: &[f64; PANEL]| (a[0] * r[0] + a[1] * r[1]) + (a[2] * r[2] + a[3] * r[3]);
