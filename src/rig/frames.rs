@@ -469,16 +469,9 @@ mod tests {
         let (mut basis, ..) = performance(&mut rng, 5, 4, 1);
         (basis.lo, basis.hi, basis.sparsity) = (vec![0.0, -1.0, -1.0, 0.2], vec![1.0, 0.0, 1.0, 1.0], 0.5);
         let n = 4;
-        let mut h = vec![0.0; n * n];
-        for row in basis.b.chunks_exact(n) {
-            for i in 0..n {
-                for j in 0..n {
-                    h[i * n + j] += row[i] * row[j];
-                }
-            }
-        }
-        let size: Vec<f64> = (0..n).map(|j| 0.5 * h[j * n + j].sqrt()).collect();
-        (0..n).for_each(|j| h[j * n + j] += basis.lambda);
+        let h = basis.normal_matrix();
+        let size: Vec<f64> =
+            (0..n).map(|j| 0.5 * basis.b.chunks_exact(n).map(|row| row[j] * row[j]).sum::<f64>().sqrt()).collect();
         let mut pull = vec![f64::NAN; n];
         basis.sparsity_pull(&h, &mut pull);
         let expected = [size[0], -size[1], 0.0, 0.0];

@@ -13,8 +13,8 @@
 //! method that frees one weight per step (Stark and Parker's bounded-variable least squares)
 //! needed twenty. When far fewer weights are held than free, the free subsystem is solved
 //! through the held weights' block of `H^-1`, the smaller factorisation, whose solution is also
-//! the held weights' multipliers. Either factor is kept from step to step and from frame to frame and
-//! brought to the next subsystem by adding and removing rows (`factor`).
+//! the held weights' multipliers. Either factor is kept from step to step and from frame to
+//! frame and brought to the next subsystem by adding and removing rows (`factor`).
 
 use super::factor::Principal;
 
