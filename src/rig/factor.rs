@@ -82,21 +82,75 @@ impl Principal {
         true
     }
 
-    /// Solves `M[order, order] x = b` in place, `b` in the factor's order.
+    /// Solves `M[order, order] x = b` in place, `b` in the factor's order. [`PANEL`] rows at a
+    /// time, so that a solve has a few loops of lengths that repeat rather than one of a new
+    /// length per row, whose ends the CPU mispredicted; each entry is summed in the order of a
+    /// row at a time, so the result is the same to the bit.
     pub(super) fn solve(&self, b: &mut [f64]) {
         let (k, n) = (self.order.len(), self.n);
         debug_assert_eq!(b.len(), k);
-        for i in 0..k {
+        let whole = k - k % PANEL;
+        for start in (0..whole).step_by(PANEL) {
+            self.forward_panel(b, start);
+        }
+        for i in whole..k {
             let row = &self.l[i * n..i * n + i];
             b[i] = (b[i] - dot(row, &b[..i])) * self.recip[i];
         }
         // `L^T x = y` by rows of `L`: once `x_i` is known, it leaves every earlier equation.
-        for i in (0..k).rev() {
+        for i in (whole..k).rev() {
             let x = b[i] * self.recip[i];
             b[i] = x;
             for (b, l) in b[..i].iter_mut().zip(&self.l[i * n..i * n + i]) {
                 *b -= x * l;
             }
+        }
+        for start in (0..whole).step_by(PANEL).rev() {
+            self.backward_panel(b, start);
+        }
+    }
+
+    /// The forward solve's rows `start..start + PANEL` (`start` a multiple of [`PANEL`]): their
+    /// dot products with the solved entries before them in one loop, four running sums each as
+    /// [`dot`] has them, then the small triangle.
+    fn forward_panel(&self, b: &mut [f64], start: usize) {
+        let n = self.n;
+        let rows: [&[f64]; PANEL] = std::array::from_fn(|r| &self.l[(start + r) * n..(start + r) * n + start + r]);
+        let mut sums = [[0.0f64; 4]; PANEL];
+        for (t, x) in b[..start].chunks_exact(4).enumerate() {
+            for (sum, row) in sums.iter_mut().zip(&rows) {
+                let l = &row[t * 4..t * 4 + 4];
+                for c in 0..4 {
+                    sum[c] += l[c] * x[c];
+                }
+            }
+        }
+        for r in 0..PANEL {
+            let s = &sums[r];
+            let tail: f64 = rows[r][start..].iter().zip(&b[start..start + r]).map(|(l, x)| l * x).sum();
+            let i = start + r;
+            b[i] = (b[i] - ((s[0] + s[1]) + (s[2] + s[3]) + tail)) * self.recip[i];
+        }
+    }
+
+    /// The backward solve's rows `start..start + PANEL`, last first: the small triangle, then
+    /// their four solved entries leave every earlier equation in one loop, in the order a row
+    /// at a time takes them out.
+    fn backward_panel(&self, b: &mut [f64], start: usize) {
+        let n = self.n;
+        let rows: [&[f64]; PANEL] = std::array::from_fn(|r| &self.l[(start + r) * n..(start + r) * n + start + r]);
+        let mut x = [0.0f64; PANEL];
+        for r in (0..PANEL).rev() {
+            let i = start + r;
+            x[r] = b[i] * self.recip[i];
+            b[i] = x[r];
+            for (b, l) in b[start..i].iter_mut().zip(&rows[r][start..]) {
+                *b -= x[r] * l;
+            }
+        }
+        let columns = rows[0].iter().zip(rows[1]).zip(rows[2]).zip(rows[3]);
+        for (b, (((l0, l1), l2), l3)) in b[..start].iter_mut().zip(columns) {
+            *b = (((*b - x[3] * l3) - x[2] * l2) - x[1] * l1) - x[0] * l0;
         }
     }
 

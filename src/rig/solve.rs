@@ -157,11 +157,15 @@ impl Solver {
             self.subsystem(qp, w, held)?;
             let slack = |i: usize| 1e-12 * (1.0 + qp.lo[i].abs().max(qp.hi[i].abs()));
             self.wrong.clear();
-            self.wrong.extend((0..n).map(|i| match held[i] {
-                _ if qp.lo[i] == qp.hi[i] => false,
-                Held::Free => w[i] < qp.lo[i] - slack(i) || w[i] > qp.hi[i] + slack(i),
-                Held::Low => self.grad[i] < -tolerance,
-                Held::High => self.grad[i] > tolerance,
+            // Every condition is formed and the weight's own chosen without a branch: which one
+            // applies follows no pattern the CPU could predict.
+            self.wrong.extend((0..n).map(|i| {
+                let outside = (w[i] < qp.lo[i] - slack(i)) | (w[i] > qp.hi[i] + slack(i));
+                let (inward_low, inward_high) = (self.grad[i] < -tolerance, self.grad[i] > tolerance);
+                let wrong = ((held[i] == Held::Free) & outside)
+                    | ((held[i] == Held::Low) & inward_low)
+                    | ((held[i] == Held::High) & inward_high);
+                wrong & (qp.lo[i] != qp.hi[i])
             }));
             let count = self.wrong.iter().filter(|&&x| x).count();
             if count == 0 {
@@ -213,10 +217,7 @@ impl Solver {
     /// `H`, or of the held weights' block of `H^-1` where that is cheaper ([`by_multipliers`]).
     fn subsystem(&mut self, qp: &BoxQp, w: &mut [f64], held: &[Held]) -> Option<()> {
         let n = qp.len();
-        self.free.clear();
-        self.free.extend((0..n).filter(|&i| held[i] == Held::Free));
-        self.held_at.clear();
-        self.held_at.extend((0..n).filter(|&i| held[i] != Held::Free));
+        split(n, |i| held[i] == Held::Free, &mut self.free, &mut self.held_at);
         if by_multipliers(n, self.held_at.len()) {
             return self.through_multipliers(qp, w);
         }
@@ -228,8 +229,7 @@ impl Solver {
             if !self.factor.fit(qp.h, n, &self.free) {
                 return None;
             }
-            self.held_away.clear();
-            self.held_away.extend(self.held_at.iter().copied().filter(|&a| w[a] != 0.0));
+            keep(&self.held_at, |a| w[a] != 0.0, &mut self.held_away);
             self.rhs.clear();
             for &i in self.factor.order() {
                 self.rhs.push(qp.g[i] - gather_dot(&qp.h[i * n..(i + 1) * n], w, &self.held_away));
@@ -326,6 +326,35 @@ fn gather_dot(a: &[f64], b: &[f64], at: &[usize]) -> f64 {
         }
     }
     (s[0] + s[1]) + (s[2] + s[3]) + tail
+}
+
+/// Splits `0..n` into the indices where `test` holds (`yes`) and the rest (`no`), in order,
+/// without a branch on `test`: which weights are free follows no pattern the CPU could predict.
+fn split(n: usize, test: impl Fn(usize) -> bool, yes: &mut Vec<usize>, no: &mut Vec<usize>) {
+    for list in [&mut *yes, &mut *no] {
+        list.clear();
+        list.resize(n, 0);
+    }
+    let (mut y, mut x) = (0, 0);
+    for i in 0..n {
+        let t = test(i);
+        (yes[y], no[x]) = (i, i);
+        (y, x) = (y + usize::from(t), x + usize::from(!t));
+    }
+    yes.truncate(y);
+    no.truncate(x);
+}
+
+/// The indices of `from` where `test` holds, in order, into `to`, without a branch on `test`.
+fn keep(from: &[usize], test: impl Fn(usize) -> bool, to: &mut Vec<usize>) {
+    to.clear();
+    to.resize(from.len(), 0);
+    let mut y = 0;
+    for &i in from {
+        to[y] = i;
+        y += usize::from(test(i));
+    }
+    to.truncate(y);
 }
 
 /// Puts every weight within its bounds (the last iterate's rounding, or an unfinished solve).
