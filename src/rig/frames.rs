@@ -37,6 +37,9 @@ pub struct RigBasis {
     pub exclusive: Vec<(usize, usize)>,
 }
 
+/// Frames whose `B^T d` are formed together ([`normal_rhs`]).
+const RHS_FRAMES: usize = 2;
+
 /// A weight this far above its lower bound is active, for exclusive pairs.
 const ACTIVE: f64 = 1e-6;
 
@@ -164,7 +167,8 @@ impl RigBasis {
         let frames = residual.len();
         let mut out = Effort::default();
         let (mut w, mut held) = (self.lo.clone(), vec![Held::Low; n]);
-        let (mut h, mut g) = (vec![0.0; n * n], vec![0.0; n]);
+        // `g` of this frame and the next, formed together.
+        let (mut h, mut pair) = (vec![0.0; n * n], vec![0.0; RHS_FRAMES * n]);
         let (mut pull, mut pulled) = (vec![0.0; n], vec![0.0; n]);
         let mut solver = Solver::default();
         let mut markers_of_h: Option<&[bool]> = None;
@@ -187,8 +191,17 @@ impl RigBasis {
                 solver.new_h(&h);
                 self.sparsity_pull(&h, &mut pull);
             }
-            normal_rhs(&self.b, (df, vf), &mut g);
-            pulled.iter_mut().zip(&g).zip(&pull).for_each(|((p, g), u)| *p = g - u);
+            if f % RHS_FRAMES == 0 {
+                let end = (f + RHS_FRAMES).min(frames);
+                normal_rhs(
+                    &self.b,
+                    n,
+                    (&d[f * m * 3..end * m * 3], &valid[f * m..end * m]),
+                    &mut pair[..(end - f) * n],
+                );
+            }
+            let g = &pair[(f % RHS_FRAMES) * n..(f % RHS_FRAMES + 1) * n];
+            pulled.iter_mut().zip(g).zip(&pull).for_each(|((p, g), u)| *p = g - u);
             let qp = BoxQp { h: &h, g: &pulled, lo: &self.lo, hi: &self.hi };
             let mut outcome = solver.solve_same_h(&qp, &mut w, &mut held).ok_or_else(dependent)?;
             if self.clash(&w, &self.lo).is_some() {
@@ -199,7 +212,7 @@ impl RigBasis {
             out.iterations += outcome.iterations;
             weights[f * n..(f + 1) * n].copy_from_slice(&w);
             let quad = solver.quadratic_at_minimum(&qp, &w, &held);
-            residual[f] = self.residual((&h, &g), quad, (df, vf), &w);
+            residual[f] = self.residual((&h, g), quad, (df, vf), &w);
         }
         Ok(out)
     }
@@ -300,40 +313,66 @@ impl RigBasis {
     }
 }
 
-/// `g = B^T d` over the markers the frame has (`B` as [`RigBasis::b`], `d` one frame's).
-/// Where the CPU has AVX2 the same loop runs four lanes wide instead of two: it is the one
-/// product a frame that no warm start saves. The lanes hold different shapes and each `g_i`
-/// is summed in the same order either way (Rust never fuses a multiply and an add), so the
-/// weights are the same to the bit on any x86-64 CPU.
-fn normal_rhs(b: &[f64], frame: (&[f32], &[bool]), g: &mut [f64]) {
+/// `g = B^T d` for one frame or for two at once (`B` as [`RigBasis::b`]; `d`, `valid` and `g`
+/// the frames', one after the other), over the markers each frame has. Two frames read each
+/// entry of `B` once for both, half the loads of a frame at a time. Where the CPU has AVX2 the
+/// same loops run four lanes wide instead of two: it is the one product a frame that no warm
+/// start saves. The lanes hold different shapes and each `g_i` is summed in the same order
+/// either way (Rust never fuses a multiply and an add), so the weights are the same to the
+/// bit on any x86-64 CPU, and alone or in pairs.
+fn normal_rhs(b: &[f64], shapes: usize, frames: (&[f32], &[bool]), g: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: `normal_rhs_avx2` needs only AVX2, which the CPU was just seen to have.
-        unsafe { normal_rhs_avx2(b, frame, g) };
+        unsafe { normal_rhs_avx2(b, shapes, frames, g) };
         return;
     }
-    normal_rhs_portable(b, frame, g);
+    normal_rhs_portable(b, shapes, frames, g);
 }
 
 /// [`normal_rhs_portable`] compiled for AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn normal_rhs_avx2(b: &[f64], frame: (&[f32], &[bool]), g: &mut [f64]) {
-    normal_rhs_portable(b, frame, g);
+fn normal_rhs_avx2(b: &[f64], shapes: usize, frames: (&[f32], &[bool]), g: &mut [f64]) {
+    normal_rhs_portable(b, shapes, frames, g);
 }
 
 /// [`normal_rhs`] in portable code: a marker's three rows at once, so that `g` is read and
 /// written once a marker rather than once a row.
 #[inline(always)]
-fn normal_rhs_portable(b: &[f64], (d, valid): (&[f32], &[bool]), g: &mut [f64]) {
-    let n = g.len();
+fn normal_rhs_portable(b: &[f64], n: usize, (d, valid): (&[f32], &[bool]), g: &mut [f64]) {
     g.iter_mut().for_each(|x| *x = 0.0);
+    if g.len() == 2 * n {
+        return normal_rhs_pair(b, (d, valid), g);
+    }
+    debug_assert_eq!(g.len(), n);
     for (rows, (d, _)) in b.chunks_exact(3 * n).zip(d.chunks_exact(3).zip(valid)).filter(|(_, (_, &ok))| ok) {
         let (x, rest) = rows.split_at(n);
         let (y, z) = rest.split_at(n);
         let [dx, dy, dz] = [0, 1, 2].map(|a| f64::from(d[a]));
         for (((g, x), y), z) in g.iter_mut().zip(x).zip(y).zip(z) {
             *g += x * dx + y * dy + z * dz;
+        }
+    }
+}
+
+/// [`normal_rhs_portable`] of two frames. A marker that one of them lacks adds `0` there,
+/// which leaves its `g` as it was (`g` starts at `+0`, so it is never `-0`).
+#[inline(always)]
+fn normal_rhs_pair(b: &[f64], (d, valid): (&[f32], &[bool]), g: &mut [f64]) {
+    let (m, n) = (valid.len() / 2, g.len() / 2);
+    let (first, second) = g.split_at_mut(n);
+    for (k, rows) in b.chunks_exact(3 * n).enumerate() {
+        let at = |f: usize| {
+            let ok = valid[f * m + k];
+            [0, 1, 2].map(|a| if ok { f64::from(d[(f * m + k) * 3 + a]) } else { 0.0 })
+        };
+        let ([ax, ay, az], [bx, by, bz]) = (at(0), at(1));
+        let (x, rest) = rows.split_at(n);
+        let (y, z) = rest.split_at(n);
+        for ((((g0, g1), x), y), z) in first.iter_mut().zip(second.iter_mut()).zip(x).zip(y).zip(z) {
+            *g0 += x * ax + y * ay + z * az;
+            *g1 += x * bx + y * by + z * bz;
         }
     }
 }
@@ -394,22 +433,32 @@ mod tests {
     }
 
     #[test]
-    fn the_normal_rhs_is_b_transpose_d_and_the_same_to_the_bit_on_any_cpu() {
+    fn the_normal_rhs_is_b_transpose_d_and_the_same_to_the_bit_on_any_cpu_alone_or_in_pairs() {
         // On a CPU with AVX2, `normal_rhs` takes the wide path and `normal_rhs_portable` the
-        // two-lane one: the weights must not depend on which CPU solved them.
+        // two-lane one, and frames go in pairs: the weights must depend on neither.
         let mut rng = Rng::new(21);
         let (m, n) = (37, 53);
         let b: Vec<f64> = (0..m * 3 * n).map(|_| 4.0 * rng.normal()).collect();
-        let d: Vec<f32> = (0..m * 3).map(|_| rng.normal() as f32).collect();
-        let valid: Vec<bool> = (0..m).map(|k| k % 7 != 3).collect();
-        let (mut fast, mut plain) = (vec![1.0; n], vec![2.0; n]);
-        normal_rhs(&b, (&d, &valid), &mut fast);
-        normal_rhs_portable(&b, (&d, &valid), &mut plain);
+        let mut d: Vec<f32> = (0..2 * m * 3).map(|_| rng.normal() as f32).collect();
+        let valid: Vec<bool> = (0..2 * m).map(|k| k % 7 != 3 && k % 11 != 5).collect();
+        // A marker a frame lacks may hold anything.
+        d[3 * 3] = f32::NAN;
         let bits = |g: &[f64]| g.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (mut fast, mut plain) = (vec![1.0; 2 * n], vec![2.0; 2 * n]);
+        normal_rhs(&b, n, (&d, &valid), &mut fast);
+        normal_rhs_portable(&b, n, (&d, &valid), &mut plain);
         assert_eq!(bits(&fast), bits(&plain));
-        for (i, g) in fast.iter().enumerate() {
-            let expect: f64 = (0..m * 3).filter(|r| valid[r / 3]).map(|r| b[r * n + i] * f64::from(d[r])).sum();
-            assert!((g - expect).abs() < 1e-9 * (1.0 + expect.abs()), "shape {i}: {g} against {expect}");
+        for f in 0..2 {
+            let (df, vf) = (&d[f * m * 3..(f + 1) * m * 3], &valid[f * m..(f + 1) * m]);
+            let (mut alone, mut plain) = (vec![3.0; n], vec![4.0; n]);
+            normal_rhs(&b, n, (df, vf), &mut alone);
+            normal_rhs_portable(&b, n, (df, vf), &mut plain);
+            assert_eq!(bits(&alone), bits(&plain), "frame {f}");
+            assert_eq!(bits(&alone), bits(&fast[f * n..(f + 1) * n]), "frame {f}");
+            for (i, g) in alone.iter().enumerate() {
+                let expect: f64 = (0..m * 3).filter(|r| vf[r / 3]).map(|r| b[r * n + i] * f64::from(df[r])).sum();
+                assert!((g - expect).abs() < 1e-9 * (1.0 + expect.abs()), "frame {f} shape {i}: {g} against {expect}");
+            }
         }
     }
 
