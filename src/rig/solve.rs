@@ -155,17 +155,18 @@ impl Solver {
         let (mut fewest, mut tries) = (usize::MAX, 0);
         for iteration in 1..=limit {
             self.subsystem(qp, w, held)?;
-            let slack = |i: usize| 1e-12 * (1.0 + qp.lo[i].abs().max(qp.hi[i].abs()));
             self.wrong.clear();
             // Every condition is formed and the weight's own chosen without a branch: which one
             // applies follows no pattern the CPU could predict.
-            self.wrong.extend((0..n).map(|i| {
-                let outside = (w[i] < qp.lo[i] - slack(i)) | (w[i] > qp.hi[i] + slack(i));
-                let (inward_low, inward_high) = (self.grad[i] < -tolerance, self.grad[i] > tolerance);
-                let wrong = ((held[i] == Held::Free) & outside)
-                    | ((held[i] == Held::Low) & inward_low)
-                    | ((held[i] == Held::High) & inward_high);
-                wrong & (qp.lo[i] != qp.hi[i])
+            let weights = w.iter().zip(&self.grad).zip(held.iter());
+            self.wrong.extend(weights.zip(qp.lo.iter().zip(qp.hi)).map(|(((&w, &grad), &held), (&lo, &hi))| {
+                let slack = 1e-12 * (1.0 + lo.abs().max(hi.abs()));
+                let outside = (w < lo - slack) | (w > hi + slack);
+                let (inward_low, inward_high) = (grad < -tolerance, grad > tolerance);
+                let wrong = ((held == Held::Free) & outside)
+                    | ((held == Held::Low) & inward_low)
+                    | ((held == Held::High) & inward_high);
+                wrong & (lo != hi)
             }));
             let count = self.wrong.iter().filter(|&&x| x).count();
             if count == 0 {
