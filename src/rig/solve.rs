@@ -477,6 +477,20 @@ mod tests {
     }
 
     #[test]
+    fn the_branchless_lists_are_the_filtered_ones_in_order() {
+        let mut rng = Rng::new(7);
+        let (mut yes, mut no, mut kept) = (vec![9; 3], Vec::new(), vec![4; 70]);
+        for n in [0, 1, 5, 53] {
+            let state: Vec<bool> = (0..n).map(|_| rng.below(3) == 0).collect();
+            split(n, |i| state[i], &mut yes, &mut no);
+            assert_eq!(yes, (0..n).filter(|&i| state[i]).collect::<Vec<_>>());
+            assert_eq!(no, (0..n).filter(|&i| !state[i]).collect::<Vec<_>>());
+            keep(&no, |i| i % 2 == 1, &mut kept);
+            assert_eq!(kept, no.iter().copied().filter(|i| i % 2 == 1).collect::<Vec<_>>());
+        }
+    }
+
+    #[test]
     fn a_solver_kept_across_problems_answers_as_a_fresh_one() {
         // The kept factor must never serve an `H` it was not made from.
         let mut rng = Rng::new(4);
