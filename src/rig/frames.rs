@@ -37,9 +37,6 @@ pub struct RigBasis {
     pub exclusive: Vec<(usize, usize)>,
 }
 
-/// Frames whose `B^T d` are formed together ([`normal_rhs`]).
-const RHS_FRAMES: usize = 2;
-
 /// A weight this far above its lower bound is active, for exclusive pairs.
 const ACTIVE: f64 = 1e-6;
 
@@ -167,8 +164,8 @@ impl RigBasis {
         let frames = residual.len();
         let mut out = Effort::default();
         let (mut w, mut held) = (self.lo.clone(), vec![Held::Low; n]);
-        // `g` of this frame and the next, formed together.
-        let (mut h, mut pair) = (vec![0.0; n * n], vec![0.0; RHS_FRAMES * n]);
+        // `g` of this frame and the next, formed together ([`normal_rhs`] takes one or two).
+        let (mut h, mut pair) = (vec![0.0; n * n], vec![0.0; 2 * n]);
         let (mut pull, mut pulled) = (vec![0.0; n], vec![0.0; n]);
         let mut solver = Solver::default();
         let mut markers_of_h: Option<&[bool]> = None;
@@ -191,8 +188,8 @@ impl RigBasis {
                 solver.new_h(&h);
                 self.sparsity_pull(&h, &mut pull);
             }
-            if f % RHS_FRAMES == 0 {
-                let end = (f + RHS_FRAMES).min(frames);
+            if f % 2 == 0 {
+                let end = (f + 2).min(frames);
                 normal_rhs(
                     &self.b,
                     n,
@@ -200,7 +197,7 @@ impl RigBasis {
                     &mut pair[..(end - f) * n],
                 );
             }
-            let g = &pair[(f % RHS_FRAMES) * n..(f % RHS_FRAMES + 1) * n];
+            let g = &pair[(f % 2) * n..(f % 2 + 1) * n];
             pulled.iter_mut().zip(g).zip(&pull).for_each(|((p, g), u)| *p = g - u);
             let qp = BoxQp { h: &h, g: &pulled, lo: &self.lo, hi: &self.hi };
             let mut outcome = solver.solve_same_h(&qp, &mut w, &mut held).ok_or_else(dependent)?;
@@ -341,11 +338,11 @@ fn normal_rhs_avx2(b: &[f64], shapes: usize, frames: (&[f32], &[bool]), g: &mut 
 /// written once a marker rather than once a row.
 #[inline(always)]
 fn normal_rhs_portable(b: &[f64], n: usize, (d, valid): (&[f32], &[bool]), g: &mut [f64]) {
+    debug_assert!(g.len() == n || g.len() == 2 * n, "one frame or two");
     g.iter_mut().for_each(|x| *x = 0.0);
     if g.len() == 2 * n {
         return normal_rhs_pair(b, (d, valid), g);
     }
-    debug_assert_eq!(g.len(), n);
     for (rows, (d, _)) in b.chunks_exact(3 * n).zip(d.chunks_exact(3).zip(valid)).filter(|(_, (_, &ok))| ok) {
         let (x, rest) = rows.split_at(n);
         let (y, z) = rest.split_at(n);
