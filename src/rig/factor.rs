@@ -154,39 +154,6 @@ impl Principal {
         }
     }
 
-    /// The inverse of the whole of `m` (`n x n`, symmetric positive definite) through its
-    /// factor, exactly symmetric: column `j` is solved for its entries from `j` down only (the
-    /// forward solve of `e_j` is zero above `j`, and the backward one needs nothing above it),
-    /// a third of the work of whole columns. `None` when `m` is not positive definite.
-    pub(super) fn inverse(&mut self, m: &[f64], n: usize) -> Option<Vec<f64>> {
-        let all: Vec<usize> = (0..n).collect();
-        self.clear();
-        if !self.fit(m, n, &all) {
-            return None;
-        }
-        let (l, recip) = (&self.l, &self.recip);
-        let mut inverse = vec![0.0; n * n];
-        let mut c = vec![0.0; n];
-        for j in 0..n {
-            for i in j..n {
-                let e = f64::from(u8::from(i == j));
-                c[i] = (e - dot(&l[i * n + j..i * n + i], &c[j..i])) * recip[i];
-            }
-            for i in (j..n).rev() {
-                let x = c[i] * recip[i];
-                c[i] = x;
-                for (c, l) in c[j..i].iter_mut().zip(&l[i * n + j..i * n + i]) {
-                    *c -= x * l;
-                }
-            }
-            for i in j..n {
-                (inverse[i * n + j], inverse[j * n + i]) = (c[i], c[i]);
-            }
-        }
-        self.clear();
-        inverse.iter().all(|v| v.is_finite()).then_some(inverse)
-    }
-
     /// A new factor of `M[want, want]` in `want`'s order, [`PANEL`] columns at a time: each
     /// panel is factored ([`Principal::factor_panel`]), then leaves the columns after it in
     /// one pass ([`Principal::leave_panel`]).
@@ -368,22 +335,6 @@ mod tests {
                 assert!((lhs - b[r]).abs() < 1e-9 * (1.0 + b[r].abs()), "step {step}: {lhs} against {}", b[r]);
             }
         }
-    }
-
-    #[test]
-    fn the_inverse_is_symmetric_and_inverts() {
-        let mut rng = Rng::new(9);
-        let n = 13;
-        let m = spd(&mut rng, n);
-        let p = Principal::default().inverse(&m, n).unwrap();
-        for i in 0..n {
-            for j in 0..n {
-                assert_eq!(p[i * n + j], p[j * n + i]);
-                let e: f64 = (0..n).map(|k| m[i * n + k] * p[k * n + j]).sum();
-                assert!((e - f64::from(u8::from(i == j))).abs() < 1e-10, "({i}, {j}): {e}");
-            }
-        }
-        assert!(Principal::default().inverse(&[1.0, 1.0, 1.0, 1.0], 2).is_none());
     }
 
     #[test]

@@ -7,6 +7,7 @@
 //! markers' rows dropped frame by frame, each frame warm-started from the one before, and a
 //! sparsity term that keeps the shapes a frame does not use at 0 rather than in the noise.
 
+mod core;
 mod factor;
 pub mod frames;
 pub mod solve;

@@ -11,11 +11,12 @@
 //! cycle. Started from the previous frame's partition, a frame of a smooth performance needs a
 //! few subsystem solves even when noise moves many weights on and off their bounds, where a
 //! method that frees one weight per step (Stark and Parker's bounded-variable least squares)
-//! needed twenty. When far fewer weights are held than free, the free subsystem is solved
-//! through the held weights' block of `H^-1`, the smaller factorisation, whose solution is also
-//! the held weights' multipliers. Either factor is kept from step to step and from frame to
-//! frame and brought to the next subsystem by adding and removing rows (`factor`).
+//! needed twenty. The free subsystem is solved with the steady free weights (well inside
+//! their range) eliminated once for many subsystems (`core`), so that only the block of the
+//! weights that come and go is factored; that factor is kept from step to step and from frame
+//! to frame and brought to the next subsystem by adding and removing rows (`factor`).
 
+use super::core::Core;
 use super::factor::Principal;
 
 /// Where a weight is at the end of a solve.
@@ -73,10 +74,10 @@ pub struct Outcome {
     pub converged: bool,
 }
 
-/// Reusable scratch for solves of one size. It keeps the Cholesky factor of its last subsystem
-/// (of the free weights' block of `H`, or of the held weights' block of `H^-1`) and brings it to
-/// the next one by rank-one updates: from step to step, and from frame to frame of a smooth
-/// performance, only a few weights change side.
+/// Reusable scratch for solves of one size. It keeps the steady free weights eliminated from
+/// `H` and the Cholesky factor of the other free weights' block of what remains, and brings
+/// both to the next subsystem by rank-one changes: from step to step, and from frame to frame
+/// of a smooth performance, only a few weights change side.
 #[derive(Debug, Clone, Default)]
 pub struct Solver {
     free: Vec<usize>,
@@ -84,24 +85,27 @@ pub struct Solver {
     /// The held weights that are not at 0, the only ones the free subsystem's right-hand side
     /// needs (most are held at a lower bound of 0).
     held_away: Vec<usize>,
-    /// The subsystem's right-hand side, then its solution, in the factor's order.
+    /// The subsystem's right-hand side, then its solution, in the factor's order (the rest's
+    /// part where there is a core).
     rhs: Vec<f64>,
     /// Per weight, the objective's gradient (kept for the held weights only).
     grad: Vec<f64>,
     wrong: Vec<bool>,
+    /// The factor of the block of the free weights outside the core, of the core's `Z` (of
+    /// `H` itself while there is no core).
     factor: Principal,
-    /// Whether `factor` is of a block of `H` (true) or of `H^-1` (false).
-    factor_of_h: Option<bool>,
-    /// The `H` of `factor` and `inverse`.
+    /// The steady free weights eliminated from `H`.
+    core: Core,
+    /// Whether `core` and `factor` are of the `H` of `factored_h`.
+    fitted: bool,
+    /// The free weights outside the core.
+    rest: Vec<usize>,
+    /// The core's weights held since (scratch).
+    leaving: Vec<usize>,
+    /// The free subsystem's right-hand side by weight, where there is a core.
+    r: Vec<f64>,
+    /// The `H` of `core` and `factor`.
     factored_h: Vec<f64>,
-    /// `H^-1`, once a solve on this `H` has needed it.
-    inverse: Option<Vec<f64>>,
-    /// `H^-1 g`, the unbounded minimum, once this solve has needed it.
-    unbounded: Vec<f64>,
-    /// Whether `unbounded` is this solve's.
-    unbounded_now: bool,
-    /// The weights at a step, from the unbounded minimum.
-    step: Vec<f64>,
     /// Whether the last solve ended at the minimum, where `grad` holds the held weights'
     /// multipliers.
     at_minimum: bool,
@@ -120,8 +124,7 @@ impl Solver {
 
     /// Tells the solver that the next solves are on `h`: what it kept of another `H` goes.
     pub fn new_h(&mut self, h: &[f64]) {
-        (self.factor_of_h, self.inverse) = (None, None);
-        self.factor.clear();
+        self.fitted = false;
         self.factored_h.clear();
         self.factored_h.extend_from_slice(h);
     }
@@ -143,7 +146,7 @@ impl Solver {
                 (w[i], held[i]) = (qp.lo[i], Held::Low);
             }
         }
-        (self.unbounded_now, self.at_minimum) = (false, false);
+        self.at_minimum = false;
         self.grad.resize(n, 0.0);
         // Multipliers below this are rounding, not a reason to free a weight.
         let scale = qp.g.iter().fold(1.0f64, |m, g| m.max(g.abs()));
@@ -214,30 +217,33 @@ impl Solver {
     }
 
     /// The minimum over the free weights with the held ones fixed, into `w`, and the gradient
-    /// at the held ones, into `self.grad`. Through the factor of the free weights' block of
-    /// `H`, or of the held weights' block of `H^-1` where that is cheaper ([`by_multipliers`]).
+    /// at the held ones, into `self.grad`. The core is brought to the free weights
+    /// ([`Solver::fit_core`]) and the factor to the rest of them; the right-hand side leaves out
+    /// the held weights at 0.
     fn subsystem(&mut self, qp: &BoxQp, w: &mut [f64], held: &[Held]) -> Option<()> {
         let n = qp.len();
         split(n, |i| held[i] == Held::Free, &mut self.free, &mut self.held_at);
-        if by_multipliers(n, self.held_at.len()) {
-            return self.through_multipliers(qp, w);
-        }
         if !self.free.is_empty() {
-            if self.factor_of_h != Some(true) {
-                self.factor.clear();
-                self.factor_of_h = Some(true);
-            }
-            if !self.factor.fit(qp.h, n, &self.free) {
+            self.fit_core(qp, w, held);
+            let core = !self.core.members().is_empty();
+            if !self.factor.fit(if core { self.core.z() } else { qp.h }, n, &self.rest) {
                 return None;
             }
             keep(&self.held_at, |a| w[a] != 0.0, &mut self.held_away);
-            self.rhs.clear();
-            for &i in self.factor.order() {
-                self.rhs.push(qp.g[i] - gather_dot(&qp.h[i * n..(i + 1) * n], w, &self.held_away));
-            }
-            self.factor.solve(&mut self.rhs);
-            for (&i, &x) in self.factor.order().iter().zip(&self.rhs) {
-                w[i] = x;
+            let rhs = |i: usize| qp.g[i] - gather_dot(&qp.h[i * n..(i + 1) * n], w, &self.held_away);
+            if core {
+                self.r.resize(n, 0.0);
+                for &i in &self.free {
+                    self.r[i] = rhs(i);
+                }
+                self.core.solve(&self.factor, &self.r, &mut self.rhs, w);
+            } else {
+                self.rhs.clear();
+                self.rhs.extend(self.factor.order().iter().map(|&i| rhs(i)));
+                self.factor.solve(&mut self.rhs);
+                for (&i, &x) in self.factor.order().iter().zip(&self.rhs) {
+                    w[i] = x;
+                }
             }
         }
         for &a in &self.held_at {
@@ -246,58 +252,40 @@ impl Solver {
         w.iter().all(|v| v.is_finite()).then_some(())
     }
 
-    /// The free minimum when far fewer weights are held than free, from the unbounded minimum
-    /// `u = H^-1 g`: holding `w_A = c` costs the multipliers `mu = (H^-1)_AA^-1 (c - u_A)`,
-    /// which are the held weights' gradient, and moves the rest to `u + (H^-1)_{.A} mu`.
-    fn through_multipliers(&mut self, qp: &BoxQp, w: &mut [f64]) -> Option<()> {
+    /// Brings the core to the weights free now: the ones held since leave it, and the steady
+    /// free ones (at least [`STEADY`] of their range inside it) outside it join. A change of
+    /// the core changes `Z`, whose factor is then made anew. Then `rest` is the free weights
+    /// outside the core.
+    fn fit_core(&mut self, qp: &BoxQp, w: &[f64], held: &[Held]) {
         let n = qp.len();
-        if self.inverse.is_none() {
-            // The factor is the held block's from here on.
-            (self.factor_of_h, self.inverse) = (Some(false), Some(self.factor.inverse(qp.h, n)?));
+        let mut changed = !self.fitted || self.core.stale();
+        if changed {
+            self.core.reset(qp.h, n);
+            self.fitted = true;
         }
-        let p = self.inverse.as_deref()?;
-        if !self.unbounded_now {
-            self.unbounded.clear();
-            self.unbounded.extend((0..n).map(|i| dot(&p[i * n..(i + 1) * n], qp.g)));
-            self.unbounded_now = true;
-        }
-        let u = &self.unbounded;
-        self.step.clear();
-        self.step.extend_from_slice(u);
-        if !self.held_at.is_empty() {
-            if self.factor_of_h != Some(false) {
-                self.factor.clear();
-                self.factor_of_h = Some(false);
-            }
-            if !self.factor.fit(p, n, &self.held_at) {
-                return None;
-            }
-            self.rhs.clear();
-            self.rhs.extend(self.factor.order().iter().map(|&a| w[a] - u[a]));
-            self.factor.solve(&mut self.rhs);
-            for (&a, &mu) in self.factor.order().iter().zip(&self.rhs) {
-                self.grad[a] = mu;
-                for (s, p) in self.step.iter_mut().zip(&p[a * n..(a + 1) * n]) {
-                    *s += mu * p;
-                }
-            }
+        keep(self.core.members(), |i| held[i] != Held::Free, &mut self.leaving);
+        for &i in &self.leaving {
+            self.core.leave(i);
+            changed = true;
         }
         for &i in &self.free {
-            w[i] = self.step[i];
+            let margin = STEADY * (qp.hi[i] - qp.lo[i]);
+            let steady = w[i] > qp.lo[i] + margin && w[i] < qp.hi[i] - margin;
+            // A weight that cannot join (a combination of the core's, to rounding) stays out.
+            if steady && !self.core.holds(i) && self.core.join(i, qp.h[i * n + i]) {
+                changed = true;
+            }
         }
-        self.step.iter().all(|v| v.is_finite()).then_some(())
+        if changed {
+            self.factor.clear();
+        }
+        let core = &self.core;
+        keep(&self.free, |i| !core.holds(i), &mut self.rest);
     }
 }
 
-/// Whether a subsystem with `held` of `n` weights held is cheaper through the held block of
-/// `H^-1`: its factor (`held^3 / 6` multiply-adds when made anew, as most frames make one) and
-/// the unbounded minimum `H^-1 g` it needs (`n^2` a frame), against the free block's factor
-/// (`free^3 / 6`). With about as many held as free, as a face's expressions leave them, the
-/// free block is the cheaper: the unbounded minimum costs more than the factor saves.
-fn by_multipliers(n: usize, held: usize) -> bool {
-    let free = n - held;
-    6 * n * n + held.pow(3) < free.pow(3)
-}
+/// A free weight this far inside its range (a share of it) is steady enough for the core.
+const STEADY: f64 = 0.1;
 
 /// `sum_k a[k] b[k]` in four running sums. One running sum makes every addition wait for the
 /// one before: at the rig's sizes that wait, not the arithmetic, was most of a frame's time.
@@ -455,25 +443,40 @@ mod tests {
     }
 
     #[test]
-    fn a_minimum_with_few_weights_held_is_reached_through_the_multipliers() {
-        // Most of the unbounded minimum inside the box and a few weights outside it: the last
-        // subsystems hold few enough weights to go through the held block of `H^-1`.
+    fn a_core_kept_over_a_long_performance_still_reaches_every_minimum() {
+        // Weights that rise and fall through both bounds, with noise, on one `H` whose
+        // columns are close to each other: the core gains and loses weights hundreds of times
+        // and is made anew every so often, and every frame's answer is still the minimum, in
+        // few subsystem solves.
         let mut rng = Rng::new(6);
         let n = 30;
-        for trial in 0..20 {
-            let (h, _) = problem(&mut rng, n);
-            let target: Vec<f64> =
-                (0..n).map(|i| if i % 6 == trial % 6 { 1.5 } else { 0.2 + 0.02 * i as f64 }).collect();
-            let g: Vec<f64> = (0..n).map(|i| (0..n).map(|j| h[i * n + j] * target[j]).sum()).collect();
-            let (lo, hi) = (vec![0.0; n], vec![1.0; n]);
-            let qp = BoxQp { h: &h, g: &g, lo: &lo, hi: &hi };
-            let (mut w, mut held) = (vec![0.0; n], vec![Held::Low; n]);
-            let out = Solver::default().solve(&qp, &mut w, &mut held).unwrap();
-            assert!(out.converged, "trial {trial}: {out:?}");
-            let count = held.iter().filter(|h| **h != Held::Free).count();
-            assert!(count > 0 && by_multipliers(n, count), "trial {trial}: {count} held");
-            assert_optimal(&qp, &w, &held);
+        let (mut h, _) = problem(&mut rng, n);
+        let mean: Vec<f64> = (0..n).map(|j| h[j * n + j]).collect();
+        for i in 0..n {
+            for j in 0..n {
+                h[i * n + j] += 0.9 * (mean[i] * mean[j]).sqrt();
+            }
         }
+        let lo: Vec<f64> = (0..n).map(|j| if j % 5 == 4 { -1.0 } else { 0.0 }).collect();
+        let hi = vec![1.0; n];
+        let (mut w, mut held) = (vec![0.0; n], vec![Held::Low; n]);
+        let mut solver = Solver::default();
+        let (mut iterations, mut largest_core) = (0, 0);
+        for frame in 0..2000 {
+            let t = frame as f64 / 60.0;
+            let target: Vec<f64> = (0..n)
+                .map(|j| (t * (0.5 + 0.1 * j as f64) + j as f64).sin() * 0.9 + 0.3 + 0.02 * rng.normal())
+                .collect();
+            let g: Vec<f64> = (0..n).map(|i| (0..n).map(|j| h[i * n + j] * target[j]).sum()).collect();
+            let qp = BoxQp { h: &h, g: &g, lo: &lo, hi: &hi };
+            let out = solver.solve(&qp, &mut w, &mut held).unwrap();
+            assert!(out.converged, "frame {frame}: {out:?}");
+            assert_optimal(&qp, &w, &held);
+            iterations += out.iterations;
+            largest_core = largest_core.max(solver.core.members().len());
+        }
+        assert!(largest_core >= n / 3, "a core of {largest_core}");
+        assert!(iterations < 2000 * 4, "{iterations} subsystem solves");
     }
 
     #[test]

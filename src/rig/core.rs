@@ -1,0 +1,263 @@
+//! A core of steady free weights, eliminated once for many subsystems. From one frame of a
+//! performance to the next, noise moves the weights near their bounds on and off them, while
+//! the weights well inside their range stay free. Those (the core, `S`) are eliminated from `H`
+//! and kept eliminated: with `P = H[S, S]^-1` and, for every other weight `j`, its reach
+//! `e_j = P H[S, j]`, the free subsystem over `S` and the rest `V` comes down to the Schur
+//! complement `Z[V, V]`, `Z = H - H[., S] E`, a principal submatrix of one matrix for every `V`.
+//! A subsystem then factors (or updates) only `Z[V, V]`, of the weights that come and go,
+//! instead of the whole free block. A weight joins or leaves the core by a rank-one change of
+//! `P`, `E` and `Z` (bordering and its reverse), `O(n^2)` where eliminating anew is `O(n^3)`.
+
+use super::factor::Principal;
+use super::solve::dot;
+
+/// Changes after which the core is eliminated anew from `H`, so that rounding cannot build up.
+const REFRESH: usize = 64;
+
+/// Marks an index outside the core in [`Core::position`].
+const OUTSIDE: usize = usize::MAX;
+
+/// `H` with a core of its indices eliminated ([module](self)).
+#[derive(Debug, Clone, Default)]
+pub(super) struct Core {
+    n: usize,
+    /// The core's indices, in the order of `P`'s rows.
+    members: Vec<usize>,
+    /// Per index of `H`, its row of `P`, or [`OUTSIDE`].
+    position: Vec<usize>,
+    /// `P = H[S, S]^-1`, row-major with a row stride of `n`.
+    p: Vec<f64>,
+    /// Row `j` (stride `n`), for an index outside the core: its reach `e_j = P H[S, j]`, in the
+    /// core's order.
+    e: Vec<f64>,
+    /// `Z = H - H[., S] E` over the indices outside the core (`n x n` row-major; the core's
+    /// rows and columns are not used).
+    z: Vec<f64>,
+    /// Joins and departures since the core was last eliminated anew.
+    changes: usize,
+    /// Scratch: a column of `P` or a row of `Z`, and the core's part of a solve.
+    column: Vec<f64>,
+    row: Vec<f64>,
+    rs: Vec<f64>,
+    xs: Vec<f64>,
+}
+
+impl Core {
+    /// No core, on `h` (`n x n`): `Z` is `H` itself.
+    pub(super) fn reset(&mut self, h: &[f64], n: usize) {
+        self.n = n;
+        self.members.clear();
+        self.position.clear();
+        self.position.resize(n, OUTSIDE);
+        self.p.resize(n * n, 0.0);
+        self.e.resize(n * n, 0.0);
+        self.z.clear();
+        self.z.extend_from_slice(h);
+        self.changes = 0;
+    }
+
+    /// The core's indices.
+    pub(super) fn members(&self) -> &[usize] {
+        &self.members
+    }
+
+    /// Whether the core holds index `i`.
+    pub(super) fn holds(&self, i: usize) -> bool {
+        self.position.get(i).is_some_and(|&t| t != OUTSIDE)
+    }
+
+    /// `Z`, the matrix the rest's factor is of (only its entries outside the core are used).
+    pub(super) fn z(&self) -> &[f64] {
+        &self.z
+    }
+
+    /// Whether so many joins and departures have passed that the core should be eliminated
+    /// anew ([`Core::reset`], then its members joined again).
+    pub(super) fn stale(&self) -> bool {
+        self.changes >= REFRESH
+    }
+
+    /// Takes index `r` (outside the core) into it, by bordering: with the pivot `z = Z_rr`,
+    /// `P` gains `e_r e_r^T / z` and a row and column `-e_r / z`, every other reach `e_j` loses
+    /// `e_r Z_rj / z` and gains the entry `Z_rj / z`, and `Z` loses `Z_.r Z_r. / z`. False (and
+    /// no change) when the pivot is not positive: `r` is, to rounding, a combination of the
+    /// core's weights. `h_rr` is `H_rr`, the pivot's scale.
+    pub(super) fn join(&mut self, r: usize, h_rr: f64) -> bool {
+        let (n, s) = (self.n, self.members.len());
+        let pivot = self.z[r * n + r];
+        if !(pivot > 1e-12 * h_rr.abs() && pivot.is_finite()) {
+            return false;
+        }
+        let inverse = 1.0 / pivot;
+        self.column.clear();
+        self.column.extend_from_slice(&self.e[r * n..r * n + s]);
+        self.row.clear();
+        self.row.extend_from_slice(&self.z[r * n..(r + 1) * n]);
+        // The core's columns of `Z` are not kept: zeros leave them as they are.
+        for &i in &self.members {
+            self.row[i] = 0.0;
+        }
+        let (a, b) = (&self.column, &self.row);
+        for t in 0..s {
+            let scaled = a[t] * inverse;
+            for (p, &a) in self.p[t * n..t * n + s].iter_mut().zip(a) {
+                *p += scaled * a;
+            }
+            (self.p[t * n + s], self.p[s * n + t]) = (-scaled, -scaled);
+        }
+        self.p[s * n + s] = inverse;
+        self.position[r] = s;
+        self.members.push(r);
+        for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
+            let scaled = b[j] * inverse;
+            let e = &mut self.e[j * n..j * n + s + 1];
+            for (e, &a) in e.iter_mut().zip(a) {
+                *e -= scaled * a;
+            }
+            e[s] = scaled;
+            for (z, &b) in self.z[j * n..(j + 1) * n].iter_mut().zip(b) {
+                *z -= scaled * b;
+            }
+        }
+        self.changes += 1;
+        true
+    }
+
+    /// Lets index `r` (in the core) out of it, the reverse of [`Core::join`]: moved to the
+    /// core's last row, with `P`'s last column `p` (diagonal `p_rr`) and each reach's last
+    /// entry `c_j`, `P` loses `p p^T / p_rr`, every reach loses `p c_j / p_rr`, `Z` gains
+    /// `c c^T / p_rr`, and `r`'s own reach, row and pivot in `Z` are `-p / p_rr`, `c / p_rr`
+    /// and `1 / p_rr`.
+    pub(super) fn leave(&mut self, r: usize) {
+        let (n, s) = (self.n, self.members.len());
+        let (t, last) = (self.position[r], s - 1);
+        // `r` to the last row of `P` and the last entry of every reach: a symmetric swap.
+        if t != last {
+            for i in 0..s {
+                self.p.swap(i * n + t, i * n + last);
+            }
+            for i in 0..s {
+                self.p.swap(t * n + i, last * n + i);
+            }
+            for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
+                self.e.swap(j * n + t, j * n + last);
+            }
+            let moved = self.members[last];
+            self.members.swap(t, last);
+            self.position[moved] = t;
+        }
+        let inverse = 1.0 / self.p[last * n + last];
+        self.column.clear();
+        self.column.extend((0..last).map(|i| self.p[i * n + last]));
+        self.row.clear();
+        self.row.resize(n, 0.0);
+        for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
+            self.row[j] = self.e[j * n + last];
+        }
+        let (p, c) = (&self.column, &self.row);
+        for i in 0..last {
+            let scaled = p[i] * inverse;
+            for (x, &p) in self.p[i * n..i * n + last].iter_mut().zip(p) {
+                *x -= scaled * p;
+            }
+        }
+        self.members.pop();
+        self.position[r] = OUTSIDE;
+        for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
+            let scaled = c[j] * inverse;
+            if j == r {
+                for (e, &p) in self.e[j * n..j * n + last].iter_mut().zip(p) {
+                    *e = -p * inverse;
+                }
+            } else {
+                for (e, &p) in self.e[j * n..j * n + last].iter_mut().zip(p) {
+                    *e -= scaled * p;
+                }
+            }
+            let z = &mut self.z[j * n..(j + 1) * n];
+            if j == r {
+                z.iter_mut().zip(c).for_each(|(z, &c)| *z = c * inverse);
+                z[r] = inverse;
+            } else {
+                z.iter_mut().zip(c).for_each(|(z, &c)| *z += scaled * c);
+                z[r] = scaled;
+            }
+        }
+        self.changes += 1;
+    }
+
+    /// Solves `H[F, F] x = r[F]` into `w[F]`, `F` the core and the rest that `rest` is the
+    /// factor of (of `Z[V, V]`, in its order); `r` is indexed by weight, `v` scratch:
+    /// `x_V = Z[V, V]^-1 (r_V - E_V^T r_S)`, then `x_S = P r_S - E_V x_V`, each product a sum
+    /// of rows so that every step runs along a contiguous row.
+    pub(super) fn solve(&mut self, rest: &Principal, r: &[f64], v: &mut Vec<f64>, w: &mut [f64]) {
+        let (n, s) = (self.n, self.members.len());
+        self.rs.clear();
+        self.rs.extend(self.members.iter().map(|&i| r[i]));
+        v.clear();
+        v.extend(rest.order().iter().map(|&i| r[i] - dot(&self.e[i * n..i * n + s], &self.rs)));
+        rest.solve(v);
+        // `P` is symmetric: `P r_S` is the sum of its rows weighted by `r_S`.
+        self.xs.clear();
+        self.xs.resize(s, 0.0);
+        for (&r, p) in self.rs.iter().zip(self.p.chunks(n)) {
+            self.xs.iter_mut().zip(p).for_each(|(x, &p)| *x += r * p);
+        }
+        for (&j, &x) in rest.order().iter().zip(v.iter()) {
+            w[j] = x;
+            self.xs.iter_mut().zip(&self.e[j * n..j * n + s]).for_each(|(y, &e)| *y -= x * e);
+        }
+        for (&i, &x) in self.members.iter().zip(&self.xs) {
+            w[i] = x;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sample::Rng;
+
+    #[test]
+    fn joins_and_departures_keep_the_blocks_of_the_inverse() {
+        let mut rng = Rng::new(11);
+        let n = 9;
+        let a: Vec<f64> = (0..(n + 2) * n).map(|_| rng.normal()).collect();
+        let mut h = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                h[i * n + j] =
+                    (0..n + 2).map(|r| a[r * n + i] * a[r * n + j]).sum::<f64>() + f64::from(u8::from(i == j)) * 0.1;
+            }
+        }
+        let mut core = Core::default();
+        core.reset(&h, n);
+        for step in 0..200 {
+            let i = rng.below(n);
+            if core.holds(i) {
+                core.leave(i);
+            } else if core.members().len() < n - 1 {
+                assert!(core.join(i, h[i * n + i]), "step {step}");
+            }
+            // `P H[S, S] = I`, `E = P H[S, .]` and `Z = H - H[., S] E` outside the core.
+            let s = core.members().len();
+            let m = core.members().to_vec();
+            for t in 0..s {
+                for u in 0..s {
+                    let x: f64 = (0..s).map(|k| core.p[t * n + k] * h[m[k] * n + m[u]]).sum();
+                    assert!((x - f64::from(u8::from(t == u))).abs() < 1e-8, "step {step}: P H ({t}, {u}) = {x}");
+                }
+            }
+            for j in (0..n).filter(|&j| !core.holds(j)) {
+                for t in 0..s {
+                    let x: f64 = (0..s).map(|k| core.p[t * n + k] * h[m[k] * n + j]).sum();
+                    assert!((x - core.e[j * n + t]).abs() < 1e-8, "step {step}: e_{j}[{t}]");
+                }
+                for k in (0..n).filter(|&k| !core.holds(k)) {
+                    let x = h[j * n + k] - (0..s).map(|t| h[j * n + m[t]] * core.e[k * n + t]).sum::<f64>();
+                    assert!((x - core.z[j * n + k]).abs() < 1e-8, "step {step}: Z ({j}, {k})");
+                }
+            }
+        }
+    }
+}
