@@ -77,6 +77,49 @@ impl Core {
         self.changes >= REFRESH
     }
 
+    /// Follows `H` to `H + sigma u u^T` (a marker's row joining or leaving the normal
+    /// equations): with `q = P u_S`, `beta = 1 + sigma u_S^T q` and, outside the core,
+    /// `d = u - E^T u_S`, `P` loses `sigma q q^T / beta`, every reach gains
+    /// `sigma d_j q / beta` and `Z` gains `sigma d d^T / beta` (Sherman and Morrison's formula,
+    /// carried through the elimination). False (the core is then not to be used) when
+    /// `H[S, S]` comes near singular, `beta` below a millionth.
+    pub(super) fn follow(&mut self, sigma: f64, u: &[f64]) -> bool {
+        let (n, s) = (self.n, self.members.len());
+        self.rs.clear();
+        self.rs.extend(self.members.iter().map(|&i| u[i]));
+        self.column.clear();
+        self.column.resize(s, 0.0);
+        for (&x, p) in self.rs.iter().zip(self.p.chunks(n)) {
+            self.column.iter_mut().zip(p).for_each(|(q, &p)| *q += x * p);
+        }
+        let beta = 1.0 + sigma * dot(&self.rs, &self.column);
+        if !(beta > 1e-6 && beta.is_finite()) {
+            return false;
+        }
+        let scale = sigma / beta;
+        let q = &self.column;
+        for (t, &qt) in q.iter().enumerate() {
+            let scaled = scale * qt;
+            for (p, &q) in self.p[t * n..t * n + s].iter_mut().zip(q) {
+                *p -= scaled * q;
+            }
+        }
+        // The core's columns of `Z` are not kept: zeros leave them as they are.
+        self.row.clear();
+        self.row.resize(n, 0.0);
+        for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
+            self.row[j] = u[j] - dot(&self.e[j * n..j * n + s], &self.rs);
+        }
+        let d = &self.row;
+        for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
+            let scaled = scale * d[j];
+            self.e[j * n..j * n + s].iter_mut().zip(q).for_each(|(e, &q)| *e += scaled * q);
+            self.z[j * n..(j + 1) * n].iter_mut().zip(d).for_each(|(z, &d)| *z += scaled * d);
+        }
+        self.changes += 1;
+        true
+    }
+
     /// Takes index `r` (outside the core) into it, by bordering: with the pivot `z = Z_rr`,
     /// `P` gains `e_r e_r^T / z` and a row and column `-e_r / z`, every other reach `e_j` loses
     /// `e_r Z_rj / z` and gains the entry `Z_rj / z`, and `Z` loses `Z_.r Z_r. / z`. False (and
@@ -219,7 +262,7 @@ mod tests {
     use crate::sample::Rng;
 
     #[test]
-    fn joins_and_departures_keep_the_blocks_of_the_inverse() {
+    fn joins_departures_and_changes_of_h_keep_the_blocks_of_the_inverse() {
         let mut rng = Rng::new(11);
         let n = 9;
         let a: Vec<f64> = (0..(n + 2) * n).map(|_| rng.normal()).collect();
@@ -232,7 +275,27 @@ mod tests {
         }
         let mut core = Core::default();
         core.reset(&h, n);
+        let mut added: Vec<Vec<f64>> = Vec::new();
         for step in 0..200 {
+            // Now and then a row joins or leaves `H`, as a marker's gap ends or begins.
+            if step % 7 == 3 || (step % 11 == 5 && !added.is_empty()) {
+                let (sigma, u) = match added.pop() {
+                    Some(u) if step % 11 == 5 => (-1.0, u),
+                    other => {
+                        added.extend(other);
+                        (1.0, (0..n).map(|_| rng.normal()).collect())
+                    }
+                };
+                for i in 0..n {
+                    for j in 0..n {
+                        h[i * n + j] += sigma * u[i] * u[j];
+                    }
+                }
+                assert!(core.follow(sigma, &u), "step {step}");
+                if sigma > 0.0 {
+                    added.push(u);
+                }
+            }
             let i = rng.below(n);
             if core.holds(i) {
                 core.leave(i);

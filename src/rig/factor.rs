@@ -84,8 +84,7 @@ impl Principal {
 
     /// Solves `M[order, order] x = b` in place, `b` in the factor's order. [`PANEL`] rows at a
     /// time, so that a solve has a few loops of lengths that repeat rather than one of a new
-    /// length per row, whose ends the CPU mispredicted; each entry is summed in the order of a
-    /// row at a time, so the result is the same to the bit.
+    /// length per row, whose ends the CPU mispredicted.
     pub(super) fn solve(&self, b: &mut [f64]) {
         let (k, n) = (self.order.len(), self.n);
         debug_assert_eq!(b.len(), k);
@@ -111,8 +110,8 @@ impl Principal {
     }
 
     /// The forward solve's rows `start..start + PANEL` (`start` a multiple of [`PANEL`]): their
-    /// dot products with the solved entries before them in one loop, four running sums each as
-    /// [`dot`] has them, then the small triangle.
+    /// dot products with the solved entries before them in one loop, in four running sums
+    /// each, then the small triangle.
     fn forward_panel(&self, b: &mut [f64], start: usize) {
         let n = self.n;
         let rows: [&[f64]; PANEL] = std::array::from_fn(|r| &self.l[(start + r) * n..(start + r) * n + start + r]);

@@ -37,6 +37,13 @@ pub struct RigBasis {
     pub exclusive: Vec<(usize, usize)>,
 }
 
+/// Markers whose change (a gap beginning or ending) `H` and the solver follow by rank-one
+/// changes; more, and `H` is formed anew.
+const FOLLOW: usize = 4;
+
+/// Followed changes of markers after which `H` is formed anew.
+const FOLLOW_ANEW: usize = 64;
+
 /// A weight this far above its lower bound is active, for exclusive pairs.
 const ACTIVE: f64 = 1e-6;
 
@@ -169,23 +176,14 @@ impl RigBasis {
         let (mut pull, mut pulled) = (vec![0.0; n], vec![0.0; n]);
         let mut solver = Solver::default();
         let mut markers_of_h: Option<&[bool]> = None;
+        let mut followed = 0;
         for f in 0..frames {
             let (df, vf) = (&d[f * m * 3..(f + 1) * m * 3], &valid[f * m..(f + 1) * m]);
             if markers_of_h != Some(vf) {
                 // A missing marker's rows leave the normal equations; the same markers as the
-                // frame before keep its `H` (and the solver its factor).
-                h.copy_from_slice(full);
-                for (k, _) in vf.iter().enumerate().filter(|(_, &ok)| !ok) {
-                    for row in self.b[k * 3 * n..(k + 1) * 3 * n].chunks_exact(n) {
-                        for i in 0..n {
-                            for j in 0..n {
-                                h[i * n + j] -= row[i] * row[j];
-                            }
-                        }
-                    }
-                }
+                // frame before keep its `H` (and the solver what it kept of it).
+                self.change_markers(full, (markers_of_h, vf), &mut followed, &mut h, &mut solver);
                 markers_of_h = Some(vf);
-                solver.new_h(&h);
                 self.sparsity_pull(&h, &mut pull);
             }
             if f % 2 == 0 {
@@ -212,6 +210,40 @@ impl RigBasis {
             residual[f] = self.residual((&h, g), quad, (df, vf), &w);
         }
         Ok(out)
+    }
+
+    /// Brings `h` (and what the solver kept of it) from the markers `before` (none: the
+    /// chunk's first frame) to the markers `now`. A few changed markers are followed by their
+    /// rows added or taken out, `O(n^2)` a row; otherwise, and after [`FOLLOW_ANEW`] followed
+    /// changes, so that rounding cannot build up, `H` is formed anew from `full` and the
+    /// solver starts again on it.
+    fn change_markers(
+        &self,
+        full: &[f64],
+        (before, now): (Option<&[bool]>, &[bool]),
+        followed: &mut usize,
+        h: &mut [f64],
+        solver: &mut Solver,
+    ) {
+        let n = self.shapes();
+        let rows = |k: usize| self.b[k * 3 * n..(k + 1) * 3 * n].chunks_exact(n);
+        match before {
+            Some(before) if *followed < FOLLOW_ANEW && changed(before, now).count() <= FOLLOW => {
+                for (k, sigma) in changed(before, now) {
+                    rows(k).for_each(|row| add_outer(h, sigma, row));
+                }
+                *followed += 1;
+                solver.change_h(h, changed(before, now).flat_map(|(k, sigma)| rows(k).map(move |row| (sigma, row))));
+            }
+            _ => {
+                h.copy_from_slice(full);
+                for k in (0..self.markers).filter(|&k| !now[k]) {
+                    rows(k).for_each(|row| add_outer(h, -1.0, row));
+                }
+                *followed = 0;
+                solver.new_h(h);
+            }
+        }
     }
 
     /// Per shape, what the sparsity term takes from `g` on this `H`: `tau |b_j|` (the column's
@@ -307,6 +339,22 @@ impl RigBasis {
             .map(|&x| x as f64 * x as f64)
             .sum();
         ((quad - ridge - 2.0 * cross + dd).max(0.0) / count as f64).sqrt()
+    }
+}
+
+/// The markers whose validity differs between `before` and `now`, each with `1.0` where it
+/// came back and `-1.0` where it went missing.
+fn changed<'a>(before: &'a [bool], now: &'a [bool]) -> impl Iterator<Item = (usize, f64)> + 'a {
+    let pairs = before.iter().zip(now).enumerate().filter(|(_, (was, is))| was != is);
+    pairs.map(|(k, (_, &is))| (k, if is { 1.0 } else { -1.0 }))
+}
+
+/// `h += sigma row row^T` (`n x n` row-major, `row` of `n`): a marker's row joining the normal
+/// equations (`sigma = 1`) or leaving them (`-1`).
+fn add_outer(h: &mut [f64], sigma: f64, row: &[f64]) {
+    for (line, &r) in h.chunks_exact_mut(row.len()).zip(row) {
+        let scaled = sigma * r;
+        line.iter_mut().zip(row).for_each(|(h, &x)| *h += scaled * x);
     }
 }
 
@@ -475,6 +523,40 @@ mod tests {
         assert_eq!(direct.len(), frames);
         for (f, (r, x)) in solved.residual.iter().zip(&direct).enumerate() {
             assert!((r - x).abs() < 1e-7, "frame {f}: {r} against {x}");
+        }
+    }
+
+    #[test]
+    fn markers_that_come_and_go_give_each_frame_the_weights_it_has_alone() {
+        // Gaps that begin and end on most frames, one to several markers at once: `H` and
+        // the solver follow them by rank-one changes, or start again, and every frame's
+        // weights and residual are those of the frame solved on its own.
+        let mut rng = Rng::new(26);
+        let (m, n, frames) = (30, 12, CHUNK + 60);
+        let (mut basis, _, d, mut valid) = performance_of(&mut rng, (m, n, frames), 9, 0.05);
+        basis.sparsity = 0.05;
+        let mut left = vec![0usize; m];
+        for f in 0..frames {
+            for k in 0..m {
+                if left[k] == 0 && rng.below(if f % 50 < 5 { 4 } else { 25 }) == 0 {
+                    left[k] = 1 + rng.below(12);
+                }
+                valid[f * m + k] = left[k] == 0;
+                left[k] = left[k].saturating_sub(1);
+            }
+        }
+        let changes: Vec<usize> =
+            (1..frames).map(|f| (0..m).filter(|&k| valid[f * m + k] != valid[(f - 1) * m + k]).count()).collect();
+        let followed = changes.iter().filter(|&&c| (1..=FOLLOW).contains(&c)).count();
+        assert!(followed > FOLLOW_ANEW && changes.iter().any(|&c| c > FOLLOW), "{changes:?}");
+        let solved = basis.solve(&d, &valid, frames).unwrap();
+        for f in 0..frames {
+            let (df, vf) = (&d[f * m * 3..(f + 1) * m * 3], &valid[f * m..(f + 1) * m]);
+            let alone = basis.solve(df, vf, 1).unwrap();
+            let w = &solved.weights[f * n..(f + 1) * n];
+            let worst = w.iter().zip(&alone.weights).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(worst < 1e-9, "frame {f}: {w:?} against {:?}", alone.weights);
+            assert!((solved.residual[f] - alone.residual[0]).abs() < 1e-9, "frame {f}");
         }
     }
 

@@ -129,6 +129,23 @@ impl Solver {
         self.factored_h.extend_from_slice(h);
     }
 
+    /// Tells the solver that the next solves are on `h`, which is the last `H` with the rows
+    /// `changes` added (`+1.0`) or taken out (`-1.0`): what it kept follows by rank-one changes
+    /// where it can, instead of starting again (a marker's gap beginning or ending).
+    pub fn change_h<'r>(&mut self, h: &[f64], changes: impl IntoIterator<Item = (f64, &'r [f64])>) {
+        self.factored_h.clear();
+        self.factored_h.extend_from_slice(h);
+        if self.fitted {
+            self.factor.clear();
+            for (sigma, row) in changes {
+                if !self.core.follow(sigma, row) {
+                    self.fitted = false;
+                    return;
+                }
+            }
+        }
+    }
+
     /// [`Solver::solve`] on the `H` of the last solve or [`Solver::new_h`], without comparing
     /// `H` again (an `n x n` comparison a frame, a fifth of a frame's time at 53 shapes).
     pub fn solve_same_h(&mut self, qp: &BoxQp, w: &mut [f64], held: &mut [Held]) -> Option<Outcome> {
@@ -287,23 +304,26 @@ impl Solver {
 /// A free weight this far inside its range (a share of it) is steady enough for the core.
 const STEADY: f64 = 0.1;
 
-/// `sum_k a[k] b[k]` in four running sums. One running sum makes every addition wait for the
-/// one before: at the rig's sizes that wait, not the arithmetic, was most of a frame's time.
+/// `sum_k a[k] b[k]` in eight running sums. One running sum makes every addition wait for the
+/// one before: at the rig's sizes that wait, not the arithmetic, was most of a frame's time;
+/// eight keep two additions a cycle going through their four cycles of latency.
 #[inline]
 pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
-    let (a, b) = (a[..n].chunks_exact(4), b[..n].chunks_exact(4));
-    let tail: f64 = a.remainder().iter().zip(b.remainder()).map(|(x, y)| x * y).sum();
-    let mut s = [0.0f64; 4];
+    let (a, b) = (a[..n].chunks_exact(8), b[..n].chunks_exact(8));
+    let mut s = [0.0f64; 8];
+    for (k, (x, y)) in a.remainder().iter().zip(b.remainder()).enumerate() {
+        s[k] = x * y;
+    }
     for (x, y) in a.zip(b) {
-        for k in 0..4 {
+        for k in 0..8 {
             s[k] += x[k] * y[k];
         }
     }
-    (s[0] + s[1]) + (s[2] + s[3]) + tail
+    ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
 }
 
-/// `sum_k a[at[k]] b[at[k]]` in four running sums, as [`dot`].
+/// `sum_k a[at[k]] b[at[k]]` in four running sums (its lists are short).
 #[inline]
 fn gather_dot(a: &[f64], b: &[f64], at: &[usize]) -> f64 {
     let at = at.chunks_exact(4);
