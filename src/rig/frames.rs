@@ -109,11 +109,7 @@ impl RigBasis {
         let n = self.shapes();
         let mut h = vec![0.0; n * n];
         for row in self.b.chunks_exact(n) {
-            for i in 0..n {
-                for j in 0..n {
-                    h[i * n + j] += row[i] * row[j];
-                }
-            }
+            add_outer(&mut h, 1.0, row);
         }
         (0..n).for_each(|i| h[i * n + i] += self.lambda);
         h
