@@ -252,8 +252,22 @@ fn a_rig_under_a_transformed_node_moves_with_the_head_in_its_own_frame() {
         j["scenes"][0]["nodes"] = serde_json::json!([1]);
     });
     let (plain, moved) = (dir.path().join("plain.glb"), dir.path().join("moved_out.glb"));
-    build_rig_cmd(&common::root().join("samples/rig.glb"), &plain).assert().success();
-    build_rig_cmd(&rig, &moved).assert().success();
+    let keys = ["--interpolation", "catmull-rom", "--tolerance", "0.1mm", "--report"];
+    let reports = [dir.path().join("plain.json"), dir.path().join("moved.json")];
+    build_rig_cmd(&common::root().join("samples/rig.glb"), &plain).args(keys).arg(&reports[0]).assert().success();
+    build_rig_cmd(&rig, &moved).args(keys).arg(&reports[1]).assert().success();
+    // The report speaks the capture's millimetres, whatever the node's scale of 2.
+    let [a, b] = reports.map(|r| serde_json::from_slice::<serde_json::Value>(&std::fs::read(r).unwrap()).unwrap());
+    let same = |x: &serde_json::Value, y: &serde_json::Value| {
+        let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+        (x - y).abs() <= 1e-4 * x.abs().max(1e-3)
+    };
+    for key in ["mean_mm", "p95_mm", "max_mm"] {
+        assert!(same(&a["rig"]["residual"][key], &b["rig"]["residual"][key]), "{key}: {} {}", a["rig"], b["rig"]);
+    }
+    let (va, vb) = (a["rig"]["visibility"].as_array().unwrap(), b["rig"]["visibility"].as_array().unwrap());
+    assert!(va.iter().zip(vb).all(|(x, y)| same(&x[1], &y[1])), "{va:?} {vb:?}");
+    assert_eq!(a["rig"]["keys"]["keys"], b["rig"]["keys"]["keys"], "the same keys for the same tolerance");
     let (json, _) = common::glb_parts(&std::fs::read(&moved).unwrap());
     let head = json["nodes"].as_array().unwrap().iter().position(|n| n["name"] == "head").unwrap();
     assert_eq!(json["nodes"][1]["children"], serde_json::json!([head]), "head goes between the face and its parent");

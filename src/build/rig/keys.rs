@@ -12,14 +12,14 @@ use crate::model::{worst_ratio, CatmullRom};
 pub enum RigTolerance {
     /// At most this much on every weight (the rig's own units: 1 is a shape's full weight).
     Weight(f64),
-    /// Every marker within this many millimetres (on the rig's face, as the residual is) of
-    /// where the solved weights put it.
+    /// Every marker within this many of the capture's millimetres (as the residual is) of where
+    /// the solved weights put it.
     Millimetres(f64),
 }
 
 /// The shapes at the markers, for measuring what a weight deviation does there.
 pub(super) struct AtMarkers<'a> {
-    /// `B`, `(markers x 3) x shapes` row-major, mm per unit weight.
+    /// `B`, `(markers x 3) x shapes` row-major, the capture's mm per unit weight.
     pub b: &'a [f64],
     /// The shapes' names, one per column of `b`.
     pub names: &'a [String],

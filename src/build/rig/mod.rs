@@ -83,8 +83,8 @@ pub enum Origin {
     Mean,
 }
 
-/// How far the solved weights leave the markers from the capture, per frame (mm RMS over the
-/// frame's markers).
+/// How far the solved weights leave the markers from the capture, per frame (the capture's mm,
+/// RMS over the frame's markers).
 #[derive(Debug, Clone, Serialize)]
 pub struct Residual {
     /// Mean over the frames.
@@ -129,8 +129,7 @@ pub struct RigReport {
     /// defaults (the capture's mm).
     pub terms: crate::layout::RigTerms,
     /// Per shape, the farthest it moves a marker at weight 1 beyond what the larger shapes can
-    /// do (mm on the rig's face): below `[rig] observable_mm` (the capture's mm, carried by the
-    /// similarity's scale) the markers cannot see it.
+    /// do (the capture's mm): below `[rig] observable_mm` the markers cannot see it.
     pub visibility: Vec<(String, f64)>,
     /// Condition number of the solved shapes at the markers (the ratio of the largest to the
     /// smallest singular value of `B`): how well the markers tell the shapes apart.
@@ -143,9 +142,10 @@ pub struct RigReport {
     pub unconverged: usize,
     /// Frames solved again because an exclusive pair came out active together.
     pub exclusive_frames: usize,
-    /// With `--smooth`: RMS and largest distance (mm) smoothing moved a marker.
+    /// With `--smooth`: RMS and largest distance (the capture's mm) smoothing moved a marker.
     pub smoothing: Option<[f64; 2]>,
-    /// With key reduction: the keys kept and the worst marker error they leave (mm).
+    /// With key reduction: the keys kept and the worst marker error they leave (the capture's
+    /// mm).
     pub keys: Option<super::KeyReport>,
     /// Seconds the solve took.
     pub solve_seconds: f64,
@@ -179,9 +179,10 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         carry(&model, &binding, rig, layout, (shape, neutral.is_some()), &mut warnings);
     let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
     // The similarity's scale is the rig's metres per unit of the capture.
-    let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig, s.scale / take.units.meters())?;
+    let rig_mm = s.scale / take.units.meters();
+    let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig, rig_mm)?;
     let started = std::time::Instant::now();
-    let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales))?;
+    let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales), 1000.0 / rig_mm)?;
     let (basis, held) = shapes.basis();
     shapes.remove_held(&mut d, &held);
     let mut solved = basis.solve(&d, &valid, take.frames)?;
@@ -337,8 +338,9 @@ fn check_names(layout: &Layout, rig: &RigFace) -> Result<()> {
     }
 }
 
-/// Marker displacements (mm, rig frame) per frame from `from` (rig frame, m), each scaled by its
-/// marker's transfer factor, `frames x markers x 3`, with which markers each frame has.
+/// Marker displacements (the capture's mm, rig frame) per frame from `from` (rig frame, m), each
+/// scaled by its marker's transfer factor, `frames x markers x 3`, with which markers each frame
+/// has.
 type Displacements = (Vec<f32>, Vec<bool>);
 
 fn displacements(
@@ -346,6 +348,7 @@ fn displacements(
     model: &Model,
     s: &mesh::Similarity,
     (from, scales): (&[[f64; 3]], &[f64]),
+    to_mm: f64,
 ) -> Result<Displacements> {
     let idx = model.marker_indices(take)?;
     let (m, count) = (idx.len(), take.markers());
@@ -359,7 +362,7 @@ fn displacements(
             let p = &take.positions[(f * count + i) * 3..(f * count + i) * 3 + 3];
             let q = s.point([p[0] as f64, p[1] as f64, p[2] as f64]);
             for a in 0..3 {
-                d[k * 3 + a] = ((q[a] - from[k][a]) * scales[k] * 1000.0) as f32;
+                d[k * 3 + a] = ((q[a] - from[k][a]) * scales[k] * to_mm) as f32;
             }
             valid[k] = true;
         }

@@ -17,15 +17,20 @@ pub struct HeldShape {
     pub value: f64,
     /// Why: `"layout"` (named in `[rig] hold`) or `"unobservable"`.
     pub reason: &'static str,
-    /// The farthest it moves a marker at weight 1 beyond what the other shapes can do (mm).
+    /// The farthest it moves a marker at weight 1 beyond what the other shapes can do (the
+    /// capture's mm).
     pub moves_mm: f64,
 }
 
-/// Every shape of the rig at the markers.
+/// Every shape of the rig at the markers, in the capture's millimetres: the layout's terms, the
+/// residual, the visibility and the key tolerance are all given or reported in them, so a rig
+/// scaled by its node, or modelled in other units, solves and reports the same.
 pub(super) struct Shapes {
     names: Vec<String>,
     markers: usize,
-    /// `B`, `(markers x 3) x shapes` row-major, mm per unit weight.
+    /// The rig's millimetres per millimetre of the capture (the similarity's scale).
+    scale: f64,
+    /// `B`, `(markers x 3) x shapes` row-major, the capture's mm per unit weight.
     b: Vec<f64>,
     /// Per shape, its range.
     pub bounds: Vec<[f64; 2]>,
@@ -36,8 +41,7 @@ pub(super) struct Shapes {
     moves: Vec<f64>,
     named: Vec<bool>,
     exclusive: Vec<(usize, usize)>,
-    /// The layout's ridge (mm² at the markers), visibility threshold and sparsity (mm), each
-    /// given in the capture's millimetres and here in the rig's.
+    /// The layout's ridge (mm² at the markers), visibility threshold and sparsity (mm).
     ridge: f64,
     observable: f64,
     sparsity: f64,
@@ -45,8 +49,7 @@ pub(super) struct Shapes {
 
 impl Shapes {
     /// The rig's shapes at `vertices` (one per marker, welded), with the layout's settings;
-    /// `scale` is the rig's millimetres per millimetre of the capture, in which those are given,
-    /// so that a rig scaled by its node solves the same weights.
+    /// `scale` is the rig's millimetres per millimetre of the capture.
     pub fn new(rig: &RigFace, vertices: &[usize], settings: &RigSettings, scale: f64) -> Result<Shapes> {
         let n = rig.names.len();
         if n == 0 {
@@ -58,7 +61,7 @@ impl Shapes {
             for j in 0..n {
                 let d = rig.delta(j, v);
                 for a in 0..3 {
-                    b[(k * 3 + a) * n + j] = d[a] as f64 * 1000.0;
+                    b[(k * 3 + a) * n + j] = d[a] as f64 * 1000.0 / scale;
                 }
             }
         }
@@ -77,15 +80,16 @@ impl Shapes {
         let mut shapes = Shapes {
             names: rig.names.clone(),
             markers,
+            scale,
             b,
             bounds,
             hold_at,
             moves: Vec::new(),
             named,
             exclusive,
-            ridge: terms.ridge * scale * scale,
-            observable: terms.observable_mm * scale,
-            sparsity: terms.sparsity_mm * scale,
+            ridge: terms.ridge,
+            observable: terms.observable_mm,
+            sparsity: terms.sparsity_mm,
         };
         shapes.moves = shapes.beyond_others();
         Ok(shapes)
@@ -235,7 +239,7 @@ impl Shapes {
         self.b
             .chunks_exact(n)
             .enumerate()
-            .flat_map(|(r, row)| row.iter().map(move |x| x / 1000.0 / scales[r / 3]))
+            .flat_map(|(r, row)| row.iter().map(move |x| x * self.scale / 1000.0 / scales[r / 3]))
             .collect()
     }
 }
