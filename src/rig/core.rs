@@ -9,7 +9,7 @@
 //! `P`, `E` and `Z` (bordering and its reverse), `O(n^2)` where eliminating anew is `O(n^3)`.
 
 use super::factor::Principal;
-use super::solve::dot;
+use super::solve::{axpy3, dot};
 
 /// Changes after which the core is eliminated anew from `H`, so that rounding cannot build up.
 const REFRESH: usize = 64;
@@ -77,44 +77,95 @@ impl Core {
         self.changes >= REFRESH
     }
 
-    /// Follows `H` to `H + sigma u u^T` (a marker's row joining or leaving the normal
-    /// equations): with `q = P u_S`, `beta = 1 + sigma u_S^T q` and, outside the core,
-    /// `d = u - E^T u_S`, `P` loses `sigma q q^T / beta`, every reach gains
-    /// `sigma d_j q / beta` and `Z` gains `sigma d d^T / beta` (Sherman and Morrison's formula,
-    /// carried through the elimination). False (the core is then not to be used) when
-    /// `H[S, S]` comes near singular, `beta` below a millionth.
-    pub(super) fn follow(&mut self, sigma: f64, u: &[f64]) -> bool {
+    /// Follows `H` to `H + sigma U U^T`, `U`'s columns a marker's three rows of `B` (its rows
+    /// joining the normal equations, `sigma = 1`, or leaving them, `-1`), in one pass over the
+    /// core instead of three. With `Q = P U_S`, `C = I + sigma U_S^T Q = L L^T` and, outside the
+    /// core, `D_j = u_j - U_S^T e_j`: `P` loses `sigma Q C^-1 Q^T`, every reach gains
+    /// `sigma Q C^-1 D_j` and `Z` gains `sigma D^T C^-1 D` (Woodbury's formula, carried through
+    /// the elimination). False (the core is then not to be used) when `H[S, S]` comes near
+    /// singular: a pivot of `C` below a millionth. Where the CPU has AVX2 the same loops run
+    /// four lanes wide; each entry is summed in the same order either way, so the bits are too.
+    pub(super) fn follow(&mut self, sigma: f64, u: [&[f64]; 3]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `follow_avx2` needs only AVX2, which the CPU was just seen to have.
+            return unsafe { self.follow_avx2(sigma, u) };
+        }
+        self.follow_portable(sigma, u)
+    }
+
+    /// [`Core::follow_portable`] compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn follow_avx2(&mut self, sigma: f64, u: [&[f64]; 3]) -> bool {
+        self.follow_portable(sigma, u)
+    }
+
+    /// [`Core::follow`] for any CPU.
+    #[inline(always)]
+    fn follow_portable(&mut self, sigma: f64, u: [&[f64]; 3]) -> bool {
         let (n, s) = (self.n, self.members.len());
         self.rs.clear();
-        self.rs.extend(self.members.iter().map(|&i| u[i]));
+        for row in u {
+            self.rs.extend(self.members.iter().map(|&i| row[i]));
+        }
+        // `Q` as three rows of `s`; `P` is symmetric, so `P U_S` is a sum of its rows.
         self.column.clear();
-        self.column.resize(s, 0.0);
-        for (&x, p) in self.rs.iter().zip(self.p.chunks(n)) {
-            self.column.iter_mut().zip(p).for_each(|(q, &p)| *q += x * p);
-        }
-        let beta = 1.0 + sigma * dot(&self.rs, &self.column);
-        if !(beta > 1e-6 && beta.is_finite()) {
-            return false;
-        }
-        let scale = sigma / beta;
-        let q = &self.column;
-        for (t, &qt) in q.iter().enumerate() {
-            let scaled = scale * qt;
-            for (p, &q) in self.p[t * n..t * n + s].iter_mut().zip(q) {
-                *p -= scaled * q;
+        self.column.resize(3 * s, 0.0);
+        let (q0, q) = self.column.split_at_mut(s);
+        let (q1, q2) = q.split_at_mut(s);
+        for t in 0..s {
+            let (a, b, c) = (self.rs[t], self.rs[s + t], self.rs[2 * s + t]);
+            let p = &self.p[t * n..t * n + s];
+            for ((q0, q1), (q2, &p)) in q0.iter_mut().zip(q1.iter_mut()).zip(q2.iter_mut().zip(p)) {
+                (*q0, *q1, *q2) = (*q0 + a * p, *q1 + b * p, *q2 + c * p);
             }
         }
-        // The core's columns of `Z` are not kept: zeros leave them as they are.
-        self.row.clear();
-        self.row.resize(n, 0.0);
-        for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
-            self.row[j] = u[j] - dot(&self.e[j * n..j * n + s], &self.rs);
+        let c: [[f64; 3]; 3] = std::array::from_fn(|a| {
+            std::array::from_fn(|b| {
+                let dot = dot(&self.rs[a * s..(a + 1) * s], &self.column[b * s..(b + 1) * s]);
+                f64::from(u8::from(a == b)) + sigma * dot
+            })
+        });
+        let Some(l) = cholesky3(&c) else { return false };
+        // `Q L^-T`, in place, and the `P` it takes from.
+        for (a, la) in l.iter().enumerate() {
+            let (done, rest) = self.column.split_at_mut(a * s);
+            let row = &mut rest[..s];
+            for (b, done) in done.chunks_exact(s.max(1)).enumerate() {
+                row.iter_mut().zip(done).for_each(|(x, &y)| *x -= la[b] * y);
+            }
+            row.iter_mut().for_each(|x| *x /= la[a]);
         }
-        let d = &self.row;
+        let (q0, q) = self.column.split_at(s);
+        let (q1, q2) = q.split_at(s);
+        for t in 0..s {
+            let a = [-sigma * q0[t], -sigma * q1[t], -sigma * q2[t]];
+            axpy3(&mut self.p[t * n..t * n + s], a, [q0, q1, q2]);
+        }
+        // `L^-1 D`, as three rows of `n`; the core's columns of `Z` are not kept, and zeros
+        // leave them as they are.
+        self.row.clear();
+        self.row.resize(3 * n, 0.0);
         for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
-            let scaled = scale * d[j];
-            self.e[j * n..j * n + s].iter_mut().zip(q).for_each(|(e, &q)| *e += scaled * q);
-            self.z[j * n..(j + 1) * n].iter_mut().zip(d).for_each(|(z, &d)| *z += scaled * d);
+            let e = &self.e[j * n..j * n + s];
+            let (mut x, mut y, mut z) = (u[0][j], u[1][j], u[2][j]);
+            let (r0, r) = self.rs.split_at(s);
+            let (r1, r2) = r.split_at(s);
+            for ((&e, &r0), (&r1, &r2)) in e.iter().zip(r0).zip(r1.iter().zip(r2)) {
+                (x, y, z) = (x - r0 * e, y - r1 * e, z - r2 * e);
+            }
+            let x = x / l[0][0];
+            let y = (y - l[1][0] * x) / l[1][1];
+            let z = (z - l[2][0] * x - l[2][1] * y) / l[2][2];
+            (self.row[j], self.row[n + j], self.row[2 * n + j]) = (x, y, z);
+        }
+        let (d0, d) = self.row.split_at(n);
+        let (d1, d2) = d.split_at(n);
+        for j in (0..n).filter(|&j| self.position[j] == OUTSIDE) {
+            let a = [sigma * d0[j], sigma * d1[j], sigma * d2[j]];
+            axpy3(&mut self.e[j * n..j * n + s], a, [q0, q1, q2]);
+            axpy3(&mut self.z[j * n..(j + 1) * n], a, [d0, d1, d2]);
         }
         self.changes += 1;
         true
@@ -256,6 +307,26 @@ impl Core {
     }
 }
 
+/// The lower Cholesky factor of a symmetric 3 x 3 matrix (its lower triangle is read), or None
+/// when a pivot is below a millionth: the matrix is `I` plus a change, so pivots are near 1.
+fn cholesky3(c: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let mut l = [[0.0; 3]; 3];
+    for a in 0..3 {
+        for b in 0..=a {
+            let x = c[a][b] - (0..b).map(|k| l[a][k] * l[b][k]).sum::<f64>();
+            if a == b {
+                if !(x > 1e-6 && x.is_finite()) {
+                    return None;
+                }
+                l[a][a] = x.sqrt();
+            } else {
+                l[a][b] = x / l[b][b];
+            }
+        }
+    }
+    Some(l)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -277,21 +348,23 @@ mod tests {
         core.reset(&h, n);
         let mut added: Vec<Vec<f64>> = Vec::new();
         for step in 0..200 {
-            // Now and then a row joins or leaves `H`, as a marker's gap ends or begins.
+            // Now and then a marker's three rows join or leave `H`, as its gap ends or begins.
             if step % 7 == 3 || (step % 11 == 5 && !added.is_empty()) {
                 let (sigma, u) = match added.pop() {
                     Some(u) if step % 11 == 5 => (-1.0, u),
                     other => {
                         added.extend(other);
-                        (1.0, (0..n).map(|_| rng.normal()).collect())
+                        (1.0, (0..3 * n).map(|_| rng.normal()).collect())
                     }
                 };
-                for i in 0..n {
-                    for j in 0..n {
-                        h[i * n + j] += sigma * u[i] * u[j];
+                for row in u.chunks_exact(n) {
+                    for i in 0..n {
+                        for j in 0..n {
+                            h[i * n + j] += sigma * row[i] * row[j];
+                        }
                     }
                 }
-                assert!(core.follow(sigma, &u), "step {step}");
+                assert!(core.follow(sigma, [&u[..n], &u[n..2 * n], &u[2 * n..]]), "step {step}");
                 if sigma > 0.0 {
                     added.push(u);
                 }

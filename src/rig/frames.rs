@@ -5,7 +5,7 @@
 
 use rayon::prelude::*;
 
-use super::solve::{dot, BoxQp, Held, Outcome, Solver};
+use super::solve::{axpy3, dot, BoxQp, Held, Outcome, Solver};
 use crate::error::{Error, Result};
 
 /// Frames solved in sequence, each warm-started from the one before; the chunks are solved in
@@ -37,7 +37,7 @@ pub struct RigBasis {
     pub exclusive: Vec<(usize, usize)>,
 }
 
-/// Markers whose change (a gap beginning or ending) `H` and the solver follow by rank-one
+/// Markers whose change (a gap beginning or ending) `H` and the solver follow by rank-three
 /// changes; more, and `H` is formed anew.
 const FOLLOW: usize = 4;
 
@@ -104,12 +104,18 @@ impl RigBasis {
         Ok(())
     }
 
+    /// Marker `k`'s `x`, `y` and `z` rows of `B`.
+    fn marker_rows(&self, k: usize) -> [&[f64]; 3] {
+        let n = self.shapes();
+        std::array::from_fn(|a| &self.b[(k * 3 + a) * n..(k * 3 + a + 1) * n])
+    }
+
     /// `H = B^T B + lambda I` over every marker.
     fn normal_matrix(&self) -> Vec<f64> {
         let n = self.shapes();
         let mut h = vec![0.0; n * n];
-        for row in self.b.chunks_exact(n) {
-            add_outer(&mut h, 1.0, row);
+        for k in 0..self.markers {
+            add_outer(&mut h, 1.0, self.marker_rows(k));
         }
         (0..n).for_each(|i| h[i * n + i] += self.lambda);
         h
@@ -210,7 +216,7 @@ impl RigBasis {
 
     /// Brings `h` (and what the solver kept of it) from the markers `before` (none: the
     /// chunk's first frame) to the markers `now`. A few changed markers are followed by their
-    /// rows added or taken out, `O(n^2)` a row; otherwise, and after [`FOLLOW_ANEW`] followed
+    /// rows added or taken out, `O(n^2)` a marker; otherwise, and after [`FOLLOW_ANEW`] followed
     /// changes, so that rounding cannot build up, `H` is formed anew from `full` and the
     /// solver starts again on it.
     fn change_markers(
@@ -221,20 +227,18 @@ impl RigBasis {
         h: &mut [f64],
         solver: &mut Solver,
     ) {
-        let n = self.shapes();
-        let rows = |k: usize| self.b[k * 3 * n..(k + 1) * 3 * n].chunks_exact(n);
         match before {
             Some(before) if *followed < FOLLOW_ANEW && changed(before, now).count() <= FOLLOW => {
                 for (k, sigma) in changed(before, now) {
-                    rows(k).for_each(|row| add_outer(h, sigma, row));
+                    add_outer(h, sigma, self.marker_rows(k));
                 }
                 *followed += 1;
-                solver.change_h(h, changed(before, now).flat_map(|(k, sigma)| rows(k).map(move |row| (sigma, row))));
+                solver.change_h(h, changed(before, now).map(|(k, sigma)| (sigma, self.marker_rows(k))));
             }
             _ => {
                 h.copy_from_slice(full);
                 for k in (0..self.markers).filter(|&k| !now[k]) {
-                    rows(k).for_each(|row| add_outer(h, -1.0, row));
+                    add_outer(h, -1.0, self.marker_rows(k));
                 }
                 *followed = 0;
                 solver.new_h(h);
@@ -345,12 +349,12 @@ fn changed<'a>(before: &'a [bool], now: &'a [bool]) -> impl Iterator<Item = (usi
     pairs.map(|(k, (_, &is))| (k, if is { 1.0 } else { -1.0 }))
 }
 
-/// `h += sigma row row^T` (`n x n` row-major, `row` of `n`): a marker's row joining the normal
-/// equations (`sigma = 1`) or leaving them (`-1`).
-fn add_outer(h: &mut [f64], sigma: f64, row: &[f64]) {
-    for (line, &r) in h.chunks_exact_mut(row.len()).zip(row) {
-        let scaled = sigma * r;
-        line.iter_mut().zip(row).for_each(|(h, &x)| *h += scaled * x);
+/// `h += sigma (x x^T + y y^T + z z^T)` (`n x n` row-major, `rows` a marker's `x`, `y` and `z`
+/// rows of `n`), in one pass over `h`: a marker joining the normal equations (`sigma = 1`) or
+/// leaving them (`-1`).
+fn add_outer(h: &mut [f64], sigma: f64, [x, y, z]: [&[f64]; 3]) {
+    for (i, line) in h.chunks_exact_mut(x.len()).enumerate() {
+        axpy3(line, [sigma * x[i], sigma * y[i], sigma * z[i]], [x, y, z]);
     }
 }
 
@@ -525,7 +529,7 @@ mod tests {
     #[test]
     fn markers_that_come_and_go_give_each_frame_the_weights_it_has_alone() {
         // Gaps that begin and end on most frames, one to several markers at once: `H` and
-        // the solver follow them by rank-one changes, or start again, and every frame's
+        // the solver follow them by rank-three changes, or start again, and every frame's
         // weights and residual are those of the frame solved on its own.
         let mut rng = Rng::new(26);
         let (m, n, frames) = (30, 12, CHUNK + 60);

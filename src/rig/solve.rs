@@ -129,16 +129,17 @@ impl Solver {
         self.factored_h.extend_from_slice(h);
     }
 
-    /// Tells the solver that the next solves are on `h`, which is the last `H` with the rows
-    /// `changes` added (`+1.0`) or taken out (`-1.0`): what it kept follows by rank-one changes
-    /// where it can, instead of starting again (a marker's gap beginning or ending).
-    pub fn change_h<'r>(&mut self, h: &[f64], changes: impl IntoIterator<Item = (f64, &'r [f64])>) {
+    /// Tells the solver that the next solves are on `h`, which is the last `H` with the markers
+    /// `changes` (each its three rows of `B`) added (`+1.0`) or taken out (`-1.0`): what it kept
+    /// follows by a rank-three change a marker where it can, instead of starting again (a
+    /// marker's gap beginning or ending).
+    pub fn change_h<'r>(&mut self, h: &[f64], changes: impl IntoIterator<Item = (f64, [&'r [f64]; 3])>) {
         self.factored_h.clear();
         self.factored_h.extend_from_slice(h);
         if self.fitted {
             self.factor.clear();
-            for (sigma, row) in changes {
-                if !self.core.follow(sigma, row) {
+            for (sigma, rows) in changes {
+                if !self.core.follow(sigma, rows) {
                     self.fitted = false;
                     return;
                 }
@@ -321,6 +322,15 @@ pub(super) fn dot(a: &[f64], b: &[f64]) -> f64 {
         }
     }
     ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
+}
+
+/// `y += a_0 x_0 + a_1 x_1 + a_2 x_2` (the slices of one length): three rank-one changes of a
+/// row in one pass, as a marker's `x`, `y` and `z` rows come and go together.
+#[inline]
+pub(super) fn axpy3(y: &mut [f64], a: [f64; 3], [x0, x1, x2]: [&[f64]; 3]) {
+    for ((y, &x0), (&x1, &x2)) in y.iter_mut().zip(x0).zip(x1.iter().zip(x2)) {
+        *y += a[0] * x0 + a[1] * x1 + a[2] * x2;
+    }
 }
 
 /// `sum_k a[at[k]] b[at[k]]` in four running sums (its lists are short).
