@@ -396,4 +396,33 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn a_marker_followed_is_the_same_to_the_bit_on_any_cpu() {
+        // On a CPU with AVX2, `follow` takes the wide path and `follow_portable` the two-lane
+        // one: the core, and so the weights, must not depend on which.
+        let mut rng = Rng::new(12);
+        let n = 53;
+        let a: Vec<f64> = (0..(n + 9) * n).map(|_| rng.normal()).collect();
+        let mut h = vec![0.0; n * n];
+        for row in a.chunks_exact(n) {
+            for i in 0..n {
+                h[i * n..(i + 1) * n].iter_mut().zip(row).for_each(|(h, &x)| *h += row[i] * x);
+            }
+        }
+        let mut core = Core::default();
+        core.reset(&h, n);
+        for i in (0..n).filter(|i| i % 3 != 1) {
+            assert!(core.join(i, h[i * n + i]));
+        }
+        let (mut fast, mut plain) = (core.clone(), core);
+        for (k, sigma) in [(0, -1.0), (5, -1.0), (9, 1.0)] {
+            let u: [&[f64]; 3] = std::array::from_fn(|r| &a[(k + r) * n..(k + r + 1) * n]);
+            assert!(fast.follow(sigma, u) && plain.follow_portable(sigma, u));
+        }
+        let bits = |x: &[f64]| x.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fast.p), bits(&plain.p));
+        assert_eq!(bits(&fast.e), bits(&plain.e));
+        assert_eq!(bits(&fast.z), bits(&plain.z));
+    }
 }
