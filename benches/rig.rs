@@ -1,7 +1,9 @@
 //! Speed of solving a rig's weights at paper scale (`make bench`; figures in
 //! docs/performance.md): 972,000 frames of 90 markers on a rig of 53 shapes (an ARKit-style
 //! face), weights that rise and fall with most shapes at 0 at any moment, 0.15 mm noise, and the
-//! gaps of `sample::long_take`, which do not repeat.
+//! gaps of `sample::long_take`, which do not repeat. A second run adds frequent short gaps (a
+//! take full of occlusions: 10 frames starting at 1 in 80 frames per marker, so the set of
+//! markers changes on most frames), the solve's hardest case for its warm start.
 
 use divan::counter::ItemsCount;
 use divan::Bencher;
@@ -17,9 +19,19 @@ fn main() {
     divan::main();
 }
 
-/// The rig at the markers (mm per unit weight) and the performance: displacements and validity.
-fn data() -> &'static (RigBasis, Vec<f32>, Vec<bool>) {
-    static DATA: OnceLock<(RigBasis, Vec<f32>, Vec<bool>)> = OnceLock::new();
+/// The rig at the markers and the performance on it.
+struct Performance {
+    /// The rig's shapes at the markers (mm per unit weight).
+    basis: RigBasis,
+    /// Marker displacements, `FRAMES x MARKERS x 3`.
+    d: Vec<f32>,
+    /// Which markers each frame has: the long take's gaps, and those with frequent short gaps.
+    valid: Vec<bool>,
+    frequent: Vec<bool>,
+}
+
+fn data() -> &'static Performance {
+    static DATA: OnceLock<Performance> = OnceLock::new();
     DATA.get_or_init(|| {
         let mut rng = Rng::new(5);
         // Each shape moves a few markers by up to 8 mm and the rest a little.
@@ -59,12 +71,31 @@ fn data() -> &'static (RigBasis, Vec<f32>, Vec<bool>) {
                 d[f * MARKERS * 3 + r] = (x + 0.15 * rng.normal()) as f32;
             }
         }
-        (basis, d, valid)
+        let mut frequent = valid.clone();
+        let mut gaps = Rng::new(77);
+        for k in 0..MARKERS {
+            let mut f = 0;
+            while f < FRAMES {
+                if gaps.below(80) == 0 {
+                    (f..(f + 10).min(FRAMES)).for_each(|g| frequent[g * MARKERS + k] = false);
+                    f += 10;
+                } else {
+                    f += 1;
+                }
+            }
+        }
+        Performance { basis, d, valid, frequent }
     })
 }
 
 #[divan::bench(sample_count = 5, sample_size = 1)]
 fn solve_paper_scale(bencher: Bencher) {
-    let (basis, d, valid) = data();
-    bencher.counter(ItemsCount::new(FRAMES)).bench(|| basis.solve(d, valid, FRAMES).expect("solve"));
+    let p = data();
+    bencher.counter(ItemsCount::new(FRAMES)).bench(|| p.basis.solve(&p.d, &p.valid, FRAMES).expect("solve"));
+}
+
+#[divan::bench(sample_count = 5, sample_size = 1)]
+fn solve_paper_scale_frequent_gaps(bencher: Bencher) {
+    let p = data();
+    bencher.counter(ItemsCount::new(FRAMES)).bench(|| p.basis.solve(&p.d, &p.frequent, FRAMES).expect("solve"));
 }
