@@ -265,6 +265,9 @@ fn a_rig_under_a_transformed_node_moves_with_the_head_in_its_own_frame() {
     for key in ["mean_mm", "p95_mm", "max_mm"] {
         assert!(same(&a["rig"]["residual"][key], &b["rig"]["residual"][key]), "{key}: {} {}", a["rig"], b["rig"]);
     }
+    // The shape residual is a few um here, its last digits the f32 vertices' rounding.
+    let shape = [&a, &b].map(|r| r["rig"]["shape_residual_mm"].as_f64().unwrap());
+    assert!((shape[0] - shape[1]).abs() < 1e-4, "shape residual {shape:?} mm");
     let (va, vb) = (a["rig"]["visibility"].as_array().unwrap(), b["rig"]["visibility"].as_array().unwrap());
     assert!(va.iter().zip(vb).all(|(x, y)| same(&x[1], &y[1])), "{va:?} {vb:?}");
     assert_eq!(a["rig"]["keys"]["keys"], b["rig"]["keys"]["keys"], "the same keys for the same tolerance");

@@ -104,8 +104,8 @@ pub struct RigReport {
     pub markers: Vec<mesh::BoundMarker>,
     /// What the capture-to-rig similarity was fitted to, and its residual (m).
     pub binding: mesh::BindFit,
-    /// RMS distance of the expression-free markers from their vertices (mm): how far the rig's
-    /// face is from the actor's.
+    /// RMS distance of the expression-free markers from their vertices (the capture's mm): how
+    /// far the rig's face is from the actor's.
     pub shape_residual_mm: f64,
     /// Whether the rig was taken for the actor's own face ([`ACTOR_RESIDUAL_MM`]).
     pub actor_rig: bool,
@@ -175,11 +175,11 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     let binding =
         binding::bind_markers(&model, &motion, &rig.mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
     let s = binding.similarity;
-    let Carried { origin, from, scales, actor, shape_mm } =
-        carry(&model, &binding, rig, layout, (shape, neutral.is_some()), &mut warnings);
-    let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
     // The similarity's scale is the rig's metres per unit of the capture.
     let rig_mm = s.scale / take.units.meters();
+    let Carried { origin, from, scales, actor, shape_mm } =
+        carry(&model, &binding, rig, layout, (shape, neutral.is_some()), rig_mm, &mut warnings);
+    let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
     let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig, rig_mm)?;
     let started = std::time::Instant::now();
     let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales), 1000.0 / rig_mm)?;
@@ -276,16 +276,19 @@ struct Carried {
 }
 
 /// Decides the origin from the shape residual and the neutral (`shape` is the neutral marker
-/// shape when `neutral`, else the mean), and each marker's transfer factor.
+/// shape when `neutral`, else the mean), and each marker's transfer factor. `rig_mm` is the
+/// rig's millimetres per millimetre of the capture: the residual is judged in the capture's, so
+/// that the actor's face scaled by its node, or modelled in other units, is still the actor's.
 fn carry(
     model: &Model,
     binding: &mesh::Binding,
     rig: &RigFace,
     layout: &Layout,
     (shape, neutral): (&[[f64; 3]], bool),
+    rig_mm: f64,
     warnings: &mut Vec<String>,
 ) -> Carried {
-    let shape_mm = binding.fit.rms_residual * 1000.0;
+    let shape_mm = binding.fit.rms_residual * 1000.0 / rig_mm;
     let actor = shape_mm <= ACTOR_RESIDUAL_MM;
     // The rig's own rest face is exact where a neutral frame carries the capture's noise: on
     // the actor's rig the neutral only helps fit the similarity.
