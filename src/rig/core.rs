@@ -332,18 +332,23 @@ mod tests {
     use super::*;
     use crate::sample::Rng;
 
+    /// `h += sigma sum_r row_r row_r^T` over `rows`' rows of `n`: rows joining or leaving `H`.
+    fn add_rows(h: &mut [f64], sigma: f64, rows: &[f64], n: usize) {
+        for row in rows.chunks_exact(n) {
+            for i in 0..n {
+                h[i * n..(i + 1) * n].iter_mut().zip(row).for_each(|(h, &x)| *h += sigma * row[i] * x);
+            }
+        }
+    }
+
     #[test]
     fn joins_departures_and_changes_of_h_keep_the_blocks_of_the_inverse() {
         let mut rng = Rng::new(11);
         let n = 9;
         let a: Vec<f64> = (0..(n + 2) * n).map(|_| rng.normal()).collect();
         let mut h = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..n {
-                h[i * n + j] =
-                    (0..n + 2).map(|r| a[r * n + i] * a[r * n + j]).sum::<f64>() + f64::from(u8::from(i == j)) * 0.1;
-            }
-        }
+        add_rows(&mut h, 1.0, &a, n);
+        (0..n).for_each(|i| h[i * n + i] += 0.1);
         let mut core = Core::default();
         core.reset(&h, n);
         let mut added: Vec<Vec<f64>> = Vec::new();
@@ -357,13 +362,7 @@ mod tests {
                         (1.0, (0..3 * n).map(|_| rng.normal()).collect())
                     }
                 };
-                for row in u.chunks_exact(n) {
-                    for i in 0..n {
-                        for j in 0..n {
-                            h[i * n + j] += sigma * row[i] * row[j];
-                        }
-                    }
-                }
+                add_rows(&mut h, sigma, &u, n);
                 assert!(core.follow(sigma, [&u[..n], &u[n..2 * n], &u[2 * n..]]), "step {step}");
                 if sigma > 0.0 {
                     added.push(u);
@@ -405,11 +404,7 @@ mod tests {
         let n = 53;
         let a: Vec<f64> = (0..(n + 9) * n).map(|_| rng.normal()).collect();
         let mut h = vec![0.0; n * n];
-        for row in a.chunks_exact(n) {
-            for i in 0..n {
-                h[i * n..(i + 1) * n].iter_mut().zip(row).for_each(|(h, &x)| *h += row[i] * x);
-            }
-        }
+        add_rows(&mut h, 1.0, &a, n);
         let mut core = Core::default();
         core.reset(&h, n);
         for i in (0..n).filter(|i| i % 3 != 1) {
