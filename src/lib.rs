@@ -26,5 +26,6 @@ pub mod rig;
 pub mod roundtrip;
 pub mod sample;
 pub mod studio;
+pub mod weights;
 
 pub use error::{Error, Location, Result};

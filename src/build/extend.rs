@@ -25,6 +25,12 @@ pub struct Extended {
 pub struct ExtendReport {
     /// Per take, its clip (fit per region, smoothing, keys, head rigidity).
     pub clips: Vec<ClipReport>,
+    /// Per region, how well the model fits the takes it was fitted to (RMSE, capture units):
+    /// what each clip's `region_rmse` is measured against.
+    pub model_rmse: Vec<f64>,
+    /// Per take, its worst region's RMSE over the model's own there: about 1 for a take like
+    /// the session's, clearly more for one that asks for blendshapes the model lacks.
+    pub fit_ratio: Vec<(String, f64)>,
     /// Per take, the blendshapes whose weights leave the asset's unit range, with the largest
     /// weight reached (sigmas) and the range (sigmas): stored there, they fall outside [0, 1].
     pub beyond_range: Vec<Vec<(String, f64, f64)>>,
@@ -52,8 +58,41 @@ pub fn extend(asset: &AssetModel, takes: &mut Takes, opts: &BuildOptions) -> Res
         clips.push(clip);
         reports.push(report);
     }
-    let warnings = range_warnings(&names, &beyond);
-    Ok(Extended { clips, report: ExtendReport { clips: reports, beyond_range: beyond, warnings } })
+    let model_rmse: Vec<f64> = model.regions.iter().map(|r| r.own_rmse()).collect();
+    let fit_ratio = fit_ratios(model, &model_rmse, &reports);
+    let mut warnings = fit_warnings(&names, &fit_ratio);
+    warnings.extend(range_warnings(&names, &beyond));
+    let report = ExtendReport { clips: reports, model_rmse, fit_ratio, beyond_range: beyond, warnings };
+    Ok(Extended { clips, report })
+}
+
+/// A region's fit worse than its own by more than this factor is called clearly worse.
+const WORSE: f64 = 1.5;
+
+/// Per take, its worst region (by the ratio of its RMSE to the model's own) and that ratio.
+fn fit_ratios(model: &crate::model::Model, own: &[f64], reports: &[ClipReport]) -> Vec<(String, f64)> {
+    reports
+        .iter()
+        .map(|r| {
+            let ratios = r.region_rmse.iter().zip(own).map(|(e, o)| if *o > 0.0 { e / o } else { f64::INFINITY });
+            let worst = ratios.enumerate().max_by(|a, b| a.1.total_cmp(&b.1));
+            worst.map_or((String::new(), 1.0), |(i, x)| (model.regions[i].name.clone(), x))
+        })
+        .collect()
+}
+
+/// A warning per take the model fits clearly worse than its own takes, with the way out.
+fn fit_warnings(names: &[String], ratios: &[(String, f64)]) -> Vec<String> {
+    ratios
+        .iter()
+        .zip(names)
+        .filter(|((_, x), _)| *x > WORSE)
+        .map(|((region, x), name)| {
+            format!(
+                "take '{name}': the model fits region {region} {x:.1}x worse than the takes it was built from: the take asks                  for motion the model's blendshapes lack; rebuild the session with this take among the others                  (orthoblend build with every take) to give it blendshapes of its own"
+            )
+        })
+        .collect()
 }
 
 /// The blendshapes of `clip` (sigmas) that pass the asset's unit range, with their largest

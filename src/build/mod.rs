@@ -15,10 +15,12 @@
 mod animation;
 mod binding;
 mod curves;
+mod expression;
 mod extend;
 mod finish;
 mod neutral;
 mod orient;
+mod rest;
 mod rig;
 mod targets;
 mod transfer;
@@ -286,11 +288,24 @@ fn assemble(
     let context = binding::Context { mesh_units, warn_distance: opts.warn_distance };
     let motion =
         motions.first().ok_or_else(|| crate::error::Error::Invalid("a build needs at least one take".into()))?;
-    let binding =
+    let mut binding =
         binding::bind_markers(&model, motion, mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
+    // Signs first, so that a saved model's build (its signs kept) fits the same expression.
+    let flipped = if signs == Signs::Orient { orient::orient(&mut model, &binding.similarity) } else { Vec::new() };
+    let fitted = rest::fit(&model, &binding, mesh, shape, transfer::mm(mesh_units))?;
+    let shape_mm = fitted.as_ref().map_or(binding.fit.rms_residual * transfer::mm(mesh_units), |f| f.residual_mm);
+    let actor = shape_mm <= ACTOR_RESIDUAL_MM;
+    let expression = match &fitted {
+        Some(f) if actor => {
+            binding.similarity = f.similarity;
+            rest::largest(&model, &f.weights)
+        }
+        _ => Vec::new(),
+    };
     let s = binding.similarity;
-    let flipped = if signs == Signs::Orient { orient::orient(&mut model, &s) } else { Vec::new() };
-    let carried = carry(&model, &binding, mesh, layout, (&mean_pts, neutral), opts.base, &mut warnings);
+    let mut carried =
+        carry(&model, &binding, mesh, layout, (&mean_pts, neutral), (opts.base, actor, shape_mm), &mut warnings);
+    carried.report.fitted_expression = expression;
     let (deformation, mut deform) = targets::deformation(mesh, layout, &binding, opts.deform)?;
     deform.seconds = started.elapsed().as_secs_f64();
     let k = mesh_units.meters() as f32;
@@ -481,22 +496,21 @@ impl Carried {
     }
 }
 
-/// Decides the base face from the shape residual (and the neutral, when given) and the scale of
-/// each marker's displacement; warns when the mesh is not the actor's and no neutral was named.
+/// Decides the base face from whether the mesh is the actor's (`rms`, the shape residual in mm)
+/// and the neutral, when given, and the scale of each marker's displacement; warns when the mesh
+/// is not the actor's and no neutral was named.
 fn carry(
     model: &Model,
     binding: &mesh::Binding,
     mesh: &Mesh,
     layout: &Layout,
     (mean, neutral): (&[[f64; 3]], Option<NeutralShape>),
-    base: Option<Base>,
+    (base, actor, rms): (Option<Base>, bool, f64),
     warnings: &mut Vec<String>,
 ) -> Carried {
     let units = layout.mesh_units.unwrap_or(Units::Centimeters);
     let shape = neutral.as_ref().map_or(mean, |n| &n.0);
-    let to_mm = transfer::mm(units);
-    let (rms, max) = (binding.fit.rms_residual * to_mm, binding.fit.max_residual * to_mm);
-    let actor = rms <= ACTOR_RESIDUAL_MM;
+    let max = binding.fit.max_residual * transfer::mm(units);
     let base = base.unwrap_or(match (&neutral, actor) {
         (_, true) => Base::MeanMarkers,
         (Some(_), false) => Base::Neutral,
@@ -521,6 +535,7 @@ fn carry(
         shape_residual_mm: rms,
         shape_residual_max_mm: max,
         actor_mesh: actor,
+        fitted_expression: Vec::new(),
         base,
         neutral: neutral.map(|n| n.1),
         scale,

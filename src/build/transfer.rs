@@ -37,14 +37,19 @@ pub enum Base {
 /// How the capture was carried onto the mesh.
 #[derive(Debug, Clone, Serialize)]
 pub struct TransferReport {
-    /// RMS distance of the expression-free markers the similarity was fitted to (the stillest or
-    /// rigid ones, or every bound marker at the neutral) from their vertices (mm): how far the
-    /// mesh is from the actor's face.
+    /// RMS distance (mm) of the bound markers from their vertices once the fitted shape (the
+    /// neutral, or the take's mean) has its expression in the capture's blendshapes taken out:
+    /// how far the mesh is from the actor's face. With too few bound markers for that, the
+    /// distance of the markers the similarity was fitted to (the stillest or rigid ones).
     pub shape_residual_mm: f64,
-    /// The largest of those distances (mm).
+    /// The largest distance of the markers the similarity was fitted to (mm), as fitted.
     pub shape_residual_max_mm: f64,
     /// Whether the mesh was taken for the actor's own face ([`ACTOR_RESIDUAL_MM`]).
     pub actor_mesh: bool,
+    /// On the actor's own head, the expression the fitted shape carries: its blendshapes of a
+    /// tenth of a sigma or more, largest first (sigmas). A real actor's neutral is never quite
+    /// neutral; this leftover is kept out of the similarity.
+    pub fitted_expression: Vec<(String, f64)>,
     /// The face the targets move from.
     pub base: Base,
     /// The neutral used, when one was given.

@@ -81,14 +81,20 @@ fn print(
 ) {
     let units = imported.model.model.units;
     let regions: Vec<&str> = imported.model.model.regions.iter().map(|r| r.name.as_str()).collect();
-    for c in &r.clips {
+    for (c, (region, ratio)) in r.clips.iter().zip(&r.fit_ratio) {
         let worst = c.region_rmse.iter().enumerate().max_by(|x, y| x.1.total_cmp(y.1));
         let worst = worst.map(|(i, e)| format!("{e:.3} {units} ({})", regions[i])).unwrap_or_default();
+        let at = regions.iter().position(|n| n == region).unwrap_or(0);
+        let (own, mine) = (r.model_rmse.get(at).copied().unwrap_or(0.0), c.region_rmse.get(at).copied().unwrap_or(0.0));
         let verb = if w.replaced.contains(&c.name) { "replaced" } else { "added" };
         eprintln!(
             "orthoblend: {verb} clip {}: {} frames at {} Hz, {} gap samples filled, worst region RMSE {worst}, head \
              residual {:.3} {units}",
             c.name, c.frames, c.rate, c.filled_samples, c.head_rms_residual
+        );
+        eprintln!(
+            "orthoblend:   against the model's fit of its own takes, at worst {ratio:.2}x (region {region}: {mine:.3} \
+             {units} RMSE, its own takes {own:.3})"
         );
         if let Some(sm) = &c.smoothing {
             eprintln!(

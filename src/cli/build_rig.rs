@@ -111,6 +111,16 @@ fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
         "orthoblend: shape residual {:.2} mm RMS: the rig is taken for {face}; displacements measured {origin}",
         r.shape_residual_mm
     );
+    if !r.fitted_expression.is_empty() {
+        let top: Vec<String> = r.fitted_expression.iter().take(5).map(|(n, w)| format!("{n} {w:.2}")).collect();
+        let what = if r.neutral.is_some() { "the neutral" } else { "the take's mean" };
+        eprintln!(
+            "orthoblend: {what} carries an expression of {} shapes on the rig ({}{}), kept out of the similarity",
+            r.fitted_expression.len(),
+            top.join(", "),
+            if r.fitted_expression.len() > 5 { ", ..." } else { "" }
+        );
+    }
     eprintln!(
         "orthoblend: {} of the rig's {} shapes solved (condition {:.0} at the markers; ridge {} mm², sparsity {} mm), {} held",
         r.solved.len(),

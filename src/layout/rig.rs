@@ -48,9 +48,10 @@ impl RigSettings {
     pub const RIDGE: f64 = 0.01;
     /// The default observability threshold (mm): about three times an optical system's noise.
     pub const OBSERVABLE_MM: f64 = 0.5;
-    /// The default sparsity threshold (mm): two thirds of an optical system's noise, where the
-    /// synthetic ICT performance's error was lowest and its curves sparsest (docs/rig.md).
-    pub const SPARSITY_MM: f64 = 0.1;
+    /// The default sparsity threshold (mm): a third of an optical system's noise, where the
+    /// smoothed error was lowest on the real performances (whose faces use many small weights at
+    /// once) and on the synthetic ICT one (docs/rig.md).
+    pub const SPARSITY_MM: f64 = 0.05;
 
     /// The solve's terms this section gives, with the defaults for those it does not.
     pub fn terms(&self) -> RigTerms {

@@ -6,7 +6,7 @@ pub mod csv;
 mod session;
 pub mod stabilize;
 mod take;
-mod text;
+pub(crate) mod text;
 pub mod trc;
 
 use std::path::Path;

@@ -54,6 +54,14 @@ impl Subspace {
         }
     }
 
+    /// The RMSE (3D distance per marker sample) of its kept components against the frames it
+    /// was fitted to: the square root of the dropped variance per marker. What a take of the
+    /// session costs the region, to compare a new take's fit with.
+    pub fn own_rmse(&self) -> f64 {
+        let dropped: f64 = self.eigenvalues[self.components().min(self.eigenvalues.len())..].iter().sum();
+        (dropped.max(0.0) / (self.dims() / 3).max(1) as f64).sqrt()
+    }
+
     /// Fraction of the variance explained by the first `k` components.
     pub fn explained(&self, k: usize) -> f64 {
         let total: f64 = self.eigenvalues.iter().sum();

@@ -10,6 +10,7 @@ mod determinism;
 mod golden;
 mod mesh;
 mod model;
+mod real;
 mod render;
 mod rig;
 mod rig_ict;

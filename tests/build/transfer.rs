@@ -315,7 +315,7 @@ fn placement_errors(built: &Built, mesh: &orthoblend::mesh::Mesh, truth: &Layout
 
 /// The layout with only `count` of its face markers bound, spread over the face as a user would
 /// click landmarks: farthest-point picks on the actor's mesh, from the first marker.
-fn landmarks(layout: &Layout, actor: &orthoblend::mesh::Mesh, count: usize) -> Layout {
+pub fn landmarks(layout: &Layout, actor: &orthoblend::mesh::Mesh, count: usize) -> Layout {
     let labels: Vec<&str> = layout.modelled_markers();
     let at = |l: &str| actor.position(layout.bind[l]).map(f64::from);
     let distance = |a: [f64; 3], b: [f64; 3]| (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();

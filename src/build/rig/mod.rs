@@ -20,6 +20,7 @@ use crate::model::Model;
 use crate::rig::RigFace;
 
 mod keys;
+mod rest;
 mod shapes;
 
 pub use keys::RigTolerance;
@@ -104,11 +105,16 @@ pub struct RigReport {
     pub markers: Vec<mesh::BoundMarker>,
     /// What the capture-to-rig similarity was fitted to, and its residual (m).
     pub binding: mesh::BindFit,
-    /// RMS distance of the expression-free markers from their vertices (the capture's mm): how
-    /// far the rig's face is from the actor's.
+    /// RMS distance of the bound markers from their vertices once the fitted shape's expression
+    /// is taken out (the capture's mm): how far the rig's face is from the actor's.
     pub shape_residual_mm: f64,
     /// Whether the rig was taken for the actor's own face ([`ACTOR_RESIDUAL_MM`]).
     pub actor_rig: bool,
+    /// On the actor's rig, the expression the fitted shape (the neutral, or the take's mean)
+    /// carries: the shapes above 0.01, largest first. A real actor's neutral is never quite
+    /// neutral; this leftover is kept out of the similarity and so out of the weights. Empty on
+    /// another face, whose differences from the actor's no expression stands for.
+    pub fitted_expression: Vec<(String, f64)>,
     /// Where the displacements are measured from.
     pub origin: Origin,
     /// The neutral used, when one was given.
@@ -172,14 +178,27 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     };
     let shape = neutral.as_ref().map_or(&mean, |n| &n.0);
     let context = binding::Context { mesh_units: Units::Meters, warn_distance: opts.warn_distance };
-    let binding =
+    let mut binding =
         binding::bind_markers(&model, &motion, &rig.mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
-    let s = binding.similarity;
-    // The similarity's scale is the rig's metres per unit of the capture.
-    let rig_mm = s.scale / take.units.meters();
-    let Carried { origin, from, scales, actor, shape_mm } =
-        carry(&model, &binding, rig, layout, (shape, neutral.is_some()), rig_mm, &mut warnings);
     let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
+    // The similarity's scale is the rig's metres per unit of the capture.
+    let rig_mm = |s: &mesh::Similarity| s.scale / take.units.meters();
+    let fitted = rest::fit(
+        shape,
+        &binding,
+        rig,
+        &shapes::Shapes::new(rig, &vertices, &layout.rig, rig_mm(&binding.similarity))?,
+        rig_mm(&binding.similarity),
+    )?;
+    let actor = fitted.residual_mm <= ACTOR_RESIDUAL_MM;
+    if actor {
+        binding.similarity = fitted.similarity;
+    }
+    let s = binding.similarity;
+    let rig_mm = rig_mm(&s);
+    let Carried { origin, from, scales } =
+        carry(&model, &binding, rig, layout, (shape, neutral.is_some()), (actor, fitted.residual_mm), &mut warnings);
+    let shape_mm = fitted.residual_mm;
     let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig, rig_mm)?;
     let started = std::time::Instant::now();
     let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales), 1000.0 / rig_mm)?;
@@ -210,6 +229,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         binding: binding.fit.clone(),
         shape_residual_mm: shape_mm,
         actor_rig: actor,
+        fitted_expression: if actor { rest::largest(&rig.names, &fitted.weights) } else { Vec::new() },
         origin,
         neutral: neutral.map(|n| n.1),
         scale: s.scale,
@@ -271,25 +291,20 @@ struct Carried {
     from: Vec<[f64; 3]>,
     /// Per marker, its transfer factor on top of the similarity's scale.
     scales: Vec<f64>,
-    actor: bool,
-    shape_mm: f64,
 }
 
-/// Decides the origin from the shape residual and the neutral (`shape` is the neutral marker
-/// shape when `neutral`, else the mean), and each marker's transfer factor. `rig_mm` is the
-/// rig's millimetres per millimetre of the capture: the residual is judged in the capture's, so
-/// that the actor's face scaled by its node, or modelled in other units, is still the actor's.
+/// Decides the origin from whether the rig is the actor's face (`shape_mm`, the shape's residual
+/// once its expression is fitted, in the capture's mm, for the warning) and the neutral (`shape`
+/// is the neutral marker shape when `neutral`, else the mean), and each marker's transfer factor.
 fn carry(
     model: &Model,
     binding: &mesh::Binding,
     rig: &RigFace,
     layout: &Layout,
     (shape, neutral): (&[[f64; 3]], bool),
-    rig_mm: f64,
+    (actor, shape_mm): (bool, f64),
     warnings: &mut Vec<String>,
 ) -> Carried {
-    let shape_mm = binding.fit.rms_residual * 1000.0 / rig_mm;
-    let actor = shape_mm <= ACTOR_RESIDUAL_MM;
     // The rig's own rest face is exact where a neutral frame carries the capture's noise: on
     // the actor's rig the neutral only helps fit the similarity.
     let origin = match (neutral, actor) {
@@ -322,7 +337,7 @@ fn carry(
             .collect(),
         Origin::Neutral | Origin::Mean => shape.iter().map(|p| s.point(*p)).collect(),
     };
-    Carried { origin, from, scales, actor, shape_mm }
+    Carried { origin, from, scales }
 }
 
 /// Refuses a `[rig]` entry that names a shape the rig does not have.

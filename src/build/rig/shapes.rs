@@ -227,6 +227,13 @@ impl Shapes {
         out
     }
 
+    /// What `weights` (one per shape of the rig) move each marker by, `markers x 3` (the
+    /// capture's mm).
+    pub fn displacement(&self, weights: &[f64]) -> Vec<f64> {
+        let n = self.names.len();
+        self.b.chunks_exact(n).map(|row| row.iter().zip(weights).map(|(b, w)| b * w).sum()).collect()
+    }
+
     /// Every shape at the markers (mm per unit weight, as the solve sees them), with its range.
     pub fn at_markers(&self) -> super::keys::AtMarkers<'_> {
         super::keys::AtMarkers { b: &self.b, names: &self.names, bounds: &self.bounds }
