@@ -153,6 +153,12 @@ fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
          exclusive pairs, {} stopped at the iteration limit)",
         r.frames, r.solve_seconds, r.iterations_per_frame, r.exclusive_frames, r.unconverged
     );
+    if r.empty_frames > 0 {
+        eprintln!(
+            "orthoblend: {} frames without a face marker: their weights run straight between the frames around them",
+            r.empty_frames
+        );
+    }
     if let Some([rms, max]) = r.smoothing {
         eprintln!("orthoblend: smoothing moved the markers {rms:.3} mm RMS, {max:.3} mm at most");
     }

@@ -20,15 +20,24 @@ pub fn noise_level(y: &[f64]) -> f64 {
 /// bounded curve (a rig's weight) rests exactly on its bounds for long stretches, where it has
 /// no noise to measure. 0 when fewer than 16 such stretches exist.
 pub fn noise_level_inside(y: &[f64], lo: f64, hi: f64) -> f64 {
+    noise_level_known(y, lo, hi, None)
+}
+
+/// [`noise_level_inside`] over the stretches whose five samples are all `known` as well: a
+/// curve filled across frames without data runs straight there, with no noise to measure.
+pub fn noise_level_known(y: &[f64], lo: f64, hi: f64, known: Option<&[bool]>) -> f64 {
     if y.len() < 5 {
         return 0.0;
     }
     let slack = |b: f64| if b.is_finite() { 1e-9 * (1.0 + b.abs()) } else { 0.0 };
     let (lo, hi) = (lo + slack(lo), hi - slack(hi));
     let inside = |w: &[f64]| w.iter().all(|&x| x > lo && x < hi);
+    let seen = |i: usize| known.is_none_or(|k| k[i..i + 5].iter().all(|&k| k));
     let mut d: Vec<f64> = y
         .windows(5)
-        .filter(|w| inside(w))
+        .enumerate()
+        .filter(|(i, w)| inside(w) && seen(*i))
+        .map(|(_, w)| w)
         .map(|w| (w[0] - 4.0 * w[1] + 6.0 * w[2] - 4.0 * w[3] + w[4]).abs())
         .collect();
     if d.len() < 16 {

@@ -199,6 +199,14 @@ fn a_real_performance_on_the_actors_head_and_another_face() {
         if name == "actor" {
             assert!(plain.report.transfer.actor_mesh && with.report.transfer.actor_mesh, "the actor's own head");
             assert!(e1 <= e0 + 0.05, "--neutral on the actor's head: {e1:.3} mm against {e0:.3} without");
+            let few = crate::transfer::landmarks(&layout, mesh, 8);
+            let placed = build(&p, mesh, &few, None);
+            let (el, pl) = asset_error(&p, &placed.asset, mesh);
+            println!(
+                "real, actor, 8 landmarks and no neutral: {el:.3} mm mean, {pl:.3} p95 ({:.2}x all bound)",
+                el / e0
+            );
+            assert!(el <= 1.25 * e0 + 0.1, "8 landmarks: {el:.3} mm against {e0:.3} all bound");
         } else {
             assert!(!with.report.transfer.actor_mesh, "another face is not the actor's");
         }

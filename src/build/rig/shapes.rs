@@ -252,11 +252,12 @@ impl Shapes {
 }
 
 /// Smooths every solved curve within its noise, measured where the curve is inside its bounds
-/// ([`crate::model::smooth::smooth_at`]), and back into its bounds; returns the RMS and largest distance (mm) that moved a marker.
-pub(super) fn smooth(basis: &RigBasis, weights: &mut [f64], frames: usize) -> [f64; 2] {
-    use crate::model::smooth::{noise_level_inside, smooth_at};
-    let n = basis.shapes();
-    let noise = |c: usize, y: &[f64]| noise_level_inside(y, basis.lo[c], basis.hi[c]);
+/// and `known` (frames with a marker; the others were filled) ([`crate::model::smooth::smooth_at`]),
+/// and back into its bounds; returns the RMS and largest distance (mm) that moved a marker.
+pub(super) fn smooth(basis: &RigBasis, weights: &mut [f64], known: &[bool]) -> [f64; 2] {
+    use crate::model::smooth::{noise_level_known, smooth_at};
+    let (n, frames) = (basis.shapes(), known.len());
+    let noise = |c: usize, y: &[f64]| noise_level_known(y, basis.lo[c], basis.hi[c], Some(known));
     let mut curves: Vec<Vec<f64>> = (0..n)
         .into_par_iter()
         .map(|c| {
