@@ -5,6 +5,7 @@ pub mod c3d;
 pub mod csv;
 mod session;
 pub mod stabilize;
+pub(crate) mod straight;
 mod take;
 pub(crate) mod text;
 pub mod trc;

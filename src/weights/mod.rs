@@ -62,25 +62,11 @@ impl WeightTake {
     /// The weights with every lost frame filled: linear between the seen frames around it, held
     /// from the nearest one at either end. `None` when no frame was seen.
     pub fn filled(&self) -> Option<Vec<f32>> {
-        let n = self.names.len();
-        let seen: Vec<usize> = (0..self.frames()).filter(|&f| self.seen[f]).collect();
-        let (&first, &last) = (seen.first()?, seen.last()?);
-        let mut out = self.weights.clone();
-        let mut copy = |f: usize, from: usize| {
-            let (a, b) = (from * n, f * n);
-            out.copy_within(a..a + n, b);
-        };
-        (0..first).for_each(|f| copy(f, first));
-        (last + 1..self.frames()).for_each(|f| copy(f, last));
-        for pair in seen.windows(2) {
-            let (a, b) = (pair[0], pair[1]);
-            for f in a + 1..b {
-                let u = (f - a) as f32 / (b - a) as f32;
-                for j in 0..n {
-                    out[f * n + j] = self.weights[a * n + j] * (1.0 - u) + self.weights[b * n + j] * u;
-                }
-            }
+        if !self.seen.contains(&true) {
+            return None;
         }
+        let mut out = self.weights.clone();
+        crate::mocap::straight::fill(&mut out, self.names.len(), |f| self.seen[f]);
         Some(out)
     }
 }

@@ -209,7 +209,9 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     let (basis, held) = shapes.basis();
     shapes.remove_held(&mut d, &held);
     let mut solved = basis.solve(&d, &valid, take.frames)?;
-    let empty_frames = fill_empty_frames(&mut solved.weights, &solved.residual, basis.shapes());
+    // A frame without a marker runs straight between its neighbours, not to the rig's rest.
+    let residual = &solved.residual;
+    let empty_frames = crate::mocap::straight::fill(&mut solved.weights, basis.shapes(), |f| residual[f].is_finite());
     let mut report_held = shapes.held_report(&held);
     let known: Vec<bool> = solved.residual.iter().map(|r| r.is_finite()).collect();
     let smoothing = opts.smooth.then(|| shapes::smooth(&basis, &mut solved.weights, &known));
@@ -395,26 +397,6 @@ fn displacements(
     Ok((d, valid))
 }
 
-/// Fills the frames without a marker (a NaN residual) in `weights` (`frames x n`): straight
-/// between the solved frames around them, held from the nearest at either end. Returns how many.
-fn fill_empty_frames(weights: &mut [f64], residual: &[f64], n: usize) -> usize {
-    let solved: Vec<usize> = (0..residual.len()).filter(|&f| residual[f].is_finite()).collect();
-    let (Some(&first), Some(&last)) = (solved.first(), solved.last()) else { return 0 };
-    let mut copy = |f: usize, from: usize| weights.copy_within(from * n..(from + 1) * n, f * n);
-    (0..first).for_each(|f| copy(f, first));
-    (last + 1..residual.len()).for_each(|f| copy(f, last));
-    for pair in solved.windows(2) {
-        let (a, b) = (pair[0], pair[1]);
-        for f in a + 1..b {
-            let u = (f - a) as f64 / (b - a) as f64;
-            for j in 0..n {
-                weights[f * n + j] = weights[a * n + j] * (1.0 - u) + weights[b * n + j] * u;
-            }
-        }
-    }
-    residual.len() - solved.len()
-}
-
 /// Mean, 95th percentile and worst of per-frame residuals (frames with no marker left out).
 fn residual_stats(residual: &[f64], rate: f64) -> Residual {
     let mut frames: Vec<(usize, f64)> = residual.iter().copied().enumerate().filter(|(_, r)| r.is_finite()).collect();
@@ -432,16 +414,6 @@ fn residual_stats(residual: &[f64], rate: f64) -> Residual {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn frames_without_a_marker_run_straight_between_their_neighbours() {
-        // Frames 1 and 3 solved, 0, 2 and 4 without a marker.
-        let mut w = vec![9.0, 9.0, 0.2, 1.0, 9.0, 9.0, 0.8, 0.0, 9.0, 9.0];
-        let r = [f64::NAN, 0.1, f64::NAN, 0.1, f64::NAN];
-        assert_eq!(fill_empty_frames(&mut w, &r, 2), 3);
-        assert_eq!(w, [0.2, 1.0, 0.2, 1.0, 0.5, 0.5, 0.8, 0.0, 0.8, 0.0]);
-        assert_eq!(fill_empty_frames(&mut w, &[f64::NAN; 5], 2), 0, "nothing to fill from");
-    }
 
     #[test]
     fn residual_statistics_skip_empty_frames_and_rank_the_worst() {
