@@ -22,7 +22,7 @@ pub use character::{CHARACTER_OBJ, CHARACTER_TRUTH_FILE};
 use face::smoothstep;
 pub use face::FaceMesh;
 pub use long::{long_take, long_take_without_gaps};
-pub use play::{play, PlayOptions, Played};
+pub use play::{play, write_played, PlayOptions, Played};
 pub use rig::{rig, rig_weights, JAW_OPEN_RAD, RIG_FILE};
 pub use rng::Rng;
 pub use truth::{Truth, MESH_TO_MOCAP, TRUTH_FILE};

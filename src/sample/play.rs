@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 use crate::layout::Layout;
 use crate::mesh::Similarity;
 use crate::mocap::{Take, Units};
+use crate::output::Outputs;
 use crate::rig::RigFace;
 use crate::weights::{match_names, NameMatch, WeightTake};
 
@@ -220,4 +221,33 @@ fn occlude(take: &mut Take, face: usize, opts: &PlayOptions, rng: &mut Rng) {
             }
         }
     }
+}
+
+/// Writes a played take into `dir`: the capture as `<stem>.c3d` and its truth, the rig's
+/// weights per frame, as `<stem>-weights.csv` (`frame,time` then one column per rig shape),
+/// atomically and never over one of `inputs`.
+pub fn write_played(
+    played: &Played,
+    rig_names: &[String],
+    dir: &std::path::Path,
+    stem: &str,
+    inputs: &[&std::path::Path],
+) -> Result<Vec<std::path::PathBuf>> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Outputs::protecting(inputs.iter().copied());
+    crate::mocap::c3d::write(&mut out, &dir.join(format!("{stem}.c3d")), &played.take)?;
+    let n = rig_names.len();
+    let mut csv = String::from("frame,time");
+    for name in rig_names {
+        let quoted = name.contains([',', '"', '\n']);
+        csv.push_str(&if quoted { format!(",\"{}\"", name.replace('"', "\"\"")) } else { format!(",{name}") });
+    }
+    csv.push('\n');
+    for (f, w) in played.weights.chunks_exact(n.max(1)).enumerate() {
+        csv.push_str(&format!("{f},{:.6}", f as f64 / played.take.rate));
+        w.iter().for_each(|x| csv.push_str(&format!(",{x}")));
+        csv.push('\n');
+    }
+    out.write(&dir.join(format!("{stem}-weights.csv")), csv.as_bytes())?;
+    out.commit()
 }

@@ -167,3 +167,49 @@ fn three_components_do_not_capture_the_jaw_exactly() {
     assert!(rest > 1.5 * noise, "residual {rest} vs noise {noise}");
     assert!(rest < 0.01 * total, "residual {rest} of {total}");
 }
+
+#[test]
+fn a_take_of_weights_plays_on_a_rig_as_a_capture_and_its_truth() {
+    let (Some(take), Some(rig)) = (
+        common::shared("data/performances/live-link-face/facial.csv"),
+        common::shared("data/rigs/ict-facekit-arkit.glb"),
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let layout = common::root().join("docs/ict-layout.toml");
+    let run = |extra: &[&str]| {
+        let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+        c.arg("sample").arg("--from-weights").arg(&take).arg("--rig").arg(&rig).arg("--layout").arg(&layout);
+        c.arg("--out").arg(dir.path()).args(extra);
+        c.assert()
+    };
+    let out = run(&["-q"]).success();
+    let listed = String::from_utf8_lossy(&out.get_output().stdout).into_owned();
+    assert!(listed.contains("facial.c3d") && listed.contains("facial-weights.csv"), "{listed}");
+    let capture = mocap::read(&dir.path().join("facial.c3d"), &Default::default()).unwrap().take;
+    assert_eq!((capture.frames, capture.rate, capture.markers()), (1914, 30.0, 94));
+    let truth = std::fs::read_to_string(dir.path().join("facial-weights.csv")).unwrap();
+    let header: Vec<&str> = truth.lines().next().unwrap().split(',').collect();
+    assert_eq!((header.len(), header[2]), (2 + 53, "browDown_L"), "frame, time and the rig's 53 shapes");
+    assert_eq!(truth.lines().count(), 1 + 1914);
+    // The same seed gives the same capture; another seed other noise and gaps.
+    let first = std::fs::read(dir.path().join("facial.c3d")).unwrap();
+    run(&["-q"]).success();
+    assert_eq!(std::fs::read(dir.path().join("facial.c3d")).unwrap(), first);
+    run(&["-q", "--seed", "2"]).success();
+    assert_ne!(std::fs::read(dir.path().join("facial.c3d")).unwrap(), first);
+    // Without the rig it is a usage error; a layout marker bound past the rig's vertices names it.
+    let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    c.args(["sample", "--from-weights"]).arg(&take).arg("--out").arg(dir.path());
+    c.assert().code(2);
+    let bad = dir.path().join("bad.toml");
+    let text = std::fs::read_to_string(&layout).unwrap();
+    std::fs::write(&bad, text.replacen("FH1 = 340\n", "FH1 = 99999\n", 1)).unwrap();
+    let mut c = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    c.arg("sample").arg("--from-weights").arg(&take).arg("--rig").arg(&rig).arg("--layout").arg(&bad);
+    let err = c.arg("--out").arg(dir.path().join("never")).assert().code(2);
+    let message = String::from_utf8_lossy(&err.get_output().stderr).into_owned();
+    assert!(message.contains("99999"), "{message}");
+    assert!(!dir.path().join("never").join("facial.c3d").exists());
+}
