@@ -239,6 +239,12 @@ fn a_real_performance_on_the_ict_rig() {
     assert!(es <= 0.15 && ps <= 0.5 && js <= 2.0, "smoothed: {es:.3} mm mean, {ps:.3} p95, jitter {js:.2}x");
     assert!(es < e && js < j, "smoothing brings the face closer and calmer");
     assert!(ec <= 0.85, "identity 11 through the neutral: {ec:.3} mm");
+    // Eight landmarks are too few for the rig's shapes to tell a face from an expression: the
+    // plain fit decides, and identity 11's rig is still not the actor's.
+    let few = crate::transfer::landmarks(&layout, &character.mesh, 8);
+    let opts = RigOptions { name: "real".into(), ..Default::default() };
+    let placed = orthoblend::build::build_rig(p.played.take.clone(), &character, &few, &opts).unwrap();
+    assert!(!placed.report.actor_rig, "8 landmarks on identity 11: {} mm", placed.report.shape_residual_mm);
 }
 
 #[test]

@@ -187,22 +187,23 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
     // The similarity's scale is the rig's metres per unit of the capture.
     let rig_mm = |s: &mesh::Similarity| s.scale / take.units.meters();
-    let fitted = rest::fit(
-        shape,
-        &binding,
-        rig,
-        &shapes::Shapes::new(rig, &vertices, &layout.rig, rig_mm(&binding.similarity))?,
-        rig_mm(&binding.similarity),
-    )?;
-    let actor = fitted.residual_mm <= ACTOR_RESIDUAL_MM;
-    if actor {
-        binding.similarity = fitted.similarity;
-    }
+    let first_mm = rig_mm(&binding.similarity);
+    let fitted =
+        rest::fit(shape, &binding, rig, &shapes::Shapes::new(rig, &vertices, &layout.rig, first_mm)?, first_mm)?;
+    // With too few bound markers for the rig's shapes, the plain fit's residual decides.
+    let shape_mm = fitted.as_ref().map_or(binding.fit.rms_residual * 1000.0 / first_mm, |f| f.residual_mm);
+    let actor = shape_mm <= ACTOR_RESIDUAL_MM;
+    let expression = match &fitted {
+        Some(f) if actor => {
+            binding.similarity = f.similarity;
+            rest::largest(&rig.names, &f.weights)
+        }
+        _ => Vec::new(),
+    };
     let s = binding.similarity;
     let rig_mm = rig_mm(&s);
     let Carried { origin, from, scales } =
-        carry(&model, &binding, rig, layout, (shape, neutral.is_some()), (actor, fitted.residual_mm), &mut warnings);
-    let shape_mm = fitted.residual_mm;
+        carry(&model, &binding, rig, layout, (shape, neutral.is_some()), (actor, shape_mm), &mut warnings);
     let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig, rig_mm)?;
     let started = std::time::Instant::now();
     let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales), 1000.0 / rig_mm)?;
@@ -237,7 +238,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         binding: binding.fit.clone(),
         shape_residual_mm: shape_mm,
         actor_rig: actor,
-        fitted_expression: if actor { rest::largest(&rig.names, &fitted.weights) } else { Vec::new() },
+        fitted_expression: expression,
         origin,
         neutral: neutral.map(|n| n.1),
         scale: s.scale,

@@ -11,17 +11,24 @@ use crate::rig::RigFace;
 /// Fits `shape` (the capture's marker shape, stabilized, one point per marker of `binding`) as
 /// the rig's rest face plus an expression within the rig's range over the bound markers, the
 /// similarity corrected from the binding's; returns every rig shape's weight (held shapes at
-/// their values). The fitted shape is a mean or one frame, dense with small weights, so the
-/// sparsity term stays off. `rig_mm` is the rig's millimetres per millimetre of the capture
-/// that `shapes` was made with.
+/// their values); `None` when too few markers are bound for the shapes they see. The fitted
+/// shape is a mean or one frame, dense with small weights, so the sparsity term stays off.
+/// `rig_mm` is the rig's millimetres per millimetre of the capture that `shapes` was made with.
 pub(super) fn fit(
     shape: &[[f64; 3]],
     binding: &Binding,
     rig: &RigFace,
     shapes: &Shapes,
     rig_mm: f64,
-) -> Result<Fitted> {
+) -> Result<Option<Fitted>> {
     let (basis, held) = shapes.basis();
+    let bound: Vec<bool> = binding.markers.iter().map(|b| b.bound).collect();
+    let (m, n) = (bound.len(), basis.shapes());
+    let seen =
+        (0..n).filter(|&j| (0..m).any(|k| bound[k] && (0..3).any(|a| basis.b[(k * 3 + a) * n + j] != 0.0))).count();
+    if 3 * bound.iter().filter(|b| **b).count() < RICHNESS * (seen + 7) {
+        return Ok(None);
+    }
     let mut all_held = vec![0.0; rig.names.len()];
     held.iter().for_each(|&(j, v)| all_held[j] = v);
     let fixed = shapes.displacement(&all_held);
@@ -35,13 +42,16 @@ pub(super) fn fit(
             [0, 1, 2].map(|a| p[a] as f64 + b.lift[a] + fixed[k * 3 + a] * rig_mm / 1000.0)
         })
         .collect();
-    let bound: Vec<bool> = binding.markers.iter().map(|b| b.bound).collect();
     let columns = |_: &crate::mesh::Similarity| basis.b.clone();
     let space = Space { columns: &columns, lo: basis.lo.clone(), hi: basis.hi.clone(), ridge: basis.lambda };
     let mut fitted = expression::fit((shape, &target, &bound), binding.similarity, &space, 1000.0 / rig_mm)?;
     fitted.weights = shapes.full_weights(&fitted.weights, &held, 1);
-    Ok(fitted)
+    Ok(Some(fitted))
 }
+
+/// Fitted equations per unknown below which the fit is not tried: with few bound markers (a
+/// handful of landmarks) the rig's shapes would explain any face.
+const RICHNESS: usize = 2;
 
 /// Weights above [`SHOWN`], largest first, with their shapes' names.
 pub(super) fn largest(names: &[String], weights: &[f64]) -> Vec<(String, f64)> {
