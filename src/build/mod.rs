@@ -20,6 +20,7 @@ mod extend;
 mod finish;
 mod neutral;
 mod orient;
+mod quiet;
 mod rest;
 mod rig;
 mod targets;
@@ -41,6 +42,7 @@ pub use curves::{KeyReport, SmoothReport};
 pub use extend::{extend, ExtendReport, Extended};
 pub use finish::SpilledClips;
 pub use neutral::NeutralReport;
+pub use quiet::PlacedFrom;
 pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport, RigTolerance};
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
 pub use transfer::{Base, TransferReport, ACTOR_RESIDUAL_MM};
@@ -227,7 +229,7 @@ pub fn build_onto(model: Model, mut takes: Takes, mesh: &Mesh, layout: &Layout, 
         reports.push(report);
         motions.push(motion);
     }
-    assemble(model, motions, Projected { clips, reports, neutral }, (mesh, layout), (opts, Signs::Keep))
+    assemble(model, motions, Projected { clips, reports, neutral, first: None }, (mesh, layout), (opts, Signs::Keep))
 }
 
 /// `layout` for a mesh built on `model`: its binding, deformation and transfer settings with the
@@ -284,12 +286,17 @@ fn assemble(
     let started = std::time::Instant::now();
     let mean_pts = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect::<Vec<[f64; 3]>>();
     let neutral = projected.neutral;
-    let shape = neutral.as_ref().map_or(&mean_pts, |n| &n.0);
+    let rate = projected.reports.first().map_or(model.rate, |r| r.rate);
+    let placed_from = projected
+        .first
+        .as_ref()
+        .and_then(|w| quiet::rest_frame(&model, w, mesh, layout, (rate, transfer::mm(mesh_units))));
+    let shape = neutral.as_ref().map(|n| &n.0).or(placed_from.as_ref().map(|p| &p.1)).unwrap_or(&mean_pts);
     let context = binding::Context { mesh_units, warn_distance: opts.warn_distance };
     let motion =
         motions.first().ok_or_else(|| crate::error::Error::Invalid("a build needs at least one take".into()))?;
-    let mut binding =
-        binding::bind_markers(&model, motion, mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
+    let at_rest = neutral.is_some() || placed_from.is_some();
+    let mut binding = binding::bind_markers(&model, motion, mesh, layout, (shape, at_rest), context, &mut warnings)?;
     // Signs first, so that a saved model's build (its signs kept) fits the same expression.
     let flipped = if signs == Signs::Orient { orient::orient(&mut model, &binding.similarity) } else { Vec::new() };
     let fitted = rest::fit(&model, &binding, mesh, shape, transfer::mm(mesh_units))?;
@@ -306,6 +313,7 @@ fn assemble(
     let mut carried =
         carry(&model, &binding, mesh, layout, (&mean_pts, neutral), (opts.base, actor, shape_mm), &mut warnings);
     carried.report.fitted_expression = expression;
+    carried.report.placed_from = placed_from.map(|p| p.0);
     let (deformation, mut deform) = targets::deformation(mesh, layout, &binding, opts.deform)?;
     deform.seconds = started.elapsed().as_secs_f64();
     let k = mesh_units.meters() as f32;
@@ -400,6 +408,9 @@ struct Projected {
     clips: Clips,
     reports: Vec<ClipReport>,
     neutral: Option<NeutralShape>,
+    /// The first take's weights, kept when no neutral is named and markers are to be placed:
+    /// what [`quiet::rest_frame`] chooses from.
+    first: Option<crate::model::Weights>,
 }
 
 /// The second pass: every take projected onto the model, the clips in the takes' order.
@@ -412,18 +423,21 @@ fn project_takes(
     let names = takes.names().to_vec();
     let mut clips = Clips::new(names.len(), opts.spill.as_deref())?;
     let mut reports: Vec<Option<ClipReport>> = vec![None; names.len()];
-    let mut neutral = None;
+    let (mut neutral, mut first) = (None, None);
+    let places = layout.modelled_markers().iter().any(|l| !layout.bind.contains_key(*l));
     session.revisit(takes, layout, |session, at, take| {
         let (clip, report) = project_take(take, &names[at], &session.model, &session.motions[at], opts)?;
-        if let Some(n) = opts.neutral.or(layout.transfer.neutral).filter(|_| at == 0) {
-            neutral = Some(neutral::neutral_shape(take, &session.model, &clip.weights, n));
+        match opts.neutral.or(layout.transfer.neutral) {
+            Some(n) if at == 0 => neutral = Some(neutral::neutral_shape(take, &session.model, &clip.weights, n)),
+            None if at == 0 && places => first = Some(clip.weights.clone()),
+            _ => {}
         }
         clips.put(at, clip)?;
         reports[at] = Some(report);
         Ok(())
     })?;
     let neutral = neutral.transpose().map_err(|e| takes.naming(0, e))?;
-    Ok(Projected { clips, reports: reports.into_iter().flatten().collect(), neutral })
+    Ok(Projected { clips, reports: reports.into_iter().flatten().collect(), neutral, first })
 }
 
 /// One stabilized take projected onto the model: its clip (weights in sigmas, smoothed and keyed
@@ -536,6 +550,7 @@ fn carry(
         shape_residual_max_mm: max,
         actor_mesh: actor,
         fitted_expression: Vec::new(),
+        placed_from: None,
         base,
         neutral: neutral.map(|n| n.1),
         scale,

@@ -50,6 +50,9 @@ pub struct TransferReport {
     /// tenth of a sigma or more, largest first (sigmas). A real actor's neutral is never quite
     /// neutral; this leftover is kept out of the similarity.
     pub fitted_expression: Vec<(String, f64)>,
+    /// Without a neutral, when the layout leaves markers to place: the frame they were placed
+    /// from, the one whose bound markers sit closest to their vertices.
+    pub placed_from: Option<super::quiet::PlacedFrom>,
     /// The face the targets move from.
     pub base: Base,
     /// The neutral used, when one was given.
