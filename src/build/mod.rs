@@ -290,7 +290,7 @@ fn assemble(
     let placed_from = projected
         .first
         .as_ref()
-        .and_then(|w| quiet::rest_frame(&model, w, mesh, layout, (rate, transfer::mm(mesh_units))));
+        .and_then(|(w, step)| quiet::rest_frame(&model, (w, *step), mesh, layout, (rate, transfer::mm(mesh_units))));
     let shape = neutral.as_ref().map(|n| &n.0).or(placed_from.as_ref().map(|p| &p.1)).unwrap_or(&mean_pts);
     let context = binding::Context { mesh_units, warn_distance: opts.warn_distance };
     let motion =
@@ -408,9 +408,9 @@ struct Projected {
     clips: Clips,
     reports: Vec<ClipReport>,
     neutral: Option<NeutralShape>,
-    /// The first take's weights, kept when no neutral is named and markers are to be placed:
-    /// what [`quiet::rest_frame`] chooses from.
-    first: Option<crate::model::Weights>,
+    /// The first take's weights, every so many frames, with that step: kept when no neutral is
+    /// named and markers are to be placed, what [`quiet::rest_frame`] chooses from.
+    first: Option<(crate::model::Weights, usize)>,
 }
 
 /// The second pass: every take projected onto the model, the clips in the takes' order.
@@ -429,7 +429,7 @@ fn project_takes(
         let (clip, report) = project_take(take, &names[at], &session.model, &session.motions[at], opts)?;
         match opts.neutral.or(layout.transfer.neutral) {
             Some(n) if at == 0 => neutral = Some(neutral::neutral_shape(take, &session.model, &clip.weights, n)),
-            None if at == 0 && places => first = Some(clip.weights.clone()),
+            None if at == 0 && places => first = Some(quiet::sampled(&clip.weights)),
             _ => {}
         }
         clips.put(at, clip)?;

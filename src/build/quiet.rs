@@ -24,12 +24,21 @@ pub struct PlacedFrom {
 /// Frames tried at most: a long take is sampled evenly.
 const TRIED: usize = 20_000;
 
-/// The frame of `weights` (the first take's, sigmas) whose bound markers, reconstructed by the
+/// The frames of `weights` that [`rest_frame`] tries, every `step`th: what a build keeps of the
+/// first take's weights (a few megabytes however long the take).
+pub(super) fn sampled(weights: &Weights) -> (Weights, usize) {
+    let step = weights.frames.div_ceil(TRIED).max(1);
+    let values = (0..weights.frames).step_by(step).flat_map(|f| weights.frame(f).iter().copied()).collect();
+    let frames = weights.frames.div_ceil(step);
+    (Weights { names: weights.names.clone(), frames, values }, step)
+}
+
+/// The frame of `weights` (the first take's, sigmas, every `step`th frame of it) whose bound markers, reconstructed by the
 /// model, fit their `mesh` vertices best by a similarity, and its whole marker shape (model
 /// order); `None` with fewer than 4 bound markers. `to_mm` is millimetres per mesh unit.
 pub(super) fn rest_frame(
     model: &Model,
-    weights: &Weights,
+    (weights, step): (&Weights, usize),
     mesh: &Mesh,
     layout: &Layout,
     (rate, to_mm): (f64, f64),
@@ -50,7 +59,6 @@ pub(super) fn rest_frame(
         std::array::from_fn(|a| mean[k * 3 + a] + (0..n).map(|j| w[j] as f64 * shapes[j * d + k * 3 + a]).sum::<f64>())
     };
     let to: Vec<[f64; 3]> = bound.iter().map(|&(_, v)| mesh.position(v).map(f64::from)).collect();
-    let step = weights.frames.div_ceil(TRIED).max(1);
     let residual = |f: usize| -> f64 {
         let from: Vec<[f64; 3]> = bound.iter().map(|&(k, _)| at(f, k)).collect();
         Similarity::fit(&from, &to).map_or(f64::INFINITY, |s| {
@@ -58,10 +66,26 @@ pub(super) fn rest_frame(
             (sum / from.len() as f64).sqrt()
         })
     };
-    let (frame, r) = (0..weights.frames)
-        .step_by(step)
-        .map(|f| (f, residual(f)))
-        .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))?;
+    let (frame, r) =
+        (0..weights.frames).map(|f| (f, residual(f))).min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))?;
     let shape = (0..model.markers.len()).map(|k| at(frame, k)).collect();
-    Some((PlacedFrom { frame, time: frame as f64 / rate, residual_mm: r * to_mm }, shape))
+    let frame_of_take = frame * step;
+    Some((PlacedFrom { frame: frame_of_take, time: frame_of_take as f64 / rate, residual_mm: r * to_mm }, shape))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_long_take_is_kept_every_so_many_frames() {
+        let frames = 45_001;
+        let values: Vec<f32> = (0..frames * 2).map(|i| i as f32).collect();
+        let w = Weights { names: vec!["a_1".into(), "a_2".into()], frames, values };
+        let (kept, step) = sampled(&w);
+        assert_eq!((step, kept.frames), (3, 15_001));
+        assert_eq!(kept.frame(15_000), w.frame(45_000));
+        let short = Weights { names: w.names.clone(), frames: 10, values: w.values[..20].to_vec() };
+        assert_eq!(sampled(&short), (short.clone(), 1));
+    }
 }

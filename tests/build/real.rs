@@ -202,10 +202,15 @@ fn a_real_performance_on_the_actors_head_and_another_face() {
             let few = crate::transfer::landmarks(&layout, mesh, 8);
             let placed = build(&p, mesh, &few, None);
             let (el, pl) = asset_error(&p, &placed.asset, mesh);
+            let from = placed.report.transfer.placed_from.expect("placed from the take's nearest frame to the mesh");
             println!(
-                "real, actor, 8 landmarks and no neutral: {el:.3} mm mean, {pl:.3} p95 ({:.2}x all bound)",
-                el / e0
+                "real, actor, 8 landmarks and no neutral: {el:.3} mm mean, {pl:.3} p95 ({:.2}x all bound), placed \
+                 from {:.2} s ({:.2} mm)",
+                el / e0,
+                from.time,
+                from.residual_mm
             );
+            assert!(placed.report.transfer.actor_mesh, "the actor's head from 8 landmarks");
             assert!(el <= 1.25 * e0 + 0.1, "8 landmarks: {el:.3} mm against {e0:.3} all bound");
         } else {
             assert!(!with.report.transfer.actor_mesh, "another face is not the actor's");
