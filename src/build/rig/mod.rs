@@ -185,23 +185,10 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     let mut binding =
         binding::bind_markers(&model, &motion, &rig.mesh, layout, (shape, neutral.is_some()), context, &mut warnings)?;
     let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
-    // The similarity's scale is the rig's metres per unit of the capture.
-    let rig_mm = |s: &mesh::Similarity| s.scale / take.units.meters();
-    let first_mm = rig_mm(&binding.similarity);
-    let fitted =
-        rest::fit(shape, &binding, rig, &shapes::Shapes::new(rig, &vertices, &layout.rig, first_mm)?, first_mm)?;
-    // With too few bound markers for the rig's shapes, the plain fit's residual decides.
-    let shape_mm = fitted.as_ref().map_or(binding.fit.rms_residual * 1000.0 / first_mm, |f| f.residual_mm);
-    let actor = shape_mm <= ACTOR_RESIDUAL_MM;
-    let expression = match &fitted {
-        Some(f) if actor => {
-            binding.similarity = f.similarity;
-            rest::largest(&rig.names, &f.weights)
-        }
-        _ => Vec::new(),
-    };
+    let rest::Decided { actor, shape_mm, expression } = rest::decide(shape, &mut binding, rig, layout, take.units)?;
     let s = binding.similarity;
-    let rig_mm = rig_mm(&s);
+    // The similarity's scale is the rig's metres per unit of the capture.
+    let rig_mm = s.scale / take.units.meters();
     let Carried { origin, from, scales } =
         carry(&model, &binding, rig, layout, (shape, neutral.is_some()), (actor, shape_mm), &mut warnings);
     let shapes = shapes::Shapes::new(rig, &vertices, &layout.rig, rig_mm)?;

@@ -3,10 +3,48 @@
 //! some expression within the rig's range.
 
 use super::super::expression::{self, Fitted, Space};
+use super::super::ACTOR_RESIDUAL_MM;
 use super::shapes::Shapes;
 use crate::error::Result;
+use crate::layout::Layout;
 use crate::mesh::Binding;
+use crate::mocap::Units;
 use crate::rig::RigFace;
+
+/// Whether the rig is the actor's face, and what decided it.
+pub(super) struct Decided {
+    pub actor: bool,
+    /// The shape residual (the capture's mm): after the fitted expression, or the plain fit's
+    /// with too few bound markers for the rig's shapes.
+    pub shape_mm: f64,
+    /// On the actor's rig, the fitted shape's expression ([`largest`]).
+    pub expression: Vec<(String, f64)>,
+}
+
+/// Decides whether `rig` is the actor's face from `shape` (the neutral, or the take's mean) and
+/// the binding; on the actor's face the binding's similarity becomes the one fitted with the
+/// expression taken out.
+pub(super) fn decide(
+    shape: &[[f64; 3]],
+    binding: &mut Binding,
+    rig: &RigFace,
+    layout: &Layout,
+    units: Units,
+) -> Result<Decided> {
+    let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
+    let rig_mm = binding.similarity.scale / units.meters();
+    let fitted = fit(shape, binding, rig, &Shapes::new(rig, &vertices, &layout.rig, rig_mm)?, rig_mm)?;
+    let shape_mm = fitted.as_ref().map_or(binding.fit.rms_residual * 1000.0 / rig_mm, |f| f.residual_mm);
+    let actor = shape_mm <= ACTOR_RESIDUAL_MM;
+    let expression = match fitted {
+        Some(f) if actor => {
+            binding.similarity = f.similarity;
+            largest(&rig.names, &f.weights)
+        }
+        _ => Vec::new(),
+    };
+    Ok(Decided { actor, shape_mm, expression })
+}
 
 /// Fits `shape` (the capture's marker shape, stabilized, one point per marker of `binding`) as
 /// the rig's rest face plus an expression within the rig's range over the bound markers, the
@@ -14,13 +52,7 @@ use crate::rig::RigFace;
 /// their values); `None` when too few markers are bound for the shapes they see. The fitted
 /// shape is a mean or one frame, dense with small weights, so the sparsity term stays off.
 /// `rig_mm` is the rig's millimetres per millimetre of the capture that `shapes` was made with.
-pub(super) fn fit(
-    shape: &[[f64; 3]],
-    binding: &Binding,
-    rig: &RigFace,
-    shapes: &Shapes,
-    rig_mm: f64,
-) -> Result<Option<Fitted>> {
+fn fit(shape: &[[f64; 3]], binding: &Binding, rig: &RigFace, shapes: &Shapes, rig_mm: f64) -> Result<Option<Fitted>> {
     let (basis, held) = shapes.basis();
     let bound: Vec<bool> = binding.markers.iter().map(|b| b.bound).collect();
     let (m, n) = (bound.len(), basis.shapes());
