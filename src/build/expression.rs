@@ -44,6 +44,10 @@ const ROUNDS: usize = 6;
 /// capture's mm).
 const SETTLED_MM: f64 = 1e-6;
 
+/// Fitted equations per unknown below which the fit is not tried: with few fitted markers (a
+/// handful of landmarks) the space would explain any face as an expression.
+const RICHNESS: usize = 2;
+
 /// A range no similarity correction reaches: the correction's columns are unbounded.
 const FREE: f64 = 1e6;
 
@@ -51,17 +55,23 @@ const FREE: f64 = 1e6;
 /// the face without expression, in the face's frame) as the face plus an expression of `space`,
 /// the similarity corrected from `start` at the same time. Each round solves the weights and a
 /// small similarity correction (translation, rotation and scale, linearised) as one bounded
-/// least squares over the markers `fitted` marks. `to_mm` is the capture's millimetres per
-/// unit of the face.
+/// least squares over the markers `fitted` marks; `None` when they are too few for the space's
+/// columns they see. `to_mm` is the capture's millimetres per unit of the face.
 pub(super) fn fit(
     (shape, target, fitted): (&[[f64; 3]], &[[f64; 3]], &[bool]),
     start: Similarity,
     space: &Space,
     to_mm: f64,
-) -> Result<Fitted> {
+) -> Result<Option<Fitted>> {
     let m = shape.len();
     let n = space.lo.len();
     let count = fitted.iter().filter(|f| **f).count();
+    let first = (space.columns)(&start);
+    let seen =
+        (0..n).filter(|&j| (0..m).any(|k| fitted[k] && (0..3).any(|a| first[(k * 3 + a) * n + j] != 0.0))).count();
+    if 3 * count < RICHNESS * (seen + 7) {
+        return Ok(None);
+    }
     let mut similarity = start;
     let mut weights = vec![0.0; n];
     for _ in 0..ROUNDS {
@@ -122,7 +132,23 @@ pub(super) fn fit(
                 .sum::<f64>()
         })
         .sum();
-    Ok(Fitted { similarity, weights, residual_mm: (sum / count as f64).sqrt() })
+    Ok(Some(Fitted { similarity, weights, residual_mm: (sum / count as f64).sqrt() }))
+}
+
+/// Whether the face is the actor's, and its shape residual (the capture's mm): what no expression
+/// explains once `fitted`, or `plain_mm`, the similarity fit's own, when there was too little to
+/// fit. On the actor's face `similarity` becomes the one fitted with the expression taken out
+/// and the expression's weights are returned.
+pub(super) fn decide(fitted: Option<Fitted>, plain_mm: f64, similarity: &mut Similarity) -> (bool, f64, Vec<f64>) {
+    let shape_mm = fitted.as_ref().map_or(plain_mm, |f| f.residual_mm);
+    let actor = shape_mm <= super::ACTOR_RESIDUAL_MM;
+    match fitted {
+        Some(f) if actor => {
+            *similarity = f.similarity;
+            (actor, shape_mm, f.weights)
+        }
+        _ => (actor, shape_mm, Vec::new()),
+    }
 }
 
 /// `s` followed by the correction: scale `1 + sigma` and rotation `omega` about `c`, then `t`.
@@ -207,7 +233,7 @@ mod tests {
         let shape: Vec<[f64; 3]> = posed.iter().map(|q| truth.inverse_point(*q)).collect();
         let plain = Similarity::fit(&shape, &face).unwrap();
         let space = Space { columns: &cols, lo: vec![0.0; 2], hi: vec![1.0; 2], ridge: 1e-9 };
-        let fitted = fit((&shape, &face, &[true; 12]), plain, &space, 1000.0).unwrap();
+        let fitted = fit((&shape, &face, &[true; 12]), plain, &space, 1000.0).unwrap().unwrap();
         assert!(fitted.residual_mm < 1e-6, "{}", fitted.residual_mm);
         assert!(
             (fitted.weights[0] - 0.6).abs() < 1e-6 && (fitted.weights[1] - 0.3).abs() < 1e-6,

@@ -89,7 +89,9 @@ fn fit_warnings(names: &[String], ratios: &[(String, f64)]) -> Vec<String> {
         .filter(|((_, x), _)| *x > WORSE)
         .map(|((region, x), name)| {
             format!(
-                "take '{name}': the model fits region {region} {x:.1}x worse than the takes it was built from: the take asks                  for motion the model's blendshapes lack; rebuild the session with this take among the others                  (orthoblend build with every take) to give it blendshapes of its own"
+                "take '{name}': the model fits region {region} {x:.1}x worse than the takes it was built from: the take asks \
+                 for motion the model's blendshapes lack; rebuild the session with this take among the others \
+                 (orthoblend build --mocap with every take) to give it blendshapes of its own"
             )
         })
         .collect()

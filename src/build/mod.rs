@@ -300,15 +300,9 @@ fn assemble(
     // Signs first, so that a saved model's build (its signs kept) fits the same expression.
     let flipped = if signs == Signs::Orient { orient::orient(&mut model, &binding.similarity) } else { Vec::new() };
     let fitted = rest::fit(&model, &binding, mesh, shape, transfer::mm(mesh_units))?;
-    let shape_mm = fitted.as_ref().map_or(binding.fit.rms_residual * transfer::mm(mesh_units), |f| f.residual_mm);
-    let actor = shape_mm <= ACTOR_RESIDUAL_MM;
-    let expression = match &fitted {
-        Some(f) if actor => {
-            binding.similarity = f.similarity;
-            rest::largest(&model, &f.weights)
-        }
-        _ => Vec::new(),
-    };
+    let plain_mm = binding.fit.rms_residual * transfer::mm(mesh_units);
+    let (actor, shape_mm, weights) = expression::decide(fitted, plain_mm, &mut binding.similarity);
+    let expression = rest::largest(&model, &weights);
     let s = binding.similarity;
     let mut carried =
         carry(&model, &binding, mesh, layout, (&mean_pts, neutral), (opts.base, actor, shape_mm), &mut warnings);

@@ -16,10 +16,6 @@ const REACH: f64 = 4.0;
 /// barely see without pulling the others off.
 const RIDGE: f64 = 0.01;
 
-/// Fitted equations per unknown below which the fit is not tried: with few bound markers (a
-/// handful of landmarks) the blendshapes would explain any face.
-const RICHNESS: usize = 2;
-
 /// Fits `shape` (model order, the capture's stabilized marker shape) onto the bound vertices of
 /// `mesh` as the mesh's face plus an expression of the model's blendshapes, the similarity
 /// corrected from the binding's; `None` when too few markers are bound for the blendshapes the
@@ -35,11 +31,6 @@ pub(super) fn fit(
     let shapes = model.blendshapes();
     let (d, n) = (model.dims(), model.blendshape_names().len());
     let m = binding.markers.len();
-    let seen = (0..n).filter(|&j| (0..m).any(|k| bound[k] && (0..3).any(|a| shapes[j * d + k * 3 + a] != 0.0))).count();
-    let rows = 3 * bound.iter().filter(|b| **b).count();
-    if rows < RICHNESS * (seen + 7) {
-        return Ok(None);
-    }
     let target: Vec<[f64; 3]> = binding
         .markers
         .iter()
@@ -59,7 +50,7 @@ pub(super) fn fit(
         b
     };
     let space = Space { columns: &columns, lo: vec![-REACH; n], hi: vec![REACH; n], ridge: RIDGE };
-    expression::fit((shape, &target, &bound), binding.similarity, &space, to_mm).map(Some)
+    expression::fit((shape, &target, &bound), binding.similarity, &space, to_mm)
 }
 
 /// The expression's blendshapes of at least a tenth of a sigma, largest first, in sigmas.

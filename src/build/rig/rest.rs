@@ -3,7 +3,6 @@
 //! some expression within the rig's range.
 
 use super::super::expression::{self, Fitted, Space};
-use super::super::ACTOR_RESIDUAL_MM;
 use super::shapes::Shapes;
 use crate::error::Result;
 use crate::layout::Layout;
@@ -34,15 +33,9 @@ pub(super) fn decide(
     let vertices: Vec<usize> = binding.markers.iter().map(|b| b.vertex as usize).collect();
     let rig_mm = binding.similarity.scale / units.meters();
     let fitted = fit(shape, binding, rig, &Shapes::new(rig, &vertices, &layout.rig, rig_mm)?, rig_mm)?;
-    let shape_mm = fitted.as_ref().map_or(binding.fit.rms_residual * 1000.0 / rig_mm, |f| f.residual_mm);
-    let actor = shape_mm <= ACTOR_RESIDUAL_MM;
-    let expression = match fitted {
-        Some(f) if actor => {
-            binding.similarity = f.similarity;
-            largest(&rig.names, &f.weights)
-        }
-        _ => Vec::new(),
-    };
+    let plain_mm = binding.fit.rms_residual * 1000.0 / rig_mm;
+    let (actor, shape_mm, weights) = expression::decide(fitted, plain_mm, &mut binding.similarity);
+    let expression = largest(&rig.names, &weights);
     Ok(Decided { actor, shape_mm, expression })
 }
 
@@ -55,12 +48,6 @@ pub(super) fn decide(
 fn fit(shape: &[[f64; 3]], binding: &Binding, rig: &RigFace, shapes: &Shapes, rig_mm: f64) -> Result<Option<Fitted>> {
     let (basis, held) = shapes.basis();
     let bound: Vec<bool> = binding.markers.iter().map(|b| b.bound).collect();
-    let (m, n) = (bound.len(), basis.shapes());
-    let seen =
-        (0..n).filter(|&j| (0..m).any(|k| bound[k] && (0..3).any(|a| basis.b[(k * 3 + a) * n + j] != 0.0))).count();
-    if 3 * bound.iter().filter(|b| **b).count() < RICHNESS * (seen + 7) {
-        return Ok(None);
-    }
     let mut all_held = vec![0.0; rig.names.len()];
     held.iter().for_each(|&(j, v)| all_held[j] = v);
     let fixed = shapes.displacement(&all_held);
@@ -76,14 +63,9 @@ fn fit(shape: &[[f64; 3]], binding: &Binding, rig: &RigFace, shapes: &Shapes, ri
         .collect();
     let columns = |_: &crate::mesh::Similarity| basis.b.clone();
     let space = Space { columns: &columns, lo: basis.lo.clone(), hi: basis.hi.clone(), ridge: basis.lambda };
-    let mut fitted = expression::fit((shape, &target, &bound), binding.similarity, &space, 1000.0 / rig_mm)?;
-    fitted.weights = shapes.full_weights(&fitted.weights, &held, 1);
-    Ok(Some(fitted))
+    let fitted = expression::fit((shape, &target, &bound), binding.similarity, &space, 1000.0 / rig_mm)?;
+    Ok(fitted.map(|f| Fitted { weights: shapes.full_weights(&f.weights, &held, 1), ..f }))
 }
-
-/// Fitted equations per unknown below which the fit is not tried: with few bound markers (a
-/// handful of landmarks) the rig's shapes would explain any face.
-const RICHNESS: usize = 2;
 
 /// Weights above [`SHOWN`], largest first, with their shapes' names.
 pub(super) fn largest(names: &[String], weights: &[f64]) -> Vec<(String, f64)> {
