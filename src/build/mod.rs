@@ -43,7 +43,7 @@ pub use extend::{extend, ExtendReport, Extended};
 pub use finish::SpilledClips;
 pub use neutral::NeutralReport;
 pub use quiet::PlacedFrom;
-pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport, RigTolerance};
+pub use rig::{build_rig, HeldShape, Origin, Residual, RigBuilt, RigOptions, RigReport, RigSmoothing, RigTolerance};
 pub use targets::{DeformReport, ZERO_NORMAL, ZERO_OFFSET};
 pub use transfer::{Base, TransferReport, ACTOR_RESIDUAL_MM};
 

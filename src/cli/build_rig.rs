@@ -159,8 +159,16 @@ fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
             r.empty_frames
         );
     }
-    if let Some([rms, max]) = r.smoothing {
-        eprintln!("orthoblend: smoothing moved the markers {rms:.3} mm RMS, {max:.3} mm at most");
+    if let Some(sm) = &r.smoothing {
+        eprintln!(
+            "orthoblend: smoothing: the markers' noise is {:.3} mm, {:.0}% of it left once their curves are smoothed; \
+             solved again with sparsity {:.3} mm, the fitted markers moved {:.3} mm RMS, {:.3} mm at most",
+            sm.marker_noise_mm,
+            100.0 * sm.noise_left,
+            sm.sparsity_mm,
+            sm.moved_rms_mm,
+            sm.moved_max_mm
+        );
     }
     if let Some(k) = &r.keys {
         super::build::print_keys(k, a.tolerance);

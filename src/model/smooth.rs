@@ -1,4 +1,5 @@
-//! Removing frame-to-frame capture noise from weight curves before key reduction.
+//! Removing frame-to-frame capture noise from weight curves before key reduction, and from a
+//! rig solve's marker curves before the solve.
 //!
 //! Each curve is smoothed with the Whittaker-Eilers smoother: `z` minimises
 //! `|y - z|^2 + lambda |D z|^2` with `D` the second difference, so `(I + lambda D^T D) z = y`, a
@@ -9,6 +10,8 @@
 //! differences (median absolute deviation), which white noise multiplies by `sqrt(70)` while a
 //! face's motion at 120 Hz leaves them almost empty, so a fast, strong curve is not mistaken for
 //! noise.
+
+use std::ops::Range;
 
 /// A curve's noise level: the standard deviation of white noise that explains its fourth
 /// differences (robustly, by their median absolute deviation).
@@ -103,12 +106,15 @@ pub fn whittaker(y: &[f64], lambda: f64, z: &mut [f64]) {
     }
 }
 
-/// The trace of the smoother `(I + lambda D^T D)^-1` of `n` samples, from the eigenvalues of
-/// `D^T D`, `(2 - 2 cos(pi k / n))^2` (its cosine modes; exact up to the boundary).
-fn trace(n: usize, lambda: f64) -> f64 {
-    (0..n)
-        .map(|k| 1.0 / (1.0 + lambda * (2.0 - 2.0 * (std::f64::consts::PI * k as f64 / n as f64).cos()).powi(2)))
-        .sum()
+/// The eigenvalues of `D^T D` for `n` samples, `(2 - 2 cos(pi k / n))^2` (its cosine modes;
+/// exact up to the boundary), from which the smoother's traces follow.
+fn modes(n: usize) -> Vec<f64> {
+    (0..n).map(|k| (2.0 - 2.0 * (std::f64::consts::PI * k as f64 / n as f64).cos()).powi(2)).collect()
+}
+
+/// The trace of the smoother `(I + lambda D^T D)^-1`, from its [`modes`].
+fn trace(modes: &[f64], lambda: f64) -> f64 {
+    modes.iter().map(|e| 1.0 / (1.0 + lambda * e)).sum()
 }
 
 /// Samples of the windows on which a long curve's `lambda` is chosen.
@@ -119,28 +125,35 @@ const WINDOW: usize = 4096;
 fn best_log_lambda(y: &[f64], noise: f64) -> f64 {
     let n = y.len();
     let mut z = vec![0.0; n];
+    let modes = modes(n);
     let mut sure = |log_lambda: f64| {
         whittaker(y, 10f64.powf(log_lambda), &mut z);
         let removed: f64 = y.iter().zip(&z).map(|(a, b)| (a - b).powi(2)).sum();
-        removed + 2.0 * noise * noise * trace(n, 10f64.powf(log_lambda))
+        removed + 2.0 * noise * noise * trace(&modes, 10f64.powf(log_lambda))
     };
-    // A coarse scan, then golden-section refinement around the best.
+    // A coarse scan over twelve decades, then golden-section refinement around the best (each
+    // step keeps one of its two points, to a thousandth of a decade).
     let mut best = (f64::INFINITY, 0.0);
-    for i in 0..=48 {
-        let g = -2.0 + 0.25 * i as f64;
+    for i in 0..=24 {
+        let g = -2.0 + 0.5 * i as f64;
         let e = sure(g);
         if e < best.0 {
             best = (e, g);
         }
     }
-    let (mut a, mut b) = (best.1 - 0.25, best.1 + 0.25);
+    let (mut a, mut b) = (best.1 - 0.5, best.1 + 0.5);
     let phi = 0.5 * (5f64.sqrt() - 1.0);
-    for _ in 0..20 {
-        let (c, d) = (b - phi * (b - a), a + phi * (b - a));
-        if sure(c) < sure(d) {
-            b = d;
+    let (mut c, mut d) = (b - phi * (b - a), a + phi * (b - a));
+    let (mut sc, mut sd) = (sure(c), sure(d));
+    for _ in 0..16 {
+        if sc < sd {
+            (b, d, sd) = (d, c, sc);
+            c = b - phi * (b - a);
+            sc = sure(c);
         } else {
-            a = c;
+            (a, c, sc) = (c, d, sd);
+            d = a + phi * (b - a);
+            sd = sure(d);
         }
     }
     0.5 * (a + b)
@@ -159,9 +172,35 @@ pub fn smooth(y: &mut [f64]) -> f64 {
 /// [`smooth`] with the noise level given (for a curve whose level is measured otherwise, as
 /// [`noise_level_inside`] does for a bounded one).
 pub fn smooth_at(y: &mut [f64], noise: f64) {
+    smooth_lambda(y, noise);
+}
+
+/// [`smooth_at`] for a curve in runs (a marker's coordinate between its gaps): each run of 5
+/// samples or more is smoothed on its own, with its own `lambda`, so that a quiet stretch and a
+/// fast one are each smoothed as they need. Returns the RMS, over the runs' samples, of white
+/// noise of unit deviation left after smoothing (1 where nothing was smoothed).
+pub fn smooth_runs(y: &mut [f64], runs: &[Range<usize>], noise: f64) -> f64 {
+    let mut left = 0.0;
+    let mut all = 0;
+    for r in runs {
+        all += r.len();
+        left += match smooth_lambda(&mut y[r.clone()], noise) {
+            Some(lambda) => trace_squared(r.len(), lambda),
+            None => r.len() as f64,
+        };
+    }
+    if all == 0 {
+        return 1.0;
+    }
+    (left / all as f64).sqrt()
+}
+
+/// Smooths `y` in place as [`smooth_at`] does; returns the `lambda` used, `None` where nothing
+/// was smoothed.
+fn smooth_lambda(y: &mut [f64], noise: f64) -> Option<f64> {
     let n = y.len();
     if noise <= 0.0 || n < 5 {
-        return;
+        return None;
     }
     let mut log_lambda = if n <= 2 * WINDOW {
         best_log_lambda(y, noise)
@@ -192,6 +231,13 @@ pub fn smooth_at(y: &mut [f64], noise: f64) {
         removed(log_lambda, &mut z);
     }
     y.copy_from_slice(&z);
+    Some(10f64.powf(log_lambda))
+}
+
+/// The trace of the square of the smoother `(I + lambda D^T D)^-1` of `n` samples: the variance
+/// that white noise of unit deviation keeps after smoothing, summed over the samples.
+fn trace_squared(n: usize, lambda: f64) -> f64 {
+    modes(n).iter().map(|e| (1.0 + lambda * e).powi(-2)).sum()
 }
 
 #[cfg(test)]

@@ -252,6 +252,32 @@ fn a_real_performance_on_the_ict_rig() {
     assert!(!placed.report.actor_rig, "8 landmarks on identity 11: {} mm", placed.report.shape_residual_mm);
 }
 
+/// The other three performances, the actor's rig with `--smooth`: `S07-001` and `S88-001` hold
+/// the line; `apfel` does not yet (0.163 mm, 0.540 p95; docs/rig.md, "Smoothing") and is kept
+/// from getting worse.
+#[test]
+fn the_actors_rig_smoothed_on_every_performance() {
+    for (file, mean, p95) in [("S07-001.csv", 0.15, 0.5), ("S88-001.csv", 0.15, 0.5), ("apfel.csv", 0.17, 0.56)] {
+        let Some(p) = performance(file, 5) else { return };
+        let mut layout = p.layout.clone();
+        layout.mesh_units = Some(Units::Meters);
+        let opts = RigOptions { name: "real".into(), smooth: true, ..Default::default() };
+        let built = orthoblend::build::build_rig(p.played.take.clone(), &p.rig.face, &layout, &opts).unwrap();
+        let (e, e95, jitter) = rig_error(&p, &p.rig.face, &built);
+        let sm = built.report.smoothing.as_ref().unwrap();
+        println!(
+            "real, {file}, the actor's rig smoothed: {e:.3} mm mean, {e95:.3} p95, jitter {jitter:.2}x; markers' \
+             noise {:.3} mm, {:.0}% left",
+            sm.marker_noise_mm,
+            100.0 * sm.noise_left
+        );
+        assert!(e <= mean && e95 <= p95 && jitter <= 2.0, "{file}: {e:.3} mm mean, {e95:.3} p95, jitter {jitter:.2}x");
+        // The sample's markers carry 0.15 mm of noise; the residual also holds the rig's misfit.
+        assert!((0.14..0.2).contains(&sm.marker_noise_mm), "{file}: noise {:.3} mm", sm.marker_noise_mm);
+        assert!((0.3..0.8).contains(&sm.noise_left), "{file}: {:.2} of the noise left", sm.noise_left);
+    }
+}
+
 #[test]
 fn the_shared_live_link_takes_read_with_their_lost_frames() {
     let lost = [

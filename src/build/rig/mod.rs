@@ -19,10 +19,12 @@ use crate::mocap::{stabilize, Take, Units};
 use crate::model::Model;
 use crate::rig::RigFace;
 
+mod denoise;
 mod keys;
 mod rest;
 mod shapes;
 
+pub use denoise::RigSmoothing;
 pub use keys::RigTolerance;
 pub use shapes::HeldShape;
 
@@ -152,8 +154,9 @@ pub struct RigReport {
     /// occluded): their weights run straight between the frames around them, held at the ends,
     /// rather than falling to the rig's rest.
     pub empty_frames: usize,
-    /// With `--smooth`: RMS and largest distance (the capture's mm) smoothing moved a marker.
-    pub smoothing: Option<[f64; 2]>,
+    /// With `--smooth`: the markers' noise, what was left of it, and how far smoothing moved
+    /// the fitted markers.
+    pub smoothing: Option<RigSmoothing>,
     /// With key reduction: the keys kept and the worst marker error they leave (the capture's
     /// mm).
     pub keys: Option<super::KeyReport>,
@@ -196,17 +199,11 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
     let (mut d, valid) = displacements(&take, &model, &s, (&from, &scales), 1000.0 / rig_mm)?;
     let (basis, held) = shapes.basis();
     shapes.remove_held(&mut d, &held);
-    let mut solved = basis.solve(&d, &valid, take.frames)?;
-    // A frame without a marker runs straight between its neighbours, not to the rig's rest.
-    let residual = &solved.residual;
-    let empty_frames = crate::mocap::straight::fill(&mut solved.weights, basis.shapes(), |f| residual[f].is_finite());
+    let denoise::Solve { mut solved, empty_frames, smoothing } =
+        denoise::solve(&basis, &d, &valid, take.frames, opts.smooth)?;
+    drop(d);
     let mut report_held = shapes.held_report(&held);
-    let known: Vec<bool> = solved.residual.iter().map(|r| r.is_finite()).collect();
-    let smoothing = opts.smooth.then(|| shapes::smooth(&basis, &mut solved.weights, &known));
-    let residual = match smoothing {
-        Some(_) => basis.residuals(&solved.weights, &d, &valid),
-        None => std::mem::take(&mut solved.residual),
-    };
+    let residual = std::mem::take(&mut solved.residual);
     let weights = shapes.full_weights(&solved.weights, &held, take.frames);
     let solve_seconds = started.elapsed().as_secs_f64();
     let reduced = opts.keys.map(|t| keys::reduce(&shapes.at_markers(), &weights, take.rate, t)).transpose()?;

@@ -251,58 +251,6 @@ impl Shapes {
     }
 }
 
-/// Smooths every solved curve within its noise, measured where the curve is inside its bounds
-/// and `known` (frames with a marker; the others were filled) ([`crate::model::smooth::smooth_at`]),
-/// and back into its bounds; returns the RMS and largest distance (mm) that moved a marker.
-pub(super) fn smooth(basis: &RigBasis, weights: &mut [f64], known: &[bool]) -> [f64; 2] {
-    use crate::model::smooth::{noise_level_known, smooth_at};
-    let (n, frames) = (basis.shapes(), known.len());
-    let noise = |c: usize, y: &[f64]| noise_level_known(y, basis.lo[c], basis.hi[c], Some(known));
-    let mut curves: Vec<Vec<f64>> = (0..n)
-        .into_par_iter()
-        .map(|c| {
-            let mut y: Vec<f64> = (0..frames).map(|f| weights[f * n + c]).collect();
-            let level = noise(c, &y);
-            smooth_at(&mut y, level);
-            y.iter_mut().for_each(|x| *x = x.clamp(basis.lo[c], basis.hi[c]));
-            y
-        })
-        .collect();
-    // An exclusive pair is one signed motion (a side, or the lid up against down): the
-    // difference of its smoothed curves, split back by sign, is as smooth and stays exclusive.
-    for &(a, b) in &basis.exclusive {
-        let u: Vec<f64> = curves[a].iter().zip(&curves[b]).map(|(x, y)| x - y).collect();
-        curves[a] = u.iter().map(|&x| x.max(0.0).clamp(basis.lo[a], basis.hi[a])).collect();
-        curves[b] = u.iter().map(|&x| (-x).max(0.0).clamp(basis.lo[b], basis.hi[b])).collect();
-    }
-    let moved: Vec<(f64, f64)> = (0..frames)
-        .into_par_iter()
-        .map(|f| {
-            let dw: Vec<f64> = (0..n).map(|c| curves[c][f] - weights[f * n + c]).collect();
-            let (mut sum, mut max) = (0.0, 0f64);
-            for k in 0..basis.markers {
-                let d2: f64 = (0..3)
-                    .map(|a| {
-                        let row = &basis.b[(k * 3 + a) * n..(k * 3 + a + 1) * n];
-                        row.iter().zip(&dw).map(|(b, w)| b * w).sum::<f64>().powi(2)
-                    })
-                    .sum();
-                sum += d2;
-                max = max.max(d2);
-            }
-            (sum, max)
-        })
-        .collect();
-    for (c, y) in curves.iter().enumerate() {
-        for (f, v) in y.iter().enumerate() {
-            weights[f * n + c] = *v;
-        }
-    }
-    let count = (frames * basis.markers).max(1) as f64;
-    let rms = (moved.iter().map(|m| m.0).sum::<f64>() / count).sqrt();
-    [rms, moved.iter().map(|m| m.1).fold(0.0, f64::max).sqrt()]
-}
-
 /// The ratio of the largest to the smallest singular value of the solved shapes at the markers.
 pub(super) fn condition(basis: &RigBasis) -> f64 {
     let (n, rows) = (basis.shapes(), basis.markers * 3);
