@@ -127,8 +127,10 @@ pub struct Asset {
     pub model: AssetModel,
 }
 
-/// The model data carried in the asset (`extras.orthoblend`).
+/// The model data carried in the asset (`extras.orthoblend`). It deserialises only through
+/// [`AssetModel::check`], so a model whose sizes or indices disagree cannot be had from a file.
 #[derive(Debug, Clone, Serialize, serde::Deserialize)]
+#[serde(try_from = "UncheckedModel")]
 pub struct AssetModel {
     /// Format version of this block.
     pub version: u32,
@@ -156,6 +158,44 @@ pub struct AssetModel {
     /// motion's reference.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rig: Option<RigModel>,
+}
+
+/// `extras.orthoblend` as read, before [`AssetModel::check`].
+#[derive(serde::Deserialize)]
+struct UncheckedModel {
+    version: u32,
+    model: Model,
+    similarity: mesh::Similarity,
+    mesh_units: Units,
+    meters_per_mesh_unit: f64,
+    #[serde(default)]
+    unit_ranges: Option<Vec<f64>>,
+    #[serde(default)]
+    frames: Option<usize>,
+    #[serde(default)]
+    clips: Vec<ClipInfo>,
+    #[serde(default)]
+    rig: Option<RigModel>,
+}
+
+impl TryFrom<UncheckedModel> for AssetModel {
+    type Error = String;
+
+    fn try_from(u: UncheckedModel) -> Result<AssetModel, String> {
+        let model = AssetModel {
+            version: u.version,
+            model: u.model,
+            similarity: u.similarity,
+            mesh_units: u.mesh_units,
+            meters_per_mesh_unit: u.meters_per_mesh_unit,
+            unit_ranges: u.unit_ranges,
+            frames: u.frames,
+            clips: u.clips,
+            rig: u.rig,
+        };
+        model.check()?;
+        Ok(model)
+    }
 }
 
 /// How an asset stores its weights; every command speaks sigmas either way.

@@ -193,10 +193,15 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
             AnimationReport { name: a.name().map(String::from), duration, last_key: duration, frames: None, channels }
         })
         .collect();
-    let (unpacked, model_problem) = match super::model::model_json(&src) {
+    let (unpacked, mut model_problem) = match super::model::model_json(&src) {
         Ok(m) => (m, None),
         Err(e) => (None, Some(e.to_string())),
     };
+    // A model that unpacks but does not read (sizes that disagree) is summarised as far as its
+    // JSON goes, and its problem said.
+    if let Some(Err(e)) = unpacked.as_ref().map(|o| serde_json::from_value::<crate::asset::AssetModel>(o.clone())) {
+        model_problem = Some(format!("{}: extras.orthoblend: {e}", path.display()));
+    }
     let packed = src.json.get("extras").and_then(|e| e.get("orthoblend"));
     let json_bytes = packed.and_then(|p| serde_json::to_vec(p).ok()).map_or(0, |v| v.len() as u64);
     let binary_bytes = packed.and_then(|p| p["data"]["byteLength"].as_u64()).unwrap_or(0);

@@ -179,9 +179,8 @@ pub(crate) fn read(src: &Source) -> Result<AssetModel> {
     let json = model_json(src)?.ok_or_else(|| {
         bad("no extras.orthoblend: not an orthoblend asset, or a tool dropped it (give --model ORIGINAL.glb)".into())
     })?;
-    let model: AssetModel = serde_json::from_value(json).map_err(|e| bad(format!("extras.orthoblend: {e}")))?;
-    model.check().map_err(|e| bad(format!("extras.orthoblend: {e}")))?;
-    Ok(model)
+    // Deserialising checks the model (`AssetModel`'s `try_from`).
+    serde_json::from_value(json).map_err(|e| bad(format!("extras.orthoblend: {e}")))
 }
 
 #[cfg(test)]

@@ -104,8 +104,8 @@ impl Side {
 
     /// The orthoblend model, when the file carries a readable and consistent one.
     fn model(&self) -> Option<crate::asset::AssetModel> {
-        let model: crate::asset::AssetModel = self.extras_model().and_then(|m| serde_json::from_value(m).ok())?;
-        model.check().is_ok().then_some(model)
+        // Deserialising checks the model.
+        self.extras_model().and_then(|m| serde_json::from_value(m).ok())
     }
 }
 

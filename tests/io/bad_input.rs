@@ -549,8 +549,10 @@ fn an_inconsistent_model_in_the_extras_is_refused_on_import() {
     // change is refused when the asset is read, naming the part.
     let (json, bin) = common::glb_parts(&std::fs::read(common::root().join("tests/golden/build.glb")).unwrap());
     let dir = tempfile::tempdir().unwrap();
-    let changes: [(&str, serde_json::Value); 7] = [
+    let changes: [(&str, serde_json::Value); 9] = [
         ("/extras/orthoblend/model/offsets/1", 31.into()),
+        ("/extras/orthoblend/model/regions/4/mean", serde_json::json!([])),
+        ("/extras/orthoblend/model/regions/4/mean/15", 0.5.into()),
         ("/extras/orthoblend/model/regions/0/regions", serde_json::json!([1])),
         ("/extras/orthoblend/model/regions/0/sigmas", serde_json::json!([1.0, 2.0])),
         ("/extras/orthoblend/model/regions/0/basis/f64/1", 89.into()),
@@ -560,7 +562,14 @@ fn an_inconsistent_model_in_the_extras_is_refused_on_import() {
     ];
     for (i, (pointer, value)) in changes.into_iter().enumerate() {
         let mut j = json.clone();
-        *j.pointer_mut(pointer).unwrap_or_else(|| panic!("{pointer}")) = value;
+        match j.pointer_mut(pointer) {
+            Some(at) => *at = value,
+            // One past the end: the array grows by a value.
+            None => {
+                let (array, _) = pointer.rsplit_once('/').unwrap();
+                j.pointer_mut(array).and_then(|a| a.as_array_mut()).unwrap_or_else(|| panic!("{pointer}")).push(value)
+            }
+        }
         let p = dir.path().join(format!("m{i}.glb"));
         std::fs::write(&p, common::glb(&j, &bin)).unwrap();
         let e = match orthoblend::gltf::import(&p, None) {
@@ -568,5 +577,10 @@ fn an_inconsistent_model_in_the_extras_is_refused_on_import() {
             Err(e) => e.to_string(),
         };
         assert!(e.contains(&format!("m{i}.glb")) && e.contains("extras.orthoblend"), "{pointer}: {e}");
+        // `inspect` reports what it can of the file and says what is wrong with the model; it
+        // once summarised the model's blendshapes without checking it and panicked.
+        let out = assert_cmd::Command::cargo_bin("orthoblend").unwrap().arg("inspect").arg(&p).assert().success();
+        let text = String::from_utf8_lossy(&out.get_output().stdout).into_owned();
+        assert!(text.contains("extras.orthoblend:") && !text.contains("blendshapes at"), "{pointer}: {text}");
     }
 }
