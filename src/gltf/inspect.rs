@@ -199,14 +199,20 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
     };
     // A model that unpacks but does not read (sizes that disagree) is summarised as far as its
     // JSON goes, and its problem said.
-    if let Some(Err(e)) = unpacked.as_ref().map(|o| serde_json::from_value::<crate::asset::AssetModel>(o.clone())) {
-        model_problem = Some(format!("{}: extras.orthoblend: {e}", path.display()));
-    }
+    let read = match unpacked.as_ref().map(|o| serde_json::from_value::<crate::asset::AssetModel>(o.clone())) {
+        Some(Ok(m)) => Some(m),
+        Some(Err(e)) => {
+            model_problem = Some(format!("{}: extras.orthoblend: {e}", path.display()));
+            None
+        }
+        None => None,
+    };
     let packed = src.json.get("extras").and_then(|e| e.get("orthoblend"));
     let json_bytes = packed.and_then(|p| serde_json::to_vec(p).ok()).map_or(0, |v| v.len() as u64);
     let binary_bytes = packed.and_then(|p| p["data"]["byteLength"].as_u64()).unwrap_or(0);
-    let model =
-        unpacked.as_ref().map(|o| ModelSummary { blendshapes: blendshapes(o), ..summary(o, json_bytes, binary_bytes) });
+    let model = unpacked
+        .as_ref()
+        .map(|o| ModelSummary { blendshapes: blendshapes(read.as_ref()), ..summary(o, json_bytes, binary_bytes) });
     if let Some(m) = &model {
         take_durations(&mut animations, m);
     }
@@ -224,13 +230,10 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
     })
 }
 
-/// Each blendshape of the model in `o` in words; none for a rig asset or a model that does not
+/// Each blendshape of `model` in words; none for a rig asset or a model that does not
 /// read (the summary says what it can of it).
-fn blendshapes(o: &serde_json::Value) -> Vec<BlendshapeSummary> {
-    let Ok(m) = serde_json::from_value::<crate::asset::AssetModel>(o.clone()) else { return Vec::new() };
-    if m.rig.is_some() {
-        return Vec::new();
-    }
+fn blendshapes(model: Option<&crate::asset::AssetModel>) -> Vec<BlendshapeSummary> {
+    let Some(m) = model.filter(|m| m.rig.is_none()) else { return Vec::new() };
     let motions = crate::asset::motion::shape_motions(&m.model, &m.similarity);
     motions
         .into_iter()
