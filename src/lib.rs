@@ -28,4 +28,4 @@ pub mod sample;
 pub mod studio;
 pub mod weights;
 
-pub use error::{Error, Location, Result};
+pub use error::{CheckReport, Error, ErrorKind, Location, Problem, Result, MAX_PROBLEMS};

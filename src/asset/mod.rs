@@ -12,6 +12,7 @@ mod unit;
 
 use serde::Serialize;
 
+use crate::error::Problems;
 use crate::mesh::{self, Material};
 use crate::mocap::Units;
 use crate::model::{CatmullRom, Model, Weights};
@@ -160,9 +161,12 @@ pub struct AssetModel {
     pub rig: Option<RigModel>,
 }
 
+/// The version of `extras.orthoblend` this orthoblend writes, and the newest it reads.
+pub const MODEL_VERSION: u32 = 1;
+
 /// `extras.orthoblend` as read, before [`AssetModel::check`].
 #[derive(serde::Deserialize)]
-struct UncheckedModel {
+pub(crate) struct UncheckedModel {
     version: u32,
     model: Model,
     similarity: mesh::Similarity,
@@ -182,7 +186,16 @@ impl TryFrom<UncheckedModel> for AssetModel {
     type Error = String;
 
     fn try_from(u: UncheckedModel) -> Result<AssetModel, String> {
-        let model = AssetModel {
+        let model = AssetModel::unchecked(u);
+        model.check()?;
+        Ok(model)
+    }
+}
+
+impl AssetModel {
+    /// The model as read, for the reader to check with every problem's place.
+    pub(crate) fn unchecked(u: UncheckedModel) -> AssetModel {
+        AssetModel {
             version: u.version,
             model: u.model,
             similarity: u.similarity,
@@ -192,9 +205,7 @@ impl TryFrom<UncheckedModel> for AssetModel {
             frames: u.frames,
             clips: u.clips,
             rig: u.rig,
-        };
-        model.check()?;
-        Ok(model)
+        }
     }
 }
 
@@ -317,26 +328,63 @@ impl AssetModel {
         self.clips.iter().find(|c| c.name == name).map(|c| (c.frames, c.rate))
     }
 
-    /// Checks that the model and what goes with it agree (see [`Model::check`]): a unit range per
-    /// blendshape, a finite similarity and mesh scale.
+    /// Checks that the model and what goes with it agree (see [`Model::check`]); the error
+    /// names the first problem and how many more there are.
     pub fn check(&self) -> Result<(), String> {
-        self.model.check()?;
+        let mut out = Problems::default();
+        self.problems(&mut out);
+        match out.list.first() {
+            None => Ok(()),
+            Some(first) => Err(match out.list.len() - 1 + out.more {
+                0 => first.to_string(),
+                n => format!("{first} ({n} more)"),
+            }),
+        }
+    }
+
+    /// Every disagreement of the model and what goes with it (a unit range per blendshape, a
+    /// finite similarity and mesh scale, the clips' takes, the rig's arrays), at JSON paths
+    /// under `extras.orthoblend`.
+    pub(crate) fn problems(&self, out: &mut Problems) {
+        const AT: &str = "extras.orthoblend";
+        self.model.problems(&format!("{AT}.model"), out);
         if let Some(r) = &self.rig {
-            r.check(self.model.markers.len())?;
+            r.problems(self.model.markers.len(), &format!("{AT}.rig"), out);
         }
         let count = self.blendshape_names().len();
         if let Some(r) = &self.unit_ranges {
-            if r.len() != count || r.iter().any(|x| !(x.is_finite() && *x > 0.0)) {
-                return Err(format!("{} unit ranges for {count} blendshapes, or one not positive", r.len()));
+            if r.len() != count {
+                let expected = format!("{count} (one per blendshape)");
+                out.push(format!("{AT}.unit_ranges"), format!("{} ranges", r.len()), Some(expected));
+            }
+            if let Some((i, x)) = r.iter().enumerate().find(|(_, x)| !(x.is_finite() && **x > 0.0)) {
+                out.push(format!("{AT}.unit_ranges[{i}]"), x.to_string(), Some("a range above 0 sigmas".into()));
             }
         }
         let s = &self.similarity;
-        let finite = s.scale.is_finite() && s.rotation.iter().flatten().chain(&s.translation).all(|x| x.is_finite());
-        let unit = self.meters_per_mesh_unit.is_finite() && self.meters_per_mesh_unit > 0.0;
-        if !(finite && unit) {
-            return Err("the capture-to-mesh similarity or the mesh's unit is not a finite number".into());
+        let mut numbers = [s.scale].into_iter().chain(s.rotation.iter().flatten().copied()).chain(s.translation);
+        if numbers.any(|x| !x.is_finite()) || s.scale <= 0.0 {
+            out.push(format!("{AT}.similarity"), "a scale of 0 or less, or a number that is not finite", None);
         }
-        Ok(())
+        if !(self.meters_per_mesh_unit.is_finite() && self.meters_per_mesh_unit > 0.0) {
+            let found = self.meters_per_mesh_unit.to_string();
+            out.push(format!("{AT}.meters_per_mesh_unit"), found, Some("a length above 0 m".into()));
+        }
+        if self.frames == Some(0) {
+            out.push(format!("{AT}.frames"), "0", Some("the take's frames, at least 1".into()));
+        }
+        for (i, c) in self.clips.iter().enumerate() {
+            if c.frames == 0 {
+                out.push(format!("{AT}.clips[{i}].frames"), "0", Some("the take's frames, at least 1".into()));
+            }
+            if !(c.rate.is_finite() && c.rate > 0.0) {
+                out.push(format!("{AT}.clips[{i}].rate"), c.rate.to_string(), Some("a frame rate above 0 Hz".into()));
+            }
+            if let Some(k) = self.clips[..i].iter().position(|o| o.name == c.name) {
+                let found = format!("'{}' again", crate::error::quote(&c.name));
+                out.push(format!("{AT}.clips[{i}].name"), found, Some(format!("a name not taken (clips[{k}] has it)")));
+            }
+        }
     }
 
     /// The unit range of each asset target, through `targets` (asset target to blendshape);

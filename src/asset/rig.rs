@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::HeadTrack;
+use crate::error::Problems;
 
 /// The rig's shapes at the markers, as the build solved them: enough to turn the rig's weights
 /// back into marker positions without the rig's vertices (a tool may renumber those).
@@ -34,21 +35,28 @@ impl RigModel {
             .collect()
     }
 
-    /// Checks the shapes of the arrays against the name count and `markers`.
-    pub fn check(&self, markers: usize) -> Result<(), String> {
+    /// Every disagreement of the arrays with the name count and `markers`, at JSON paths under
+    /// `at`.
+    pub(crate) fn problems(&self, markers: usize, at: &str, out: &mut Problems) {
         let n = self.names.len();
-        if self.bounds.len() != n || self.origin.len() != markers * 3 || self.basis.len() != markers * 3 * n {
-            return Err(format!(
-                "the rig block has {} bounds, {} origin and {} basis values for {n} shapes and {markers} markers",
-                self.bounds.len(),
-                self.origin.len(),
-                self.basis.len()
-            ));
+        let mut size = |key: &str, found: usize, expected: usize, why: String| {
+            if found != expected {
+                out.push(format!("{at}.{key}"), format!("{found} values"), Some(format!("{expected} ({why})")));
+            }
+        };
+        size("bounds", self.bounds.len(), n, "one per shape".into());
+        size("origin", self.origin.len(), markers * 3, format!("{markers} markers x 3"));
+        size("basis", self.basis.len(), markers * 3 * n, format!("{markers} markers x 3 x {n} shapes"));
+        let arrays = [("origin", &self.origin), ("basis", &self.basis)];
+        for (key, values) in arrays {
+            if let Some(i) = values.iter().position(|x| !x.is_finite()) {
+                out.push(format!("{at}.{key}[{i}]"), values[i].to_string(), Some("a finite number".into()));
+            }
         }
-        if !self.origin.iter().chain(&self.basis).chain(self.bounds.iter().flatten()).all(|x| x.is_finite()) {
-            return Err("the rig block holds a number that is not finite".into());
+        if let Some(i) = self.bounds.iter().position(|[lo, hi]| !(lo.is_finite() && hi.is_finite() && lo <= hi)) {
+            let [lo, hi] = self.bounds[i];
+            out.push(format!("{at}.bounds[{i}]"), format!("[{lo}, {hi}]"), Some("finite, low <= high".into()));
         }
-        Ok(())
     }
 }
 

@@ -351,7 +351,7 @@ fn assemble(
         marker_positions,
         marker_targets: faces.markers,
         model: AssetModel {
-            version: 1,
+            version: crate::asset::MODEL_VERSION,
             similarity: s,
             mesh_units,
             meters_per_mesh_unit: mesh_units.meters(),

@@ -257,7 +257,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         print_animation(&a, report, asset, &written);
     }
     if let Some(p) = a.preview.as_ref().filter(|_| !ui.quiet) {
-        eprintln!("orthoblend: wrote the blendshape contact sheet to {}", p.display());
+        note_line!("orthoblend: wrote the blendshape contact sheet to {}", p.display());
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -298,7 +298,7 @@ pub(super) fn options(a: &Args) -> BuildOptions {
 fn print_mesh(r: &BuildReport, asset: &Asset) {
     let bound = r.markers.iter().filter(|m| m.bound).count();
     let worst = r.markers.iter().map(|m| m.distance).fold(0.0, f64::max);
-    eprintln!(
+    note_line!(
         "orthoblend: {} markers on the mesh ({bound} bound, {} placed by registration; farthest {worst:.3} {} from \
          the surface)",
         r.markers.len(),
@@ -308,18 +308,25 @@ fn print_mesh(r: &BuildReport, asset: &Asset) {
     let placed: Vec<_> = r.markers.iter().filter_map(|m| m.placed.map(|p| (m, p))).collect();
     if let Some((far, p)) = placed.iter().max_by(|a, b| a.1.distance.total_cmp(&b.1.distance)) {
         let moved = placed.iter().map(|(_, p)| p.last_move).fold(0.0, f64::max);
-        eprintln!(
+        note_line!(
             "orthoblend:   placed markers: {} farthest from the surface after the warp ({:.3} {}); the last \
              iteration moved them {moved:.4} at most (per marker in the report)",
-            far.label, p.distance, asset.model.mesh_units
+            far.label,
+            p.distance,
+            asset.model.mesh_units
         );
     }
-    eprintln!(
+    note_line!(
         "orthoblend: capture to mesh: scale {:.5} ({} to {}), capture x, y, z -> mesh {}, {}, {}",
-        r.scale, asset.model.model.units, asset.model.mesh_units, r.axes[0], r.axes[1], r.axes[2]
+        r.scale,
+        asset.model.model.units,
+        asset.model.mesh_units,
+        r.axes[0],
+        r.axes[1],
+        r.axes[2]
     );
     let units = asset.model.mesh_units;
-    eprintln!(
+    note_line!(
         "orthoblend: fitted to the {} {} markers ({}), residual {:.4} {units} RMS, {:.4} at most",
         r.binding.markers.len(),
         r.binding.source,
@@ -330,31 +337,31 @@ fn print_mesh(r: &BuildReport, asset: &Asset) {
     print_transfer(&r.transfer, units);
     let d = &r.deformation;
     match (d.radius, d.spacing, d.solved, d.held) {
-        (Some(radius), Some(spacing), Some(solved), Some(held)) => eprintln!(
+        (Some(radius), Some(spacing), Some(solved), Some(held)) => note_line!(
             "orthoblend: biharmonic deformation: {solved} vertices solved, {held} held still (farther than \
              {radius:.3} {units} from every marker; marker spacing {spacing:.3}), {} parts without markers, \
              {:.2} s",
             d.still_parts.unwrap_or(0),
             d.seconds
         ),
-        _ => eprintln!("orthoblend: feature-point deformation (geodesic falloff), {:.2} s", d.seconds),
+        _ => note_line!("orthoblend: feature-point deformation (geodesic falloff), {:.2} s", d.seconds),
     }
     if d.largest_dropped > 0.0 {
-        eprintln!(
+        note_line!(
             "orthoblend: target offsets up to {} um stored as zero (the largest dropped: {:.3} um)",
             orthoblend::build::ZERO_OFFSET * 1e6,
             d.largest_dropped * 1e6
         );
     }
     for (part, n) in &d.attached {
-        eprintln!("orthoblend:   part '{part}' ({n} vertices) attached as the layout says");
+        note_line!("orthoblend:   part '{part}' ({n} vertices) attached as the layout says");
     }
 }
 
 /// The model, the animation and what was written.
 fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteReport) {
     for (name, explained, rmse) in &r.regions {
-        eprintln!(
+        note_line!(
             "orthoblend:   {name:<16} {:>5.1}% of its variance, reconstruction RMSE {rmse:.3} {}",
             100.0 * explained,
             asset.model.model.units
@@ -362,12 +369,15 @@ fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteRepo
     }
     let head = if matches!(a.head_motion, HeadMotion::Keep) { "animated on node 'head'" } else { "removed" };
     match &r.clips[..] {
-        [clip] => eprintln!(
+        [clip] => note_line!(
             "orthoblend: {} morph targets, {} frames at {} Hz, {} gap samples filled, head motion {head}",
-            r.targets, r.frames, clip.rate, r.filled_samples,
+            r.targets,
+            r.frames,
+            clip.rate,
+            r.filled_samples,
         ),
         clips => {
-            eprintln!(
+            note_line!(
                 "orthoblend: {} morph targets, {} clips ({} frames), {} gap samples filled, head motion {head}",
                 r.targets,
                 clips.len(),
@@ -376,30 +386,35 @@ fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteRepo
             );
             for c in &r.clips {
                 let worst = c.region_rmse.iter().copied().fold(0.0, f64::max);
-                eprintln!(
+                note_line!(
                     "orthoblend:   clip {:<16} {} frames at {} Hz, worst region RMSE {worst:.3} {}",
-                    c.name, c.frames, c.rate, asset.model.model.units
+                    c.name,
+                    c.frames,
+                    c.rate,
+                    asset.model.model.units
                 );
             }
         }
     }
     if let Some(sm) = &r.smoothing {
-        eprintln!(
+        note_line!(
             "orthoblend: smoothing moved the markers {:.3} mm RMS, {:.3} mm at most (noise below the capture's \
              own level)",
-            sm.removed_rms_mm, sm.removed_max_mm
+            sm.removed_rms_mm,
+            sm.removed_max_mm
         );
     }
     if let Some(k) = &r.keys {
         print_keys(k, a.tolerance);
     }
     if let Some(c) = &r.shrinkage {
-        eprintln!(
+        note_line!(
             "orthoblend: propagation: the conditional estimator's shrinkage is {}, the best on {} held-out frames",
-            c.best, c.test_frames
+            c.best,
+            c.test_frames
         );
     }
-    eprintln!(
+    note_line!(
         "orthoblend: wrote {} ({} bytes; morph-target accessors: {} sparse, {} dense, {} zero without data; \
          {} bytes saved against dense)",
         a.output.display(),
@@ -415,23 +430,24 @@ fn print_animation(a: &Args, r: &BuildReport, asset: &Asset, written: &WriteRepo
 fn print_transfer(t: &orthoblend::build::TransferReport, units: orthoblend::mocap::Units) {
     use orthoblend::build::Base;
     let face = if t.actor_mesh { "the actor's face" } else { "another face than the actor's" };
-    eprintln!(
+    note_line!(
         "orthoblend: shape residual {:.2} mm RMS ({:.2} mm at most): the mesh is taken for {face}",
-        t.shape_residual_mm, t.shape_residual_max_mm
+        t.shape_residual_mm,
+        t.shape_residual_max_mm
     );
     if let Some(n) = &t.neutral {
         let filled = if n.filled.is_empty() { String::new() } else { format!(", {} markers filled", n.filled.len()) };
-        eprintln!("orthoblend: neutral at {} (frames {}-{}{filled})", n.asked, n.frames[0], n.frames[1]);
+        note_line!("orthoblend: neutral at {} (frames {}-{}{filled})", n.asked, n.frames[0], n.frames[1]);
     }
     let base = match t.base {
         Base::MeanMarkers => "the mesh deformed to the mean marker shape".to_string(),
         Base::Neutral => "the mesh plus the transferred mean expression (mean - neutral)".to_string(),
         Base::Mesh => format!("the mesh as it is ({units}), taken as the mean face"),
     };
-    eprintln!("orthoblend: base face: {base}");
+    note_line!("orthoblend: base face: {base}");
     if t.scale == orthoblend::layout::TransferScale::Region {
         let scales: Vec<String> = t.region_scales.iter().map(|(r, x)| format!("{r} {x:.3}")).collect();
-        eprintln!("orthoblend: displacements scaled per region: {}", scales.join(", "));
+        note_line!("orthoblend: displacements scaled per region: {}", scales.join(", "));
     }
 }
 
@@ -440,7 +456,7 @@ pub(super) fn print_keys(k: &KeyReport, tolerance: ToleranceArg) {
     let mut busiest: Vec<&(String, usize)> = k.limited_by.iter().filter(|(_, n)| *n > 0).collect();
     busiest.sort_by_key(|b| std::cmp::Reverse(b.1));
     let busiest: Vec<String> = busiest.iter().take(3).map(|(name, n)| format!("{name} {n}")).collect();
-    eprintln!(
+    note_line!(
         "orthoblend: {} keys for {} frames (tolerance {}); the worst marker is {:.3} mm from its unreduced \
          position; the curves that need the most keys: {}",
         k.keys,

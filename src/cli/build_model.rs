@@ -87,26 +87,31 @@ fn print(
         let at = regions.iter().position(|n| n == region).unwrap_or(0);
         let (own, mine) = (r.model_rmse.get(at).copied().unwrap_or(0.0), c.region_rmse.get(at).copied().unwrap_or(0.0));
         let verb = if w.replaced.contains(&c.name) { "replaced" } else { "added" };
-        eprintln!(
+        note_line!(
             "orthoblend: {verb} clip {}: {} frames at {} Hz, {} gap samples filled, worst region RMSE {worst}, head \
              residual {:.3} {units}",
-            c.name, c.frames, c.rate, c.filled_samples, c.head_rms_residual
+            c.name,
+            c.frames,
+            c.rate,
+            c.filled_samples,
+            c.head_rms_residual
         );
-        eprintln!(
+        note_line!(
             "orthoblend:   against the model's fit of its own takes, at worst {ratio:.2}x (region {region}: {mine:.3} \
              {units} RMSE, its own takes {own:.3})"
         );
         if let Some(sm) = &c.smoothing {
-            eprintln!(
+            note_line!(
                 "orthoblend:   smoothing moved the markers {:.3} mm RMS, {:.3} mm at most",
-                sm.removed_rms_mm, sm.removed_max_mm
+                sm.removed_rms_mm,
+                sm.removed_max_mm
             );
         }
         if let Some(k) = &c.keys {
             super::build::print_keys(k, a.tolerance);
         }
     }
-    eprintln!(
+    note_line!(
         "orthoblend: wrote {} ({} bytes; {} clips, the mesh and targets of {} unchanged)",
         a.output.display(),
         w.bytes,

@@ -92,7 +92,7 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
 /// The binding, the solve and what was written, for the terminal.
 fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
     let farthest = r.markers.iter().map(|m| m.distance * 1000.0).fold(0.0, f64::max);
-    eprintln!(
+    note_line!(
         "orthoblend: {} markers on the rig (farthest {farthest:.2} mm from the surface); capture x, y, z -> rig {}, \
          {}, {} at scale {:.5}",
         r.markers.len(),
@@ -107,21 +107,21 @@ fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
         orthoblend::build::Origin::Neutral => "from the actor's neutral",
         orthoblend::build::Origin::Mean => "from the take's mean face",
     };
-    eprintln!(
+    note_line!(
         "orthoblend: shape residual {:.2} mm RMS: the rig is taken for {face}; displacements measured {origin}",
         r.shape_residual_mm
     );
     if !r.fitted_expression.is_empty() {
         let top: Vec<String> = r.fitted_expression.iter().take(5).map(|(n, w)| format!("{n} {w:.2}")).collect();
         let what = if r.neutral.is_some() { "the neutral" } else { "the take's mean" };
-        eprintln!(
+        note_line!(
             "orthoblend: {what} carries an expression of {} shapes on the rig ({}{}), kept out of the similarity",
             r.fitted_expression.len(),
             top.join(", "),
             if r.fitted_expression.len() > 5 { ", ..." } else { "" }
         );
     }
-    eprintln!(
+    note_line!(
         "orthoblend: {} of the rig's {} shapes solved (condition {:.0} at the markers; ridge {} mm², sparsity {} mm), {} held",
         r.solved.len(),
         r.shapes,
@@ -137,30 +137,34 @@ fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
                 format!("the markers cannot see it: it moves them {:.2} mm at most beyond the other shapes", h.moves_mm)
             }
         };
-        eprintln!("orthoblend:   {} held at {}: {why}", h.name, h.value);
+        note_line!("orthoblend:   {} held at {}: {why}", h.name, h.value);
     }
     let worst: Vec<String> =
         r.residual.worst.iter().take(3).map(|(_, t, mm)| format!("{t:.2} s ({mm:.2} mm)")).collect();
-    eprintln!(
+    note_line!(
         "orthoblend: marker residual {:.3} mm mean, {:.3} mm p95, {:.3} mm worst; worst frames at {}",
         r.residual.mean_mm,
         r.residual.p95_mm,
         r.residual.max_mm,
         worst.join(", ")
     );
-    eprintln!(
+    note_line!(
         "orthoblend: {} frames solved in {:.2} s ({:.1} subsystem solves per frame, {} frames re-solved for \
          exclusive pairs, {} stopped at the iteration limit)",
-        r.frames, r.solve_seconds, r.iterations_per_frame, r.exclusive_frames, r.unconverged
+        r.frames,
+        r.solve_seconds,
+        r.iterations_per_frame,
+        r.exclusive_frames,
+        r.unconverged
     );
     if r.empty_frames > 0 {
-        eprintln!(
+        note_line!(
             "orthoblend: {} frames without a face marker: their weights run straight between the frames around them",
             r.empty_frames
         );
     }
     if let Some(sm) = &r.smoothing {
-        eprintln!(
+        note_line!(
             "orthoblend: smoothing: the markers' noise is {:.3} mm, {:.0}% of it left once their curves are smoothed; \
              solved again with sparsity {:.3} mm, the fitted markers moved {:.3} mm RMS, {:.3} mm at most",
             sm.marker_noise_mm,
@@ -173,7 +177,7 @@ fn print_report(r: &RigReport, clip: &str, a: &Args, bytes: u64) {
     if let Some(k) = &r.keys {
         super::build::print_keys(k, a.tolerance);
     }
-    eprintln!(
+    note_line!(
         "orthoblend: wrote {} ({bytes} bytes): the rig with animation '{clip}'{}",
         a.output.display(),
         if matches!(a.head_motion, HeadMotion::Keep) { " and the head motion on node 'head'" } else { "" }

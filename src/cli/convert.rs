@@ -48,7 +48,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             format!("removing head motion from {}", a.input.display())
         })?;
         if !ui.quiet {
-            eprintln!(
+            note_line!(
                 "orthoblend: head motion removed with {} markers (rigidity residual {:.3} {}, {} frames interpolated)",
                 resolved.stabilize.len(),
                 motion.rms_residual,
@@ -71,7 +71,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         (Some(e), Format::C3d) if !a.drop_analog => {
             mocap::c3d::write_with_extras(&mut out, &a.output, &take, Some(e))?;
             if let Some(kept) = lost.filter(|_| !ui.quiet) {
-                eprintln!("orthoblend: kept the input's {kept}");
+                note_line!("orthoblend: kept the input's {kept}");
             }
         }
         _ => {
@@ -84,7 +84,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     }
     out.commit()?;
     if !ui.quiet {
-        eprintln!(
+        note_line!(
             "orthoblend: wrote {} ({} frames, {} markers, {} gap samples, {})",
             a.output.display(),
             take.frames,

@@ -113,18 +113,18 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
     }
     if !ui.quiet {
         for (op, n) in &report.operations {
-            eprintln!("orthoblend: {op}: {n} key values changed");
+            note_line!("orthoblend: {op}: {n} key values changed");
         }
         if let Some(k) = report.propagated_keys {
-            eprintln!("orthoblend: propagated the edit at {k} keys");
+            note_line!("orthoblend: propagated the edit at {k} keys");
         }
         if report.clamped > 0 {
-            eprintln!(
+            note_line!(
                 "orthoblend: {} key values left their shape's range and were put back at its nearest end",
                 report.clamped
             );
         }
-        eprintln!("orthoblend: wrote {} ({} keys)", output.display(), report.keys);
+        note_line!("orthoblend: wrote {} ({} keys)", output.display(), report.keys);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -24,6 +24,9 @@ pub struct Args {
     /// List every marker, not only those with gaps.
     #[arg(long)]
     all: bool,
+    /// Check the file through and list every problem found, with its place (exit 2 if any).
+    #[arg(long)]
+    check: bool,
 }
 
 fn is_gltf(path: &std::path::Path) -> bool {
@@ -124,7 +127,37 @@ fn run_gltf(a: &Args) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `--check`: every problem of the file, or that there are none.
+fn run_check(a: &Args) -> Result<ExitCode> {
+    let report = if is_gltf(&a.file) && a.read.format.is_none() {
+        orthoblend::gltf::check(&a.file)
+    } else {
+        let loaded = orthoblend::mocap::read(&a.file, &a.read.options(a.units)).map(|_| ());
+        orthoblend::CheckReport::new(&a.file, loaded)
+    };
+    let mut out = std::io::stdout().lock();
+    if a.json {
+        serde_json::to_writer_pretty(&mut out, &report)?;
+        writeln!(out)?;
+    } else if report.ok {
+        writeln!(out, "{}: no problems found", report.file)?;
+    } else {
+        let n = report.problems.len() + report.more;
+        writeln!(out, "{}: {n} problem{}", report.file, if n == 1 { "" } else { "s" })?;
+        for p in &report.problems {
+            writeln!(out, "  {p}")?;
+        }
+        if report.more > 0 {
+            writeln!(out, "  ... and {} more", report.more)?;
+        }
+    }
+    Ok(ExitCode::from(if report.ok { 0 } else { 2 }))
+}
+
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
+    if a.check {
+        return run_check(&a);
+    }
     if is_gltf(&a.file) && a.read.format.is_none() {
         return run_gltf(&a);
     }

@@ -1,5 +1,14 @@
 //! Subcommands: one file each, an args struct plus `run`.
 
+/// A line on stderr that is not a crash when stderr is closed (`eprintln!` panics then): a
+/// warning that cannot be shown is lost, the command goes on.
+macro_rules! note_line {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 mod analyze;
 mod build;
 mod build_model;
@@ -110,7 +119,7 @@ impl Ui {
     /// A note on stderr (warnings the library returned), unless quiet.
     pub fn note(&self, msg: &str) {
         if !self.quiet {
-            eprintln!("orthoblend: warning: {msg}");
+            note_line!("orthoblend: warning: {msg}");
         }
     }
 
@@ -129,7 +138,7 @@ fn usage_error(e: clap::Error) -> ! {
     if matches!(e.kind(), ErrorKind::InvalidValue | ErrorKind::ValueValidation | ErrorKind::InvalidUtf8) {
         let text = e.render().to_string();
         let first = text.lines().next().unwrap_or_default();
-        eprintln!("orthoblend: {}", first.strip_prefix("error: ").unwrap_or(first));
+        note_line!("orthoblend: {}", first.strip_prefix("error: ").unwrap_or(first));
         std::process::exit(2);
     }
     e.exit()
@@ -151,7 +160,7 @@ pub fn main() -> ExitCode {
     let ui = Ui { quiet: cli.quiet };
     if let Some(n) = cli.threads {
         if let Err(e) = rayon::ThreadPoolBuilder::new().num_threads(n.into()).build_global() {
-            eprintln!("orthoblend: cannot start {n} threads: {e}");
+            note_line!("orthoblend: cannot start {n} threads: {e}");
             return ExitCode::from(1);
         }
     }
@@ -178,7 +187,7 @@ pub fn main() -> ExitCode {
             if is_broken_pipe(&err) {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("orthoblend: {err:#}");
+            note_line!("orthoblend: {}", one_line(&err));
             let bad_input = err.chain().any(|e| {
                 e.downcast_ref::<orthoblend::Error>().is_some_and(|e| e.is_bad_input())
                     || e.downcast_ref::<std::io::Error>().is_some()
@@ -188,8 +197,32 @@ pub fn main() -> ExitCode {
     }
 }
 
+/// The error on one line; for a file with several problems, the first and where to see them all.
+fn one_line(err: &anyhow::Error) -> String {
+    let text = format!("{err:#}");
+    let inconsistent = err.chain().find_map(|e| match e.downcast_ref::<orthoblend::Error>() {
+        Some(e @ orthoblend::Error::Inconsistent { path, problems, .. }) => Some((path, problems.len() + e.more())),
+        _ => None,
+    });
+    match inconsistent {
+        Some((path, n)) if n > 1 => {
+            let short = format!(" ({} more)", n - 1);
+            let long = format!(" ({} more: orthoblend inspect --check {})", n - 1, path.display());
+            match text.rfind(&short) {
+                Some(i) => format!("{}{long}{}", &text[..i], &text[i + short.len()..]),
+                None => text,
+            }
+        }
+        _ => text,
+    }
+}
+
 fn is_broken_pipe(err: &anyhow::Error) -> bool {
-    err.chain().any(|e| e.downcast_ref::<std::io::Error>().is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe))
+    let broken = Some(std::io::ErrorKind::BrokenPipe);
+    err.chain().any(|e| {
+        e.downcast_ref::<std::io::Error>().map(|e| e.kind()) == broken
+            || e.downcast_ref::<serde_json::Error>().and_then(|e| e.io_error_kind()) == broken
+    })
 }
 
 /// A library error that names no file itself (a request the data cannot satisfy) gets `what`,

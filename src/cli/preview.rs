@@ -98,7 +98,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     picture.stage_png(&mut out, &a.output)?;
     out.commit()?;
     if !ui.quiet {
-        eprintln!("orthoblend: wrote {} ({}x{})", a.output.display(), picture.width, picture.height);
+        note_line!("orthoblend: wrote {} ({}x{})", a.output.display(), picture.width, picture.height);
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -137,20 +137,20 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
             }
             mocap::c3d::write_with_extras(&mut out, &a.output, &take, Some(&extras))?;
             if let Some(kept) = extras.would_lose().filter(|_| !ui.quiet) {
-                eprintln!("orthoblend: kept the capture's {kept}");
+                note_line!("orthoblend: kept the capture's {kept}");
             }
         }
         None => mocap::write_to(&mut out, &a.output, &take, Some(format))?,
     }
     out.commit()?;
     if let Some(glb) = a.write_glb.as_ref().filter(|_| !ui.quiet) {
-        eprintln!("orthoblend: wrote the propagated weights to {}", glb.display());
+        note_line!("orthoblend: wrote the propagated weights to {}", glb.display());
     }
     if a.json {
         writeln!(std::io::stdout(), "{}", serde_json::to_string_pretty(&report)?)?;
     }
     if !ui.quiet {
-        eprintln!(
+        note_line!(
             "orthoblend: wrote {} ({} frames at {} Hz, {} markers, {}; animation '{}', head motion {})",
             a.output.display(),
             report.frames,
@@ -162,7 +162,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         );
         if let Some(p) = &report.propagation {
             let regions: Vec<String> = p.edited_regions.iter().map(|(r, n)| format!("{r} ({n} frames)")).collect();
-            eprintln!(
+            note_line!(
                 "orthoblend: propagated edits in {} frames: {}{}",
                 p.edited_frames,
                 if regions.is_empty() { "none".into() } else { regions.join(", ") },

@@ -108,7 +108,7 @@ fn from_weights(a: &Args, path: &std::path::Path, ui: &Ui) -> Result<ExitCode> {
         ui.note(&format!("the rig has no shape for {} of the take's: {}", lost.len(), lost.join(", ")));
     }
     if !ui.quiet {
-        eprintln!(
+        note_line!(
             "orthoblend: {} frames at {} Hz ({} without a face) played on {} of the rig's {} shapes, {} markers",
             weights.frames(),
             weights.rate,

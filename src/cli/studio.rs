@@ -69,7 +69,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     writeln!(std::io::stdout(), "{url}")?;
     std::io::stdout().flush()?;
     if !ui.quiet {
-        eprintln!("orthoblend: studio for {} at the address above (Ctrl+C to stop)", a.input.display());
+        note_line!("orthoblend: studio for {} at the address above (Ctrl+C to stop)", a.input.display());
     }
     if a.open {
         if let Err(e) = open(&url) {
@@ -79,7 +79,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let quiet = ui.quiet;
     server.run(&mut session, &mut |line| {
         if !quiet {
-            eprintln!("orthoblend: studio: {line}");
+            note_line!("orthoblend: studio: {line}");
         }
     })?;
     Ok(stopped(&session, &a))
@@ -95,7 +95,7 @@ fn open_session(a: &Args, kept: &std::path::Path, ui: &Ui) -> Result<Session> {
     let mut session = match (found, a.recover) {
         (Some(r), true) => {
             let s = Session::restore(&r)?;
-            eprintln!("orthoblend: studio: took back {} from {}", recovery::operations(r.ops.len()), kept.display());
+            note_line!("orthoblend: studio: took back {} from {}", recovery::operations(r.ops.len()), kept.display());
             s
         }
         (None, true) => anyhow::bail!(orthoblend::Error::Invalid(format!(
@@ -111,7 +111,7 @@ fn open_session(a: &Args, kept: &std::path::Path, ui: &Ui) -> Result<Session> {
             };
             let mut s = Session::open(&a.input, &opts)?;
             if let Some(r) = found {
-                eprintln!(
+                note_line!(
                     "orthoblend: studio: {} holds {} from an earlier studio: the page offers them (or start with --recover)",
                     kept.display(),
                     recovery::operations(r.ops.len())
@@ -131,7 +131,7 @@ fn stopped(session: &Session, a: &Args) -> ExitCode {
     let input = &a.input;
     if !session.unsaved() {
         if let Some(r) = session.recovery().filter(|r| r.pending.is_some()) {
-            eprintln!(
+            note_line!(
                 "orthoblend: studio: the unsaved edits in {} are left there, neither recovered nor discarded",
                 r.path.display()
             );
@@ -140,7 +140,7 @@ fn stopped(session: &Session, a: &Args) -> ExitCode {
     }
     let ops = session.view().ops.len();
     match session.recovery() {
-        Some(r) if r.problem.is_none() => eprintln!(
+        Some(r) if r.problem.is_none() => note_line!(
             "orthoblend: studio stopped with unsaved edits to {}: {} in the recovery file {} (orthoblend studio {}{} --recover takes them back)",
             input.display(),
             recovery::operations(ops),
@@ -148,7 +148,7 @@ fn stopped(session: &Session, a: &Args) -> ExitCode {
             input.display(),
             a.recovery_file.as_ref().map_or(String::new(), |f| format!(" --recovery-file {}", f.display()))
         ),
-        r => eprintln!(
+        r => note_line!(
             "orthoblend: studio stopped with unsaved edits to {}, and its recovery file could not be written ({}): they are lost",
             input.display(),
             r.and_then(|r| r.problem).unwrap_or_else(|| "none was kept".into())

@@ -57,7 +57,7 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     bar.finish_and_clear();
     if !ui.quiet {
         let l = &baked.layout;
-        eprintln!(
+        note_line!(
             "orthoblend: {} frames at {} Hz, {} vertices in {}x{} ({} rows per frame); wrote {}",
             l.frames,
             l.rate,

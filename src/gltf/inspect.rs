@@ -193,26 +193,16 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
             AnimationReport { name: a.name().map(String::from), duration, last_key: duration, frames: None, channels }
         })
         .collect();
-    let (unpacked, mut model_problem) = match super::model::model_json(&src) {
-        Ok(m) => (m, None),
-        Err(e) => (None, Some(e.to_string())),
-    };
-    // A model that unpacks but does not read (sizes that disagree) is summarised as far as its
-    // JSON goes, and its problem said.
-    let read = match unpacked.as_ref().map(|o| serde_json::from_value::<crate::asset::AssetModel>(o.clone())) {
-        Some(Ok(m)) => Some(m),
-        Some(Err(e)) => {
-            model_problem = Some(format!("{}: extras.orthoblend: {e}", path.display()));
-            None
-        }
-        None => None,
-    };
+    // The model was checked when the file was read; a model whose data a tool dropped is said.
+    let read = src.model().ok();
+    let model_problem = src.model_dropped().then(|| src.model().err().map(|e| e.to_string())).flatten();
+    let unpacked = super::model::model_json(&src);
     let packed = src.json.get("extras").and_then(|e| e.get("orthoblend"));
     let json_bytes = packed.and_then(|p| serde_json::to_vec(p).ok()).map_or(0, |v| v.len() as u64);
     let binary_bytes = packed.and_then(|p| p["data"]["byteLength"].as_u64()).unwrap_or(0);
     let model = unpacked
         .as_ref()
-        .map(|o| ModelSummary { blendshapes: blendshapes(read.as_ref()), ..summary(o, json_bytes, binary_bytes) });
+        .map(|o| ModelSummary { blendshapes: blendshapes(read), ..summary(o, json_bytes, binary_bytes) });
     if let Some(m) = &model {
         take_durations(&mut animations, m);
     }
@@ -230,8 +220,7 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
     })
 }
 
-/// Each blendshape of `model` in words; none for a rig asset or a model that does not
-/// read (the summary says what it can of it).
+/// Each blendshape of `model` in words; none for a rig asset.
 fn blendshapes(model: Option<&crate::asset::AssetModel>) -> Vec<BlendshapeSummary> {
     let Some(m) = model.filter(|m| m.rig.is_none()) else { return Vec::new() };
     let motions = crate::asset::motion::shape_motions(&m.model, &m.similarity);

@@ -7,125 +7,13 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::Matrix4;
 
+use super::model::Carried;
+use crate::asset::AssetModel;
 use crate::error::{Error, Location, Result};
 
 /// Compression extensions whose data only their decoder can read.
 pub(crate) const COMPRESSION: [&str; 3] =
     ["EXT_meshopt_compression", "KHR_meshopt_compression", "KHR_draco_mesh_compression"];
-
-/// Every index reference of a glTF document that points past its array, as `pointer -> array`.
-/// (The gltf crate's own checks index some arrays before checking the index.)
-fn bad_indices(root: &serde_json::Value) -> Vec<String> {
-    use serde_json::Value;
-    let len = |key: &str| root[key].as_array().map_or(0, |a| a.len());
-    let mut out = Vec::new();
-    let mut check = |at: String, v: &Value, array: &str, n: usize| {
-        if let Some(i) = v.as_u64() {
-            if i as usize >= n {
-                out.push(format!("{at} = {i}, but there are {n} {array}"));
-            }
-        } else if !v.is_null() {
-            out.push(format!("{at} is not an index"));
-        }
-    };
-    let each = |key: &str| root[key].as_array().into_iter().flatten().enumerate();
-    let (accessors, views, buffers, nodes, meshes) =
-        (len("accessors"), len("bufferViews"), len("buffers"), len("nodes"), len("meshes"));
-    let (materials, textures, images, samplers, skins, cameras, scenes) = (
-        len("materials"),
-        len("textures"),
-        len("images"),
-        len("samplers"),
-        len("skins"),
-        len("cameras"),
-        len("scenes"),
-    );
-    check("/scene".into(), &root["scene"], "scenes", scenes);
-    for (i, sc) in each("scenes") {
-        for (k, n) in sc["nodes"].as_array().into_iter().flatten().enumerate() {
-            check(format!("/scenes/{i}/nodes/{k}"), n, "nodes", nodes);
-        }
-    }
-    for (i, n) in each("nodes") {
-        for (k, c) in n["children"].as_array().into_iter().flatten().enumerate() {
-            check(format!("/nodes/{i}/children/{k}"), c, "nodes", nodes);
-        }
-        check(format!("/nodes/{i}/mesh"), &n["mesh"], "meshes", meshes);
-        check(format!("/nodes/{i}/skin"), &n["skin"], "skins", skins);
-        check(format!("/nodes/{i}/camera"), &n["camera"], "cameras", cameras);
-    }
-    for (i, m) in each("meshes") {
-        for (p, prim) in m["primitives"].as_array().into_iter().flatten().enumerate() {
-            for (k, a) in prim["attributes"].as_object().into_iter().flatten() {
-                check(format!("/meshes/{i}/primitives/{p}/attributes/{k}"), a, "accessors", accessors);
-            }
-            check(format!("/meshes/{i}/primitives/{p}/indices"), &prim["indices"], "accessors", accessors);
-            check(format!("/meshes/{i}/primitives/{p}/material"), &prim["material"], "materials", materials);
-            for (t, target) in prim["targets"].as_array().into_iter().flatten().enumerate() {
-                for (k, a) in target.as_object().into_iter().flatten() {
-                    check(format!("/meshes/{i}/primitives/{p}/targets/{t}/{k}"), a, "accessors", accessors);
-                }
-            }
-        }
-    }
-    for (i, a) in each("accessors") {
-        check(format!("/accessors/{i}/bufferView"), &a["bufferView"], "bufferViews", views);
-        for part in ["indices", "values"] {
-            check(
-                format!("/accessors/{i}/sparse/{part}/bufferView"),
-                &a["sparse"][part]["bufferView"],
-                "bufferViews",
-                views,
-            );
-        }
-    }
-    for (i, v) in each("bufferViews") {
-        check(format!("/bufferViews/{i}/buffer"), &v["buffer"], "buffers", buffers);
-    }
-    for (i, a) in each("animations") {
-        let sampler_count = a["samplers"].as_array().map_or(0, |s| s.len());
-        for (c, ch) in a["channels"].as_array().into_iter().flatten().enumerate() {
-            check(
-                format!("/animations/{i}/channels/{c}/sampler"),
-                &ch["sampler"],
-                "samplers of the animation",
-                sampler_count,
-            );
-            check(format!("/animations/{i}/channels/{c}/target/node"), &ch["target"]["node"], "nodes", nodes);
-        }
-        for (k, s) in a["samplers"].as_array().into_iter().flatten().enumerate() {
-            check(format!("/animations/{i}/samplers/{k}/input"), &s["input"], "accessors", accessors);
-            check(format!("/animations/{i}/samplers/{k}/output"), &s["output"], "accessors", accessors);
-        }
-    }
-    for (i, s) in each("skins") {
-        check(format!("/skins/{i}/inverseBindMatrices"), &s["inverseBindMatrices"], "accessors", accessors);
-        check(format!("/skins/{i}/skeleton"), &s["skeleton"], "nodes", nodes);
-        for (k, j) in s["joints"].as_array().into_iter().flatten().enumerate() {
-            check(format!("/skins/{i}/joints/{k}"), j, "nodes", nodes);
-        }
-    }
-    for (i, t) in each("textures") {
-        check(format!("/textures/{i}/sampler"), &t["sampler"], "samplers", samplers);
-        check(format!("/textures/{i}/source"), &t["source"], "images", images);
-    }
-    for (i, im) in each("images") {
-        check(format!("/images/{i}/bufferView"), &im["bufferView"], "bufferViews", views);
-    }
-    for (i, m) in each("materials") {
-        let pbr = &m["pbrMetallicRoughness"];
-        for (name, info) in [
-            ("pbrMetallicRoughness/baseColorTexture", &pbr["baseColorTexture"]),
-            ("pbrMetallicRoughness/metallicRoughnessTexture", &pbr["metallicRoughnessTexture"]),
-            ("normalTexture", &m["normalTexture"]),
-            ("occlusionTexture", &m["occlusionTexture"]),
-            ("emissiveTexture", &m["emissiveTexture"]),
-        ] {
-            check(format!("/materials/{i}/{name}/index"), &info["index"], "textures", textures);
-        }
-    }
-    out
-}
 
 /// Removes the animation channels whose target path is none of the four glTF 2.0 names
 /// (`translation`, `rotation`, `scale`, `weights`) from the document, and says which. Extensions
@@ -153,94 +41,6 @@ fn drop_unknown_channels(gltf: &mut gltf::Gltf) -> Vec<String> {
     notes
 }
 
-/// Parses a glTF file (its JSON, and for a GLB the binary chunk) and checks it: every index in
-/// range, then the gltf crate's checks less its refusal of extensions it does not know (such as
-/// KHR_mesh_quantization, which we read), so that walking the document cannot panic. Animation
-/// channels of properties glTF 2.0 does not name are dropped from the document (not from the
-/// JSON); the notes say so.
-pub(crate) fn checked(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json::Value, Vec<String>)> {
-    let bad = |msg: String| Error::format(path, Location::File, msg);
-    let json_bytes: &[u8] = if bytes.starts_with(b"glTF") {
-        // The gltf crate subtracts the header's 12 bytes from this length unchecked.
-        let total = bytes.get(8..12).map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-        if total < 12 {
-            return Err(bad(format!("the GLB header gives a length of {total} bytes, less than the header itself")));
-        }
-        let len = bytes.get(12..16).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize).unwrap_or(0);
-        bytes.get(20..20 + len).ok_or_else(|| bad("the GLB's JSON chunk is cut short".into()))?
-    } else {
-        bytes
-    };
-    let objects = json_objects(json_bytes);
-    if objects > MAX_JSON_OBJECTS {
-        return Err(bad(format!(
-            "the glTF JSON holds {objects} objects and arrays, more than the {MAX_JSON_OBJECTS} that orthoblend reads"
-        )));
-    }
-    let json: serde_json::Value =
-        serde_json::from_slice(json_bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
-    if let Some(first) = bad_indices(&json).first() {
-        return Err(bad(format!("invalid glTF: {first}")));
-    }
-    let mut gltf =
-        gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
-    let notes = drop_unknown_channels(&mut gltf);
-    let mut problems = Vec::new();
-    {
-        use gltf_json::validation::Validate;
-        let root = gltf.document.as_json();
-        root.validate(root, gltf_json::Path::new, &mut |path, error| {
-            let at = path().to_string();
-            let unsupported_extension =
-                at.starts_with("extensionsRequired") && error == gltf_json::validation::Error::Unsupported;
-            // gltf-json 1.4.1 asks every accessor for a buffer view or sparse values, but glTF
-            // 2.0 lets an accessor have neither: it is all zeros (our zero morph targets).
-            let zeros = at.starts_with("accessors[")
-                && at.ends_with("].bufferView")
-                && error == gltf_json::validation::Error::Missing;
-            if !unsupported_extension && !zeros {
-                problems.push(format!("{at}: {error}"));
-            }
-        });
-    }
-    if let Some(first) = problems.first() {
-        let more = if problems.len() > 1 { format!(" (and {} more)", problems.len() - 1) } else { String::new() };
-        return Err(bad(format!("invalid glTF: {first}{more}")));
-    }
-    Ok((gltf, json, notes))
-}
-
-/// Most objects and arrays a glTF JSON may hold. Each costs a few hundred bytes once parsed (twice:
-/// as the document and as the JSON kept for rewriting), so a small file of many empty objects
-/// would otherwise take a hundred times its size; a face rig with a thousand morph targets holds
-/// under 100,000.
-pub const MAX_JSON_OBJECTS: usize = 1 << 20;
-
-/// The objects and arrays of JSON text (`{` and `[` outside strings), counted without parsing.
-fn json_objects(text: &[u8]) -> usize {
-    let (mut count, mut in_string, mut escaped) = (0, false, false);
-    for &b in text {
-        if in_string {
-            match b {
-                _ if escaped => escaped = false,
-                b'\\' => escaped = true,
-                b'"' => in_string = false,
-                _ => {}
-            }
-        } else {
-            match b {
-                b'"' => in_string = true,
-                b'{' | b'[' => count += 1,
-                _ => {}
-            }
-        }
-    }
-    count
-}
-
-/// Most values an accessor without a buffer view (zeros, or sparse values over zeros) may claim.
-const MAX_VIEWLESS: usize = 1 << 27;
-
 /// Resolves a buffer URI to its bytes and the file they came from.
 type External<'a> = dyn FnMut(&str) -> Result<(Vec<u8>, Option<PathBuf>)> + 'a;
 
@@ -260,6 +60,8 @@ pub struct Source {
     pub notes: Vec<String>,
     /// Every file read: the glTF and its external buffers (the inputs an output must not replace).
     pub files: Vec<PathBuf>,
+    /// The orthoblend model the file carries, checked.
+    carried: Carried,
 }
 
 impl Source {
@@ -267,7 +69,7 @@ impl Source {
     pub fn open(path: &Path) -> Result<Source> {
         let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
         let dir = path.parent().unwrap_or(Path::new("."));
-        Self::parse(path, &bytes, &mut |uri| {
+        Self::parse(path, &bytes, None, &mut |uri| {
             let p = dir.join(percent_decode(uri));
             let data = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
             Ok((data, Some(p)))
@@ -277,42 +79,44 @@ impl Source {
     /// A glTF JSON document (`text`) whose one buffer holds `bin`, as written in memory, named
     /// `path` in messages.
     pub(crate) fn from_parts(path: &Path, text: &[u8], bin: Vec<u8>) -> Result<Source> {
-        let mut bin = Some(bin);
-        let mut external = |_: &str| Ok((bin.take().unwrap_or_default(), None));
-        let mut src = Self::parse(path, text, &mut external)?;
+        let mut external = |_: &str| Ok((Vec::new(), None));
+        let mut src = Self::parse(path, text, Some(bin), &mut external)?;
         src.files.clear();
-        if let (Some(b), Some(first)) = (bin, src.buffers.first_mut()) {
-            *first = b;
-        }
         Ok(src)
     }
 
     /// `bytes` (GLB or JSON) with buffer URIs resolved by `external`, which returns the buffer
-    /// and the file it came from.
-    fn parse(path: &Path, bytes: &[u8], external: &mut External<'_>) -> Result<Source> {
-        let bad = |msg: String| Error::format(path, Location::File, msg);
-        let (gltf, json, notes) = checked(path, bytes)?;
+    /// and the file it came from; then every check of [`super::check`], whose problems together
+    /// refuse the file.
+    fn parse(path: &Path, bytes: &[u8], mut bin: Option<Vec<u8>>, external: &mut External<'_>) -> Result<Source> {
+        let (mut gltf, json) = super::check::parse(path, bytes)?;
+        let notes = drop_unknown_channels(&mut gltf);
         let glb = bytes.starts_with(b"glTF");
         let (doc, mut blob) = (gltf.document, gltf.blob);
         let required: Vec<&str> = doc.extensions_required().collect();
         if let Some(ext) = COMPRESSION.iter().find(|e| required.contains(e)) {
-            return Err(bad(format!(
-                "the file is compressed with {ext}, which orthoblend does not decode; export it again without \
-                 that compression (glTF-Transform without `meshopt`/`draco`, gltfpack without -c/-cc)"
-            )));
+            return Err(Error::unsupported(
+                path,
+                Location::Json("extensionsRequired".into()),
+                format!(
+                    "the file is compressed with {ext}, which orthoblend does not decode; export it again without \
+                     that compression (glTF-Transform without `meshopt`/`draco`, gltfpack without -c/-cc)"
+                ),
+            ));
         }
         let mut buffers = Vec::new();
         let mut files = vec![path.to_path_buf()];
         for b in doc.buffers() {
+            let at = || Location::Json(format!("buffers[{}].uri", b.index()));
             buffers.push(match b.source() {
-                gltf::buffer::Source::Bin if b.index() == 0 => blob.take().unwrap_or_default(),
+                gltf::buffer::Source::Bin if b.index() == 0 => blob.take().or_else(|| bin.take()).unwrap_or_default(),
                 gltf::buffer::Source::Bin => Vec::new(),
                 gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
                     let data = uri
                         .split_once(";base64,")
                         .map(|(_, d)| d)
-                        .ok_or_else(|| bad("a data URI that is not base64".into()))?;
-                    base64(data).ok_or_else(|| bad("a data URI with invalid base64".into()))?
+                        .ok_or_else(|| Error::format(path, at(), "a data URI that is not base64"))?;
+                    base64(data).ok_or_else(|| Error::format(path, at(), "a data URI with invalid base64"))?
                 }
                 gltf::buffer::Source::Uri(uri) => {
                     let (data, file) = external(uri)?;
@@ -321,11 +125,36 @@ impl Source {
                 }
             });
         }
-        let src = Source { path: path.to_path_buf(), doc, json, buffers, glb, notes, files };
-        for a in src.doc.accessors() {
-            src.check_accessor(&a)?;
+        let mut src =
+            Source { path: path.to_path_buf(), doc, json, buffers, glb, notes, files, carried: Carried::None };
+        let mut problems = src.problems()?;
+        if problems.is_empty() {
+            src.carried = super::model::carried(&src, &mut problems)?;
         }
+        problems.into_result(path)?;
         Ok(src)
+    }
+
+    /// The orthoblend model the file carries (checked when the file was read), or an error
+    /// saying why there is none.
+    pub fn model(&self) -> Result<&AssetModel> {
+        let bad = |msg: String| Error::format(&self.path, Location::Json("extras.orthoblend".into()), msg);
+        match &self.carried {
+            Carried::Model(m) => Ok(m),
+            Carried::None => {
+                Err(bad("not there: not an orthoblend asset, or a tool dropped it (give --model ORIGINAL.glb)".into()))
+            }
+            Carried::Dropped => Err(bad(format!(
+                "the model's binary data (accessor '{}') is not in the file: a tool dropped unreferenced \
+                 data; give --model ORIGINAL.glb",
+                super::model::ACCESSOR_NAME
+            ))),
+        }
+    }
+
+    /// True when the file names a model whose binary data a tool dropped.
+    pub fn model_dropped(&self) -> bool {
+        matches!(self.carried, Carried::Dropped)
     }
 
     fn bad(&self, msg: String) -> Error {
@@ -352,68 +181,6 @@ impl Source {
                 buf.len()
             ))
         })
-    }
-
-    /// Checks, before anything is allocated, that accessor `a`'s count fits its buffer view (or,
-    /// without a view, [`MAX_VIEWLESS`]) and that its sparse data fits theirs: a count can claim
-    /// anything. Views whose bytes the file does not hold are checked when they are read.
-    fn check_accessor(&self, a: &gltf::Accessor) -> Result<()> {
-        use gltf::accessor::Dimensions;
-        let n = match a.dimensions() {
-            Dimensions::Scalar => 1,
-            Dimensions::Vec2 => 2,
-            Dimensions::Vec3 => 3,
-            Dimensions::Vec4 | Dimensions::Mat2 => 4,
-            Dimensions::Mat3 => 9,
-            Dimensions::Mat4 => 16,
-        };
-        let (count, size) = (a.count(), a.data_type().size());
-        if let Some(view) = a.view() {
-            let Ok(bytes) = self.view_bytes(&view) else { return Ok(()) };
-            let stride = view.stride().unwrap_or(size * n);
-            let need = match count {
-                0 => Some(a.offset()),
-                c => (c - 1).checked_mul(stride).and_then(|x| x.checked_add(a.offset() + size * n)),
-            };
-            if need.is_none_or(|need| need > bytes.len()) {
-                return Err(self.bad(format!(
-                    "accessor {} needs {} bytes of buffer view {}, which has {}",
-                    a.index(),
-                    need.map_or("more than 2^64".to_string(), |n| n.to_string()),
-                    view.index(),
-                    bytes.len()
-                )));
-            }
-        } else if count.saturating_mul(n) > MAX_VIEWLESS {
-            return Err(self.bad(format!(
-                "accessor {} claims {count} elements without a buffer view (at most {} values are read)",
-                a.index(),
-                MAX_VIEWLESS
-            )));
-        }
-        if let Some(sparse) = a.sparse() {
-            let k = sparse.count();
-            let isize = match sparse.indices().index_type() {
-                gltf::accessor::sparse::IndexType::U8 => 1,
-                gltf::accessor::sparse::IndexType::U16 => 2,
-                gltf::accessor::sparse::IndexType::U32 => 4,
-            };
-            let fits = |view: &gltf::buffer::View, offset: usize, each: usize| {
-                self.view_bytes(view).map_or(true, |b| {
-                    k.checked_mul(each).and_then(|x| x.checked_add(offset)).is_some_and(|x| x <= b.len())
-                })
-            };
-            if k > count
-                || !fits(&sparse.indices().view(), sparse.indices().offset(), isize)
-                || !fits(&sparse.values().view(), sparse.values().offset(), size * n)
-            {
-                return Err(self.bad(format!(
-                    "accessor {}: its {k} sparse values do not fit its {count} elements or their buffer views",
-                    a.index()
-                )));
-            }
-        }
-        Ok(())
     }
 
     /// An accessor's elements as f32, `count x components` (normalized integers mapped to
@@ -446,7 +213,9 @@ impl Source {
             }
         };
         let count = a.count();
-        self.check_accessor(a)?;
+        if let Some(p) = super::check::accessor(self, a)? {
+            return Err(Error::Inconsistent { path: self.path.clone(), problems: vec![p], more: 0 });
+        }
         let view_bytes = a.view().map(|v| self.view_bytes(&v).map(|b| (v, b))).transpose()?;
         let mut out = vec![0f32; count * n];
         if let Some((view, bytes)) = view_bytes {

@@ -3,6 +3,8 @@
 //! user's rig read and written back with the capture as a clip.
 
 mod buffer;
+mod check;
+pub use check::check;
 mod clips;
 mod inspect;
 mod load;

@@ -13,8 +13,8 @@
 use serde_json::{json, Value};
 
 use super::load::Source;
-use crate::asset::AssetModel;
-use crate::error::{Error, Location, Result};
+use crate::asset::{AssetModel, UncheckedModel, MODEL_VERSION};
+use crate::error::{Error, Location, Problems, Result};
 
 /// The name of the accessor that holds the model's arrays.
 pub const ACCESSOR_NAME: &str = "orthoblend.model";
@@ -100,41 +100,94 @@ fn unpack_value(v: &mut Value, values: &[f64]) -> std::result::Result<(), String
     }
 }
 
-/// `extras.orthoblend` of `src` with its packed arrays restored, or `None` when the file has none.
-pub(crate) fn model_json(src: &Source) -> Result<Option<Value>> {
-    let bad = |msg: String| Error::format(&src.path, Location::File, msg);
+/// What a file says of its model.
+pub(crate) enum Carried {
+    /// No `extras.orthoblend`.
+    None,
+    /// `extras.orthoblend` whose binary data a tool dropped.
+    Dropped,
+    /// The model, checked.
+    Model(Box<AssetModel>),
+}
+
+/// `extras.orthoblend` of `src` with its packed arrays restored: `Ok(None)` when the file has
+/// none, `Err(true)` when its data was dropped, `Err(false)` after a problem said why it does not
+/// unpack.
+fn unpack(src: &Source, out: &mut Problems) -> std::result::Result<Option<Value>, bool> {
+    const AT: &str = "extras.orthoblend";
     let Some(mut o) = src.json.get("extras").and_then(|e| e.get("orthoblend")).cloned() else { return Ok(None) };
-    let Some(obj) = o.as_object_mut() else { return Err(bad("extras.orthoblend is not an object".into())) };
-    let Some(data) = obj.remove("data") else { return Ok(Some(o)) };
-    let dropped = || {
-        bad(format!(
-            "the model's binary data (accessor '{ACCESSOR_NAME}') is not in the file: a tool dropped unreferenced \
-             data; give --model ORIGINAL.glb"
-        ))
+    let Some(obj) = o.as_object_mut() else {
+        out.push(AT, "not an object", Some("the model's object, or nothing".into()));
+        return Err(false);
     };
-    let accessor = src.doc.accessors().find(|a| a.name() == Some(ACCESSOR_NAME)).ok_or_else(dropped)?;
-    let bytes = u32_bytes(src, &accessor)?;
+    let Some(data) = obj.remove("data") else { return Ok(Some(o)) };
+    let Some(accessor) = src.doc.accessors().find(|a| a.name() == Some(ACCESSOR_NAME)) else { return Err(true) };
+    let bytes = match u32_bytes(src, &accessor) {
+        Ok(b) => b,
+        Err(e) => {
+            out.push(
+                format!("accessors[{}]", accessor.index()),
+                e,
+                Some("the model's SCALAR unsigned 32-bit data".into()),
+            );
+            return Err(false);
+        }
+    };
     let matches = data["byteLength"].as_u64() == Some(bytes.len() as u64)
         && data["fnv1a"].as_str() == Some(format!("{:016x}", fnv1a(&bytes)).as_str());
     if !matches || bytes.len() % 8 != 0 {
-        return Err(dropped());
+        return Err(true);
     }
     let values: Vec<f64> =
         bytes.chunks_exact(8).map(|c| f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])).collect();
-    unpack_value(&mut o, &values).map_err(|e| bad(format!("extras.orthoblend: {e}")))?;
+    if let Err(e) = unpack_value(&mut o, &values) {
+        out.push(AT, e, None);
+        return Err(false);
+    }
     Ok(Some(o))
 }
 
+/// The model `src` carries, checked: every problem of it goes to `out` (and the model is then
+/// not kept); an error for a model that does not read at all or is of a newer version.
+pub(crate) fn carried(src: &Source, out: &mut Problems) -> Result<Carried> {
+    let at = || Location::Json("extras.orthoblend".into());
+    let json = match unpack(src, out) {
+        Ok(None) => return Ok(Carried::None),
+        Ok(Some(json)) => json,
+        Err(true) => return Ok(Carried::Dropped),
+        Err(false) => return Ok(Carried::None),
+    };
+    let version = json.get("version").and_then(Value::as_u64).unwrap_or(0);
+    if version > MODEL_VERSION as u64 {
+        return Err(Error::unsupported(
+            &src.path,
+            Location::Json("extras.orthoblend.version".into()),
+            format!("model version {version}, newer than the {MODEL_VERSION} this orthoblend reads: update orthoblend"),
+        ));
+    }
+    let unchecked: UncheckedModel = serde_json::from_value(json)
+        .map_err(|e| Error::format(&src.path, at(), format!("not an orthoblend model: {e}")))?;
+    let model = AssetModel::unchecked(unchecked);
+    let before = out.list.len() + out.more;
+    model.problems(out);
+    Ok(if out.list.len() + out.more == before { Carried::Model(Box::new(model)) } else { Carried::None })
+}
+
+/// `extras.orthoblend` of `src` as checked, arrays unpacked, or `None` when it has none.
+pub(crate) fn model_json(src: &Source) -> Option<Value> {
+    src.model().ok().and_then(|m| serde_json::to_value(m).ok())
+}
+
 /// The bytes of a `SCALAR` unsigned 32-bit accessor, exactly (dense or sparse, any stride).
-fn u32_bytes(src: &Source, a: &gltf::Accessor) -> Result<Vec<u8>> {
-    let bad = |msg: String| Error::format(&src.path, Location::File, msg);
+fn u32_bytes(src: &Source, a: &gltf::Accessor) -> std::result::Result<Vec<u8>, String> {
+    let bad = |msg: String| msg;
     if a.data_type() != gltf::accessor::DataType::U32 || a.dimensions() != gltf::accessor::Dimensions::Scalar {
         return Err(bad(format!("accessor '{ACCESSOR_NAME}' is not SCALAR unsigned 32-bit")));
     }
     let count = a.count();
     let mut words;
     if let Some(view) = a.view() {
-        let bytes = src.view_bytes(&view)?;
+        let bytes = src.view_bytes(&view).map_err(|e| e.to_string())?;
         let stride = view.stride().unwrap_or(4);
         let word = |i: usize| {
             let o = a.offset() + i * stride;
@@ -150,7 +203,8 @@ fn u32_bytes(src: &Source, a: &gltf::Accessor) -> Result<Vec<u8>> {
         return Err(bad(format!("accessor '{ACCESSOR_NAME}' claims {count} values without a buffer view")));
     }
     if let Some(sparse) = a.sparse() {
-        let (iv, vv) = (src.view_bytes(&sparse.indices().view())?, src.view_bytes(&sparse.values().view())?);
+        let view = |v: &gltf::buffer::View| src.view_bytes(v).map_err(|e| e.to_string());
+        let (iv, vv) = (view(&sparse.indices().view())?, view(&sparse.values().view())?);
         let (io, vo) = (sparse.indices().offset(), sparse.values().offset());
         let size = match sparse.indices().index_type() {
             gltf::accessor::sparse::IndexType::U8 => 1,
@@ -175,12 +229,7 @@ fn u32_bytes(src: &Source, a: &gltf::Accessor) -> Result<Vec<u8>> {
 
 /// The model `src` carries, or an error saying why there is none.
 pub(crate) fn read(src: &Source) -> Result<AssetModel> {
-    let bad = |msg: String| Error::format(&src.path, Location::File, msg);
-    let json = model_json(src)?.ok_or_else(|| {
-        bad("no extras.orthoblend: not an orthoblend asset, or a tool dropped it (give --model ORIGINAL.glb)".into())
-    })?;
-    // Deserialising checks the model (`AssetModel`'s `try_from`).
-    serde_json::from_value(json).map_err(|e| bad(format!("extras.orthoblend: {e}")))
+    src.model().cloned()
 }
 
 #[cfg(test)]

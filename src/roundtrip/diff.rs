@@ -99,7 +99,7 @@ impl Side {
 
     /// The model data with its packed arrays restored (`None` where it is absent or unreadable).
     fn extras_model(&self) -> Option<serde_json::Value> {
-        crate::gltf::model::model_json(&self.src).ok().flatten()
+        crate::gltf::model::model_json(&self.src)
     }
 
     /// The orthoblend model, when the file carries a readable and consistent one.

@@ -101,7 +101,8 @@ fn an_accessor_past_its_view_is_an_error_not_a_panic() {
     std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
     // Refused when the file is opened, before any command reads (or writes back) the accessor.
     let err = Source::open(&path).err().unwrap();
-    assert!(err.to_string().contains("accessor 0 needs 12 bytes"), "{err}");
+    assert!(err.to_string().contains("accessors[0]: 3 elements that need 12 bytes of buffer view 0"), "{err}");
+    assert_eq!(err.kind(), orthoblend::ErrorKind::Inconsistent);
 }
 
 #[test]
@@ -121,7 +122,10 @@ fn indices_out_of_range_are_refused_before_anything_walks_them() {
     let path = dir.path().join("a.gltf");
     std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
     let err = Source::open(&path).err().expect("refused");
-    assert!(err.to_string().contains("invalid glTF"), "{err}");
+    // Both indices are named, at their JSON paths, with the size of the array they point into.
+    let places: Vec<String> = err.problems().iter().map(|p| p.at.place()).collect();
+    assert_eq!(places, ["meshes[0].primitives[0].attributes.POSITION", "animations[0].samplers[0].output"], "{err}");
+    assert!(err.to_string().contains("7, expected an index below 1"), "{err}");
     for cmd in ["reconstruct", "vat"] {
         assert_cmd::Command::cargo_bin("orthoblend")
             .unwrap()

@@ -421,7 +421,7 @@ fn huge_counts_in_trc_and_gltf_are_checked_before_allocating() {
         let path = dir.path().join(format!("h{i}.gltf"));
         std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
         let e = orthoblend::gltf::Source::open(&path).err().unwrap().to_string();
-        assert!(e.contains(&format!("h{i}.gltf")) && e.contains("accessor 1"), "{e}");
+        assert!(e.contains(&format!("h{i}.gltf")) && e.contains("accessors[1]"), "{e}");
     }
 }
 
@@ -531,7 +531,7 @@ fn a_glb_of_a_hundred_thousand_views_is_read_and_edited_within_a_small_multiple_
     assert!(bin_out.len() <= 2 * bin.len(), "{} bytes of data in, {} out", bin.len(), bin_out.len());
     let run = limited(1024, &edit(&huge)).code(2);
     let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
-    assert!(err.contains("huge.glb") && err.contains("accessor 3 needs"), "{err}");
+    assert!(err.contains("huge.glb: accessors[3]: 4294967295 elements that need"), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     // A JSON of millions of empty objects (a hundred times its size once parsed) is refused.
     let nodes = dir.path().join("nodes.gltf");
@@ -543,24 +543,40 @@ fn a_glb_of_a_hundred_thousand_views_is_read_and_edited_within_a_small_multiple_
 }
 
 #[test]
-fn an_inconsistent_model_in_the_extras_is_refused_on_import() {
+fn every_command_refuses_an_inconsistent_model_naming_its_place() {
     // The model travels in the asset's JSON, where a tool or a hand can change one size and not
-    // the others: propagation once indexed past a region's basis (a fuzz finding). Each such
-    // change is refused when the asset is read, naming the part.
-    let (json, bin) = common::glb_parts(&std::fs::read(common::root().join("tests/golden/build.glb")).unwrap());
+    // the others: propagation once indexed past a region's basis (a fuzz finding), and `inspect`
+    // once summarised such a model and panicked. The file is checked when it is read, whichever
+    // command reads it: each refuses it (exit 2) on one line that names the JSON path.
+    let root = common::root();
+    let (json, bin) = common::glb_parts(&std::fs::read(root.join("tests/golden/build.glb")).unwrap());
     let dir = tempfile::tempdir().unwrap();
-    let changes: [(&str, serde_json::Value); 9] = [
-        ("/extras/orthoblend/model/offsets/1", 31.into()),
-        ("/extras/orthoblend/model/regions/4/mean", serde_json::json!([])),
-        ("/extras/orthoblend/model/regions/4/mean/15", 0.5.into()),
-        ("/extras/orthoblend/model/regions/0/regions", serde_json::json!([1])),
-        ("/extras/orthoblend/model/regions/0/sigmas", serde_json::json!([1.0, 2.0])),
-        ("/extras/orthoblend/model/regions/0/basis/f64/1", 89.into()),
-        ("/extras/orthoblend/model/nodes/0/children/0", serde_json::json!({ "Node": 0 })),
-        ("/extras/orthoblend/model/nodes/0/space/regions", serde_json::json!([0, 1, 2, 3])),
-        ("/extras/orthoblend/unit_ranges", serde_json::json!([1.0])),
+    let changes: [(&str, serde_json::Value, &str); 9] = [
+        ("/extras/orthoblend/model/offsets/1", 31.into(), "model.regions[0].mean: 30 values, expected 31"),
+        (
+            "/extras/orthoblend/model/regions/4/mean",
+            serde_json::json!([]),
+            "model.regions[4].mean: 0 values, expected 15 (5 markers x 3)",
+        ),
+        ("/extras/orthoblend/model/regions/4/mean/15", 0.5.into(), "model.regions[4].mean: 16 values, expected 15"),
+        (
+            "/extras/orthoblend/model/regions/0/regions",
+            serde_json::json!([1]),
+            "model.regions[0].regions: [1], expected [0]",
+        ),
+        ("/extras/orthoblend/model/regions/0/sigmas", serde_json::json!([1.0, 2.0]), "model.regions[0].basis"),
+        ("/extras/orthoblend/model/regions/0/basis/f64/1", 89.into(), "model.regions[0].basis: 89 values"),
+        (
+            "/extras/orthoblend/model/nodes/0/children/0",
+            serde_json::json!({ "Node": 0 }),
+            "model.nodes[0].children[0]: node 0",
+        ),
+        ("/extras/orthoblend/model/nodes/0/space/regions", serde_json::json!([0, 1, 2, 3]), "model.nodes[0].space"),
+        ("/extras/orthoblend/unit_ranges", serde_json::json!([1.0]), "unit_ranges: 1 ranges, expected"),
     ];
-    for (i, (pointer, value)) in changes.into_iter().enumerate() {
+    let golden = root.join("tests/golden/build.glb");
+    let rig = root.join("samples/rig.glb");
+    for (i, (pointer, value, place)) in changes.into_iter().enumerate() {
         let mut j = json.clone();
         match j.pointer_mut(pointer) {
             Some(at) => *at = value,
@@ -572,15 +588,91 @@ fn an_inconsistent_model_in_the_extras_is_refused_on_import() {
         }
         let p = dir.path().join(format!("m{i}.glb"));
         std::fs::write(&p, common::glb(&j, &bin)).unwrap();
-        let e = match orthoblend::gltf::import(&p, None) {
-            Ok(_) => panic!("{pointer}: imported"),
-            Err(e) => e.to_string(),
+        let e = orthoblend::gltf::import(&p, None).err().unwrap_or_else(|| panic!("{pointer}: imported"));
+        assert_eq!(e.kind(), orthoblend::ErrorKind::Inconsistent, "{pointer}: {e}");
+        let out = |name: &str| dir.path().join(format!("{i}-{name}")).into_os_string();
+        let p = p.as_os_str().to_owned();
+        let take = root.join("samples/take.c3d").into_os_string();
+        let s = |x: &str| std::ffi::OsString::from(x);
+        let commands: Vec<Vec<std::ffi::OsString>> = vec![
+            vec![s("inspect"), p.clone()],
+            vec![s("diff"), golden.clone().into(), p.clone()],
+            vec![s("diff"), p.clone(), golden.clone().into()],
+            vec![s("preview"), p.clone(), s("-o"), out("p.png")],
+            vec![s("plot"), p.clone(), s("-o"), out("p.svg")],
+            vec![s("vat"), p.clone(), s("-o"), out("vat")],
+            vec![s("reconstruct"), p.clone(), s("-o"), out("r.c3d")],
+            vec![s("reconstruct"), golden.clone().into(), s("--model"), p.clone(), s("-o"), out("r.c3d")],
+            vec![s("edit"), p.clone(), s("-o"), out("e.glb"), s("--set"), s("jaw_1=1@0..0.1")],
+            vec![s("studio"), p.clone(), s("--port"), s("0")],
+            vec![s("build"), s("--mocap"), take.clone(), s("--model"), p.clone(), s("-o"), out("b.glb")],
+            vec![
+                s("build"),
+                s("--mocap"),
+                take.clone(),
+                s("--rig"),
+                rig.clone().into(),
+                s("--model"),
+                p.clone(),
+                s("-o"),
+                out("g.glb"),
+            ],
+        ];
+        for args in commands {
+            let run = assert_cmd::Command::cargo_bin("orthoblend")
+                .unwrap()
+                .arg("-q")
+                .args(&args)
+                .timeout(std::time::Duration::from_secs(60))
+                .assert()
+                .code(2);
+            let err = String::from_utf8_lossy(&run.get_output().stderr).into_owned();
+            let line = format!("m{i}.glb: extras.orthoblend.{place}");
+            assert!(err.contains(&line) && err.trim_end().lines().count() == 1, "{args:?}: {err}");
+        }
+        // `inspect --check` lists every problem, with its place and what was expected.
+        let run = assert_cmd::Command::cargo_bin("orthoblend")
+            .unwrap()
+            .args(["inspect", "--check", "--json"])
+            .arg(&p)
+            .assert()
+            .code(2);
+        let report: serde_json::Value = serde_json::from_slice(&run.get_output().stdout).unwrap();
+        assert_eq!(report["kind"], "inconsistent", "{report}");
+        let problems = report["problems"].as_array().unwrap();
+        assert!(problems.iter().all(|q| q["at"].as_str().unwrap().starts_with("extras.orthoblend.")), "{report}");
+        let line = |q: &serde_json::Value| {
+            let expected = q["expected"].as_str().map(|e| format!(", expected {e}")).unwrap_or_default();
+            format!("{}: {}{expected}", q["at"].as_str().unwrap(), q["found"].as_str().unwrap())
         };
-        assert!(e.contains(&format!("m{i}.glb")) && e.contains("extras.orthoblend"), "{pointer}: {e}");
-        // `inspect` reports what it can of the file and says what is wrong with the model; it
-        // once summarised the model's blendshapes without checking it and panicked.
-        let out = assert_cmd::Command::cargo_bin("orthoblend").unwrap().arg("inspect").arg(&p).assert().success();
-        let text = String::from_utf8_lossy(&out.get_output().stdout).into_owned();
-        assert!(text.contains("extras.orthoblend:") && !text.contains("blendshapes at"), "{pointer}: {text}");
+        assert!(problems.iter().any(|q| line(q).contains(&format!("extras.orthoblend.{place}"))), "{report}");
     }
+}
+
+#[test]
+fn a_closed_stderr_is_not_a_crash() {
+    // A pipeline that closes stderr early (`2>&-` through a wrapper, a log reader that quit):
+    // the error or warning is lost, the exit code stays the command's own, never a panic's 101.
+    let root = common::root();
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.c3d");
+    let take = root.join("samples/take.c3d");
+    let out = dir.path().join("take.trc");
+    let runs: [(Vec<&std::ffi::OsStr>, i32); 3] = [
+        (vec!["inspect".as_ref(), missing.as_os_str()], 2),
+        (vec!["convert".as_ref(), take.as_os_str(), "--no-such-flag".as_ref()], 2),
+        (vec!["convert".as_ref(), take.as_os_str(), out.as_os_str()], 0),
+    ];
+    for (args, code) in runs {
+        let (reader, writer) = std::io::pipe().unwrap();
+        drop(reader);
+        let status = std::process::Command::new(assert_cmd::cargo::cargo_bin("orthoblend"))
+            .args(&args)
+            .stdout(std::process::Stdio::null())
+            .stderr(writer)
+            .status()
+            .unwrap();
+        assert_eq!(status.code(), Some(code), "{args:?}");
+    }
+    assert!(out.exists());
 }

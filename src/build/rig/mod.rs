@@ -255,7 +255,7 @@ pub fn build_rig(mut take: Take, rig: &RigFace, layout: &Layout, opts: &RigOptio
         curve,
         head,
         model: AssetModel {
-            version: 1,
+            version: crate::asset::MODEL_VERSION,
             model,
             similarity: s,
             mesh_units: Units::Meters,
