@@ -104,13 +104,14 @@ fn reason(status: u16) -> &'static str {
     }
 }
 
-/// One request read whole: `None` when the client closed or went quiet before sending one, a
-/// reply when what it sent is refused.
-fn read_request(stream: &TcpStream) -> std::result::Result<Option<Request>, Reply> {
+/// One request read whole from `stream` as the studio's server reads it (public for its fuzz
+/// target): `None` when the client closed or went quiet before sending one, a reply when what
+/// it sent is refused (not HTTP/1, a head or a body past its limit, a body without a length).
+pub fn read_request<R: Read>(stream: R) -> std::result::Result<Option<Request>, Reply> {
     let mut reader = BufReader::new(stream);
     let mut head_left = MAX_HEAD as u64;
     // A line of the head, within what is left of its bytes.
-    let mut read_line = |reader: &mut BufReader<&TcpStream>, line: &mut Vec<u8>| {
+    let mut read_line = |reader: &mut BufReader<R>, line: &mut Vec<u8>| {
         let n = reader.take(head_left).read_until(b'\n', line)?;
         head_left -= n as u64;
         Ok::<usize, std::io::Error>(n)
@@ -131,6 +132,8 @@ fn read_request(stream: &TcpStream) -> std::result::Result<Option<Request>, Repl
         return Err(Reply::error(400, "not an HTTP/1 request"));
     }
     let mut req = Request::target(method, target);
+    // Header lines, counted as sent (a name repeated is one entry in the map).
+    let mut headers = 0;
     loop {
         line.clear();
         match read_line(&mut reader, &mut line) {
@@ -146,7 +149,8 @@ fn read_request(stream: &TcpStream) -> std::result::Result<Option<Request>, Repl
         let Some((name, value)) = text.split_once(':') else {
             return Err(Reply::error(400, "a header line has no colon"));
         };
-        if req.headers.len() >= MAX_HEADERS {
+        headers += 1;
+        if headers > MAX_HEADERS {
             return Err(Reply::error(431, format!("the request has over {MAX_HEADERS} headers")));
         }
         req.headers.insert(name.trim().to_ascii_lowercase(), value.trim().to_string());

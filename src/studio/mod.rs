@@ -15,6 +15,8 @@ pub mod session;
 
 pub use groups::RegionInfo;
 #[cfg(feature = "server")]
+pub use http::read_request;
+#[cfg(feature = "server")]
 pub use server::{Guard, Reply, Request, Server};
 pub use session::recovery;
 pub use session::{Info, OpSpec, Open, Recovery, RecoveryView, Session, Settings, View};

@@ -28,6 +28,8 @@ pub const TARGETS: &[(&str, Target)] = &[
     ("edit_ops", edit_ops),
     ("build_mesh", build_mesh),
     ("edit", edit),
+    ("asset", asset),
+    ("http", http),
 ];
 
 /// A scratch folder, removed with its files when its thread ends.
@@ -333,4 +335,60 @@ pub fn edit(data: &[u8]) {
         let _ = gltf::write_weights(&imported, &track, &scratch_dir().join("edited.glb"));
     }
     let _ = orthoblend::roundtrip::reconstruct::reconstruct(&imported, None);
+}
+
+/// The read-only commands' library paths on an asset: `inspect` and its `--check`, `diff`
+/// against itself, `preview` of the mean face and of a frame and the blendshape sheet at a small
+/// size, `plot`, and `vat` (within a million values: the command's own bound is the machine's
+/// memory).
+pub fn asset(data: &[u8]) {
+    let p = scratch("asset.glb", data);
+    let _ = gltf::inspect(&p);
+    let _ = gltf::check(&p);
+    let _ = orthoblend::roundtrip::diff::diff(&p, &p, 1e-6);
+    let Ok(posed) = Posed::load(&p, None) else { return };
+    let opts = orthoblend::render::PreviewOptions { width: 48, height: 48, markers: true, labels: true };
+    let _ = orthoblend::render::compare(&[(&posed, "a".to_string())], None, &opts);
+    let _ = orthoblend::render::compare(&[(&posed, "b".to_string()), (&posed, "c".to_string())], Some(0.25), &opts);
+    let _ = orthoblend::render::blendshape_sheet(&posed, "sheet", &opts);
+    let plot = orthoblend::render::PlotOptions { width: 96, height: 0, region: None };
+    let _ = orthoblend::render::plot(&posed, Some(&posed), "plot", &plot);
+    let frames = (posed.last_key().max(0.0) * 10.0).min(1e9) as usize + 1;
+    if frames.saturating_mul(posed.vertices()) <= 1 << 20 {
+        let opts = orthoblend::render::vat::VatOptions {
+            rate: Some(10.0),
+            offsets: true,
+            normals: true,
+            head_motion: true,
+            max_width: Some(64),
+        };
+        let _ = orthoblend::render::vat::bake(&posed, &opts);
+    }
+}
+
+/// A byte stream handed over in pieces: the studio's request reader sees a request split
+/// across reads as a slow client sends it.
+struct Pieces<'a> {
+    data: &'a [u8],
+    sizes: &'a [u8],
+    next: usize,
+}
+
+impl std::io::Read for Pieces<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let size = self.sizes.get(self.next % self.sizes.len().max(1)).map_or(usize::MAX, |&s| 1 + s as usize * 97);
+        self.next += 1;
+        let n = size.min(buf.len()).min(self.data.len());
+        buf[..n].copy_from_slice(&self.data[..n]);
+        self.data = &self.data[n..];
+        Ok(n)
+    }
+}
+
+/// The studio's HTTP/1.1 request reader: the first byte says how many of the next bytes give
+/// the sizes of the reads the request arrives in, the rest is the request.
+pub fn http(data: &[u8]) {
+    let Some((&k, rest)) = data.split_first() else { return };
+    let (sizes, request) = rest.split_at((k as usize % 16).min(rest.len()));
+    let _ = orthoblend::studio::read_request(Pieces { data: request, sizes, next: 0 });
 }

@@ -40,7 +40,9 @@ fn the_sample_files_run_through_their_targets() {
         replay(target, f, &s.join(file));
     }
     let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/build.glb");
-    replay("glb", fuzz_targets::TARGETS.iter().find(|t| t.0 == "glb").unwrap().1, &golden);
+    for target in ["glb", "asset"] {
+        replay(target, fuzz_targets::TARGETS.iter().find(|t| t.0 == target).unwrap().1, &golden);
+    }
 }
 
 #[test]
@@ -94,4 +96,44 @@ fn the_fuzz_crate_lock_file_covers_the_library_dependencies() {
         missing.is_empty(),
         "fuzz/Cargo.lock lacks {missing:?}: run cargo metadata --manifest-path fuzz/Cargo.toml"
     );
+}
+
+#[test]
+fn the_asset_seed_reaches_the_model_and_the_http_reader_reads_requests_in_pieces() {
+    // The asset targets start from the small asset whole: it passes every check, so mutations of
+    // it reach the model in its extras, not only the glTF around it.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tiny.glb");
+    std::fs::write(&path, fuzz_targets::tiny_asset()).unwrap();
+    let report = orthoblend::gltf::check(&path);
+    assert!(report.ok, "{report:?}");
+    assert!(orthoblend::gltf::Source::open(&path).unwrap().model().is_ok());
+    fuzz_targets::asset(&std::fs::read(&path).unwrap());
+    // A request read in pieces of one byte is the request read whole; past each limit it is
+    // refused with its status, and a body cut short is no request.
+    struct Pieces<'a>(&'a [u8], usize);
+    impl std::io::Read for Pieces<'_> {
+        fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+            let n = self.1.min(buf.len()).min(self.0.len());
+            buf[..n].copy_from_slice(&self.0[..n]);
+            self.0 = &self.0[n..];
+            Ok(n)
+        }
+    }
+    let read = |bytes: &[u8], piece: usize| orthoblend::studio::read_request(Pieces(bytes, piece));
+    let post = b"POST /api/edit?token=t%20x HTTP/1.1\r\nContent-Length: 5\r\nX-A:  b \r\n\r\nhello";
+    for piece in [1, 7, 4096] {
+        let req = read(post, piece).unwrap().unwrap();
+        assert_eq!((req.method.as_str(), req.path.as_str(), req.body.as_slice()), ("POST", "/api/edit", &b"hello"[..]));
+        assert_eq!((req.query["token"].as_str(), req.headers["x-a"].as_str()), ("t x", "b"));
+    }
+    let status = |bytes: &[u8]| read(bytes, 3).err().map(|r| r.status);
+    let long_head = [&b"GET / HTTP/1.1\r\nX: "[..], &vec![b'a'; 70_000], b"\r\n\r\n"].concat();
+    assert_eq!(status(&long_head), Some(431));
+    let many = format!("GET / HTTP/1.1\r\n{}\r\n", "A: b\r\n".repeat(101));
+    assert_eq!(status(many.as_bytes()), Some(431));
+    assert_eq!(status(b"POST / HTTP/1.1\r\nContent-Length: 2000000\r\n\r\nab"), Some(413));
+    assert_eq!(status(b"POST / HTTP/1.1\r\nTransfer-Encoding: chunked\r\n\r\n"), Some(411));
+    assert_eq!(status(b"GET /\r\n\r\n"), Some(400));
+    assert!(matches!(read(b"POST / HTTP/1.1\r\nContent-Length: 9\r\n\r\nabc", 2), Ok(None)));
 }
