@@ -97,6 +97,7 @@ pub fn run(a: Args, matches: &clap::ArgMatches, ui: &Ui) -> Result<ExitCode> {
     }
     let model = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?;
     let imported = orthoblend::gltf::import_with_model(&a.input, a.animation.as_deref(), model)?;
+    imported.source.rewritable()?;
     ui.notes(&a.input, &imported.warnings);
     let opts = a.propagation.propagate.then(|| a.propagation.options()).transpose()?;
     let (track, report) = super::naming(edit::edit(&imported, &ops, opts.as_ref()), || a.input.display().to_string())?;

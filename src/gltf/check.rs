@@ -8,10 +8,81 @@ use std::path::Path;
 use super::load::Source;
 use crate::error::{Error, Location, Problem, Problems, Result};
 
+/// The extensions of a buffer view or a buffer, by name only.
+#[derive(serde::Deserialize)]
+struct Extensions {
+    #[serde(default)]
+    extensions: Option<std::collections::BTreeMap<String, serde::de::IgnoredAny>>,
+}
+
+/// The top-level arrays whose extensions [`extension_flags`] reads.
+#[derive(serde::Deserialize)]
+struct Arrays {
+    #[serde(default, rename = "bufferViews")]
+    views: Vec<Extensions>,
+    #[serde(default)]
+    buffers: Vec<Extensions>,
+}
+
+/// Per buffer view, the compression extension it has (whose decoder alone has its bytes); per
+/// buffer, whether it has extensions (the data-less fallback of EXT_meshopt_compression).
+pub(crate) fn extension_flags(path: &Path, text: &[u8]) -> Result<(Vec<Option<&'static str>>, Vec<bool>)> {
+    let arrays: Arrays = serde_json::from_slice(text)
+        .map_err(|e| Error::format(path, Location::File, format!("not a readable glTF file: {e}")))?;
+    let compressed = arrays
+        .views
+        .iter()
+        .map(|v| {
+            v.extensions.as_ref().and_then(|e| super::load::COMPRESSION.iter().copied().find(|c| e.contains_key(*c)))
+        })
+        .collect();
+    Ok((compressed, arrays.buffers.iter().map(|b| b.extensions.is_some()).collect()))
+}
+
+/// Bytes a JSON value takes per object or array once parsed, for rewriting a file (serde_json's
+/// maps allocate a B-tree node of eleven entries for any object with a key: measured, 632 bytes,
+/// plus the values).
+pub(crate) const VALUE_BYTES_PER_OBJECT: usize = 700;
+
+/// Bytes the typed glTF document takes per object or array of the JSON (measured: 107 on a
+/// file of 812,000, accessors mostly).
+const DOCUMENT_BYTES_PER_OBJECT: usize = 150;
+
+/// Most bytes a parse may take beyond [`PARSE_FACTOR`] times the text: enough for any face
+/// asset or rig (tens of thousands of objects), far short of the machine.
+pub const MAX_PARSED_BYTES: usize = 128 << 20;
+
+/// A parse may take this many times its text, plus [`MAX_PARSED_BYTES`]: so that a file is
+/// read in a few times its size.
+const PARSE_FACTOR: usize = 3;
+
+/// Refuses, before it is parsed, JSON whose objects would take more than [`PARSE_FACTOR`]
+/// times its size plus [`MAX_PARSED_BYTES`] at `per_object` bytes each; `what` the parse is for
+/// (`reading`, `rewriting`).
+pub(crate) fn within_budget(path: &Path, text: &[u8], per_object: usize, what: &str) -> Result<()> {
+    let objects = json_objects(text);
+    let need = objects.saturating_mul(per_object);
+    let allowed = text.len().saturating_mul(PARSE_FACTOR).saturating_add(MAX_PARSED_BYTES);
+    if need > allowed {
+        return Err(Error::limit(
+            path,
+            Location::File,
+            format!(
+                "the glTF JSON holds {objects} objects and arrays in {:.1} MB: {what} them would take about {} MB, \
+                 more than the {} MB that orthoblend gives a file of this size",
+                text.len() as f64 / (1 << 20) as f64,
+                need >> 20,
+                allowed >> 20
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Parses a glTF file (its JSON, and for a GLB the binary chunk) and checks it: every index in
 /// range, then the gltf crate's checks less its refusal of extensions it does not know (such as
 /// KHR_mesh_quantization, which we read), so that walking the document cannot panic.
-pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json::Value)> {
+pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, Vec<u8>)> {
     let bad = |msg: String| Error::format(path, Location::File, msg);
     let json_bytes: &[u8] = if bytes.starts_with(b"glTF") {
         // The gltf crate subtracts the header's 12 bytes from this length unchecked.
@@ -26,6 +97,7 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json
     } else {
         bytes
     };
+    within_budget(path, json_bytes, DOCUMENT_BYTES_PER_OBJECT, "reading")?;
     let objects = json_objects(json_bytes);
     if objects > MAX_JSON_OBJECTS {
         return Err(Error::limit(
@@ -34,13 +106,11 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json
             format!("the glTF JSON holds {objects} objects and arrays, more than the {MAX_JSON_OBJECTS} that orthoblend reads"),
         ));
     }
-    let json: serde_json::Value =
-        serde_json::from_slice(json_bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
-    let mut problems = Problems::default();
-    bad_indices(&json, &mut problems);
-    problems.into_result(path)?;
     let gltf =
         gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| bad(format!("not a readable glTF file: {e}")))?;
+    let mut problems = Problems::default();
+    bad_indices(gltf.document.as_json(), &mut problems);
+    problems.into_result(path)?;
     let mut problems = Problems::default();
     {
         use gltf_json::validation::Validate;
@@ -60,7 +130,7 @@ pub(crate) fn parse(path: &Path, bytes: &[u8]) -> Result<(gltf::Gltf, serde_json
         });
     }
     problems.into_result(path)?;
-    Ok((gltf, json))
+    Ok((gltf, json_bytes.to_vec()))
 }
 
 /// Most objects and arrays a glTF JSON may hold. Each costs a few hundred bytes once parsed (twice:
@@ -93,112 +163,113 @@ fn json_objects(text: &[u8]) -> usize {
 
 /// Every index reference of a glTF document that points past its array. (The gltf crate's own
 /// checks index some arrays before checking the index.)
-fn bad_indices(root: &serde_json::Value, out: &mut Problems) {
-    use serde_json::Value;
-    let len = |key: &str| root[key].as_array().map_or(0, |a| a.len());
-    let mut check = |at: String, v: &Value, array: &str, n: usize| {
-        if let Some(i) = v.as_u64() {
-            if i as usize >= n {
-                out.push(at, i.to_string(), Some(format!("an index below {n} (there are {n} {array})")));
-            }
-        } else if !v.is_null() {
-            out.push(at, crate::error::quote(&v.to_string()), Some("an index".into()));
+fn bad_indices(root: &gltf_json::Root, out: &mut Problems) {
+    use gltf_json::Index;
+    let mut check = |at: String, i: Option<u32>, array: &str, n: usize| {
+        if let Some(i) = i.filter(|&i| i as usize >= n) {
+            out.push(at, i.to_string(), Some(format!("an index below {n} (there are {n} {array})")));
         }
     };
-    let each = |key: &str| root[key].as_array().into_iter().flatten().enumerate();
+    fn ix<T>(i: &Index<T>) -> Option<u32> {
+        Some(i.value() as u32)
+    }
+    fn opt<T>(i: &Option<Index<T>>) -> Option<u32> {
+        i.as_ref().map(|i| i.value() as u32)
+    }
     let (accessors, views, buffers, nodes, meshes) =
-        (len("accessors"), len("bufferViews"), len("buffers"), len("nodes"), len("meshes"));
-    let (materials, textures, images, samplers, skins, cameras, scenes) = (
-        len("materials"),
-        len("textures"),
-        len("images"),
-        len("samplers"),
-        len("skins"),
-        len("cameras"),
-        len("scenes"),
-    );
-    check("scene".into(), &root["scene"], "scenes", scenes);
-    for (i, sc) in each("scenes") {
-        for (k, n) in sc["nodes"].as_array().into_iter().flatten().enumerate() {
-            check(format!("scenes[{i}].nodes[{k}]"), n, "nodes", nodes);
+        (root.accessors.len(), root.buffer_views.len(), root.buffers.len(), root.nodes.len(), root.meshes.len());
+    let (materials, textures, images, samplers) =
+        (root.materials.len(), root.textures.len(), root.images.len(), root.samplers.len());
+    let (skins, cameras, scenes) = (root.skins.len(), root.cameras.len(), root.scenes.len());
+    check("scene".into(), opt(&root.scene), "scenes", scenes);
+    for (i, sc) in root.scenes.iter().enumerate() {
+        for (k, n) in sc.nodes.iter().enumerate() {
+            check(format!("scenes[{i}].nodes[{k}]"), ix(n), "nodes", nodes);
         }
     }
-    for (i, n) in each("nodes") {
-        for (k, c) in n["children"].as_array().into_iter().flatten().enumerate() {
-            check(format!("nodes[{i}].children[{k}]"), c, "nodes", nodes);
+    for (i, n) in root.nodes.iter().enumerate() {
+        for (k, c) in n.children.iter().flatten().enumerate() {
+            check(format!("nodes[{i}].children[{k}]"), ix(c), "nodes", nodes);
         }
-        check(format!("nodes[{i}].mesh"), &n["mesh"], "meshes", meshes);
-        check(format!("nodes[{i}].skin"), &n["skin"], "skins", skins);
-        check(format!("nodes[{i}].camera"), &n["camera"], "cameras", cameras);
+        check(format!("nodes[{i}].mesh"), opt(&n.mesh), "meshes", meshes);
+        check(format!("nodes[{i}].skin"), opt(&n.skin), "skins", skins);
+        check(format!("nodes[{i}].camera"), opt(&n.camera), "cameras", cameras);
     }
-    for (i, m) in each("meshes") {
-        for (p, prim) in m["primitives"].as_array().into_iter().flatten().enumerate() {
-            for (k, a) in prim["attributes"].as_object().into_iter().flatten() {
-                check(format!("meshes[{i}].primitives[{p}].attributes.{k}"), a, "accessors", accessors);
+    for (i, m) in root.meshes.iter().enumerate() {
+        for (p, prim) in m.primitives.iter().enumerate() {
+            let at = format!("meshes[{i}].primitives[{p}]");
+            for (k, a) in &prim.attributes {
+                let name = match k {
+                    gltf_json::validation::Checked::Valid(s) => s.to_string(),
+                    gltf_json::validation::Checked::Invalid => "?".into(),
+                };
+                check(format!("{at}.attributes.{name}"), ix(a), "accessors", accessors);
             }
-            check(format!("meshes[{i}].primitives[{p}].indices"), &prim["indices"], "accessors", accessors);
-            check(format!("meshes[{i}].primitives[{p}].material"), &prim["material"], "materials", materials);
-            for (t, target) in prim["targets"].as_array().into_iter().flatten().enumerate() {
-                for (k, a) in target.as_object().into_iter().flatten() {
-                    check(format!("meshes[{i}].primitives[{p}].targets[{t}].{k}"), a, "accessors", accessors);
+            check(format!("{at}.indices"), opt(&prim.indices), "accessors", accessors);
+            check(format!("{at}.material"), opt(&prim.material), "materials", materials);
+            for (t, target) in prim.targets.iter().flatten().enumerate() {
+                for (k, a) in
+                    [("POSITION", &target.positions), ("NORMAL", &target.normals), ("TANGENT", &target.tangents)]
+                {
+                    check(format!("{at}.targets[{t}].{k}"), opt(a), "accessors", accessors);
                 }
             }
         }
     }
-    for (i, a) in each("accessors") {
-        check(format!("accessors[{i}].bufferView"), &a["bufferView"], "bufferViews", views);
-        for part in ["indices", "values"] {
+    for (i, a) in root.accessors.iter().enumerate() {
+        check(format!("accessors[{i}].bufferView"), opt(&a.buffer_view), "bufferViews", views);
+        if let Some(s) = &a.sparse {
             check(
-                format!("accessors[{i}].sparse.{part}.bufferView"),
-                &a["sparse"][part]["bufferView"],
+                format!("accessors[{i}].sparse.indices.bufferView"),
+                ix(&s.indices.buffer_view),
                 "bufferViews",
                 views,
             );
+            check(format!("accessors[{i}].sparse.values.bufferView"), ix(&s.values.buffer_view), "bufferViews", views);
         }
     }
-    for (i, v) in each("bufferViews") {
-        check(format!("bufferViews[{i}].buffer"), &v["buffer"], "buffers", buffers);
+    for (i, v) in root.buffer_views.iter().enumerate() {
+        check(format!("bufferViews[{i}].buffer"), ix(&v.buffer), "buffers", buffers);
     }
-    for (i, a) in each("animations") {
-        let sampler_count = a["samplers"].as_array().map_or(0, |s| s.len());
-        for (c, ch) in a["channels"].as_array().into_iter().flatten().enumerate() {
-            check(
-                format!("animations[{i}].channels[{c}].sampler"),
-                &ch["sampler"],
-                "samplers of the animation",
-                sampler_count,
-            );
-            check(format!("animations[{i}].channels[{c}].target.node"), &ch["target"]["node"], "nodes", nodes);
+    for (i, a) in root.animations.iter().enumerate() {
+        for (c, ch) in a.channels.iter().enumerate() {
+            let at = format!("animations[{i}].channels[{c}]");
+            check(format!("{at}.sampler"), ix(&ch.sampler), "samplers of the animation", a.samplers.len());
+            check(format!("{at}.target.node"), ix(&ch.target.node), "nodes", nodes);
         }
-        for (k, s) in a["samplers"].as_array().into_iter().flatten().enumerate() {
-            check(format!("animations[{i}].samplers[{k}].input"), &s["input"], "accessors", accessors);
-            check(format!("animations[{i}].samplers[{k}].output"), &s["output"], "accessors", accessors);
+        for (k, s) in a.samplers.iter().enumerate() {
+            check(format!("animations[{i}].samplers[{k}].input"), ix(&s.input), "accessors", accessors);
+            check(format!("animations[{i}].samplers[{k}].output"), ix(&s.output), "accessors", accessors);
         }
     }
-    for (i, s) in each("skins") {
-        check(format!("skins[{i}].inverseBindMatrices"), &s["inverseBindMatrices"], "accessors", accessors);
-        check(format!("skins[{i}].skeleton"), &s["skeleton"], "nodes", nodes);
-        for (k, j) in s["joints"].as_array().into_iter().flatten().enumerate() {
-            check(format!("skins[{i}].joints[{k}]"), j, "nodes", nodes);
+    for (i, s) in root.skins.iter().enumerate() {
+        check(format!("skins[{i}].inverseBindMatrices"), opt(&s.inverse_bind_matrices), "accessors", accessors);
+        check(format!("skins[{i}].skeleton"), opt(&s.skeleton), "nodes", nodes);
+        for (k, j) in s.joints.iter().enumerate() {
+            check(format!("skins[{i}].joints[{k}]"), ix(j), "nodes", nodes);
         }
     }
-    for (i, t) in each("textures") {
-        check(format!("textures[{i}].sampler"), &t["sampler"], "samplers", samplers);
-        check(format!("textures[{i}].source"), &t["source"], "images", images);
+    for (i, t) in root.textures.iter().enumerate() {
+        check(format!("textures[{i}].sampler"), opt(&t.sampler), "samplers", samplers);
+        check(format!("textures[{i}].source"), ix(&t.source), "images", images);
     }
-    for (i, im) in each("images") {
-        check(format!("images[{i}].bufferView"), &im["bufferView"], "bufferViews", views);
+    for (i, im) in root.images.iter().enumerate() {
+        check(format!("images[{i}].bufferView"), opt(&im.buffer_view), "bufferViews", views);
     }
-    for (i, m) in each("materials") {
-        let pbr = &m["pbrMetallicRoughness"];
-        for (name, info) in [
-            ("pbrMetallicRoughness.baseColorTexture", &pbr["baseColorTexture"]),
-            ("pbrMetallicRoughness.metallicRoughnessTexture", &pbr["metallicRoughnessTexture"]),
-            ("normalTexture", &m["normalTexture"]),
-            ("occlusionTexture", &m["occlusionTexture"]),
-            ("emissiveTexture", &m["emissiveTexture"]),
-        ] {
-            check(format!("materials[{i}].{name}.index"), &info["index"], "textures", textures);
+    for (i, m) in root.materials.iter().enumerate() {
+        let pbr = &m.pbr_metallic_roughness;
+        let textures_of = [
+            ("pbrMetallicRoughness.baseColorTexture", pbr.base_color_texture.as_ref().map(|t| &t.index)),
+            (
+                "pbrMetallicRoughness.metallicRoughnessTexture",
+                pbr.metallic_roughness_texture.as_ref().map(|t| &t.index),
+            ),
+            ("normalTexture", m.normal_texture.as_ref().map(|t| &t.index)),
+            ("occlusionTexture", m.occlusion_texture.as_ref().map(|t| &t.index)),
+            ("emissiveTexture", m.emissive_texture.as_ref().map(|t| &t.index)),
+        ];
+        for (name, index) in textures_of {
+            check(format!("materials[{i}].{name}.index"), index.and_then(ix), "textures", textures);
         }
     }
 }
@@ -214,10 +285,8 @@ impl Source {
         for v in self.doc.views() {
             // A compressed view's bytes are its decoder's, and so are those of a fallback buffer
             // without data (EXT_meshopt_compression): reading them says so.
-            let compressed = self.json["bufferViews"][v.index()]["extensions"]
-                .as_object()
-                .is_some_and(|e| super::load::COMPRESSION.iter().any(|c| e.contains_key(*c)));
-            let fallback = self.json["buffers"][v.buffer().index()]["extensions"].is_object();
+            let compressed = self.compressed.get(v.index()).is_some_and(|c| c.is_some());
+            let fallback = self.fallback.get(v.buffer().index()).copied().unwrap_or(false);
             if compressed || fallback {
                 continue;
             }

@@ -44,7 +44,7 @@ pub fn add_clips_to(
     out: &Path,
 ) -> Result<ClipsReport> {
     let src = &imported.source;
-    let mut root = src.json.clone();
+    let mut root = src.json()?;
     rewrite::refuse_compressed(&root, src)?;
     let nodes = weight_nodes(&root, imported);
     let head = root["nodes"].as_array().and_then(|n| n.iter().position(|n| n["name"] == "head"));

@@ -197,7 +197,8 @@ pub fn inspect(path: &Path) -> Result<GltfReport> {
     let read = src.model().ok();
     let model_problem = src.model_dropped().then(|| src.model().err().map(|e| e.to_string())).flatten();
     let unpacked = super::model::model_json(&src);
-    let packed = src.json.get("extras").and_then(|e| e.get("orthoblend"));
+    let extras = src.member("extras")?;
+    let packed = extras.get("orthoblend");
     let json_bytes = packed.and_then(|p| serde_json::to_vec(p).ok()).map_or(0, |v| v.len() as u64);
     let binary_bytes = packed.and_then(|p| p["data"]["byteLength"].as_u64()).unwrap_or(0);
     let model = unpacked

@@ -50,8 +50,13 @@ pub struct Source {
     pub path: PathBuf,
     /// The document (read without the gltf crate's validation).
     pub doc: gltf::Document,
-    /// The raw JSON, for rewriting the file.
-    pub json: serde_json::Value,
+    /// The JSON text, parsed into a value only when the file is rewritten ([`Source::json`]):
+    /// as a value it takes several times its size.
+    text: Vec<u8>,
+    /// Per buffer view, the compression extension it has, if any.
+    pub(crate) compressed: Vec<Option<&'static str>>,
+    /// Per buffer, whether it is a fallback without data of such an extension.
+    pub(crate) fallback: Vec<bool>,
     /// Buffer contents, by buffer index (empty for a buffer without data).
     pub buffers: Vec<Vec<u8>>,
     /// Whether the file was a GLB.
@@ -89,7 +94,7 @@ impl Source {
     /// and the file it came from; then every check of [`super::check`], whose problems together
     /// refuse the file.
     fn parse(path: &Path, bytes: &[u8], mut bin: Option<Vec<u8>>, external: &mut External<'_>) -> Result<Source> {
-        let (mut gltf, json) = super::check::parse(path, bytes)?;
+        let (mut gltf, text) = super::check::parse(path, bytes)?;
         let notes = drop_unknown_channels(&mut gltf);
         let glb = bytes.starts_with(b"glTF");
         let (doc, mut blob) = (gltf.document, gltf.blob);
@@ -125,14 +130,59 @@ impl Source {
                 }
             });
         }
-        let mut src =
-            Source { path: path.to_path_buf(), doc, json, buffers, glb, notes, files, carried: Carried::None };
+        let (compressed, fallback) = super::check::extension_flags(path, &text)?;
+        let mut src = Source {
+            path: path.to_path_buf(),
+            doc,
+            text,
+            buffers,
+            glb,
+            notes,
+            files,
+            compressed,
+            fallback,
+            carried: Carried::None,
+        };
         let mut problems = src.problems()?;
         if problems.is_empty() {
             src.carried = super::model::carried(&src, &mut problems)?;
         }
         problems.into_result(path)?;
         Ok(src)
+    }
+
+    /// The whole JSON as a value, for rewriting the file: refused before it is parsed when it
+    /// would take more than [`super::check::MAX_PARSED_BYTES`].
+    pub fn json(&self) -> Result<serde_json::Value> {
+        self.rewritable()?;
+        serde_json::from_slice(&self.text).map_err(|e| self.bad(format!("not a readable glTF file: {e}")))
+    }
+
+    /// Whether [`Source::json`] would parse the file for rewriting it: an error, before any
+    /// work, for a file that would not be written back.
+    pub fn rewritable(&self) -> Result<()> {
+        super::check::within_budget(&self.path, &self.text, super::check::VALUE_BYTES_PER_OBJECT, "rewriting")
+    }
+
+    /// Top-level member `key` of the JSON as a value (`Null` when absent), parsed alone.
+    pub(crate) fn member(&self, key: &str) -> Result<serde_json::Value> {
+        let raw = self.raw_member(key)?;
+        raw.map_or(Ok(serde_json::Value::Null), |r| {
+            super::check::within_budget(
+                &self.path,
+                r.get().as_bytes(),
+                super::check::VALUE_BYTES_PER_OBJECT,
+                "reading",
+            )?;
+            serde_json::from_str(r.get()).map_err(|e| self.bad(format!("{key}: {e}")))
+        })
+    }
+
+    /// Top-level member `key` of the JSON as text, when there is one.
+    pub(crate) fn raw_member(&self, key: &str) -> Result<Option<&serde_json::value::RawValue>> {
+        let members: std::collections::BTreeMap<String, &serde_json::value::RawValue> =
+            serde_json::from_slice(&self.text).map_err(|e| self.bad(format!("not a readable glTF file: {e}")))?;
+        Ok(members.get(key).copied())
     }
 
     /// The orthoblend model the file carries (checked when the file was read), or an error
@@ -163,8 +213,7 @@ impl Source {
 
     /// The bytes of a buffer view, refusing views that only a decoder could fill.
     pub(crate) fn view_bytes(&self, view: &gltf::buffer::View) -> Result<&[u8]> {
-        let ext = self.json["bufferViews"][view.index()]["extensions"].as_object();
-        if let Some(name) = ext.and_then(|e| COMPRESSION.iter().find(|c| e.contains_key(**c))) {
+        if let Some(name) = self.compressed.get(view.index()).copied().flatten() {
             return Err(self.bad(format!(
                 "buffer view {} is compressed with {name}, which orthoblend does not decode; export the file \
                  again without that compression",

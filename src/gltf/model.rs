@@ -115,7 +115,8 @@ pub(crate) enum Carried {
 /// unpack.
 fn unpack(src: &Source, out: &mut Problems) -> std::result::Result<Option<Value>, bool> {
     const AT: &str = "extras.orthoblend";
-    let Some(mut o) = src.json.get("extras").and_then(|e| e.get("orthoblend")).cloned() else { return Ok(None) };
+    let extras = src.member("extras").unwrap_or_default();
+    let Some(mut o) = extras.get("orthoblend").cloned() else { return Ok(None) };
     let Some(obj) = o.as_object_mut() else {
         out.push(AT, "not an object", Some("the model's object, or nothing".into()));
         return Err(false);

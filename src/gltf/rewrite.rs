@@ -370,7 +370,7 @@ pub fn write_weights_to(
     out: &Path,
 ) -> Result<u64> {
     let src = &imported.source;
-    let mut root = src.json.clone();
+    let mut root = src.json()?;
     refuse_compressed(&root, src)?;
     let mut stored = weights.clone();
     if imported.model.unit_ranges.is_some() {

@@ -35,8 +35,10 @@ pub struct Rig {
 }
 
 /// Reads the rig in `path`: the mesh named `mesh`, or the triangle mesh with the most targets.
+/// A rig is read to be written back with a clip: one that could not be is refused here.
 pub fn load_rig(path: &Path, mesh: Option<&str>) -> Result<Rig> {
     let source = Source::open(path)?;
+    source.rewritable()?;
     let posed = Posed::from_source_mesh(&source, None, mesh)?;
     let bad = |msg: String| Error::format(path, Location::File, msg);
     if posed.names.is_empty() {
@@ -93,7 +95,7 @@ pub fn write_rig(rig: &Rig, clip: &RigClip, out: &Path) -> Result<u64> {
 /// [`write_rig`], staged among a command's [`Outputs`](crate::output::Outputs).
 pub fn write_rig_to(outputs: &mut crate::output::Outputs, rig: &Rig, clip: &RigClip, out: &Path) -> Result<u64> {
     let src = &rig.source;
-    let mut root = src.json.clone();
+    let mut root = src.json()?;
     refuse_compressed(&root, src)?;
     let name = clip.name.as_str();
     let taken = root["animations"].as_array().into_iter().flatten().any(|a| a["name"].as_str() == Some(name));

@@ -586,7 +586,8 @@ type Keys = (Vec<f64>, Vec<f64>);
 fn unknown_channels(src: &Source) -> Vec<(String, Keys)> {
     let mut out = Vec::new();
     let known = ["translation", "rotation", "scale", "weights"];
-    for (i, a) in src.json["animations"].as_array().into_iter().flatten().enumerate() {
+    let animations = src.member("animations").unwrap_or_default();
+    for (i, a) in animations.as_array().into_iter().flatten().enumerate() {
         let anim = a["name"].as_str().map_or_else(|| format!("#{i}"), |n| format!("'{}'", crate::error::quote(n)));
         for c in a["channels"].as_array().into_iter().flatten() {
             let t = &c["target"];

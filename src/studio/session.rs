@@ -180,6 +180,8 @@ impl Session {
     pub fn open(input: &Path, opts: &Open) -> Result<Session> {
         let model = opts.model.map(crate::gltf::read_model).transpose()?;
         let imported = crate::gltf::import_with_model(input, opts.animation, model)?;
+        // Saving rewrites the file: one that could not be is refused before any edit is made.
+        imported.source.rewritable()?;
         let reference = opts.reference;
         let posed = Posed::from_source(&imported.source, Some(imported.animation.as_str()).filter(|a| !a.is_empty()))?;
         let rate = imported.take_frames().1;

@@ -676,3 +676,68 @@ fn a_closed_stderr_is_not_a_crash() {
     }
     assert!(out.exists());
 }
+
+/// Runs `orthoblend ARGS` and gives its exit code, its stderr and its peak resident memory (MB).
+/// Through a small Python parent: a child's peak, as the kernel keeps it, starts from its
+/// parent's at the spawn, and the test process holds other tests' data.
+fn peak_memory(args: &[std::ffi::OsString]) -> (i32, String, f64) {
+    let script = "import resource, subprocess, sys\n\
+                  code = subprocess.run(sys.argv[1:], stdout=subprocess.DEVNULL).returncode\n\
+                  print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, file=sys.stderr)\n\
+                  sys.exit(code)";
+    let out = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(assert_cmd::cargo::cargo_bin("orthoblend"))
+        .args(args)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let (text, kb) = stderr.trim_end().rsplit_once('\n').unwrap_or(("", stderr.trim()));
+    (out.status.code().unwrap_or(-1), text.to_string(), kb.trim().parse::<f64>().unwrap() / 1024.0)
+}
+
+#[test]
+fn a_gltf_of_two_hundred_thousand_accessors_is_read_within_five_times_its_size() {
+    // The golden asset's accessors repeated 2,000 times: 46 MB of JSON, 812,000 objects. As a
+    // JSON value it took 23 times its size in `edit` and `diff`; the typed document alone takes
+    // under four times. Every command reads it within five times its size, or refuses it before
+    // the value that a rewrite needs is parsed.
+    let (mut json, bin) = common::glb_parts(&std::fs::read(common::root().join("tests/golden/build.glb")).unwrap());
+    let accessors = json["accessors"].as_array().unwrap().clone();
+    json["accessors"] =
+        serde_json::Value::Array(accessors.iter().cycle().take(accessors.len() * 2000).cloned().collect());
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("accessors.glb");
+    std::fs::write(&input, common::glb(&json, &bin)).unwrap();
+    let size = std::fs::metadata(&input).unwrap().len() as f64 / (1 << 20) as f64;
+    let out = |n: &str| dir.path().join(n).into_os_string();
+    drop((json, accessors));
+    let i = input.clone().into_os_string();
+    let s = |x: &str| std::ffi::OsString::from(x);
+    let take = common::root().join("samples/take.c3d").into_os_string();
+    let commands: Vec<(Vec<std::ffi::OsString>, i32, f64)> = vec![
+        (vec![s("inspect"), i.clone()], 0, 1.0),
+        (vec![s("inspect"), s("--check"), i.clone()], 0, 1.0),
+        (vec![s("diff"), i.clone(), i.clone()], 0, 2.0),
+        (vec![s("preview"), i.clone(), s("-o"), out("p.png"), s("--size"), s("64x64")], 0, 1.0),
+        (vec![s("plot"), i.clone(), s("-o"), out("p.png")], 0, 1.0),
+        (vec![s("vat"), i.clone(), s("-o"), out("vat")], 0, 1.0),
+        (vec![s("reconstruct"), i.clone(), s("-o"), out("r.c3d")], 0, 1.0),
+        (vec![s("edit"), i.clone(), s("-o"), out("e.glb"), s("--set"), s("jaw_1=1@0..0.1")], 2, 1.0),
+        (vec![s("studio"), i.clone(), s("--port"), s("0")], 2, 1.0),
+        (vec![s("build"), s("--mocap"), take, s("--model"), i.clone(), s("-o"), out("b.glb")], 2, 1.0),
+    ];
+    for (mut args, code, files) in commands {
+        args.insert(0, s("-q"));
+        let (got, err, mb) = peak_memory(&args);
+        assert_eq!(got, code, "{args:?}: {err}");
+        if code == 2 {
+            assert!(
+                err.contains("accessors.glb: the glTF JSON holds 812461 objects") && err.contains("rewriting"),
+                "{err}"
+            );
+        }
+        assert!(mb <= 5.0 * files * size, "{args:?}: {mb:.0} MB for {:.0} MB", files * size);
+    }
+}
