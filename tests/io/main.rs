@@ -6,6 +6,7 @@ mod common;
 mod fuzz_targets;
 
 mod accessors;
+mod assets;
 mod bad_input;
 mod c3d_conformance;
 mod c3d_writer;
