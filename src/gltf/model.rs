@@ -166,8 +166,14 @@ pub(crate) fn carried(src: &Source, out: &mut Problems) -> Result<Carried> {
             format!("model version {version}, newer than the {MODEL_VERSION} this orthoblend reads: update orthoblend"),
         ));
     }
-    let unchecked: UncheckedModel = serde_json::from_value(json)
-        .map_err(|e| Error::format(&src.path, at(), format!("not an orthoblend model: {e}")))?;
+    // The path of a value of the wrong type, or of an object without a field it needs.
+    let unchecked: UncheckedModel = serde_path_to_error::deserialize(json).map_err(|e| {
+        let at = match e.path().to_string() {
+            p if p == "." => at(),
+            p => Location::Json(format!("extras.orthoblend.{p}")),
+        };
+        Error::format(&src.path, at, format!("not an orthoblend model: {}", e.inner()))
+    })?;
     let model = AssetModel::unchecked(unchecked);
     let before = out.list.len() + out.more;
     model.problems(out);

@@ -127,6 +127,27 @@ fn peak_memory(args: &[std::ffi::OsString]) -> (i32, String, f64) {
 }
 
 #[test]
+fn a_model_value_of_the_wrong_type_or_a_missing_field_is_named_by_its_path() {
+    let (json, bin) = common::glb_parts(&std::fs::read(common::root().join("tests/golden/build.glb")).unwrap());
+    let dir = tempfile::tempdir().unwrap();
+    let mut typed = json.clone();
+    typed["extras"]["orthoblend"]["model"]["regions"][3]["frames"] = "x".into();
+    let mut missing = json;
+    missing["extras"]["orthoblend"]["model"]["nodes"][1].as_object_mut().unwrap().remove("children");
+    let cases = [
+        (typed, "extras.orthoblend.model.regions[3].frames: not an orthoblend model: invalid type: string \"x\""),
+        (missing, "extras.orthoblend.model.nodes[1]: not an orthoblend model: missing field `children`"),
+    ];
+    for (i, (j, message)) in cases.into_iter().enumerate() {
+        let p = dir.path().join(format!("t{i}.glb"));
+        std::fs::write(&p, common::glb(&j, &bin)).unwrap();
+        let e = orthoblend::gltf::Source::open(&p).err().unwrap();
+        assert_eq!(e.kind(), orthoblend::ErrorKind::Format, "{e}");
+        assert!(e.to_string().contains(message), "{e}");
+    }
+}
+
+#[test]
 fn a_gltf_of_two_hundred_thousand_accessors_is_read_within_five_times_its_size() {
     // The golden asset's accessors repeated 2,000 times: 46 MB of JSON, 812,000 objects. As a
     // JSON value it took 23 times its size in `edit` and `diff`; the typed document alone takes
