@@ -101,6 +101,14 @@ impl Canvas {
         [self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]]
     }
 
+    /// Pixel columns and rows from `lo` to `hi` that are on the canvas (or one past it), so that
+    /// a shape far off it (a marker at 1e30) costs nothing and overflows nothing.
+    fn span(lo: f64, hi: f64, size: usize) -> std::ops::RangeInclusive<i64> {
+        // NaN goes off the canvas too.
+        let clip = |v: f64| if v.is_nan() { -1 } else { v.clamp(-1.0, size as f64) as i64 };
+        clip(lo.floor())..=clip(hi.ceil())
+    }
+
     fn put(&mut self, x: i64, y: i64, c: Rgb) {
         if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
             let i = (y as usize * self.width + x as usize) * 3;
@@ -195,10 +203,8 @@ impl Canvas {
 
     /// A filled disc (drawn over everything).
     pub fn dot(&mut self, x: f64, y: f64, r: f64, c: Rgb) {
-        let (x0, x1) = ((x - r - 1.0).floor() as i64, (x + r + 1.0).ceil() as i64);
-        let (y0, y1) = ((y - r - 1.0).floor() as i64, (y + r + 1.0).ceil() as i64);
-        for py in y0..=y1 {
-            for px in x0..=x1 {
+        for py in Self::span(y - r - 1.0, y + r + 1.0, self.height) {
+            for px in Self::span(x - r - 1.0, x + r + 1.0, self.width) {
                 let d = ((px as f64 + 0.5 - x).powi(2) + (py as f64 + 0.5 - y).powi(2)).sqrt();
                 let a = (r + 0.5 - d).clamp(0.0, 1.0);
                 if a > 0.0 {
@@ -216,8 +222,8 @@ impl Canvas {
         // Coverage by distance to the segment, over its bounding box.
         let (x0, x1) = (a[0].min(b[0]) - r - 1.0, a[0].max(b[0]) + r + 1.0);
         let (y0, y1) = (a[1].min(b[1]) - r - 1.0, a[1].max(b[1]) + r + 1.0);
-        for py in y0.floor() as i64..=y1.ceil() as i64 {
-            for px in x0.floor() as i64..=x1.ceil() as i64 {
+        for py in Self::span(y0, y1, self.height) {
+            for px in Self::span(x0, x1, self.width) {
                 let (qx, qy) = (px as f64 + 0.5, py as f64 + 0.5);
                 let t =
                     if len > 0.0 { (((qx - a[0]) * dx + (qy - a[1]) * dy) / (len * len)).clamp(0.0, 1.0) } else { 0.0 };
@@ -232,8 +238,9 @@ impl Canvas {
 
     /// A filled rectangle.
     pub fn fill(&mut self, r: Rect, c: Rgb) {
-        for y in r.y.round() as i64..(r.y + r.h).round() as i64 {
-            for x in r.x.round() as i64..(r.x + r.w).round() as i64 {
+        let clip = |v: f64, size: usize| v.round().clamp(0.0, size as f64) as i64;
+        for y in clip(r.y, self.height)..clip(r.y + r.h, self.height) {
+            for x in clip(r.x, self.width)..clip(r.x + r.w, self.width) {
                 self.put(x, y, c);
             }
         }
@@ -241,6 +248,12 @@ impl Canvas {
 
     /// Text in the 8x8 font scaled by `scale`, top-left at (x, y). Returns its width.
     pub fn text(&mut self, x: f64, y: f64, s: &str, scale: usize, c: Rgb) -> f64 {
+        let width = (s.chars().count() * 8 * scale) as f64;
+        let (w, h) = (self.width as f64, self.height as f64);
+        let on = x < w && y < h && x + width > 0.0 && y + 8.0 * scale as f64 > 0.0;
+        if !on {
+            return width;
+        }
         let mut cx = x.round() as i64;
         for ch in s.chars() {
             let glyph = glyph(ch);
