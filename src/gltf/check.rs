@@ -50,7 +50,7 @@ const DOCUMENT_BYTES_PER_OBJECT: usize = 150;
 
 /// Most bytes a parse may take beyond [`PARSE_FACTOR`] times the text: enough for any face
 /// asset or rig (tens of thousands of objects), far short of the machine.
-pub const MAX_PARSED_BYTES: usize = 128 << 20;
+pub(crate) const MAX_PARSED_BYTES: usize = 128 << 20;
 
 /// A parse may take this many times its text, plus [`MAX_PARSED_BYTES`]: so that a file is
 /// read in a few times its size.

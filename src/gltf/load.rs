@@ -152,7 +152,8 @@ impl Source {
     }
 
     /// The whole JSON as a value, for rewriting the file: refused before it is parsed when it
-    /// would take more than [`super::check::MAX_PARSED_BYTES`].
+    /// would take more than three times the text plus 128 MB (a value takes about 700 bytes per
+    /// JSON object).
     pub fn json(&self) -> Result<serde_json::Value> {
         self.rewritable()?;
         serde_json::from_slice(&self.text).map_err(|e| self.bad(format!("not a readable glTF file: {e}")))
