@@ -9,6 +9,11 @@
 //! meaning. [`render`] draws previews, contact sheets and weight plots and bakes vertex animation
 //! textures; [`studio`] serves the interactive editor. See `docs/` for the method and the file
 //! formats.
+//!
+//! Every failure is an [`Error`]: its [`ErrorKind`] says what kind (I/O, format, a limit,
+//! unsupported, inconsistent, a layout, a request), and it names its file and its place there (a
+//! byte, a line, a JSON path). A glTF file is read only through [`gltf::Source`], which checks
+//! it whole first and collects every [`Problem`] it finds.
 #![deny(missing_docs)]
 
 pub mod asset;
