@@ -167,8 +167,8 @@ pub struct Session {
     result: Track,
     report: EditReport,
     version: u64,
-    /// The version last saved and where: a clip opened next comes from that file.
-    saved: Option<(u64, PathBuf)>,
+    /// The edit last saved and where: a clip opened next comes from that file.
+    saved: Option<(State, PathBuf)>,
     /// Where the unsaved edits are kept.
     recovery: Option<recovery::Keeper>,
     /// A recovery found at the start, not yet recovered or discarded.
@@ -219,9 +219,13 @@ impl Session {
         })
     }
 
-    /// Whether there are edits that no save has written.
+    /// Whether there are edits that no save has written: the edit differs from the one last
+    /// saved (or, before a save, has an operation). An undo back to what was saved is saved.
     pub fn unsaved(&self) -> bool {
-        !self.state.ops.is_empty() && self.saved.as_ref().map(|s| s.0) != Some(self.version)
+        match &self.saved {
+            Some((state, _)) => *state != self.state,
+            None => !self.state.ops.is_empty(),
+        }
     }
 
     /// Opens another clip of the asset for editing, refused while the edits of this one are
@@ -507,7 +511,7 @@ impl Session {
         let mut out = self.outputs(in_place);
         crate::gltf::write_weights_to(&mut out, &self.imported, &self.result, path)?;
         out.commit()?;
-        self.saved = Some((self.version, path.to_path_buf()));
+        self.saved = Some((self.state.clone(), path.to_path_buf()));
         self.keep();
         Ok(())
     }

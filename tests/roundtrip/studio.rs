@@ -312,6 +312,36 @@ fn the_server_writes_only_where_it_is_told() {
     assert_eq!(files(s.dir.path()), ["edited.glb", "edited.trc", "face.glb", "other.glb"]);
 }
 
+#[test]
+fn an_undo_back_to_what_was_saved_is_saved() {
+    // Undone to the asset as opened, or to the edit last saved, the session has nothing unsaved:
+    // no recovery file is kept, and the page may close.
+    let s = Studio::start(&[]);
+    let unsaved = || {
+        let (status, body) = s.get("/api/state");
+        assert_eq!(status, 200);
+        serde_json::from_slice::<serde_json::Value>(&body).unwrap()["unsaved"].as_bool().unwrap()
+    };
+    let recovery = || s.path("face.glb.recovery.json").exists();
+    let post = |path: &str, body: serde_json::Value| {
+        let (status, v) = s.post(path, &body);
+        assert_eq!(status, 200, "{path}: {v}");
+    };
+    post("/api/op", serde_json::json!({"kind": "offset", "spec": "jaw_1=1@1..2"}));
+    assert!(unsaved() && recovery());
+    post("/api/undo", serde_json::json!({}));
+    assert!(!unsaved() && !recovery(), "undone to the asset as opened");
+    post("/api/redo", serde_json::json!({}));
+    post("/api/save", serde_json::json!({"path": "edited.glb"}));
+    assert!(!unsaved() && !recovery());
+    post("/api/op", serde_json::json!({"kind": "scale", "spec": "jaw_2=2@0..1"}));
+    assert!(unsaved() && recovery());
+    post("/api/undo", serde_json::json!({}));
+    assert!(!unsaved() && !recovery(), "undone to the edit saved");
+    post("/api/undo", serde_json::json!({}));
+    assert!(unsaved() && recovery(), "undone past the save: the saved file has an edit this has not");
+}
+
 pub(crate) fn cli(dir: &Path, args: &[String]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_orthoblend")).arg("-q").args(args).current_dir(dir).output().unwrap()
 }
