@@ -223,6 +223,21 @@ fn import_source(source: Source, animation: Option<&str>, model: Option<AssetMod
     })
 }
 
+impl Imported {
+    /// `weights` (sigmas) as a reader of this asset written with them gets them back: through
+    /// the asset's f32 unit range and back, so that what is computed from it in memory (the
+    /// studio's export) is what is computed from the saved file (`reconstruct`), to the bit.
+    pub fn as_stored(&self, weights: &Track) -> Track {
+        let mut t = weights.clone();
+        if self.model.unit_ranges.is_some() {
+            let ranges = self.model.unit_ranges_for(&self.targets);
+            encode_unit(&mut t, &ranges);
+            decode_unit(&mut t, &ranges);
+        }
+        t
+    }
+}
+
 /// Unit-range weights back to sigmas, per target (`None`: left as is).
 pub(crate) fn decode_unit(t: &mut Track, ranges: &[Option<UnitRange>]) {
     unit_map(t, ranges, UnitRange::decode, UnitRange::decode_slope);

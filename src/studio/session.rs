@@ -519,7 +519,9 @@ impl Session {
     /// Writes the edited take as mocap, as `orthoblend reconstruct` of the saved asset does.
     pub fn export(&self, path: &Path, format: Option<Format>) -> Result<(usize, usize)> {
         let format = Format::resolve(path, format)?;
-        let weights = reconstruct::sample_track(&self.imported, &self.result, self.rate, self.frames);
+        // What `reconstruct` of the saved asset computes: the weights as the file keeps them.
+        let stored = self.imported.as_stored(&self.result);
+        let weights = reconstruct::sample_track(&self.imported, &stored, self.rate, self.frames);
         let take = reconstruct::markers(&self.imported, &weights, self.rate);
         let mut out = self.outputs(false);
         crate::mocap::write_to(&mut out, path, &take, Some(format))?;

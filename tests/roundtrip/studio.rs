@@ -420,11 +420,10 @@ fn a_studio_session_saves_what_orthoblend_edit_writes() {
     assert!(!cli(s.dir.path(), &["diff".into(), "face.glb".into(), "cli.glb".into()]).status.success());
     let run = cli(s.dir.path(), &["reconstruct".into(), "cli.glb".into(), "-o".into(), "cli.c3d".into()]);
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let read = |n: &str| orthoblend::mocap::read(&s.path(n), &Default::default()).unwrap().take;
-    let (a, b) = (read("studio.c3d"), read("cli.c3d"));
-    assert_eq!((a.frames, a.labels.clone()), (b.frames, b.labels.clone()));
-    let (worst, _) = common::take_error(&a, &b);
-    assert!(worst < 1e-3, "the export differs from reconstruct by {worst} (capture units)");
+    // One computation: the export is the weights as the saved file keeps them, so the two files
+    // are the same to the byte (they once differed in 336 values, by up to 0.0002 mm).
+    let same = std::fs::read(s.path("studio.c3d")).unwrap() == std::fs::read(s.path("cli.c3d")).unwrap();
+    assert!(same, "the studio's export and reconstruct of the saved asset differ");
 }
 
 #[test]
