@@ -115,6 +115,10 @@ fn recover_takes_the_edits_back_and_saves_what_orthoblend_edit_writes() {
     let s = Studio::spawn(dir, Path::new("face.glb"), &["--recover"]);
     let v = s.state();
     assert_eq!(v["command"], json!(command));
+    // The page names the asset as the command line did, not by the recovery file's absolute path.
+    let (_, info) = s.get("/api/info");
+    let info: Value = serde_json::from_slice(&info).unwrap();
+    assert_eq!(info["input"], "face.glb", "{}", info["input"]);
     assert_eq!(v["can_undo"], true, "the recovered edit is one step of undo");
     let (status, v) = s.post("/api/save", &json!({"path": "studio.glb"}));
     assert_eq!(status, 200, "{v}");

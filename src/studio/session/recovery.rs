@@ -242,12 +242,15 @@ impl Session {
 
     /// Opens the session `found` describes and replays its edit as one step of undo.
     pub fn restore(found: &Recovery) -> Result<Session> {
+        // The file keeps absolute paths, to be found from anywhere; the page names the files as
+        // the user does, from the current folder.
+        let (reference, model) = (found.reference.as_deref().map(near), found.model.as_deref().map(near));
         let opts = Open {
-            reference: found.reference.as_deref(),
+            reference: reference.as_deref(),
             animation: Some(found.animation.as_str()),
-            model: found.model.as_deref(),
+            model: model.as_deref(),
         };
-        let mut s = Session::open(&found.source, &opts)?;
+        let mut s = Session::open(&near(&found.source), &opts)?;
         let ops = found.ops.iter().map(|o| Op::parse(&o.kind, &o.spec)).collect::<Result<Vec<_>>>()?;
         s.change(State { ops, settings: found.settings.clone() }, true)?;
         Ok(s)
@@ -278,4 +281,12 @@ impl Session {
         self.keep();
         Ok(())
     }
+}
+
+/// `path` relative to the current folder when it is inside it, else as it is.
+fn near(path: &Path) -> PathBuf {
+    std::env::current_dir()
+        .ok()
+        .and_then(|cwd| path.strip_prefix(cwd).ok().filter(|p| !p.as_os_str().is_empty()).map(Path::to_path_buf))
+        .unwrap_or_else(|| path.to_path_buf())
 }
