@@ -219,7 +219,18 @@ try {
           return { name: d.dataset.name, min: Number(i.min), max: Number(i.max) };
         }),
       }));
-      fs.writeFileSync(path.join(outDir, 'pick.json'), JSON.stringify({ picked: await page.evaluate(() => window.studio.selected), view: await view(), layout, errors }));
+      const picked = { picked: await page.evaluate(() => window.studio.selected), view: await view(), layout, errors };
+      if (rig) {
+        // An offset past the shape's range: the rig's weights are put back at its end, and the
+        // page says so, as `orthoblend edit` does.
+        await page.fill('#offset-value', '5');
+        await page.click('#offset');
+        await idle();
+        picked.clamped = await page.evaluate(() => ({
+          status: document.getElementById('status').textContent, clamped: window.studio.view.report.clamped,
+        }));
+      }
+      fs.writeFileSync(path.join(outDir, 'pick.json'), JSON.stringify(picked));
     } else if (playSeconds) {
       // Playback: the faces drawn per second and how far the take moved on, once the page
       // has settled (the whole take's weights fetched, its code compiled).

@@ -128,6 +128,12 @@ fn a_rig_is_edited_by_its_own_shapes_in_a_real_browser() {
         .collect();
     let names: Vec<&str> = sliders.iter().map(|s| s.0.as_str()).collect();
     assert_eq!(names, ["jaw_left", "jaw_right", "jaw_open"], "one slider per jaw shape");
+    // An offset of 5 takes jaw_open past its range: the page says how many values were put back.
+    let clamped = &pick["clamped"];
+    let status = clamped["status"].as_str().unwrap();
+    assert!(clamped["clamped"].as_u64().is_some_and(|n| n > 0), "{clamped}");
+    let said = format!("{} key values of the edit left their shape's range", clamped["clamped"]);
+    assert!(status.starts_with("offset jaw") && status.contains("=5@..") && status.contains(&said), "{status}");
     assert!(sliders.iter().all(|s| (s.1, s.2) == (0.0, 1.0)), "each over the rig's range: {sliders:?}");
     // A click near the end of the track sets jaw_open at the shown frame to about 0.9.
     let ops = pick["view"]["ops"].as_array().unwrap();

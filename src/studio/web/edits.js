@@ -29,7 +29,9 @@ async function pump() {
     if (S.weights) S.weights.set(view.frame_weights, frame * width());
     S.dirty = true;
     S.shown.push(op.started);
-    status(`${op.kind} ${op.spec}`);
+    // A rig's weights that the edit took out of their shape's range are put back at its end.
+    const clamped = view.report.clamped;
+    status(`${op.kind} ${op.spec}${clamped ? `: ${clamped} key values of the edit left their shape's range and are put back at its nearest end` : ''}`);
     refresh(view);
   } catch (e) {
     status(e.message, true);
