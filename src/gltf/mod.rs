@@ -1,10 +1,10 @@
 //! glTF 2.0 in and out: the asset written (gltf-json), any glTF file read back through our own
 //! accessor decoding, an edited file rewritten with new weights or with new clips added, and a
-//! user's rig read and written back with the capture as a clip.
+//! user's rig read and written back with the capture as a clip. Every file is read through
+//! [`Source`], which checks it whole first ([`check`] lists every problem of a file).
 
 mod buffer;
 mod check;
-pub use check::check;
 mod clips;
 mod inspect;
 mod load;
@@ -15,6 +15,7 @@ mod rewrite;
 mod rig;
 mod write;
 
+pub use check::check;
 pub use clips::{add_clips, add_clips_to, ClipsReport};
 pub use inspect::{inspect, AnimationReport, ChannelReport, GltfReport, MeshReport, ModelSummary, RigSummary};
 #[cfg(feature = "server")]
