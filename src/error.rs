@@ -120,10 +120,12 @@ impl Problems {
         self.list.is_empty()
     }
 
-    /// Every problem of `other`, after these.
-    pub fn extend(&mut self, other: Problems) {
-        other.list.into_iter().for_each(|p| self.add(p));
-        self.more += other.more;
+    /// `Ok` when nothing was found, else the first problem and how many more, as one line.
+    pub fn into_message(self) -> std::result::Result<(), String> {
+        if self.is_empty() {
+            return Ok(());
+        }
+        Err(first_of(&self.list, self.more))
     }
 
     /// `Ok` when nothing was found, else the inconsistency of `path`.

@@ -333,13 +333,7 @@ impl AssetModel {
     pub fn check(&self) -> Result<(), String> {
         let mut out = Problems::default();
         self.problems(&mut out);
-        match out.list.first() {
-            None => Ok(()),
-            Some(first) => Err(match out.list.len() - 1 + out.more {
-                0 => first.to_string(),
-                n => format!("{first} ({n} more)"),
-            }),
-        }
+        out.into_message()
     }
 
     /// Every disagreement of the model and what goes with it (a unit range per blendshape, a

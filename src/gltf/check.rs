@@ -302,7 +302,9 @@ impl Source {
         }
         if out.is_empty() {
             for a in self.doc.accessors() {
-                out.extend(accessor(self, &a)?.into_iter().collect());
+                if let Some(p) = accessor(self, &a)? {
+                    out.add(p);
+                }
             }
         }
         for m in self.doc.meshes() {
@@ -312,14 +314,6 @@ impl Source {
             animation(&a, &mut out);
         }
         Ok(out)
-    }
-}
-
-impl FromIterator<Problem> for Problems {
-    fn from_iter<I: IntoIterator<Item = Problem>>(iter: I) -> Self {
-        let mut out = Problems::default();
-        iter.into_iter().for_each(|p| out.add(p));
-        out
     }
 }
 
@@ -476,46 +470,52 @@ pub fn check(path: &Path) -> crate::error::CheckReport {
 }
 
 fn check_deep(path: &Path) -> Result<()> {
+    use std::collections::HashMap;
     let src = Source::open(path)?;
-    let mut out = Problems::default();
-    let mut note = |at: String, e: Error| {
-        for p in e.problems() {
-            out.add(Problem { at: Location::Json(at.clone()), found: p.found, expected: p.expected });
-        }
-    };
-    for a in src
-        .doc
-        .accessors()
-        .filter(|a| components(a.dimensions()) <= 4 && a.dimensions() != gltf::accessor::Dimensions::Mat2)
-    {
-        if let Err(e) = src.read(&a) {
-            note(format!("accessors[{}]", a.index()), e);
-        }
-    }
+    // What an accessor holds besides numbers: a sampler's key times, a primitive's triangles
+    // (with its vertex count), each at its JSON path. Every accessor is then read once.
+    let mut times: HashMap<usize, Vec<String>> = HashMap::new();
+    let mut triangles: HashMap<usize, Vec<(String, usize)>> = HashMap::new();
     for a in src.doc.animations() {
         for s in a.samplers() {
-            let Ok(times) = src.read(&s.input()) else { continue };
-            if let Some(k) = times.windows(2).position(|w| w[1] <= w[0]) {
-                let at = format!("animations[{}].samplers[{}].input", a.index(), s.index());
-                out.push(
-                    at,
-                    format!("key {} at {} s after {} s", k + 1, times[k + 1], times[k]),
-                    Some("increasing times".into()),
-                );
-            }
+            let at = format!("animations[{}].samplers[{}].input", a.index(), s.index());
+            times.entry(s.input().index()).or_default().push(at);
         }
     }
     for m in src.doc.meshes() {
         for p in m.primitives() {
             let (Some(indices), Some(positions)) = (p.indices(), p.get(&gltf::Semantic::Positions)) else { continue };
-            let Ok(ix) = src.read(&indices) else { continue };
-            if let Some(&i) = ix.iter().find(|&&i| i as usize >= positions.count()) {
-                let at = format!("meshes[{}].primitives[{}].indices", m.index(), p.index());
-                out.push(
-                    at,
-                    format!("vertex {i}"),
-                    Some(format!("below the primitive's {} vertices", positions.count())),
-                );
+            let at = format!("meshes[{}].primitives[{}].indices", m.index(), p.index());
+            triangles.entry(indices.index()).or_default().push((at, positions.count()));
+        }
+    }
+    let mut out = Problems::default();
+    let matrix = |d| {
+        matches!(
+            d,
+            gltf::accessor::Dimensions::Mat2 | gltf::accessor::Dimensions::Mat3 | gltf::accessor::Dimensions::Mat4
+        )
+    };
+    for a in src.doc.accessors().filter(|a| !matrix(a.dimensions())) {
+        let values = match src.read(&a) {
+            Ok(v) => v,
+            Err(e) => {
+                for p in e.problems() {
+                    let at = Location::Json(format!("accessors[{}]", a.index()));
+                    out.add(Problem { at, found: p.found, expected: p.expected });
+                }
+                continue;
+            }
+        };
+        for at in times.get(&a.index()).into_iter().flatten() {
+            if let Some(k) = values.windows(2).position(|w| w[1] <= w[0]) {
+                let found = format!("key {} at {} s after {} s", k + 1, values[k + 1], values[k]);
+                out.push(at.clone(), found, Some("increasing times".into()));
+            }
+        }
+        for (at, vertices) in triangles.get(&a.index()).into_iter().flatten() {
+            if let Some(&i) = values.iter().find(|&&i| i as usize >= *vertices) {
+                out.push(at.clone(), format!("vertex {i}"), Some(format!("below the primitive's {vertices} vertices")));
             }
         }
     }

@@ -187,9 +187,8 @@ pub(crate) fn model_json(src: &Source) -> Option<Value> {
 
 /// The bytes of a `SCALAR` unsigned 32-bit accessor, exactly (dense or sparse, any stride).
 fn u32_bytes(src: &Source, a: &gltf::Accessor) -> std::result::Result<Vec<u8>, String> {
-    let bad = |msg: String| msg;
     if a.data_type() != gltf::accessor::DataType::U32 || a.dimensions() != gltf::accessor::Dimensions::Scalar {
-        return Err(bad(format!("accessor '{ACCESSOR_NAME}' is not SCALAR unsigned 32-bit")));
+        return Err(format!("accessor '{ACCESSOR_NAME}' is not SCALAR unsigned 32-bit"));
     }
     let count = a.count();
     let mut words;
@@ -203,11 +202,11 @@ fn u32_bytes(src: &Source, a: &gltf::Accessor) -> std::result::Result<Vec<u8>, S
         words = (0..count)
             .map(word)
             .collect::<Option<Vec<u32>>>()
-            .ok_or_else(|| bad(format!("accessor '{ACCESSOR_NAME}' runs past its buffer view")))?;
+            .ok_or_else(|| format!("accessor '{ACCESSOR_NAME}' runs past its buffer view"))?;
     } else if count <= 1 << 27 {
         words = vec![0; count];
     } else {
-        return Err(bad(format!("accessor '{ACCESSOR_NAME}' claims {count} values without a buffer view")));
+        return Err(format!("accessor '{ACCESSOR_NAME}' claims {count} values without a buffer view"));
     }
     if let Some(sparse) = a.sparse() {
         let view = |v: &gltf::buffer::View| src.view_bytes(v).map_err(|e| e.to_string());
@@ -227,7 +226,7 @@ fn u32_bytes(src: &Source, a: &gltf::Accessor) -> std::result::Result<Vec<u8>, S
             let v = vv.get(vo + k * 4..vo + k * 4 + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
             match (i, v) {
                 (Some(i), Some(v)) if i < words.len() => words[i] = v,
-                _ => return Err(bad(format!("accessor '{ACCESSOR_NAME}': a sparse entry is out of range"))),
+                _ => return Err(format!("accessor '{ACCESSOR_NAME}': a sparse entry is out of range")),
             }
         }
     }

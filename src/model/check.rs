@@ -12,13 +12,7 @@ impl Model {
     pub fn check(&self) -> Result<(), String> {
         let mut out = Problems::default();
         self.problems("model", &mut out);
-        match out.list.first() {
-            None => Ok(()),
-            Some(first) => Err(match out.list.len() - 1 + out.more {
-                0 => first.to_string(),
-                n => format!("{first} ({n} more)"),
-            }),
-        }
+        out.into_message()
     }
 
     /// Every disagreement of the model's sizes, indices and values, at JSON paths under `at`.

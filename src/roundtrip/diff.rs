@@ -102,10 +102,9 @@ impl Side {
         crate::gltf::model::model_json(&self.src)
     }
 
-    /// The orthoblend model, when the file carries a readable and consistent one.
+    /// The orthoblend model, when the file carries one (checked when the file was read).
     fn model(&self) -> Option<crate::asset::AssetModel> {
-        // Deserialising checks the model.
-        self.extras_model().and_then(|m| serde_json::from_value(m).ok())
+        self.src.model().ok().cloned()
     }
 }
 

@@ -342,3 +342,45 @@ fn a_corpus_of_mutated_assets_is_read_by_every_command_without_a_crash() {
     let (refused, runs) = (refused.into_inner(), mutants.len() * 7);
     assert!(refused > runs / 10 && refused < runs * 9 / 10, "{refused} refusals in {runs} runs");
 }
+
+#[test]
+fn inspect_check_reads_every_value_key_time_and_triangle() {
+    // What a command checks only when it reads that part, `inspect --check` finds for the whole
+    // file: a NaN in an accessor, key times that go back, a triangle past its vertices.
+    let dir = tempfile::tempdir().unwrap();
+    let f32s = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let mut bin = f32s(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+    bin.extend([0u16, 1, 5, 0].iter().flat_map(|x| x.to_le_bytes()));
+    bin.extend(f32s(&[0.0, 1.0, 0.5]));
+    bin.extend(f32s(&[0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0, 1.0, 0.0, 0.0]));
+    std::fs::write(dir.path().join("a.bin"), &bin).unwrap();
+    let view =
+        |offset: usize, length: usize| serde_json::json!({ "buffer": 0, "byteOffset": offset, "byteLength": length });
+    let doc = serde_json::json!({
+        "asset": { "version": "2.0" },
+        "scene": 0, "scenes": [{ "nodes": [0] }],
+        "nodes": [{ "mesh": 0 }],
+        "meshes": [{ "primitives": [{ "attributes": { "POSITION": 0 }, "indices": 1 }] }],
+        "animations": [{ "channels": [{ "sampler": 0, "target": { "node": 0, "path": "translation" } }],
+                         "samplers": [{ "input": 2, "output": 3 }] }],
+        "buffers": [{ "uri": "a.bin", "byteLength": bin.len() }],
+        "bufferViews": [view(0, 36), view(36, 8), view(44, 12), view(56, 36)],
+        "accessors": [
+            { "bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0] },
+            { "bufferView": 1, "componentType": 5123, "count": 3, "type": "SCALAR" },
+            { "bufferView": 2, "componentType": 5126, "count": 3, "type": "SCALAR", "min": [0], "max": [1] },
+            { "bufferView": 3, "componentType": 5126, "count": 3, "type": "VEC3" },
+        ],
+    });
+    let path = dir.path().join("a.gltf");
+    std::fs::write(&path, serde_json::to_vec(&doc).unwrap()).unwrap();
+    let report = orthoblend::gltf::check(&path);
+    let lines: Vec<String> = report.problems.iter().map(|p| p.to_string()).collect();
+    assert_eq!(lines.len(), 3, "{lines:?}");
+    assert!(
+        lines[0].starts_with("meshes[0].primitives[0].indices: vertex 5, expected below the primitive's 3"),
+        "{lines:?}"
+    );
+    assert!(lines[1].starts_with("animations[0].samplers[0].input: key 2 at 0.5 s after 1 s"), "{lines:?}");
+    assert!(lines[2].starts_with("accessors[3]") && lines[2].contains("NaN"), "{lines:?}");
+}
