@@ -98,6 +98,10 @@ pub struct Info {
     pub frames: usize,
     /// The capture's rate (Hz).
     pub rate: f64,
+    /// The default ease of a slider's edit at a frame (s): it blends in and out over this on
+    /// either side of the frame, so the curve changes by at most 0.19 of the edit between two
+    /// frames or keys.
+    pub frame_ease: f64,
     /// Vertices, triangles and markers of the mesh arrays.
     pub vertices: usize,
     /// Triangles.
@@ -304,6 +308,7 @@ impl Session {
             nodes,
             frames: self.frames,
             rate: self.rate,
+            frame_ease: frame_ease(&self.imported.weights.times, self.rate),
             vertices: self.posed.vertices(),
             triangles: self.posed.triangles.len(),
             markers: self.posed.markers.as_ref().map_or(0, |p| p.base.len() / 3),
@@ -556,6 +561,18 @@ fn spec(op: &Op) -> OpSpec {
     OpSpec { kind: kind.to_string(), spec }
 }
 
+/// The ease of a frame edit (s): eight of the track's median key spacing and eight frames of
+/// `rate`, at least a quarter of a second. A smoothstep over `E` changes by at most `1.5 dt / E`
+/// of the edit over a step `dt`: 0.19 of it between two keys or frames.
+fn frame_ease(times: &[f32], rate: f64) -> f64 {
+    let mut gaps: Vec<f64> = times.windows(2).map(|w| (w[1] - w[0]) as f64).filter(|&d| d > 0.0).collect();
+    gaps.sort_by(f64::total_cmp);
+    let key = gaps.get(gaps.len() / 2).copied().unwrap_or(0.0);
+    let frame = if rate > 0.0 { 1.0 / rate } else { 0.0 };
+    let e = (8.0 * key).max(8.0 * frame).max(0.25);
+    (e * 100.0).ceil() / 100.0
+}
+
 /// A track at every frame of `rate`, `frames x width`.
 fn sample(track: &Track, frames: usize, rate: f64) -> Vec<f32> {
     let w = track.width;
@@ -569,4 +586,27 @@ fn sample(track: &Track, frames: usize, rate: f64) -> Vec<f32> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::frame_ease;
+
+    #[test]
+    fn a_frame_edit_eases_over_eight_keys_or_frames_and_at_least_a_quarter_second() {
+        let every = |n: usize, dt: f32| (0..n).map(|k| k as f32 * dt).collect::<Vec<f32>>();
+        // A key per frame at 120 Hz: the quarter second (30 frames).
+        assert_eq!(frame_ease(&every(600, 1.0 / 120.0), 120.0), 0.25);
+        // At 24 Hz eight frames are a third of a second.
+        assert_eq!(frame_ease(&every(100, 1.0 / 24.0), 24.0), 0.34);
+        // Keys every tenth of a second on a 120 Hz take: eight of their spacing.
+        assert_eq!(frame_ease(&every(50, 0.1), 120.0), 0.8);
+        // A smoothstep over the ease changes by at most 1.5 dt / E between two keys: under a quarter.
+        for (dt, rate) in [(1.0 / 24.0, 24.0), (1.0 / 30.0, 30.0), (0.1, 120.0)] {
+            assert!(1.5 * dt / frame_ease(&every(50, dt as f32), rate) <= 0.25);
+        }
+        // One key, or none: the frames decide.
+        assert_eq!(frame_ease(&[0.0], 60.0), 0.25);
+        assert_eq!(frame_ease(&[], 0.0), 0.25);
+    }
 }

@@ -18,8 +18,11 @@
 //   node studio_browser.mjs --keys BIN FACE.glb OUT_DIR      the keyboard alone: select the jaw, change
 //                                                            jaw_1, undo, lock the upper lip, move a key
 //                                                            on the curves, save (OUT_DIR/keys.json)
-//   node studio_browser.mjs --layout BIN FACE.glb OUT_DIR    the page at 800x600, 1280x800 and 1920x1080: scrolling,
-//                                                            controls cut off, the viewport's share, screenshots
+//   node studio_browser.mjs --layout BIN FACE.glb OUT_DIR [REGION]
+//                                                            the page at 800x600, 1280x800 and 1920x1080: scrolling,
+//                                                            controls cut off, the viewport's share; REGION (the jaw
+//                                                            unless told) picked on the face, then every region, slider
+//                                                            and legend entry reached and under the pointer; screenshots
 //                                                            (OUT_DIR/layout.json, OUT_DIR/page_WxH.png)
 //   node studio_browser.mjs --lost BIN FACE.glb OUT_DIR      edit, freeze the server (SIGSTOP) and wake it,
 //                                                            stop it with unsaved edits (SIGINT), start it
@@ -48,6 +51,7 @@ const lost = args[0] === '--lost';
 const layoutAt = args[0] === '--layout';
 const unkept = args[0] === '--unkept';
 const pickRegion = args[0] === '--pick' ? args[1] : rig ? 'jaw' : null;
+const layoutRegion = layoutAt ? args[4] || 'jaw' : null;
 const [binArg, glb, outDir] = rig || clips || keys || curvesAt || lost || layoutAt || unkept ? args.slice(1) : latencyRuns || playSeconds || pickRegion ? args.slice(2) : args;
 // The studio runs in the asset's folder: a binary named by a path must not depend on ours.
 const bin = binArg.includes('/') ? path.resolve(binArg) : binArg;
@@ -99,13 +103,12 @@ try {
   const view = () => page.evaluate(() => window.studio.view);
 
   if (layoutAt) {
-    await page.click('li[data-name="jaw"]');
-    await page.waitForFunction(() => window.studio.selected === 'jaw', null, { timeout: 10000 });
     const sizes = {};
     for (const [width, height] of [[800, 600], [1280, 800], [1920, 1080]]) {
       await page.setViewportSize({ width, height });
       await page.waitForTimeout(300);
-      sizes[`${width}x${height}`] = await layoutFigures(page);
+      const reach = await reachable(page, layoutRegion);
+      sizes[`${width}x${height}`] = { ...await layoutFigures(page), reach };
       await page.screenshot({ path: path.join(outDir, `page_${width}x${height}.png`) });
     }
     fs.writeFileSync(path.join(outDir, 'layout.json'), JSON.stringify({ sizes, errors }));
@@ -205,6 +208,7 @@ try {
       const box = await slider.boundingBox();
       await page.mouse.click(box.x + box.width * 0.9, box.y + box.height / 2);
       await idle();
+      const sliderValue = Number(await slider.inputValue());
       await page.waitForTimeout(100);
       await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
       // How the page lays out the asset: a rig's shapes, each slider over its own range.
@@ -219,7 +223,7 @@ try {
           return { name: d.dataset.name, min: Number(i.min), max: Number(i.max) };
         }),
       }));
-      const picked = { picked: await page.evaluate(() => window.studio.selected), view: await view(), layout, errors };
+      const picked = { picked: await page.evaluate(() => window.studio.selected), view: await view(), sliderValue, layout, errors };
       if (rig) {
         // An offset past the shape's range: the rig's weights are put back at its end, and the
         // page says so, as `orthoblend edit` does.
@@ -292,6 +296,8 @@ try {
       await idle();
       const sliderValue = Number(await slider.inputValue());
       const afterSlider = await view();
+      const afterSliderCommand = await page.evaluate(() => document.getElementById('command').textContent);
+      const frameEase = Number(await page.inputValue('#ease-value'));
       await page.waitForTimeout(100);
       await page.locator('#viewport').screenshot({ path: path.join(outDir, 'after.png') });
 
@@ -357,7 +363,7 @@ try {
 
       const tour = {
         picked: await page.evaluate(() => window.studio.selected),
-        stepped, played, frame: stepped, sliderValue, afterSlider, propagated, propagatedWeights,
+        stepped, played, frame: stepped, sliderBefore: value0, sliderValue, afterSlider, afterSliderCommand, frameEase, propagated, propagatedWeights,
         keyTime, dragged, undone, undoneWeights, offsetWeights, ranged, deletedTime, range: [r0.time, r1.time], names: await page.evaluate(() => window.studio.names()),
         latencies: await page.evaluate(() => window.studio.latencies.slice()), errors, dialogs,
       };
@@ -413,7 +419,16 @@ async function keyboardTour(page, idle, view) {
   const locked = await view();
   // The curves: to the active curve's next key, then move it up two steps (one operation).
   const curves = await tabTo((f) => f.id === 'curves');
-  await page.keyboard.press('Shift+ArrowRight');
+  // Shift+arrows select a range from the playhead, Escape clears it.
+  const frame0 = await page.evaluate(() => window.studio.frame);
+  for (let i = 0; i < 4; i++) await page.keyboard.press('Shift+ArrowRight');
+  await page.keyboard.press('Shift+ArrowLeft');
+  const ranged = await page.evaluate(() => ({ range: window.studio.range, frame: window.studio.frame }));
+  await page.keyboard.press('Escape');
+  const cleared = await page.evaluate(() => window.studio.range);
+  await page.evaluate((f) => window.studio.setFrame(f), frame0);
+  // Period: the active curve's next key.
+  await page.keyboard.press('.');
   const keyFrame = await page.evaluate(() => window.studio.frame);
   await page.keyboard.press('ArrowUp');
   await idle();
@@ -421,13 +436,60 @@ async function keyboardTour(page, idle, view) {
   await idle();
   await page.waitForFunction(() => window.studio.view.ops.length === 1, null, { timeout: 10000 });
   const nudged = await view();
+  // The legend follows the curves in Tab order; Enter on an entry makes its curve the active one.
+  const legend = await tabTo((f) => f.name === 'jaw_3' && f.tag === 'BUTTON');
+  await page.keyboard.press('Enter');
+  const active = await page.evaluate(() => window.studio.active);
+  // `?` shows the keys; Escape closes them.
+  await page.keyboard.press('?');
+  const help = await page.evaluate(() => ({ open: document.getElementById('keys-help').open, rows: document.querySelectorAll('#keys-help td').length }));
+  await page.keyboard.press('Escape');
+  const helpClosed = await page.evaluate(() => !document.getElementById('keys-help').open);
   await tabTo((f) => f.id === 'save-path', true);
   await page.keyboard.press('Control+a');
   await page.keyboard.type('keys.glb');
   const save = await tabTo((f) => f.id === 'save');
   await page.keyboard.press('Enter');
   await page.waitForFunction(() => document.getElementById('status').textContent.startsWith('wrote'), null, { timeout: 20000 });
-  return { list, slider, save, curves, changed, play, undone, undoStatus, locked, keyFrame, nudged, status: await page.evaluate(() => document.getElementById('status').textContent) };
+  const status = await page.evaluate(() => document.getElementById('status').textContent);
+  // Saved, edited, undone: nothing is unsaved, and the page says so.
+  const saved = () => page.evaluate(() => ({ unsaved: window.studio.view.unsaved, mark: document.getElementById('saved-state').textContent, title: document.title }));
+  await page.focus('.slider[data-name="jaw_1"] input');
+  await page.keyboard.press('ArrowRight');
+  await idle();
+  const editedAfterSave = await saved();
+  await page.keyboard.press('Control+z');
+  await idle();
+  await page.waitForFunction(() => !window.studio.view.unsaved, null, { timeout: 10000 }).catch(() => {});
+  const undoneToSave = await saved();
+  // An offset of 9 sigma on the active curve (jaw_3) over the whole take: its slider says the
+  // weight is past its end.
+  await page.fill('#offset-value', '9');
+  await page.click('#offset');
+  await idle();
+  const past = await page.evaluate(() => {
+    const v = document.querySelector('.slider[data-name="jaw_3"] .value');
+    return { text: v.textContent, past: v.classList.contains('past') };
+  });
+  // Tab through the whole page once: the stops, in order, with their places.
+  const order = [];
+  await page.evaluate(() => document.activeElement.blur());
+  for (let i = 0; i < 60; i++) {
+    await page.keyboard.press('Tab');
+    const f = await page.evaluate(() => {
+      const a = document.activeElement, r = a.getBoundingClientRect();
+      const zone = a.closest('header') ? 'header' : a.closest('#side') ? 'side' : a.closest('#view-panel') ? 'view' : a.closest('#curves-panel') ? 'curves' : 'other';
+      // Its place in the page: within a scrolled list, where it is in the list.
+      const top = r.top + (a.closest('#sliders, #regions, #legend')?.scrollTop ?? 0);
+      return { id: a.id || a.dataset.name || a.closest('.slider')?.dataset.name || a.tagName, zone, top, left: r.left, outline: getComputedStyle(a).outlineStyle };
+    });
+    if (order.length && f.id === order[0].id && f.zone === order[0].zone) break;
+    order.push(f);
+  }
+  // The selected region focused: its ring against the selection's orange.
+  await page.focus('#regions li.selected');
+  const selectedRing = await page.evaluate(() => { const st = getComputedStyle(document.activeElement); return { style: st.outlineStyle, color: st.outlineColor, background: st.backgroundColor, shadow: st.boxShadow }; });
+  return { list, slider, save, curves, changed, play, undone, undoStatus, locked, ranged, cleared, frame0, keyFrame, nudged, legend, active, help, helpClosed, status, editedAfterSave, undoneToSave, past, order, selectedRing };
 }
 
 // The active curve on the canvas: the value axis against the curves' extent, the time ticks,
@@ -530,6 +592,60 @@ async function lostTour(page, idle, view) {
   return { kept, keptAfterEdit, edited, frozen, woken, editedAgain, stopped, offered, recovered, keptAfterSave: fs.existsSync(kept) };
 }
 
+// Whether the element `sel` is usable where it is now: inside the window, and the element under
+// its centre is itself (or inside it), not something over it.
+function under(sel) {
+  const el = document.querySelector(sel);
+  if (!el) return { sel, found: false };
+  const r = el.getBoundingClientRect(), x = r.left + r.width / 2, y = r.top + r.height / 2;
+  const inside = r.width > 0 && r.left >= -0.5 && r.top >= -0.5 && r.right <= window.innerWidth + 0.5 && r.bottom <= window.innerHeight + 0.5;
+  const hit = document.elementFromPoint(x, y);
+  const on = hit !== null && (el === hit || el.contains(hit));
+  return { sel, inside, on, hit: on || !hit ? null : hit.id || hit.tagName };
+}
+
+// At the window's size: `region` picked on the face is scrolled into the list's view; then every
+// region, as a user scrolls the list to it and clicks it, and every slider and legend entry of
+// `region`, scrolled to, are under the pointer. Each entry is what `under` says, with what failed.
+async function reachable(page, region) {
+  const at = await page.evaluate((r) => window.studio.screenPointOf(r), region);
+  if (!at) throw new Error(`no point of the face picks ${region}`);
+  await page.mouse.click(at.x, at.y);
+  await page.waitForFunction((r) => window.studio.selected === r, region, { timeout: 10000 });
+  await page.waitForTimeout(100);
+  const picked = await page.evaluate(under, `#regions li[data-name="${region}"]`);
+  const names = await page.evaluate(() => [...document.querySelectorAll('#regions li')].map((li) => li.dataset.name));
+  const regions = [];
+  for (const name of names) {
+    const sel = `#regions li[data-name="${name}"]`;
+    await page.evaluate((q) => document.querySelector(q).scrollIntoView({ block: 'nearest' }), sel);
+    const u = await page.evaluate(under, sel);
+    if (u.inside && u.on) {
+      const box = await page.locator(sel).boundingBox();
+      // Clicked at the name, clear of the lock's box.
+      await page.mouse.click(box.x + box.width * 0.75, box.y + box.height / 2);
+      await page.waitForFunction((n) => window.studio.selected === n, name, { timeout: 10000 });
+    }
+    regions.push({ ...u, selected: await page.evaluate(() => window.studio.selected) });
+  }
+  await page.click(`#regions li[data-name="${region}"]`);
+  await page.waitForFunction((r) => window.studio.selected === r, region, { timeout: 10000 });
+  const count = await page.evaluate(() => document.querySelectorAll('#sliders > .slider').length);
+  const sliderInputs = [];
+  for (let i = 0; i < count; i++) {
+    const sel = `#sliders > .slider:nth-child(${i + 1}) input`;
+    await page.evaluate((q) => document.querySelector(q).scrollIntoView({ block: 'nearest' }), sel);
+    sliderInputs.push(await page.evaluate(under, sel));
+  }
+  const legend = [];
+  for (const name of await page.evaluate(() => [...document.querySelectorAll('#legend button')].map((b) => b.dataset.name))) {
+    const sel = `#legend button[data-name="${name}"]`;
+    await page.evaluate((q) => document.querySelector(q).scrollIntoView({ block: 'nearest' }), sel);
+    legend.push(await page.evaluate(under, sel));
+  }
+  return { picked, regions, sliders: sliderInputs, legend };
+}
+
 // The page as laid out now: whether it scrolls sideways, the controls cut off (outside the
 // window, or clipped by a box that does not scroll that way), the rows of the bars, and the
 // viewport's share of the window.
@@ -546,14 +662,18 @@ async function layoutFigures(page) {
       const r = c.getBoundingClientRect();
       if (r.width === 0 && r.height === 0) continue;
       const out = (b) => r.left < b.left - 0.5 || r.right > b.right + 0.5 || r.top < b.top - 0.5 || r.bottom > b.bottom + 0.5;
-      let why = out({ left: 0, top: 0, right: win.w, bottom: win.h }) ? 'window' : null;
+      // Clipped by a box that scrolls that way is in reach (scrolled to); by one that does not,
+      // or by the window's edge, it is cut off.
+      let why = null, scrolledAway = false;
       for (let a = c.parentElement; a && !why; a = a.parentElement) {
         const st = getComputedStyle(a);
         if (st.overflowX === 'visible' && st.overflowY === 'visible') continue;
         const b = a.getBoundingClientRect();
         const x = r.left < b.left - 0.5 || r.right > b.right + 0.5, y = r.top < b.top - 0.5 || r.bottom > b.bottom + 0.5;
         if ((x && !scrolls(a, 'x')) || (y && !scrolls(a, 'y'))) why = a.id || a.tagName;
+        else if (x || y) { scrolledAway = true; break; }
       }
+      if (!why && !scrolledAway && out({ left: 0, top: 0, right: win.w, bottom: win.h })) why = 'window';
       if (why) cut.push({ what: c.id || c.textContent.trim().slice(0, 30) || c.tagName, by: why });
     }
     // Rows of a bar: its items' tops, apart by more than half an item.
@@ -566,6 +686,8 @@ async function layoutFigures(page) {
     const d = document.documentElement;
     return {
       sideways: d.scrollWidth > win.w || document.body.scrollWidth > win.w,
+      // The page itself never scrolls (its lists do).
+      scrolled: window.scrollY !== 0 || d.scrollTop !== 0 || document.body.scrollTop !== 0,
       cut,
       rows: { header: rows('header'), transport: rows('#transport'), tools: rows('#curve-tools') },
       viewport: { w: Math.round(v.width), h: Math.round(v.height), share: (v.width * v.height) / (win.w * win.h) },

@@ -34,6 +34,56 @@ fn strings(v: &serde_json::Value) -> Vec<String> {
     v.as_array().unwrap().iter().map(|x| x.as_str().unwrap().to_string()).collect()
 }
 
+/// Splits a command line as the page writes it (words, single-quoted where they need it).
+fn shell_words(line: &str) -> Vec<String> {
+    let (mut words, mut word, mut quoted, mut any) = (Vec::new(), String::new(), false, false);
+    for c in line.chars() {
+        match c {
+            '\'' => (quoted, any) = (!quoted, true),
+            ' ' if !quoted => {
+                if any || !word.is_empty() {
+                    words.push(std::mem::take(&mut word));
+                }
+                any = false;
+            }
+            _ => word.push(c),
+        }
+    }
+    if any || !word.is_empty() {
+        words.push(word);
+    }
+    // The quoting of a quote ('\'') leaves a backslash between the halves.
+    words.into_iter().map(|w| w.replace('\\', "")).collect()
+}
+
+/// Runs the page's `orthoblend edit` command `line` in `dir` and checks that the change to
+/// `name` (edited less captured, sampled at every frame) moves by at most a quarter of its size
+/// between two frames: a frame edit that blends in and out.
+fn one_frame_edit_blends(dir: &Path, line: &serde_json::Value, name: &str) {
+    let words = shell_words(line.as_str().unwrap());
+    assert_eq!(words[..2], ["orthoblend", "edit"], "{line}");
+    let run =
+        Command::new(env!("CARGO_BIN_EXE_orthoblend")).arg("-q").args(&words[1..]).current_dir(dir).output().unwrap();
+    assert!(run.status.success(), "{line}: {}", String::from_utf8_lossy(&run.stderr));
+    let out = words.iter().position(|w| w == "-o").map(|i| dir.join(&words[i + 1])).unwrap();
+    let (edited, captured) =
+        (orthoblend::gltf::import(&out, None).unwrap(), orthoblend::gltf::import(&dir.join(&words[2]), None).unwrap());
+    let j = edited.names.iter().position(|n| n == name).unwrap();
+    let rate = edited.model.model.rate;
+    let frames = (edited.weights.times.last().copied().unwrap() as f64 * rate).round() as usize + 1;
+    let (mut a, mut b) = (vec![0.0; edited.names.len()], vec![0.0; edited.names.len()]);
+    let change: Vec<f64> = (0..frames)
+        .map(|f| {
+            edited.weights.eval(f as f64 / rate, &mut a);
+            captured.weights.eval(f as f64 / rate, &mut b);
+            a[j] - b[j]
+        })
+        .collect();
+    let size = change.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+    let step = change.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
+    assert!(size > 0.05 && step <= 0.25 * size, "{line}: a change of {size} steps by {step} between two frames");
+}
+
 /// Runs the browser script with `args` after the script's path; fails with its output.
 fn tour(clients: &Path, browser: &Path, args: &[&std::ffi::OsStr]) {
     common::progress("headless Chromium tours the studio (a few seconds)");
@@ -135,11 +185,16 @@ fn a_rig_is_edited_by_its_own_shapes_in_a_real_browser() {
     let said = format!("{} key values of the edit left their shape's range", clamped["clamped"]);
     assert!(status.starts_with("offset jaw") && status.contains("=5@..") && status.contains(&said), "{status}");
     assert!(sliders.iter().all(|s| (s.1, s.2) == (0.0, 1.0)), "each over the rig's range: {sliders:?}");
-    // A click near the end of the track sets jaw_open at the shown frame to about 0.9.
+    // A click near the end of the track takes jaw_open at the shown frame to about 0.9, with one
+    // eased offset around the frame.
     let ops = pick["view"]["ops"].as_array().unwrap();
-    let value = ops[0]["spec"].as_str().and_then(|s| s.strip_prefix("jaw_open=")).and_then(|s| s.split('@').next());
-    let value = value.and_then(|v| v.parse::<f64>().ok());
-    assert!(ops.len() == 1 && value.is_some_and(|v| (0.8..=1.0).contains(&v)), "{ops:?}");
+    let spec = ops[0]["spec"].as_str().unwrap_or_default();
+    assert!(
+        ops.len() == 1 && ops[0]["kind"] == "offset" && spec.starts_with("jaw_open=") && spec.contains('~'),
+        "{ops:?}"
+    );
+    let value = pick["sliderValue"].as_f64().unwrap();
+    assert!((0.8..=1.0).contains(&value), "jaw_open at {value}");
     let (before, _) = drawn(&dir.path().join("before.png"));
     let (after, _) = drawn(&dir.path().join("after.png"));
     let changed =
@@ -167,14 +222,26 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     assert_eq!(tour["stepped"], 603);
     assert_ne!(tour["played"], 603, "playing moved the frame");
 
-    // The slider drag is one `set` at the frame's key, at the value the slider shows.
+    // The slider drag is one operation: the change it shows at the frame's key, blended in and out
+    // over the page's ease on either side of it (`--offset jaw_1=D@T-E..T+E~E`).
     let ops = tour["afterSlider"]["ops"].as_array().unwrap();
     assert_eq!(ops.len(), 1, "one drag, one operation: {ops:?}");
     let t = (603.0f64 / 120.0) as f32 as f64;
-    let value = tour["sliderValue"].as_f64().unwrap();
+    let (value, before) = (tour["sliderValue"].as_f64().unwrap(), tour["sliderBefore"].as_f64().unwrap());
     assert!(value > 1.0, "dragged to three quarters of the track: {value}");
-    let spec = format!("jaw_1={value}@{t}..{t}");
-    assert_eq!((ops[0]["kind"].as_str().unwrap(), ops[0]["spec"].as_str().unwrap()), ("set", spec.as_str()));
+    let ease = tour["frameEase"].as_f64().unwrap();
+    assert_eq!(ease, 0.25, "the sample's default ease: eight frames at 120 Hz, at least a quarter second");
+    let spec = ops[0]["spec"].as_str().unwrap().to_string();
+    assert_eq!(ops[0]["kind"], "offset", "{spec}");
+    let parts: Vec<f64> = spec
+        .strip_prefix("jaw_1=")
+        .map(|r| r.split(['@', '~']).flat_map(|x| x.split("..")).map(|x| x.parse().unwrap()).collect())
+        .unwrap_or_else(|| panic!("{spec}"));
+    assert!((parts[0] - (value - before)).abs() < 1e-3, "{spec}: the change is not {}", value - before);
+    assert!((parts[1] - (t - ease)).abs() < 1e-4 && (parts[2] - (t + ease)).abs() < 1e-4 && parts[3] == ease, "{spec}");
+    // The page's own command, run on the command line, changes jaw_1 by no more than a quarter of
+    // the change between two frames.
+    one_frame_edit_blends(dir.path(), &tour["afterSliderCommand"], "jaw_1");
 
     // Locking and propagating are settings of the same operations.
     let settings = &tour["propagated"]["settings"];
@@ -188,7 +255,7 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
         .arg(&face)
         .arg("-o")
         .arg(&cli)
-        .args(["--set", &spec, "--propagate", "--constrain", "upper_lip"])
+        .args(["--offset", &spec, "--propagate", "--constrain", "upper_lip"])
         .output()
         .unwrap();
     assert!(edit.status.success(), "{}", String::from_utf8_lossy(&edit.stderr));
@@ -236,7 +303,7 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     let ends = spec.strip_prefix("jaw_2=0.5@").and_then(|r| r.split_once("..")).unwrap_or_else(|| panic!("{spec}"));
     // A range edit blends in and out over the page's default ease.
     let (end, ease) = ends.1.split_once('~').unwrap_or_else(|| panic!("{spec} has no ease"));
-    assert_eq!(ease, "0.2", "{spec}");
+    assert_eq!(ease, "0.25", "{spec}");
     let (a, b): (f64, f64) = (ends.0.parse().unwrap(), end.parse().unwrap());
     assert!((a - r0).abs() < 1e-6 && (b - r1).abs() < 1e-6, "{spec} is not {r0}..{r1}");
     // The offset's change to jaw_2, frame by frame, blends in and out: no step between two frames
@@ -317,20 +384,69 @@ fn the_keyboard_alone_selects_edits_undoes_locks_and_saves() {
     }
     // Three arrow presses on one slider are one operation, one undo step; Space there does not
     // start playback.
+    // Each press is a tenth of a sigma, eased around the frame.
     let ops = r["changed"]["ops"].as_array().unwrap();
-    assert!(ops.len() == 1 && ops[0]["spec"].as_str().unwrap().starts_with("jaw_1="), "{ops:?}");
+    assert!(ops.len() == 1 && ops[0]["spec"].as_str().unwrap().starts_with("jaw_1=0.3@"), "{ops:?}");
     assert_eq!(r["play"], "Play");
     assert_eq!(r["undone"]["ops"].as_array().unwrap().len(), 0);
     assert_eq!(r["undoStatus"], "undone: 0 operations left", "undo says what it did");
     assert_eq!(r["locked"]["settings"]["locked"], serde_json::json!(["upper_lip"]));
-    // On the curves, Shift+ArrowRight goes to the next key and two Up presses move it: one
-    // operation, a key of jaw_1 at that frame.
+    // On the curves, four Shift+ArrowRight and one Shift+ArrowLeft select three frames from the
+    // playhead, and Escape clears them.
+    let f0 = r["frame0"].as_f64().unwrap();
+    let range: Vec<f64> = r["ranged"]["range"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    assert_eq!(r["ranged"]["frame"].as_f64().unwrap(), f0 + 3.0, "{}", r["ranged"]);
+    assert!((range[0] - f0 / 120.0).abs() < 1e-9 && (range[1] - (f0 + 3.0) / 120.0).abs() < 1e-9, "{range:?}");
+    assert_eq!(r["cleared"], serde_json::Value::Null);
+    // Period goes to the next key and two Up presses move it: one operation, a key of jaw_1 at
+    // that frame.
     let ops = r["nudged"]["ops"].as_array().unwrap();
     let spec = ops[0]["spec"].as_str().unwrap();
     assert!(ops.len() == 1 && ops[0]["kind"] == "key" && spec.starts_with("jaw_1@"), "{ops:?}");
     assert!(r["keyFrame"].as_u64().unwrap() > 0, "the frame moved to the key");
     assert!(r["status"].as_str().unwrap().starts_with("wrote"), "{}", r["status"]);
     assert!(dir.path().join("keys.glb").is_file());
+    // The legend's entries are Tab stops: Enter on jaw_3 makes it the active curve.
+    assert_eq!((r["legend"]["tag"].as_str(), r["active"].as_str()), (Some("BUTTON"), Some("jaw_3")), "{r}");
+    // `?` lists the keys; Escape closes the list.
+    assert!(
+        r["help"]["open"] == true && r["help"]["rows"].as_u64().unwrap() > 20 && r["helpClosed"] == true,
+        "{}",
+        r["help"]
+    );
+    // Saved, edited, undone: nothing unsaved, and the page says so.
+    assert_eq!(
+        (r["editedAfterSave"]["unsaved"].as_bool(), r["editedAfterSave"]["mark"].as_str()),
+        (Some(true), Some("●"))
+    );
+    let back = &r["undoneToSave"];
+    assert_eq!(
+        (back["unsaved"].as_bool(), back["mark"].as_str(), back["title"].as_str()),
+        (Some(false), Some(""), Some("orthoblend studio")),
+        "{back}"
+    );
+    // Tab follows the page as it reads: the header, the left column top to bottom, the face and
+    // its bars, the curves; every stop with a focus ring.
+    // (One whole cycle, from wherever the focus was: from the header's first stop.)
+    // (The document itself, between the last stop and the first, is no stop.)
+    let mut order: Vec<serde_json::Value> =
+        r["order"].as_array().unwrap().iter().filter(|f| f["id"] != "BODY").cloned().collect();
+    let first =
+        (0..order.len()).find(|&i| order[i]["zone"] == "header" && (i == 0 || order[i - 1]["zone"] != "header"));
+    order.rotate_left(first.unwrap_or(0));
+    let zones: Vec<&str> = order.iter().map(|f| f["zone"].as_str().unwrap()).collect();
+    let mut seen: Vec<&str> = zones.clone();
+    seen.dedup();
+    assert_eq!(seen, ["header", "side", "view", "curves"], "{zones:?}");
+    let side: Vec<f64> = order.iter().filter(|f| f["zone"] == "side").map(|f| f["top"].as_f64().unwrap()).collect();
+    assert!(side.windows(2).all(|w| w[1] >= w[0] - 1.0), "the left column's stops go up: {side:?}");
+    assert!(order.iter().all(|f| f["outline"] != "none"), "a stop without a focus ring: {order:?}");
+    // A weight past the slider's end says so beside its value.
+    let past = &r["past"];
+    assert!(past["past"] == true && past["text"].as_str().unwrap().ends_with(" > 4"), "{past}");
+    // The selected region's focus ring is not the selection's orange.
+    let ring = &r["selectedRing"];
+    assert!(ring["style"] != "none" && ring["color"] != ring["background"], "{ring}");
 }
 
 #[test]
@@ -420,20 +536,168 @@ fn a_lost_server_is_shown_and_a_stopped_one_leaves_its_edits_to_recover() {
     );
 }
 
-#[test]
-fn the_page_fits_windows_from_800x600_up_with_the_face_taking_the_room() {
-    let Some((dir, r)) = sample_tour("--layout", "layout") else { return };
+/// The layout tour on `face` picking `region` on the face, in `dir`: its `layout.json`.
+fn layout_tour(dir: &Path, face: &Path, region: &str) -> Option<serde_json::Value> {
+    let clients = common::clients()?;
+    let browser = chromium()?;
+    let bin = std::ffi::OsStr::new(env!("CARGO_BIN_EXE_orthoblend"));
+    tour(&clients, &browser, &["--layout".as_ref(), bin, face.as_os_str(), dir.as_os_str(), region.as_ref()]);
+    let r: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.join("layout.json")).unwrap()).unwrap();
+    assert_eq!(r["errors"].as_array().unwrap().len(), 0, "{}", r["errors"]);
+    Some(r)
+}
+
+/// Checks a layout tour at every window size: no sideways scrolling, nothing cut off, one row per
+/// bar, the face's share of the window; the region picked on the face in the list's view, and
+/// every region, slider and legend entry reached and under the pointer. `what` names the asset.
+fn check_layout(r: &serde_json::Value, dir: &Path, what: &str, regions: usize, sliders: usize) {
     for (w, h) in [(800, 600), (1280, 800), (1920, 1080)] {
-        let size = format!("{w}x{h}");
-        let s = &r["sizes"][&size];
+        let size = format!("{what} at {w}x{h}");
+        let s = &r["sizes"][format!("{w}x{h}")];
         assert_eq!(s["sideways"], false, "{size}: the page scrolls sideways: {s}");
         assert_eq!(s["cut"], serde_json::json!([]), "{size}: controls cut off: {s}");
+        assert_eq!(s["scrolled"], false, "{size}: the page itself scrolled: {s}");
         for bar in ["header", "transport", "tools"] {
             assert_eq!(s["rows"][bar], 1, "{size}: the {bar} takes {} rows", s["rows"][bar]);
         }
         let share = s["viewport"]["share"].as_f64().unwrap();
         assert!(share >= 0.4, "{size}: the face has {:.0}% of the window: {s}", share * 100.0);
-        let shot = image::open(dir.path().join(format!("page_{size}.png"))).unwrap();
+        let reach = &s["reach"];
+        let usable = |e: &serde_json::Value| e["inside"] == true && e["on"] == true;
+        assert!(usable(&reach["picked"]), "{size}: the region picked on the face is out of view: {}", reach["picked"]);
+        let list = reach["regions"].as_array().unwrap();
+        assert_eq!(list.len(), regions, "{size}: {}", reach["regions"]);
+        for (i, e) in list.iter().enumerate() {
+            assert!(usable(e), "{size}: region {i} is hidden or covered: {e}");
+            assert_eq!(
+                e["selected"],
+                e["sel"].as_str().unwrap().split('"').nth(1).unwrap(),
+                "{size}: a click did not pick it"
+            );
+        }
+        let inputs = reach["sliders"].as_array().unwrap();
+        assert_eq!(inputs.len(), sliders, "{size}: {}", reach["sliders"]);
+        for e in inputs.iter().chain(reach["legend"].as_array().unwrap()) {
+            assert!(usable(e), "{size}: {e} is hidden or covered");
+        }
+        assert_eq!(reach["legend"].as_array().unwrap().len(), sliders, "{size}: a legend entry per curve");
+        let shot = image::open(dir.join(format!("page_{w}x{h}.png"))).unwrap();
         assert_eq!((shot.width(), shot.height()), (w, h));
     }
+}
+
+#[test]
+fn the_page_fits_windows_from_800x600_up_with_the_face_taking_the_room() {
+    let dir = tempfile::tempdir().unwrap();
+    let face = dir.path().join("face.glb");
+    common::build_sample(&face, &[]);
+    let Some(r) = layout_tour(dir.path(), &face, "jaw") else { return };
+    check_layout(&r, dir.path(), "the sample", 10, 3);
+}
+
+/// The sample's layout with each region cut in two (`jaw_a`, `jaw_b`, ...), its hierarchy too.
+fn twenty_regions() -> String {
+    let text = std::fs::read_to_string(common::root().join("samples/layout.toml")).unwrap();
+    let mut layout: toml::Table = text.parse().unwrap();
+    let mut halves = Vec::new();
+    for region in layout["region"].as_array().unwrap() {
+        let (name, markers) = (region["name"].as_str().unwrap(), region["markers"].as_array().unwrap());
+        let (a, b) = markers.split_at(markers.len() / 2);
+        for (half, part) in [("a", a), ("b", b)] {
+            let mut r = region.as_table().unwrap().clone();
+            r.insert("name".into(), format!("{name}_{half}").into());
+            r.insert("markers".into(), toml::Value::Array(part.to_vec()));
+            r.insert("components".into(), 2.into());
+            halves.push(toml::Value::Table(r));
+        }
+    }
+    layout.insert("region".into(), toml::Value::Array(halves));
+    for node in layout["node"].as_array_mut().unwrap() {
+        let children = node["children"].as_array().unwrap().clone();
+        let regions = children.iter().flat_map(|c| {
+            let c = c.as_str().unwrap();
+            if c.ends_with("_face") || c == "face" {
+                vec![c.to_string()]
+            } else {
+                vec![format!("{c}_a"), format!("{c}_b")]
+            }
+        });
+        node["children"] = toml::Value::Array(regions.map(Into::into).collect());
+    }
+    toml::to_string(&layout).unwrap()
+}
+
+#[test]
+fn a_layout_of_twenty_regions_keeps_every_region_and_slider_in_reach() {
+    let dir = tempfile::tempdir().unwrap();
+    let layout = dir.path().join("twenty.toml");
+    std::fs::write(&layout, twenty_regions()).unwrap();
+    let face = dir.path().join("twenty.glb");
+    let samples = common::root().join("samples");
+    let mut build = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    build.args(["-q", "build", "--mocap"]).arg(samples.join("take.c3d")).arg("--mesh").arg(samples.join("face.obj"));
+    build.arg("--layout").arg(&layout).arg("-o").arg(&face).assert().success();
+    let Some(r) = layout_tour(dir.path(), &face, "jaw_b") else { return };
+    check_layout(&r, dir.path(), "twenty regions", 20, 2);
+}
+
+/// A real performance of `../shared/data/performances/` played on the ICT rig as a marker capture
+/// (`sample --from-weights`), built on the ICT head and solved onto the ICT rig: the two assets,
+/// or `None` with a notice without the shared data.
+fn ict_assets(dir: &Path) -> Option<(std::path::PathBuf, std::path::PathBuf)> {
+    let weights = common::shared("data/performances/live-link-face/facial.csv")?;
+    let rig = common::shared("data/rigs/ict-facekit-arkit.glb")?;
+    let mesh = common::shared("data/meshes/ict-facekit/generic_neutral_mesh.obj")?;
+    let layout = common::root().join("docs/ict-layout.toml");
+    let run = |args: &[&std::ffi::OsStr]| {
+        assert_cmd::Command::cargo_bin("orthoblend").unwrap().arg("-q").args(args).assert().success();
+    };
+    let o = |p: &Path| p.as_os_str().to_owned();
+    run(&[
+        "sample".as_ref(),
+        "--from-weights".as_ref(),
+        &o(&weights),
+        "--rig".as_ref(),
+        &o(&rig),
+        "--layout".as_ref(),
+        &o(&layout),
+        "-o".as_ref(),
+        dir.as_os_str(),
+    ]);
+    let take = dir.join("facial.c3d");
+    let (head, solved) = (dir.join("head.glb"), dir.join("solved.glb"));
+    run(&[
+        "build".as_ref(),
+        "--mocap".as_ref(),
+        &o(&take),
+        "--mesh".as_ref(),
+        &o(&mesh),
+        "--layout".as_ref(),
+        &o(&layout),
+        "-o".as_ref(),
+        &o(&head),
+    ]);
+    run(&[
+        "build".as_ref(),
+        "--mocap".as_ref(),
+        &o(&take),
+        "--rig".as_ref(),
+        &o(&rig),
+        "--layout".as_ref(),
+        &o(&layout),
+        "-o".as_ref(),
+        &o(&solved),
+    ]);
+    Some((head, solved))
+}
+
+#[test]
+fn a_real_performance_on_the_ict_head_and_its_rig_keeps_every_control_in_reach() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some((head, solved)) = ict_assets(dir.path()) else { return };
+    let Some(r) = layout_tour(dir.path(), &head, "jaw") else { return };
+    check_layout(&r, dir.path(), "the ICT head", 10, 3);
+    // The rig's 53 shapes: the mouth's 23 in one group, its legend wrapped inside the window.
+    let Some(r) = layout_tour(dir.path(), &solved, "mouth") else { return };
+    check_layout(&r, dir.path(), "the ICT rig", 6, 23);
 }

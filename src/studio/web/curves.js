@@ -6,6 +6,13 @@ import { sendOp } from './edits.js?token={{TOKEN}}';
 import { setFrame } from './transport.js?token={{TOKEN}}';
 
 const COLORS = ['#e0a050', '#60b0e0', '#a0d070', '#d070b0', '#e06060', '#70d0c0', '#c0a0f0', '#f0e070'];
+// Past eight curves the colours come round again with a dash: solid, dashed, dotted. The active
+// curve is solid and thicker, on top; a hovered or focused legend entry lifts its curve too.
+const DASHES = [[], [6, 3], [1.5, 2.5]];
+const DASH_NAMES = ['solid', 'dashed', 'dotted'];
+const colorOf = (i) => COLORS[i % COLORS.length];
+const dashOf = (i) => Math.floor(i / COLORS.length) % DASHES.length;
+let lifted = -1;
 // The time span and value axis shown, the key the axis was fitted for, and how many time ticks
 // the last drawing labelled.
 const C = { t0: 0, t1: 1, lo: -3, hi: 3, fitted: '', dragging: false, timeTicks: 0 };
@@ -27,15 +34,43 @@ const ty = (v) => margins().top + ((C.hi - v) / (C.hi - C.lo)) * plotHeight();
 const xt = (x) => C.t0 + ((x - margins().left) / plotWidth()) * (C.t1 - C.t0);
 const yv = (y) => C.hi - ((y - margins().top) / plotHeight()) * (C.hi - C.lo);
 
+// The legend: a button per curve that makes it the active one. A rig's group names its shapes'
+// common start once (`mouth…` then `Close`, `Dimple_L`, ...), so that a big group wraps in few rows.
 export function buildLegend() {
   const legend = $('legend');
   legend.replaceChildren();
-  curveNames().forEach(([name], i) => {
-    const span = document.createElement('span');
-    span.textContent = name;
-    span.style.color = COLORS[i % COLORS.length];
-    span.addEventListener('click', () => { S.active = i; S.curvesDirty = true; });
-    legend.append(span);
+  lifted = -1;
+  const names = curveNames();
+  if (!names.length) return;
+  const group = S.info.unit === 'sigma' ? '' : S.info.regions[S.selected].name;
+  const cut = group && names.length > 1 && names.every(([n]) => n.startsWith(group) && n.length > group.length) ? group.length : 0;
+  if (cut) {
+    const g = document.createElement('span');
+    g.className = 'group';
+    g.textContent = `${group}…`;
+    legend.append(g);
+  }
+  names.forEach(([name], i) => {
+    const b = document.createElement('button');
+    b.type = 'button';
+    b.dataset.name = name;
+    b.title = `${name} (${DASH_NAMES[dashOf(i)]}): make it the active curve`;
+    b.setAttribute('aria-label', name);
+    const swatch = document.createElement('span');
+    swatch.className = 'swatch';
+    swatch.style.borderTopColor = colorOf(i);
+    swatch.style.borderTopStyle = DASH_NAMES[dashOf(i)];
+    const label = document.createElement('span');
+    label.textContent = cut ? name.slice(cut).replace(/^[_.-]/, '') : name;
+    label.style.color = colorOf(i);
+    b.append(swatch, label);
+    b.addEventListener('click', () => { S.active = i; S.curvesDirty = true; });
+    const lift = (on) => () => { lifted = on ? i : -1; S.curvesDirty = true; };
+    b.addEventListener('pointerenter', lift(true));
+    b.addEventListener('pointerleave', lift(false));
+    b.addEventListener('focus', lift(true));
+    b.addEventListener('blur', lift(false));
+    legend.append(b);
   });
 }
 
@@ -89,7 +124,7 @@ export function drawCurves() {
   cx.fillStyle = '#23262b'; cx.fillRect(0, 0, cv.width, cv.height);
   if (!S.info || !S.weights) return;
   const names = curveNames();
-  for (const [i, span] of [...$('legend').children].entries()) span.classList.toggle('active', i === S.active);
+  for (const [i, b] of [...$('legend').querySelectorAll('button')].entries()) b.setAttribute('aria-pressed', String(i === S.active));
   if (S.range) { cx.fillStyle = 'rgba(224,160,80,0.15)'; cx.fillRect(tx(S.range[0]), 0, tx(S.range[1]) - tx(S.range[0]), cv.height); }
   const fitFor = `${S.selected}|${S.view ? S.view.version : 0}`;
   if (!C.dragging && C.fitted !== fitFor) fitValues(true);
@@ -101,18 +136,23 @@ export function drawCurves() {
     const lx = layer.getContext('2d');
     lx.clearRect(0, 0, layer.width, layer.height);
     lx.globalAlpha = 0.35; lx.lineWidth = dpr;
-    names.forEach(([, target], i) => { lx.strokeStyle = COLORS[i % COLORS.length]; curvePath(lx, S.original, target); lx.stroke(); });
+    names.forEach(([, target], i) => { lx.strokeStyle = colorOf(i); curvePath(lx, S.original, target); lx.stroke(); });
     originalLayer.key = key;
   }
   cx.drawImage(originalLayer.canvas, 0, 0);
   const showKeys = keysVisible();
-  // The active curve last, on top of the others.
-  const order = names.map((b, i) => [b, i]).sort((a, b) => (a[1] === S.active) - (b[1] === S.active));
+  // The lifted curve over the others and the active one last, on top.
+  const rank = (i) => (i === S.active ? 2 : i === lifted ? 1 : 0);
+  const order = names.map((b, i) => [b, i]).sort((a, b) => rank(a[1]) - rank(b[1]));
   order.forEach(([[name, target], i]) => {
-    const color = COLORS[i % COLORS.length];
-    cx.strokeStyle = color; cx.lineWidth = (i === S.active ? 2 : 1.2) * dpr;
+    const color = colorOf(i), on = rank(i) > 0;
+    cx.strokeStyle = color; cx.lineWidth = (on ? 2 : 1.2) * dpr;
+    cx.setLineDash(i === S.active ? [] : DASHES[dashOf(i)].map((d) => d * dpr));
+    cx.globalAlpha = lifted >= 0 && !on ? 0.35 : 1;
     curvePath(cx, S.weights, target);
     cx.stroke();
+    cx.setLineDash([]);
+    cx.globalAlpha = 1;
     if (S.keys && showKeys) {
       const k = S.keys.names.indexOf(name);
       cx.fillStyle = color;
@@ -127,6 +167,7 @@ export function drawCurves() {
   drawnLayer.getContext('2d').drawImage(cv, 0, 0);
   strokePlayhead(dpr);
   $('range-label').textContent = S.range ? `range ${S.range[0].toFixed(3)}..${S.range[1].toFixed(3)} s` : 'no range: shift-drag the curves';
+  $('range-label').title = 'Shift-drag the curves, or Shift+arrows on them from the playhead, to select a range; Escape clears it';
   $('delete-key').disabled = !S.selKey;
 }
 
@@ -155,7 +196,8 @@ function drawAxes(dpr) {
   const m = margins(), crisp = (x) => Math.round(x) + 0.5;
   cx.strokeStyle = '#3a3f47'; cx.lineWidth = 1;
   cx.fillStyle = '#8b929c'; cx.font = `${11 * dpr}px system-ui`;
-  const step = gridStep(C.hi - C.lo);
+  // Value lines at least 16 CSS pixels apart, so their labels never overlap.
+  const step = gridStep(C.hi - C.lo, Math.max(2, Math.min(10, plotHeight() / (16 * dpr))));
   for (let v = Math.ceil(C.lo / step) * step; v <= C.hi + 1e-9; v += step) {
     const y = crisp(ty(v));
     cx.beginPath(); cx.moveTo(m.left, y); cx.lineTo(cv.width - m.right, y); cx.stroke();
@@ -224,7 +266,7 @@ export function fitValues(grow = false) {
 // right ends (CSS pixels) and the time ticks labelled.
 export function curveAxis() {
   const [min, max] = curveExtent(), r = cv.getBoundingClientRect(), d = ratio();
-  return { lo: C.lo, hi: C.hi, min, max, left: tx(C.t0) / d, right: tx(C.t1) / d, top: r.top, height: r.height, timeTicks: C.timeTicks, color: COLORS[S.active % COLORS.length], playhead: playheadX(Math.max(1, Math.round(window.devicePixelRatio || 1))) };
+  return { lo: C.lo, hi: C.hi, min, max, left: tx(C.t0) / d, right: tx(C.t1) / d, top: r.top, height: r.height, timeTicks: C.timeTicks, color: colorOf(S.active), playhead: playheadX(Math.max(1, Math.round(window.devicePixelRatio || 1))) };
 }
 
 // The key dot under canvas pixel (x, y): { name, time, index }.
@@ -334,20 +376,27 @@ export function setupCurveInput() {
   setupCurveKeys();
 }
 
-// With the curves focused: Shift+arrows step to the active curve's previous or next key and
-// select it, Up and Down move the selected key (a run of them is one undo step), Alt for finer
-// steps. Plain arrows step frames and Delete takes the key out, as on the page.
+// With the curves focused: Shift+arrows select a range from the playhead, a frame at a time
+// (the range's far end stays, its near end follows the playhead); comma and period go to the
+// active curve's previous or next key and select it; Up and Down move the selected key (a run of
+// them is one undo step), Alt for finer steps. Plain arrows step frames, Delete takes the key
+// out and Escape clears the range, as on the page.
 function setupCurveKeys() {
   let nudge = null;
   cv.addEventListener('blur', () => { nudge = null; });
   cv.addEventListener('keydown', (e) => {
+    const step = e.key === 'ArrowRight' ? 1 : e.key === 'ArrowLeft' ? -1 : 0;
+    if (e.shiftKey && step && S.info) {
+      e.preventDefault(); e.stopPropagation();
+      extendRange(step);
+      return;
+    }
     const names = curveNames();
     if (!names.length || !S.keys) return;
-    const step = e.key === 'ArrowRight' ? 1 : e.key === 'ArrowLeft' ? -1 : 0;
-    if (e.shiftKey && step) {
+    if ((e.key === ',' || e.key === '.') && !e.ctrlKey && !e.metaKey) {
       e.preventDefault(); e.stopPropagation();
       const [name] = names[S.active] ?? names[0], now = frameTime(S.frame), times = S.keys.times;
-      const t = step > 0 ? times.find((x) => x > now + 1e-6) : times.findLast((x) => x < now - 1e-6);
+      const t = e.key === '.' ? times.find((x) => x > now + 1e-6) : times.findLast((x) => x < now - 1e-6);
       if (t === undefined) return;
       S.selKey = { name, time: t };
       nudge = null;
@@ -365,6 +414,17 @@ function setupCurveKeys() {
       sendOp('key', `${nudge.name}@${nudge.time}=${fmt(nudge.value)}`, nudge.gesture);
     }
   });
+}
+
+// The range grows or shrinks by a frame at the playhead's end: its other end stays (the playhead
+// itself when there was no range). A range back to one frame is none.
+function extendRange(step) {
+  const now = frameTime(S.frame);
+  const anchor = !S.range ? now : Math.abs(S.range[1] - now) <= Math.abs(S.range[0] - now) ? S.range[0] : S.range[1];
+  setFrame(S.frame + step);
+  const t = frameTime(S.frame);
+  S.range = Math.abs(t - anchor) < 1e-9 ? null : [Math.min(anchor, t), Math.max(anchor, t)];
+  S.curvesDirty = true;
 }
 
 export function deleteKey() {

@@ -70,6 +70,11 @@ export async function refresh(view) {
   $('unkept').textContent = !problem ? ''
     : view.unsaved ? `Unsaved edits are not being kept for recovery: ${problem}. Save to keep them.`
       : `The recovery file could not be removed: ${problem}.`;
+  // Unsaved: edits no save has written (undoing back to the saved state is saved).
+  $('saved-state').textContent = view.unsaved ? '●' : '';
+  $('saved-state').title = view.unsaved ? 'unsaved: edits that no save has written yet' : '';
+  $('saved-state').setAttribute('aria-label', view.unsaved ? 'unsaved edits' : 'saved');
+  document.title = `${view.unsaved ? '● ' : ''}orthoblend studio`;
   $('propagate').checked = view.settings.propagate;
   $('estimator').value = view.settings.estimator;
   $('shrinkage').value = String(view.settings.shrinkage ?? S.info.shrinkage);

@@ -2,7 +2,7 @@
 // groups by name, with sliders over each shape's own range and no locks (nothing propagates).
 
 import { change, keyAtFrame, loadKeys, sendOp } from './edits.js?token={{TOKEN}}';
-import { $, S, easeSuffix, fmt, frameTime, newGesture, weightAt } from './state.js?token={{TOKEN}}';
+import { $, S, easeSeconds, easeSuffix, fmt, frameTime, newGesture, weightAt } from './state.js?token={{TOKEN}}';
 import { buildLegend, fitValues } from './curves.js?token={{TOKEN}}';
 import { updateColors } from './view.js?token={{TOKEN}}';
 
@@ -31,6 +31,8 @@ export function buildRegions() {
   ul.setAttribute('role', 'listbox');
   ul.setAttribute('aria-label', 'regions (arrow keys move, Enter selects, L locks)');
   setupRegionKeys(ul);
+  // A window or panel of another size keeps the selected region in the list's view.
+  new ResizeObserver(() => { if (S.selected >= 0) ul.children[S.selected]?.scrollIntoView({ block: 'nearest' }); }).observe(ul);
   if (!S.info.propagation) {
     $('regions-title').textContent = 'Shapes';
     $('propagation').hidden = true;
@@ -71,6 +73,8 @@ export async function select(i) {
   for (const [j, li] of [...$('regions').children].entries()) {
     li.classList.toggle('selected', j === i);
     li.setAttribute('aria-selected', String(j === i));
+    // Picked on the face or the list, the region is scrolled into the list's view.
+    if (j === i) li.scrollIntoView({ block: 'nearest' });
   }
   $('whole-region').disabled = S.info.regions[i].pattern === null;
   await loadKeys();
@@ -88,7 +92,8 @@ function buildSliders() {
   if (S.selected < 0) return;
   const r = S.info.regions[S.selected];
   $('sliders-title').textContent = r.name;
-  $('sliders-hint').textContent = 'Drag to edit this frame (or offset the selected range); the blue tick is the captured value.';
+  $('sliders-hint').textContent = 'Drag to edit this frame, blended in and out over the ease (Alt: this frame alone), or to offset the selected range; the blue tick is the captured value.';
+  $('sliders').scrollTop = 0;
   for (const [name, target] of r.blendshapes) {
     const div = document.createElement('div');
     div.className = 'slider';
@@ -105,7 +110,8 @@ function buildSliders() {
     const input = document.createElement('input');
     input.type = 'range';
     const [lo, hi] = target === null ? [-4, 4] : S.info.ranges[target];
-    input.min = lo; input.max = hi; input.step = hi > lo ? (hi - lo) / 800 : 'any';
+    // Any value: the keys below step it by tenths and hundredths of the unit, from where it is.
+    input.min = lo; input.max = hi; input.step = 'any';
     input.setAttribute('aria-label', name);
     const tick = document.createElement('div');
     tick.className = 'captured';
@@ -124,29 +130,64 @@ function buildSliders() {
     if (target === null) { div.classList.add('disabled'); input.disabled = true; continue; }
     // Built while the server is away: off until it is back, as the others.
     if (!S.online) { input.disabled = true; input.dataset.blocked = '1'; }
-    let gesture = null, start = 0;
+    let gesture = null, start = 0, hard = false;
     input.addEventListener('input', () => {
       const t0 = performance.now();
       if (gesture === null) { gesture = newGesture(); start = weightAt(S.weights, S.frame, target); input.dataset.active = '1'; }
       const v = Number(input.value);
       value.textContent = fmt(v);
-      if (S.range) {
-        sendOp('offset', `${name}=${fmt(v - start)}@${S.range[0]}..${S.range[1]}${easeSuffix()}`, gesture, t0);
-      } else {
-        const kt = keyAtFrame(S.frame);
-        if (kt !== null) sendOp('set', `${name}=${fmt(v)}@${kt}..${kt}`, gesture, t0);
-        else sendOp('key', `${name}@${frameTime(S.frame)}=${fmt(v)}`, gesture, t0);
-      }
+      sendFrameEdit(name, v, start, hard, gesture, t0);
     });
-    // A pointer drag is one gesture (one undo step), and so is a run of arrow keys on one
-    // slider at one frame: it ends when the slider loses focus or the frame changes.
+    // A pointer drag is one gesture (one undo step), and so is a run of keys on one slider at
+    // one frame: it ends when the slider loses focus or the frame changes. Alt at its start
+    // makes it a hard key at this frame alone.
     const end = () => { gesture = null; delete input.dataset.active; };
-    input.addEventListener('pointerdown', end);
+    input.addEventListener('pointerdown', (e) => { end(); hard = e.altKey; });
     input.addEventListener('pointerup', end);
     input.addEventListener('blur', end);
-    input.addEventListener('keydown', () => { if (gesture !== null && input.dataset.frame !== String(S.frame)) end(); input.dataset.frame = String(S.frame); });
+    input.addEventListener('keydown', (e) => {
+      if (gesture !== null && input.dataset.frame !== String(S.frame)) end();
+      input.dataset.frame = String(S.frame);
+      const next = keyStep(e, Number(input.value), lo, hi);
+      if (next === null) return;
+      e.preventDefault();
+      if (gesture === null) hard = e.altKey;
+      input.value = String(next);
+      input.dispatchEvent(new Event('input'));
+    });
   }
   updateSliders();
+}
+
+// A slider's value after key `e`: arrows a tenth of the unit (a sigma, or a rig's weight),
+// Shift+arrows a hundredth, Page Up and Page Down a whole one, Home and End the ends; `null` for
+// other keys.
+function keyStep(e, v, lo, hi) {
+  const sign = { ArrowUp: 1, ArrowRight: 1, ArrowDown: -1, ArrowLeft: -1, PageUp: 1, PageDown: -1 }[e.key];
+  if (e.key === 'Home' || e.key === 'End') return e.key === 'Home' ? lo : hi;
+  if (sign === undefined || e.ctrlKey || e.metaKey) return null;
+  const step = e.key.startsWith('Page') ? 1 : e.shiftKey ? 0.01 : 0.1;
+  return Math.max(lo, Math.min(hi, Math.round((v + sign * step) * 1e4) / 1e4));
+}
+
+// A slider's edit at the shown frame, `v` the value it moves to from `start`. With a range
+// selected the range moves by the change (`--offset`, eased inside the range). Otherwise the
+// change blends in and out over the ease on either side of the frame (`--offset NAME=D@T-E..T+E~E`),
+// or, hard (Alt, or an ease of 0), sets this frame's key alone (or keys a Catmull-Rom curve here).
+function sendFrameEdit(name, v, start, hard, gesture, t0) {
+  if (S.range) {
+    sendOp('offset', `${name}=${fmt(v - start)}@${S.range[0]}..${S.range[1]}${easeSuffix()}`, gesture, t0);
+    return;
+  }
+  const kt = keyAtFrame(S.frame), e = hard ? 0 : easeSeconds();
+  if (e > 0) {
+    const t = kt ?? frameTime(S.frame);
+    sendOp('offset', `${name}=${fmt(v - start)}@${fmt(t - e)}..${fmt(t + e)}~${e}`, gesture, t0);
+  } else if (kt !== null) {
+    sendOp('set', `${name}=${fmt(v)}@${kt}..${kt}`, gesture, t0);
+  } else {
+    sendOp('key', `${name}@${frameTime(S.frame)}=${fmt(v)}`, gesture, t0);
+  }
 }
 
 export function updateSliders() {
@@ -157,8 +198,13 @@ export function updateSliders() {
     const v = weightAt(S.weights, S.frame, target);
     const input = div.querySelector('input');
     if (!input.dataset.active) input.value = v;
-    div.querySelector('.value').textContent = fmt(v);
     const [lo, hi] = S.info.ranges[target];
+    // A weight past the slider's span (the thumb stops at its end) says so beside its value.
+    const past = v > hi ? ` > ${fmt(hi)}` : v < lo ? ` < ${fmt(lo)}` : '';
+    const shown = div.querySelector('.value');
+    shown.textContent = `${fmt(v)}${past}`;
+    shown.classList.toggle('past', past !== '');
+    shown.title = past ? `past the slider's end: the thumb shows ${fmt(v > hi ? hi : lo)}` : '';
     const c = Math.max(lo, Math.min(hi, weightAt(S.original, S.frame, target)));
     const at = hi > lo ? (c - lo) / (hi - lo) : 0.5;
     div.querySelector('.captured').style.left = `calc(${at * 100}% - 1px)`;

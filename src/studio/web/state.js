@@ -35,10 +35,16 @@ export function rangeOf(targets) {
   return [Math.min(...targets.map((t) => S.info.ranges[t][0])), Math.max(...targets.map((t) => S.info.ranges[t][1]))];
 }
 
+/** The ease field's seconds (0 when it holds no positive number). */
+export function easeSeconds() {
+  const e = Number($('ease-value').value);
+  return Number.isFinite(e) && e > 0 ? e : 0;
+}
+
 /** The ease of a range edit as its spec's suffix (`~SECONDS`), from the ease field. */
 export function easeSuffix() {
-  const e = Number($('ease-value').value);
-  return Number.isFinite(e) && e > 0 ? `~${e}` : '';
+  const e = easeSeconds();
+  return e > 0 ? `~${e}` : '';
 }
 
 function quote(a) {

@@ -51,6 +51,24 @@ async function recall() {
   if (Array.isArray(m.range) && m.range.length === 2) S.range = m.range;
 }
 
+// The keys overlay: `?` anywhere but in a text field, or its button; Escape closes it. On a rig
+// asset the slider steps are in the rig's own weights.
+function setupKeysHelp() {
+  const dialog = $('keys-help');
+  const unit = S.info.unit === 'sigma' ? ' σ' : ' (weight)';
+  for (const [cls, step] of [['step-coarse', '0.1'], ['step-fine', '0.01'], ['step-page', '1']]) {
+    for (const el of dialog.getElementsByClassName(cls)) el.textContent = step + unit;
+  }
+  $('keys').addEventListener('click', () => dialog.showModal());
+  window.addEventListener('keydown', (e) => {
+    const t = e.target;
+    if (e.key !== '?' || dialog.open || e.ctrlKey || e.metaKey || e.altKey) return;
+    if (t instanceof HTMLTextAreaElement || (t instanceof HTMLInputElement && !['range', 'checkbox'].includes(t.type))) return;
+    e.preventDefault();
+    dialog.showModal();
+  });
+}
+
 async function start() {
   if (!gl) { status('this browser has no WebGL2', true); return; }
   $('loading').textContent = 'Loading the asset…';
@@ -58,6 +76,11 @@ async function start() {
   $('file').textContent = S.info.input + (S.info.reference ? ` (captured values from ${S.info.reference})` : '');
   $('file').title = $('file').textContent;
   setupClips();
+  setupKeysHelp();
+  // The ease's default from the asset's rate and key spacing (a reload keeps the user's own).
+  $('ease-value').value = String(S.info.frame_ease);
+  // Nothing to draw for the markers (a rig asset has none): no toggles for them.
+  for (const id of ['markers', 'captured']) $(id).closest('label').hidden = S.info.markers === 0;
   const stem = S.info.input.replace(/\.(glb|gltf)$/i, '');
   $('save-path').value = `${stem}_edited.glb`;
   $('export-path').value = `${stem}_edited.c3d`;
@@ -86,6 +109,8 @@ async function start() {
 window.studio = {
   get ready() { return S.ready; },
   get selected() { return S.selected >= 0 ? S.info.regions[S.selected].name : null; },
+  get range() { return S.range ? S.range.slice() : null; },
+  get active() { const b = S.selected >= 0 ? S.info.regions[S.selected].blendshapes.filter((x) => x[1] !== null)[S.active] : null; return b ? b[0] : null; },
   get frame() { return S.frame; },
   get drawn() { return S.drawn; },
   get view() { return S.view; },
