@@ -59,8 +59,8 @@ fn shell_words(line: &str) -> Vec<String> {
 /// Runs the page's `orthoblend edit` command `line` in `dir` and checks that the change to
 /// `name` (edited less captured, sampled at every frame) moves by at most a quarter of its size
 /// between two frames: a frame edit that blends in and out.
-fn one_frame_edit_blends(dir: &Path, line: &serde_json::Value, name: &str) {
-    let words = shell_words(line.as_str().unwrap());
+fn one_frame_edit_blends(dir: &Path, words: &[String], name: &str) {
+    let line = words.join(" ");
     assert_eq!(words[..2], ["orthoblend", "edit"], "{line}");
     let run =
         Command::new(env!("CARGO_BIN_EXE_orthoblend")).arg("-q").args(&words[1..]).current_dir(dir).output().unwrap();
@@ -140,9 +140,13 @@ fn the_ict_head_is_drawn_picked_and_edited_in_a_real_browser() {
     let what = layout["description"].as_str().unwrap_or_default();
     assert!(what.starts_with("+1σ: JAW") && what.contains(" mm down"), "jaw_1: {what}");
     let ops = pick["view"]["ops"].as_array().unwrap();
-    // A click near the end of the slider's track sets jaw_1 at the shown frame to about 3.5 sigma.
-    let value = ops[0]["spec"].as_str().and_then(|s| s.strip_prefix("jaw_1=")).and_then(|s| s.split('@').next());
-    assert!(ops.len() == 1 && value.and_then(|v| v.parse::<f64>().ok()).is_some_and(|v| v > 2.5), "{ops:?}");
+    // A click near the end of the slider's track takes jaw_1 at the shown frame to about 3.5
+    // sigma, with one eased offset that the command line repeats.
+    let value = pick["sliderValue"].as_f64().unwrap();
+    assert!(ops.len() == 1 && ops[0]["kind"] == "offset" && value > 2.5, "{value}: {ops:?}");
+    let mut words: Vec<String> = ["orthoblend", "edit", "ict.glb", "-o", "ict_edited.glb"].map(String::from).to_vec();
+    words.extend(strings(&pick["view"]["command"]));
+    one_frame_edit_blends(dir.path(), &words, "jaw_1");
     let (before, n) = drawn(&dir.path().join("before.png"));
     let (after, _) = drawn(&dir.path().join("after.png"));
     assert!(n > before.len() / 20, "only {n} of {} viewport pixels are not background", before.len());
@@ -241,7 +245,7 @@ fn the_studio_edits_like_orthoblend_edit_in_a_real_browser() {
     assert!((parts[1] - (t - ease)).abs() < 1e-4 && (parts[2] - (t + ease)).abs() < 1e-4 && parts[3] == ease, "{spec}");
     // The page's own command, run on the command line, changes jaw_1 by no more than a quarter of
     // the change between two frames.
-    one_frame_edit_blends(dir.path(), &tour["afterSliderCommand"], "jaw_1");
+    one_frame_edit_blends(dir.path(), &shell_words(tour["afterSliderCommand"].as_str().unwrap()), "jaw_1");
 
     // Locking and propagating are settings of the same operations.
     let settings = &tour["propagated"]["settings"];
