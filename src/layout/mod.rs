@@ -9,6 +9,7 @@
 mod parse;
 mod raw;
 mod rig;
+pub mod suggest;
 mod transfer;
 
 use serde::{Deserialize, Serialize};
