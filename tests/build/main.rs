@@ -16,5 +16,6 @@ mod rig;
 mod rig_ict;
 mod signs;
 mod spill;
+mod suggest;
 mod takes;
 mod transfer;

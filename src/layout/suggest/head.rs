@@ -2,8 +2,14 @@
 //! one another on every frame but for the tracker's noise, which averages out over half a
 //! second, while skin markers stray from theirs whenever the face moves them. Each pair's
 //! figure is how far its smoothed distance strays over how far noise alone would take it. Sets
-//! grow greedily from the most rigid pairs, one marker at a time while every pair stays rigid;
-//! the largest set wins, and of sets as large, the one the rest of the face moves least against.
+//! grow greedily from the most rigid pairs, one marker at a time while every pair stays rigid.
+//! A skin patch that moves as one passes that test, so each set is then fitted rigidly over the
+//! take, and a member whose residual is slow (lasting longer than the noise's frame-to-frame
+//! jitter: the face moved it) leaves. Of the sets left, the largest wins (the skull, with any
+//! skin that never moved in the take), and of sets as large, the stillest. A skin marker that no
+//! expression of the take moves cannot be told from the skull by that take alone.
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 use crate::error::{Error, Result};
 use crate::mocap::{stabilize, Take};
@@ -19,7 +25,7 @@ const SMOOTH: f64 = 1.0;
 /// A pair is rigid when its smoothed distance strays at most this many times as far as the
 /// tracker's noise alone would take it (times the most rigid pair's own figure, for captures
 /// whose trajectories were filtered before export).
-const RIGID: f64 = 1.35;
+const RIGID: f64 = 2.0;
 
 /// The 99.5th percentile of the absolute value of a standard normal variable.
 const Z995: f64 = 3.291;
@@ -35,11 +41,11 @@ const TOGETHER: f64 = 0.5;
 pub struct HeadSet {
     /// The rigid markers, as indices into the take, in the take's order.
     pub markers: Vec<usize>,
-    /// The figure of its least rigid pair: how far their smoothed distance strayed over how far
-    /// the tracker's noise alone would take it (about 1 for rigid markers).
-    pub spread: f64,
-    /// The marker that came next and did not join, with its figure to the set (its worst pair):
-    /// the margin of the choice.
+    /// Per marker, how slow its residual from the set's rigid fit is: its variance smoothed over
+    /// half a second over what the tracker's noise alone leaves (1 for a rigid marker).
+    pub slow: Vec<f64>,
+    /// The marker that would join next, with its slow residual in the set: the margin of the
+    /// choice.
     pub runner_up: Option<(usize, f64)>,
     /// Root-mean-square distance of the set's markers from a rigid fit, over every frame.
     pub rms_residual: f64,
@@ -145,7 +151,9 @@ pub fn find(take: &Take) -> Result<HeadSet> {
             take.frames
         )));
     }
-    let window = ((SMOOTH * take.rate).round() as usize).clamp(1, take.frames / 4 + 1);
+    // Half a second, or less on a short take, so that the smoothed figures still rest on a
+    // hundred windows.
+    let window = ((SMOOTH * take.rate).round() as usize).min(take.frames / 100).max(1);
     let spread = distance_spread(take, &measured_runs(take.frames, window), window);
     let at = |i: usize, j: usize| spread[i * m + j];
     let mut pairs: Vec<(f64, usize, usize)> =
@@ -155,44 +163,133 @@ pub fn find(take: &Take) -> Result<HeadSet> {
         return Err(Error::Invalid("no two markers of the take are seen together on half its frames".into()));
     };
     let limit = RIGID * least.max(1.0);
-    // Each seed grown into a set whose every pair is rigid. A patch of skin that moves as one can
-    // be such a set too, if a smaller one; of sets as large, the skull is the one the rest of the
-    // face moves least against, since the face's other parts move on their own and not with a
-    // patch: the score is the median, over the other markers, of their mean figure to the set.
-    let mut best: Option<(f64, Grown)> = None;
+    // Each seed grown into a set whose every pair is rigid. A patch of skin that moves as one
+    // (the forehead under a brow raise) can be such a set too, and so can a head marker with
+    // it: the rigid fit of each set then says which members move, however little (their slow
+    // residual), and they leave it.
+    let runs = measured_runs(take.frames, window);
+    let mut tried: Vec<Vec<usize>> = Vec::new();
+    let mut best: Option<Still> = None;
     for &(_, i, j) in pairs.iter().take(SEEDS).filter(|p| p.0 <= limit) {
-        let grown = grow(vec![i, j], m, &at, limit);
-        let set = &grown.0;
-        if set.len() < 3 {
+        let (mut set, _, _) = grow(vec![i, j], m, &at, limit);
+        set.sort_unstable();
+        if set.len() < 3 || tried.contains(&set) {
             continue;
         }
-        let mut rest: Vec<f64> = (0..m)
-            .filter(|c| !set.contains(c))
-            .filter_map(|c| {
-                let f: Vec<f64> = set.iter().filter_map(|&s| at(c, s)).collect();
-                (!f.is_empty()).then(|| f.iter().sum::<f64>() / f.len() as f64)
-            })
-            .collect();
-        rest.sort_by(f64::total_cmp);
-        let score = rest.get(rest.len() / 2).copied().unwrap_or(0.0);
-        let better =
-            best.as_ref().is_none_or(|b| set.len() > b.1 .0.len() || (set.len() == b.1 .0.len() && score < b.0));
+        tried.push(set.clone());
+        let Some(still) = prune(take, set, &runs, window)? else { continue };
+        // Rigid sets are the skull, the jaw, and patches of skin that never moved in the take:
+        // the skull, with the skin that stayed with it, is the largest; of sets as large, the
+        // stillest.
+        let better = best.as_ref().is_none_or(|b| {
+            still.markers.len() > b.markers.len() || (still.markers.len() == b.markers.len() && still.mean < b.mean)
+        });
         if better {
-            best = Some((score, grown));
+            best = Some(still);
         }
     }
-    let best = best.map(|(_, grown)| grown);
-    let (mut set, spread, runner_up) = best.unwrap_or((vec![i0, j0], least, None));
-    if set.len() < 3 {
+    let Some(Still { markers: mut set, slow, .. }) = best else {
         return Err(Error::Invalid(format!(
-            "no three markers move rigidly together: {} and {} keep their distance, but no third marker keeps \
-             its distance to both",
-            take.labels[set[0]], take.labels[set[1]]
+            "no three markers move rigidly together: {} and {} keep their distance best, but no third marker \
+             keeps its distance to both",
+            take.labels[i0], take.labels[j0]
         )));
-    }
+    };
     set.sort_unstable();
     let motion = stabilize::estimate(take, &set)?;
-    Ok(HeadSet { markers: set, spread, runner_up, rms_residual: motion.rms_residual })
+    // The margin: the marker that would join next, and how slow its residual would be.
+    let runner_up = (0..m)
+        .filter(|c| !set.contains(c))
+        .filter_map(|c| set.iter().map(|&s| at(c, s)).try_fold(0.0f64, |w, x| x.map(|x| w.max(x))).map(|w| (w, c)))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c)| -> Result<(usize, f64)> {
+            let mut with = set.clone();
+            with.push(c);
+            Ok((c, *slow_residuals(take, &with, &runs, window)?.last().unwrap_or(&f64::INFINITY)))
+        })
+        .transpose()?;
+    Ok(HeadSet { markers: set, slow, runner_up, rms_residual: motion.rms_residual })
+}
+
+/// Per member of `set`, how much of its rigid-fit residual is slow: the variance of the residual
+/// smoothed over `window` frames over what the tracker's noise alone would leave there (its
+/// frame-to-frame steps say how large that noise is). About 1 for a rigid marker; more for one
+/// that the face moves, however little, since that motion lasts longer than a frame.
+fn slow_residuals(take: &Take, set: &[usize], runs: &[std::ops::Range<usize>], window: usize) -> Result<Vec<f64>> {
+    let motion = stabilize::estimate(take, set)?;
+    let rotation = |f: usize| {
+        let [x, y, z, w] = motion.rotations[f].map(f64::from);
+        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+    };
+    let mut out = Vec::with_capacity(set.len());
+    let (mut e, mut smooth) = (Vec::new(), Vec::new());
+    for (k, &m) in set.iter().enumerate() {
+        let r = &motion.reference[k * 3..k * 3 + 3];
+        let reference = Vector3::new(r[0] as f64, r[1] as f64, r[2] as f64);
+        let (mut steps, mut step2) = (0usize, 0.0f64);
+        let (mut n, mut sum, mut sum2) = (0usize, 0.0f64, 0.0f64);
+        for axis in 0..3 {
+            for run in runs {
+                e.clear();
+                smooth.clear();
+                for f in run.clone() {
+                    if !take.is_valid(f, m) || motion.interpolated[f] {
+                        averages(&e, window, &mut smooth);
+                        e.clear();
+                        continue;
+                    }
+                    let t = Vector3::from(motion.translations[f].map(f64::from));
+                    let expected = rotation(f) * reference + t;
+                    let x = take.position(f, m)[axis] as f64 - expected[axis];
+                    if let Some(&prev) = e.last() {
+                        steps += 1;
+                        step2 += (x - prev) * (x - prev);
+                    }
+                    e.push(x);
+                }
+                averages(&e, window, &mut smooth);
+                n += smooth.len();
+                sum += smooth.iter().sum::<f64>();
+                sum2 += smooth.iter().map(|x| x * x).sum::<f64>();
+            }
+        }
+        let ratio = if n > 1 && steps > 0 {
+            let var = (sum2 - sum * sum / n as f64) / (n - 1) as f64;
+            let noise = step2 / steps as f64 / 2.0;
+            var / (noise / window as f64).max(f64::MIN_POSITIVE)
+        } else {
+            f64::INFINITY
+        };
+        out.push(ratio);
+    }
+    Ok(out)
+}
+
+/// A member whose slow residual is past this leaves a candidate set (1 is noise alone; the
+/// estimate's own spread on a minute of capture is under 0.1).
+const SLOW: f64 = 1.3;
+
+/// A candidate set after its moving members left: its members, their slow residuals and their
+/// mean.
+struct Still {
+    markers: Vec<usize>,
+    slow: Vec<f64>,
+    mean: f64,
+}
+
+/// Takes the members whose residual is slow out of `set`, the slowest first and one at a time
+/// (the fit changes without it): the still set, or `None` when fewer than three are left.
+fn prune(take: &Take, mut set: Vec<usize>, runs: &[std::ops::Range<usize>], window: usize) -> Result<Option<Still>> {
+    while set.len() >= 3 {
+        let slow = slow_residuals(take, &set, runs, window)?;
+        let (worst, &ratio) = slow.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap_or((0, &0.0));
+        if ratio <= SLOW {
+            let mean = slow.iter().sum::<f64>() / slow.len() as f64;
+            return Ok(Some(Still { markers: set, slow, mean }));
+        }
+        set.remove(worst);
+    }
+    Ok(None)
 }
 
 /// A grown set, its worst pair's figure, and the marker that came next with its figure.
@@ -266,9 +363,10 @@ mod tests {
     fn the_rigid_markers_are_the_head_set_and_the_skin_is_not() {
         let h = find(&take(1200)).unwrap();
         assert_eq!(h.markers, [0, 1, 2, 3]);
-        assert!(h.spread < 1.35 && h.rms_residual < 0.3, "{h:?}");
-        let (next, figure) = h.runner_up.unwrap();
-        assert!(next >= 4 && figure > 3.0, "{h:?}");
+        assert!(h.slow.iter().all(|&s| s <= SLOW) && h.rms_residual < 0.3, "{h:?}");
+        // The next marker would bring a residual that moves with the face.
+        let (next, slow) = h.runner_up.unwrap();
+        assert!(next >= 4 && slow > 3.0, "{h:?}");
     }
 
     #[test]
