@@ -34,3 +34,40 @@ fn a_forehead_that_never_moves_joins_the_head_set_of_its_take() {
     assert!(["HEAD1", "HEAD2", "HEAD3", "HEAD4"].iter().all(|h| labels.iter().any(|l| l == h)), "{labels:?}");
     assert!(labels.iter().all(|l| l.starts_with("HEAD") || l.starts_with("FH")), "{labels:?}: {head:?}");
 }
+
+/// The suggested regions of a take against a hand-written layout's, on the take's last fifth
+/// fitted on the rest: the RMSE of each, and the suggestion's components.
+fn regions_against(take: &orthoblend::mocap::Take, hand: &orthoblend::layout::Layout) -> (f64, f64, usize, usize) {
+    use orthoblend::layout::suggest::{choose, head, regions, score};
+    let found = head::find(take).unwrap();
+    let mut stable = take.clone();
+    orthoblend::mocap::stabilize::stabilize(&mut stable, &found.markers).unwrap();
+    let face: Vec<usize> = (0..take.markers()).filter(|m| !found.markers.contains(m)).collect();
+    let clustering = regions::cluster(&stable, &face).unwrap();
+    let chosen = choose::choose(&stable, &found.markers, &clustering, 4..=16, choose::PAPER_BUDGET).unwrap();
+    let mut by_hand = take.clone();
+    let resolved = hand.resolve(&by_hand).unwrap();
+    orthoblend::mocap::stabilize::stabilize(&mut by_hand, &resolved.stabilize).unwrap();
+    let split = orthoblend::model::holdout_split(take.frames, 0.8).unwrap();
+    let theirs = score::held_out_rmse(&by_hand, hand, split).unwrap();
+    (chosen.rmse, theirs, chosen.components.iter().sum(), chosen.regions.len())
+}
+
+/// The regions found from how markers move, with the paper's 30 components spread where they
+/// carry the most, reconstruct held-out frames no worse than the hand-written layout's ten
+/// regions of three (within 5%), on the sample and on two real performances.
+#[test]
+fn suggested_regions_reconstruct_held_out_frames_as_well_as_the_hand_layout() {
+    let sample = orthoblend::sample::generate(1).unwrap();
+    let mut cases = vec![("the sample".to_string(), sample.take, sample.layout)];
+    for (file, seed) in [("facial.csv", 3), ("alex_rom_3.csv", 1)] {
+        let Some(p) = real::performance(file, seed) else { return };
+        cases.push((file.to_string(), p.played.take, p.layout));
+    }
+    for (what, take, hand) in cases {
+        let (ours, theirs, components, count) = regions_against(&take, &hand);
+        eprintln!("{what}: {count} regions, {components} components: {ours:.4} against the hand layout's {theirs:.4}");
+        assert!(components <= 30, "{what}: {components} components");
+        assert!(ours <= 1.05 * theirs, "{what}: {ours} against the hand layout's {theirs}");
+    }
+}

@@ -3,6 +3,9 @@
 //! which (the hierarchy). Each choice keeps the figure that decided it, for the commented file
 //! `orthoblend layout suggest` writes.
 
+pub mod choose;
 pub mod head;
+pub mod regions;
+pub mod score;
 
 pub use head::HeadSet;
