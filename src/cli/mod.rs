@@ -17,6 +17,7 @@ mod convert;
 mod diff;
 mod edit;
 mod inspect;
+mod layout;
 mod plot;
 mod preview;
 mod reconstruct;
@@ -52,6 +53,8 @@ enum Command {
     Convert(convert::Args),
     /// Write the embedded sample: face mesh, layout, take (C3D and TRC) and ground truth.
     Sample(sample::Args),
+    /// Work with layout files: suggest one from the capture itself.
+    Layout(layout::Args),
     /// Fit the orthogonal blendshape model to a take and report what it explains.
     Analyze(analyze::Args),
     /// Build a glTF with per-region morph targets and the capture as weight animation.
@@ -177,6 +180,7 @@ pub fn main() -> ExitCode {
         }
         Command::Diff(a) => diff::run(a, &ui),
         Command::Preview(a) => preview::run(a, &ui),
+        Command::Layout(a) => layout::run(a, &ui),
         Command::Plot(a) => plot::run(a, &ui),
         Command::Vat(a) => vat::run(a, &ui),
         Command::Studio(a) => studio::run(a, &ui),

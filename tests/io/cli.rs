@@ -14,9 +14,20 @@ fn sample(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in
-        ["inspect", "convert", "sample", "analyze", "build", "reconstruct", "edit", "diff", "preview", "plot", "vat"]
-    {
+    for sub in [
+        "inspect",
+        "convert",
+        "sample",
+        "layout",
+        "analyze",
+        "build",
+        "reconstruct",
+        "edit",
+        "diff",
+        "preview",
+        "plot",
+        "vat",
+    ] {
         orthoblend().args([sub, "--help"]).assert().success();
     }
     for sub in [&["--help"][..], &["--version"]] {
@@ -263,4 +274,73 @@ fn a_closed_pipe_ends_the_output_quietly() {
         assert!(!err.contains("panicked"), "{args:?}: {err}");
         assert_eq!(out.status.code(), Some(0), "{args:?}: {err}");
     }
+}
+
+/// `layout suggest` writes a commented layout that `analyze` reads as it is, from one take or from
+/// two cut from the sample; it never writes over a take, and a take it cannot read is one line,
+/// exit 2.
+#[test]
+fn layout_suggest_writes_a_layout_that_analyze_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("suggested.toml");
+    orthoblend()
+        .args(["-q", "layout", "suggest", "--mocap"])
+        .arg(sample("take.c3d"))
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        text.starts_with("# Suggested by `orthoblend layout suggest`") && text.contains("# The head set:"),
+        "{text}"
+    );
+    let layout = orthoblend::layout::Layout::read(&out).unwrap();
+    for head in ["HEAD1", "HEAD2", "HEAD3", "HEAD4"] {
+        assert!(layout.stabilize.iter().any(|m| m == head), "{:?}", layout.stabilize);
+    }
+    let components: usize = layout
+        .regions
+        .iter()
+        .map(|r| match r.components {
+            orthoblend::layout::Components::Count(k) => k,
+            orthoblend::layout::Components::Variance(_) => 0,
+        })
+        .sum();
+    assert!(layout.regions.len() >= 4 && components == 30, "{} regions, {components} components", layout.regions.len());
+    assert_eq!(layout.nodes.last().map(|n| n.name.as_str()), Some("face"), "a root over the hierarchy");
+    orthoblend()
+        .args(["-q", "analyze", "--mocap"])
+        .arg(sample("take.c3d"))
+        .arg("--layout")
+        .arg(&out)
+        .assert()
+        .success();
+    // Two takes of the same markers, and a count of regions asked for.
+    let takes = common::cut_sample(dir.path(), &[("a", 0..600), ("b", 600..1200)]);
+    let two = dir.path().join("two.toml");
+    let run = orthoblend()
+        .args(["-q", "layout", "suggest", "--regions", "8", "--mocap"])
+        .args(&takes)
+        .arg("-o")
+        .arg(&two)
+        .assert();
+    run.success();
+    assert_eq!(orthoblend::layout::Layout::read(&two).unwrap().regions.len(), 8);
+    // Over its own input: refused, the take untouched.
+    let before = std::fs::read(&takes[0]).unwrap();
+    let run =
+        orthoblend().args(["-q", "layout", "suggest", "--mocap"]).arg(&takes[0]).arg("-o").arg(&takes[0]).assert();
+    run.code(2);
+    assert_eq!(std::fs::read(&takes[0]).unwrap(), before);
+    let missing = dir.path().join("missing.c3d");
+    let run = orthoblend()
+        .args(["-q", "layout", "suggest", "--mocap"])
+        .arg(&missing)
+        .arg("-o")
+        .arg(dir.path().join("x.toml"))
+        .assert();
+    let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+    run.code(2);
+    assert!(err.lines().count() == 1 && err.contains("missing.c3d"), "{err}");
 }

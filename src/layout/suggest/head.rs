@@ -151,9 +151,7 @@ pub fn find(take: &Take) -> Result<HeadSet> {
             take.frames
         )));
     }
-    // Half a second, or less on a short take, so that the smoothed figures still rest on a
-    // hundred windows.
-    let window = ((SMOOTH * take.rate).round() as usize).min(take.frames / 100).max(1);
+    let window = window(take);
     let spread = distance_spread(take, &measured_runs(take.frames, window), window);
     let at = |i: usize, j: usize| spread[i * m + j];
     let mut pairs: Vec<(f64, usize, usize)> =
@@ -188,15 +186,43 @@ pub fn find(take: &Take) -> Result<HeadSet> {
             best = Some(still);
         }
     }
-    let Some(Still { markers: mut set, slow, .. }) = best else {
+    let Some(Still { markers: set, .. }) = best else {
         return Err(Error::Invalid(format!(
             "no three markers move rigidly together: {} and {} keep their distance best, but no third marker \
              keeps its distance to both",
             take.labels[i0], take.labels[j0]
         )));
     };
+    describe_with(take, set, &at, &runs, window)
+}
+
+/// The evidence for `set` as the head set of `take` (indices into it, at least 3): the slow
+/// residuals of its members, the next marker's, and the rigid fit's residual. For a set found
+/// otherwise (the markers still in every take of a session).
+pub fn describe(take: &Take, set: Vec<usize>) -> Result<HeadSet> {
+    let window = window(take);
+    let spread = distance_spread(take, &measured_runs(take.frames, window), window);
+    let m = take.markers();
+    describe_with(take, set, &|i, j| spread[i * m + j], &measured_runs(take.frames, window), window)
+}
+
+/// Half a second, or less on a short take, so that the smoothed figures still rest on a hundred
+/// windows.
+fn window(take: &Take) -> usize {
+    ((SMOOTH * take.rate).round() as usize).min(take.frames / 100).max(1)
+}
+
+fn describe_with(
+    take: &Take,
+    mut set: Vec<usize>,
+    at: &dyn Fn(usize, usize) -> Option<f64>,
+    runs: &[std::ops::Range<usize>],
+    window: usize,
+) -> Result<HeadSet> {
     set.sort_unstable();
+    let m = take.markers();
     let motion = stabilize::estimate(take, &set)?;
+    let slow = slow_residuals(take, &set, runs, window)?;
     // The margin: the marker that would join next, and how slow its residual would be.
     let runner_up = (0..m)
         .filter(|c| !set.contains(c))
@@ -205,7 +231,7 @@ pub fn find(take: &Take) -> Result<HeadSet> {
         .map(|(_, c)| -> Result<(usize, f64)> {
             let mut with = set.clone();
             with.push(c);
-            Ok((c, *slow_residuals(take, &with, &runs, window)?.last().unwrap_or(&f64::INFINITY)))
+            Ok((c, *slow_residuals(take, &with, runs, window)?.last().unwrap_or(&f64::INFINITY)))
         })
         .transpose()?;
     Ok(HeadSet { markers: set, slow, runner_up, rms_residual: motion.rms_residual })
@@ -269,11 +295,10 @@ fn slow_residuals(take: &Take, set: &[usize], runs: &[std::ops::Range<usize>], w
 /// estimate's own spread on a minute of capture is under 0.1).
 const SLOW: f64 = 1.3;
 
-/// A candidate set after its moving members left: its members, their slow residuals and their
-/// mean.
+/// A candidate set after its moving members left: its members and the mean of their slow
+/// residuals.
 struct Still {
     markers: Vec<usize>,
-    slow: Vec<f64>,
     mean: f64,
 }
 
@@ -285,7 +310,7 @@ fn prune(take: &Take, mut set: Vec<usize>, runs: &[std::ops::Range<usize>], wind
         let (worst, &ratio) = slow.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).unwrap_or((0, &0.0));
         if ratio <= SLOW {
             let mean = slow.iter().sum::<f64>() / slow.len() as f64;
-            return Ok(Some(Still { markers: set, slow, mean }));
+            return Ok(Some(Still { markers: set, mean }));
         }
         set.remove(worst);
     }

@@ -1,0 +1,106 @@
+//! The suggestion as a layout file with its evidence in comments: what decided each choice, and
+//! what came next, so that a user reviews it before building on it.
+
+use std::fmt::Write;
+
+use super::Suggestion;
+use crate::layout::Components;
+
+/// A TOML string (quoted and escaped).
+fn quoted(s: &str) -> String {
+    toml::Value::String(s.to_string()).to_string()
+}
+
+fn list(items: &[String]) -> String {
+    format!("[{}]", items.iter().map(|s| quoted(s)).collect::<Vec<_>>().join(", "))
+}
+
+fn count(c: Components) -> String {
+    match c {
+        Components::Count(k) => format!("components = {k}"),
+        Components::Variance(v) => format!("variance = {v}"),
+    }
+}
+
+impl Suggestion {
+    /// The layout file: the layout as `build` reads it, each choice commented with its evidence.
+    pub fn to_toml(&self) -> String {
+        let l = &self.layout;
+        let units = l.mocap_units.map_or("", |u| u.as_str());
+        let frames: usize = self.takes.iter().map(|t| t.0).sum();
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "# Suggested by `orthoblend layout suggest` from {} take(s), {frames} frames: review it",
+            self.takes.len()
+        );
+        let _ =
+            writeln!(s, "# before building on it. Each choice says what decided it. Regions are named by their order;");
+        let _ = writeln!(s, "# rename them (and the nodes' children) as you like. Bind markers to the mesh in [bind].");
+        let _ = writeln!(s);
+        let _ = writeln!(s, "mocap_units = {}", quoted(units));
+        let _ = writeln!(s);
+        let h = &self.head;
+        let _ = writeln!(s, "[stabilize]");
+        let _ = writeln!(
+            s,
+            "# The head set: markers that keep their distances and whose residual from a rigid fit is the tracker's noise"
+        );
+        let slow: Vec<String> = h.slow.iter().map(|x| format!("{x:.2}")).collect();
+        let _ = writeln!(
+            s,
+            "# alone (slow residual {}; 1 is noise alone), {:.3} {units} RMS from rigid over the first take.",
+            slow.join(", "),
+            h.rms_residual
+        );
+        if let Some((m, r)) = h.runner_up {
+            let _ = writeln!(s, "# Next in line: {} (slow residual {r:.2}), which the face moves.", self.labels[m]);
+        }
+        let _ = writeln!(s, "markers = {}", list(&l.stabilize));
+        let _ = writeln!(s);
+        let c = &self.chosen;
+        let tried: Vec<String> = c.tried.iter().map(|t| format!("{} regions {:.3}", t.count, t.rmse)).collect();
+        let total: usize = c.components.iter().sum();
+        let _ = writeln!(
+            s,
+            "# {} regions of {total} components, held-out RMSE {:.3} {units} per marker (fitted on the first 80% of the",
+            c.regions.len(),
+            c.rmse
+        );
+        let _ = writeln!(s, "# frames, scored on the rest). Counts tried:");
+        for row in tried.chunks(5) {
+            let _ = writeln!(s, "#   {}", row.join(", "));
+        }
+        let _ = writeln!(
+            s,
+            "# Chosen: the most regions within {:.0}% of the best; components go where they carry the most variance.",
+            super::choose::TOLERANCE * 100.0
+        );
+        for (r, explained) in l.regions.iter().zip(&self.explained) {
+            let _ = writeln!(s);
+            let _ = writeln!(s, "[[region]]");
+            let _ = writeln!(s, "name = {}", quoted(&r.name));
+            let _ = writeln!(
+                s,
+                "# {} markers; its components explain {:.1}% of its motion.",
+                r.markers.len(),
+                explained * 100.0
+            );
+            let _ = writeln!(s, "markers = {}", list(&r.markers));
+            let _ = writeln!(s, "{}", count(r.components));
+        }
+        for (n, space) in l.nodes.iter().zip(&self.model.nodes) {
+            let _ = writeln!(s);
+            let _ = writeln!(s, "[[node]]");
+            let _ = writeln!(s, "name = {}", quoted(&n.name));
+            let _ = writeln!(
+                s,
+                "# Its components explain {:.1}% of its regions' motion together.",
+                space.space.explained(space.space.components()) * 100.0
+            );
+            let _ = writeln!(s, "children = {}", list(&n.children));
+            let _ = writeln!(s, "{}", count(n.components));
+        }
+        s
+    }
+}
