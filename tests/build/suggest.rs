@@ -71,3 +71,31 @@ fn suggested_regions_reconstruct_held_out_frames_as_well_as_the_hand_layout() {
         assert!(ours <= 1.05 * theirs, "{what}: {ours} against the hand layout's {theirs}");
     }
 }
+
+/// How much propagation helps with `layout` on `take` (analyze's held-out check): the better
+/// estimator's mean RMSE of the other regions over theirs left at the mean.
+fn propagation_ratio(take: &orthoblend::mocap::Take, layout: &orthoblend::layout::Layout) -> f64 {
+    let (_, analysis) = orthoblend::model::analyze(take.clone(), layout).unwrap();
+    let r = &analysis.propagation.regions;
+    let mean = |f: &dyn Fn(&orthoblend::model::RegionCheck) -> f64| r.iter().map(f).sum::<f64>() / r.len() as f64;
+    mean(&|x| x.projection).min(mean(&|x| x.conditional)) / mean(&|x| x.without)
+}
+
+/// Propagation through the suggested hierarchy helps at least as much as through the
+/// hand-written layout's (its with/without ratio within 5% of theirs), on the sample and a real
+/// performance.
+#[test]
+fn the_suggested_hierarchy_propagates_as_well_as_the_hand_layout() {
+    let sample = orthoblend::sample::generate(1).unwrap();
+    let mut cases = vec![("the sample".to_string(), sample.take, sample.layout)];
+    let Some(p) = real::performance("facial.csv", 3) else { return };
+    cases.push(("facial.csv".to_string(), p.played.take, p.layout));
+    for (what, take, hand) in cases {
+        let suggested = orthoblend::layout::suggest::suggest(std::slice::from_ref(&take), &Default::default()).unwrap();
+        let (ours, theirs) = (propagation_ratio(&take, &suggested.layout), propagation_ratio(&take, &hand));
+        eprintln!(
+            "{what}: propagation leaves {ours:.3} of the error with the suggestion, {theirs:.3} with the hand layout"
+        );
+        assert!(ours <= 1.05 * theirs, "{what}: {ours} against the hand layout's {theirs}");
+    }
+}
