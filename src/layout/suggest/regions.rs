@@ -33,7 +33,7 @@ impl Clustering {
         let count = count.clamp(1, n);
         let mut members: Vec<Vec<usize>> = (0..n).map(|i| vec![self.markers[i]]).collect();
         let mut alive = vec![true; n];
-        for &(a, b, _) in &self.merges[..n - count] {
+        for &(a, b, _) in &self.merges[..(n - count).min(self.merges.len())] {
             let mut joined = std::mem::take(&mut members[a]);
             joined.append(&mut members[b]);
             alive[a] = false;

@@ -54,7 +54,12 @@ impl Suggestion {
             h.rms_residual
         );
         if let Some((m, r)) = h.runner_up {
-            let _ = writeln!(s, "# Next in line: {} (slow residual {r:.2}), which the face moves.", self.labels[m]);
+            // Quoted: a label is the capture's, and a line break in it would end the comment.
+            let _ = writeln!(
+                s,
+                "# Next in line: {} (slow residual {r:.2}), which the face moves.",
+                quoted(&self.labels[m])
+            );
         }
         let _ = writeln!(s, "markers = {}", list(&l.stabilize));
         let _ = writeln!(s);
