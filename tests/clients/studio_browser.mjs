@@ -629,7 +629,8 @@ async function reachable(page, region) {
     regions.push({ ...u, selected: await page.evaluate(() => window.studio.selected) });
   }
   await page.click(`#regions li[data-name="${region}"]`);
-  await page.waitForFunction((r) => window.studio.selected === r, region, { timeout: 10000 });
+  // Selected at once; its sliders and legend once its keys are in (the title comes with them).
+  await page.waitForFunction((r) => window.studio.selected === r && document.getElementById('sliders-title').textContent === r, region, { timeout: 10000 });
   const count = await page.evaluate(() => document.querySelectorAll('#sliders > .slider').length);
   const sliderInputs = [];
   for (let i = 0; i < count; i++) {
