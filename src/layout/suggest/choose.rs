@@ -8,7 +8,7 @@ use crate::error::Result;
 use crate::layout::{Components, Layout, Region};
 use crate::mocap::Take;
 
-use super::regions::{self, Clustering};
+use super::regions::Clustering;
 use super::score;
 
 /// How much worse than the best count's held-out error the chosen count may be.
@@ -85,7 +85,7 @@ pub fn choose(
         if regions.len() != count || count > budget {
             continue;
         }
-        let components = regions::components(take, &regions, budget);
+        let components = clustering.components(&regions, budget);
         let rmse = score::held_out_rmse(take, &layout(take, head, &regions, &components), split)?;
         tried.push(Tried { count, rmse });
         options.push((regions, components, rmse));

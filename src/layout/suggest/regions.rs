@@ -21,8 +21,13 @@ pub struct Clustering {
     /// The markers clustered, as indices into the take.
     pub markers: Vec<usize>,
     /// Every merge, in order: the two clusters joined (indices: the markers' positions in
-    /// `markers` are clusters 0..n, and merge k makes cluster n + k) and their similarity.
+    /// `markers` are clusters 0..n, and merge k makes cluster n + k) and the truncation error
+    /// it added.
     pub merges: Vec<(usize, usize, f64)>,
+    /// The markers' displacement moments the merges were costed on, for the components.
+    motion: Motion,
+    /// Frames the moments were summed over.
+    frames: usize,
 }
 
 impl Clustering {
@@ -53,6 +58,7 @@ impl Clustering {
 
 /// Mean positions and displacement moments of the markers over `frames`: per marker its mean
 /// and per pair the 3x3 sum of products of their displacements over frames where both are seen.
+#[derive(Debug, Clone, PartialEq)]
 struct Motion {
     means: Vec<[f64; 3]>,
     cross: Vec<[f64; 9]>,
@@ -123,27 +129,29 @@ fn eigenvalues(motion: &Motion, n: usize, frames: usize, members: &[usize]) -> V
     values
 }
 
-/// Components for each region of `partition` (indices into the take, markers of a stabilized
-/// `take`), `budget` in all: one each, then one at a time to the region whose next component
-/// carries the most variance (its eigenvalue times its frames: what it takes off the error).
-pub fn components(take: &Take, partition: &[Vec<usize>], budget: usize) -> Vec<usize> {
-    let markers: Vec<usize> = partition.iter().flatten().copied().collect();
-    let step = take.frames.div_ceil(FRAMES).max(1);
-    let frames: Vec<usize> = (0..take.frames).step_by(step).collect();
-    let motion = motion(take, &markers, &frames);
-    let n = markers.len();
-    let mut at = 0;
-    let values: Vec<Vec<f64>> = partition
-        .iter()
-        .map(|r| {
-            let members: Vec<usize> = (at..at + r.len()).collect();
-            at += r.len();
-            eigenvalues(&motion, n, frames.len(), &members)
-        })
-        .collect();
-    let mut kept = vec![1usize; partition.len()];
-    for _ in partition.len()..budget {
-        let next = (0..partition.len())
+impl Clustering {
+    /// Components for each region of `partition` (indices into the take, as [`Clustering::cut`]
+    /// gives them), `budget` in all: one each, then one at a time to the region whose next
+    /// component carries the most variance (its eigenvalue: what it takes off the error).
+    pub fn components(&self, partition: &[Vec<usize>], budget: usize) -> Vec<usize> {
+        let n = self.markers.len();
+        let values: Vec<Vec<f64>> = partition
+            .iter()
+            .map(|r| {
+                let members: Vec<usize> = r.iter().filter_map(|m| self.markers.iter().position(|x| x == m)).collect();
+                eigenvalues(&self.motion, n, self.frames, &members)
+            })
+            .collect();
+        allocate(&values, budget)
+    }
+}
+
+/// Spreads `budget` components over regions whose eigenvalues are `values`: one each, then to
+/// the largest next eigenvalue.
+fn allocate(values: &[Vec<f64>], budget: usize) -> Vec<usize> {
+    let mut kept = vec![1usize; values.len()];
+    for _ in values.len()..budget {
+        let next = (0..values.len())
             .filter(|&r| kept[r] < values[r].len())
             .max_by(|&a, &b| values[a][kept[a]].total_cmp(&values[b][kept[b]]).then(b.cmp(&a)));
         match next {
@@ -243,5 +251,5 @@ pub fn cluster(take: &Take, markers: &[usize]) -> Result<Clustering> {
             }
         }
     }
-    Ok(Clustering { markers: markers.to_vec(), merges })
+    Ok(Clustering { markers: markers.to_vec(), merges, motion, frames: frames.len() })
 }
