@@ -136,8 +136,10 @@ pub struct Args {
     /// With --rig: the rig's face mesh by name (default: the mesh with the most targets).
     #[arg(long, requires = "rig", value_name = "NAME")]
     pub(super) rig_mesh: Option<String>,
-    /// The marker layout (TOML) with the [bind] table.
-    #[arg(long, required_unless_present = "model")]
+    /// The marker layout (TOML) with the [bind] table. Without it (and without --model), a
+    /// layout is suggested from the takes and bound to --mesh or --rig, as `layout suggest`
+    /// does, and written beside the output (`face.glb` gives `face.layout.toml`).
+    #[arg(long)]
     pub(super) layout: Option<PathBuf>,
     /// Output: .glb, or .gltf with a .bin beside it.
     #[arg(short, long)]
@@ -191,23 +193,31 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
         )),
     };
     let model = a.model.as_deref().map(super::build_model::saved_model).transpose()?;
-    let (layout, layout_path) = match (&a.layout, &model) {
-        (Some(p), _) => (Layout::read(p)?, p.clone()),
-        (None, Some(m)) => (m.layout.clone(), a.model.clone().unwrap_or_default()),
-        (None, None) => (Layout::read(a.layout_path()?)?, PathBuf::new()),
-    };
     let files = orthoblend::mocap::session_files(&a.mocap)?;
     let mesh = orthoblend::mesh::obj::read(&mesh_path)?;
     ui.notes(&mesh_path, &mesh.warnings);
+    let mut suggested = None;
+    let (layout, layout_path) = match (&a.layout, &model) {
+        (Some(p), _) => (Layout::read(p)?, p.clone()),
+        (None, Some(m)) => (m.layout.clone(), a.model.clone().unwrap_or_default()),
+        (None, None) => {
+            let (layout, text) = suggest_layout(&a, &files, (&mesh.mesh, None, &mesh_path), ui)?;
+            suggested = Some(text);
+            (layout, a.suggested_layout_path())
+        }
+    };
     let mut out = Outputs::protecting(
         files
             .iter()
             .chain(&a.mocap)
             .map(|p| p.as_path())
-            .chain([layout_path.as_path()])
+            .chain([layout_path.as_path()].into_iter().filter(|_| suggested.is_none()))
             .chain(a.model.as_deref())
             .chain(mesh.files.iter().map(|p| p.as_path())),
     );
+    if let Some(text) = &suggested {
+        out.write(&layout_path, text.as_bytes())?;
+    }
     let read = a.read.options(layout.mocap_units);
     let takes = super::session_takes(&files, &read, ui)?;
     let bar = ui.progress(2, "building");
@@ -263,12 +273,35 @@ pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
 }
 
 impl Args {
-    /// The layout's path: required except with --model, whose asset brings its own.
-    pub(super) fn layout_path(&self) -> Result<&std::path::Path> {
-        self.layout
-            .as_deref()
-            .ok_or_else(|| anyhow::Error::new(orthoblend::Error::Invalid("build needs --layout LAYOUT.toml".into())))
+    /// Where a build without --layout writes the layout it suggests: beside the output,
+    /// `face.glb` giving `face.layout.toml`.
+    pub(super) fn suggested_layout_path(&self) -> PathBuf {
+        self.output.with_extension("layout.toml")
     }
+}
+
+/// A build without a layout: the layout suggested from the takes and bound to the face (a mesh,
+/// its units when known, its file), as it is read back from the text that will be written
+/// beside the output, and that text; one line says so.
+pub(super) fn suggest_layout(
+    a: &Args,
+    files: &[PathBuf],
+    face: (&orthoblend::mesh::Mesh, Option<orthoblend::mocap::Units>, &Path),
+    ui: &Ui,
+) -> Result<(Layout, String)> {
+    let options = orthoblend::layout::suggest::Options::default();
+    let suggestion = super::layout::suggested(files, &a.read, Some(face), options, ui)?;
+    let path = a.suggested_layout_path();
+    let text = suggestion.to_toml();
+    let layout = Layout::parse(&text, &path)?;
+    if !ui.quiet {
+        note_line!(
+            "orthoblend: no --layout: writing the layout suggested from the capture to {} (review it): {}",
+            path.display(),
+            super::layout::summary(&suggestion)
+        );
+    }
+    Ok((layout, text))
 }
 
 /// The library's build options from the command line's.

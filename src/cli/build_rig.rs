@@ -32,19 +32,28 @@ pub fn run(a: &Args, ui: &Ui) -> Result<ExitCode> {
     };
     // A saved model (any asset's, a rig's too) brings its markers, head reference and layout.
     let saved = a.model.as_deref().map(orthoblend::gltf::read_model).transpose()?.map(|m| m.model);
+    let rig = orthoblend::gltf::load_rig(rig_path, a.rig_mesh.as_deref())?;
+    ui.notes(rig_path, &rig.notes);
+    let suggested_path = a.suggested_layout_path();
+    let mut suggested = None;
     let (layout, layout_path) = match (&a.layout, &saved) {
         (None, Some(m)) => (m.layout.clone(), a.model.as_deref().unwrap_or(mocap.as_path())),
-        _ => {
-            let p = a.layout_path()?;
-            (Layout::read(p)?, p)
+        (None, None) => {
+            let face = (&rig.face.mesh, Some(orthoblend::mocap::Units::Meters), rig_path.as_path());
+            let (layout, text) = super::build::suggest_layout(a, &files, face, ui)?;
+            suggested = Some(text);
+            (layout, suggested_path.as_path())
         }
+        (Some(p), _) => (Layout::read(p)?, p.as_path()),
     };
     let mocap_units = saved.as_ref().map_or(layout.mocap_units, |m| m.layout.mocap_units);
     let loaded = super::read_take(mocap, &a.read.options(mocap_units), ui, true)?;
-    let rig = orthoblend::gltf::load_rig(rig_path, a.rig_mesh.as_deref())?;
-    ui.notes(rig_path, &rig.notes);
-    let inputs = [mocap.as_path(), layout_path].into_iter().chain(a.model.as_deref());
+    let layout_input = [layout_path].into_iter().filter(|_| suggested.is_none());
+    let inputs = [mocap.as_path()].into_iter().chain(layout_input).chain(a.model.as_deref());
     let mut out = Outputs::protecting(inputs.chain(rig.files().iter().map(|p| p.as_path())));
+    if let Some(text) = &suggested {
+        out.write(layout_path, text.as_bytes())?;
+    }
     let name = orthoblend::mocap::clip_name(mocap);
     let opts = RigOptions {
         name,

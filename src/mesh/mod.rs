@@ -1,6 +1,7 @@
 //! The static face mesh: OBJ input, welding and parts, binding markers to it, geodesic distance,
 //! and the two deformations (biharmonic interpolation, feature-point falloff).
 
+pub mod align;
 pub mod attach;
 pub mod biharmonic;
 pub mod bind;

@@ -56,11 +56,16 @@ impl Performance {
 
 /// `file` of the shared Live Link Face takes on the ICT rig.
 pub fn performance(file: &str, seed: u64) -> Option<Performance> {
+    let mut layout = Layout::read(&common::root().join("docs/ict-layout.toml")).unwrap();
+    layout.transfer.neutral = None;
+    performance_with(file, seed, layout)
+}
+
+/// `file` played on the ICT rig with the markers of `layout`.
+pub fn performance_with(file: &str, seed: u64, layout: Layout) -> Option<Performance> {
     let rig_path = common::shared("data/rigs/ict-facekit-arkit.glb")?;
     let take_path = common::shared(&format!("data/performances/live-link-face/{file}"))?;
     let rig = orthoblend::gltf::load_rig(&rig_path, None).unwrap();
-    let mut layout = Layout::read(&common::root().join("docs/ict-layout.toml")).unwrap();
-    layout.transfer.neutral = None;
     let (weights, _) = orthoblend::weights::live_link::read(&take_path, None).unwrap();
     let opts = PlayOptions { seed, ..Default::default() };
     let played = orthoblend::sample::play(&weights, &rig.face, &layout, &opts).unwrap();

@@ -25,6 +25,16 @@ fn the_head_set_is_exactly_the_rigid_markers_of_real_performances() {
     }
 }
 
+/// A vendor's sparser set (32 face markers, six head markers `root-1` to `root-6` over the
+/// skull) gives its six head markers and nothing else.
+#[test]
+fn the_head_set_of_a_sparser_vendor_set_is_its_six_head_markers() {
+    let Some(p) = real::performance_with("facial.csv", 5, crate::common::vendor_layout()) else { return };
+    assert_eq!(p.played.take.markers(), 38);
+    let (labels, head) = head_of(&p.played.take);
+    assert_eq!(labels, ["root-1", "root-2", "root-3", "root-4", "root-5", "root-6"], "{head:?}");
+}
+
 /// In `S07-001` the forehead never moves: its markers stay with the skull within the noise, so
 /// the one take cannot tell them from it. They join the head markers, which are all there.
 #[test]
@@ -98,4 +108,70 @@ fn the_suggested_hierarchy_propagates_as_well_as_the_hand_layout() {
         );
         assert!(ours <= 1.05 * theirs, "{what}: {ours} against the hand layout's {theirs}");
     }
+}
+
+/// Distances (mm, sorted) from each marker's suggested vertex to its true vertex on `mesh` (in
+/// cm, the ICT numbering), and the suggestion's binding.
+fn bound_against(
+    take: &orthoblend::mocap::Take,
+    truth: &orthoblend::layout::Layout,
+    mesh: &orthoblend::mesh::Mesh,
+) -> (Vec<f64>, orthoblend::layout::suggest::SuggestedBinding) {
+    let mut suggested = orthoblend::layout::suggest::suggest(std::slice::from_ref(take), &Default::default()).unwrap();
+    let binding = suggested.bind(mesh, None).unwrap().clone();
+    let at = |v: usize| mesh.position(v).map(f64::from);
+    let mut errors: Vec<f64> = binding
+        .markers
+        .iter()
+        .map(|m| {
+            let (a, b) = (at(m.vertex), at(truth.bind[&m.label]));
+            10.0 * (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt()
+        })
+        .collect();
+    errors.sort_by(f64::total_cmp);
+    (errors, binding)
+}
+
+/// With no marker bound, the capture's markers land on their own vertices of the ICT face the
+/// performance was played on: the median within 2 mm of the true vertex, 95% within 5 mm; the
+/// mesh's units are found from its size. On another ICT identity they land near theirs.
+#[test]
+fn markers_find_their_vertices_with_no_marker_bound() {
+    let Some(p) = real::performance("facial.csv", 3) else { return };
+    for name in ["generic_neutral_mesh.obj", "identities/identity-seed11.obj"] {
+        let Some(mesh) = real::ict(name) else { return };
+        let (errors, binding) = bound_against(&p.played.take, &p.layout, &mesh);
+        let (median, p95) = (errors[errors.len() / 2], errors[errors.len() * 95 / 100]);
+        eprintln!(
+            "{name}: median {median:.2} mm, 95% within {p95:.2} mm, worst {:.2}; fit {:.3} cm RMS, asymmetry {:.3}, frame {:?}",
+            errors[errors.len() - 1],
+            binding.alignment.rms,
+            binding.alignment.asymmetry,
+            binding.frame
+        );
+        assert_eq!(binding.mesh_units, (orthoblend::mocap::Units::Centimeters, true));
+        // On another face the fit is a similarity: where the faces differ in shape (the nose,
+        // the jaw line) the markers land a few millimetres from their vertices.
+        let (a, b) = if name.starts_with("generic") { (2.0, 5.0) } else { (4.5, 10.0) };
+        assert!(median <= a && p95 <= b, "{name}: median {median} mm, 95th percentile {p95} mm");
+    }
+}
+
+/// A build with no layout at all (the layout suggested from the capture and bound to the mesh)
+/// gives a face whose dense error against the truth is within 15% of the hand-written layout's,
+/// on the ICT head and a real performance.
+#[test]
+fn a_build_with_no_layout_is_as_good_as_with_the_hand_layout() {
+    let Some(p) = real::performance("facial.csv", 3) else { return };
+    let Some(mesh) = real::ict("generic_neutral_mesh.obj") else { return };
+    let mut suggested =
+        orthoblend::layout::suggest::suggest(std::slice::from_ref(&p.played.take), &Default::default()).unwrap();
+    suggested.bind(&mesh, None).unwrap();
+    // What build reads is the file it writes.
+    let layout =
+        orthoblend::layout::Layout::parse(&suggested.to_toml(), std::path::Path::new("face.layout.toml")).unwrap();
+    let ours = real::asset_error(&p, &real::build(&p, &mesh, &layout, None).asset, &mesh);
+    let theirs = real::asset_error(&p, &real::build(&p, &mesh, &p.layout, None).asset, &mesh);
+    eprintln!("no layout: {:.3} mm mean, {:.3} p95; the hand layout: {:.3}, {:.3}", ours.0, ours.1, theirs.0, theirs.1);
+    assert!(ours.0 <= 1.15 * theirs.0, "{ours:?} against the hand layout's {theirs:?}");
 }

@@ -293,3 +293,35 @@ fn mtl_textures_are_embedded_and_the_validator_has_nothing_to_say() {
     let err = String::from_utf8(run.stderr).unwrap();
     assert!(err.contains("skin.png") && err.contains("left out"), "{err}");
 }
+
+/// A vendor's 38-marker capture (made from a shared Live Link Face performance on the ICT rig)
+/// builds onto the MediaPipe face with no layout at all, and the asset validates.
+#[test]
+fn a_capture_with_no_layout_builds_onto_the_mediapipe_face_and_validates() {
+    let Some(clients) = common::clients() else { return };
+    let (Some(take), Some(rig), Some(face)) = (
+        common::shared("data/performances/live-link-face/facial.csv"),
+        common::shared("data/rigs/ict-facekit-arkit.glb"),
+        common::shared("data/meshes/mediapipe/canonical_face_model.obj"),
+    ) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let markers = dir.path().join("vendor.toml");
+    std::fs::write(&markers, common::vendor_layout().to_toml()).unwrap();
+    let mut play = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    play.args(["-q", "sample", "--from-weights"]).arg(&take).arg("--rig").arg(&rig).arg("--layout").arg(&markers);
+    play.arg("--out").arg(dir.path()).assert().success();
+    let out = dir.path().join("face.glb");
+    let mut build = assert_cmd::Command::cargo_bin("orthoblend").unwrap();
+    build.args(["build", "--mocap"]).arg(dir.path().join("facial.c3d")).arg("--mesh").arg(&face);
+    let run = build.arg("-o").arg(&out).assert().success();
+    let said = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+    assert!(said.contains("no --layout") && said.contains("a head set of 6 markers"), "{said}");
+    let run = Command::new("node").arg(clients.join("validate.mjs")).arg(&out).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let issues = &report["issues"];
+    assert_eq!((issues["numErrors"].as_u64(), issues["numWarnings"].as_u64()), (Some(0), Some(0)), "{issues:#}");
+    assert_eq!(report["info"]["hasMorphTargets"], true);
+}

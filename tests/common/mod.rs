@@ -114,6 +114,32 @@ pub fn layout_for(mesh: &orthoblend::mesh::Mesh, candidates: std::ops::Range<usi
     orthoblend::sample::rebind(&s, mesh, candidates)
 }
 
+/// A vendor's sparser marker set on the ICT head, for captures made from the shared
+/// performances: 32 of `docs/ict-layout.toml`'s face markers (spread evenly over its regions)
+/// renamed `section<r>-<k>`, and six head markers `root-1` to `root-6` left to the skull.
+pub fn vendor_layout() -> orthoblend::layout::Layout {
+    let ict = orthoblend::layout::Layout::read(&root().join("docs/ict-layout.toml")).unwrap();
+    let all: Vec<(usize, &String)> =
+        ict.regions.iter().enumerate().flat_map(|(r, region)| region.markers.iter().map(move |m| (r, m))).collect();
+    let kept: Vec<(usize, &String)> = (0..32).map(|j| all[j * all.len() / 32]).collect();
+    let mut layout = ict.clone();
+    layout.bind.clear();
+    layout.nodes.clear();
+    layout.attach.clear();
+    layout.transfer.neutral = None;
+    layout.stabilize = (1..=6).map(|k| format!("root-{k}")).collect();
+    for (r, region) in layout.regions.iter_mut().enumerate() {
+        region.markers.clear();
+        for (k, (_, m)) in kept.iter().filter(|(of, _)| *of == r).enumerate() {
+            let label = format!("section{}-{}", r + 1, k + 1);
+            layout.bind.insert(label.clone(), ict.bind[*m]);
+            region.markers.push(label);
+        }
+    }
+    layout.regions.retain(|r| !r.markers.is_empty());
+    layout
+}
+
 /// Blender on the PATH (`make test` installs Debian's package when it runs as root), or `None`
 /// with a notice. With `ORTHOBLEND_REQUIRE_CLIENTS=1` a missing Blender fails the test.
 pub fn blender() -> Option<PathBuf> {

@@ -344,3 +344,82 @@ fn layout_suggest_writes_a_layout_that_analyze_reads() {
     run.code(2);
     assert!(err.lines().count() == 1 && err.contains("missing.c3d"), "{err}");
 }
+
+/// `orthoblend COMMAND... --mocap` the sample's take `--mesh` its face `-o out`, which succeeds;
+/// what it said on stderr.
+fn on_the_sample_face(command: &[&str], out: &std::path::Path) -> String {
+    let mut c = orthoblend();
+    c.args(command).arg("--mocap").arg(sample("take.c3d")).arg("--mesh").arg(sample("face.obj"));
+    let run = c.arg("-o").arg(out).assert().success();
+    String::from_utf8_lossy(&run.get_output().stderr).to_string()
+}
+
+/// With the sample's face, the suggestion binds every modelled marker to the vertex the
+/// sample's own layout binds it to, with no marker bound by hand; a flat sheet is refused.
+#[test]
+fn layout_suggest_binds_the_markers_to_the_mesh_with_none_bound() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("bound.toml");
+    let said = on_the_sample_face(&["layout", "suggest"], &out);
+    assert!(said.contains("every marker bound"), "{said}");
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("mesh_units = \"cm\" # from the mesh's size") && text.contains("confidence"), "{text}");
+    let ours = orthoblend::layout::Layout::read(&out).unwrap();
+    let theirs = orthoblend::layout::Layout::read(&sample("layout.toml")).unwrap();
+    let modelled = ours.modelled_markers();
+    let same = modelled.iter().filter(|m| ours.bind.get(**m) == theirs.bind.get(**m)).count();
+    assert_eq!(ours.bind.len(), modelled.len(), "every modelled marker is bound");
+    assert!(same * 20 >= modelled.len() * 19, "{same} of {} on the sample's own vertices", modelled.len());
+    // A flat sheet is not a face: refused in one line that names it.
+    let face = std::fs::read_to_string(sample("face.obj")).unwrap();
+    let sheet: String = face
+        .lines()
+        .map(|l| match l.strip_prefix("v ") {
+            Some(v) => {
+                let c: Vec<&str> = v.split_whitespace().collect();
+                format!("v {} {} 0\n", c[0], c[1])
+            }
+            None => format!("{l}\n"),
+        })
+        .collect();
+    let flat = dir.path().join("sheet.obj");
+    std::fs::write(&flat, sheet).unwrap();
+    let run = orthoblend()
+        .args(["-q", "layout", "suggest", "--mocap"])
+        .arg(sample("take.c3d"))
+        .arg("--mesh")
+        .arg(&flat)
+        .arg("-o")
+        .arg(dir.path().join("x.toml"))
+        .assert()
+        .code(2);
+    let err = String::from_utf8_lossy(&run.get_output().stderr).to_string();
+    assert!(err.lines().count() == 1 && err.contains("sheet.obj") && err.contains("do not lie on the mesh"), "{err}");
+    assert!(!dir.path().join("x.toml").exists());
+}
+
+/// `build` with no layout suggests one, builds with it, writes it beside the asset and says so
+/// in one line; built again, it writes the layout again rather than refusing. With a rig too.
+#[test]
+fn build_without_a_layout_writes_the_suggested_one_beside_the_asset() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("face.glb");
+    for _ in 0..2 {
+        let said = on_the_sample_face(&["build"], &out);
+        let lines: Vec<&str> = said.lines().filter(|l| l.contains("no --layout")).collect();
+        assert_eq!(lines.len(), 1, "{said}");
+        assert!(lines[0].contains("face.layout.toml"), "{said}");
+    }
+    let layout = orthoblend::layout::Layout::read(&dir.path().join("face.layout.toml")).unwrap();
+    let model = orthoblend::gltf::read_model(&out).unwrap().model;
+    assert_eq!(model.layout.regions, layout.regions, "the asset is built with the layout written");
+    assert_eq!(model.layout.bind, layout.bind);
+    // On a rig too: its face is bound, in its own units (metres).
+    let rigged = dir.path().join("rigged.glb");
+    let mut c = orthoblend();
+    c.args(["-q", "build", "--mocap"]).arg(sample("take.c3d")).arg("--rig").arg(sample("rig.glb"));
+    c.arg("-o").arg(&rigged).assert().success();
+    let layout = orthoblend::layout::Layout::read(&dir.path().join("rigged.layout.toml")).unwrap();
+    assert_eq!(layout.mesh_units, Some(orthoblend::mocap::Units::Meters));
+    assert_eq!(layout.bind.len(), layout.modelled_markers().len());
+}

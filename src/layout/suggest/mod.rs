@@ -3,6 +3,7 @@
 //! which (the hierarchy). Each choice keeps the figure that decided it, for the commented file
 //! `orthoblend layout suggest` writes ([`Suggestion::to_toml`]).
 
+mod bind;
 pub mod choose;
 pub mod head;
 pub mod hierarchy;
@@ -10,6 +11,7 @@ pub mod regions;
 pub mod score;
 mod write;
 
+pub use bind::{units_from_size, PlacedMarker, SuggestedBinding};
 pub use choose::{Chosen, Tried};
 pub use head::HeadSet;
 
@@ -53,6 +55,11 @@ pub struct Suggestion {
     pub explained: Vec<f64>,
     /// The model of the suggested layout over every take, for the figures of the nodes.
     pub model: Model,
+    /// Poses of the first take (stabilized, the model's markers), each with its frame: what
+    /// binding to a mesh looks for the mesh's rest among.
+    pub poses: Vec<(usize, Vec<[f64; 3]>)>,
+    /// The markers on a mesh, once [`Suggestion::bind`] put them there.
+    pub binding: Option<SuggestedBinding>,
 }
 
 /// Suggests a layout from `takes` of one marker set (the first take's labels; each other take
@@ -109,6 +116,21 @@ pub fn suggest(takes: &[Take], opts: &Options) -> Result<Suggestion> {
     layout.nodes = hierarchy::nodes(&clustering, &layout.regions, &chosen.regions);
     let model = Model::fit(&stable, &layout, None)?;
     let explained = model.regions.iter().map(|r| r.explained(r.components())).collect();
+    let poses = poses(&stable, aligned[0].frames, &model.markers);
     let takes = takes.iter().map(|t| (t.frames, t.rate)).collect();
-    Ok(Suggestion { layout, takes, labels, head, chosen, explained, model })
+    Ok(Suggestion { layout, takes, labels, head, chosen, explained, model, poses, binding: None })
+}
+
+/// Up to [`bind::POSES`] frames, evenly spaced over the first `frames` of `take`, that see every
+/// marker of `markers`, with those markers' positions.
+fn poses(take: &Take, frames: usize, markers: &[String]) -> Vec<(usize, Vec<[f64; 3]>)> {
+    let Ok(order) = markers.iter().map(|l| take.marker(l)).collect::<Result<Vec<usize>>>() else {
+        return Vec::new();
+    };
+    let seen: Vec<usize> = (0..frames).filter(|&f| order.iter().all(|&m| take.is_valid(f, m))).collect();
+    let step = seen.len().div_ceil(bind::POSES).max(1);
+    seen.iter()
+        .step_by(step)
+        .map(|&f| (f, order.iter().map(|&m| take.position(f, m).map(f64::from)).collect()))
+        .collect()
 }

@@ -3,7 +3,7 @@
 
 use std::fmt::Write;
 
-use super::Suggestion;
+use super::{PlacedMarker, SuggestedBinding, Suggestion};
 use crate::layout::Components;
 
 /// A TOML string (quoted and escaped).
@@ -36,9 +36,19 @@ impl Suggestion {
         );
         let _ =
             writeln!(s, "# before building on it. Each choice says what decided it. Regions are named by their order;");
-        let _ = writeln!(s, "# rename them (and the nodes' children) as you like. Bind markers to the mesh in [bind].");
+        let bind = if self.binding.is_some() {
+            "Check [bind], at the end, least confident first."
+        } else {
+            "Bind markers to the mesh in [bind]."
+        };
+        let _ = writeln!(s, "# rename them (and the nodes' children) as you like. {bind}");
         let _ = writeln!(s);
         let _ = writeln!(s, "mocap_units = {}", quoted(units));
+        if let Some(b) = &self.binding {
+            let (u, guessed) = b.mesh_units;
+            let how = if guessed { " # from the mesh's size" } else { "" };
+            let _ = writeln!(s, "mesh_units = {}{how}", quoted(u.as_str()));
+        }
         let _ = writeln!(s);
         let h = &self.head;
         let _ = writeln!(s, "[stabilize]");
@@ -106,6 +116,58 @@ impl Suggestion {
             let _ = writeln!(s, "children = {}", list(&n.children));
             let _ = writeln!(s, "{}", count(n.components));
         }
+        if let Some(b) = &self.binding {
+            self.write_bind(&mut s, b);
+        }
         s
+    }
+
+    /// `[bind]`, found with no marker bound: how the capture was placed on the mesh, and each
+    /// marker's distance from the surface and confidence.
+    fn write_bind(&self, s: &mut String, b: &SuggestedBinding) {
+        let a = &b.alignment;
+        let (u, _) = b.mesh_units;
+        let to_mm = u.factor_to(crate::mocap::Units::Millimeters);
+        let _ = writeln!(s);
+        let _ = writeln!(s, "# Found with no marker bound: the capture's left/right is its markers' symmetry plane");
+        let _ = writeln!(
+            s,
+            "# (asymmetry {:.3}: mirrored markers miss their twin by that share of the marker spacing), up is away",
+            a.asymmetry
+        );
+        let _ =
+            writeln!(s, "# from the markers that move most (the jaw), forward is where the midline stands out; the");
+        let pose = b.frame.map_or("the take's mean shape".to_string(), |f| format!("frame {f} of the first take"));
+        let _ = writeln!(
+            s,
+            "# mesh is +Y up. ICP of {pose} (the pose closest to the surface) leaves the markers {:.2} mm RMS",
+            a.rms * to_mm
+        );
+        match a.runner_up {
+            Some(r) => {
+                let _ = writeln!(s, "# from the surface; the best fit elsewhere on the mesh, {:.2} mm.", r * to_mm);
+            }
+            None => {
+                let _ = writeln!(s, "# from the surface.");
+            }
+        }
+        let _ = writeln!(
+            s,
+            "# Each marker: its vertex, its distance from the surface and a confidence (1: as close as the fit's"
+        );
+        let _ = writeln!(s, "# typical marker, toward 0: several times farther). Check the least confident first.");
+        let _ = writeln!(s, "[bind]");
+        let mut markers: Vec<&PlacedMarker> = b.markers.iter().collect();
+        markers.sort_by(|x, y| x.label.cmp(&y.label));
+        for m in markers {
+            let _ = writeln!(
+                s,
+                "{} = {} # {:.2} mm, confidence {:.2}",
+                quoted(&m.label),
+                m.vertex,
+                m.distance,
+                m.confidence
+            );
+        }
     }
 }
