@@ -1,7 +1,8 @@
 //! The commands end to end at paper scale, as a user runs them (`make bench`; figures in
 //! docs/performance.md): wall time and peak RSS of whole `orthoblend` processes on a
 //! 972,000-frame take of 94 markers whose gaps do not repeat (`orthoblend sample --frames`),
-//! with the file in the page cache and the outputs written to /dev/shm.
+//! with the file in the page cache and the outputs written to /dev/shm; and `layout suggest`
+//! on a 100,000-frame take of the same markers, alone and binding to the sample face.
 //!
 //! `ORTHOBLEND_BASELINE=/path/to/orthoblend` runs that binary too, alternating with this one in
 //! the same run, to measure a change before and after. `BENCH_RUNS` sets the runs per command (5).
@@ -11,6 +12,8 @@ use std::process::Command;
 use std::time::Instant;
 
 const FRAMES: usize = 972_000;
+/// Frames of the take `layout suggest` is timed on.
+const SUGGEST_FRAMES: usize = 100_000;
 
 /// Wall time (s) and peak resident set (MB) of one process.
 #[allow(clippy::zombie_processes, reason = "wait4 reaps the child, for its resource usage")]
@@ -82,7 +85,7 @@ fn main() {
     let out = if shm.is_dir() { shm.join("orthoblend-bench") } else { dir.clone() };
     std::fs::create_dir_all(&out).expect("output folder");
     let glb = out.join("face.glb");
-    let commands: Vec<(&str, Vec<String>)> = vec![
+    let mut commands: Vec<(&str, Vec<String>)> = vec![
         ("read", vec!["-q".into(), "inspect".into(), s(&take)]),
         (
             "analyze",
@@ -116,6 +119,25 @@ fn main() {
             vec!["-q".into(), "reconstruct".into(), s(&glb), "-o".into(), s(&out.join("reconstructed.c3d"))],
         ),
     ];
+    // `layout suggest` is asked for at 100,000 frames: its own take, with the sample face.
+    let small = root.join("target/bench/suggest");
+    let status = Command::new(&exe)
+        .args(["-q", "sample", "--frames", &SUGGEST_FRAMES.to_string(), "--seed", "2", "-o", &s(&small)])
+        .stdout(std::process::Stdio::null())
+        .status()
+        .expect("sample");
+    assert!(status.success(), "orthoblend sample --frames failed");
+    let suggest = |mesh: bool| {
+        let mut args: Vec<String> = vec!["-q".into(), "layout".into(), "suggest".into(), "--mocap".into()];
+        args.push(s(&small.join("take.c3d")));
+        if mesh {
+            args.extend(["--mesh".into(), s(&small.join("face.obj"))]);
+        }
+        args.extend(["-o".into(), s(&out.join("suggested.toml"))]);
+        args
+    };
+    commands.push(("layout suggest (100k frames)", suggest(false)));
+    commands.push(("layout suggest --mesh (100k frames)", suggest(true)));
     let mut binaries = vec![("this build", exe.clone())];
     if let Ok(base) = std::env::var("ORTHOBLEND_BASELINE") {
         binaries.insert(0, ("baseline", PathBuf::from(base)));

@@ -49,8 +49,12 @@ pub struct Alignment {
 /// Share of the markers farthest from the surface that each ICP step leaves out: markers off the
 /// mesh (on a hat, an ear the mesh does not have) must not pull the face off it.
 const TRIM: f64 = 0.1;
-/// ICP iterations per start.
+/// ICP iterations at most.
 const ITERATIONS: usize = 40;
+/// ICP iterations from each start, before the closest few are run on to the end.
+const FIRST_ITERATIONS: usize = 10;
+/// Starts run on to the end.
+const FINISHED: usize = 4;
 /// Another fit this close (rms ratio) in another place makes the placement ambiguous.
 const AMBIGUOUS: f64 = 1.25;
 /// A fit that leaves this share of the markers' relief (their RMS depth about their centre, along
@@ -238,12 +242,17 @@ const POINT_WEIGHT: f64 = 0.05;
 /// markers of one ICT face a millimetre farther from their vertices on another. Returns the
 /// closest iterate and the rms distance of its kept points from the surface.
 pub fn refine(index: &SurfaceIndex, points: &[[f64; 3]], start: Similarity) -> (Similarity, f64) {
+    refine_for(index, points, start, ITERATIONS)
+}
+
+/// [`refine`] for at most `iterations` steps.
+fn refine_for(index: &SurfaceIndex, points: &[[f64; 3]], start: Similarity, iterations: usize) -> (Similarity, f64) {
     let mut s = start;
     let mut rms = f64::INFINITY;
     // The closest iterate: a step of the linearised problem can overshoot.
     let mut best = (start, f64::INFINITY);
     let keep = ((points.len() as f64) * (1.0 - TRIM)).ceil() as usize;
-    for _ in 0..ITERATIONS {
+    for _ in 0..iterations {
         let mut pairs: Vec<Pair> = points
             .iter()
             .filter_map(|p| {
@@ -320,16 +329,20 @@ pub fn align(mesh: &Mesh, index: &SurfaceIndex, shape: &[[f64; 3]], motion: &[f6
         let heights = vertices.iter().map(|v| (v - mesh_centre).dot(&up));
         let (low, high) = heights.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| (l.min(x), h.max(x)));
         let front = vertices.iter().map(|v| (v - mesh_centre).dot(&forward)).fold(f64::NEG_INFINITY, f64::max);
-        let step = (0.25 * spread * scale).max((high - low) / 16.0);
+        let step = (0.4 * spread * scale).max((high - low) / 16.0);
         let mut h = low;
         while h <= high {
-            let at = mesh_centre + up * h + forward * (front + 0.5 * spread * scale);
+            let at = mesh_centre + up * h + forward * front;
             let mut s = Similarity { scale, rotation, translation: [0.0; 3] };
             let mapped = v3(s.point(c.into()));
             s.translation = (at - mapped).into();
-            fits.push(refine(index, shape, s));
+            fits.push(refine_for(index, shape, s, FIRST_ITERATIONS));
             h += step;
         }
+    }
+    fits.sort_by(|a, b| a.1.total_cmp(&b.1));
+    for fit in fits.iter_mut().take(FINISHED) {
+        *fit = refine(index, shape, fit.0);
     }
     fits.sort_by(|a, b| a.1.total_cmp(&b.1));
     let (similarity, rms) =

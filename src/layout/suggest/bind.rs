@@ -14,7 +14,7 @@ use super::Suggestion;
 use crate::error::{Error, Result};
 use crate::mesh::align::{self, Alignment};
 use crate::mesh::register::SurfaceIndex;
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, Similarity};
 use crate::mocap::Units;
 
 /// One marker's suggested vertex.
@@ -44,6 +44,12 @@ pub struct SuggestedBinding {
     /// One per modelled marker, in the model's order.
     pub markers: Vec<PlacedMarker>,
 }
+
+/// One marker shape of the take, in the model's order.
+type Pose = Vec<[f64; 3]>;
+
+/// Poses closest to the surface under the mean's fit that are each fitted.
+const FITTED: usize = 8;
 
 /// Poses of the first take kept for binding at most, evenly spaced.
 pub(super) const POSES: usize = 256;
@@ -96,15 +102,7 @@ impl Suggestion {
             .map(|m| shapes.chunks_exact(d).map(|s| (0..3).map(|a| s[m * 3 + a].powi(2)).sum::<f64>()).sum())
             .collect();
         let coarse = align::align(mesh, &index, &mean, &motion, scale)?;
-        // The pose closest to the mesh's rest: the one that lies closest to its surface.
-        let mut best = (None, coarse.similarity, coarse.rms, mean.clone());
-        for (frame, pose) in &self.poses {
-            let (s, rms) = align::refine(&index, pose, coarse.similarity);
-            if rms < best.2 {
-                best = (Some(*frame), s, rms, pose.clone());
-            }
-        }
-        let (frame, similarity, _, pose) = best;
+        let (frame, similarity, pose) = self.rest_pose(&index, &mean, coarse.similarity)?;
         // Each region at its own rest: the regions move apart (the lips while the brows are
         // still), so each takes the pose in which its markers lie closest to the surface.
         let pose = self.regions_at_rest(&index, &similarity, pose);
@@ -134,14 +132,33 @@ impl Suggestion {
         Ok(self.binding.insert(SuggestedBinding { alignment, frame, mesh_units: (mesh_units, guessed), markers }))
     }
 
-    /// `pose` with each region's markers taken from the pose of [`Suggestion::poses`] in which
-    /// they lie closest to the surface under `similarity`.
-    fn regions_at_rest(
+    /// The pose closest to the mesh's rest, the one that lies closest to its surface, with its
+    /// fit and its frame (`None`: the mean). The poses share the stabilized frame, so the
+    /// mean's fit `start` ranks them, and the few closest are each fitted.
+    fn rest_pose(
         &self,
         index: &SurfaceIndex,
-        similarity: &crate::mesh::Similarity,
-        mut pose: Vec<[f64; 3]>,
-    ) -> Vec<[f64; 3]> {
+        mean: &Pose,
+        start: Similarity,
+    ) -> Result<(Option<usize>, Similarity, Pose)> {
+        let lies = |pose: &[[f64; 3]]| surface_rms(index, pose.iter().map(|p| Vector3::from(start.point(*p))));
+        let mut ranked: Vec<(f64, Option<usize>, &Pose)> =
+            self.poses.iter().map(|(f, pose)| (lies(pose), Some(*f), pose)).collect();
+        ranked.push((lies(mean), None, mean));
+        ranked.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let fitted = ranked.iter().take(FITTED).map(|&(_, frame, pose)| {
+            let (s, rms) = align::refine(index, pose, start);
+            (rms, frame, s, pose)
+        });
+        let (_, frame, similarity, pose) = fitted
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .ok_or_else(|| Error::Invalid("no pose of the take to bind".into()))?;
+        Ok((frame, similarity, pose.clone()))
+    }
+
+    /// `pose` with each region's markers taken from the pose of [`Suggestion::poses`] in which
+    /// they lie closest to the surface under `similarity`.
+    fn regions_at_rest(&self, index: &SurfaceIndex, similarity: &Similarity, mut pose: Vec<[f64; 3]>) -> Vec<[f64; 3]> {
         let model = &self.model;
         let offsets = &model.offsets;
         for r in 0..model.regions.len() {
