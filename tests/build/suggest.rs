@@ -175,3 +175,56 @@ fn a_build_with_no_layout_is_as_good_as_with_the_hand_layout() {
     eprintln!("no layout: {:.3} mm mean, {:.3} p95; the hand layout: {:.3}, {:.3}", ours.0, ours.1, theirs.0, theirs.1);
     assert!(ours.0 <= 1.15 * theirs.0, "{ours:?} against the hand layout's {theirs:?}");
 }
+
+/// Regions are named by where they sit: a region of mostly left (right) brow, eye and cheek
+/// markers is a `left_` (`right_`) one, the top of the face a forehead or a brow, and on the
+/// sample the jaw's markers a jaw; the groups above them are the upper and lower face.
+#[test]
+fn suggested_regions_are_named_by_where_they_sit() {
+    let sample = orthoblend::sample::generate(1).unwrap();
+    let mut cases = vec![("the sample".to_string(), sample.take)];
+    for (file, seed) in [("facial.csv", 3), ("alex_rom_3.csv", 1)] {
+        let Some(p) = real::performance(file, seed) else { return };
+        cases.push((file.to_string(), p.played.take));
+    }
+    for (what, take) in cases {
+        let s = orthoblend::layout::suggest::suggest(std::slice::from_ref(&take), &Default::default()).unwrap();
+        let names: Vec<&str> = s.layout.regions.iter().map(|r| r.name.as_str()).collect();
+        eprintln!("{what}: {names:?}");
+        for r in &s.layout.regions {
+            let share = |prefixes: &[&str]| {
+                r.markers.iter().filter(|m| prefixes.iter().any(|p| m.starts_with(p))).count() * 2 > r.markers.len()
+            };
+            if share(&["LBRW", "LEYE", "LCHK"]) {
+                assert!(r.name.starts_with("left_"), "{what}: {} of {:?}", r.name, r.markers);
+            }
+            if share(&["RBRW", "REYE", "RCHK"]) {
+                assert!(r.name.starts_with("right_"), "{what}: {} of {:?}", r.name, r.markers);
+            }
+            // The ICT layout's JAW markers start just under the lower lip: only the sample's are
+            // all on the jaw.
+            if share(&["JAW"]) && what == "the sample" {
+                assert!(r.name.contains("jaw"), "{what}: {} of {:?}", r.name, r.markers);
+            }
+            if share(&["FH"]) {
+                assert!(
+                    r.name.contains("forehead") || r.name.contains("eyebrow"),
+                    "{what}: {} of {:?}",
+                    r.name,
+                    r.markers
+                );
+            }
+        }
+        let nodes: Vec<&str> = s.layout.nodes.iter().map(|n| n.name.as_str()).collect();
+        assert!(nodes.iter().all(|n| ["upper_face", "lower_face", "face"].contains(n)), "{what}: {nodes:?}");
+        // A left region's mirror image is the right one of the same part, and the other way.
+        let mirrors = &s.named.as_ref().unwrap().mirrors;
+        for (i, name) in names.iter().enumerate() {
+            let twin = name.strip_prefix("left_").map(|p| format!("right_{p}"));
+            let twin = twin.or_else(|| name.strip_prefix("right_").map(|p| format!("left_{p}")));
+            if let Some(j) = twin.and_then(|t| names.iter().position(|n| *n == t)) {
+                assert_eq!(mirrors[i].map(|m| m.0), Some(j), "{what}: {name}'s mirror image");
+            }
+        }
+    }
+}

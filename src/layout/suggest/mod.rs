@@ -7,6 +7,7 @@ mod bind;
 pub mod choose;
 pub mod head;
 pub mod hierarchy;
+pub mod names;
 pub mod regions;
 pub mod score;
 mod write;
@@ -58,6 +59,9 @@ pub struct Suggestion {
     /// Poses of the first take (stabilized, the model's markers), each with its frame: what
     /// binding to a mesh looks for the mesh's rest among.
     pub poses: Vec<(usize, Vec<[f64; 3]>)>,
+    /// The face's axes the regions were named by and each region's mirror image, when the
+    /// markers gave the axes.
+    pub named: Option<names::Named>,
     /// The markers on a mesh, once [`Suggestion::bind`] put them there.
     pub binding: Option<SuggestedBinding>,
 }
@@ -114,11 +118,12 @@ pub fn suggest(takes: &[Take], opts: &Options) -> Result<Suggestion> {
     let mut layout = choose::layout(&stable, &head.markers, &chosen.regions, &chosen.components);
     layout.mocap_units = Some(first.units);
     layout.nodes = hierarchy::nodes(&clustering, &layout.regions, &chosen.regions);
+    let named = names::name(&stable, &chosen.regions, &mut layout);
     let model = Model::fit(&stable, &layout, None)?;
     let explained = model.regions.iter().map(|r| r.explained(r.components())).collect();
     let poses = poses(&stable, aligned[0].frames, &model.markers);
     let takes = takes.iter().map(|t| (t.frames, t.rate)).collect();
-    Ok(Suggestion { layout, takes, labels, head, chosen, explained, model, poses, binding: None })
+    Ok(Suggestion { layout, takes, labels, head, chosen, explained, model, poses, named, binding: None })
 }
 
 /// Up to [`bind::POSES`] frames, evenly spaced over the first `frames` of `take`, that see every

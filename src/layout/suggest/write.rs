@@ -34,8 +34,12 @@ impl Suggestion {
             "# Suggested by `orthoblend layout suggest` from {} take(s), {frames} frames: review it",
             self.takes.len()
         );
-        let _ =
-            writeln!(s, "# before building on it. Each choice says what decided it. Regions are named by their order;");
+        let named = if self.named.is_some() {
+            "Regions are named by where they sit\n# on the face (its axes from the markers' symmetry plane and the jaw's motion);"
+        } else {
+            "Regions are named by their order;"
+        };
+        let _ = writeln!(s, "# before building on it. Each choice says what decided it. {named}");
         let bind = if self.binding.is_some() {
             "Check [bind], at the end, least confident first."
         } else {
@@ -91,7 +95,7 @@ impl Suggestion {
             "# Chosen: the most regions within {:.0}% of the best; components go where they carry the most variance.",
             super::choose::TOLERANCE * 100.0
         );
-        for (r, explained) in l.regions.iter().zip(&self.explained) {
+        for (i, (r, explained)) in l.regions.iter().zip(&self.explained).enumerate() {
             let _ = writeln!(s);
             let _ = writeln!(s, "[[region]]");
             let _ = writeln!(s, "name = {}", quoted(&r.name));
@@ -101,6 +105,9 @@ impl Suggestion {
                 r.markers.len(),
                 explained * 100.0
             );
+            if let Some(line) = self.mirror_line(i) {
+                let _ = writeln!(s, "{line}");
+            }
             let _ = writeln!(s, "markers = {}", list(&r.markers));
             let _ = writeln!(s, "{}", count(r.components));
         }
@@ -120,6 +127,24 @@ impl Suggestion {
             self.write_bind(&mut s, b);
         }
         s
+    }
+
+    /// The comment on region `i`'s mirror image across the face's symmetry plane.
+    fn mirror_line(&self, i: usize) -> Option<String> {
+        let named = self.named.as_ref()?;
+        let r = &self.layout.regions[i];
+        Some(match named.mirrors.get(i).copied().flatten() {
+            Some((j, n)) if j == i => {
+                format!("# Its own mirror image ({n} of its {} markers' twins in it).", r.markers.len())
+            }
+            Some((j, n)) => {
+                let other = &self.layout.regions[j];
+                let back = named.mirrors.get(j).copied().flatten().is_some_and(|(k, _)| k == i);
+                let pair = if back { ", and it of this one" } else { "; not the other way" };
+                format!("# Mirror image of {} ({n} of its {} markers' twins there{pair}).", other.name, r.markers.len())
+            }
+            None => "# No marker of it has a twin across the symmetry plane.".to_string(),
+        })
     }
 
     /// `[bind]`, found with no marker bound: how the capture was placed on the mesh, and each
