@@ -125,8 +125,8 @@ bench-studio: build tests/clients/node_modules/.installed chromium
 	else echo "notice: $(ICT) is missing (../shared): the ICT head's latency and playback are not measured"; fi
 
 # The pictures in docs/images (committed; README and docs/method.md show them): the sample's
-# blendshapes, a frame, an edit with and without propagation (the paper's figures 6 to 9), and
-# the edited weight curves over the original.
+# blendshapes, a frame, an edit with and without propagation (the paper's figures 6 to 9), the
+# edited weight curves over the original, and the layout suggested from the take alone.
 IMG := target/images
 ICT_DIR := ../shared/data/meshes/ict-facekit
 ICT := $(ICT_DIR)/generic_neutral_mesh.obj
@@ -140,10 +140,12 @@ images: build tests/clients/node_modules/.installed chromium
 	$(BIN) -q edit $(IMG)/face.glb -o $(IMG)/constrained.glb --set 'jaw_1=3@2.0..3.0' --propagate --estimator conditional --constrain lower_lip
 	$(BIN) -q preview $(IMG)/face.glb --compare $(IMG)/edited.glb --compare $(IMG)/propagated.glb --compare $(IMG)/constrained.glb --time 2.5 --size 1600x560 --captions 'original,edit: jaw_1 = 3,propagated,lower lip locked' -o docs/images/edit.png
 	$(BIN) -q plot $(IMG)/propagated.glb --compare $(IMG)/face.glb --region lower_lip -o docs/images/weights.png
+	$(BIN) -q build --mocap samples/take.c3d --mesh samples/face.obj -o $(IMG)/suggested.glb
+	$(BIN) -q preview $(IMG)/suggested.glb --regions --size 900x1000 -o docs/images/suggested.png
 	@mkdir -p $(IMG)/studio
 	node tests/clients/studio_browser.mjs $(BIN) $(IMG)/face.glb $(IMG)/studio
 	cp $(IMG)/studio/page.png docs/images/studio.png
-	@echo "images: wrote docs/images/blendshapes.png, frame.png, edit.png, weights.png, studio.png"
+	@echo "images: wrote docs/images/blendshapes.png, frame.png, edit.png, weights.png, suggested.png, studio.png"
 	@if [ -f $(ICT) ]; then \
 		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml --deform fpd -o $(IMG)/ict_fpd.glb && \
 		$(BIN) -q build --mocap samples/take.c3d --mesh $(ICT) --layout docs/ict-layout.toml -o $(IMG)/ict.glb && \

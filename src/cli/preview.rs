@@ -44,6 +44,10 @@ pub struct Args {
     /// Label the markers.
     #[arg(long)]
     labels: bool,
+    /// Colour the markers by region, with a legend of the regions and the hierarchy's nodes
+    /// (an orthoblend asset's).
+    #[arg(long, conflicts_with = "no_markers")]
+    regions: bool,
     /// The animation to show (default: the one that drives the face).
     #[arg(long)]
     animation: Option<String>,
@@ -56,7 +60,12 @@ fn name(p: &std::path::Path) -> String {
 pub fn run(a: Args, ui: &Ui) -> Result<ExitCode> {
     let default = if a.blendshapes { (1536, 1920) } else { (1024, 1024) };
     let (width, height) = a.size.as_deref().map(render::parse_size).transpose()?.unwrap_or(default);
-    let opts = PreviewOptions { width, height, markers: !a.no_markers, labels: a.labels };
+    let mut opts = PreviewOptions { width, height, markers: !a.no_markers, labels: a.labels, ..Default::default() };
+    if a.regions {
+        let layout = orthoblend::gltf::read_model(&a.input)?.model.layout;
+        opts.regions = layout.regions.into_iter().map(|r| (r.name, r.markers)).collect();
+        opts.groups = layout.nodes.into_iter().map(|n| (n.name, n.children)).collect();
+    }
     let posed = Posed::load(&a.input, a.animation.as_deref())?;
     ui.notes(&a.input, &posed.notes);
     let picture = if a.blendshapes {

@@ -24,11 +24,60 @@ pub struct PreviewOptions {
     pub markers: bool,
     /// Label the markers.
     pub labels: bool,
+    /// Colour the markers by region: each region's name and markers, in a legend with the
+    /// hierarchy's nodes (`groups`) below it. Empty: every marker one colour.
+    pub regions: Vec<(String, Vec<String>)>,
+    /// The hierarchy's nodes and their children, for the legend of `regions`.
+    pub groups: Vec<(String, Vec<String>)>,
 }
 
 impl Default for PreviewOptions {
     fn default() -> Self {
-        PreviewOptions { width: 1024, height: 1024, markers: true, labels: false }
+        PreviewOptions {
+            width: 1024,
+            height: 1024,
+            markers: true,
+            labels: false,
+            regions: Vec::new(),
+            groups: Vec::new(),
+        }
+    }
+}
+
+/// Region colours, told apart side by side; past ten they repeat.
+const PALETTE: [Rgb; 10] = [
+    [31, 119, 180],
+    [255, 127, 14],
+    [44, 160, 44],
+    [214, 39, 40],
+    [148, 103, 189],
+    [140, 86, 75],
+    [227, 119, 194],
+    [127, 127, 127],
+    [188, 189, 34],
+    [23, 190, 207],
+];
+
+/// The colour of marker `label`: its region's, or the one marker colour.
+fn marker_colour(opts: &PreviewOptions, label: &str) -> Rgb {
+    let region = opts.regions.iter().position(|(_, markers)| markers.iter().any(|m| m == label));
+    region.map_or(MARKER, |r| PALETTE[r % PALETTE.len()])
+}
+
+/// The legend of the regions' colours, then the hierarchy's nodes, from the bottom left of `rect`.
+fn legend(c: &mut Canvas, rect: Rect, opts: &PreviewOptions) {
+    let scale = if rect.w >= 700.0 { 2 } else { 1 };
+    let line = (8 * scale) as f64 + 6.0;
+    let rows = opts.regions.len() + opts.groups.len();
+    let mut y = rect.y + rect.h - line * rows as f64 - 6.0;
+    for (r, (name, _)) in opts.regions.iter().enumerate() {
+        c.dot(rect.x + 14.0, y + line / 2.0 - 3.0, 4.0 * scale as f64, PALETTE[r % PALETTE.len()]);
+        c.text(rect.x + 26.0, y, name, scale, INK);
+        y += line;
+    }
+    for (name, children) in &opts.groups {
+        c.text(rect.x + 8.0, y, &format!("{name}: {}", children.join(", ")), scale, INK);
+        y += line;
     }
 }
 
@@ -90,7 +139,7 @@ fn draw_face(
                 if q[2] < c.depth_at(x, y) - tolerance {
                     continue;
                 }
-                c.dot(x, y, dot, MARKER);
+                c.dot(x, y, dot, marker_colour(opts, &m.labels[i]));
                 if opts.labels {
                     c.text(x + dot + 2.0, y - 4.0, &m.labels[i], 1, INK);
                 }
@@ -138,6 +187,9 @@ pub fn compare(panels: &[(&Posed, Caption)], t: Option<f64>, opts: &PreviewOptio
         c.text(rect.x + (pw - tw).max(0.0) / 2.0, 8.0 + ((scale - fit) * 4) as f64, caption, fit, INK);
         if i > 0 {
             c.fill(Rect { x: rect.x, y: 0.0, w: 1.0, h: opts.height as f64 }, [200, 200, 200]);
+        }
+        if opts.markers && !opts.regions.is_empty() {
+            legend(&mut c, rect, opts);
         }
     }
     c

@@ -90,7 +90,7 @@ fn a_sphere_covers_its_disc_is_shaded_from_the_light_and_shows_its_front_markers
         &posed,
         None,
         "sphere",
-        &PreviewOptions { width: w, height: h, markers: true, labels: false },
+        &PreviewOptions { width: w, height: h, markers: true, labels: false, ..Default::default() },
     );
     let background = c.pixel(2, h - 2);
     // The panel below the caption (2x scale: 16 px text + 16 px) frames the sphere with a 6%
@@ -141,7 +141,7 @@ fn a_sphere_covers_its_disc_is_shaded_from_the_light_and_shows_its_front_markers
     let shifted = render::compare(
         &[(&moved, "moved".into())],
         None,
-        &PreviewOptions { width: w, height: h, markers: false, labels: false },
+        &PreviewOptions { width: w, height: h, markers: false, labels: false, ..Default::default() },
     );
     assert_ne!(shifted.rgb, c.rgb);
 }

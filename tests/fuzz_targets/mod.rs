@@ -347,7 +347,8 @@ pub fn asset(data: &[u8]) {
     let _ = gltf::check(&p);
     let _ = orthoblend::roundtrip::diff::diff(&p, &p, 1e-6);
     let Ok(posed) = Posed::load(&p, None) else { return };
-    let opts = orthoblend::render::PreviewOptions { width: 48, height: 48, markers: true, labels: true };
+    let opts =
+        orthoblend::render::PreviewOptions { width: 48, height: 48, markers: true, labels: true, ..Default::default() };
     let _ = orthoblend::render::compare(&[(&posed, "a".to_string())], None, &opts);
     let _ = orthoblend::render::compare(&[(&posed, "b".to_string()), (&posed, "c".to_string())], Some(0.25), &opts);
     let _ = orthoblend::render::blendshape_sheet(&posed, "sheet", &opts);

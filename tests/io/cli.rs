@@ -414,6 +414,14 @@ fn build_without_a_layout_writes_the_suggested_one_beside_the_asset() {
     let model = orthoblend::gltf::read_model(&out).unwrap().model;
     assert_eq!(model.layout.regions, layout.regions, "the asset is built with the layout written");
     assert_eq!(model.layout.bind, layout.bind);
+    // The picture of it: every region's markers in their own colour.
+    let picture = dir.path().join("regions.png");
+    orthoblend().args(["-q", "preview", "--regions"]).arg(&out).arg("-o").arg(&picture).assert().success();
+    let png = image::open(&picture).unwrap().to_rgb8();
+    let coloured = |c: [u8; 3]| png.pixels().filter(|p| p.0 == c).count();
+    // The first two regions' colours (the preview's palette), and the one marker colour gone.
+    assert!(coloured([31, 119, 180]) > 20 && coloured([255, 127, 14]) > 20, "each region has its colour");
+    assert_eq!(coloured([214, 40, 40]), 0, "no marker is drawn in the plain marker colour");
     // On a rig too: its face is bound, in its own units (metres).
     let rigged = dir.path().join("rigged.glb");
     let mut c = orthoblend();
