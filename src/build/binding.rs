@@ -29,12 +29,7 @@ pub(super) fn bind_markers(
     context: Context,
     warnings: &mut Vec<String>,
 ) -> Result<Binding> {
-    let names = model.blendshape_names();
-    let shapes = model.blendshapes();
-    let d = model.dims();
-    let stillness: Vec<f64> = (0..model.markers.len())
-        .map(|m| (0..names.len()).map(|t| (0..3).map(|a| shapes[t * d + m * 3 + a].powi(2)).sum::<f64>()).sum())
-        .collect();
+    let stillness = model.marker_motion();
     // The rigid markers in the stabilized frame are head-motion removal's reference shape, when
     // the layout names them (without [stabilize] every face marker is used, which is not rigid).
     let rigid: Vec<(String, [f64; 3])> = if layout.stabilize.is_empty() {

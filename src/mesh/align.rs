@@ -317,7 +317,7 @@ pub fn align(mesh: &Mesh, index: &SurfaceIndex, shape: &[[f64; 3]], motion: &[f6
     let turned = Axes { left: facing.left.map(|x| -x), up: facing.up, forward: facing.forward.map(|x| -x) };
     let points: Vec<Vector3<f64>> = shape.iter().map(|p| v3(*p)).collect();
     let c = centroid(&points);
-    let spread = (points.iter().map(|p| (p - c).norm_squared()).sum::<f64>() / points.len() as f64).sqrt();
+    let spread = super::bind::rms_spread(shape);
     let forward = v3(capture.forward);
     let relief = (points.iter().map(|p| (p - c).dot(&forward).powi(2)).sum::<f64>() / points.len() as f64).sqrt();
     let vertices: Vec<Vector3<f64>> = (0..mesh.vertices()).map(|v| v3(mesh.position(v).map(f64::from))).collect();

@@ -288,6 +288,15 @@ impl Model {
         self.regions.iter().flat_map(|r| r.mean.iter().copied()).collect()
     }
 
+    /// How much each marker moves (model order): its blendshape displacements' squares summed
+    /// over the blendshapes, the take's variance about the mean that the model keeps.
+    pub fn marker_motion(&self) -> Vec<f64> {
+        let (shapes, d) = (self.blendshapes(), self.dims());
+        (0..self.markers.len())
+            .map(|m| shapes.chunks_exact(d.max(1)).map(|s| (0..3).map(|a| s[m * 3 + a].powi(2)).sum::<f64>()).sum())
+            .collect()
+    }
+
     /// Blendshape displacements, `blendshapes x dims` row-major: `sigma_ij * b_ij` embedded in
     /// model coordinates.
     pub fn blendshapes(&self) -> Vec<f64> {

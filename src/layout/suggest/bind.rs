@@ -37,7 +37,8 @@ pub struct SuggestedBinding {
     /// The capture-to-mesh fit.
     pub alignment: Alignment,
     /// The frame of the first take whose marker shape lies closest to the surface, or `None`
-    /// for the take's mean shape (no frame saw every marker).
+    /// when the take's mean shape lies closer (or no frame saw every marker); each region then
+    /// took its own closest frame.
     pub frame: Option<usize>,
     /// The mesh's units, and whether they were guessed from its size.
     pub mesh_units: (Units, bool),
@@ -97,10 +98,7 @@ impl Suggestion {
         let index = SurfaceIndex::new(&mesh.positions, &mesh.triangles());
         let model = &self.model;
         let mean: Vec<[f64; 3]> = model.mean().chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        let (shapes, d) = (model.blendshapes(), model.dims());
-        let motion: Vec<f64> = (0..mean.len())
-            .map(|m| shapes.chunks_exact(d).map(|s| (0..3).map(|a| s[m * 3 + a].powi(2)).sum::<f64>()).sum())
-            .collect();
+        let motion = model.marker_motion();
         let coarse = align::align(mesh, &index, &mean, &motion, scale)?;
         let (frame, similarity, pose) = self.rest_pose(&index, &mean, coarse.similarity)?;
         // Each region at its own rest: the regions move apart (the lips while the brows are

@@ -31,38 +31,19 @@ fn means(take: &Take, markers: &[usize]) -> (Vec<[f64; 3]>, Vec<f64>) {
 /// The name of a part of the face at height `v` (0 at the lowest marker, 1 at the highest) on
 /// `side` ("left", "right" or "" across the middle).
 fn part(v: f64, side: &str) -> String {
-    let sided = |what: &str| if side.is_empty() { what.to_string() } else { format!("{side}_{what}") };
-    match v {
-        v if v >= 0.72 => {
-            if side.is_empty() {
-                "forehead".into()
-            } else {
-                sided("eyebrow")
-            }
-        }
-        v if v >= 0.55 => {
-            if side.is_empty() {
-                "nose".into()
-            } else {
-                sided("eye")
-            }
-        }
-        v if v >= 0.38 => sided("cheek"),
-        v if v >= 0.28 => {
-            if side.is_empty() {
-                "upper_lip".into()
-            } else {
-                sided("cheek")
-            }
-        }
-        v if v >= 0.2 => {
-            if side.is_empty() {
-                "lower_lip".into()
-            } else {
-                sided("jaw")
-            }
-        }
-        _ => sided("jaw"),
+    // From the top down: the lowest height of each band, its part across the middle, at a side.
+    const BANDS: [(f64, &str, &str); 5] = [
+        (0.72, "forehead", "eyebrow"),
+        (0.55, "nose", "eye"),
+        (0.38, "cheek", "cheek"),
+        (0.28, "upper_lip", "cheek"),
+        (0.2, "lower_lip", "jaw"),
+    ];
+    let (_, middle, sided) = BANDS.iter().find(|b| v >= b.0).copied().unwrap_or((0.0, "jaw", "jaw"));
+    if side.is_empty() {
+        middle.to_string()
+    } else {
+        format!("{side}_{sided}")
     }
 }
 

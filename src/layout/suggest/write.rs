@@ -165,7 +165,7 @@ impl Suggestion {
         let pose = b.frame.map_or("the take's mean shape".to_string(), |f| format!("frame {f} of the first take"));
         let _ = writeln!(
             s,
-            "# mesh is +Y up. ICP of {pose} (the pose closest to the surface) leaves the markers {:.2} mm RMS",
+            "# mesh is +Y up. ICP of {pose} (the pose closest to the surface, each region then at its own\n# closest frame) leaves the markers {:.2} mm RMS",
             a.rms * to_mm
         );
         match a.runner_up {
